@@ -1,0 +1,1 @@
+"""CLI subcommands. Each module here defines ``register(subparsers)``; :mod:`sim.cli` finds them."""
