@@ -1,0 +1,476 @@
+"""The angular profile in information form (paper section 5).
+
+An :class:`AngularProfile` holds the information matrix ``Y`` (scipy.sparse CSC on a fixed pattern,
+see :mod:`fusion.pattern`) and the information vector ``y`` of a profile discretised on a
+:class:`~fusion.mesh.Mesh`, with ``n`` state components per viewing direction (area, colour
+channels, ...). ``Y`` starts at zero (infinite uncertainty); the consistency model adds
+``Hc^T Rc^-1 Hc``; observations add ``H^T R^-1 H`` and ``H^T R^-1 z``.
+
+Observation models
+------------------
+``"nearest"``
+    ``H`` selects the nearest node (the paper): ``z = x_i + v``.
+``"barycentric"``
+    ``H`` interpolates over the containing triangle (two nodes on a ring) with barycentric
+    weights ``w``: ``z = sum_k w_k x_{i_k} + v``. The default wherever the mesh has cells.
+
+``R`` is the observation noise covariance: a scalar variance (times ``I_n``), ``n`` variances, or
+an ``n x n`` matrix, per observation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import csc_matrix
+
+from fusion import kernels
+from fusion.consistency import ConsistencyModel, RcScaling, as_model
+from fusion.errors import FusionValueError
+from fusion.mesh import Mesh, check_directions
+from fusion.pattern import ProfilePattern, pattern_for
+
+Method = Literal["nearest", "barycentric"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A recovered profile.
+
+    Attributes
+    ----------
+    mean : (N, n) float64
+        ``x = Y^-1 y`` per node and component.
+    var : (N, n) float64
+        Marginal variances ``diag(Y^-1)``.
+    logdet : float
+        ``log |Y|``.
+    """
+
+    mean: NDArray[np.float64]
+    var: NDArray[np.float64]
+    logdet: float
+
+    @property
+    def sigma(self) -> NDArray[np.float64]:
+        """(N, n) marginal standard deviations."""
+        return np.sqrt(self.var)
+
+
+class AngularProfile:
+    """Information-form angular profile over a mesh of viewing directions.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        Viewing directions (:func:`fusion.ring`, :func:`fusion.icosphere`, or a user mesh).
+    n : int
+        State dimension per direction.
+    rc : float or array_like
+        Consistency covariance (see :class:`fusion.consistency.ConsistencyModel`).
+    F : (n, n) array_like, optional
+        Consistency transition; identity by default.
+    rc_scaling : {"none", "edge_length"}
+        Scale ``Rc`` with each edge's angular length.
+    metadata : mapping, optional
+        JSON-serialisable facts about the profile (object id, observable, units ...).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from fusion import AngularProfile, ring
+    >>> p = AngularProfile(ring(36))
+    >>> p.observe([[1.0, 0.0, 0.0]], z=[2.0], R=[0.1])
+    >>> est = p.estimate()
+    """
+
+    def __init__(
+        self,
+        mesh: Mesh,
+        n: int = 1,
+        rc: ArrayLike | float = 1.0,
+        F: ArrayLike | None = None,
+        rc_scaling: RcScaling = "none",
+        metadata: Mapping[str, Any] | None = None,
+    ) -> None:
+        if not isinstance(mesh, Mesh):
+            raise FusionValueError(f"mesh must be a fusion.Mesh; got {type(mesh).__name__}")
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise FusionValueError(f"state dimension n must be an integer >= 1; got {n!r}")
+        self.mesh = mesh
+        self.n = int(n)
+        self.model: ConsistencyModel = as_model(rc, F, rc_scaling)
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        self._pattern: ProfilePattern = pattern_for(mesh, self.n)
+        self.prior_data = self._prior()
+        self.prior_data.setflags(write=False)
+        self.data = self.prior_data.copy()
+        self.y = np.zeros(self.size)
+
+    # ---------------------------------------------------------------- structure
+    @property
+    def size(self) -> int:
+        """State size ``N n``."""
+        return self.mesh.N * self.n
+
+    @property
+    def indptr(self) -> NDArray[np.int64]:
+        """(N n + 1,) CSC column pointers of the fixed pattern."""
+        return self._pattern.indptr
+
+    @property
+    def indices(self) -> NDArray[np.int32]:
+        """(nnz,) CSC row indices of the fixed pattern."""
+        return self._pattern.indices
+
+    @property
+    def pattern(self) -> ProfilePattern:
+        """The shared :class:`~fusion.pattern.ProfilePattern`."""
+        return self._pattern
+
+    @property
+    def nnz(self) -> int:
+        """Stored entries of ``Y``: ``n^2 (N + 2E)``."""
+        return self._pattern.nnz
+
+    @property
+    def Y(self) -> csc_matrix:
+        """The information matrix (a CSC view on :attr:`data`)."""
+        return self._pattern.csc(self.data)
+
+    @property
+    def prior(self) -> csc_matrix:
+        """The consistency-only information ``Hc^T Rc^-1 Hc``."""
+        return self._pattern.csc(self.prior_data)
+
+    @property
+    def obs_data(self) -> NDArray[np.float64]:
+        """(nnz,) observation information only (``data - prior_data``)."""
+        return self.data - self.prior_data
+
+    def _prior(self) -> NDArray[np.float64]:
+        w_ii, w_jj, w_ij = self.model.edge_blocks(self.mesh, self.n)
+        pii, pjj, pij, pji = self._pattern.edge_pos
+        vals = np.concatenate([w_ii, w_jj, w_ij, np.swapaxes(w_ij, 1, 2)]).ravel()
+        pos = np.concatenate([pii, pjj, pij, pji]).ravel()
+        return np.bincount(pos, weights=vals, minlength=self.nnz)
+
+    def copy(self) -> AngularProfile:
+        """An independent copy sharing the (read-only) mesh and pattern."""
+        other = object.__new__(AngularProfile)
+        other.mesh, other.n, other.model = self.mesh, self.n, self.model
+        other.metadata = dict(self.metadata)
+        other._pattern, other.prior_data = self._pattern, self.prior_data
+        other.data, other.y = self.data.copy(), self.y.copy()
+        return other
+
+    # ---------------------------------------------------------------- observations
+    def observe(
+        self,
+        directions: ArrayLike,
+        z: ArrayLike,
+        R: ArrayLike,
+        method: Method | None = None,
+    ) -> None:
+        """Fuse a batch of observations taken from the given viewing directions.
+
+        Parameters
+        ----------
+        directions : (m, 3) array_like
+            Unit vectors from the object to the sensor, in the object frame.
+        z : (m,) or (m, n) array_like
+            Observed values.
+        R : scalar, (m,), (m, n) or (m, n, n) array_like
+            Noise: isotropic variance, per-component variances, or full covariance.
+        method : {"nearest", "barycentric"}, optional
+            Observation model; barycentric wherever the mesh has cells, else nearest.
+
+        Raises
+        ------
+        FusionValueError
+            Any bad value (the message names the index and value). Nothing is applied then.
+        """
+        d = check_directions(directions)
+        method = method or ("barycentric" if self._has_cells() else "nearest")
+        zz, rinv = self._check_zr(z, R, len(d))
+        if method == "nearest":
+            self._add_nodes(self.mesh.nearest(d), zz, rinv)
+        elif method == "barycentric":
+            cell, w = self.mesh.locate(d)
+            self._add_cells(cell, w, zz, rinv)
+        else:
+            raise FusionValueError(f"method must be 'nearest' or 'barycentric'; got {method!r}")
+
+    def observe_nodes(self, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
+        """Fuse observations of given node states (``H`` selects node ``nodes[k]``).
+
+        Parameters
+        ----------
+        nodes : (m,) array_like of int
+        z : (m,) or (m, n) array_like
+        R : scalar, (m,), (m, n) or (m, n, n) array_like
+        """
+        idx = np.atleast_1d(np.asarray(nodes))
+        if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+            raise FusionValueError(f"nodes must be a 1D integer array; got {idx.dtype} {idx.shape}")
+        bad = (idx < 0) | (idx >= self.mesh.N)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(
+                f"nodes[{i}] = {int(idx[i])} is not a node index in [0, {self.mesh.N - 1}]"
+            )
+        zz, rinv = self._check_zr(z, R, len(idx))
+        self._add_nodes(idx.astype(np.int64), zz, rinv)
+
+    def observe_cells(
+        self, cells: ArrayLike, weights: ArrayLike, z: ArrayLike, R: ArrayLike
+    ) -> None:
+        """Fuse barycentric observations on already-located cells (see :meth:`Mesh.locate`).
+
+        Parameters
+        ----------
+        cells : (m,) array_like of int
+            Rows of ``mesh.cells``.
+        weights : (m, k) array_like
+            Barycentric weights (finite, non-negative, summing to 1).
+        z, R
+            As in :meth:`observe`.
+        """
+        c = np.atleast_1d(np.asarray(cells))
+        ncell = len(self.mesh.cells)
+        if c.ndim != 1 or (c.size and not np.issubdtype(c.dtype, np.integer)):
+            raise FusionValueError(f"cells must be a 1D integer array; got {c.dtype} {c.shape}")
+        bad = (c < 0) | (c >= ncell)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(f"cells[{i}] = {int(c[i])} is not in [0, {ncell - 1}]")
+        w = np.asarray(weights, dtype=np.float64)
+        k = self.mesh.cells.shape[1]
+        if w.shape != (len(c), k):
+            raise FusionValueError(f"weights must have shape ({len(c)}, {k}); got {w.shape}")
+        badw = ~np.isfinite(w).all(axis=1) | (w < -1e-12).any(axis=1)
+        badw |= np.abs(w.sum(axis=1) - 1.0) > 1e-9
+        if badw.any():
+            i = int(np.flatnonzero(badw)[0])
+            raise FusionValueError(
+                f"weights[{i}] = {w[i].tolist()} are not barycentric (finite, >= 0, sum 1)"
+            )
+        zz, rinv = self._check_zr(z, R, len(c))
+        self._add_cells(c.astype(np.int64), w, zz, rinv)
+
+    def _has_cells(self) -> bool:
+        return self.mesh.faces is not None or self.mesh.kind == "ring"
+
+    def _check_zr(
+        self, z: ArrayLike, R: ArrayLike, m: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Validate ``z`` and ``R``; return ``z`` (m, n) and ``R^-1`` (m, n, n)."""
+        n = self.n
+        zz = np.array(z, dtype=np.float64, copy=True)
+        if zz.ndim == 0:
+            zz = np.full(m, float(zz)) if m == 1 else zz
+        if n == 1 and zz.ndim == 1:
+            zz = zz[:, None]
+        if zz.shape != (m, n):
+            raise FusionValueError(
+                f"z must have shape ({m},)" + (f" or ({m}, {n})" if n > 1 else "")
+                + f" for {m} observations of dimension {n}; got shape {np.shape(z)}"
+            )
+        bad = ~np.isfinite(zz).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(f"z[{i}] is not finite: {zz[i].tolist()}")
+        rr = np.array(R, dtype=np.float64, copy=True)
+        if rr.ndim == 0:
+            rr = np.full(m, float(rr))
+        if rr.shape == (m,):
+            rr_full = rr[:, None, None] * np.eye(n)
+        elif rr.shape == (m, n):
+            rr_full = rr[:, :, None] * np.eye(n)
+        elif rr.shape == (m, n, n):
+            rr_full = rr
+        else:
+            raise FusionValueError(
+                f"R must be a scalar or have shape ({m},), ({m}, {n}) or ({m}, {n}, {n}); "
+                f"got shape {np.shape(R)}"
+            )
+        bad = ~np.isfinite(rr_full).all(axis=(1, 2))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(f"R[{i}] is not finite: {rr[i].tolist()}")
+        if n == 1:
+            low = rr_full[:, 0, 0]
+        else:
+            asym = np.abs(rr_full - np.swapaxes(rr_full, 1, 2)).max(axis=(1, 2))
+            if (asym > 1e-12 * np.abs(rr_full).max(axis=(1, 2))).any():
+                i = int(np.flatnonzero(asym > 0)[0])
+                raise FusionValueError(f"R[{i}] is not symmetric: {rr_full[i].tolist()}")
+            low = np.linalg.eigvalsh(rr_full).min(axis=1) if m else np.zeros(0)
+        bad = low <= 0
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(
+                f"R[{i}] must be positive (definite); got {rr[i].tolist()}"
+            )
+        rinv = 1.0 / rr_full if n == 1 else np.linalg.inv(rr_full)
+        zz, rinv = np.ascontiguousarray(zz), np.ascontiguousarray(rinv)
+        return zz, rinv
+
+    def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
+        kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)
+
+    def _add_cells(self, cell: NDArray, w: NDArray, z: NDArray, rinv: NDArray) -> None:
+        kernels.add_cells(
+            self.data, self.y, self._pattern.cell_pos, self.mesh.cells, cell,
+            np.ascontiguousarray(w), z, rinv,
+        )
+
+    # ---------------------------------------------------------------- information algebra
+    def _check_compatible(self, other: AngularProfile) -> None:
+        if not isinstance(other, AngularProfile):
+            raise FusionValueError(f"expected an AngularProfile; got {type(other).__name__}")
+        if other.mesh.fingerprint != self.mesh.fingerprint:
+            raise FusionValueError(
+                "profiles are on different meshes: fingerprint "
+                f"{other.mesh.fingerprint[:12]} != {self.mesh.fingerprint[:12]}"
+            )
+        if other.n != self.n:
+            raise FusionValueError(f"state dimensions differ: n = {other.n} vs {self.n}")
+        if not np.array_equal(other.prior_data, self.prior_data):
+            raise FusionValueError("profiles have different consistency models (Rc, F)")
+
+    def fuse(self, other: AngularProfile) -> None:
+        """Add another independent profile's observation information (its prior is not added)."""
+        self._check_compatible(other)
+        self.data += other.obs_data
+        self.y += other.y
+
+    def subtract(self, other: AngularProfile) -> None:
+        """Remove information held in common with ``other`` (its observation information)."""
+        self._check_compatible(other)
+        self.data -= other.obs_data
+        self.y -= other.y
+
+    def add_information(self, d_data: ArrayLike, d_y: ArrayLike, sign: float = 1.0) -> None:
+        """Add ``sign * (d_data, d_y)`` on the fixed pattern (validated, all or nothing).
+
+        Parameters
+        ----------
+        d_data : (nnz,) array_like
+            Information-matrix increment aligned with :attr:`indices`.
+        d_y : (N n,) array_like
+            Information-vector increment.
+        sign : float
+            +1 to add, -1 to subtract.
+        """
+        dd = np.asarray(d_data, dtype=np.float64)
+        dy = np.asarray(d_y, dtype=np.float64)
+        if dd.shape != (self.nnz,) or dy.shape != (self.size,):
+            raise FusionValueError(
+                f"information increments must have shapes ({self.nnz},) and ({self.size},); "
+                f"got {dd.shape} and {dy.shape}"
+            )
+        for name, a in (("d_data", dd), ("d_y", dy)):
+            bad = ~np.isfinite(a)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise FusionValueError(f"{name}[{i}] is not finite: {a[i]}")
+        self.data += sign * dd
+        self.y += sign * dy
+
+    def subtract_information(self, d_data: ArrayLike, d_y: ArrayLike) -> None:
+        """Subtract an information increment (see :meth:`add_information`)."""
+        self.add_information(d_data, d_y, sign=-1.0)
+
+    def add_sparse(
+        self,
+        data_idx: ArrayLike,
+        data_val: ArrayLike,
+        y_idx: ArrayLike,
+        y_val: ArrayLike,
+    ) -> None:
+        """Add sparse increments in place, ``O(k + j)`` (validated, all or nothing).
+
+        Parameters
+        ----------
+        data_idx : (k,) int
+            Positions in :attr:`data` (repeats accumulate).
+        data_val : (k,) float
+        y_idx : (j,) int
+            Positions in :attr:`y`.
+        y_val : (j,) float
+        """
+        di, dv = np.asarray(data_idx), np.asarray(data_val, dtype=np.float64)
+        yi, yv = np.asarray(y_idx), np.asarray(y_val, dtype=np.float64)
+        for name, idx, val, top in (("data", di, dv, self.nnz), ("y", yi, yv, self.size)):
+            if idx.ndim != 1 or idx.shape != val.shape:
+                raise FusionValueError(
+                    f"{name} indices and values must be 1D of equal length; got {idx.shape} "
+                    f"and {val.shape}"
+                )
+            if idx.size and not np.issubdtype(idx.dtype, np.integer):
+                raise FusionValueError(f"{name} indices must be integers; got {idx.dtype}")
+            bad = (idx < 0) | (idx >= top)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise FusionValueError(
+                    f"{name} index [{i}] = {int(idx[i])} outside [0, {top - 1}]"
+                )
+            bad = ~np.isfinite(val)
+            if bad.any():
+                i = int(np.flatnonzero(bad)[0])
+                raise FusionValueError(f"{name} value [{i}] is not finite: {val[i]}")
+        np.add.at(self.data, di, dv)
+        np.add.at(self.y, yi, yv)
+
+    # ---------------------------------------------------------------- recovery
+    def factor(self):
+        """Numeric factorisation of ``Y`` (see :mod:`fusion.recovery`).
+
+        Raises
+        ------
+        NotObservableError
+            ``Y`` is singular: no genuine observation yet (rank ``N - 1`` under the prior).
+        """
+        return self._pattern.recovery.factor(self.data)
+
+    def estimate(self) -> Estimate:
+        """Recover the mean ``Y^-1 y`` and the marginal variances ``diag(Y^-1)``.
+
+        Returns
+        -------
+        Estimate
+
+        Raises
+        ------
+        NotObservableError
+            The profile is not yet observable.
+        """
+        f = self.factor()
+        mean = f.solve(self.y).reshape(self.mesh.N, self.n)
+        var = f.marginal_variances().reshape(self.mesh.N, self.n)
+        return Estimate(mean=mean, var=var, logdet=float(f.logdet()))
+
+    def check_invariants(self, tol: float = 1e-9) -> None:
+        """Strict-mode check: ``Y`` symmetric, its diagonal non-negative, all finite.
+
+        Raises
+        ------
+        FusionValueError
+            An invariant does not hold (names the entry).
+        """
+        if not (np.isfinite(self.data).all() and np.isfinite(self.y).all()):
+            raise FusionValueError("profile holds non-finite information")
+        y_mat = self.Y
+        asym = abs(y_mat - y_mat.T)
+        scale = max(1.0, float(np.abs(self.data).max(initial=0.0)))
+        if asym.nnz and asym.max() > tol * scale:
+            raise FusionValueError(f"Y is not symmetric: max |Y - Y^T| = {asym.max():.3g}")
+        diag = y_mat.diagonal()
+        if (diag < -tol * scale).any():
+            i = int(np.flatnonzero(diag < -tol * scale)[0])
+            raise FusionValueError(f"Y[{i}, {i}] = {diag[i]:.3g} is negative")

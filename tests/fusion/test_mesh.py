@@ -1,0 +1,136 @@
+"""Meshes over viewing directions: construction, validation and locating directions."""
+
+import numpy as np
+import pytest
+import trimesh
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from fusion import FusionValueError, Mesh, icosphere, ring
+
+
+def _unit(rng, m):
+    d = rng.normal(size=(m, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def test_ring_nodes_and_edges():
+    m = ring(12)
+    assert m.N == 12 and m.E == 12 and m.faces is None
+    np.testing.assert_allclose(m.azimuth, 2 * np.pi * np.arange(12) / 12, atol=1e-15)
+    assert (m.azimuth >= 0).all() and (m.azimuth < 2 * np.pi).all()
+    np.testing.assert_allclose(m.elevation, 0, atol=1e-15)
+    # periodic: every node has exactly two neighbours
+    deg = np.bincount(m.edges.ravel(), minlength=12)
+    assert (deg == 2).all()
+    np.testing.assert_allclose(m.edge_lengths, 2 * np.pi / 12)
+
+
+@pytest.mark.parametrize("level", [0, 1, 2, 3, 4])
+def test_icosphere_counts_and_regularity(level):
+    m = icosphere(level)
+    assert m.N == 10 * 4**level + 2
+    assert m.E == 30 * 4**level
+    assert len(m.faces) == 20 * 4**level
+    np.testing.assert_allclose(np.linalg.norm(m.nodes, axis=1), 1, atol=1e-12)
+    deg = np.bincount(m.edges.ravel(), minlength=m.N)
+    assert set(np.unique(deg)) <= {5, 6}
+    # near-equal edges: the regular mesh the paper asks for (max/min < 1.25 at every level)
+    assert m.edge_lengths.max() / m.edge_lengths.min() < 1.25
+    assert (m.elevation >= -np.pi / 2).all() and (m.elevation <= np.pi / 2).all()
+
+
+def test_fingerprint_identifies_meshes():
+    assert icosphere(2).fingerprint == icosphere(2).fingerprint
+    assert icosphere(2).fingerprint != icosphere(3).fingerprint
+    assert ring(10).fingerprint != ring(11).fingerprint
+
+
+def test_from_trimesh_and_arrays_roundtrip():
+    tm = trimesh.creation.icosphere(subdivisions=2)
+    m = Mesh.from_trimesh(tm, normalize=True)
+    assert m.N == 162 and m.E == 480
+    m2 = Mesh.from_arrays(m.nodes, faces=m.faces, edges=m.edges)
+    assert m2.fingerprint == m.fingerprint
+
+
+def test_bad_meshes_are_refused_with_index_and_value():
+    good = icosphere(1)
+    nodes = good.nodes.copy()
+    nodes[7] *= 1.5
+    with pytest.raises(FusionValueError, match=r"mesh nodes\[7\] is not a unit vector"):
+        Mesh.from_arrays(nodes, faces=good.faces)
+    nodes = good.nodes.copy()
+    nodes[3, 1] = np.nan
+    with pytest.raises(FusionValueError, match=r"mesh nodes\[3\] is not finite"):
+        Mesh.from_arrays(nodes, faces=good.faces)
+    edges = np.concatenate([good.edges, good.edges[[4]][:, ::-1]])
+    with pytest.raises(FusionValueError, match="duplicates edges"):
+        Mesh.from_arrays(good.nodes, edges=edges)
+    with pytest.raises(FusionValueError, match="self-loop"):
+        Mesh.from_arrays(good.nodes, edges=np.concatenate([good.edges, [[2, 2]]]))
+    with pytest.raises(FusionValueError, match=r"outside \[0, 41\]"):
+        Mesh.from_arrays(good.nodes, edges=np.concatenate([good.edges, [[2, 42]]]))
+    # two separate rings: not connected, so consistency could not propagate
+    r = ring(6)
+    nodes = np.concatenate([r.nodes, r.nodes[:, [2, 0, 1]]])
+    edges = np.concatenate([r.edges, r.edges + 6])
+    with pytest.raises(FusionValueError, match="not connected: 2 components"):
+        Mesh.from_arrays(nodes, edges=edges)
+    with pytest.raises(FusionValueError, match="ring"):
+        ring(2)
+    with pytest.raises(FusionValueError, match="level"):
+        icosphere(-1)
+
+
+def test_nearest_matches_brute_force():
+    m = icosphere(3)
+    d = _unit(np.random.default_rng(3), 2000)
+    brute = np.argmax(d @ m.nodes.T, axis=1)
+    np.testing.assert_array_equal(m.nearest(d), brute)
+
+
+def test_locate_reconstructs_direction_and_contains_it():
+    m = icosphere(3)
+    d = _unit(np.random.default_rng(4), 5000)
+    cell, w = m.locate(d)
+    assert (w >= 0).all()
+    np.testing.assert_allclose(w.sum(axis=1), 1, atol=1e-12)
+    # the weighted corners point exactly along d (central projection barycentrics)
+    p = np.einsum("mk,mkj->mj", w, m.nodes[m.faces[cell]])
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    np.testing.assert_allclose(p, d, atol=1e-12)
+
+
+def test_locate_at_nodes_gives_unit_weight():
+    m = icosphere(2)
+    idx, w = m.barycentric(m.nodes)
+    picked = idx[np.arange(m.N), np.argmax(w, axis=1)]
+    np.testing.assert_array_equal(picked, np.arange(m.N))
+    np.testing.assert_allclose(w.max(axis=1), 1, atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0, 2 * np.pi, exclude_max=True), st.floats(-1.4, 1.4))
+def test_ring_locate_by_azimuth(theta, elev):
+    m = ring(10)
+    d = np.array([[np.cos(elev) * np.cos(theta), np.cos(elev) * np.sin(theta), np.sin(elev)]])
+    idx, w = m.barycentric(d)
+    step = 2 * np.pi / 10
+    i0 = int(np.floor(theta / step)) % 10
+    assert idx[0, 0] == i0 and idx[0, 1] == (i0 + 1) % 10
+    np.testing.assert_allclose(w[0, 1], theta / step - np.floor(theta / step), atol=1e-9)
+    assert m.nearest(d)[0] == int(np.round(theta / step)) % 10
+
+
+def test_bad_directions_name_the_index():
+    m = icosphere(1)
+    d = _unit(np.random.default_rng(0), 5)
+    d[2] *= 2
+    with pytest.raises(FusionValueError, match=r"directions\[2\] is not a unit vector"):
+        m.locate(d)
+    d[2] = np.nan
+    with pytest.raises(FusionValueError, match=r"directions\[2\] is not finite"):
+        m.nearest(d)
+    with pytest.raises(FusionValueError, match=r"shape \(m, 3\)"):
+        m.nearest(np.zeros((4, 2)))
