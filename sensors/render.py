@@ -1,0 +1,643 @@
+"""Off-screen OpenGL renderer (moderngl, headless EGL): RGB, instance ids and depth.
+
+The renderer takes plain data only: :class:`MeshPart` (vertices, faces, normals, uv),
+:class:`Material` (base reflectance and optional texture), :class:`RenderItem` (one object instance:
+its parts, an integer id and an ``object_to_enu`` pose) and :class:`Lighting`. It does not import
+``sim``.
+
+Usage::
+
+    scene = Scene(items, Lighting())          # uploads meshes once (creates an EGL context)
+    scene.set_pose(item_id, object_to_enu)    # for moving objects
+    out = scene.render(cam_to_enu, camera)    # RenderOutput(rgb, ids, depth)
+
+Each frame is drawn twice: a colour pass into a 4x multisampled target that is resolved (the
+anti-aliased RGB), and an exact single-sample pass that writes the instance id (``int32``) and the
+inverse camera depth (``float32``) of the surface at each pixel centre. Lens distortion is applied
+by rendering a slightly wider pinhole image (same ``fx, fy``) and remapping it with
+``cv2.remap``: bilinear for RGB, nearest-pixel for ids and depth (so ids stay exact labels).
+
+Shading is linear: ``rgb = reflectance * (ambient + sun * max(n . s, 0))`` with ``ambient + sun``
+= 1 by default, stored as 8-bit (255 = a white surface facing the sun). Layers: items with
+``layer="ground"`` are drawn first, in the given order, without depth testing (the ground and flat
+decals lying on it: road, dam); ``"solid"`` items are drawn after with depth testing, so nothing
+on the ground z-fights with it.
+
+The GL backend is imported lazily (at :class:`Scene` construction); a missing ``libEGL`` /
+``libGL`` raises :class:`sensors.errors.DependencyNotInstalled` naming the library and the fix.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sensors.camera import CameraModel, check_pose
+from sensors.errors import DependencyNotInstalled, SensorValueError
+
+__all__ = [
+    "Lighting",
+    "Material",
+    "MeshPart",
+    "RenderItem",
+    "RenderOutput",
+    "Scene",
+    "create_context",
+]
+
+_NEAR = 0.5
+_FAR = 20000.0
+
+_COLOUR_VS = """
+#version 330
+uniform mat4 mvp;
+uniform mat3 normal_mat;
+in vec3 in_pos;
+in vec3 in_normal;
+in vec2 in_uv;
+out vec3 v_n;
+out vec2 v_uv;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    v_n = normal_mat * in_normal;
+    v_uv = in_uv;
+}
+"""
+
+_COLOUR_FS = """
+#version 330
+uniform sampler2D tex;
+uniform vec3 base;
+uniform vec3 sun_dir;
+uniform float sun;
+uniform float ambient;
+in vec3 v_n;
+in vec2 v_uv;
+out vec4 f_colour;
+void main() {
+    float ndl = max(dot(normalize(v_n), sun_dir), 0.0);
+    vec3 c = texture(tex, v_uv).rgb * base * (ambient + sun * ndl);
+    f_colour = vec4(c, 1.0);
+}
+"""
+
+_ID_VS = """
+#version 330
+uniform mat4 mvp;
+uniform mat4 mv;
+in vec3 in_pos;
+out float v_z;
+void main() {
+    gl_Position = mvp * vec4(in_pos, 1.0);
+    v_z = (mv * vec4(in_pos, 1.0)).z;
+}
+"""
+
+_ID_FS = """
+#version 330
+uniform int obj_id;
+in float v_z;
+layout(location = 0) out int f_id;
+layout(location = 1) out float f_invz;
+void main() {
+    f_id = obj_id;
+    f_invz = 1.0 / v_z;
+}
+"""
+
+
+def create_context(backend: str = "egl") -> Any:
+    """Create a headless moderngl context (EGL by default).
+
+    Raises
+    ------
+    DependencyNotInstalled
+        If moderngl is not installed, or the EGL / OpenGL system libraries are missing or cannot
+        create a context; the message names the library and how to install it.
+    """
+    try:
+        import moderngl
+    except ImportError as exc:
+        raise DependencyNotInstalled(
+            f"sensors.render needs the Python package 'moderngl' ({exc}); "
+            "install it with: pip install moderngl glcontext"
+        ) from exc
+    try:
+        return moderngl.create_standalone_context(require=330, backend=backend)
+    except Exception as exc:  # glcontext raises plain Exception subclasses
+        raise DependencyNotInstalled(
+            f"could not create a headless OpenGL context with backend={backend!r} ({exc}). "
+            "The renderer needs the system libraries libEGL.so.1 and libGL.so.1 (OpenGL >= 3.3; "
+            "Mesa llvmpipe works without a GPU). Fix: apt-get install libegl1 libgl1 "
+            "libgl1-mesa-dri (Debian/Ubuntu) or dnf install mesa-libEGL mesa-libGL (Fedora)."
+        ) from exc
+
+
+@dataclass(frozen=True)
+class Material:
+    """Surface reflectance.
+
+    Parameters
+    ----------
+    base_colour : (3,) float
+        Linear RGB reflectance in [0, 1]; multiplies the texture.
+    texture : (h, w, 3) uint8, optional
+        Linear RGB texture (row 0 = top, i.e. ``v = 1``); white if None.
+    repeat : bool
+        Wrap the texture (True) or clamp at its edges.
+    name : str
+        For error messages and debugging.
+    """
+
+    base_colour: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    texture: np.ndarray | None = None
+    repeat: bool = True
+    name: str = "material"
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.base_colour, dtype=np.float64)
+        if c.shape != (3,) or not np.all(np.isfinite(c)) or np.any(c < 0) or np.any(c > 1):
+            raise SensorValueError(
+                f"Material {self.name!r}: base_colour={self.base_colour!r}, expected 3 values "
+                "in [0, 1]"
+            )
+        if self.texture is not None:
+            t = np.asarray(self.texture)
+            if t.ndim != 3 or t.shape[2] != 3 or t.dtype != np.uint8 or min(t.shape[:2]) < 1:
+                raise SensorValueError(
+                    f"Material {self.name!r}: texture has shape {t.shape} dtype {t.dtype}, "
+                    "expected (h, w, 3) uint8"
+                )
+
+
+@dataclass(frozen=True)
+class MeshPart:
+    """Triangle mesh in its object's frame, with one material.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertex positions, metres, object frame.
+    faces : (m, 3) int
+        Vertex indices, counter-clockwise seen from outside.
+    material : Material
+        Its material.
+    normals : (n, 3) float, optional
+        Unit vertex normals; if None, faces are flat-shaded (vertices are unshared on upload).
+    uv : (n, 2) float, optional
+        Texture coordinates; zeros if None.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    material: Material = field(default_factory=Material)
+    normals: np.ndarray | None = None
+    uv: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices)
+        f = np.asarray(self.faces)
+        if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+            raise SensorValueError(f"MeshPart.vertices has shape {v.shape}, expected finite (n, 3)")
+        if f.ndim != 2 or f.shape[1] != 3 or f.size == 0:
+            raise SensorValueError(f"MeshPart.faces has shape {f.shape}, expected (m, 3), m >= 1")
+        if f.min() < 0 or f.max() >= v.shape[0]:
+            raise SensorValueError(
+                f"MeshPart.faces index range [{f.min()}, {f.max()}] outside 0 .. {v.shape[0] - 1}"
+            )
+        for key, cols in (("normals", 3), ("uv", 2)):
+            a = getattr(self, key)
+            if a is not None and np.shape(a) != (v.shape[0], cols):
+                raise SensorValueError(
+                    f"MeshPart.{key} has shape {np.shape(a)}, expected ({v.shape[0]}, {cols})"
+                )
+
+    def interleaved(self) -> np.ndarray:
+        """(k, 8) float32 rows ``x y z nx ny nz u v``, one per triangle corner (k = 3 m)."""
+        v = np.asarray(self.vertices, dtype=np.float64)
+        f = np.asarray(self.faces, dtype=np.int64)
+        tri = v[f]  # (m, 3, 3)
+        if self.normals is None:
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            ln = np.linalg.norm(n, axis=1, keepdims=True)
+            n = np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+            nrm = np.repeat(n[:, None, :], 3, axis=1)
+        else:
+            nrm = np.asarray(self.normals, dtype=np.float64)[f]
+        uv = np.zeros((f.shape[0], 3, 2)) if self.uv is None else np.asarray(self.uv)[f]
+        out = np.concatenate([tri, nrm, uv], axis=2).reshape(-1, 8)
+        return np.ascontiguousarray(out, dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class RenderItem:
+    """One object instance to draw.
+
+    Parameters
+    ----------
+    instance_id : int
+        Written to the id buffer, >= 1 (0 is the sky / nothing), < 2**31.
+    parts : tuple of MeshPart
+        Its meshes and materials.
+    object_to_enu : (4, 4) float
+        Initial pose (rigid transform object frame -> ENU).
+    layer : {"ground", "solid"}
+        Draw layer (see module docstring).
+    name : str
+        For debugging.
+    """
+
+    instance_id: int
+    parts: tuple[MeshPart, ...]
+    object_to_enu: np.ndarray = field(default_factory=lambda: np.eye(4))
+    layer: str = "solid"
+    name: str = "item"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.instance_id, int | np.integer) or not 1 <= self.instance_id < 2**31:
+            raise SensorValueError(
+                f"RenderItem {self.name!r}: instance_id={self.instance_id!r}, expected an "
+                "integer in 1 .. 2**31 - 1 (0 is reserved for the sky)"
+            )
+        if self.layer not in ("ground", "solid"):
+            raise SensorValueError(
+                f"RenderItem {self.name!r}: layer={self.layer!r}, expected 'ground' or 'solid'"
+            )
+        if len(self.parts) == 0:
+            raise SensorValueError(f"RenderItem {self.name!r}: parts is empty")
+        check_pose(f"RenderItem {self.name!r}.object_to_enu", self.object_to_enu)
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """Directional sun plus ambient light.
+
+    Parameters
+    ----------
+    sun_direction_enu : (3,) float
+        Direction *towards* the sun in ENU (normalised on use); must have a positive up component.
+    sun : float
+        Sun irradiance factor (>= 0).
+    ambient : float
+        Ambient (sky) irradiance factor (>= 0).
+    sky_colour : (3,) float
+        Linear RGB of the background where no surface is hit.
+    """
+
+    sun_direction_enu: tuple[float, float, float] = (0.35, -0.45, 0.82)
+    sun: float = 0.75
+    ambient: float = 0.25
+    sky_colour: tuple[float, float, float] = (0.55, 0.7, 0.95)
+
+    def __post_init__(self) -> None:
+        d = np.asarray(self.sun_direction_enu, dtype=np.float64)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+            raise SensorValueError(
+                f"Lighting.sun_direction_enu={self.sun_direction_enu!r}, "
+                "expected a non-zero 3-vector"
+            )
+        for key in ("sun", "ambient"):
+            v = getattr(self, key)
+            if not np.isfinite(v) or v < 0:
+                raise SensorValueError(f"Lighting.{key}={v!r}, expected a finite value >= 0")
+
+
+@dataclass(frozen=True)
+class RenderOutput:
+    """One rendered frame (distorted, in the camera's own pixel grid).
+
+    Attributes
+    ----------
+    rgb : (h, w, 3) uint8
+        Linear scene radiance, anti-aliased (255 = white surface facing the sun).
+    ids : (h, w) int32
+        Instance id of the surface at each pixel centre, 0 where only sky is seen.
+    depth : (h, w) float32
+        Camera z-depth (along the optical axis) of that surface, metres; ``inf`` for sky.
+    """
+
+    rgb: np.ndarray
+    ids: np.ndarray
+    depth: np.ndarray
+
+
+def _projection(fx: float, fy: float, cx: float, cy: float, w: int, h: int) -> np.ndarray:
+    """OpenCV camera frame -> clip space such that window pixel (u + 0.5, v + 0.5) is (u, v).
+
+    GL row 0 (bottom of the window) is image row v = 0, so a plain read-back is top-down.
+    """
+    n, f = _NEAR, _FAR
+    return np.array(
+        [
+            [2 * fx / w, 0.0, 2 * (cx + 0.5) / w - 1.0, 0.0],
+            [0.0, 2 * fy / h, 2 * (cy + 0.5) / h - 1.0, 0.0],
+            [0.0, 0.0, (f + n) / (f - n), -2 * f * n / (f - n)],
+            [0.0, 0.0, 1.0, 0.0],
+        ]
+    )
+
+
+@dataclass
+class _Target:
+    """GL framebuffers and remap tables for one camera."""
+
+    camera: CameraModel
+    render_size: tuple[int, int]
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    msaa_fbo: Any
+    resolve_fbo: Any
+    id_fbo: Any
+    map1: np.ndarray | None = None
+    map2: np.ndarray | None = None
+    nearest_index: np.ndarray | None = None
+
+
+class Scene:
+    """GPU-resident scene: meshes uploaded once, rendered from any camera pose.
+
+    Parameters
+    ----------
+    items : sequence of RenderItem
+        Objects to draw; ids must be unique.
+    lighting : Lighting
+        Sun and ambient.
+    msaa : int
+        Samples of the colour pass (1 disables multisampling; clamped to the GL maximum).
+    ctx : moderngl.Context, optional
+        Existing context; created with :func:`create_context` if None.
+
+    Raises
+    ------
+    SensorValueError
+        Duplicate ids or bad items.
+    DependencyNotInstalled
+        No OpenGL / EGL.
+    """
+
+    def __init__(self, items, lighting: Lighting | None = None, msaa: int = 4, ctx=None):
+        items = list(items)
+        ids = [it.instance_id for it in items]
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        if dup:
+            raise SensorValueError(f"Scene: duplicate instance_id(s) {dup}, expected unique ids")
+        if not isinstance(msaa, int) or msaa < 1:
+            raise SensorValueError(f"Scene: msaa={msaa!r}, expected an integer >= 1")
+        self.lighting = lighting or Lighting()
+        self.ctx = ctx if ctx is not None else create_context()
+        import moderngl
+
+        self._mgl = moderngl
+        self.msaa = min(msaa, int(self.ctx.max_samples)) if msaa > 1 else 0
+        self._prog_c = self.ctx.program(vertex_shader=_COLOUR_VS, fragment_shader=_COLOUR_FS)
+        self._prog_i = self.ctx.program(vertex_shader=_ID_VS, fragment_shader=_ID_FS)
+        self._textures: dict[int, Any] = {}
+        white = np.full((1, 1, 3), 255, np.uint8)
+        self._white = self._make_texture(white, True)
+        self._items: dict[int, dict] = {}
+        order = [it for it in items if it.layer == "ground"] + [
+            it for it in items if it.layer == "solid"
+        ]
+        for it in order:
+            parts = []
+            for part in it.parts:
+                buf = self.ctx.buffer(part.interleaved().tobytes())
+                vao_c = self.ctx.vertex_array(
+                    self._prog_c, [(buf, "3f 3f 2f", "in_pos", "in_normal", "in_uv")]
+                )
+                vao_i = self.ctx.vertex_array(self._prog_i, [(buf, "3f 20x", "in_pos")])
+                mat = part.material
+                tex = (
+                    self._white if mat.texture is None
+                    else self._texture_for(mat.texture, mat.repeat)
+                )
+                parts.append((vao_c, vao_i, tex, tuple(float(c) for c in mat.base_colour), buf))
+            self._items[it.instance_id] = {
+                "pose": np.asarray(it.object_to_enu, dtype=np.float64).copy(),
+                "layer": it.layer,
+                "parts": parts,
+                "name": it.name,
+            }
+        self._targets: dict[CameraModel, _Target] = {}
+
+    # ------------------------------------------------------------------ resources
+    def _make_texture(self, img: np.ndarray, repeat: bool):
+        img = np.ascontiguousarray(np.asarray(img, np.uint8)[::-1])  # row 0 = bottom in GL
+        h, w = img.shape[:2]
+        tex = self.ctx.texture((w, h), 3, img.tobytes(), alignment=1)
+        tex.repeat_x = tex.repeat_y = bool(repeat)
+        if w > 1 or h > 1:
+            tex.build_mipmaps()
+            tex.filter = (self._mgl.LINEAR_MIPMAP_LINEAR, self._mgl.LINEAR)
+            tex.anisotropy = 4.0
+        return tex
+
+    def _texture_for(self, img: np.ndarray, repeat: bool):
+        key = (id(img), repeat)
+        if key not in self._textures:
+            self._textures[key] = (self._make_texture(img, repeat), img)
+        return self._textures[key][0]
+
+    @property
+    def renderer_string(self) -> str:
+        """GL vendor / renderer / version of the context, e.g. ``"llvmpipe (LLVM 15...)"``."""
+        info = self.ctx.info
+        return f"{info['GL_RENDERER']} | {info['GL_VERSION']}"
+
+    @property
+    def item_ids(self) -> list[int]:
+        """Instance ids in draw order."""
+        return list(self._items)
+
+    def set_pose(self, instance_id: int, object_to_enu: np.ndarray) -> None:
+        """Move one item.
+
+        Raises
+        ------
+        SensorValueError
+            Unknown id or invalid transform.
+        """
+        if instance_id not in self._items:
+            raise SensorValueError(
+                f"set_pose: instance_id={instance_id!r} is not in the scene "
+                f"(ids: {sorted(self._items)[:20]}...)"
+            )
+        T = check_pose("object_to_enu", object_to_enu)
+        self._items[instance_id]["pose"] = T.copy()
+
+    def release(self) -> None:
+        """Free GL resources (the scene cannot be used afterwards)."""
+        for tgt in self._targets.values():
+            for fbo in (tgt.msaa_fbo, tgt.resolve_fbo, tgt.id_fbo):
+                for att in (*fbo.color_attachments, fbo.depth_attachment):
+                    if att is not None:
+                        att.release()
+                fbo.release()
+        self._targets.clear()
+        for item in self._items.values():
+            for vao_c, vao_i, _tex, _c, buf in item["parts"]:
+                vao_c.release()
+                vao_i.release()
+                buf.release()
+        self._items.clear()
+        for tex, _img in self._textures.values():
+            tex.release()
+        self._textures.clear()
+
+    # ------------------------------------------------------------------ targets
+    def _target(self, camera: CameraModel) -> _Target:
+        tgt = self._targets.get(camera)
+        if tgt is not None:
+            return tgt
+        import cv2
+
+        w, h = camera.width, camera.height
+        fx, fy = camera.fx, camera.fy
+        if camera.has_distortion:
+            # Pinhole coordinates of the distorted image's border (and a margin of 2 px).
+            u = np.arange(-1.0, w + 1.0)
+            v = np.arange(-1.0, h + 1.0)
+            border = np.concatenate([
+                np.stack([u, np.full_like(u, -1.0)], 1), np.stack([u, np.full_like(u, h)], 1),
+                np.stack([np.full_like(v, -1.0), v], 1), np.stack([np.full_like(v, w), v], 1),
+            ])
+            xy = camera.undistort_pixels(border)
+            px = xy[:, 0] * fx + camera.cx
+            py = xy[:, 1] * fy + camera.cy
+            left = max(0, int(np.ceil(-px.min())) + 2)
+            top = max(0, int(np.ceil(-py.min())) + 2)
+            rw = max(w + left, int(np.ceil(px.max())) + left + 3)
+            rh = max(h + top, int(np.ceil(py.max())) + top + 3)
+            cx, cy = camera.cx + left, camera.cy + top
+            uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            xy = camera.undistort_pixels(np.stack([uu.ravel(), vv.ravel()], 1))
+            mx = (xy[:, 0] * fx + cx).reshape(h, w).astype(np.float32)
+            my = (xy[:, 1] * fy + cy).reshape(h, w).astype(np.float32)
+            map1, map2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
+            iu = np.clip(np.rint(mx), 0, rw - 1).astype(np.int64)
+            iv = np.clip(np.rint(my), 0, rh - 1).astype(np.int64)
+            nearest = (iv * rw + iu).ravel()
+        else:
+            rw, rh, cx, cy = w, h, camera.cx, camera.cy
+            map1 = map2 = nearest = None
+        size = (rw, rh)
+        ctx = self.ctx
+        if self.msaa:
+            msaa_fbo = ctx.framebuffer(
+                [ctx.renderbuffer(size, 4, samples=self.msaa)],
+                ctx.depth_renderbuffer(size, samples=self.msaa),
+            )
+            resolve_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
+        else:
+            msaa_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size))
+            resolve_fbo = msaa_fbo
+        id_fbo = ctx.framebuffer(
+            [ctx.renderbuffer(size, 1, dtype="i4"), ctx.renderbuffer(size, 1, dtype="f4")],
+            ctx.depth_renderbuffer(size),
+        )
+        tgt = _Target(camera, size, fx, fy, cx, cy, msaa_fbo, resolve_fbo, id_fbo, map1, map2,
+                      nearest)
+        self._targets[camera] = tgt
+        return tgt
+
+    # ------------------------------------------------------------------ drawing
+    def _draw(self, tgt: _Target, world_to_cam: np.ndarray, colour: bool) -> None:
+        mgl = self._mgl
+        P = _projection(tgt.fx, tgt.fy, tgt.cx, tgt.cy, *tgt.render_size)
+        prog = self._prog_c if colour else self._prog_i
+        if colour:
+            L = self.lighting
+            s = np.asarray(L.sun_direction_enu, dtype=np.float64)
+            prog["sun_dir"].value = tuple(s / np.linalg.norm(s))
+            prog["sun"].value = float(L.sun)
+            prog["ambient"].value = float(L.ambient)
+        depth_on = None
+        for iid, item in self._items.items():
+            want = item["layer"] == "solid"
+            if want != depth_on:
+                (self.ctx.enable if want else self.ctx.disable)(mgl.DEPTH_TEST)
+                depth_on = want
+            mv = world_to_cam @ item["pose"]
+            mvp = (P @ mv).astype("f4")
+            prog["mvp"].write(mvp.T.tobytes())
+            if colour:
+                prog["normal_mat"].write(item["pose"][:3, :3].astype("f4").T.tobytes())
+            else:
+                prog["mv"].write(mv.astype("f4").T.tobytes())
+                prog["obj_id"].value = int(iid)
+            for vao_c, vao_i, tex, base, _buf in item["parts"]:
+                if colour:
+                    tex.use(0)
+                    prog["base"].value = base
+                    vao_c.render(mgl.TRIANGLES)
+                else:
+                    vao_i.render(mgl.TRIANGLES)
+        self.ctx.disable(mgl.DEPTH_TEST)
+
+    def render(
+        self, cam_to_enu: np.ndarray, camera: CameraModel, timings: dict | None = None
+    ) -> RenderOutput:
+        """Render one frame.
+
+        Parameters
+        ----------
+        cam_to_enu : (4, 4) float
+            Camera-to-ENU rigid transform; the camera frame is OpenCV (x right, y down, z fwd).
+        camera : CameraModel
+            Intrinsics and distortion; FBOs and remap tables are cached per camera.
+        timings : dict, optional
+            If given, ``"render"`` (both GL passes and read-back) and ``"remap"`` are set to the
+            seconds they took.
+
+        Returns
+        -------
+        RenderOutput
+        """
+        T = check_pose("cam_to_enu", cam_to_enu)
+        t0 = time.perf_counter()
+        tgt = self._target(camera)
+        R, t = T[:3, :3], T[:3, 3]
+        world_to_cam = np.eye(4)
+        world_to_cam[:3, :3] = R.T
+        world_to_cam[:3, 3] = -R.T @ t
+        rw, rh = tgt.render_size
+        ctx = self.ctx
+        sky = tuple(float(c) for c in self.lighting.sky_colour)
+        # colour pass (multisampled), resolved
+        tgt.msaa_fbo.use()
+        tgt.msaa_fbo.clear(*sky, 1.0, depth=1.0)
+        self._draw(tgt, world_to_cam, colour=True)
+        if tgt.resolve_fbo is not tgt.msaa_fbo:
+            ctx.copy_framebuffer(tgt.resolve_fbo, tgt.msaa_fbo)
+        rgba = np.frombuffer(tgt.resolve_fbo.read(components=4), np.uint8).reshape(rh, rw, 4)
+        # exact id + inverse depth pass
+        tgt.id_fbo.use()
+        tgt.id_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        self._draw(tgt, world_to_cam, colour=False)
+        ids = np.frombuffer(tgt.id_fbo.read(components=1, attachment=0, dtype="i4"), np.int32)
+        invz = np.frombuffer(tgt.id_fbo.read(components=1, attachment=1, dtype="f4"), np.float32)
+        t1 = time.perf_counter()
+        import cv2
+
+        if tgt.map1 is not None:
+            rgb = cv2.remap(rgba, tgt.map1, tgt.map2, cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)[:, :, :3]
+            ids = ids[tgt.nearest_index].reshape(camera.height, camera.width)
+            invz = invz[tgt.nearest_index].reshape(camera.height, camera.width)
+        else:
+            rgb = rgba[:, :, :3]
+            ids = ids.reshape(rh, rw)
+            invz = invz.reshape(rh, rw)
+        rgb = np.ascontiguousarray(rgb)
+        with np.errstate(divide="ignore"):
+            depth = np.where(invz > 0, 1.0 / invz, np.inf).astype(np.float32)
+        t2 = time.perf_counter()
+        if timings is not None:
+            timings["render"] = t1 - t0
+            timings["remap"] = t2 - t1
+        return RenderOutput(rgb=rgb, ids=np.ascontiguousarray(ids), depth=depth)
