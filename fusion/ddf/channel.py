@@ -1,0 +1,154 @@
+"""Per-link, per-object stream state: the channel filter and its send/ack bookkeeping.
+
+Notation for a link between node ``i`` (here) and a peer ``j``, one object:
+
+- ``T_i``: node i's observation information (own observations + everything received over its
+  channel links), on the profile's fixed pattern: ``data`` (nnz,) and ``y`` (size,).
+- ``R_j`` (:attr:`Stream.recv_data`, :attr:`Stream.recv_y`): the cumulative information node
+  ``j`` has sent to ``i``, i.e. ``S_ji`` at version :attr:`Stream.recv_version`.
+- ``S_ij = T_i - R_j``: what i knows that did not come from j (all of it for a CI link).
+
+The channel filter (information common to both ends, as seen from i) is
+``C_ij = R_j + S_ij(acked)``. A message on the link carries the new values of ``S_ij`` on the
+entries touched since the last acknowledged version, which is exactly ``T_i - C_ij`` (the
+classic channel-filter update) expressed so that the receiver can apply it from *any* version
+at or after the acknowledged one: it overwrites ``R`` on those entries and adds the
+difference to its own state. Hence:
+
+- a lost message is recovered by the next one (each message is cumulative since the ack);
+- a duplicate or an older message (``seq <= recv_version``) is ignored;
+- the cost of a message is O(touched entries), independent of the mesh size.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+_EMPTY = np.empty(0, dtype=np.int32)
+
+
+def _union(parts: list[NDArray[np.int32]]) -> NDArray[np.int32]:
+    if not parts:
+        return _EMPTY
+    if len(parts) == 1:
+        return parts[0]
+    return np.unique(np.concatenate(parts)).astype(np.int32, copy=False)
+
+
+class Stream:
+    """Both directions of one (link, object) pair at one node.
+
+    Parameters
+    ----------
+    nnz : int
+        Entries of the information-matrix pattern.
+    size : int
+        Length of the information vector (``N * n``).
+    kind : str
+        ``"channel"`` or ``"ci"``.
+    """
+
+    __slots__ = (
+        "_cache",
+        "_dirty_d",
+        "_dirty_y",
+        "_epochs",
+        "ack_due",
+        "acked",
+        "kind",
+        "last_sent",
+        "recv_data",
+        "recv_version",
+        "recv_y",
+        "version",
+    )
+
+    def __init__(self, nnz: int, size: int, kind: str) -> None:
+        self.kind = kind
+        # receive side (the peer's stream)
+        self.recv_data = np.zeros(nnz)
+        self.recv_y = np.zeros(size)
+        self.recv_version = 0
+        self.ack_due = False
+        # send side (our stream to the peer)
+        self.version = 0
+        self.acked = 0
+        self.last_sent = -math.inf
+        self._epochs: dict[int, tuple[NDArray[np.int32], NDArray[np.int32]]] = {}
+        self._dirty_d: list[NDArray[np.int32]] = []
+        self._dirty_y: list[NDArray[np.int32]] = []
+        self._cache: tuple[int, int, NDArray[np.int32], NDArray[np.int32]] | None = None
+
+    # ----------------------------------------------------------------- send side
+    def mark_dirty(self, d_idx: NDArray[np.int32], y_idx: NDArray[np.int32]) -> None:
+        """Record entries of ``S`` that changed since the last cut version."""
+        if len(d_idx):
+            self._dirty_d.append(d_idx)
+        if len(y_idx):
+            self._dirty_y.append(y_idx)
+
+    def cut_version(self) -> bool:
+        """Close the current epoch of changes into a new stream version; True if one was cut."""
+        if not (self._dirty_d or self._dirty_y):
+            return False
+        self.version += 1
+        self._epochs[self.version] = (_union(self._dirty_d), _union(self._dirty_y))
+        self._dirty_d = []
+        self._dirty_y = []
+        return True
+
+    @property
+    def unacked(self) -> bool:
+        """True while the peer has not acknowledged the latest version."""
+        return self.version > self.acked
+
+    @property
+    def pending(self) -> bool:
+        """True while this stream has something to send (new changes, unacked data or an ack)."""
+        return self.version > self.acked or bool(self._dirty_d or self._dirty_y) or self.ack_due
+
+    def touched(self) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+        """Sorted unique entries changed between the acked version and the current one."""
+        c = self._cache
+        if c is not None and c[0] == self.version and c[1] == self.acked:
+            return c[2], c[3]
+        ds = [self._epochs[v][0] for v in range(self.acked + 1, self.version + 1)]
+        ys = [self._epochs[v][1] for v in range(self.acked + 1, self.version + 1)]
+        d, y = _union([a for a in ds if len(a)]), _union([a for a in ys if len(a)])
+        self._cache = (self.version, self.acked, d, y)
+        return d, y
+
+    def on_ack(self, ack: int) -> None:
+        """Apply an acknowledgement (already checked ``ack <= version``); monotone."""
+        if ack > self.acked:
+            for v in range(self.acked + 1, ack + 1):
+                self._epochs.pop(v, None)
+            self.acked = ack
+
+    # -------------------------------------------------------------- receive side
+    def apply(
+        self,
+        seq: int,
+        d_idx: NDArray[np.int32],
+        d_val: NDArray[np.float64],
+        y_idx: NDArray[np.int32],
+        y_val: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Overwrite the received stream on the given entries; return the increments.
+
+        Returns
+        -------
+        d_delta : (kd,) float64
+            ``new - old`` of :attr:`recv_data` on ``d_idx``.
+        y_delta : (ky,) float64
+            ``new - old`` of :attr:`recv_y` on ``y_idx``.
+        """
+        d_delta = d_val - self.recv_data[d_idx]
+        y_delta = y_val - self.recv_y[y_idx]
+        self.recv_data[d_idx] = d_val
+        self.recv_y[y_idx] = y_val
+        self.recv_version = seq
+        return d_delta, y_delta

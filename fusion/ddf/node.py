@@ -1,0 +1,490 @@
+"""A decentralised fusion node: local profiles per object, channel filters per link.
+
+Every node holds, per tracked object, an :class:`~fusion.profile.AngularProfile` with
+
+    Y = prior + T,    T = own observations + sum over channel links of what came over them,
+
+where ``prior`` is the consistency model ``Hc^T Rc^-1 Hc`` (common knowledge: added once at
+creation, never sent). Over each link it sends what the peer does not have yet (see
+:mod:`fusion.ddf.channel`). On a tree of channel links every node ends with exactly the
+centralised ``(Y, y)`` once the network goes quiet, whatever the loss, duplication or order of
+delivery; no information is counted twice.
+
+A link declared ``"ci"`` instead carries the sender's whole tree state ``T``; the receiver
+keeps the latest one apart and fuses it into :meth:`FusionNode.estimate` by covariance
+intersection (never into ``T``, so it cannot loop back into the tree).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from fusion.ddf.channel import Stream
+from fusion.ddf.ci import CIResult, ci_fuse
+from fusion.ddf.errors import (
+    MeshMismatchError,
+    TopologyError,
+    UnknownObjectError,
+    UnknownSenderError,
+    WireFormatError,
+)
+from fusion.ddf.topology import LINK_KINDS, Topology
+from fusion.ddf.wire import KIND_CHANNEL, KIND_CI, KIND_NAMES, Message, decode
+from fusion.errors import FusionValueError
+from fusion.mesh import Mesh
+from fusion.profile import AngularProfile
+
+_KIND_CODE = {"channel": KIND_CHANNEL, "ci": KIND_CI}
+_U32 = 2**32 - 1
+
+
+def mesh_fingerprint16(mesh: Mesh) -> bytes:
+    """16 bytes identifying a mesh on the wire (hash of :attr:`Mesh.fingerprint`)."""
+    return hashlib.blake2b(mesh.fingerprint.encode(), digest_size=16).digest()
+
+
+@dataclass
+class _Object:
+    profile: AngularProfile
+    t_data: NDArray[np.float64]
+    t_y: NDArray[np.float64]
+    streams: dict[int, Stream]
+
+
+class FusionNode:
+    """One platform's decentralised fusion node.
+
+    Parameters
+    ----------
+    node_id : int
+        This node's id (uint32), unique in the network.
+    mesh : Mesh
+        The network's agreed viewing-direction mesh.
+    n : int
+        State components per mesh node.
+    rc, F, rc_scaling
+        Consistency model, passed to :class:`~fusion.profile.AngularProfile`; all nodes of a
+        network must agree (checked on every message through a model fingerprint).
+    neighbours : mapping of int to str, or iterable of int
+        Peers and link kinds (``"channel"`` or ``"ci"``); a plain iterable means channel links.
+    objects : iterable of int, optional
+        If given, the only object ids this node accepts (others raise
+        :class:`UnknownObjectError`); if None any id is tracked on first sight.
+    retransmit_s : float
+        Minimum time between resends of an unacknowledged version when :meth:`outbox` is
+        given a clock (new versions and acks are always sent at once).
+    ci_tol : float
+        Tolerance on the covariance-intersection weight.
+    """
+
+    def __init__(
+        self,
+        node_id: int,
+        mesh: Mesh,
+        n: int = 1,
+        *,
+        rc: ArrayLike | float = 1.0,
+        F: ArrayLike | None = None,
+        rc_scaling: str = "none",
+        neighbours: Mapping[int, str] | Iterable[int] = (),
+        objects: Iterable[int] | None = None,
+        retransmit_s: float = 0.0,
+        ci_tol: float = 1e-4,
+    ) -> None:
+        node_id = int(node_id)
+        if not 0 <= node_id <= _U32:
+            raise FusionValueError(f"node_id={node_id} is outside uint32 [0, {_U32}]")
+        if not (retransmit_s >= 0.0 and np.isfinite(retransmit_s)):
+            raise FusionValueError(f"retransmit_s={retransmit_s} must be finite and >= 0")
+        self.node_id = node_id
+        self.mesh = mesh
+        self._template = AngularProfile(mesh, n=n, rc=rc, F=F, rc_scaling=rc_scaling)
+        t = self._template
+        self.n = int(n)
+        self.size = int(t.size)
+        self.nnz = len(t.indices)
+        self._mesh_fp = mesh_fingerprint16(mesh)
+        h = hashlib.blake2b(digest_size=8)
+        h.update(mesh.fingerprint.encode())
+        h.update(np.int64(self.n).tobytes())
+        h.update(np.ascontiguousarray(t.indptr, dtype=np.int64).tobytes())
+        h.update(np.ascontiguousarray(t.indices, dtype=np.int64).tobytes())
+        h.update(np.ascontiguousarray(t.prior_data, dtype=np.float64).tobytes())
+        self._model_fp = h.digest()
+        self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
+        self.retransmit_s = float(retransmit_s)
+        self.ci_tol = float(ci_tol)
+        self._links: dict[int, str] = {}
+        self._objects: dict[int, _Object] = {}
+        items = (
+            neighbours.items()
+            if isinstance(neighbours, Mapping)
+            else ((p, "channel") for p in neighbours)
+        )
+        for peer, kind in items:
+            self.add_link(peer, kind)
+
+    @classmethod
+    def from_topology(
+        cls, topology: Topology, node_id: int, mesh: Mesh, n: int = 1, **kwargs
+    ) -> FusionNode:
+        """A node with the neighbours ``topology`` gives ``node_id``."""
+        return cls(node_id, mesh, n, neighbours=topology.neighbours(node_id), **kwargs)
+
+    # ------------------------------------------------------------------ topology
+    @property
+    def links(self) -> dict[int, str]:
+        """Peers mapped to link kind (a copy)."""
+        return dict(self._links)
+
+    def add_link(self, peer: int, kind: str = "channel") -> None:
+        """Open a link to ``peer``; the peer is then sent everything this node knows.
+
+        This is how a late-joining node catches up: its neighbours add the link and their whole
+        current information reaches it over the link (and on through it if it relays).
+
+        Raises
+        ------
+        TopologyError
+            ``peer`` is this node, already linked, or ``kind`` unknown.
+        """
+        peer = int(peer)
+        if kind not in LINK_KINDS:
+            raise TopologyError(f"link to {peer}: kind {kind!r}; expected one of {LINK_KINDS}")
+        if peer == self.node_id:
+            raise TopologyError(f"node {self.node_id} cannot link to itself")
+        if not 0 <= peer <= _U32:
+            raise TopologyError(f"peer id {peer} is outside uint32")
+        if peer in self._links:
+            raise TopologyError(
+                f"node {self.node_id} already has a {self._links[peer]} link to {peer}"
+            )
+        self._links[peer] = kind
+        for obj in self._objects.values():
+            st = Stream(self.nnz, self.size, kind)
+            st.mark_dirty(
+                np.flatnonzero(obj.t_data).astype(np.int32),
+                np.flatnonzero(obj.t_y).astype(np.int32),
+            )
+            obj.streams[peer] = st
+
+    # ------------------------------------------------------------------- objects
+    @property
+    def object_ids(self) -> list[int]:
+        """Ids of the objects tracked so far, sorted."""
+        return sorted(self._objects)
+
+    def _check_object_id(self, object_id: int) -> int:
+        oid = int(object_id)
+        if not 0 <= oid <= _U32:
+            raise UnknownObjectError(f"object id {oid} is outside uint32 [0, {_U32}]")
+        if self._objects_allowed is not None and oid not in self._objects_allowed:
+            raise UnknownObjectError(
+                f"object id {oid} is not tracked by node {self.node_id}; "
+                f"known ids: {sorted(self._objects_allowed)}"
+            )
+        return oid
+
+    def _object(self, oid: int) -> _Object:
+        obj = self._objects.get(oid)
+        if obj is None:
+            obj = _Object(
+                profile=self._template.copy(),
+                t_data=np.zeros(self.nnz),
+                t_y=np.zeros(self.size),
+                streams={p: Stream(self.nnz, self.size, k) for p, k in self._links.items()},
+            )
+            self._objects[oid] = obj
+        return obj
+
+    def _get(self, object_id: int) -> _Object:
+        oid = self._check_object_id(object_id)
+        if oid not in self._objects:
+            raise UnknownObjectError(
+                f"node {self.node_id} has no information on object {oid} yet; "
+                f"tracked: {sorted(self._objects)}"
+            )
+        return self._objects[oid]
+
+    # -------------------------------------------------------------- observations
+    def observe(
+        self,
+        object_id: int,
+        directions: ArrayLike,
+        z: ArrayLike,
+        R: ArrayLike,
+        method: str = "barycentric",
+    ) -> None:
+        """Fuse local observations of ``object_id`` (see :meth:`AngularProfile.observe`).
+
+        Parameters
+        ----------
+        directions : (m, 3) float
+            Unit viewing directions in the object frame.
+        z : (m,) or (m, n) float
+        R : (m,) or (m, n) or (m, n, n) float
+        method : {"barycentric", "nearest"}
+        """
+        oid = self._check_object_id(object_id)
+        obj = self._objects.get(oid)
+        prof = (obj.profile if obj is not None else self._template).copy()
+        prof.observe(directions, z, R, method=method)
+        self._absorb_local(oid, prof)
+
+    def observe_nodes(self, object_id: int, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
+        """Fuse local observations at mesh nodes (see :meth:`AngularProfile.observe_nodes`)."""
+        oid = self._check_object_id(object_id)
+        obj = self._objects.get(oid)
+        prof = (obj.profile if obj is not None else self._template).copy()
+        prof.observe_nodes(nodes, z, R)
+        self._absorb_local(oid, prof)
+
+    def _absorb_local(self, oid: int, updated: AngularProfile) -> None:
+        obj = self._object(oid)
+        dd = np.asarray(updated.data) - obj.profile.data
+        dy = np.asarray(updated.y) - obj.profile.y
+        di = np.flatnonzero(dd).astype(np.int32)
+        yi = np.flatnonzero(dy).astype(np.int32)
+        obj.profile = updated
+        obj.t_data[di] += dd[di]
+        obj.t_y[yi] += dy[yi]
+        for st in obj.streams.values():
+            st.mark_dirty(di, yi)
+
+    # ------------------------------------------------------------------ sending
+    def has_pending(self) -> bool:
+        """True while some link has changes to send, unacknowledged data, or an ack owed."""
+        return any(st.pending for obj in self._objects.values() for st in obj.streams.values())
+
+    def outbox(self, now: float | None = None) -> list[Message]:
+        """Messages to send now, at most one per (neighbour, object).
+
+        Parameters
+        ----------
+        now : float, optional
+            Current time (s). With a clock, an unacknowledged version is resent only every
+            :attr:`retransmit_s`; without one it is resent on every call.
+
+        Returns
+        -------
+        list of Message
+            Sorted by (object id, peer). Encode with :meth:`Message.to_bytes`.
+        """
+        out: list[Message] = []
+        for oid in sorted(self._objects):
+            obj = self._objects[oid]
+            for peer in sorted(obj.streams):
+                st = obj.streams[peer]
+                new = st.cut_version()
+                resend = st.unacked and (
+                    new or now is None or now - st.last_sent >= self.retransmit_s
+                )
+                if not (resend or st.ack_due):
+                    continue
+                out.append(self._build(oid, obj, peer, st, resend))
+                st.ack_due = False
+                if resend:
+                    st.last_sent = -np.inf if now is None else float(now)
+        return out
+
+    def _build(self, oid: int, obj: _Object, peer: int, st: Stream, carry: bool) -> Message:
+        if carry:
+            di, yi = st.touched()
+            if st.kind == "channel":
+                dv = obj.t_data[di] - st.recv_data[di]
+                yv = obj.t_y[yi] - st.recv_y[yi]
+            else:
+                dv = obj.t_data[di]
+                yv = obj.t_y[yi]
+            seq = st.version
+        else:
+            di = yi = np.empty(0, dtype=np.int32)
+            dv = yv = np.empty(0)
+            seq = st.acked
+        return Message(
+            sender=self.node_id,
+            receiver=peer,
+            object_id=oid,
+            seq=seq,
+            base=st.acked,
+            ack=st.recv_version,
+            kind=_KIND_CODE[st.kind],
+            n=self.n,
+            N=self.mesh.N,
+            mesh_fp=self._mesh_fp,
+            model_fp=self._model_fp,
+            data_idx=di,
+            data_val=dv,
+            y_idx=yi,
+            y_val=yv,
+        )
+
+    # ---------------------------------------------------------------- receiving
+    def receive(self, message: Message | bytes | bytearray | memoryview) -> bool:
+        """Apply one message (or its bytes). All checks happen before any state changes.
+
+        Returns
+        -------
+        bool
+            True if the message advanced the received stream, False if it was stale (a
+            duplicate, an older version, or an ack only).
+
+        Raises
+        ------
+        WireFormatError
+            Malformed bytes, indices out of the pattern, or protocol fields out of order.
+        UnknownSenderError
+            Addressed to another node, or from a node that is not a neighbour, or over a link
+            of the other kind.
+        UnknownObjectError
+            An object id this node does not accept.
+        MeshMismatchError
+            Another mesh, state size or consistency model.
+        """
+        m = message if isinstance(message, Message) else decode(message)
+        if m.receiver != self.node_id:
+            raise UnknownSenderError(
+                f"message from {m.sender} is addressed to node {m.receiver}, "
+                f"this is node {self.node_id}"
+            )
+        kind = self._links.get(m.sender)
+        if kind is None:
+            raise UnknownSenderError(
+                f"node {self.node_id} got a message from unknown sender {m.sender}; "
+                f"neighbours: {sorted(self._links)}"
+            )
+        if _KIND_CODE[kind] != m.kind:
+            raise UnknownSenderError(
+                f"message from {m.sender} is of link kind {KIND_NAMES.get(m.kind, m.kind)!r} but "
+                f"the link is {kind!r}"
+            )
+        if m.mesh_fp != self._mesh_fp or m.N != self.mesh.N:
+            raise MeshMismatchError(
+                f"message from {m.sender} is for a mesh with N={m.N}, fingerprint "
+                f"{m.mesh_fp.hex()}; node {self.node_id} uses N={self.mesh.N}, "
+                f"{self._mesh_fp.hex()}"
+            )
+        if m.n != self.n:
+            raise MeshMismatchError(
+                f"message from {m.sender} has n={m.n}; node {self.node_id} uses n={self.n}"
+            )
+        if m.model_fp != self._model_fp:
+            raise MeshMismatchError(
+                f"message from {m.sender} uses consistency model {m.model_fp.hex()}; node "
+                f"{self.node_id} uses {self._model_fp.hex()} (rc, F, rc_scaling must agree)"
+            )
+        oid = self._check_object_id(m.object_id)
+        if len(m.data_idx) and m.data_idx[-1] >= self.nnz:
+            raise WireFormatError(
+                f"message from {m.sender}: data index {int(m.data_idx[-1])} outside the pattern "
+                f"[0, {self.nnz})"
+            )
+        if len(m.y_idx) and m.y_idx[-1] >= self.size:
+            raise WireFormatError(
+                f"message from {m.sender}: y index {int(m.y_idx[-1])} outside [0, {self.size})"
+            )
+        obj = self._objects.get(oid)
+        st = obj.streams[m.sender] if obj is not None else None
+        version = st.version if st is not None else 0
+        recv_version = st.recv_version if st is not None else 0
+        if m.ack > version:
+            raise WireFormatError(
+                f"message from {m.sender} on object {oid} acknowledges version {m.ack}, but node "
+                f"{self.node_id} has only sent up to {version}"
+            )
+        advance = m.carries_data and m.seq > recv_version
+        if advance and m.base > recv_version:
+            raise WireFormatError(
+                f"message from {m.sender} on object {oid} is relative to version {m.base}, but "
+                f"node {self.node_id} holds {recv_version} of that stream "
+                f"(it never acknowledged {m.base})"
+            )
+        # ---- all checks passed: commit
+        if obj is None:
+            obj = self._object(oid)
+            st = obj.streams[m.sender]
+        assert st is not None
+        st.on_ack(m.ack)
+        if m.carries_data:
+            st.ack_due = True
+        if not advance:
+            return False
+        dd, dy = st.apply(m.seq, m.data_idx, m.data_val, m.y_idx, m.y_val)
+        if st.kind == "channel":
+            di, yi = m.data_idx, m.y_idx
+            obj.t_data[di] += dd
+            obj.t_y[yi] += dy
+            obj.profile.add_sparse(di, dd, yi, dy)
+            for peer, other in obj.streams.items():
+                if peer != m.sender:
+                    other.mark_dirty(di, yi)
+        return True
+
+    # ---------------------------------------------------------------- reading
+    def profile(self, object_id: int) -> AngularProfile:
+        """The node's tree-fused profile of ``object_id`` (prior + T), a copy."""
+        return self._get(object_id).profile.copy()
+
+    def information(self, object_id: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(data (nnz,), y (size,))`` of the tree-fused profile, prior included (copies)."""
+        p = self._get(object_id).profile
+        return np.array(p.data, copy=True), np.array(p.y, copy=True)
+
+    def ci_state(
+        self, object_id: int, peer: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The latest observation information received over the CI link from ``peer``."""
+        obj = self._get(object_id)
+        st = obj.streams.get(int(peer))
+        if st is None or st.kind != "ci":
+            raise UnknownSenderError(f"node {self.node_id} has no CI link to {peer}")
+        if st.recv_version == 0:
+            return None
+        return st.recv_data.copy(), st.recv_y.copy()
+
+    def fused_profile(self, object_id: int) -> tuple[AngularProfile, list[CIResult]]:
+        """The profile with every CI neighbour's state fused in by covariance intersection.
+
+        The tree state is intersected in turn with each CI peer's latest state (sorted by peer
+        id): ``Y = w Ya + (1 - w) Yb``, ``w`` maximising ``log det Y``. Without CI links (or
+        before any CI state arrived) this is the tree profile.
+        """
+        obj = self._get(object_id)
+        prof = obj.profile.copy()
+        prior = np.asarray(self._template.prior_data)
+        a_data, a_y = obj.t_data.copy(), obj.t_y.copy()
+        results: list[CIResult] = []
+        for peer in sorted(obj.streams):
+            st = obj.streams[peer]
+            if st.kind != "ci" or st.recv_version == 0:
+                continue
+            res = ci_fuse(prof, prior, a_data, a_y, st.recv_data, st.recv_y, tol=self.ci_tol)
+            results.append(res)
+            a_data, a_y = res.obs_data, res.obs_y
+        if results:
+            prof.add_information(a_data - obj.t_data, a_y - obj.t_y)
+        return prof, results
+
+    def estimate(self, object_id: int):
+        """Estimate (mean, marginal variance, log det) of the fused profile of ``object_id``.
+
+        Raises
+        ------
+        UnknownObjectError
+            No information on ``object_id`` yet.
+        fusion.errors.NotObservableError
+            The information matrix is singular.
+        """
+        prof, _ = self.fused_profile(object_id)
+        return prof.estimate()
+
+    def __repr__(self) -> str:
+        return (
+            f"FusionNode(id={self.node_id}, N={self.mesh.N}, n={self.n}, links={self._links}, "
+            f"objects={self.object_ids})"
+        )

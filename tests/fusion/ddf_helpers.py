@@ -1,0 +1,41 @@
+"""Shared helpers of the DDF tests: random observation streams and a central reference."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fusion.profile import AngularProfile
+
+
+def random_directions(rng: np.random.Generator, m: int) -> np.ndarray:
+    """(m, 3) uniformly random unit vectors."""
+    d = rng.normal(size=(m, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def random_obs(rng: np.random.Generator, m: int, n: int = 1):
+    """Random (directions (m,3), z (m,) or (m,n), R (m,) or (m,n,n) SPD)."""
+    d = random_directions(rng, m)
+    if n == 1:
+        return d, rng.normal(size=m), rng.uniform(0.05, 1.0, size=m)
+    a = rng.normal(size=(m, n, n))
+    r = a @ np.swapaxes(a, 1, 2) + 0.2 * np.eye(n)
+    return d, rng.normal(size=(m, n)), r
+
+
+def rel_err(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| / max |b|."""
+    return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
+
+
+class Recorder:
+    """Applies observations to a node and to a central profile (per object) holding all of them."""
+
+    def __init__(self, template: AngularProfile) -> None:
+        self.template = template
+        self.central: dict[int, AngularProfile] = {}
+
+    def observe(self, node, object_id, d, z, r, method="barycentric") -> None:
+        node.observe(object_id, d, z, r, method=method)
+        c = self.central.setdefault(object_id, self.template.copy())
+        c.observe(d, z, r, method=method)
