@@ -1,0 +1,252 @@
+"""Numba kernels of a simplicial sparse Cholesky factorisation ``A = L L^T``.
+
+All kernels work on an already permuted, structurally symmetric CSC pattern with sorted row
+indices.  ``L`` is stored column by column, the diagonal first in each column and the
+off-diagonal rows in increasing order.  The symbolic phase (elimination tree, row and column
+structure of ``L``) runs once per pattern; the numeric phase is a left-looking column
+factorisation that walks the precomputed row structure.
+
+These are internal kernels used by :mod:`fusion.recovery`; they do not validate their input.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+__all__ = [
+    "etree",
+    "locate",
+    "numeric_cholesky",
+    "solve_lower",
+    "solve_lower_transpose",
+    "symbolic_cholesky",
+]
+
+
+@nb.njit(cache=True, nogil=True)
+def etree(Ap: np.ndarray, Ai: np.ndarray, n: int) -> np.ndarray:
+    """Elimination tree (Liu's algorithm with path compression).
+
+    Parameters
+    ----------
+    Ap, Ai : (n+1,), (nnz,) int64
+        CSC pattern of the symmetric matrix (both triangles may be present).
+    n : int
+        Order.
+
+    Returns
+    -------
+    (n,) int64
+        ``parent[k]``, -1 for a root.
+    """
+    parent = np.full(n, -1, dtype=np.int64)
+    ancestor = np.full(n, -1, dtype=np.int64)
+    for k in range(n):
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            while i != -1 and i < k:
+                inext = ancestor[i]
+                ancestor[i] = k
+                if inext == -1:
+                    parent[i] = k
+                i = inext
+    return parent
+
+
+@nb.njit(cache=True, nogil=True)
+def symbolic_cholesky(Ap: np.ndarray, Ai: np.ndarray, n: int, parent: np.ndarray):
+    """Column and row structure of the Cholesky factor.
+
+    Parameters
+    ----------
+    Ap, Ai : (n+1,), (nnz,) int64
+        CSC pattern of the permuted symmetric matrix.
+    n : int
+        Order.
+    parent : (n,) int64
+        Elimination tree.
+
+    Returns
+    -------
+    Lp : (n+1,) int64
+        Column pointers of ``L`` (diagonal first in each column).
+    Li : (nnzL,) int64
+        Row indices of ``L``, increasing within a column.
+    Rp : (n+1,) int64
+        Row pointers of the strictly lower part of ``L``.
+    Rpos : (nnzL - n,) int64
+        For row ``k``, positions in ``Li``/``Lx`` of its off-diagonal entries ``L[k, i]``.
+    Rcol : (nnzL - n,) int64
+        The column ``i`` of each of those entries.
+    """
+    flag = np.full(n, -1, dtype=np.int64)
+    counts = np.ones(n, dtype=np.int64)
+    rcounts = np.zeros(n, dtype=np.int64)
+    for k in range(n):
+        flag[k] = k
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            if i >= k:
+                continue
+            while flag[i] != k:
+                flag[i] = k
+                counts[i] += 1
+                rcounts[k] += 1
+                i = parent[i]
+    Lp = np.zeros(n + 1, dtype=np.int64)
+    Rp = np.zeros(n + 1, dtype=np.int64)
+    for k in range(n):
+        Lp[k + 1] = Lp[k] + counts[k]
+        Rp[k + 1] = Rp[k] + rcounts[k]
+    Li = np.empty(Lp[n], dtype=np.int64)
+    Rpos = np.empty(Rp[n], dtype=np.int64)
+    Rcol = np.empty(Rp[n], dtype=np.int64)
+    nxt = Lp[:-1].copy()
+    for k in range(n):
+        Li[nxt[k]] = k
+        nxt[k] += 1
+    flag[:] = -1
+    for k in range(n):
+        flag[k] = k
+        r = Rp[k]
+        for p in range(Ap[k], Ap[k + 1]):
+            i = Ai[p]
+            if i >= k:
+                continue
+            while flag[i] != k:
+                flag[i] = k
+                q = nxt[i]
+                Li[q] = k
+                nxt[i] = q + 1
+                Rpos[r] = q
+                Rcol[r] = i
+                r += 1
+                i = parent[i]
+    return Lp, Li, Rp, Rpos, Rcol
+
+
+@nb.njit(cache=True, nogil=True)
+def locate(Lp: np.ndarray, Li: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Positions in ``L`` storage of lower-triangle entries ``(rows[t], cols[t])``, -1 if absent."""
+    m = rows.size
+    out = np.full(m, -1, dtype=np.int64)
+    for t in range(m):
+        r = rows[t]
+        c = cols[t]
+        lo = Lp[c]
+        hi = Lp[c + 1]
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            v = Li[mid]
+            if v < r:
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo < Lp[c + 1] and Li[lo] == r:
+            out[t] = lo
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def numeric_cholesky(
+    Ap: np.ndarray,
+    Ai: np.ndarray,
+    Ax: np.ndarray,
+    n: int,
+    Lp: np.ndarray,
+    Li: np.ndarray,
+    Rp: np.ndarray,
+    Rpos: np.ndarray,
+    Rcol: np.ndarray,
+    Lx: np.ndarray,
+    tol: float,
+):
+    """Left-looking numeric Cholesky into the precomputed structure.
+
+    Parameters
+    ----------
+    Ap, Ai, Ax : CSC arrays of the permuted matrix (both triangles; only rows >= column used).
+    n : int
+        Order.
+    Lp, Li, Rp, Rpos, Rcol : structure from :func:`symbolic_cholesky`.
+    Lx : (nnzL,) float64
+        Output values (overwritten).
+    tol : float
+        A pivot ``d_j`` with ``d_j <= tol * A_jj`` stops the factorisation.
+
+    Returns
+    -------
+    status : int
+        -1 on success, otherwise the column whose pivot failed.
+    pivot : float
+        The failing pivot ``d_j`` (or the smallest ``d_j / A_jj`` on success).
+    ajj : float
+        ``A_jj`` of the failing column (0 on success).
+    """
+    x = np.zeros(n, dtype=np.float64)
+    worst = np.inf
+    for j in range(n):
+        ajj = 0.0
+        for p in range(Ap[j], Ap[j + 1]):
+            i = Ai[p]
+            if i >= j:
+                x[i] = Ax[p]
+                if i == j:
+                    ajj = Ax[p]
+        for t in range(Rp[j], Rp[j + 1]):
+            p = Rpos[t]
+            ljk = Lx[p]
+            for q in range(p, Lp[Rcol[t] + 1]):
+                x[Li[q]] -= Lx[q] * ljk
+        d = x[j]
+        x[j] = 0.0
+        if not (d > tol * ajj) or not (ajj > 0.0):
+            for q in range(Lp[j] + 1, Lp[j + 1]):
+                x[Li[q]] = 0.0
+            return j, d, ajj
+        rel = d / ajj
+        if rel < worst:
+            worst = rel
+        ljj = np.sqrt(d)
+        Lx[Lp[j]] = ljj
+        inv = 1.0 / ljj
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            r = Li[q]
+            Lx[q] = x[r] * inv
+            x[r] = 0.0
+    return -1, worst, 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def solve_lower(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, b: np.ndarray) -> None:
+    """In place ``b <- L^{-1} b``; ``b`` is (n,) or (n, m) C-contiguous."""
+    n = Lp.size - 1
+    m = b.shape[1]
+    for j in range(n):
+        p0 = Lp[j]
+        inv = 1.0 / Lx[p0]
+        for c in range(m):
+            b[j, c] *= inv
+        for q in range(p0 + 1, Lp[j + 1]):
+            r = Li[q]
+            v = Lx[q]
+            for c in range(m):
+                b[r, c] -= v * b[j, c]
+
+
+@nb.njit(cache=True, nogil=True)
+def solve_lower_transpose(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, b: np.ndarray) -> None:
+    """In place ``b <- L^{-T} b``; ``b`` is (n, m) C-contiguous."""
+    n = Lp.size - 1
+    m = b.shape[1]
+    for j in range(n - 1, -1, -1):
+        p0 = Lp[j]
+        for q in range(p0 + 1, Lp[j + 1]):
+            r = Li[q]
+            v = Lx[q]
+            for c in range(m):
+                b[j, c] -= v * b[r, c]
+        inv = 1.0 / Lx[p0]
+        for c in range(m):
+            b[j, c] *= inv
