@@ -29,7 +29,8 @@ def sparse_logdet(Y: sp.spmatrix) -> float:
 
     Uses a sparse LU in symmetric mode (minimum degree on ``A + A^T``, no pivoting off the
     diagonal), whose pivots are those of the Cholesky factorisation: all positive iff ``Y`` is
-    positive definite.
+    positive definite. A pivot below ``s * eps * max pivot`` counts as zero (numerically
+    singular).
 
     Parameters
     ----------
@@ -45,7 +46,7 @@ def sparse_logdet(Y: sp.spmatrix) -> float:
     except RuntimeError:  # exactly singular
         return -math.inf
     d = lu.U.diagonal()
-    if not np.all(d > 0.0):
+    if not np.all(d > d.max(initial=0.0) * d.size * np.finfo(np.float64).eps):
         return -math.inf
     return float(np.sum(np.log(d)))
 
