@@ -24,7 +24,7 @@ a ``Y`` raises :class:`~fusion.errors.NotObservableError`.  To rank first views 
 weakly regularised matrix, ``recovery.factor(data, shift=eps)`` (``Y + eps I``).  For small
 ``eps`` its covariance is ``11^T / (eps N) + Y^+`` (``Y^+`` the pseudo-inverse): every gain then
 carries the same divergent term ``~ 1/2 log(1 / eps)`` and the ranking is that of ``Y^+`` -- on a
-vertex-transitive mesh such as a ring all first views tie (the first candidate is returned).
+vertex-transitive mesh such as a ring all first views tie (to rounding).
 After one genuine observation ``Y`` is regular and no regulariser is needed.
 """
 
