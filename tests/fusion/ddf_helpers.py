@@ -39,3 +39,27 @@ class Recorder:
         node.observe(object_id, d, z, r, method=method)
         c = self.central.setdefault(object_id, self.template.copy())
         c.observe(d, z, r, method=method)
+
+
+def udp_peer_main(conn, spec: dict) -> None:
+    """Child-process side of the UDP test: one node, its observations, exchange until quiet.
+
+    ``spec``: node_id, peer_id, peer_addr, level, observations [(oid, d, z, r)], drop, seed,
+    max_datagram. Sends back ("port", port) then ("done", quiet, {oid: (data, y)}, rejected).
+    """
+    from fusion.ddf import FusionNode
+    from fusion.ddf.udp import UdpEndpoint
+    from fusion.mesh import icosphere
+
+    mesh = icosphere(spec["level"])
+    node = FusionNode(spec["node_id"], mesh, neighbours=[spec["peer_id"]], retransmit_s=0.05)
+    for oid, d, z, r in spec["observations"]:
+        node.observe(oid, d, z, r)
+    rng = np.random.default_rng(spec["seed"])
+    with UdpEndpoint(node, drop=spec["drop"], rng=rng, max_datagram=spec["max_datagram"]) as ep:
+        ep.set_peer(spec["peer_id"], spec["peer_addr"])
+        conn.send(("port", ep.address[1]))
+        quiet = ep.run_until_quiet(quiet_s=0.6, max_s=spec["max_s"])
+        info = {oid: node.information(oid) for oid in node.object_ids}
+        conn.send(("done", quiet, info, list(ep.rejected)))
+    conn.close()
