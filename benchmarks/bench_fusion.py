@@ -1,0 +1,158 @@
+"""Benchmark of the fusion core (issue 2, section 7): recovery and ingestion.
+
+For icosphere levels 3..6 (N = 642, 2562, 10242, 40962) with 5000 random barycentric
+observations: median seconds over ``--runs`` runs of a full recovery (mean + all marginal
+variances + log-determinant, i.e. ``AngularProfile.estimate()``; the symbolic analysis is done
+once per mesh and reported apart), the dense numpy reference (``inv``, mean and diagonal) for
+N <= 2562 (and 10242 with ``--full``), their ratio, and ingestion rates of 1e6 nearest-node and
+1e6 barycentric observations at N = 2562.
+
+Usage::
+
+    python benchmarks/bench_fusion.py [--json] [--full] [--runs 3]
+
+With ``--json`` the last printed line is one JSON object with the keys ``recover_s``,
+``dense_s``, ``ratio_dense_over_ours`` (objects keyed by N as a string, seconds / ratio),
+``ingest_node_per_s``, ``ingest_bary_per_s`` and the breakdowns ``symbolic_s``, ``factor_s``,
+``solve_s``, ``variances_s``, ``nnz_L`` and ``max_rel_err_vs_dense``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+
+import numpy as np
+
+from fusion import AngularProfile, icosphere
+
+
+def _random_directions(rng: np.random.Generator, m: int) -> np.ndarray:
+    d = rng.standard_normal((m, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _profile(level: int, n_obs: int, rng: np.random.Generator) -> AngularProfile:
+    p = AngularProfile(icosphere(level), n=1, rc=0.05)
+    d = _random_directions(rng, n_obs)
+    z = np.sin(3 * d[:, 0]) + 0.1 * rng.standard_normal(n_obs)
+    p.observe(d, z, 0.01)
+    return p
+
+
+def _median_time(fn, runs: int) -> tuple[float, object]:
+    times = []
+    out = None
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", action="store_true", help="print one JSON object last")
+    ap.add_argument("--full", action="store_true", help="also run the dense reference at 10242")
+    ap.add_argument("--runs", type=int, default=3, help="runs per median (default 3)")
+    ap.add_argument("--levels", type=int, nargs="+", default=[3, 4, 5, 6])
+    ap.add_argument("--n-obs", type=int, default=5000)
+    ap.add_argument("--ingest", type=int, default=1_000_000, help="observations per ingestion")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+
+    # warm-up: numba compilation (or cache load) outside every timing
+    warm = _profile(1, 20, rng)
+    warm.estimate()
+
+    res: dict[str, dict[str, float]] = {
+        k: {}
+        for k in (
+            "recover_s",
+            "dense_s",
+            "ratio_dense_over_ours",
+            "symbolic_s",
+            "factor_s",
+            "solve_s",
+            "variances_s",
+            "nnz_L",
+            "max_rel_err_vs_dense",
+        )
+    }
+    for level in args.levels:
+        p = _profile(level, args.n_obs, rng)
+        N = p.mesh.N
+        key = str(N)
+        t = time.perf_counter()
+        rec = p.pattern.recovery  # symbolic analysis, once per mesh
+        res["symbolic_s"][key] = time.perf_counter() - t
+        res["nnz_L"][key] = rec.nnz_L
+        t_rec, est = _median_time(p.estimate, args.runs)
+        res["recover_s"][key] = t_rec
+        res["factor_s"][key], f = _median_time(p.factor, args.runs)
+        res["solve_s"][key], _ = _median_time(lambda f=f, y=p.y: f.solve(y), args.runs)
+        res["variances_s"][key], _ = _median_time(
+            lambda p=p: p.factor().marginal_variances(), args.runs
+        )
+        res["variances_s"][key] -= res["factor_s"][key]
+        print(
+            f"N={N:6d}  recover {t_rec:8.4f} s  (factor {res['factor_s'][key]:.4f}, solve "
+            f"{res['solve_s'][key]:.4f}, variances {res['variances_s'][key]:.4f}; symbolic "
+            f"{res['symbolic_s'][key]:.3f} s once, nnz(L) {rec.nnz_L})",
+            flush=True,
+        )
+        if N <= 2562 or (args.full and N <= 10242):
+            D = p.Y.toarray()
+
+            def dense(D=D, y=p.y):
+                P = np.linalg.inv(D)
+                return P @ y, np.diag(P).copy()
+
+            t_d, (mean_d, var_d) = _median_time(dense, args.runs if N <= 2562 else 1)
+            err = max(
+                float(np.max(np.abs(est.var.ravel() - var_d) / np.abs(var_d))),
+                float(np.max(np.abs(est.mean.ravel() - mean_d)) / np.max(np.abs(mean_d))),
+            )
+            res["dense_s"][key] = t_d
+            res["ratio_dense_over_ours"][key] = t_d / t_rec
+            res["max_rel_err_vs_dense"][key] = err
+            print(
+                f"          dense inv {t_d:8.4f} s  ratio dense/ours {t_d / t_rec:8.1f}  "
+                f"max rel err {err:.1e}",
+                flush=True,
+            )
+
+    # ingestion at N = 2562 (level 4)
+    m = args.ingest
+    d = _random_directions(rng, m)
+    z = rng.standard_normal(m)
+    rates = {}
+    for method in ("nearest", "barycentric"):
+        p = AngularProfile(icosphere(4), n=1, rc=0.05)
+        p.observe(d[:1000], z[:1000], 1.0, method=method)  # warm-up (kernels, locate tables)
+
+        def ingest(p=p, method=method):
+            p.observe(d, z, 1.0, method=method)
+
+        t_i, _ = _median_time(ingest, args.runs)
+        rates[method] = m / t_i
+        print(f"ingest {method:12s} {m / t_i:12.3e} obs/s  ({t_i:.3f} s for {m})", flush=True)
+    out = {
+        **res,
+        "ingest_node_per_s": rates["nearest"],
+        "ingest_bary_per_s": rates["barycentric"],
+        "n_obs": args.n_obs,
+        "runs": args.runs,
+        "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+    }
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
