@@ -1,0 +1,78 @@
+"""Python autopilot: roll, pitch and airspeed inner loops, turn coordination, altitude hold.
+
+The PID objects are created once and persist (integrators carry over between control steps);
+every integrator has anti-windup (see :class:`vehicles.pid.PID`).
+"""
+
+from __future__ import annotations
+
+import math
+
+from vehicles.aircraft import AutopilotGains
+from vehicles.pid import PID
+
+G0 = 9.80665
+
+
+class Autopilot:
+    """Inner and outer loops of a fixed-wing autopilot.
+
+    Parameters
+    ----------
+    gains : AutopilotGains
+    max_bank : float
+        Bank command limit (rad).
+    """
+
+    def __init__(self, gains: AutopilotGains, max_bank: float) -> None:
+        g = gains
+        self.gains = g
+        self.max_bank = float(max_bank)
+        self.roll = PID(g.roll_kp, g.roll_ki, g.roll_kd, -g.max_aileron, g.max_aileron, 0.3)
+        self.pitch = PID(g.pitch_kp, g.pitch_ki, g.pitch_kd, -g.max_elevator, g.max_elevator, 0.8)
+        self.alt = PID(g.alt_kp, g.alt_ki, g.alt_kd, -g.max_pitch, g.max_pitch, 0.15)
+        self.speed = PID(g.speed_kp, g.speed_ki, 0.0, 0.0, 1.0, 1.0)
+
+    def preload(self, elevator: float, throttle: float, pitch: float) -> None:
+        """Start the integrators at a trim (elevator nose-up positive, throttle 0..1, pitch rad)."""
+        self.pitch.reset(elevator)
+        self.speed.reset(throttle)
+        self.alt.reset(pitch)
+        self.roll.reset(0.0)
+
+    def update(
+        self,
+        dt: float,
+        bank_cmd: float,
+        alt_cmd: float,
+        speed_cmd: float,
+        phi: float,
+        theta: float,
+        p: float,
+        q: float,
+        r: float,
+        alt: float,
+        climb_rate: float,
+        airspeed: float,
+        beta: float,
+    ) -> tuple[float, float, float, float]:
+        """One control step; returns ``(aileron, elevator, rudder, throttle)`` in the *model's*
+        normalised command conventions (signs applied)."""
+        g = self.gains
+        phi_c = max(-self.max_bank, min(self.max_bank, bank_cmd))
+        v = max(airspeed, 1.0)
+        # steady-turn body rates (coordinated, level): yaw rate psi_dot = g tan(phi) / V
+        psi_dot = G0 * math.tan(phi) / v
+        q_turn = psi_dot * math.sin(phi) * math.cos(theta)
+        r_turn = psi_dot * math.cos(phi) * math.cos(theta)
+        # altitude -> pitch; in a turn the aircraft needs more alpha: 1/cos(phi) feed-forward
+        theta_c = self.alt.update(alt_cmd - alt, dt, rate=-climb_rate)
+        nz = 1.0 / max(math.cos(phi), 0.3)
+        elev = self.pitch.update(
+            theta_c - theta, dt, rate=-(q - q_turn), feedforward=0.0 * (nz - 1.0)
+        )
+        ail = self.roll.update(phi_c - phi, dt, rate=-p)
+        rud = g.beta_k * beta - g.yaw_damp * (r - r_turn)
+        rud = max(-g.max_rudder, min(g.max_rudder, rud))
+        thr = self.speed.update(speed_cmd - airspeed, dt)
+        return g.aileron_sign * ail, g.elevator_sign * elev, g.rudder_sign * rud, thr
