@@ -1,0 +1,191 @@
+"""Building blocks shared by the scenario models (:mod:`sim.scenario`).
+
+Every scenario model derives from :class:`SpecModel`: frozen, unknown keys refused (with a
+"did you mean"), non-finite numbers refused, and numbers, booleans and strings validated strictly
+(``"5"`` is not a number, ``true`` is not an integer). Values are stored as the file writes them
+(degrees where a key ends in ``_deg``); properties give SI radians.
+
+Cross-field checks report their problems through :func:`raise_issues`, which carries each
+problem's key path relative to the model that found it, so that the loader can name the exact key
+(``vehicles[0].mission.target``) rather than the model.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ModelWrapValidatorHandler,
+    Strict,
+    StringConstraints,
+    ValidationError,
+    model_validator,
+)
+from pydantic_core import InitErrorDetails, PydanticCustomError
+
+#: Error type of the unknown-key check (carries ``key`` and ``allowed`` in its context).
+UNKNOWN_KEY = "unknown_key"
+#: Error type of cross-field problems (carries ``issues`` in its context).
+ISSUES = "scenario_issues"
+
+
+@dataclass(frozen=True)
+class Issue:
+    """One cross-field problem found by a model validator.
+
+    Parameters
+    ----------
+    rel : tuple of str or int
+        Key path of the offending value relative to the model that found it.
+    value : Any
+        The value received.
+    expected : str
+        What was expected, phrased to follow "expected" or as a full sentence.
+    """
+
+    rel: tuple[str | int, ...]
+    value: Any
+    expected: str
+
+
+def raise_issues(issues: Sequence[Issue]) -> None:
+    """Raise one pydantic error carrying every issue, if there are any.
+
+    Parameters
+    ----------
+    issues : sequence of Issue
+        Problems found; nothing happens when empty.
+    """
+    if issues:
+        text = "; ".join(f"{'.'.join(map(str, i.rel))}: {i.expected}" for i in issues)
+        raise PydanticCustomError(ISSUES, "{text}", {"text": text, "issues": list(issues)})
+
+
+def suggest(word: str, choices: Sequence[str]) -> str | None:
+    """Return the closest of ``choices`` to ``word`` (difflib), or None when none is close."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+class SpecModel(BaseModel):
+    """Base of every scenario model: frozen, strict, finite, unknown keys refused."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        allow_inf_nan=False,
+        use_attribute_docstrings=True,
+        validate_default=True,
+    )
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _refuse_unknown_keys(cls, data: Any, handler: ModelWrapValidatorHandler[Any]) -> Any:
+        """Refuse unknown keys, yet still report every other problem of the same table."""
+        if not isinstance(data, Mapping):
+            return handler(data)
+        unknown = [k for k in data if k not in cls.model_fields]
+        if not unknown:
+            return handler(data)
+        allowed = list(cls.model_fields)
+        errors: list[InitErrorDetails] = []
+        try:
+            handler({k: v for k, v in data.items() if k in cls.model_fields})
+        except ValidationError as exc:
+            errors += [_reraise(e) for e in exc.errors(include_url=False)]
+        errors += [
+            InitErrorDetails(
+                type=PydanticCustomError(
+                    UNKNOWN_KEY, "unknown key {key}", {"key": key, "allowed": allowed}
+                ),
+                loc=(key,),
+                input=data[key],
+            )
+            for key in unknown
+        ]
+        raise ValidationError.from_exception_data(cls.__name__, errors)
+
+
+def _reraise(err: Any) -> InitErrorDetails:
+    """An error of a nested validation, carried up unchanged (type, ctx and message kept)."""
+    ctx = {**(err.get("ctx") or {}), "message": err["msg"]}
+    return InitErrorDetails(
+        type=PydanticCustomError(err["type"], "{message}", ctx), loc=err["loc"], input=err["input"]
+    )
+
+
+# ---------------------------------------------------------------------------- scalar types
+
+Float = Annotated[float, Strict()]
+PosFloat = Annotated[float, Strict(), Field(gt=0)]
+NonNegFloat = Annotated[float, Strict(), Field(ge=0)]
+Fraction = Annotated[float, Strict(), Field(ge=0, le=1)]
+Int = Annotated[int, Strict()]
+PosInt = Annotated[int, Strict(), Field(gt=0)]
+NonNegInt = Annotated[int, Strict(), Field(ge=0)]
+Bool = Annotated[bool, Strict()]
+Str = Annotated[str, Strict(), StringConstraints(min_length=1)]
+#: Object / vehicle identifier: a letter, then letters, digits, ``_ . -``.
+Id = Annotated[
+    str, Strict(), StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_.\-]*$", max_length=64)
+]
+Direction = Literal["cw", "ccw"]
+Side = Literal["left", "right"]
+
+Vec2 = tuple[Float, Float]
+Vec3 = tuple[Float, Float, Float]
+
+
+def _pad_z(value: Any) -> Any:
+    """Accept ``[x, y]`` for a point on the ground: append ``z = 0``."""
+    if isinstance(value, list | tuple) and len(value) == 2:
+        return (*value, 0.0)
+    return value
+
+
+#: ENU point in metres: ``[x, y, z]``, or ``[x, y]`` meaning ``z = 0`` (on the ground).
+Point3 = Annotated[Vec3, BeforeValidator(_pad_z)]
+
+
+def _epoch_before(value: Any) -> Any:
+    if isinstance(value, datetime | str):
+        return value
+    raise PydanticCustomError(
+        "epoch_type",
+        "expected an ISO 8601 UTC date-time such as 2006-03-15T01:00:00Z",
+        {},
+    )
+
+
+def _epoch_after(value: datetime) -> datetime:
+    if value.tzinfo is None or value.utcoffset() is None:
+        raise PydanticCustomError(
+            "epoch_naive",
+            "expected a date-time with a UTC offset (e.g. ...T01:00:00Z), not a local time",
+            {},
+        )
+    return value.astimezone(UTC)
+
+
+#: UTC epoch: a TOML date-time or an ISO 8601 string, with an offset; stored in UTC.
+Epoch = Annotated[datetime, BeforeValidator(_epoch_before), AfterValidator(_epoch_after)]
+
+
+def deg2rad(value: float) -> float:
+    """Degrees to radians (a plain float)."""
+    return math.radians(value)
+
+
+def compass_to_enu_yaw(heading_deg: float) -> float:
+    """Compass heading (deg, clockwise from north) to ENU yaw (rad, counter-clockwise from east)."""
+    return math.atan2(math.cos(math.radians(heading_deg)), math.sin(math.radians(heading_deg)))

@@ -1,0 +1,154 @@
+"""Scenario models of the environment, the fusion, the DDF network and the outputs."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from sim.scenario_base import (
+    Bool,
+    Float,
+    Fraction,
+    Id,
+    Issue,
+    NonNegFloat,
+    NonNegInt,
+    PosFloat,
+    SpecModel,
+    raise_issues,
+)
+
+Turbulence = Literal["none", "light", "moderate", "severe"]
+
+
+class Wind(SpecModel):
+    """Steady wind."""
+
+    speed: NonNegFloat = 0.0
+    """Wind speed (m/s)."""
+    direction_from_deg: Float = 0.0
+    """Compass direction the wind blows from (deg, clockwise from north)."""
+
+    @property
+    def velocity_enu(self) -> tuple[float, float, float]:
+        """Air-mass velocity in ENU (m/s): where the air moves to."""
+        rad = math.radians(self.direction_from_deg)
+        return (-self.speed * math.sin(rad), -self.speed * math.cos(rad), 0.0)
+
+
+class Sun(SpecModel):
+    """Directional sunlight."""
+
+    azimuth_deg: Float = 0.0
+    """Compass azimuth of the sun (deg, clockwise from north; north is noon in the south)."""
+    elevation_deg: float = Field(default=50.0, strict=True, gt=0.0, le=90.0)
+    """Elevation of the sun above the horizon (deg)."""
+    intensity: NonNegFloat = 1.0
+    """Relative intensity of the direct light."""
+
+    @property
+    def direction_enu(self) -> tuple[float, float, float]:
+        """Unit vector from the scene toward the sun, ENU."""
+        az, el = math.radians(self.azimuth_deg), math.radians(self.elevation_deg)
+        return (math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el))
+
+
+class Environment(SpecModel):
+    """Wind, turbulence and light."""
+
+    wind: Wind = Field(default_factory=Wind)
+    """Steady wind."""
+    turbulence: Turbulence = "none"
+    """JSBSim turbulence severity."""
+    sun: Sun = Field(default_factory=Sun)
+    """Sun direction and intensity."""
+    ambient: Fraction = 0.3
+    """Ambient light level relative to the sun (0 to 1)."""
+
+
+class Fusion(SpecModel):
+    """Angular-profile estimation: mesh, consistency model, profiled objects."""
+
+    mesh: Literal["icosphere", "ring"] = "icosphere"
+    """Mesh over viewing directions: ``icosphere`` (2D profile) or ``ring`` (azimuth only)."""
+    level: int = Field(default=3, strict=True, ge=0, le=7)
+    """Icosphere subdivision level (3: 642 nodes, 4: 2562)."""
+    ring_nodes: int = Field(default=72, strict=True, ge=3)
+    """Nodes of a ring mesh."""
+    rc: PosFloat = 0.05
+    """Consistency-model variance Rc (m^4): per edge, or per radian of edge length when
+    ``rc_scaling`` is ``edge_length``."""
+    rc_scaling: Literal["none", "edge_length"] = "none"
+    """Whether Rc scales with each edge's angular length."""
+    objects: tuple[Id, ...] | None = None
+    """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
+    observation: Literal["barycentric", "nearest"] = "barycentric"
+    """How an observation is spread onto the mesh nodes."""
+
+    @model_validator(mode="after")
+    def _check(self) -> Fusion:
+        if self.objects is not None:
+            seen: set[str] = set()
+            issues = []
+            for i, oid in enumerate(self.objects):
+                if oid in seen:
+                    issues.append(Issue(("objects", i), oid, "each object listed once"))
+                seen.add(oid)
+            raise_issues(issues)
+        return self
+
+
+class Link(SpecModel):
+    """One DDF link between two vehicles' fusion nodes; unset values take the network's."""
+
+    between: tuple[Id, Id]
+    """The two vehicle ids ``[a, b]``."""
+    kind: Literal["channel", "ci"] = "channel"
+    """``channel``: exact channel filter (links of this kind must form a tree); ``ci``:
+    covariance intersection (may close a loop)."""
+    latency_s: NonNegFloat | None = None
+    """Mean one-way latency (s)."""
+    jitter_s: NonNegFloat | None = None
+    """Standard deviation of the latency (s)."""
+    loss: Fraction | None = None
+    """Probability that a message is lost."""
+
+
+class ResolvedLink(SpecModel):
+    """A link with every value filled in (what the runner wires)."""
+
+    a: Id
+    b: Id
+    kind: Literal["channel", "ci"]
+    latency_s: NonNegFloat
+    jitter_s: NonNegFloat
+    loss: Fraction
+    period_s: PosFloat
+
+
+class Network(SpecModel):
+    """The DDF network between the vehicles' fusion nodes."""
+
+    links: tuple[Link, ...] | None = None
+    """Links; None: a chain through the vehicles in file order (a tree)."""
+    latency_s: NonNegFloat = 0.05
+    """Default one-way latency (s)."""
+    jitter_s: NonNegFloat = 0.01
+    """Default latency standard deviation (s)."""
+    loss: Fraction = 0.0
+    """Default loss probability."""
+    period_s: PosFloat = 1.0
+    """Interval (s) between a node's sends on each link."""
+
+
+class Outputs(SpecModel):
+    """What the run directory gets."""
+
+    frames_every: NonNegInt = 0
+    """Save every k-th frame per camera as PNG (raw Bayer and RGB); 0: none."""
+    plots: Bool = True
+    """Write the plots (trajectory, mosaic, profile maps)."""
+    telemetry: Bool = True
+    """Write the MAVLink telemetry log."""

@@ -1,0 +1,518 @@
+"""Scenario models of the vehicles: UAVs and UGVs, their missions, camera mounts and cameras.
+
+Conventions (the file's units; properties give radians):
+
+- positions ENU metres at the scenario origin; ``altitude`` is metres above the origin (ENU z);
+- ``heading_deg`` is a compass heading, clockwise from north; ``yaw_enu_rad`` is the same
+  direction as an ENU yaw, counter-clockwise from east;
+- orbit ``direction`` ``"cw"`` is clockwise seen from above (a right turn): its centre lies on
+  the vehicle's right, so the lateral camera must be mounted on the right (validated);
+- lever arms are in the vehicle body frame (x forward, y right, z down), metres.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from sim.scenario_base import (
+    Direction,
+    Float,
+    Id,
+    Issue,
+    NonNegFloat,
+    Point3,
+    PosFloat,
+    PosInt,
+    Side,
+    SpecModel,
+    Str,
+    Vec2,
+    Vec3,
+    compass_to_enu_yaw,
+    raise_issues,
+)
+
+#: Name of the project's small UAV model (``assets/aircraft/<name>/<name>.xml``).
+DEFAULT_AIRCRAFT = "delta_pusher"
+#: Shutter limits of the XCD-X710CR (s).
+SHUTTER_RANGE = (10e-6, 17.5)
+#: Gain limits of the XCD-X710CR (dB).
+GAIN_RANGE = (0.0, 18.0)
+
+
+def _target_issues(model: Any) -> list[Issue]:
+    if model.target is not None and model.center is not None:
+        return [Issue(("center",), list(model.center), "either 'target' or 'center', not both")]
+    return []
+
+
+def _default_kind(value: Any, kind: str) -> Any:
+    """Fill in a mission table's ``kind`` when the file leaves it out."""
+    if isinstance(value, Mapping) and "kind" not in value:
+        return {**value, "kind": kind}
+    return value
+
+
+# ---------------------------------------------------------------------------- missions
+
+
+class OrbitMission(SpecModel):
+    """Orbit a ground point at a fixed radius, altitude and airspeed (the default mission)."""
+
+    kind: Literal["orbit"] = "orbit"
+    """Mission kind; may be left out."""
+    target: Id | None = None
+    """Id of the world object to orbit (its resolved position); or give ``center``."""
+    center: Vec2 | None = None
+    """ENU point ``[x, y]`` (m) to orbit; with neither ``target`` nor ``center``: the origin."""
+    radius: PosFloat = 130.0
+    """Ground-track radius (m)."""
+    altitude: PosFloat = 130.0
+    """Altitude above the origin (m)."""
+    speed: PosFloat = 30.0
+    """Commanded airspeed (m/s)."""
+    direction: Direction = "cw"
+    """Turn direction seen from above."""
+    laps: PosFloat | None = None
+    """Laps to fly after capture; None: until the scenario ends."""
+
+    @model_validator(mode="after")
+    def _check(self) -> OrbitMission:
+        raise_issues(_target_issues(self))
+        return self
+
+
+class PlannedMission(SpecModel):
+    """Orbit whose radius, altitude and bank the orbit planner matches to the camera and FOV."""
+
+    kind: Literal["planned"]
+    """Mission kind."""
+    target: Id | None = None
+    """Id of the world object to orbit; or give ``center``."""
+    center: Vec2 | None = None
+    """ENU point ``[x, y]`` (m) to orbit; with neither: the origin."""
+    speed: PosFloat = 30.0
+    """Commanded airspeed (m/s)."""
+    direction: Direction = "cw"
+    """Turn direction seen from above."""
+    laps: PosFloat | None = None
+    """Laps to fly after capture; None: until the scenario ends."""
+    max_bank_deg: PosFloat | None = Field(default=None, lt=90.0)
+    """Bank limit (deg) for the planner; None: the aircraft's."""
+    min_altitude: PosFloat | None = None
+    """Lowest altitude (m) the planner may choose; None: the aircraft's."""
+    max_altitude: PosFloat | None = None
+    """Highest altitude (m) the planner may choose; None: the aircraft's."""
+
+    @model_validator(mode="after")
+    def _check(self) -> PlannedMission:
+        issues = _target_issues(self)
+        lo, hi = self.min_altitude, self.max_altitude
+        if lo is not None and hi is not None and not lo < hi:
+            issues.append(Issue(("max_altitude",), hi, f"a value above min_altitude = {lo:g}"))
+        raise_issues(issues)
+        return self
+
+    @property
+    def max_bank_rad(self) -> float | None:
+        """Bank limit in radians, or None."""
+        return None if self.max_bank_deg is None else math.radians(self.max_bank_deg)
+
+
+class ArcLeg(SpecModel):
+    """A circular arc around a point: part of a banked pass."""
+
+    kind: Literal["arc"]
+    """Leg kind."""
+    target: Id | None = None
+    """Id of the world object at the arc's centre; or give ``center``."""
+    center: Vec2 | None = None
+    """ENU centre ``[x, y]`` (m); with neither: the origin."""
+    radius: PosFloat
+    """Ground-track radius (m)."""
+    sweep_deg: PosFloat = Field(le=3600.0)
+    """Angle swept around the centre (deg)."""
+    direction: Direction = "cw"
+    """Turn direction seen from above."""
+    altitude: PosFloat | None = None
+    """Altitude (m) on this leg; None: the mission's. UAV only."""
+    speed: PosFloat | None = None
+    """Speed (m/s) on this leg; None: the mission's."""
+
+    @model_validator(mode="after")
+    def _check(self) -> ArcLeg:
+        raise_issues(_target_issues(self))
+        return self
+
+    @property
+    def sweep_rad(self) -> float:
+        """Swept angle in radians."""
+        return math.radians(self.sweep_deg)
+
+
+class StraightLeg(SpecModel):
+    """A straight leg to a ground point."""
+
+    kind: Literal["straight"]
+    """Leg kind."""
+    to: Vec2
+    """ENU end point ``[x, y]`` (m)."""
+    altitude: PosFloat | None = None
+    """Altitude (m) on this leg; None: the mission's. UAV only."""
+    speed: PosFloat | None = None
+    """Speed (m/s) on this leg; None: the mission's."""
+
+
+Leg = Annotated[ArcLeg | StraightLeg, Field(discriminator="kind")]
+
+
+class ArcsMission(SpecModel):
+    """A list of straight and arc legs (banked passes), flown in order."""
+
+    kind: Literal["arcs"]
+    """Mission kind."""
+    legs: tuple[Leg, ...] = Field(min_length=1)
+    """The legs, flown in order from the vehicle's start."""
+    altitude: PosFloat = 130.0
+    """Altitude (m) of legs that give none (UAV; ignored for a UGV)."""
+    speed: PosFloat = 30.0
+    """Speed (m/s) of legs that give none."""
+    cycles: PosInt | None = None
+    """Times the leg list is flown; None: repeated until the scenario ends."""
+
+
+UavMission = Annotated[OrbitMission | ArcsMission | PlannedMission, Field(discriminator="kind")]
+
+
+class CircleMission(SpecModel):
+    """UGV: drive a circle around a ground point (the default UGV mission)."""
+
+    kind: Literal["circle"] = "circle"
+    """Mission kind; may be left out."""
+    target: Id | None = None
+    """Id of the world object to circle; or give ``center``."""
+    center: Vec2 | None = None
+    """ENU point ``[x, y]`` (m) to circle; with neither: the origin."""
+    radius: PosFloat = 15.0
+    """Radius (m)."""
+    speed: PosFloat = 3.0
+    """Speed (m/s)."""
+    direction: Direction = "cw"
+    """Direction seen from above."""
+    laps: PosFloat | None = None
+    """Laps after capture; None: until the scenario ends."""
+
+    @model_validator(mode="after")
+    def _check(self) -> CircleMission:
+        raise_issues(_target_issues(self))
+        return self
+
+
+UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
+
+
+# ---------------------------------------------------------------------------- camera
+
+
+class Trigger(SpecModel):
+    """Hardware trigger of a camera, on the simulation clock."""
+
+    rate_hz: PosFloat = 10.0
+    """Trigger rate (Hz); a rate above the camera's limit drops frames (counted)."""
+    mode: Literal[0, 1] = 0
+    """Trigger mode: 0, exposure = shutter; 1, exposure = pulse width."""
+    pulse_width_s: PosFloat | None = None
+    """Pulse width (s); required in mode 1."""
+    jitter_s: NonNegFloat = 20e-6
+    """Standard deviation of the timestamp jitter (s)."""
+    latency_s: NonNegFloat = 10e-6
+    """Trigger-to-exposure latency (s)."""
+    phase_s: NonNegFloat = 0.0
+    """Time of the first trigger after the scenario start (s)."""
+
+    @model_validator(mode="after")
+    def _check(self) -> Trigger:
+        issues = []
+        if self.mode == 1 and self.pulse_width_s is None:
+            issues.append(Issue(("pulse_width_s",), None, "a pulse width (s) in trigger mode 1"))
+        if self.pulse_width_s is not None:
+            lo, hi = SHUTTER_RANGE
+            if not lo <= self.pulse_width_s <= hi:
+                issues.append(
+                    Issue(
+                        ("pulse_width_s",),
+                        self.pulse_width_s,
+                        f"a pulse width within [{lo:g}, {hi:g}] s",
+                    )
+                )
+            elif self.pulse_width_s >= 1.0 / self.rate_hz:
+                issues.append(
+                    Issue(
+                        ("pulse_width_s",),
+                        self.pulse_width_s,
+                        f"a pulse shorter than the trigger period {1.0 / self.rate_hz:g} s",
+                    )
+                )
+        raise_issues(issues)
+        return self
+
+    @property
+    def period_s(self) -> float:
+        """Trigger period (s)."""
+        return 1.0 / self.rate_hz
+
+
+class UgvTrigger(Trigger):
+    """The UGV camera's trigger (default 5 Hz)."""
+
+    rate_hz: PosFloat = 5.0
+    """Trigger rate (Hz)."""
+
+
+class Camera(SpecModel):
+    """The camera (a Sony XCD-X710CR by default) and its settings."""
+
+    model: Str = "XCD-X710CR"
+    """Camera model name (informative)."""
+    focal_length_mm: PosFloat = 12.0
+    """Lens focal length (mm)."""
+    width: PosInt = 1024
+    """Image width (px)."""
+    height: PosInt = 768
+    """Image height (px)."""
+    pixel_size_um: PosFloat = 4.65
+    """Square pixel pitch (um)."""
+    distortion: tuple[Float, Float, Float, Float, Float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """Brown-Conrady coefficients ``[k1, k2, p1, p2, k3]``."""
+    calibration: Str | None = None
+    """OpenCV/ROS calibration YAML, relative to the scenario file; replaces the intrinsics
+    above and must match width and height."""
+    shutter_s: float = Field(default=0.001, strict=True, ge=SHUTTER_RANGE[0], le=SHUTTER_RANGE[1])
+    """Shutter (exposure in trigger mode 0), s."""
+    gain_db: float = Field(default=0.0, strict=True, ge=GAIN_RANGE[0], le=GAIN_RANGE[1])
+    """Gain (dB)."""
+    trigger: Trigger = Field(default_factory=Trigger)
+    """Trigger settings."""
+
+    @property
+    def focal_length_px(self) -> float:
+        """Focal length in pixels."""
+        return self.focal_length_mm * 1000.0 / self.pixel_size_um
+
+    @property
+    def hfov_rad(self) -> float:
+        """Horizontal field of view (rad), pinhole."""
+        return 2.0 * math.atan(0.5 * self.width / self.focal_length_px)
+
+    @property
+    def vfov_rad(self) -> float:
+        """Vertical field of view (rad), pinhole."""
+        return 2.0 * math.atan(0.5 * self.height / self.focal_length_px)
+
+
+class UgvCamera(Camera):
+    """The UGV's camera: the same camera, a shorter lens and a 5 Hz trigger by default."""
+
+    focal_length_mm: PosFloat = 6.0
+    """Lens focal length (mm)."""
+    trigger: UgvTrigger = Field(default_factory=UgvTrigger)
+    """Trigger settings (default 5 Hz)."""
+
+
+class Mount(SpecModel):
+    """Fixed lateral camera mount: optical axis along the body's y axis, tilted down."""
+
+    side: Side = "right"
+    """Which side the camera looks out of."""
+    depression_deg: float = Field(default=10.0, strict=True, ge=-90.0, le=90.0)
+    """Tilt of the optical axis below the body's x-y plane (deg)."""
+    lever_arm: Vec3 = (0.3, 0.0, 0.0)
+    """Camera position in the body frame (x forward, y right, z down), m."""
+
+    @property
+    def depression_rad(self) -> float:
+        """Depression in radians."""
+        return math.radians(self.depression_deg)
+
+
+class UgvMount(Mount):
+    """The UGV's lateral mount; its lever arm is added to ``camera_height`` above the ground."""
+
+    depression_deg: float = Field(default=3.0, strict=True, ge=-90.0, le=90.0)
+    """Tilt of the optical axis below the horizontal (deg)."""
+    lever_arm: Vec3 = (0.0, 0.0, 0.0)
+    """Horizontal offset in the body frame (x forward, y right, z down) of the camera from the
+    vehicle reference point, m; z adds to ``-camera_height``."""
+
+
+# ---------------------------------------------------------------------------- vehicles
+
+
+class UavStart(SpecModel):
+    """Initial state of a UAV."""
+
+    position: Point3 = (-400.0, 0.0, 130.0)
+    """ENU position (m); z is the altitude above the origin."""
+    heading_deg: Float = 90.0
+    """Compass heading (deg, clockwise from north)."""
+    airspeed: PosFloat = 30.0
+    """Initial airspeed (m/s)."""
+
+    @property
+    def yaw_enu_rad(self) -> float:
+        """Heading as an ENU yaw (rad, counter-clockwise from east)."""
+        return compass_to_enu_yaw(self.heading_deg)
+
+
+class UgvStart(SpecModel):
+    """Initial state of a UGV (on the ground, z = 0)."""
+
+    position: Point3 = (0.0, -15.0, 0.0)
+    """ENU position (m), ``[x, y]`` or ``[x, y, 0]``."""
+    heading_deg: Float = 270.0
+    """Compass heading (deg, clockwise from north)."""
+    speed: NonNegFloat = 0.0
+    """Initial speed (m/s)."""
+
+    @property
+    def yaw_enu_rad(self) -> float:
+        """Heading as an ENU yaw (rad, counter-clockwise from east)."""
+        return compass_to_enu_yaw(self.heading_deg)
+
+    @model_validator(mode="after")
+    def _check(self) -> UgvStart:
+        if self.position[2] != 0.0:
+            raise_issues([Issue(("position",), list(self.position), "z = 0 (the ground is flat)")])
+        return self
+
+
+def _rate_issues(physics_hz: int, control_hz: int) -> list[Issue]:
+    if physics_hz % control_hz:
+        return [
+            Issue(
+                ("control_hz",),
+                control_hz,
+                f"a rate that divides physics_hz = {physics_hz} (the control step must be a whole "
+                f"multiple of the physics step)",
+            )
+        ]
+    return []
+
+
+def _side_issues(mission: Any, side: str) -> list[Issue]:
+    """A lateral camera must look toward the centre of the turn."""
+    if isinstance(mission, OrbitMission | PlannedMission | CircleMission):
+        want = "right" if mission.direction == "cw" else "left"
+        if side != want:
+            return [
+                Issue(
+                    ("mount", "side"),
+                    side,
+                    f"'{want}': a '{mission.direction}' mission keeps its centre on the {want}, "
+                    f"where the lateral camera must look",
+                )
+            ]
+    return []
+
+
+class Uav(SpecModel):
+    """A fixed-wing UAV (JSBSim) with a lateral camera."""
+
+    type: Literal["uav"]
+    """Vehicle type."""
+    id: Id
+    """Unique identifier (also the fusion node's name)."""
+    aircraft: Str = DEFAULT_AIRCRAFT
+    """Aircraft model: the project's small UAV or any aircraft shipped with jsbsim (e.g. c172p)."""
+    start: UavStart = Field(default_factory=UavStart)
+    """Initial state."""
+    mission: UavMission = Field(default_factory=OrbitMission)
+    """Mission: ``kind`` = ``orbit`` (default), ``arcs`` or ``planned``."""
+    physics_hz: PosInt = 120
+    """Flight-dynamics rate (Hz)."""
+    control_hz: PosInt = 40
+    """Autopilot / guidance rate (Hz); must divide physics_hz."""
+    mount: Mount = Field(default_factory=Mount)
+    """Camera mount."""
+    camera: Camera = Field(default_factory=Camera)
+    """Camera and trigger."""
+
+    @field_validator("mission", mode="before")
+    @classmethod
+    def _mission_kind(cls, value: Any) -> Any:
+        return _default_kind(value, "orbit")
+
+    @model_validator(mode="after")
+    def _check(self) -> Uav:
+        raise_issues(
+            _rate_issues(self.physics_hz, self.control_hz)
+            + _side_issues(self.mission, self.mount.side)
+        )
+        return self
+
+
+class Ugv(SpecModel):
+    """A ground vehicle (kinematic bicycle) carrying the same camera at a given height."""
+
+    type: Literal["ugv"]
+    """Vehicle type."""
+    id: Id
+    """Unique identifier (also the fusion node's name)."""
+    start: UgvStart = Field(default_factory=UgvStart)
+    """Initial state."""
+    mission: UgvMission = Field(default_factory=CircleMission)
+    """Mission: ``kind`` = ``circle`` (default) or ``arcs``."""
+    max_speed: PosFloat = 8.0
+    """Speed limit (m/s)."""
+    physics_hz: PosInt = 40
+    """Vehicle model rate (Hz)."""
+    control_hz: PosInt = 20
+    """Path-following rate (Hz); must divide physics_hz."""
+    camera_height: PosFloat = 1.5
+    """Height of the camera above the ground (m)."""
+    mount: UgvMount = Field(default_factory=UgvMount)
+    """Camera mount."""
+    camera: UgvCamera = Field(default_factory=UgvCamera)
+    """Camera and trigger (default 6 mm lens, 5 Hz)."""
+
+    @field_validator("mission", mode="before")
+    @classmethod
+    def _mission_kind(cls, value: Any) -> Any:
+        return _default_kind(value, "circle")
+
+    @model_validator(mode="after")
+    def _check(self) -> Ugv:
+        issues = _rate_issues(self.physics_hz, self.control_hz) + _side_issues(
+            self.mission, self.mount.side
+        )
+        if isinstance(self.mission, ArcsMission):
+            for i, leg in enumerate(self.mission.legs):
+                if leg.altitude is not None:
+                    issues.append(
+                        Issue(
+                            ("mission", "legs", i, "altitude"),
+                            leg.altitude,
+                            "no altitude (a UGV leg is on the ground)",
+                        )
+                    )
+        speeds = [("mission", "speed")] if not isinstance(self.mission, ArcsMission) else []
+        for rel in speeds:
+            if self.mission.speed > self.max_speed:
+                issues.append(
+                    Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
+                )
+        raise_issues(issues)
+        return self
+
+    @property
+    def camera_position_body(self) -> tuple[float, float, float]:
+        """Camera position (m) in the body frame (x fwd, y right, z down) from the ground point."""
+        x, y, z = self.mount.lever_arm
+        return (x, y, z - self.camera_height)
+
+
+Vehicle = Annotated[Uav | Ugv, Field(discriminator="type")]
