@@ -211,3 +211,34 @@ def test_network_rejects_mismatched_nodes():
 
     with pytest.raises(TopologyError, match="node 1"):
         Network(nodes, topo, np.random.default_rng(0))
+
+
+def test_latency_and_bandwidth_set_arrival_time():
+    mesh = ring(8)
+    topo = Topology.chain(2)
+    nodes = build(topo, mesh, retransmit_s=100.0)
+    nodes[0].observe_nodes(0, [1, 2], [1.0, 2.0], [1.0, 1.0])
+    from fusion.ddf import message_size
+
+    size = message_size(2, 2)  # node observations: 2 diagonal entries, 2 vector entries
+    bw = 8.0 * size / 0.5  # the message occupies the link for 0.5 s
+    link = LinkModel(latency_s=0.25, bandwidth_bps=bw)
+    net = Network(nodes, topo, np.random.default_rng(0), link=link, tick_s=0.01)
+    net.run(0.74)
+    assert nodes[1].object_ids == []
+    net.run(0.76)
+    assert nodes[1].object_ids == [0]
+    assert net.stats.per_link_bytes[(0, 1)] == size
+
+
+def test_link_model_validation():
+    from fusion.errors import FusionValueError
+
+    with pytest.raises(FusionValueError, match=r"loss=1.5"):
+        LinkModel(loss=1.5)
+    with pytest.raises(FusionValueError, match=r"latency_s=-1"):
+        LinkModel(latency_s=-1)
+    with pytest.raises(FusionValueError, match=r"outages\[0\]"):
+        LinkModel(outages=((2.0, 1.0),))
+    with pytest.raises(FusionValueError, match="bandwidth_bps=0"):
+        LinkModel(bandwidth_bps=0)
