@@ -1,0 +1,253 @@
+"""Image formation: exposure, gain, Bayer mosaic, shot/read noise, 8-bit ADC, demosaic.
+
+Model (per pixel, linear, no gamma: the XCD-X710CR's gamma is off)
+---------------------------------------------------------------
+``rgb`` from the renderer is scene radiance with 255 = a white Lambertian surface facing the sun.
+With exposure ``t`` (s), signal rate ``S`` (electrons/s at radiance 1), full well ``Q`` (e-):
+
+* optional motion blur: the radiance is averaged along the image-plane displacement during the
+  exposure (a line kernel, :func:`motion_blur`);
+* colour-filter mosaic (RGGB: R at even rows/even columns, B at odd/odd; :data:`BAYER_CODE`);
+* electrons ``e = rgb / 255 * S * t * qe[c] + dark * t``, clipped at the full well ``Q``;
+* noise: ``e + sqrt(e + read^2) * n``, ``n ~ N(0, 1)`` (Gaussian approximation of Poisson shot
+  noise plus read noise). ``n`` is drawn from the passed Generator as 16-bit uniforms mapped
+  through the normal inverse CDF (65536 equiprobable quantile midpoints, tails at +-4.3 sigma);
+* ADC: ``DN = round(e * g * 255 / Q)`` with ``g = 10 ** (gain_db / 20)``, clipped to 0..255;
+* demosaic: ``cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB)`` (bilinear) or the edge-aware variant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from sensors.camera import CameraSettings
+from sensors.errors import SensorValueError
+
+__all__ = [
+    "BAYER_CODE",
+    "SensorResponse",
+    "demosaic",
+    "expose",
+    "mosaic",
+    "motion_blur",
+]
+
+#: OpenCV conversion code for the RGGB layout produced by :func:`mosaic` (OpenCV names Bayer
+#: patterns from the second row, so an RGGB sensor is "BayerBG").
+BAYER_CODE = "COLOR_BayerBG2RGB"
+
+
+@dataclass(frozen=True)
+class SensorResponse:
+    """Photometric parameters of the CCD (ICX204-class defaults).
+
+    Parameters
+    ----------
+    signal_e_per_s : float
+        Electrons per second collected by a pixel seeing radiance 1.0 (255 in the render).
+        Default: a sunlit white square reaches ~70% of the full well at the default 1 ms shutter.
+    full_well_e : float
+        Full-well capacity, electrons.
+    read_noise_e : float
+        Read noise, electrons rms.
+    dark_e_per_s : float
+        Dark current, electrons per second.
+    qe : (3,) float
+        Relative quantum efficiency of the R, G, B filters.
+    """
+
+    signal_e_per_s: float = 1.0e7
+    full_well_e: float = 12000.0
+    read_noise_e: float = 12.0
+    dark_e_per_s: float = 50.0
+    qe: tuple[float, float, float] = (1.0, 1.0, 1.0)
+
+    def __post_init__(self) -> None:
+        for key in ("signal_e_per_s", "full_well_e"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise SensorValueError(f"SensorResponse.{key}={v!r}, expected a finite value > 0")
+        for key in ("read_noise_e", "dark_e_per_s"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise SensorValueError(f"SensorResponse.{key}={v!r}, expected a finite value >= 0")
+        if len(self.qe) != 3 or any(not (q > 0) for q in self.qe):
+            raise SensorValueError(f"SensorResponse.qe={self.qe!r}, expected 3 values > 0")
+
+
+@lru_cache(maxsize=1)
+def _normal_table() -> np.ndarray:
+    from scipy.special import ndtri
+
+    p = (np.arange(65536, dtype=np.float64) + 0.5) / 65536.0
+    t = ndtri(p).astype(np.float32)
+    t.setflags(write=False)
+    return t
+
+
+def standard_normal_fast(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Approximate N(0, 1) float32 samples: 16-bit uniforms through the inverse normal CDF.
+
+    About 5x faster than ``rng.standard_normal(dtype=float32)``; the distribution is the normal
+    quantised to 65536 equiprobable levels (|n| <= 4.3).
+    """
+    n = int(np.prod(shape))
+    u = np.frombuffer(rng.bytes(2 * n), dtype=np.uint16)
+    return np.take(_normal_table(), u).reshape(shape)
+
+
+def _check_rgb(rgb: np.ndarray) -> np.ndarray:
+    a = np.asarray(rgb)
+    if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
+        raise SensorValueError(
+            f"rgb has shape {a.shape} dtype {a.dtype}, expected (h, w, 3) uint8"
+        )
+    return a
+
+
+def motion_blur(rgb: np.ndarray, displacement_px: tuple[float, float]) -> np.ndarray:
+    """Average the image along a straight image-plane displacement (the motion in the exposure).
+
+    Parameters
+    ----------
+    rgb : (h, w, 3) uint8
+    displacement_px : (2,) float
+        ``(du, dv)`` pixel displacement of the scene during the exposure.
+
+    Returns
+    -------
+    (h, w, 3) uint8
+        Blurred copy (the input if the displacement is below 0.25 px).
+    """
+    import cv2
+
+    rgb = _check_rgb(rgb)
+    du, dv = (float(x) for x in displacement_px)
+    if not (math.isfinite(du) and math.isfinite(dv)):
+        raise SensorValueError(f"displacement_px={displacement_px!r}, expected finite numbers")
+    length = math.hypot(du, dv)
+    if length < 0.25:
+        return rgb
+    n = math.ceil(length) | 1
+    size = n + 2
+    k = np.zeros((size, size), np.float32)
+    c = size // 2
+    steps = max(8, 4 * n)
+    for s in np.linspace(-0.5, 0.5, steps):
+        x, y = c + s * du, c + s * dv
+        x0, y0 = math.floor(x), math.floor(y)
+        fx, fy = x - x0, y - y0
+        k[y0, x0] += (1 - fx) * (1 - fy)
+        k[y0, x0 + 1] += fx * (1 - fy)
+        k[y0 + 1, x0] += (1 - fx) * fy
+        k[y0 + 1, x0 + 1] += fx * fy
+    k /= k.sum()
+    return cv2.filter2D(rgb, -1, k, borderType=cv2.BORDER_REPLICATE)
+
+
+def mosaic(rgb: np.ndarray) -> np.ndarray:
+    """Sample an RGB image through the RGGB colour-filter array.
+
+    Parameters
+    ----------
+    rgb : (h, w, 3) array
+
+    Returns
+    -------
+    (h, w) array, same dtype: R at (even, even), G at (even, odd) and (odd, even), B at (odd, odd).
+    """
+    a = np.asarray(rgb)
+    out = np.empty(a.shape[:2], dtype=a.dtype)
+    out[0::2, 0::2] = a[0::2, 0::2, 0]
+    out[0::2, 1::2] = a[0::2, 1::2, 1]
+    out[1::2, 0::2] = a[1::2, 0::2, 1]
+    out[1::2, 1::2] = a[1::2, 1::2, 2]
+    return out
+
+
+def expose(
+    rgb: np.ndarray,
+    settings: CameraSettings,
+    rng: np.random.Generator,
+    exposure_s: float | None = None,
+    response: SensorResponse | None = None,
+    motion_blur_px: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """Form the raw 8-bit Bayer frame from rendered radiance.
+
+    Parameters
+    ----------
+    rgb : (h, w, 3) uint8
+        Rendered linear radiance (:attr:`sensors.render.RenderOutput.rgb`).
+    settings : CameraSettings
+        Shutter and gain.
+    rng : numpy.random.Generator
+        Source of the noise.
+    exposure_s : float, optional
+        Actual exposure (trigger mode 1 uses the pulse width); defaults to ``settings.shutter_s``.
+    response : SensorResponse, optional
+        CCD parameters.
+    motion_blur_px : (2,) float, optional
+        Image-plane displacement during the exposure (see :func:`motion_blur`).
+
+    Returns
+    -------
+    (h, w) uint8
+        Raw RGGB frame.
+    """
+    rgb = _check_rgb(rgb)
+    if not isinstance(rng, np.random.Generator):
+        raise SensorValueError(f"rng={rng!r}, expected a numpy.random.Generator")
+    resp = response or SensorResponse()
+    t = settings.shutter_s if exposure_s is None else float(exposure_s)
+    if not (math.isfinite(t) and t > 0):
+        raise SensorValueError(f"exposure_s={exposure_s!r}, expected a finite value > 0")
+    if motion_blur_px is not None:
+        rgb = motion_blur(rgb, motion_blur_px)
+    raw = mosaic(rgb).astype(np.float32)
+    scale = resp.signal_e_per_s * t / 255.0
+    qe = resp.qe
+    if qe == (1.0, 1.0, 1.0):
+        e = raw * np.float32(scale)
+    else:
+        m = np.empty((2, 2), np.float32)
+        m[0, 0], m[0, 1], m[1, 0], m[1, 1] = qe[0], qe[1], qe[1], qe[2]
+        h, w = raw.shape
+        gain_map = np.tile(m, ((h + 1) // 2, (w + 1) // 2))[:h, :w]
+        e = raw * (gain_map * np.float32(scale))
+    e += np.float32(resp.dark_e_per_s * t)
+    np.minimum(e, np.float32(resp.full_well_e), out=e)
+    sigma = np.sqrt(e + np.float32(resp.read_noise_e**2))
+    e += sigma * standard_normal_fast(rng, e.shape)
+    e *= np.float32(settings.gain_linear * 255.0 / resp.full_well_e)
+    e += np.float32(0.5)  # round half up by truncation below (values are clipped >= 0 first)
+    np.clip(e, 0.0, 255.5, out=e)
+    return e.astype(np.uint8)
+
+
+def demosaic(raw: np.ndarray, method: str = "bilinear") -> np.ndarray:
+    """Demosaic an RGGB raw frame with OpenCV.
+
+    Parameters
+    ----------
+    raw : (h, w) uint8
+    method : {"bilinear", "ea", "vng"}
+        OpenCV's bilinear, edge-aware or variable-number-of-gradients interpolation.
+
+    Returns
+    -------
+    (h, w, 3) uint8 RGB.
+    """
+    import cv2
+
+    a = np.asarray(raw)
+    if a.ndim != 2 or a.dtype != np.uint8:
+        raise SensorValueError(f"raw has shape {a.shape} dtype {a.dtype}, expected (h, w) uint8")
+    codes = {"bilinear": BAYER_CODE, "ea": "COLOR_BayerBG2RGB_EA", "vng": "COLOR_BayerBG2RGB_VNG"}
+    if method not in codes:
+        raise SensorValueError(f"method={method!r}, expected one of {sorted(codes)}")
+    return cv2.cvtColor(a, getattr(cv2, codes[method]))

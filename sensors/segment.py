@@ -1,0 +1,323 @@
+"""Segmentation of demosaiced frames into object blobs (OpenCV only; never the id buffer).
+
+Per object kind a :class:`KindRule` gives
+
+* a hard detection rule: thresholds in OpenCV HSV (H 0..179, S and V 0..255), a morphological
+  closing, connected components (8-connected) and a minimum size;
+* a linear colour feature ``F = w . (R, G, B)`` with high contrast between the object and the
+  ground, used for a sub-pixel *soft area*.
+
+Soft area (linear mixing model)
+-------------------------------
+Around each blob (a band of 2 px beyond the hard mask) the fraction of each pixel covered by the
+object is estimated as ``alpha = (F - b) / (o - b)``, clipped to [-0.5, 1.5]: ``b`` is the mean of
+``F`` in a ring 3..6 px outside the blob (excluding other detected objects), ``o`` the local mean
+of ``F`` over the blob's interior (eroded mask, 7 x 7 window; the blob's median where no interior
+is near). Interior pixels count 1. Because the renderer, the demosaic and ``F`` are linear, the sum
+of ``alpha`` is an unbiased estimate of the covered area even at a few pixels per side. Each
+pixel's contribution is weighted by the distortion's pixel-area map
+(:meth:`CameraModel.pixel_area_weights`), giving the area in ideal pinhole pixels. The blob's
+*hard mask* for comparisons is ``alpha >= 0.5``.
+
+The default rules (:func:`default_rules`) match the field's materials at the default exposure
+(``CameraSettings()``: sunlit white ~170 DN); pass ``white_level_dn`` for other exposures.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sensors.camera import CameraModel
+from sensors.errors import SensorValueError
+
+__all__ = ["Blob", "KindRule", "Segmenter", "default_rules"]
+
+
+@dataclass(frozen=True)
+class KindRule:
+    """Detection rule and area feature for one object kind.
+
+    Parameters
+    ----------
+    kind : str
+        Object kind name ("square", "cylinder", "vehicle", ...).
+    hue_ranges : tuple of (int, int)
+        Inclusive OpenCV hue intervals (0..179); empty means any hue.
+    s_min, s_max, v_min, v_max : int
+        Inclusive saturation / value bounds (0..255).
+    close_px : int
+        Side of the square closing kernel (0: none).
+    open_px : int
+        Side of the square opening kernel applied first (removes thin demosaic colour fringes).
+    min_area_px : int
+        Smallest blob kept (hard pixels).
+    feature : (3,) float
+        Weights of the linear feature ``F = w . (R, G, B)``.
+    min_solidity : float
+        Below this ``area / convex-hull area`` a blob is flagged as occluded (the kind's
+        projections are convex); 0 disables.
+    """
+
+    kind: str
+    hue_ranges: tuple[tuple[int, int], ...]
+    s_min: int = 0
+    s_max: int = 255
+    v_min: int = 0
+    v_max: int = 255
+    close_px: int = 3
+    open_px: int = 0
+    min_area_px: int = 6
+    feature: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    min_solidity: float = 0.85
+
+    def __post_init__(self) -> None:
+        for lo, hi in self.hue_ranges:
+            if not (0 <= lo <= hi <= 179):
+                raise SensorValueError(
+                    f"KindRule {self.kind!r}: hue range ({lo}, {hi}) invalid, expected "
+                    "0 <= lo <= hi <= 179"
+                )
+        for key in ("s_min", "s_max", "v_min", "v_max"):
+            v = getattr(self, key)
+            if not 0 <= v <= 255:
+                raise SensorValueError(f"KindRule {self.kind!r}: {key}={v!r}, expected 0..255")
+        if self.close_px < 0 or self.min_area_px < 1:
+            raise SensorValueError(
+                f"KindRule {self.kind!r}: close_px={self.close_px!r} (>= 0) / "
+                f"min_area_px={self.min_area_px!r} (>= 1) invalid"
+            )
+
+
+def default_rules(white_level_dn: float = 170.0) -> tuple[KindRule, ...]:
+    """Rules for the field's white squares, patterned cylinders and red utility vehicle.
+
+    Parameters
+    ----------
+    white_level_dn : float
+        Expected DN of a sunlit white square (value thresholds scale with it).
+    """
+    k = float(white_level_dn) / 170.0
+    if not k > 0:
+        raise SensorValueError(f"white_level_dn={white_level_dn!r}, expected > 0")
+
+    def v(x: float) -> int:
+        return int(min(255, max(0, round(x * k))))
+
+    return (
+        # white: unsaturated and bright; F = R + G + B
+        KindRule("square", (), s_max=50, v_min=v(135), close_px=3, min_area_px=4,
+                 feature=(1.0, 1.0, 1.0)),
+        # magenta / blue print and blue lid; F = B - 2.14 G equalises the two print colours
+        KindRule("cylinder", ((100, 170),), s_min=130, v_min=v(18), close_px=3, open_px=3,
+                 min_area_px=6,
+                 feature=(0.0, -2.14, 1.0)),
+        # red paint; F = R - G (glass and tyres are not part of the blob)
+        KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
+                 open_px=3, min_area_px=20, feature=(1.0, -1.0, 0.0), min_solidity=0.0),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Blob:
+    """One connected component of one kind.
+
+    Attributes
+    ----------
+    kind : str
+    bbox : (x, y, w, h) int
+        Bounding box of the hard mask in the image.
+    area_px : int
+        Hard-mask pixel count (threshold rule).
+    soft_area_px : float
+        Sub-pixel coverage estimate in ideal pinhole pixels (see module docstring).
+    centroid : (2,) float
+        ``(u, v)`` centroid of the hard mask, pixels.
+    perimeter_px : float
+        Outer contour length, pixels.
+    solidity : float
+        Hard area / convex hull area of the outer contour (1 for small blobs).
+    touches_border : bool
+        Within 1 px of the image edge (the object may be cut).
+    touches_other : bool
+        Adjacent (<= 2 px) to a blob of another kind (occlusion cue).
+    mask : (h, w) bool
+        ``alpha >= 0.5`` over the window ``window`` (see below).
+    window : (x0, y0, x1, y1) int
+        Image region covered by ``mask``.
+    """
+
+    kind: str
+    bbox: tuple[int, int, int, int]
+    area_px: int
+    soft_area_px: float
+    centroid: np.ndarray
+    perimeter_px: float
+    solidity: float
+    touches_border: bool
+    touches_other: bool
+    mask: np.ndarray = field(repr=False)
+    window: tuple[int, int, int, int] = (0, 0, 0, 0)
+
+    def full_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """(h, w) bool image-sized copy of :attr:`mask`."""
+        out = np.zeros(shape, bool)
+        x0, y0, x1, y1 = self.window
+        out[y0:y1, x0:x1] = self.mask
+        return out
+
+
+class Segmenter:
+    """Segments frames of one camera.
+
+    Parameters
+    ----------
+    camera : CameraModel
+        The camera (image size, distortion pixel-area map).
+    rules : sequence of KindRule, optional
+        Defaults to :func:`default_rules`.
+    """
+
+    def __init__(self, camera: CameraModel, rules=None) -> None:
+        self.camera = camera
+        self.rules = tuple(rules) if rules is not None else default_rules()
+        kinds = [r.kind for r in self.rules]
+        if len(set(kinds)) != len(kinds):
+            raise SensorValueError(f"Segmenter: duplicate kinds in rules {kinds}")
+        self._weights = camera.pixel_area_weights()
+
+    def _hard_mask(self, hsv: np.ndarray, rule: KindRule) -> np.ndarray:
+        import cv2
+
+        ranges = rule.hue_ranges or ((0, 179),)
+        mask = None
+        for lo, hi in ranges:
+            m = cv2.inRange(hsv, (lo, rule.s_min, rule.v_min), (hi, rule.s_max, rule.v_max))
+            mask = m if mask is None else cv2.bitwise_or(mask, m)
+        if rule.open_px > 1:
+            k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.open_px, rule.open_px))
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+        if rule.close_px > 1:
+            k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
+            mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
+        return mask
+
+    def segment(self, rgb: np.ndarray) -> list[Blob]:
+        """Find blobs of every kind.
+
+        Parameters
+        ----------
+        rgb : (h, w, 3) uint8
+            Demosaiced frame of this camera's size.
+
+        Returns
+        -------
+        list of Blob
+        """
+        import cv2
+
+        a = np.asarray(rgb)
+        h, w = self.camera.height, self.camera.width
+        if a.shape != (h, w, 3) or a.dtype != np.uint8:
+            raise SensorValueError(
+                f"rgb has shape {a.shape} dtype {a.dtype}, expected ({h}, {w}, 3) uint8"
+            )
+        hsv = cv2.cvtColor(a, cv2.COLOR_RGB2HSV)
+        # pass 1: components per kind, keep those large enough
+        comps = {}
+        kept_fg = {}
+        for rule in self.rules:
+            mask = self._hard_mask(hsv, rule)
+            n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+            keep = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= rule.min_area_px)
+            keep = keep[keep > 0]
+            lut = np.zeros(n, np.uint8)
+            lut[keep] = 255
+            kept_fg[rule.kind] = lut[labels]
+            comps[rule.kind] = (labels, stats, cents, keep)
+        any_fg = np.zeros((h, w), np.uint8)
+        for m in kept_fg.values():
+            cv2.bitwise_or(any_fg, m, dst=any_fg)
+        # pass 2: per-blob measurements
+        blobs: list[Blob] = []
+        k3 = np.ones((3, 3), np.uint8)
+        for rule in self.rules:
+            labels, stats, cents, keep = comps[rule.kind]
+            other = cv2.bitwise_and(any_fg, cv2.bitwise_not(kept_fg[rule.kind]))
+            for lab in keep:
+                x, y, bw, bh, area = (int(s) for s in stats[lab])
+                pad = 7
+                x0, y0 = max(0, x - pad), max(0, y - pad)
+                x1, y1 = min(w, x + bw + pad), min(h, y + bh + pad)
+                m = (labels[y0:y1, x0:x1] == lab).astype(np.uint8)
+                oth = other[y0:y1, x0:x1]
+                touches_other = bool(np.any(cv2.dilate(m, k3, iterations=2) & (oth > 0)))
+                fg_else = ((any_fg[y0:y1, x0:x1] > 0) & (m == 0)).astype(np.uint8)
+                soft, alpha = self._soft_area(a[y0:y1, x0:x1], m, fg_else, rule,
+                                              self._weights[y0:y1, x0:x1])
+                perim, solidity = _shape(m, alpha, area)
+                border = x <= 0 or y <= 0 or x + bw >= w or y + bh >= h
+                blobs.append(Blob(
+                    kind=rule.kind, bbox=(x, y, bw, bh), area_px=area, soft_area_px=soft,
+                    centroid=np.array(cents[lab], dtype=np.float64), perimeter_px=perim,
+                    solidity=solidity, touches_border=bool(border),
+                    touches_other=touches_other, mask=alpha >= 0.5, window=(x0, y0, x1, y1),
+                ))
+        return blobs
+
+    @staticmethod
+    def _soft_area(win: np.ndarray, m: np.ndarray, other: np.ndarray, rule: KindRule,
+                   weights: np.ndarray) -> tuple[float, np.ndarray]:
+        import cv2
+
+        wr, wg, wb = rule.feature
+        F = win.astype(np.float32) @ np.array([wr, wg, wb], np.float32)
+        k3 = np.ones((3, 3), np.uint8)
+        band = cv2.dilate(m, k3, iterations=2)
+        inner_ring = cv2.dilate(m, k3, iterations=3)
+        outer = cv2.dilate(m, k3, iterations=6)
+        ring = (outer > 0) & (inner_ring == 0) & (cv2.dilate(other, k3, iterations=2) == 0)
+        interior = cv2.erode(m, k3, iterations=1)
+        if not np.any(ring):
+            return float(np.sum(weights[m > 0])), m.astype(np.float32)
+        b = float(F[ring].mean())
+        fin = F[m > 0]
+        o_blob = float(np.median(F[interior > 0])) if np.any(interior) else float(fin.max())
+        num = cv2.boxFilter(F * interior, -1, (7, 7), normalize=False)
+        den = cv2.boxFilter(interior.astype(np.float32), -1, (7, 7), normalize=False)
+        o = np.where(den > 0.5, num / np.maximum(den, 1e-6), o_blob)
+        contrast = o - b
+        if abs(o_blob - b) < 10.0:  # no usable contrast: fall back to the hard count
+            return float(np.sum(weights[m > 0])), m.astype(np.float32)
+        contrast = np.where(np.abs(contrast) < 0.25 * abs(o_blob - b), o_blob - b, contrast)
+        alpha = np.clip((F - b) / contrast, -0.5, 1.5)
+        alpha[interior > 0] = 1.0
+        alpha[(band == 0) | (other > 0)] = 0.0
+        return float(np.sum(alpha * weights)), alpha
+
+
+def _shape(m: np.ndarray, alpha: np.ndarray, area: int) -> tuple[float, float]:
+    """Outer perimeter (px) of the hard mask and solidity of the alpha = 0.5 outline.
+
+    The solidity is measured on the outline of ``alpha`` upsampled 4x (bilinear), so pixel
+    jaggies do not lower it: ``contour area / convex hull area``; 1 for blobs under 40 px.
+    """
+    import cv2
+
+    contours, _ = cv2.findContours(m, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return 0.0, 1.0
+    c = max(contours, key=cv2.contourArea)
+    perim = float(cv2.arcLength(c, True)) if len(c) > 1 else 4.0
+    if area < 40:
+        return perim, 1.0
+    up = cv2.resize(np.clip(alpha, 0, 1).astype(np.float32), None, fx=4, fy=4,
+                    interpolation=cv2.INTER_LINEAR)
+    cs, _ = cv2.findContours((up >= 0.5).astype(np.uint8), cv2.RETR_EXTERNAL,
+                             cv2.CHAIN_APPROX_SIMPLE)
+    if not cs:
+        return perim, 1.0
+    c4 = max(cs, key=cv2.contourArea)
+    ha = float(cv2.contourArea(cv2.convexHull(c4)))
+    return perim, float(min(1.0, cv2.contourArea(c4) / ha)) if ha > 0 else 1.0
