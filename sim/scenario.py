@@ -31,6 +31,7 @@ from pydantic import Field, PrivateAttr, ValidationError, model_validator
 from sim.errors import ScenarioError
 from sim.scenario_base import (
     ISSUES,
+    MISSING,
     UNKNOWN_KEY,
     Epoch,
     Issue,
@@ -101,6 +102,15 @@ class Scenario(SpecModel):
     """What the run writes."""
 
     _source: Path | None = PrivateAttr(default=None)
+
+    def __eq__(self, other: object) -> bool:
+        """Equal when every value is equal; where the scenario was loaded from does not count."""
+        if type(other) is not type(self):
+            return NotImplemented
+        return self.__dict__ == other.__dict__
+
+    def __hash__(self) -> int:
+        return hash(tuple(self.__dict__.values()))
 
     # ------------------------------------------------------------------ lookups
 
@@ -366,7 +376,7 @@ def _merge(base: dict[str, Any], updates: Mapping[str, Any]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------- errors
 
 
-_MISSING = object()
+_MISSING = MISSING
 
 
 @dataclass(frozen=True)

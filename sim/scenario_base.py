@@ -29,6 +29,7 @@ from pydantic import (
     Strict,
     StringConstraints,
     ValidationError,
+    WithJsonSchema,
     model_validator,
 )
 from pydantic_core import InitErrorDetails, PydanticCustomError
@@ -37,6 +38,10 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 UNKNOWN_KEY = "unknown_key"
 #: Error type of cross-field problems (carries ``issues`` in its context).
 ISSUES = "scenario_issues"
+
+
+#: Stands for "no value" in an :class:`Issue` (a key that should have been given).
+MISSING: Any = type("Missing", (), {"__repr__": lambda self: "MISSING"})()
 
 
 @dataclass(frozen=True)
@@ -48,7 +53,7 @@ class Issue:
     rel : tuple of str or int
         Key path of the offending value relative to the model that found it.
     value : Any
-        The value received.
+        The value received, or ``MISSING``.
     expected : str
         What was expected, phrased to follow "expected" or as a full sentence.
     """
@@ -154,7 +159,19 @@ def _pad_z(value: Any) -> Any:
 
 
 #: ENU point in metres: ``[x, y, z]``, or ``[x, y]`` meaning ``z = 0`` (on the ground).
-Point3 = Annotated[Vec3, BeforeValidator(_pad_z)]
+Point3 = Annotated[
+    Vec3,
+    BeforeValidator(_pad_z),
+    WithJsonSchema(
+        {
+            "type": "array",
+            "items": {"type": "number"},
+            "minItems": 2,
+            "maxItems": 3,
+            "description": "ENU point [x, y, z] in m; [x, y] means z = 0",
+        }
+    ),
+]
 
 
 def _epoch_before(value: Any) -> Any:

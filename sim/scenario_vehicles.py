@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from sim.scenario_base import (
+    MISSING,
     Direction,
     Float,
     Id,
@@ -101,6 +102,12 @@ class PlannedMission(SpecModel):
     """Turn direction seen from above."""
     laps: PosFloat | None = None
     """Laps to fly after capture; None: until the scenario ends."""
+    radius: PosFloat | None = None
+    """Pin the ground radius (m) and let the planner match the altitude; at most one pin."""
+    altitude: PosFloat | None = None
+    """Pin the altitude above the origin (m) and let the planner match the radius."""
+    bank_deg: PosFloat | None = Field(default=None, lt=90.0)
+    """Pin the calm-air bank (deg) and let the planner match radius and altitude."""
     max_bank_deg: PosFloat | None = Field(default=None, lt=90.0)
     """Bank limit (deg) for the planner; None: the aircraft's."""
     min_altitude: PosFloat | None = None
@@ -111,11 +118,25 @@ class PlannedMission(SpecModel):
     @model_validator(mode="after")
     def _check(self) -> PlannedMission:
         issues = _target_issues(self)
+        pins = [k for k in ("radius", "altitude", "bank_deg") if getattr(self, k) is not None]
+        for key in pins[1:]:
+            issues.append(
+                Issue(
+                    (key,),
+                    getattr(self, key),
+                    f"at most one of {pins} (the planner matches the rest)",
+                )
+            )
         lo, hi = self.min_altitude, self.max_altitude
         if lo is not None and hi is not None and not lo < hi:
             issues.append(Issue(("max_altitude",), hi, f"a value above min_altitude = {lo:g}"))
         raise_issues(issues)
         return self
+
+    @property
+    def bank_rad(self) -> float | None:
+        """Pinned bank in radians, or None."""
+        return None if self.bank_deg is None else math.radians(self.bank_deg)
 
     @property
     def max_bank_rad(self) -> float | None:
@@ -238,7 +259,7 @@ class Trigger(SpecModel):
     def _check(self) -> Trigger:
         issues = []
         if self.mode == 1 and self.pulse_width_s is None:
-            issues.append(Issue(("pulse_width_s",), None, "a pulse width (s) in trigger mode 1"))
+            issues.append(Issue(("pulse_width_s",), MISSING, "a pulse width (s) in trigger mode 1"))
         if self.pulse_width_s is not None:
             lo, hi = SHUTTER_RANGE
             if not lo <= self.pulse_width_s <= hi:
