@@ -142,19 +142,18 @@ class LegPath:
         self.passes = 0
 
     def update(self, e: float, n: float) -> tuple[float, float, float, object]:
-        """Advance legs as they are completed; return ``(s, cross_track, course, leg)``."""
-        for _ in range(len(self.legs)):
-            leg = self.legs[self.index]
-            s, xt, crs, _k = leg.project(e, n)
-            if s < leg.length:
-                return s, xt, crs, leg
+        """Move to the next leg once the current one is completed (at most one leg per call,
+        since a vehicle moves continuously); return ``(s, cross_track, course, leg)``."""
+        leg = self.legs[self.index]
+        s, xt, crs, _k = leg.project(e, n)
+        if s >= leg.length and (self.loop or self.index + 1 < len(self.legs)):
             if self.index + 1 < len(self.legs):
                 self.index += 1
-            elif self.loop:
+            else:
                 self.index = 0
                 self.passes += 1
-            else:
-                return s, xt, crs, leg
+            leg = self.legs[self.index]
+            s, xt, crs, _k = leg.project(e, n)
         return s, xt, crs, leg
 
     def lookahead(self, s: float, distance: float) -> tuple[float, float]:

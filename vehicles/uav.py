@@ -263,34 +263,50 @@ class UAV:
             f["fcs/throttle-cmd-norm"] = 1e-4
             f.run()
         self.autopilot.preload(0.0, cfg.trim_throttle, cfg.trim_alpha)
-        # fly wings level, straight, at the target height and speed until steady
+        # fly wings level, straight, at the target height and speed until steady; restart
+        # there and fly again, so that the second pass starts close to the trim
         alt_cmd = float(start[2])
-        for _ in range(int(25.0 / self.control_dt)):
-            self._control(0.0, alt_cmd, v)
-            for _ in range(self.substeps):
-                f.run()
         n = self._n
-        theta = n["theta"].get_double_value()
-        alpha = n["alpha"].get_double_value()
-        elev = self.autopilot.pitch.integral
-        thr = self.autopilot.speed.integral
+        for duration in (20.0, 15.0):
+            for _ in range(int(duration / self.control_dt)):
+                self._control(0.0, alt_cmd, v)
+                for _ in range(self.substeps):
+                    f.run()
+            alpha = n["alpha"].get_double_value()
+            theta = n["theta"].get_double_value()
+            elev = self.autopilot.pitch.integral
+            thr = self.autopilot.speed.integral
+            ail = self.autopilot.roll.integral
+            self._set_ic(start, heading, v, alpha)
+            if not f.run_ic():
+                raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
+            self.autopilot.preload(elev, thr, theta, ail)
+            self._w[0].set_double_value(self.config.gains.aileron_sign * ail)
+            self._w[1].set_double_value(self.config.gains.elevator_sign * elev)
+            self._w[3].set_double_value(thr)
         res = {
             "alpha": alpha,
             "theta": theta,
             "elevator": self.config.gains.elevator_sign * elev,
             "throttle": thr,
-            "airspeed": n["vt"].get_double_value() * FT,
-            "q": n["q"].get_double_value(),
+            "aileron": self.config.gains.aileron_sign * ail,
         }
+        # the trim's quality: one control step from the restart, accelerations near zero
+        for _ in range(self.substeps):
+            f.run()
+        res["airspeed"] = n["vt"].get_double_value() * FT
+        res["q"] = n["q"].get_double_value()
+        res["udot"] = f["accelerations/udot-ft_sec2"] * FT
+        res["wdot"] = f["accelerations/wdot-ft_sec2"] * FT
         # restart at the start point in that trim
         self._set_ic(start, heading, v, alpha)
         if not f.run_ic():
             raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
-        self.autopilot.preload(elev, thr, theta)
-        ail, el, rud, th = self._w
+        self.autopilot.preload(elev, thr, theta, ail)
+        w_ail, el, rud, th = self._w
         el.set_double_value(res["elevator"])
         th.set_double_value(thr)
-        ail.set_double_value(0.0)
+        w_ail.set_double_value(res["aileron"])
         rud.set_double_value(0.0)
         for name, val in res.items():
             if not math.isfinite(val):

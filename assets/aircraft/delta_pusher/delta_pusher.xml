@@ -21,7 +21,7 @@
     CL = 0.05 + 4.2 alpha (AR 5 lifting line), CLmax 1.0 at 16 deg; CD = 0.028 + 0.08 CL^2
     (e = 0.8), L/D max about 10; static margin about 11 percent MAC (Cmalpha -0.45);
     damping Cmq -5, Clp -0.45, Cnr -0.10; directional stability Cnbeta 0.06 from the fins;
-    dihedral effect Clbeta -0.08 from the sweep (spiral mode just stable).
+    dihedral effect Clbeta -0.10 from the sweep (spiral mode stable).
   Sign conventions of the commands (normalised -1..1):
     fcs/elevator-cmd-norm  positive = trailing edge down = nose down
     fcs/aileron-cmd-norm   positive = roll right
@@ -242,13 +242,13 @@
     </axis>
     <axis name="ROLL">
       <function name="aero/moment/roll_beta">
-        <description>Clbeta -0.08 /rad (sweep dihedral effect)</description>
+        <description>Clbeta -0.10 /rad (sweep dihedral effect)</description>
         <product>
           <property>aero/qbar-psf</property>
           <property>metrics/Sw-sqft</property>
           <property>metrics/bw-ft</property>
           <property>aero/beta-rad</property>
-          <value>-0.08</value>
+          <value>-0.10</value>
         </product>
       </function>
       <function name="aero/moment/roll_p">
