@@ -8,11 +8,13 @@ With exposure ``t`` (s), signal rate ``S`` (electrons/s at radiance 1), full wel
 * optional motion blur: the radiance is averaged along the image-plane displacement during the
   exposure (a line kernel, :func:`motion_blur`);
 * colour-filter mosaic (RGGB: R at even rows/even columns, B at odd/odd; :data:`BAYER_CODE`);
-* electrons ``e = rgb / 255 * S * t * qe[c] + dark * t``, clipped at the full well ``Q``;
-* noise: ``e + sqrt(e + read^2) * n``, ``n ~ N(0, 1)`` (Gaussian approximation of Poisson shot
-  noise plus read noise). ``n`` is drawn from the passed Generator as 16-bit uniforms mapped
-  through the normal inverse CDF (65536 equiprobable quantile midpoints, tails at +-4.3 sigma);
-* ADC: ``DN = round(e * g * 255 / Q)`` with ``g = 10 ** (gain_db / 20)``, clipped to 0..255;
+* electrons ``e = rgb / 255 * S * t * qe[c] + dark * t``;
+* shot plus read noise ``e + sqrt(e + read^2) * n`` (Gaussian approximation of Poisson plus
+  Gaussian read noise), then clipped at the full well ``Q``; ``n ~ N(0, 1)`` is drawn from the
+  passed Generator as 16-bit uniforms mapped through the normal inverse CDF (65536 equiprobable
+  quantile midpoints, tails at +-4.3 sigma);
+* ADC: ``DN = round(e * g * 255 / E_fs)`` with ``g = 10 ** (gain_db / 20)`` and the ADC full
+  scale ``E_fs`` (default 95% of the full well, so a saturated pixel reads 255), clipped 0..255;
 * demosaic: ``cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB)`` (bilinear) or the edge-aware variant.
 """
 
@@ -58,6 +60,8 @@ class SensorResponse:
         Dark current, electrons per second.
     qe : (3,) float
         Relative quantum efficiency of the R, G, B filters.
+    adc_full_scale_e : float, optional
+        Electrons giving 255 DN at 0 dB gain; default ``0.95 * full_well_e``.
     """
 
     signal_e_per_s: float = 1.0e7
@@ -65,6 +69,12 @@ class SensorResponse:
     read_noise_e: float = 12.0
     dark_e_per_s: float = 50.0
     qe: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    adc_full_scale_e: float | None = None
+
+    @property
+    def full_scale_e(self) -> float:
+        """ADC full scale in electrons (255 DN at 0 dB)."""
+        return 0.95 * self.full_well_e if self.adc_full_scale_e is None else self.adc_full_scale_e
 
     def __post_init__(self) -> None:
         for key in ("signal_e_per_s", "full_well_e"):
@@ -77,6 +87,12 @@ class SensorResponse:
                 raise SensorValueError(f"SensorResponse.{key}={v!r}, expected a finite value >= 0")
         if len(self.qe) != 3 or any(not (q > 0) for q in self.qe):
             raise SensorValueError(f"SensorResponse.qe={self.qe!r}, expected 3 values > 0")
+        if self.adc_full_scale_e is not None and not (
+            math.isfinite(self.adc_full_scale_e) and self.adc_full_scale_e > 0
+        ):
+            raise SensorValueError(
+                f"SensorResponse.adc_full_scale_e={self.adc_full_scale_e!r}, expected > 0"
+            )
 
 
 @lru_cache(maxsize=1)
@@ -220,10 +236,9 @@ def expose(
         gain_map = np.tile(m, ((h + 1) // 2, (w + 1) // 2))[:h, :w]
         e = raw * (gain_map * np.float32(scale))
     e += np.float32(resp.dark_e_per_s * t)
+    e += np.sqrt(e + np.float32(resp.read_noise_e**2)) * standard_normal_fast(rng, e.shape)
     np.minimum(e, np.float32(resp.full_well_e), out=e)
-    sigma = np.sqrt(e + np.float32(resp.read_noise_e**2))
-    e += sigma * standard_normal_fast(rng, e.shape)
-    e *= np.float32(settings.gain_linear * 255.0 / resp.full_well_e)
+    e *= np.float32(settings.gain_linear * 255.0 / resp.full_scale_e)
     e += np.float32(0.5)  # round half up by truncation below (values are clipped >= 0 first)
     np.clip(e, 0.0, 255.5, out=e)
     return e.astype(np.uint8)
