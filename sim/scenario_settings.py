@@ -42,7 +42,7 @@ class Sun(SpecModel):
     """Directional sunlight."""
 
     azimuth_deg: Float = 0.0
-    """Compass azimuth of the sun (deg, clockwise from north; north is noon in the south)."""
+    """Compass azimuth of the sun (deg, clockwise from north; noon sun north in the south)."""
     elevation_deg: float = Field(default=50.0, strict=True, gt=0.0, le=90.0)
     """Elevation of the sun above the horizon (deg)."""
     intensity: NonNegFloat = 1.0

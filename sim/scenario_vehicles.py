@@ -72,7 +72,7 @@ class OrbitMission(SpecModel):
     """ENU point ``[x, y]`` (m) to orbit; with neither ``target`` nor ``center``: the origin."""
     radius: PosFloat = 130.0
     """Ground-track radius (m)."""
-    altitude: PosFloat = 130.0
+    altitude: PosFloat = 131.0
     """Altitude above the origin (m)."""
     speed: PosFloat = 30.0
     """Commanded airspeed (m/s)."""
@@ -198,7 +198,7 @@ class ArcsMission(SpecModel):
     """Mission kind."""
     legs: tuple[Leg, ...] = Field(min_length=1)
     """The legs, flown in order from the vehicle's start."""
-    altitude: PosFloat = 130.0
+    altitude: PosFloat = 131.0
     """Altitude (m) of legs that give none (UAV; ignored for a UGV)."""
     speed: PosFloat = 30.0
     """Speed (m/s) of legs that give none."""
@@ -376,7 +376,7 @@ class UgvMount(Mount):
 class UavStart(SpecModel):
     """Initial state of a UAV."""
 
-    position: Point3 = (-400.0, 0.0, 130.0)
+    position: Point3 = (-400.0, 0.0, 131.0)
     """ENU position (m); z is the altitude above the origin."""
     heading_deg: Float = 90.0
     """Compass heading (deg, clockwise from north)."""

@@ -145,6 +145,17 @@ def test_five_line_file_gets_sensible_defaults(tmp_path):
     assert s.center_of(uav.mission) == (0.0, 0.0)
 
 
+def test_the_default_orbit_is_matched_to_the_default_camera(tmp_path):
+    s = load_scenario(write(tmp_path, MINIMAL), orbit_checker=planner_orbit_checker)
+    m = s.vehicles[0].mission
+    # coordinated turn + line of sight to the centre: atan(h / R) = bank + depression
+    bank = math.atan(m.speed**2 / (9.80665 * m.radius))
+    depression = s.vehicles[0].mount.depression_rad
+    assert math.atan2(m.altitude, m.radius) == pytest.approx(
+        bank + depression, abs=math.radians(0.5)
+    )
+
+
 def test_name_defaults_to_the_file_stem(tmp_path):
     s = load_scenario(write(tmp_path, MINIMAL.replace('name = "mini"\n', ""), "field_a.toml"))
     assert s.name == "field_a"
