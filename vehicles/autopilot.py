@@ -33,9 +33,7 @@ class Autopilot:
         self.alt = PID(g.alt_kp, g.alt_ki, g.alt_kd, -g.max_pitch, g.max_pitch, 0.15)
         self.speed = PID(g.speed_kp, g.speed_ki, 0.0, 0.0, 1.0, 1.0)
 
-    def preload(
-        self, elevator: float, throttle: float, pitch: float, aileron: float = 0.0
-    ) -> None:
+    def preload(self, elevator: float, throttle: float, pitch: float, aileron: float = 0.0) -> None:
         """Start the integrators at a trim (autopilot sign conventions: elevator nose-up
         positive, aileron roll-right positive; throttle 0..1; pitch rad)."""
         self.pitch.reset(elevator)

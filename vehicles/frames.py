@@ -191,6 +191,26 @@ def body_to_enu_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return NED_TO_ENU @ euler_to_matrix_ned(roll, pitch, yaw)
 
 
+def euler_to_quaternion_enu(
+    roll: float, pitch: float, yaw: float
+) -> tuple[float, float, float, float]:
+    """``body_to_enu`` quaternion ``(w, x, y, z)``, ``w >= 0``, from aerospace Euler angles (rad)
+    relative to NED (scalar arithmetic only: the fast path of the vehicle state)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    # left-multiply by the NED -> ENU rotation, quaternion (0, 1/sqrt2, 1/sqrt2, 0)
+    h = math.sqrt(0.5)
+    qw, qx, qy, qz = -h * (x + y), h * (w + z), h * (w - z), h * (y - x)
+    if qw < 0.0:
+        return -qw, -qx, -qy, -qz
+    return qw, qx, qy, qz
+
+
 def matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
     """Rotation matrix (3, 3) to unit quaternion (4,) ``(w, x, y, z)`` with ``w >= 0``."""
     m = np.asarray(r, dtype=float)

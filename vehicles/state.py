@@ -79,6 +79,30 @@ class VehicleState:
                 )
             object.__setattr__(self, name, arr)
 
+    @classmethod
+    def _fast(cls, t, lat, lon, alt, p_enu, v_enu, q, euler, omega, airspeed, bank, nz, alpha):
+        """Unchecked constructor from float tuples (the per-step path of the vehicles)."""
+        buf = np.array((*p_enu, *v_enu, *q, *euler, *omega), dtype=float)
+        buf.flags.writeable = False
+        obj = object.__new__(cls)
+        d = obj.__dict__
+        d.update(
+            t=t,
+            lat=lat,
+            lon=lon,
+            alt=alt,
+            p_enu=buf[0:3],
+            v_enu=buf[3:6],
+            q_body_to_enu=buf[6:10],
+            euler=buf[10:13],
+            omega_body=buf[13:16],
+            airspeed=airspeed,
+            bank=bank,
+            load_factor=nz,
+            alpha=alpha,
+        )
+        return obj
+
     @property
     def body_to_enu(self) -> np.ndarray:
         """(3, 3) rotation with ``v_enu = R @ v_body``."""

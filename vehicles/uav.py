@@ -30,7 +30,7 @@ import numpy as np
 from vehicles.aircraft import DEFAULT_AIRCRAFT, AircraftConfig, config_for, resolve_aircraft
 from vehicles.autopilot import Autopilot
 from vehicles.errors import VehicleError, VehicleValueError
-from vehicles.frames import LocalFrame, body_to_enu_matrix, matrix_to_quaternion
+from vehicles.frames import LocalFrame, euler_to_quaternion_enu
 from vehicles.guidance import PathGuidance
 from vehicles.state import VehicleState
 
@@ -400,27 +400,22 @@ class UAV:
         phi = n["phi"].get_double_value()
         theta = n["theta"].get_double_value()
         psi = n["psi"].get_double_value()
-        r = body_to_enu_matrix(phi, theta, psi)
-        return VehicleState(
-            t=self.t,
-            lat=lat,
-            lon=lon,
-            alt=alt,
-            p_enu=self.frame.geodetic_to_enu_scalar(lat, lon, alt),
-            v_enu=(
+        return VehicleState._fast(
+            self.t,
+            lat,
+            lon,
+            alt,
+            self.frame.geodetic_to_enu_scalar(lat, lon, alt),
+            (
                 n["ve"].get_double_value() * FT,
                 n["vn"].get_double_value() * FT,
                 -n["vd"].get_double_value() * FT,
             ),
-            q_body_to_enu=matrix_to_quaternion(r),
-            euler=(phi, theta, psi),
-            omega_body=(
-                n["p"].get_double_value(),
-                n["q"].get_double_value(),
-                n["r"].get_double_value(),
-            ),
-            airspeed=n["vt"].get_double_value() * FT,
-            bank=phi,
-            load_factor=n["nz"].get_double_value(),
-            alpha=n["alpha"].get_double_value(),
+            euler_to_quaternion_enu(phi, theta, psi),
+            (phi, theta, psi),
+            (n["p"].get_double_value(), n["q"].get_double_value(), n["r"].get_double_value()),
+            n["vt"].get_double_value() * FT,
+            phi,
+            n["nz"].get_double_value(),
+            n["alpha"].get_double_value(),
         )

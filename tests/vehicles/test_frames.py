@@ -12,6 +12,7 @@ from vehicles.frames import (
     LocalFrame,
     body_to_enu_matrix,
     ecef_to_geodetic,
+    euler_to_quaternion_enu,
     geodetic_to_ecef,
     matrix_to_quaternion,
     quaternion_to_matrix,
@@ -74,6 +75,7 @@ def test_body_to_enu_matches_scipy_and_quaternion_round_trip():
         assert np.allclose(r, ref, atol=1e-12)
         q = matrix_to_quaternion(r)
         assert np.allclose(quaternion_to_matrix(q), r, atol=1e-12)
+        assert np.allclose(euler_to_quaternion_enu(roll, pitch, yaw), q, atol=1e-12)
         assert q[0] >= 0 and abs(np.linalg.norm(q) - 1) < 1e-12
 
 
