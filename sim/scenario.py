@@ -419,6 +419,9 @@ class ScenarioValidationError(ScenarioError):
             text = f"{source}: {len(self.problems)} problems:\n{lines}"
         super().__init__(text)
 
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.source, self.problems))
+
 
 def _show(value: Any) -> str:
     if isinstance(value, str):

@@ -40,8 +40,18 @@ UNKNOWN_KEY = "unknown_key"
 ISSUES = "scenario_issues"
 
 
+class _Missing:
+    """Type of :data:`MISSING` (one instance; pickles as the module constant)."""
+
+    def __repr__(self) -> str:
+        return "MISSING"
+
+    def __reduce__(self) -> str:
+        return "MISSING"
+
+
 #: Stands for "no value" in an :class:`Issue` (a key that should have been given).
-MISSING: Any = type("Missing", (), {"__repr__": lambda self: "MISSING"})()
+MISSING: Any = _Missing()
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import re
 import textwrap
 import tomllib
@@ -633,6 +634,18 @@ def test_every_problem_of_a_file_is_listed(tmp_path):
         "world.sise",
     }
     assert f"{path}: 5 problems:" in str(info.value)
+
+
+def test_scenarios_and_errors_pickle(tmp_path):
+    s = load_scenario(ROOT / "scenarios" / "quick.toml")
+    assert pickle.loads(pickle.dumps(s)) == s
+    with pytest.raises(ScenarioValidationError) as info:
+        load_scenario(write(tmp_path, UAV + "control_hz = 50\n"))
+    again = pickle.loads(pickle.dumps(info.value))
+    assert str(again) == str(info.value) and again.problems == info.value.problems
+    with pytest.raises(ScenarioValidationError) as info:
+        load_scenario(write(tmp_path, 'name = "x"\n'))
+    assert str(pickle.loads(pickle.dumps(info.value))) == str(info.value)
 
 
 def test_missing_file_and_non_utf8(tmp_path):
