@@ -178,8 +178,9 @@ class ClutterCounts(SpecModel):
 class Clutter(SpecModel):
     """Random clutter: counts per kind, placed uniformly in an area with a minimum spacing.
 
-    The generator draws from ``numpy.random.default_rng([scenario.seed, seed_offset])`` and names
-    its objects ``clutter_<kind>_<n>``.
+    The generator (``sim.build.build_field``) draws from
+    ``numpy.random.default_rng([scenario.seed, seed_offset])`` and names its objects
+    ``clutter_<kind>_<n>``.
     """
 
     counts: ClutterCounts = Field(default_factory=ClutterCounts)
@@ -189,9 +190,9 @@ class Clutter(SpecModel):
     y_range: Vec2 | None = None
     """North extent ``[min, max]`` (m) of the area; None: the whole world."""
     min_spacing: NonNegFloat = 15.0
-    """Minimum distance (m) between clutter objects' centres."""
+    """Minimum gap (m) between the footprint circles of a clutter object and any other."""
     keep_clear: NonNegFloat = 40.0
-    """No clutter centre within this distance (m) of a declared object."""
+    """No clutter centre within this distance (m) of a declared square, cylinder or vehicle."""
     size_jitter: Float = Field(default=0.2, ge=0.0, lt=1.0)
     """Relative random variation of each clutter object's dimensions."""
     seed_offset: NonNegInt = 1
