@@ -16,6 +16,7 @@ back as the same kind of error.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -24,9 +25,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args, get_origin
 
-from pydantic import Field, PrivateAttr, ValidationError, model_validator
+from pydantic import BaseModel, Field, PrivateAttr, ValidationError, model_validator
 
 from sim.errors import ScenarioError
 from sim.scenario_base import (
@@ -508,11 +509,13 @@ def _problems(exc: ValidationError, data: Any) -> list[Problem]:
         if kind == UNKNOWN_KEY:
             parts, value = _walk(loc, data, keep_last=True)
             hint = suggest(str(ctx["key"]), ctx["allowed"])
-            text = (
-                f"unknown key; did you mean '{hint}'?"
-                if hint
-                else f"unknown key; expected one of {ctx['allowed']}"
-            )
+            elsewhere = _key_elsewhere(str(ctx["key"])) if not hint else None
+            if hint:
+                text = f"unknown key; did you mean '{hint}'?"
+            elif elsewhere:
+                text = f"unknown key here; did you mean '{elsewhere}'?"
+            else:
+                text = f"unknown key; expected one of {ctx['allowed']}"
             out.append(Problem(_format_path(parts), value, text))
             continue
         if kind == ISSUES:
@@ -558,6 +561,42 @@ def _problems(exc: ValidationError, data: Any) -> list[Problem]:
         got = arrays[path]
         out.append(Problem(path, got, f"expected {need} items, got {len(got)}"))
     return out
+
+
+def _key_paths(model: type[BaseModel], prefix: str, out: dict[str, str], depth: int = 0) -> None:
+    """Every key of the scenario tree under ``model``: key name -> first path using it."""
+    for name, info in model.model_fields.items():
+        path = f"{prefix}.{name}" if prefix else name
+        out.setdefault(name, path)
+        if depth < 6:
+            for sub in _models_in(info.annotation):
+                _key_paths(sub, path + ("[]" if _is_array(info.annotation) else ""), out, depth + 1)
+
+
+def _models_in(annotation: Any) -> list[type[BaseModel]]:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for arg in get_args(annotation) for m in _models_in(arg)]
+
+
+def _is_array(annotation: Any) -> bool:
+    return get_origin(annotation) is tuple or any(
+        _is_array(a) for a in get_args(annotation) if get_origin(a) is not None
+    )
+
+
+@functools.cache
+def _all_keys() -> dict[str, str]:
+    out: dict[str, str] = {}
+    _key_paths(Scenario, "", out)
+    return out
+
+
+def _key_elsewhere(key: str) -> str | None:
+    """Where a key that is unknown at its level exists in the scenario tree (close spelling)."""
+    keys = _all_keys()
+    hint = suggest(key, list(keys))
+    return keys[hint] if hint else None
 
 
 def _expected(kind: str, ctx: Mapping[str, Any], err: Mapping[str, Any]) -> str:

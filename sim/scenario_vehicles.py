@@ -384,6 +384,11 @@ class UavStart(SpecModel):
     """Initial airspeed (m/s)."""
 
     @property
+    def heading_rad(self) -> float:
+        """Compass heading in radians (clockwise from north, as ``vehicles`` takes it)."""
+        return math.radians(self.heading_deg)
+
+    @property
     def yaw_enu_rad(self) -> float:
         """Heading as an ENU yaw (rad, counter-clockwise from east)."""
         return compass_to_enu_yaw(self.heading_deg)
@@ -398,6 +403,11 @@ class UgvStart(SpecModel):
     """Compass heading (deg, clockwise from north)."""
     speed: NonNegFloat = 0.0
     """Initial speed (m/s)."""
+
+    @property
+    def heading_rad(self) -> float:
+        """Compass heading in radians (clockwise from north, as ``vehicles`` takes it)."""
+        return math.radians(self.heading_deg)
 
     @property
     def yaw_enu_rad(self) -> float:

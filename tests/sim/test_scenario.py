@@ -221,6 +221,7 @@ def test_degrees_become_radians_in_enu():
     uav = s.vehicles[0]
     # heading 30 deg (clockwise from north) points east-north-east: ENU yaw 60 deg
     yaw = uav.start.yaw_enu_rad
+    assert uav.start.heading_rad == pytest.approx(math.radians(30.0))
     assert yaw == pytest.approx(math.radians(60.0), abs=1e-12)
     assert np.allclose(
         [math.cos(yaw), math.sin(yaw)], [math.sin(math.radians(30)), math.cos(math.radians(30))]
@@ -415,6 +416,15 @@ BAD = {
     "unknown_key_top": (
         "durration = 5.0\n" + UAV,
         "durration = 5.0: unknown key; did you mean 'duration'?",
+    ),
+    "key_at_the_wrong_level": (
+        'turbulence = "light"\n' + UAV,
+        "turbulence = 'light': unknown key here; did you mean 'environment.turbulence'?",
+    ),
+    "nested_key_at_the_wrong_level": (
+        UAV + "camera = { rate_hz = 5.0 }\n",
+        "vehicles[0].camera.rate_hz = 5.0: unknown key here; did you mean "
+        "'vehicles[].camera.trigger.rate_hz'?",
     ),
     "unknown_key_no_match": (
         "zzz = 1\n" + UAV,
