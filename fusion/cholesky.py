@@ -250,3 +250,181 @@ def solve_lower_transpose(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, b: np.
         inv = 1.0 / Lx[p0]
         for c in range(m):
             b[j, c] *= inv
+
+
+@nb.njit(cache=True, nogil=True)
+def supernodal_symbolic(Lp: np.ndarray, Li: np.ndarray, sn: np.ndarray):
+    """Dense-block layout and update lists of a supernodal factorisation.
+
+    Supernode ``s`` (columns ``f..l``, ``w = l - f + 1``) has rows ``R_s`` = the rows of column
+    ``f`` (``h`` of them, the first ``w`` being ``f..l``); its values are stored as a dense
+    row-major ``(h, w)`` block at ``X[xoff[s] : xoff[s] + h*w]``.
+
+    Returns
+    -------
+    sn_of : (n,) int64
+        Supernode of each column.
+    xoff : (ns+1,) int64
+        Block offsets.
+    up_ptr : (ns+1,) int64
+        For target supernode ``s``, updates ``up_ptr[s] .. up_ptr[s+1]-1``.
+    up_d, up_p1, up_p2 : int64 arrays
+        Each update: source supernode ``d`` and the range ``[p1, p2)`` of rows of ``R_d`` that
+        fall in the columns of ``s`` (rows ``R_d[p1:]`` are updated).
+    """
+    n = Lp.size - 1
+    ns = sn.size - 1
+    sn_of = np.empty(n, dtype=np.int64)
+    xoff = np.zeros(ns + 1, dtype=np.int64)
+    for s in range(ns):
+        f = sn[s]
+        w = sn[s + 1] - f
+        h = Lp[f + 1] - Lp[f]
+        xoff[s + 1] = xoff[s] + h * w
+        for t in range(f, f + w):
+            sn_of[t] = s
+    counts = np.zeros(ns, dtype=np.int64)
+    for d in range(ns):
+        f = sn[d]
+        w = sn[d + 1] - f
+        q0 = Lp[f]
+        h = Lp[f + 1] - q0
+        p = w
+        while p < h:
+            t = sn_of[Li[q0 + p]]
+            counts[t] += 1
+            while p < h and sn_of[Li[q0 + p]] == t:
+                p += 1
+    up_ptr = np.zeros(ns + 1, dtype=np.int64)
+    for s in range(ns):
+        up_ptr[s + 1] = up_ptr[s] + counts[s]
+    m = up_ptr[ns]
+    up_d = np.empty(m, dtype=np.int64)
+    up_p1 = np.empty(m, dtype=np.int64)
+    up_p2 = np.empty(m, dtype=np.int64)
+    nxt = up_ptr[:-1].copy()
+    for d in range(ns):
+        f = sn[d]
+        w = sn[d + 1] - f
+        q0 = Lp[f]
+        h = Lp[f + 1] - q0
+        p = w
+        while p < h:
+            t = sn_of[Li[q0 + p]]
+            p1 = p
+            while p < h and sn_of[Li[q0 + p]] == t:
+                p += 1
+            k = nxt[t]
+            up_d[k] = d
+            up_p1[k] = p1
+            up_p2[k] = p
+            nxt[t] = k + 1
+    return sn_of, xoff, up_ptr, up_d, up_p1, up_p2
+
+
+# Reassociation lets LLVM vectorise the dot products; no NaN/Inf assumptions are made.
+_FAST = {"reassoc", "contract"}
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
+def supernodal_cholesky(
+    Ap: np.ndarray,
+    Ai: np.ndarray,
+    Ax: np.ndarray,
+    Lp: np.ndarray,
+    Li: np.ndarray,
+    sn: np.ndarray,
+    xoff: np.ndarray,
+    up_ptr: np.ndarray,
+    up_d: np.ndarray,
+    up_p1: np.ndarray,
+    up_p2: np.ndarray,
+    Lx: np.ndarray,
+    tol: float,
+):
+    """Supernodal left-looking numeric Cholesky; writes the simplicial ``Lx``.
+
+    Same contract and return value as :func:`numeric_cholesky` (status -1 on success, else the
+    failing column with its pivot and diagonal).
+    """
+    n = Lp.size - 1
+    ns = sn.size - 1
+    X = np.zeros(xoff[ns], dtype=np.float64)
+    rel = np.full(n, -1, dtype=np.int64)
+    worst = np.inf
+    for s in range(ns):
+        f = sn[s]
+        w = sn[s + 1] - f
+        q0 = Lp[f]
+        h = Lp[f + 1] - q0
+        Xs = X[xoff[s] : xoff[s + 1]].reshape(h, w)
+        for r in range(h):
+            rel[Li[q0 + r]] = r
+        # assemble A (rows >= column) into the block
+        adiag = np.empty(w, dtype=np.float64)
+        for t in range(w):
+            j = f + t
+            adiag[t] = 0.0
+            for p in range(Ap[j], Ap[j + 1]):
+                i = Ai[p]
+                if i >= j:
+                    Xs[rel[i], t] = Ax[p]
+                    if i == j:
+                        adiag[t] = Ax[p]
+        # updates from descendants
+        for u in range(up_ptr[s], up_ptr[s + 1]):
+            d = up_d[u]
+            p1 = up_p1[u]
+            p2 = up_p2[u]
+            fd = sn[d]
+            wd = sn[d + 1] - fd
+            qd = Lp[fd]
+            hd = Lp[fd + 1] - qd
+            Xd = X[xoff[d] : xoff[d + 1]].reshape(hd, wd)
+            nr = hd - p1
+            nc = p2 - p1
+            for a in range(nr):
+                ia = p1 + a
+                ra = rel[Li[qd + ia]]
+                for b in range(min(a + 1, nc)):
+                    ib = p1 + b
+                    acc = 0.0
+                    for t in range(wd):
+                        acc += Xd[ia, t] * Xd[ib, t]
+                    Xs[ra, Li[qd + ib] - f] -= acc
+        # dense Cholesky of the diagonal block (lower, row-major), with the pivot check
+        for j in range(w):
+            dj = Xs[j, j]
+            for v in range(j):
+                dj -= Xs[j, v] * Xs[j, v]
+            aj = adiag[j]
+            if not (dj > tol * aj) or not (aj > 0.0):
+                for r in range(h):
+                    rel[Li[q0 + r]] = -1
+                return f + j, dj, aj
+            rl = dj / aj
+            if rl < worst:
+                worst = rl
+            ljj = np.sqrt(dj)
+            Xs[j, j] = ljj
+            inv = 1.0 / ljj
+            for i in range(j + 1, w):
+                acc = Xs[i, j]
+                for v in range(j):
+                    acc -= Xs[i, v] * Xs[j, v]
+                Xs[i, j] = acc * inv
+        # below-diagonal rows: X_B <- X_B L_SS^{-T} (row-wise forward substitution)
+        for i in range(w, h):
+            for t in range(w):
+                acc = Xs[i, t]
+                for v in range(t):
+                    acc -= Xs[i, v] * Xs[t, v]
+                Xs[i, t] = acc / Xs[t, t]
+        for r in range(h):
+            rel[Li[q0 + r]] = -1
+        # copy out to the simplicial storage: column f+t has rows R_s[t:]
+        for t in range(w):
+            base = Lp[f + t]
+            for r in range(t, h):
+                Lx[base + r - t] = Xs[r, t]
+    return -1, worst, 0.0

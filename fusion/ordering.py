@@ -24,6 +24,8 @@ from fusion.errors import FusionValueError
 __all__ = ["adjacency_from_pattern", "nested_dissection"]
 
 _LEAF = 24
+_MULTI = 400  # subsets at least this large try several split directions
+_ANGLES = (np.pi / 4, np.pi / 2, 3 * np.pi / 4)
 
 
 def adjacency_from_pattern(
@@ -74,15 +76,21 @@ def _boundary(graph: sp.csr_matrix, side: np.ndarray, label: np.ndarray, other: 
     return side[hit]
 
 
-def _geometric_key(xyz: np.ndarray, subset: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
+def _geometric_keys(xyz: np.ndarray, subset: np.ndarray, graph: sp.csr_matrix) -> list[np.ndarray]:
+    """Projections on the principal axis and on directions in the two main principal axes."""
     x = xyz[subset]
     x = x - x.mean(axis=0)
-    cov = x.T @ x
-    _, vec = np.linalg.eigh(cov)
-    return x @ vec[:, -1]
+    _, vec = np.linalg.eigh(x.T @ x)
+    a, b = vec[:, -1], vec[:, -2]
+    if subset.size < _MULTI:
+        return [x @ a]
+    dirs = [a] + [np.cos(t) * a + np.sin(t) * b for t in _ANGLES]
+    return [x @ d for d in dirs]
 
 
-def _graph_key(xyz: np.ndarray | None, subset: np.ndarray, graph: sp.csr_matrix) -> np.ndarray:
+def _graph_keys(
+    xyz: np.ndarray | None, subset: np.ndarray, graph: sp.csr_matrix
+) -> list[np.ndarray]:
     sub = graph[subset][:, subset]
     start = 0
     for _ in range(2):  # pseudo-peripheral node by repeated BFS
@@ -90,7 +98,7 @@ def _graph_key(xyz: np.ndarray | None, subset: np.ndarray, graph: sp.csr_matrix)
         start = int(order[-1])
     dist = shortest_path(sub, indices=start, unweighted=True, directed=False)
     dist = np.where(np.isfinite(dist), dist, dist[np.isfinite(dist)].max() + 1.0)
-    return dist
+    return [dist]
 
 
 def nested_dissection(graph: sp.csr_matrix, xyz: np.ndarray | None = None) -> np.ndarray:
@@ -116,9 +124,9 @@ def nested_dissection(graph: sp.csr_matrix, xyz: np.ndarray | None = None) -> np
             raise FusionValueError(
                 f"node_xyz: expected a finite ({N}, d) array, got shape {xyz.shape}"
             )
-        keyfun = _geometric_key
+        keyfun = _geometric_keys
     else:
-        keyfun = _graph_key
+        keyfun = _graph_keys
     graph = graph.tocsr()
     label = np.full(N, -1, dtype=np.int8)
     out = np.empty(N, dtype=np.int64)
@@ -130,21 +138,23 @@ def nested_dissection(graph: sp.csr_matrix, xyz: np.ndarray | None = None) -> np
         if m <= _LEAF:
             out[lo : lo + m] = subset
             continue
-        key = keyfun(xyz, subset, graph)
-        order = np.argsort(key, kind="stable")
-        left = subset[order[: m // 2]]
-        right = subset[order[m // 2 :]]
-        label[left] = 0
-        label[right] = 1
-        sep_l = _boundary(graph, left, label, 1)
-        sep_r = _boundary(graph, right, label, 0)
-        label[subset] = -1
-        if sep_l.size <= sep_r.size:
-            sep = sep_l
-            left = np.setdiff1d(left, sep, assume_unique=True)
-        else:
-            sep = sep_r
-            right = np.setdiff1d(right, sep, assume_unique=True)
+        best = None
+        for key in keyfun(xyz, subset, graph):
+            order = np.argsort(key, kind="stable")
+            lft = subset[order[: m // 2]]
+            rgt = subset[order[m // 2 :]]
+            label[lft] = 0
+            label[rgt] = 1
+            sep_l = _boundary(graph, lft, label, 1)
+            sep_r = _boundary(graph, rgt, label, 0)
+            label[subset] = -1
+            if sep_l.size <= sep_r.size:
+                cand = (sep_l.size, np.setdiff1d(lft, sep_l, assume_unique=True), rgt, sep_l)
+            else:
+                cand = (sep_r.size, lft, np.setdiff1d(rgt, sep_r, assume_unique=True), sep_r)
+            if best is None or cand[0] < best[0]:
+                best = cand
+        _, left, right, sep = best
         if left.size == 0 or right.size == 0:  # degenerate split (e.g. a clique): stop here
             out[lo : lo + m] = subset
             continue

@@ -38,11 +38,13 @@ from fusion.cholesky import (
     numeric_cholesky,
     solve_lower,
     solve_lower_transpose,
+    supernodal_cholesky,
+    supernodal_symbolic,
     symbolic_cholesky,
 )
 from fusion.errors import FusionValueError, NotObservableError
 from fusion.ordering import adjacency_from_pattern, nested_dissection
-from fusion.selinv import takahashi
+from fusion.selinv import supernodes, takahashi, takahashi_supernodal
 
 __all__ = ["DEFAULT_PIVOT_TOL", "DEFAULT_SYMMETRY_TOL", "Factor", "SparseRecovery"]
 
@@ -74,6 +76,10 @@ class SparseRecovery:
         Relative pivot tolerance of the singularity check (see the module docstring).
     symmetry_tol : float
         Relative tolerance of the symmetry check of the values.
+    supernodal : bool
+        Use the supernodal kernels (dense blocks over fundamental supernodes) for the numeric
+        factorisation and the selected inversion (default); ``False`` selects the simplicial
+        column-by-column kernels (same results, slower on large meshes).
 
     Attributes
     ----------
@@ -94,6 +100,7 @@ class SparseRecovery:
         *,
         pivot_tol: float = DEFAULT_PIVOT_TOL,
         symmetry_tol: float = DEFAULT_SYMMETRY_TOL,
+        supernodal: bool = True,
     ) -> None:
         if not isinstance(n, int | np.integer) or n < 1:
             raise FusionValueError(f"n: expected a positive integer, got {n!r}")
@@ -191,6 +198,13 @@ class SparseRecovery:
         self.parent = _readonly(parent)
         self._Lp, self._Li, self._Rp, self._Rpos, self._Rcol = Lp, Li, Rp, Rpos, Rcol
         self.nnz_L = int(Lp[-1])
+        self.supernodal = bool(supernodal)
+        self._sn = supernodes(Lp, parent)
+        self.n_supernodes = int(self._sn.size - 1)
+        if self.supernodal:
+            _, self._xoff, self._up_ptr, self._up_d, self._up_p1, self._up_p2 = supernodal_symbolic(
+                Lp, Li, self._sn
+            )
         # where each pattern entry of the ORIGINAL matrix sits in L's storage (lower triangle)
         self._zmap = locate(Lp, Li, np.maximum(pr, pc), np.minimum(pr, pc))
         self._zdiag = Lp[:-1][pinv]  # position of the diagonal of original state i
@@ -257,19 +271,36 @@ class SparseRecovery:
             Ax = Ax.copy()
             Ax[self._Adiag] += shift
         Lx = np.empty(self.nnz_L, dtype=np.float64)
-        status, pivot, ajj = numeric_cholesky(
-            self._Ap,
-            self._Ai,
-            Ax,
-            self.size,
-            self._Lp,
-            self._Li,
-            self._Rp,
-            self._Rpos,
-            self._Rcol,
-            Lx,
-            self.pivot_tol,
-        )
+        if self.supernodal:
+            status, pivot, ajj = supernodal_cholesky(
+                self._Ap,
+                self._Ai,
+                Ax,
+                self._Lp,
+                self._Li,
+                self._sn,
+                self._xoff,
+                self._up_ptr,
+                self._up_d,
+                self._up_p1,
+                self._up_p2,
+                Lx,
+                self.pivot_tol,
+            )
+        else:
+            status, pivot, ajj = numeric_cholesky(
+                self._Ap,
+                self._Ai,
+                Ax,
+                self.size,
+                self._Lp,
+                self._Li,
+                self._Rp,
+                self._Rpos,
+                self._Rcol,
+                Lx,
+                self.pivot_tol,
+            )
         if status >= 0:
             state = int(self.perm[status])
             node, comp = divmod(state, self.n)
@@ -354,7 +385,11 @@ class Factor:
     def _selinv(self) -> np.ndarray:
         Z = self._Z
         if Z is None:
-            Z = takahashi(self.recovery._Lp, self.recovery._Li, self.Lx)
+            r = self.recovery
+            if r.supernodal:
+                Z = takahashi_supernodal(r._Lp, r._Li, self.Lx, r._sn)
+            else:
+                Z = takahashi(r._Lp, r._Li, self.Lx)
             Z.setflags(write=False)
             object.__setattr__(self, "_Z", Z)
         return Z

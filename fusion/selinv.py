@@ -76,3 +76,149 @@ def takahashi(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray) -> np.ndarray:
             pos[Li[p0 + 1 + b]] = -1
         Zx[p0] = (inv - s) * inv
     return Zx
+
+
+@nb.njit(cache=True, nogil=True)
+def supernodes(Lp: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Fundamental supernode partition of a Cholesky factor's columns.
+
+    Columns ``t`` and ``t+1`` share a supernode when ``parent[t] == t+1`` and column ``t`` has
+    exactly one more entry than column ``t+1`` (its structure is ``{t+1}`` plus that of
+    ``t+1``).
+
+    Returns
+    -------
+    (ns+1,) int64
+        Supernode ``s`` holds columns ``sn[s] .. sn[s+1]-1``.
+    """
+    n = Lp.size - 1
+    out = np.empty(n + 1, dtype=np.int64)
+    ns = 0
+    out[0] = 0
+    for t in range(n - 1):
+        same = parent[t] == t + 1 and (Lp[t + 1] - Lp[t]) == (Lp[t + 2] - Lp[t + 1]) + 1
+        if not same:
+            ns += 1
+            out[ns] = t + 1
+    ns += 1
+    out[ns] = n
+    return out[: ns + 1].copy()
+
+
+_FAST = {"reassoc", "contract"}  # vectorised reductions; no NaN/Inf assumptions
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
+def takahashi_supernodal(
+    Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, sn: np.ndarray
+) -> np.ndarray:
+    """Supernodal selected inversion; same result as :func:`takahashi`.
+
+    For a supernode ``S`` (columns ``f..l``) with below-diagonal rows ``B``, dense blocks
+    ``L_SS`` (lower triangular) and ``L_BS``, and ``W = L_BS L_SS^{-1}``:
+
+        Z_BS = -Z_BB W,        Z_SS = L_SS^{-T} L_SS^{-1} - W^T Z_BS
+
+    ``Z_BB`` is gathered from the already computed columns of the ancestors.  All dense
+    products are contiguous dot products (no BLAS call, so no thread oversubscription).
+
+    Parameters
+    ----------
+    Lp, Li, Lx : simplicial factor (see :func:`takahashi`).
+    sn : (ns+1,) int64
+        Supernode partition from :func:`supernodes`.
+
+    Returns
+    -------
+    (nnzL,) float64
+        ``Zx`` aligned with ``Lx``.
+    """
+    n = Lp.size - 1
+    Zx = np.zeros(Lx.size, dtype=np.float64)
+    pos = np.full(n, -1, dtype=np.int64)
+    ns = sn.size - 1
+    for s in range(ns - 1, -1, -1):
+        f = sn[s]
+        w = sn[s + 1] - f
+        last = f + w - 1
+        b0 = Lp[last] + 1
+        nb_ = Lp[last + 1] - b0
+        LS = np.zeros((w, w))
+        LBT = np.empty((w, nb_))
+        for t in range(w):
+            base = Lp[f + t]
+            for u in range(t, w):
+                LS[u, t] = Lx[base + u - t]
+            off = base + w - t
+            for b in range(nb_):
+                LBT[t, b] = Lx[off + b]
+        # Linv = L_SS^{-1} (lower triangular), row by row
+        Linv = np.zeros((w, w))
+        for u in range(w):
+            for v in range(u):
+                c = LS[u, v]
+                if c != 0.0:
+                    for t in range(v + 1):
+                        Linv[u, t] -= c * Linv[v, t]
+            Linv[u, u] += 1.0
+            d = 1.0 / LS[u, u]
+            for t in range(u + 1):
+                Linv[u, t] *= d
+        # ZSS = Linv^T Linv (+ W^T Z_BB W below)
+        ZSS = np.zeros((w, w))
+        for v in range(w):
+            for u in range(v + 1):
+                cu = Linv[v, u]
+                if cu != 0.0:
+                    for t in range(v + 1):
+                        ZSS[u, t] += cu * Linv[v, t]
+        if nb_ > 0:
+            # WT = (L_BS Linv)^T: WT[t, :] = sum_{v >= t} Linv[v, t] * LBT[v, :]
+            WT = np.zeros((w, nb_))
+            for t in range(w):
+                for v in range(t, w):
+                    c = Linv[v, t]
+                    for b in range(nb_):
+                        WT[t, b] += c * LBT[v, b]
+            ZBB = np.empty((nb_, nb_))
+            for b in range(nb_):
+                pos[Li[b0 + b]] = b
+            rmax = Li[b0 + nb_ - 1]
+            for a in range(nb_):
+                k = Li[b0 + a]
+                qk = Lp[k]
+                ZBB[a, a] = Zx[qk]
+                for q in range(qk + 1, Lp[k + 1]):
+                    i = Li[q]
+                    if i > rmax:
+                        break
+                    bb = pos[i]
+                    if bb >= 0:
+                        z = Zx[q]
+                        ZBB[bb, a] = z
+                        ZBB[a, bb] = z
+            for b in range(nb_):
+                pos[Li[b0 + b]] = -1
+            # ZBST[t, b] = (Z_BB W)[b, t] = dot(ZBB[b, :], WT[t, :])
+            ZBST = np.empty((w, nb_))
+            for t in range(w):
+                for b in range(nb_):
+                    acc = 0.0
+                    for a in range(nb_):
+                        acc += ZBB[b, a] * WT[t, a]
+                    ZBST[t, b] = acc
+            for u in range(w):
+                for t in range(u, w):
+                    acc = 0.0
+                    for b in range(nb_):
+                        acc += WT[t, b] * ZBST[u, b]
+                    ZSS[t, u] += acc
+            for t in range(w):
+                off = Lp[f + t] + w - t
+                for b in range(nb_):
+                    Zx[off + b] = -ZBST[t, b]
+        for t in range(w):
+            base = Lp[f + t]
+            for u in range(t, w):
+                Zx[base + u - t] = ZSS[u, t]
+    return Zx

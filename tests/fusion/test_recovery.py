@@ -60,9 +60,10 @@ def _dense_checks(Y: sp.csc_matrix, F, rng) -> None:
 @pytest.mark.parametrize("kind", ["ring", "icosphere"])
 @pytest.mark.parametrize("n", [1, 3])
 @pytest.mark.parametrize("geometric", [True, False])
-def test_recovery_matches_dense(kind: str, n: int, geometric: bool) -> None:
+@pytest.mark.parametrize("supernodal", [True, False])
+def test_recovery_matches_dense(kind: str, n: int, geometric: bool, supernodal: bool) -> None:
     xyz, _, Y, rng = _random_problem(kind, n, seed=10 * n + geometric + (kind == "ring"))
-    rec = SparseRecovery(Y.indptr, Y.indices, n, xyz if geometric else None)
+    rec = SparseRecovery(Y.indptr, Y.indices, n, xyz if geometric else None, supernodal=supernodal)
     assert np.array_equal(np.sort(rec.perm), np.arange(Y.shape[0]))
     _dense_checks(Y, rec.factor(Y.data), rng)
 
@@ -129,7 +130,9 @@ def test_property_ring_matches_dense(N: int, n: int, seed: int, n_obs: int) -> N
         edge_blocks(len(edges), n, rng),
         node_blocks(N, n, rng.integers(0, N, n_obs), rng),
     )
-    rec = SparseRecovery(Y.indptr, Y.indices, n, xyz if seed % 2 else None)
+    rec = SparseRecovery(
+        Y.indptr, Y.indices, n, xyz if seed % 2 else None, supernodal=bool(seed % 3)
+    )
     _dense_checks(Y, rec.factor(Y.data), rng)
 
 
@@ -138,13 +141,14 @@ def test_property_ring_matches_dense(N: int, n: int, seed: int, n_obs: int) -> N
 
 @pytest.mark.parametrize("kind", ["ring", "icosphere"])
 @pytest.mark.parametrize("n", [1, 3])
-def test_consistency_only_prior_is_refused(kind: str, n: int) -> None:
+@pytest.mark.parametrize("supernodal", [True, False])
+def test_consistency_only_prior_is_refused(kind: str, n: int, supernodal: bool) -> None:
     xyz, edges = _mesh(kind)
     N = xyz.shape[0]
     Y = information_matrix(N, n, edges, edge_blocks(len(edges), n), np.zeros((N, n, n)))
     D = Y.toarray()
     assert np.linalg.matrix_rank(D) == (N - 1) * n
-    rec = SparseRecovery(Y.indptr, Y.indices, n, xyz)
+    rec = SparseRecovery(Y.indptr, Y.indices, n, xyz, supernodal=supernodal)
     with pytest.raises(NotObservableError, match="not observable"):
         rec.factor(Y.data)
 
@@ -179,13 +183,16 @@ def test_one_observation_makes_it_observable() -> None:
     )
 
 
-def test_indefinite_matrix_is_rejected() -> None:
-    xyz, _, Y, _ = _random_problem("ring", 1, seed=7)
-    data = Y.data.copy()
+@pytest.mark.parametrize("supernodal", [True, False])
+def test_indefinite_matrix_is_rejected(supernodal: bool) -> None:
+    xyz, _, Y, _ = _random_problem("icosphere", 1, seed=7)
+    rec = SparseRecovery(Y.indptr, Y.indices, 1, xyz, supernodal=supernodal)
     diag = np.flatnonzero(Y.indices == np.repeat(np.arange(Y.shape[0]), np.diff(Y.indptr)))
-    data[diag[5]] = -50.0
-    with pytest.raises(FusionValueError, match="not positive semi-definite"):
-        SparseRecovery(Y.indptr, Y.indices, 1, xyz).factor(data)
+    for where, value in ((5, -50.0), (int(rec.perm[-1]), 1e-3)):
+        data = Y.data.copy()
+        data[diag[where]] = value  # a negative diagonal, or a last pivot driven negative
+        with pytest.raises(FusionValueError, match="not positive semi-definite"):
+            rec.factor(data)
 
 
 # --------------------------------------------------------------------------- bad input
