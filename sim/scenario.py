@@ -45,7 +45,7 @@ from sim.scenario_base import (
 )
 from sim.scenario_settings import Environment, Fusion, Network, Outputs, ResolvedLink
 from sim.scenario_vehicles import ArcLeg, ArcsMission, Uav, Ugv, Vehicle
-from sim.scenario_world import PROFILED_KINDS, World, WorldObject
+from sim.scenario_world import CLUTTER_ID_PREFIX, PROFILED_KINDS, World, WorldObject
 
 #: Version of the scenario format described by this module.
 FORMAT_VERSION = 1
@@ -239,6 +239,14 @@ class Scenario(SpecModel):
                         ("vehicles", i, "id"),
                         v.id,
                         f"a unique id; vehicles[{first[v.id]}] has it too",
+                    )
+                )
+            elif v.id.startswith(CLUTTER_ID_PREFIX):
+                issues.append(
+                    Issue(
+                        ("vehicles", i, "id"),
+                        v.id,
+                        f"an id not starting '{CLUTTER_ID_PREFIX}' (reserved for clutter)",
                     )
                 )
             elif v.id in object_ids:

@@ -458,6 +458,10 @@ BAD = {
         CYL + UAV.replace("uav1", "cyl1"),
         "vehicles[0].id = 'cyl1': expected an id no world object uses",
     ),
+    "vehicle_id_reserved": (
+        UAV.replace("uav1", "clutter_1"),
+        "vehicles[0].id = 'clutter_1': expected an id not starting 'clutter_'",
+    ),
     "unknown_target": (
         CYL + UAV + 'mission = { target = "cyl9" }\n',
         "vehicles[0].mission.target = 'cyl9': expected the id of a world object, one of ['cyl1'] "
