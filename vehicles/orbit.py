@@ -16,7 +16,7 @@ the target with the pinhole model, the fraction of the lap in view.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -168,6 +168,7 @@ def plan_orbit(
     radius_tolerance: float = 0.03,
     height_tolerance: float = 2.0,
     n_samples: int = 360,
+    bank_margin: float = math.radians(5.0),
 ) -> OrbitPlan:
     """Plan the matched orbit; raise :class:`InfeasibleOrbitError` with the reason if none.
 
@@ -193,6 +194,11 @@ def plan_orbit(
         Expected radius (fraction) and height (m) tracking errors for the elevation band.
     n_samples : int
         Samples per lap for the wind and in-view predictions.
+    bank_margin : float
+        When the planner chooses the orbit (``radius``, ``height`` and ``bank`` not given, or
+        only ``height``), the lap's largest bank stays this far (rad) below ``max_bank`` so
+        the guidance has bank authority left to hold the circle. Explicit ``radius`` / ``bank``
+        requests are checked against ``max_bank`` itself.
     """
     limits = limits or AircraftLimits()
     if not (isinstance(airspeed, int | float) and math.isfinite(airspeed) and airspeed > 0):
@@ -285,10 +291,16 @@ def plan_orbit(
                     f"no orbit at height {height:.0f} m keeps the target centred at "
                     f"{airspeed:.0f} m/s with a {math.degrees(mount.depression):.0f} deg depression"
                 )
+        if not 0.0 <= bank_margin < limits.max_bank:
+            raise VehicleValueError(
+                f"bank_margin must be in [0, max_bank) rad, got {bank_margin!r}"
+            )
+        auto = replace(limits, max_bank=limits.max_bank - bank_margin)
         last: InfeasibleOrbitError | None = None
         for rr in cands:
             try:
                 hh = height_of_radius(rr)
+                _check(airspeed, rr, hh, w, lam, auto, mount, n_samples)
                 vg, banks, nz, vmin = _check(airspeed, rr, hh, w, lam, limits, mount, n_samples)
             except InfeasibleOrbitError as exc:
                 last = exc

@@ -235,26 +235,33 @@ class UAV:
         # (millimetre) difference between JSBSim's sea level and the WGS-84 ellipsoid
         f["ic/h-sl-ft"] = float(h) / FT
         f["ic/h-sl-ft"] = float(h) / FT + (float(h) / FT - f["ic/geod-alt-ft"])
-        f["ic/psi-true-rad"] = heading
+        # attitude, the horizontal wind (JSBSim takes it through magnitude and the direction
+        # it blows towards; ic/vw-north-fps etc. do not reach the atmosphere), then the ground
+        # velocity = air velocity (level, along the heading) + wind
         f["ic/phi-rad"] = 0.0
-        f["ic/vw-north-fps"] = self.wind_enu[1] / FT
-        f["ic/vw-east-fps"] = self.wind_enu[0] / FT
-        f["ic/vw-down-fps"] = -self.wind_enu[2] / FT
-        f["ic/vt-fps"] = v / FT
-        f["ic/alpha-rad"] = alpha
-        f["ic/gamma-rad"] = 0.0
-        f["ic/beta-rad"] = 0.0
+        f["ic/theta-rad"] = alpha
+        f["ic/psi-true-rad"] = heading
+        w = self.wind_enu
+        f["ic/vw-mag-fps"] = math.hypot(w[0], w[1]) / FT
+        f["ic/vw-dir-deg"] = math.degrees(math.atan2(w[0], w[1]))
+        f["ic/vn-fps"] = (v * math.cos(heading) + w[1]) / FT
+        f["ic/ve-fps"] = (v * math.sin(heading) + w[0]) / FT
+        f["ic/vd-fps"] = -w[2] / FT
         f["ic/p-rad_sec"] = 0.0
         f["ic/q-rad_sec"] = 0.0
         f["ic/r-rad_sec"] = 0.0
+
+    def _run_ic(self) -> None:
+        if not self.fdm.run_ic():
+            raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
+        self.set_wind(self.wind_enu)
 
     def _initialise(self, start, heading: float, v: float) -> dict:
         """Spin the propeller up, fly level until steady (the trim), then restart there."""
         cfg = self.config
         f = self.fdm
         self._set_ic(start, heading, v, cfg.trim_alpha)
-        if not f.run_ic():
-            raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
+        self._run_ic()
         if cfg.piston:
             f["propulsion/set-running"] = -1
             f["fcs/mixture-cmd-norm"] = 1.0
@@ -278,8 +285,7 @@ class UAV:
             thr = self.autopilot.speed.integral
             ail = self.autopilot.roll.integral
             self._set_ic(start, heading, v, alpha)
-            if not f.run_ic():
-                raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
+            self._run_ic()
             self.autopilot.preload(elev, thr, theta, ail)
             self._w[0].set_double_value(self.config.gains.aileron_sign * ail)
             self._w[1].set_double_value(self.config.gains.elevator_sign * elev)
@@ -300,8 +306,7 @@ class UAV:
         res["wdot"] = f["accelerations/wdot-ft_sec2"] * FT
         # restart at the start point in that trim
         self._set_ic(start, heading, v, alpha)
-        if not f.run_ic():
-            raise VehicleError(f"JSBSim run_ic failed for {self.aircraft!r}")
+        self._run_ic()
         self.autopilot.preload(elev, thr, theta, ail)
         w_ail, el, rud, th = self._w
         el.set_double_value(res["elevator"])

@@ -48,8 +48,15 @@ def test_left_mount_flies_counter_clockwise():
 def test_default_is_smallest_feasible_radius():
     lim = AircraftLimits(max_bank=math.radians(40.0))
     p = plan_orbit(35.0, MOUNT, CAM, lim)
-    assert math.degrees(abs(p.bank)) == pytest.approx(40.0, abs=0.5)
-    assert math.degrees(abs(p.bank)) <= 40.0
+    # the default 5 deg margin below max bank is left for the guidance
+    assert math.degrees(abs(p.bank)) == pytest.approx(35.0, abs=0.5)
+    assert math.degrees(abs(p.bank)) <= 35.0
+    p0 = plan_orbit(35.0, MOUNT, CAM, lim, bank_margin=0.0)
+    assert math.degrees(abs(p0.bank)) == pytest.approx(40.0, abs=0.5)
+    # in wind the largest bank of the lap obeys the margin
+    pw = plan_orbit(35.0, MOUNT, CAM, lim, wind=(5.0, 0.0))
+    assert math.degrees(pw.bank_band[1]) <= 35.0 + 1e-9
+    assert math.degrees(pw.bank_band[1]) == pytest.approx(35.0, abs=0.5)
 
 
 def test_wind_band_and_fov():

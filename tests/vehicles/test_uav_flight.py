@@ -123,6 +123,36 @@ def test_wind_and_turbulence(windy):
     assert np.max(m["nz"]) <= LIMITS.max_load_factor
     # the turbulence is really on: the bank wanders more than in calm air
     assert np.std(m["bank"]) > math.radians(0.5)
+    # the wind is really on: ground speed swings by about twice the wind around the lap
+    vg = np.array([s.ground_speed for s in _states if s.t > 90.0])
+    assert 8.0 < vg.max() - vg.min() < 13.0
+    assert np.mean(np.abs(m["airspeed"][-len(vg):] - V)) < 1.0
+
+
+def test_wind_initial_condition_is_in_the_air_mass():
+    uav = UAV(FRAME, start=(0.0, 0.0, 200.0), heading=0.0, wind_enu=(5.0, 0.0, 0.0))
+    s = uav.state
+    assert s.airspeed == pytest.approx(V, abs=0.3)
+    assert s.v_enu[0] == pytest.approx(5.0, abs=0.3) and s.v_enu[1] == pytest.approx(V, abs=0.3)
+
+
+@pytest.mark.parametrize(
+    "start, heading",
+    [((0.0, 0.0), 0.0), ((600.0, 0.0), math.pi / 2), ((0.0, 120.0), -math.pi / 2)],
+)
+def test_capture_from_any_start(start, heading):
+    """From the centre, from outside flying away, and inside against the orbit sense."""
+    plan = plan_orbit(V, MOUNT, CAMERA, LIMITS)
+    g = orbit_guidance((0.0, 0.0), plan.radius, plan.direction, plan.height, V)
+    uav = UAV(FRAME, start=(*start, plan.height), heading=heading, guidance=g)
+    d = []
+    for _ in range(int(120.0 / uav.control_dt)):
+        uav.step()
+        s = uav.state
+        d.append((s.t, math.hypot(s.p_enu[0], s.p_enu[1])))
+    d = np.array(d)
+    late = d[d[:, 0] > 75.0, 1]
+    assert np.max(np.abs(late - plan.radius)) < 0.03 * plan.radius
 
 
 def test_state_is_consistent_with_pymap3d(calm):
