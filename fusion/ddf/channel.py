@@ -111,13 +111,27 @@ class Stream:
         return self.version > self.acked or bool(self._dirty_d or self._dirty_y) or self.ack_due
 
     def touched(self) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-        """Sorted unique entries changed between the acked version and the current one."""
+        """Sorted unique entries changed between the acked version and the current one.
+
+        Incremental: while no new ack arrives, each new version merges only its own epoch into
+        the cached union, so a peer that stays silent for long costs O(union) per send, not
+        O(all epochs).
+        """
         c = self._cache
-        if c is not None and c[0] == self.version and c[1] == self.acked:
-            return c[2], c[3]
-        ds = [self._epochs[v][0] for v in range(self.acked + 1, self.version + 1)]
-        ys = [self._epochs[v][1] for v in range(self.acked + 1, self.version + 1)]
-        d, y = _union([a for a in ds if len(a)]), _union([a for a in ys if len(a)])
+        if c is not None and c[1] == self.acked:
+            if c[0] == self.version:
+                return c[2], c[3]
+            start, d_parts, y_parts = c[0] + 1, [c[2]], [c[3]]
+        else:
+            start, d_parts, y_parts = self.acked + 1, [], []
+        for v in range(start, self.version + 1):
+            ed, ey = self._epochs[v]
+            if len(ed):
+                d_parts.append(ed)
+            if len(ey):
+                y_parts.append(ey)
+        d = _union([a for a in d_parts if len(a)])
+        y = _union([a for a in y_parts if len(a)])
         self._cache = (self.version, self.acked, d, y)
         return d, y
 

@@ -124,7 +124,9 @@ def ci_fuse(
     Parameters
     ----------
     template : AngularProfile
-        Supplies the pattern (``indptr``, ``indices``, ``size``).
+        Supplies the pattern (``indptr``, ``indices``, ``size``) and, where it has one, the
+        pattern's sparse Cholesky (``template.pattern.recovery``) for ``log det``; otherwise
+        :func:`sparse_logdet` is used.
     prior_data : (nnz,) float64
         Common consistency prior on the pattern.
     a_data, b_data : (nnz,) float64
@@ -140,13 +142,18 @@ def ci_fuse(
     """
     size = int(template.size)
     indptr, indices = template.indptr, template.indices
+    recovery = getattr(getattr(template, "pattern", None), "recovery", None)
 
-    def mat(w: float) -> sp.csc_matrix:
-        return sp.csc_matrix(
-            (prior_data + w * a_data + (1.0 - w) * b_data, indices, indptr), shape=(size, size)
-        )
+    def logdet(w: float) -> float:
+        data = prior_data + w * a_data + (1.0 - w) * b_data
+        if recovery is None:
+            return sparse_logdet(sp.csc_matrix((data, indices, indptr), shape=(size, size)))
+        try:
+            return float(recovery.factor(data).logdet())
+        except NotObservableError:
+            return -math.inf
 
-    w, fw, fa, fb = ci_weight(lambda w: sparse_logdet(mat(w)), tol=tol)
+    w, fw, fa, fb = ci_weight(logdet, tol=tol)
     if fw == -math.inf:
         raise NotObservableError(
             "covariance intersection: both information matrices are singular for every weight"

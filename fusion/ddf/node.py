@@ -43,6 +43,30 @@ _KIND_CODE = {"channel": KIND_CHANNEL, "ci": KIND_CI}
 _U32 = 2**32 - 1
 
 
+SYM_RTOL = 1e-9
+"""Relative tolerance of the symmetry / non-negative-diagonal check on received values."""
+
+
+def _transpose_map(
+    indptr: NDArray, indices: NDArray, size: int
+) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+    """Position of the transposed entry of every pattern entry, and which entries are diagonal.
+
+    Returns
+    -------
+    tpos : (nnz,) int64
+    is_diag : (nnz,) bool
+    """
+    rows = np.asarray(indices, dtype=np.int64)
+    cols = np.repeat(np.arange(size, dtype=np.int64), np.diff(np.asarray(indptr)))
+    keys = cols * size + rows  # sorted: CSC with sorted row indices
+    tkeys = rows * size + cols
+    tpos = np.searchsorted(keys, tkeys)
+    if not np.array_equal(keys[np.minimum(tpos, len(keys) - 1)], tkeys):
+        raise FusionValueError("profile pattern is not structurally symmetric")
+    return tpos, rows == cols
+
+
 def mesh_fingerprint16(mesh: Mesh) -> bytes:
     """16 bytes identifying a mesh on the wire (hash of :attr:`Mesh.fingerprint`)."""
     return hashlib.blake2b(mesh.fingerprint.encode(), digest_size=16).digest()
@@ -116,6 +140,7 @@ class FusionNode:
         h.update(np.ascontiguousarray(t.indices, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(t.prior_data, dtype=np.float64).tobytes())
         self._model_fp = h.digest()
+        self._tpos, self._is_diag = _transpose_map(t.indptr, t.indices, self.size)
         self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
         self.retransmit_s = float(retransmit_s)
         self.ci_tol = float(ci_tol)
@@ -168,7 +193,7 @@ class FusionNode:
         for obj in self._objects.values():
             st = Stream(self.nnz, self.size, kind)
             st.mark_dirty(
-                np.flatnonzero(obj.t_data).astype(np.int32),
+                self._closed(np.flatnonzero(obj.t_data)),
                 np.flatnonzero(obj.t_y).astype(np.int32),
             )
             obj.streams[peer] = st
@@ -248,13 +273,17 @@ class FusionNode:
         obj = self._object(oid)
         dd = np.asarray(updated.data) - obj.profile.data
         dy = np.asarray(updated.y) - obj.profile.y
-        di = np.flatnonzero(dd).astype(np.int32)
+        di = self._closed(np.flatnonzero(dd))
         yi = np.flatnonzero(dy).astype(np.int32)
         obj.profile = updated
         obj.t_data[di] += dd[di]
         obj.t_y[yi] += dy[yi]
         for st in obj.streams.values():
             st.mark_dirty(di, yi)
+
+    def _closed(self, idx: NDArray) -> NDArray[np.int32]:
+        """Sorted unique pattern entries ``idx`` together with their transposes."""
+        return np.union1d(idx, self._tpos[idx]).astype(np.int32)
 
     # ------------------------------------------------------------------ sending
     def has_pending(self) -> bool:
@@ -404,6 +433,10 @@ class FusionNode:
                 f"node {self.node_id} holds {recv_version} of that stream "
                 f"(it never acknowledged {m.base})"
             )
+        if advance and len(m.data_idx):
+            self._check_symmetric(m, oid)
+        if obj is None and not m.carries_data:
+            return False  # an ack for an object never seen: nothing to track
         # ---- all checks passed: commit
         if obj is None:
             obj = self._object(oid)
@@ -419,11 +452,41 @@ class FusionNode:
             di, yi = m.data_idx, m.y_idx
             obj.t_data[di] += dd
             obj.t_y[yi] += dy
-            obj.profile.add_sparse(di, dd, yi, dy)
+            # indices validated unique and in range above: the O(k) update of
+            # AngularProfile.add_sparse without its re-validation
+            obj.profile.data[di] += dd
+            obj.profile.y[yi] += dy
             for peer, other in obj.streams.items():
                 if peer != m.sender:
                     other.mark_dirty(di, yi)
         return True
+
+    def _check_symmetric(self, m: Message, oid: int) -> None:
+        """Entries must come with their transposes, symmetric, with a non-negative diagonal."""
+        idx, val = m.data_idx, m.data_val
+        t = self._tpos[idx]
+        j = np.searchsorted(idx, t)
+        if not np.array_equal(idx.take(j, mode="clip"), t):
+            k = int(np.flatnonzero(idx.take(j, mode="clip") != t)[0])
+            raise WireFormatError(
+                f"message from {m.sender} on object {oid}: pattern entry {int(idx[k])} comes "
+                f"without its transposed entry {int(t[k])}"
+            )
+        scale = float(np.abs(val).max())
+        asym = np.abs(val - val[j])
+        if asym.max() > SYM_RTOL * scale:
+            k = int(np.argmax(asym))
+            raise WireFormatError(
+                f"message from {m.sender} on object {oid}: information matrix not symmetric at "
+                f"pattern entry {int(idx[k])} (value {val[k]!r}, transposed {val[j[k]]!r})"
+            )
+        d = val[self._is_diag[idx]]
+        if len(d) and d.min() < -SYM_RTOL * scale:
+            k = int(np.flatnonzero(self._is_diag[idx] & (val < -SYM_RTOL * scale))[0])
+            raise WireFormatError(
+                f"message from {m.sender} on object {oid}: negative diagonal information "
+                f"{val[k]!r} at pattern entry {int(idx[k])}; expected >= 0"
+            )
 
     # ---------------------------------------------------------------- reading
     def profile(self, object_id: int) -> AngularProfile:

@@ -252,3 +252,74 @@ def test_encode_rejects_out_of_range_fields():
     )
     with pytest.raises(WireFormatError, match="object_id=4294967296"):
         encode(m)
+
+
+def _with_values(raw: bytes, fn) -> bytes:
+    m = decode(raw)
+    vals = np.array(m.data_val, copy=True)
+    fn(m, vals)
+    return encode(
+        Message(
+            m.sender,
+            m.receiver,
+            m.object_id,
+            m.seq,
+            m.base,
+            m.ack,
+            m.kind,
+            m.n,
+            m.N,
+            m.mesh_fp,
+            m.model_fp,
+            m.data_idx,
+            vals,
+            m.y_idx,
+            m.y_val,
+        )
+    )
+
+
+def test_asymmetric_or_negative_information_rejected():
+    a, b = _pair()
+    raw = _first_message(a)
+    tpl = a._template
+    rows = tpl.indices
+    cols = np.repeat(np.arange(tpl.size), np.diff(tpl.indptr))
+
+    def skew(m, v):
+        k = int(np.flatnonzero(rows[m.data_idx] != cols[m.data_idx])[0])
+        v[k] += 0.5
+
+    def negdiag(m, v):
+        k = int(np.flatnonzero(rows[m.data_idx] == cols[m.data_idx])[0])
+        v[k] = -1.0
+
+    before = _snapshot(b)
+    with pytest.raises(WireFormatError, match="not symmetric at pattern entry"):
+        b.receive(_with_values(raw, skew))
+    with pytest.raises(WireFormatError, match="negative diagonal"):
+        b.receive(_with_values(raw, negdiag))
+    m = decode(raw)
+    keep = np.ones(len(m.data_idx), bool)
+    keep[int(np.flatnonzero(rows[m.data_idx] != cols[m.data_idx])[0])] = False
+    lopsided = Message(
+        m.sender,
+        m.receiver,
+        m.object_id,
+        m.seq,
+        m.base,
+        m.ack,
+        m.kind,
+        m.n,
+        m.N,
+        m.mesh_fp,
+        m.model_fp,
+        m.data_idx[keep],
+        m.data_val[keep],
+        m.y_idx,
+        m.y_val,
+    )
+    with pytest.raises(WireFormatError, match="without its transposed entry"):
+        b.receive(lopsided.to_bytes())
+    assert _same(before, _snapshot(b))
+    assert b.receive(raw) is True  # the genuine message still applies
