@@ -7,8 +7,8 @@ Figures:
 - ``bytes_vs_touched``: at N = 2562, message bytes against the number of touched mesh nodes.
 - ``msgs_per_s``: messages received per second (decode + checks + channel update + profile
   update, from bytes) at N = 2562 with <= 50 touched nodes per message, by a node with two
-  links (so each message is also queued for relay). ``encode_per_s``: the sender side
-  (outbox + encode).
+  links (so each message is also queued for relay); best of 3 passes over the same messages.
+  ``encode_per_s``: the sender side (outbox + encode).
 - ``converge_s``: simulated seconds until every node of a 3-node chain holds the centralised
   information (1e-9 relative) after one burst of observations at t = 0, with 100 ms latency
   and 30 % loss per link direction (median over seeds; ``converge_s_all`` lists them);
@@ -81,11 +81,13 @@ def bench_rate(rng, n_msgs: int) -> dict:
         for back in b0.outbox():  # acks back to a, so the next message is relative to this one
             if back.receiver == 0:
                 a.receive(back.to_bytes())
-    b = FusionNode(1, mesh, neighbours=[0, 2])
-    t0 = time.perf_counter()
-    for r in raw:
-        b.receive(r)
-    dt = time.perf_counter() - t0
+    dt = np.inf
+    for _ in range(3):  # best of 3 passes (the machine may be shared)
+        b = FusionNode(1, mesh, neighbours=[0, 2])
+        t0 = time.perf_counter()
+        for r in raw:
+            b.receive(r)
+        dt = min(dt, time.perf_counter() - t0)
     ref = b0.information(0)
     got = b.information(0)
     assert np.array_equal(ref[0], got[0]) and np.array_equal(ref[1], got[1])

@@ -27,6 +27,13 @@ Layout (version 1, little-endian, no padding)::
 
 A message of ``k`` pattern entries and ``j`` vector entries is ``74 + 12 k + 12 j`` bytes: it
 grows with the number of touched entries, never with the mesh size.
+
+:func:`decode` checks the framing (length, magic, version, CRC, counts, sorted indices, finite
+values). The receiving node then checks the addressing (receiver, sender, link kind), the mesh
+and model fingerprints, the object id, index ranges, the stream fields (``ack`` not ahead of
+what it sent, ``base`` not ahead of what it holds) and the content: the set of matrix entries
+must be closed under transposition, with symmetric values (relative ``1e-9``) and a
+non-negative diagonal.
 """
 
 from __future__ import annotations
