@@ -251,3 +251,56 @@ def test_nested_dissection_reduces_fill_on_icosphere() -> None:
     L_rand = np.linalg.cholesky(D[np.ix_(p, p)])
     nnz_rand = int(np.count_nonzero(np.abs(L_rand) > 1e-300))
     assert nnz_nd < 0.3 * nnz_rand
+
+
+# --------------------------------------------------------------------------- paper 6g
+
+
+def test_profile_estimate_matches_dense_at_2562() -> None:
+    """AngularProfile.estimate() (this recovery) equals the dense inverse to 1e-9, N = 2562."""
+    from fusion import AngularProfile, icosphere
+
+    rng = np.random.default_rng(62)
+    p = AngularProfile(icosphere(4), n=1, rc=0.05)
+    d = rng.standard_normal((3000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    p.observe(d, np.sin(2 * d[:, 0]) + 0.1 * rng.standard_normal(3000), 0.01)
+    est = p.estimate()
+    D = p.Y.toarray()
+    P = np.linalg.inv(D)
+    np.testing.assert_allclose(est.mean.ravel(), P @ p.y, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(est.var.ravel(), np.diag(P), rtol=1e-9)
+    assert est.logdet == pytest.approx(np.linalg.slogdet(D)[1], rel=1e-10)
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_sequential_kalman_updates_give_the_same_posterior(n: int) -> None:
+    """Covariance-form Kalman updates, one observation at a time, starting from the posterior of
+    the consistency prior plus the first observation, end at the information-form posterior."""
+    from fusion import AngularProfile, icosphere
+
+    rng = np.random.default_rng(70 + n)
+    mesh = icosphere(2)
+    p = AngularProfile(mesh, n=n, rc=0.2)
+    m = 60
+    d = rng.standard_normal((m, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    z = rng.standard_normal((m, n))
+    R = rng.uniform(0.05, 0.5, m)
+    first = AngularProfile(mesh, n=n, rc=0.2)
+    first.observe(d[:1], z[:1], R[:1])
+    P = np.linalg.inv(first.Y.toarray())
+    x = P @ first.y
+    idx, w = mesh.barycentric(d)
+    for k in range(1, m):
+        for c in range(n):  # R is isotropic: the components are independent scalar updates
+            h = np.zeros(mesh.N * n)
+            np.add.at(h, idx[k] * n + c, w[k])
+            Ph = P @ h
+            s = h @ Ph + R[k]
+            x = x + Ph * (z[k, c] - h @ x) / s
+            P = P - np.outer(Ph, Ph) / s
+    p.observe(d, z, R)
+    est = p.estimate()
+    np.testing.assert_allclose(est.mean.ravel(), x, rtol=1e-9, atol=1e-9 * np.abs(x).max())
+    np.testing.assert_allclose(est.var.ravel(), np.diag(P), rtol=1e-9)
