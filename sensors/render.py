@@ -15,7 +15,9 @@ Each frame is drawn twice: a colour pass into a 4x multisampled target that is r
 anti-aliased RGB), and an exact single-sample pass that writes the instance id (``int32``) and the
 inverse camera depth (``float32``) of the surface at each pixel centre. Lens distortion is applied
 by rendering a slightly wider pinhole image (same ``fx, fy``) and remapping it with
-``cv2.remap``: bilinear for RGB, nearest-pixel for ids and depth (so ids stay exact labels).
+``cv2.remap``: bilinear for RGB, nearest-pixel for ids and depth (so ids stay exact labels; the
+label of a distorted pixel is sampled up to ``0.5 / id_supersample`` px from its centre, see
+:class:`Scene`).
 
 Shading is linear: ``rgb = reflectance * (ambient + sun * max(n . s, 0))`` with ``ambient + sun``
 = 1 by default, stored as 8-bit (255 = a white surface facing the sun). Layers: items with
@@ -356,6 +358,7 @@ class _Target:
     map1: np.ndarray | None = None
     map2: np.ndarray | None = None
     nearest_index: np.ndarray | None = None
+    id_scale: int = 1
 
 
 class Scene:
@@ -371,6 +374,11 @@ class Scene:
         Samples of the colour pass (1 disables multisampling; clamped to the GL maximum).
     ctx : moderngl.Context, optional
         Existing context; created with :func:`create_context` if None.
+    id_supersample : int
+        With lens distortion the id / depth pass is rendered at this multiple of the pinhole
+        resolution before the nearest-pixel remap, so the label at each distorted pixel is
+        sampled within ``0.5 / id_supersample`` px of its centre (1: up to 0.5 px, fastest).
+        Without distortion ids are sampled exactly at pixel centres whatever this is.
 
     Raises
     ------
@@ -380,7 +388,8 @@ class Scene:
         No OpenGL / EGL.
     """
 
-    def __init__(self, items, lighting: Lighting | None = None, msaa: int = 4, ctx=None):
+    def __init__(self, items, lighting: Lighting | None = None, msaa: int = 4, ctx=None,
+                 id_supersample: int = 1):
         items = list(items)
         ids = [it.instance_id for it in items]
         dup = sorted({i for i in ids if ids.count(i) > 1})
@@ -388,6 +397,11 @@ class Scene:
             raise SensorValueError(f"Scene: duplicate instance_id(s) {dup}, expected unique ids")
         if not isinstance(msaa, int) or msaa < 1:
             raise SensorValueError(f"Scene: msaa={msaa!r}, expected an integer >= 1")
+        if not isinstance(id_supersample, int) or not 1 <= id_supersample <= 4:
+            raise SensorValueError(
+                f"Scene: id_supersample={id_supersample!r}, expected an integer 1 .. 4"
+            )
+        self.id_supersample = id_supersample
         self.lighting = lighting or Lighting()
         self.ctx = ctx if ctx is not None else create_context()
         import moderngl
@@ -519,12 +533,15 @@ class Scene:
             mx = (xy[:, 0] * fx + cx).reshape(h, w).astype(np.float32)
             my = (xy[:, 1] * fy + cy).reshape(h, w).astype(np.float32)
             map1, map2 = cv2.convertMaps(mx, my, cv2.CV_16SC2)
-            iu = np.clip(np.rint(mx), 0, rw - 1).astype(np.int64)
-            iv = np.clip(np.rint(my), 0, rh - 1).astype(np.int64)
-            nearest = (iv * rw + iu).ravel()
+            k = self.id_supersample
+            # pixel centre p of the 1x grid is at k * p + (k - 1) / 2 on the k-times finer grid
+            iu = np.clip(np.rint(k * mx + (k - 1) / 2), 0, k * rw - 1).astype(np.int64)
+            iv = np.clip(np.rint(k * my + (k - 1) / 2), 0, k * rh - 1).astype(np.int64)
+            nearest = (iv * (k * rw) + iu).ravel()
         else:
             rw, rh, cx, cy = w, h, camera.cx, camera.cy
             map1 = map2 = nearest = None
+            k = 1
         size = (rw, rh)
         ctx = self.ctx
         if self.msaa:
@@ -536,19 +553,23 @@ class Scene:
         else:
             msaa_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)], ctx.depth_renderbuffer(size))
             resolve_fbo = msaa_fbo
+        id_size = (k * rw, k * rh)
         id_fbo = ctx.framebuffer(
-            [ctx.renderbuffer(size, 1, dtype="i4"), ctx.renderbuffer(size, 1, dtype="f4")],
-            ctx.depth_renderbuffer(size),
+            [ctx.renderbuffer(id_size, 1, dtype="i4"), ctx.renderbuffer(id_size, 1, dtype="f4")],
+            ctx.depth_renderbuffer(id_size),
         )
         tgt = _Target(camera, size, fx, fy, cx, cy, msaa_fbo, resolve_fbo, id_fbo, map1, map2,
-                      nearest)
+                      nearest, k)
         self._targets[camera] = tgt
         return tgt
 
     # ------------------------------------------------------------------ drawing
     def _draw(self, tgt: _Target, world_to_cam: np.ndarray, colour: bool) -> None:
         mgl = self._mgl
-        P = _projection(tgt.fx, tgt.fy, tgt.cx, tgt.cy, *tgt.render_size)
+        k = 1 if colour else tgt.id_scale
+        rw, rh = tgt.render_size
+        P = _projection(k * tgt.fx, k * tgt.fy, k * tgt.cx + (k - 1) / 2,
+                        k * tgt.cy + (k - 1) / 2, k * rw, k * rh)
         prog = self._prog_c if colour else self._prog_i
         if colour:
             L = self.lighting
@@ -629,7 +650,7 @@ class Scene:
                             borderMode=cv2.BORDER_REPLICATE)[:, :, :3]
             ids = ids[tgt.nearest_index].reshape(camera.height, camera.width)
             invz = invz[tgt.nearest_index].reshape(camera.height, camera.width)
-        else:
+        else:  # id_scale is 1 without distortion
             rgb = rgba[:, :, :3]
             ids = ids.reshape(rh, rw)
             invz = invz.reshape(rh, rw)

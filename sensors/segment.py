@@ -53,8 +53,14 @@ class KindRule:
         Side of the square opening kernel applied first (removes thin demosaic colour fringes).
     min_area_px : int
         Smallest blob kept (hard pixels).
-    feature : (3,) float
-        Weights of the linear feature ``F = w . (R, G, B)``.
+    feature : (3,) float or None
+        Weights of the linear feature ``F = w . (R, G, B)``; None: the soft area is the hard
+        pixel count (weighted for distortion).
+    dark_adjunct_v : int
+        If > 0, pixels with ``V <= dark_adjunct_v`` within ``dark_adjunct_px`` of the hard mask
+        are added to it (the vehicle's glass and tyres next to its paint); 0 disables.
+    dark_adjunct_px : int
+        Reach of the dark adjunct, pixels.
     min_solidity : float
         Below this ``area / convex-hull area`` a blob is flagged as occluded (the kind's
         projections are convex); 0 disables.
@@ -69,8 +75,10 @@ class KindRule:
     close_px: int = 3
     open_px: int = 0
     min_area_px: int = 6
-    feature: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    feature: tuple[float, float, float] | None = (1.0, 1.0, 1.0)
     min_solidity: float = 0.85
+    dark_adjunct_v: int = 0
+    dark_adjunct_px: int = 6
 
     def __post_init__(self) -> None:
         for lo, hi in self.hue_ranges:
@@ -113,9 +121,10 @@ def default_rules(white_level_dn: float = 170.0) -> tuple[KindRule, ...]:
         KindRule("cylinder", ((100, 170),), s_min=130, v_min=v(18), close_px=3, open_px=3,
                  min_area_px=6,
                  feature=(0.0, -2.14, 1.0)),
-        # red paint; F = R - G (glass and tyres are not part of the blob)
+        # red paint plus the dark glass / tyres next to it; hard area
         KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
-                 open_px=3, min_area_px=20, feature=(1.0, -1.0, 0.0), min_solidity=0.0),
+                 open_px=3, min_area_px=20, feature=None, min_solidity=0.0,
+                 dark_adjunct_v=v(30), dark_adjunct_px=8),
     )
 
 
@@ -198,6 +207,12 @@ class Segmenter:
         if rule.open_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.open_px, rule.open_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+        if rule.dark_adjunct_v > 0:
+            dark = cv2.inRange(hsv, (0, 0, 0), (179, 255, rule.dark_adjunct_v))
+            r = rule.dark_adjunct_px
+            near = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
+                                                              (2 * r + 1, 2 * r + 1)))
+            mask = cv2.bitwise_or(mask, cv2.bitwise_and(dark, near))
         if rule.close_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
@@ -271,6 +286,8 @@ class Segmenter:
                    weights: np.ndarray) -> tuple[float, np.ndarray]:
         import cv2
 
+        if rule.feature is None:
+            return float(np.sum(weights[m > 0])), m.astype(np.float32)
         wr, wg, wb = rule.feature
         F = win.astype(np.float32) @ np.array([wr, wg, wb], np.float32)
         k3 = np.ones((3, 3), np.uint8)

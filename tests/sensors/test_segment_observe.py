@@ -1,0 +1,207 @@
+"""Segmentation and observations against the renderer's id buffer and the closed-form areas.
+
+Uses ``sim.world`` only to build test scenes (the sensors package itself never imports sim).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from sensors.camera import CameraModel, CameraSettings, look_at
+from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.isp import demosaic, expose
+from sensors.observe import KnownObject, associate
+from sensors.render import Scene, create_context
+from sensors.segment import KindRule, Segmenter
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    try:
+        return create_context()
+    except DependencyNotInstalled as exc:  # pragma: no cover
+        pytest.skip(str(exc))
+
+
+def _known(field):
+    return [KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu, o.kind.radius_m)
+            for o in field.objects]
+
+
+def _frame(scene, pose, cam, rng):
+    out = scene.render(pose, cam)
+    return out, demosaic(expose(out.rgb, CameraSettings(), rng))
+
+
+@pytest.fixture(scope="module")
+def paper(ctx):
+    from sim.world import paper_field
+
+    field = paper_field()
+    # ids sampled within 1/6 px of each distorted pixel's centre (ground truth for the IoU)
+    scene = Scene(field.render_items(), ctx=ctx, id_supersample=3)
+    yield field, scene
+    scene.release()
+
+
+ORBIT = [(-120.0, -60.0, 90.0), (0.0, -60.0, 25.0), (110.0, 40.0, 70.0), (-30.0, 95.0, 45.0)]
+
+
+def test_paper_field_iou_and_no_false_associations(paper):
+    field, scene = paper
+    cam = CameraModel.xcd_x710cr()
+    seg = Segmenter(cam)
+    known = _known(field)
+    rng = np.random.default_rng(5)
+    ious = []
+    n_obs = 0
+    for eye in ORBIT:
+        pose = look_at(eye, (0.0, -5.0, 0.0))
+        out, rgb = _frame(scene, pose, cam, rng)
+        blobs = seg.segment(rgb)
+        res = associate(blobs, known, pose, cam, t_trigger=1.0)
+        blob_of = {}
+        for ob in res.observations:
+            # the associated blob is the one whose mask overlaps this object's id pixels most
+            truth = out.ids == ob.object_id
+            cands = [b for b in blobs if b.kind == ob.kind]
+            best = max(cands, key=lambda b: np.count_nonzero(b.full_mask(truth.shape) & truth))
+            blob_of[ob.object_id] = best
+            inter = np.count_nonzero(best.full_mask(truth.shape) & truth)
+            # no false association: the blob is really (mostly) this object
+            assert inter > 0.5 * np.count_nonzero(best.full_mask(truth.shape)), ob
+            assert ob.pixel_area == pytest.approx(best.soft_area_px)
+            n_obs += 1
+            if np.count_nonzero(truth) >= 100 and not ob.cut_by_border:
+                union = np.count_nonzero(best.full_mask(truth.shape) | truth)
+                ious.append((ob.kind, inter / union))
+        for b in res.unassociated + res.ambiguous:
+            # anything not associated must not be one of the known objects
+            ids, counts = np.unique(out.ids[b.full_mask(out.ids.shape)], return_counts=True)
+            top = ids[np.argmax(counts)]
+            assert top not in {o.object_id for o in field.objects
+                               if o.kind.kind in ("square", "cylinder", "vehicle")}
+        # every visible artificial object (>= 100 px, not at the border) was observed
+        for o in field.objects:
+            if o.kind.kind in ("square", "cylinder", "vehicle"):
+                m = out.ids == o.object_id
+                ys, xs = np.nonzero(m)
+                if m.sum() >= 100 and xs.min() > 2 and ys.min() > 2 and xs.max() < 1021 \
+                        and ys.max() < 765:
+                    assert o.object_id in {ob.object_id for ob in res.observations}, o.name
+    assert n_obs >= 20
+    worst = min(iou for _, iou in ious)
+    print("IoU", [(k, round(i, 3)) for k, i in ious])
+    assert worst >= 0.9, ious
+
+
+def _sweep(kind_obj, scene, rng):
+    from sim.world import direction_from_angles
+
+    cam = CameraModel.xcd_x710cr().with_size(320, 320)
+    seg = Segmenter(cam)
+    rows = []
+    for el in (10.0, 25.0, 40.0, 55.0, 70.0, 80.0):
+        for rng_m in (30.0, 60.0, 120.0, 200.0):
+            for az in (20.0, 110.0, 200.0, 290.0):
+                d_obj = direction_from_angles(math.radians(az), math.radians(el))
+                eye = kind_obj.centre_enu + rng_m * (kind_obj.object_to_enu[:3, :3] @ d_obj)
+                pose = look_at(eye, kind_obj.centre_enu)
+                out, rgb = _frame(scene, pose, cam, rng)
+                n_true = int(np.count_nonzero(out.ids == kind_obj.object_id))
+                if n_true < 100:
+                    continue
+                known = [KnownObject(kind_obj.object_id, kind_obj.kind.kind,
+                                     kind_obj.object_to_enu, kind_obj.centre_enu,
+                                     kind_obj.kind.radius_m)]
+                res = associate(seg.segment(rgb), known, pose, cam, 0.0)
+                assert len(res.observations) == 1, (el, rng_m, az)
+                ob = res.observations[0]
+                assert ob.fusable, (el, rng_m, az, ob)
+                np.testing.assert_allclose(ob.direction, d_obj, atol=1e-9)
+                true = kind_obj.kind.true_area(ob.direction)[0]
+                rows.append((el, n_true, ob.area_m2 / true - 1.0, ob.variance_m4, true))
+    return np.array(rows)
+
+
+def _report(name, rows):
+    lines = [f"metric area, {name}: {len(rows)} views, median |rel err| "
+             f"{np.median(np.abs(rows[:, 2])):.4f}, median signed {np.median(rows[:, 2]):+.4f}"]
+    for lo, hi in ((0, 20), (20, 45), (45, 65), (65, 90)):
+        sel = (rows[:, 0] >= lo) & (rows[:, 0] < hi)
+        if sel.any():
+            lines.append(f"  elevation {lo:2d}-{hi:2d} deg: n={sel.sum():3d} median |err| "
+                         f"{np.median(np.abs(rows[sel, 2])):.4f}")
+    for lo, hi in ((100, 300), (300, 1000), (1000, 3000), (3000, 1e9)):
+        sel = (rows[:, 1] >= lo) & (rows[:, 1] < hi)
+        if sel.any():
+            lines.append(f"  size {lo:5.0f}-{hi:<5.0f} px: n={sel.sum():3d} median |err| "
+                         f"{np.median(np.abs(rows[sel, 2])):.4f}")
+    print("\n".join(lines))
+    return lines
+
+
+@pytest.mark.parametrize("kind", ["square", "cylinder"])
+def test_metric_area_sweep(ctx, kind):
+    from sim.world import Field, PatternedCylinder, WhiteSquare, WorldObject
+
+    obj = WorldObject(5, WhiteSquare() if kind == "square" else PatternedCylinder(),
+                      (3.0, -2.0, 0.0), 0.6)
+    field = Field((obj,))
+    scene = Scene(field.render_items(), ctx=ctx)
+    rows = _sweep(obj, scene, np.random.default_rng(17))
+    scene.release()
+    _report(kind, rows)
+    assert len(rows) >= 40
+    assert np.median(np.abs(rows[:, 2])) <= 0.05
+    for lo, hi in ((0, 20), (20, 45), (45, 65), (65, 90)):
+        sel = (rows[:, 0] >= lo) & (rows[:, 0] < hi)
+        if sel.sum() >= 3:
+            assert np.median(np.abs(rows[sel, 2])) <= 0.08, (lo, hi)
+    # the stated variance is of the right order: normalised errors are not wild
+    z = rows[:, 2] * rows[:, 4] / np.sqrt(rows[:, 3])
+    assert np.median(np.abs(z)) < 3.0
+
+
+def test_cut_and_occluded_objects_are_flagged_not_fusable(ctx):
+    from sim.world import Field, PatternedCylinder, UtilityVehicle, WhiteSquare, WorldObject
+
+    cyl = WorldObject(5, PatternedCylinder(), (0.0, 0.0, 0.0))
+    ute = WorldObject(6, UtilityVehicle(), (-8.0, 0.6, 0.0), math.pi / 2)
+    sq = WorldObject(7, WhiteSquare(), (0.0, -9.0, 0.0))
+    field = Field((cyl, ute, sq))
+    scene = Scene(field.render_items(), ctx=ctx)
+    cam = CameraModel.xcd_x710cr().with_size(400, 300)
+    seg = Segmenter(cam)
+    rng = np.random.default_rng(3)
+    # low view from the west: the vehicle hides part of the cylinder
+    pose = look_at([-40.0, 0.0, 3.0], cyl.centre_enu)
+    _, rgb = _frame(scene, pose, cam, rng)
+    res = associate(seg.segment(rgb), _known(field), pose, cam, 2.0, frame_seq=4)
+    by_id = {ob.object_id: ob for ob in res.observations}
+    assert by_id[5].occluded and not by_id[5].fusable
+    assert by_id[5].frame_seq == 4 and by_id[5].t_trigger == 2.0
+    # the square at the image edge is cut
+    pose = look_at([0.0, -60.0, 50.0], [5.9, -9.0, 0.0])
+    out, rgb = _frame(scene, pose, cam, rng)
+    assert np.count_nonzero(out.ids == 7) > 50 and np.any(out.ids[:, 0] == 7)
+    res = associate(seg.segment(rgb), _known(field), pose, cam, 0.0)
+    ob = {o.object_id: o for o in res.observations}[7]
+    assert ob.cut_by_border and not ob.fusable
+    scene.release()
+
+
+def test_bad_inputs():
+    cam = CameraModel.xcd_x710cr().with_size(32, 32)
+    seg = Segmenter(cam)
+    with pytest.raises(SensorValueError, match=r"expected \(32, 32, 3\)"):
+        seg.segment(np.zeros((16, 16, 3), np.uint8))
+    with pytest.raises(SensorValueError, match="hue range"):
+        KindRule("x", ((10, 200),))
+    with pytest.raises(SensorValueError, match="duplicate"):
+        Segmenter(cam, [KindRule("a", ()), KindRule("a", ())])
+    with pytest.raises(SensorValueError, match="radius_m"):
+        KnownObject(1, "square", np.eye(4), np.zeros(3), 0.0)
+    with pytest.raises(SensorValueError, match="t_trigger"):
+        associate([], [], np.eye(4), cam, float("nan"))
