@@ -141,28 +141,3 @@ class Stream:
             for v in range(self.acked + 1, ack + 1):
                 self._epochs.pop(v, None)
             self.acked = ack
-
-    # -------------------------------------------------------------- receive side
-    def apply(
-        self,
-        seq: int,
-        d_idx: NDArray[np.int32],
-        d_val: NDArray[np.float64],
-        y_idx: NDArray[np.int32],
-        y_val: NDArray[np.float64],
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Overwrite the received stream on the given entries; return the increments.
-
-        Returns
-        -------
-        d_delta : (kd,) float64
-            ``new - old`` of :attr:`recv_data` on ``d_idx``.
-        y_delta : (ky,) float64
-            ``new - old`` of :attr:`recv_y` on ``y_idx``.
-        """
-        d_delta = d_val - self.recv_data[d_idx]
-        y_delta = y_val - self.recv_y[y_idx]
-        self.recv_data[d_idx] = d_val
-        self.recv_y[y_idx] = y_val
-        self.recv_version = seq
-        return d_delta, y_delta

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fusion.ddf import kernels as _k
 from fusion.ddf.channel import Stream
 from fusion.ddf.ci import CIResult, ci_fuse
 from fusion.ddf.errors import (
@@ -375,7 +376,7 @@ class FusionNode:
         MeshMismatchError
             Another mesh, state size or consistency model.
         """
-        m = message if isinstance(message, Message) else decode(message)
+        m = message if isinstance(message, Message) else decode(message, check_entries=False)
         if m.receiver != self.node_id:
             raise UnknownSenderError(
                 f"message from {m.sender} is addressed to node {m.receiver}, "
@@ -408,15 +409,7 @@ class FusionNode:
                 f"{self.node_id} uses {self._model_fp.hex()} (rc, F, rc_scaling must agree)"
             )
         oid = self._check_object_id(m.object_id)
-        if len(m.data_idx) and m.data_idx[-1] >= self.nnz:
-            raise WireFormatError(
-                f"message from {m.sender}: data index {int(m.data_idx[-1])} outside the pattern "
-                f"[0, {self.nnz})"
-            )
-        if len(m.y_idx) and m.y_idx[-1] >= self.size:
-            raise WireFormatError(
-                f"message from {m.sender}: y index {int(m.y_idx[-1])} outside [0, {self.size})"
-            )
+        self._check_entries(m, oid)
         obj = self._objects.get(oid)
         st = obj.streams[m.sender] if obj is not None else None
         version = st.version if st is not None else 0
@@ -433,8 +426,6 @@ class FusionNode:
                 f"node {self.node_id} holds {recv_version} of that stream "
                 f"(it never acknowledged {m.base})"
             )
-        if advance and len(m.data_idx):
-            self._check_symmetric(m, oid)
         if obj is None and not m.carries_data:
             return False  # an ack for an object never seen: nothing to track
         # ---- all checks passed: commit
@@ -447,46 +438,63 @@ class FusionNode:
             st.ack_due = True
         if not advance:
             return False
-        dd, dy = st.apply(m.seq, m.data_idx, m.data_val, m.y_idx, m.y_val)
+        di, yi = m.data_idx, m.y_idx
         if st.kind == "channel":
-            di, yi = m.data_idx, m.y_idx
-            obj.t_data[di] += dd
-            obj.t_y[yi] += dy
-            # indices validated unique and in range above: the O(k) update of
-            # AngularProfile.add_sparse without its re-validation
-            obj.profile.data[di] += dd
-            obj.profile.y[yi] += dy
+            _k.apply_channel(
+                di, m.data_val, yi, m.y_val, st.recv_data, st.recv_y,
+                obj.t_data, obj.t_y, obj.profile.data, obj.profile.y,
+            )  # fmt: skip
             for peer, other in obj.streams.items():
                 if peer != m.sender:
                     other.mark_dirty(di, yi)
+        else:
+            _k.apply_ci(di, m.data_val, yi, m.y_val, st.recv_data, st.recv_y)
+        st.recv_version = m.seq
         return True
 
-    def _check_symmetric(self, m: Message, oid: int) -> None:
-        """Entries must come with their transposes, symmetric, with a non-negative diagonal."""
-        idx, val = m.data_idx, m.data_val
-        t = self._tpos[idx]
-        j = np.searchsorted(idx, t)
-        if not np.array_equal(idx.take(j, mode="clip"), t):
-            k = int(np.flatnonzero(idx.take(j, mode="clip") != t)[0])
+    def _check_entries(self, m: Message, oid: int) -> None:
+        """Indices sorted and in range, values finite, matrix entries symmetric, diagonal >= 0."""
+        code, k = _k.check_entries(
+            m.data_idx, m.data_val, m.y_idx, m.y_val, self.nnz, self.size,
+            self._tpos, self._is_diag, SYM_RTOL,
+        )  # fmt: skip
+        if code == _k.OK:
+            return
+        where = f"message from {m.sender} on object {oid}"
+        if code in (_k.BAD_DATA_ORDER, _k.BAD_Y_ORDER):
+            name, idx = ("data", m.data_idx) if code == _k.BAD_DATA_ORDER else ("y", m.y_idx)
             raise WireFormatError(
-                f"message from {m.sender} on object {oid}: pattern entry {int(idx[k])} comes "
-                f"without its transposed entry {int(t[k])}"
+                f"{where}: {name} indices must be non-negative and strictly increasing; "
+                f"entry {k} is {int(idx[k])} after {int(idx[k - 1]) if k else 'the start'}"
             )
-        scale = float(np.abs(val).max())
-        asym = np.abs(val - val[j])
-        if asym.max() > SYM_RTOL * scale:
-            k = int(np.argmax(asym))
+        if code == _k.BAD_DATA_RANGE:
             raise WireFormatError(
-                f"message from {m.sender} on object {oid}: information matrix not symmetric at "
-                f"pattern entry {int(idx[k])} (value {val[k]!r}, transposed {val[j[k]]!r})"
+                f"{where}: data index {int(m.data_idx[k])} (entry {k}) is outside the pattern "
+                f"[0, {self.nnz})"
             )
-        d = val[self._is_diag[idx]]
-        if len(d) and d.min() < -SYM_RTOL * scale:
-            k = int(np.flatnonzero(self._is_diag[idx] & (val < -SYM_RTOL * scale))[0])
+        if code == _k.BAD_Y_RANGE:
             raise WireFormatError(
-                f"message from {m.sender} on object {oid}: negative diagonal information "
-                f"{val[k]!r} at pattern entry {int(idx[k])}; expected >= 0"
+                f"{where}: y index {int(m.y_idx[k])} (entry {k}) is outside [0, {self.size})"
             )
+        if code in (_k.NON_FINITE_DATA, _k.NON_FINITE_Y):
+            val = m.data_val if code == _k.NON_FINITE_DATA else m.y_val
+            raise WireFormatError(f"{where} carries a non-finite value {val[k]!r} (entry {k})")
+        p = int(m.data_idx[k])
+        if code == _k.NO_TRANSPOSE:
+            raise WireFormatError(
+                f"{where}: pattern entry {p} comes without its transposed entry "
+                f"{int(self._tpos[p])}"
+            )
+        if code == _k.ASYMMETRIC:
+            j = int(np.searchsorted(m.data_idx, self._tpos[p]))
+            raise WireFormatError(
+                f"{where}: information matrix not symmetric at pattern entry {p} (value "
+                f"{m.data_val[k]!r}, transposed {m.data_val[j]!r})"
+            )
+        raise WireFormatError(
+            f"{where}: negative diagonal information {m.data_val[k]!r} at pattern entry {p}; "
+            "expected >= 0"
+        )
 
     # ---------------------------------------------------------------- reading
     def profile(self, object_id: int) -> AngularProfile:

@@ -195,10 +195,12 @@ def _strictly_increasing(a: NDArray, name: str) -> None:
         )
 
 
-def decode(buf: bytes | bytearray | memoryview) -> Message:
+def decode(buf: bytes | bytearray | memoryview, check_entries: bool = True) -> Message:
     """Decode bytes into a :class:`Message`, checking length, magic, version, CRC and counts.
 
-    The returned arrays are read-only views of ``buf``.
+    The returned arrays are read-only views of ``buf``. With ``check_entries=False`` the
+    per-entry checks (sorted indices, finite values) are left to the caller
+    (:meth:`FusionNode.receive` does them in one compiled pass with its own checks).
 
     Raises
     ------
@@ -247,10 +249,11 @@ def decode(buf: bytes | bytearray | memoryview) -> Message:
     y_idx = np.frombuffer(mv, dtype="<i4", count=ky, offset=o)
     o += 4 * ky
     y_val = np.frombuffer(mv, dtype="<f8", count=ky, offset=o)
-    _strictly_increasing(data_idx, "data indices")
-    _strictly_increasing(y_idx, "y indices")
-    if not (np.isfinite(data_val).all() and np.isfinite(y_val).all()):
-        raise WireFormatError("message carries non-finite (nan/inf) values")
+    if check_entries:
+        _strictly_increasing(data_idx, "data indices")
+        _strictly_increasing(y_idx, "y indices")
+        if not (np.isfinite(data_val).all() and np.isfinite(y_val).all()):
+            raise WireFormatError("message carries non-finite (nan/inf) values")
     return Message(
         sender=sender,
         receiver=receiver,
