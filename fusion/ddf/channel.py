@@ -28,6 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 _EMPTY = np.empty(0, dtype=np.int32)
+MAX_EPOCHS = 32
+"""Unacknowledged epochs kept per stream before the oldest are merged (bounded memory)."""
 
 
 def _union(parts: list[NDArray[np.int32]]) -> NDArray[np.int32]:
@@ -77,7 +79,9 @@ class Stream:
         self.version = 0
         self.acked = 0
         self.last_sent = -math.inf
-        self._epochs: dict[int, tuple[NDArray[np.int32], NDArray[np.int32]]] = {}
+        # unacknowledged epochs of changes, oldest first: (last version, data idx, y idx); a
+        # group covers the versions after the previous group's last one
+        self._epochs: list[tuple[int, NDArray[np.int32], NDArray[np.int32]]] = []
         self._dirty_d: list[NDArray[np.int32]] = []
         self._dirty_y: list[NDArray[np.int32]] = []
         self._cache: tuple[int, int, NDArray[np.int32], NDArray[np.int32]] | None = None
@@ -95,9 +99,12 @@ class Stream:
         if not (self._dirty_d or self._dirty_y):
             return False
         self.version += 1
-        self._epochs[self.version] = (_union(self._dirty_d), _union(self._dirty_y))
+        self._epochs.append((self.version, _union(self._dirty_d), _union(self._dirty_y)))
         self._dirty_d = []
         self._dirty_y = []
+        if len(self._epochs) > MAX_EPOCHS:  # a silent peer: merge the two oldest groups
+            (_, d0, y0), (v1, d1, y1) = self._epochs[0], self._epochs[1]
+            self._epochs[0:2] = [(v1, _union([d0, d1]), _union([y0, y1]))]
         return True
 
     @property
@@ -111,24 +118,22 @@ class Stream:
         return self.version > self.acked or bool(self._dirty_d or self._dirty_y) or self.ack_due
 
     def touched(self) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-        """Sorted unique entries changed between the acked version and the current one.
+        """Sorted unique entries changed since the acked version (possibly a superset).
 
-        Incremental: while no new ack arrives, each new version merges only its own epoch into
-        the cached union, so a peer that stays silent for long costs O(union) per send, not
-        O(all epochs).
+        A superset is harmless: a message carries current cumulative values, which the
+        receiver may overwrite at any entry. Incremental: while no new ack arrives, each new
+        version merges only its own epoch into the cached union.
         """
         c = self._cache
         if c is not None and c[1] == self.acked:
             if c[0] == self.version:
                 return c[2], c[3]
-            start, d_parts, y_parts = c[0] + 1, [c[2]], [c[3]]
+            after, d_parts, y_parts = c[0], [c[2]], [c[3]]
         else:
-            start, d_parts, y_parts = self.acked + 1, [], []
-        for v in range(start, self.version + 1):
-            ed, ey = self._epochs[v]
-            if len(ed):
+            after, d_parts, y_parts = self.acked, [], []
+        for last, ed, ey in self._epochs:
+            if last > after:
                 d_parts.append(ed)
-            if len(ey):
                 y_parts.append(ey)
         d = _union([a for a in d_parts if len(a)])
         y = _union([a for a in y_parts if len(a)])
@@ -138,6 +143,5 @@ class Stream:
     def on_ack(self, ack: int) -> None:
         """Apply an acknowledgement (already checked ``ack <= version``); monotone."""
         if ack > self.acked:
-            for v in range(self.acked + 1, ack + 1):
-                self._epochs.pop(v, None)
+            self._epochs = [e for e in self._epochs if e[0] > ack]
             self.acked = ack

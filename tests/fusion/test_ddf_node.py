@@ -165,3 +165,31 @@ def test_chaos_schedule_exact_after_reliable_phase(seed, n_nodes, steps, p_dup):
         for nd in nodes.values():
             data, y = nd.information(oid)
             assert rel_err(data, c.data) <= 1e-9 and rel_err(y, c.y) <= 1e-9
+
+
+def test_silent_peer_bounded_memory_then_exact():
+    from fusion.ddf.channel import MAX_EPOCHS
+
+    a, b = _pair()
+    rng = np.random.default_rng(8)
+    c = AngularProfile(MESH)
+    kept = []
+    for k in range(100):  # the peer hears nothing for 100 versions
+        d, z, r = random_obs(rng, 1)
+        a.observe(2, d, z, r)
+        c.observe(d, z, r)
+        (m,) = a.outbox()
+        if k in (40, 41):
+            kept.append(m.to_bytes())
+    st = a._objects[2].streams[1]
+    assert st.version == 100 and len(st._epochs) <= MAX_EPOCHS
+    b.receive(kept[0])  # an old version arrives and is acknowledged
+    a.receive(b.outbox()[0])
+    assert st.acked == 41
+    assert b.receive(kept[1]) is True  # version 42, still relative to version 0
+    a.receive(b.outbox()[0])
+    (m,) = a.outbox()
+    assert m.base == 42
+    b.receive(m)
+    assert rel_err(b.information(2)[0], c.data) < 1e-13
+    assert rel_err(b.information(2)[1], c.y) < 1e-13
