@@ -323,3 +323,17 @@ def test_asymmetric_or_negative_information_rejected():
         b.receive(lopsided.to_bytes())
     assert _same(before, _snapshot(b))
     assert b.receive(raw) is True  # the genuine message still applies
+
+
+@settings(max_examples=100, deadline=None)
+@given(junk=st.binary(min_size=0, max_size=300), keep_header=st.booleans())
+def test_fuzz_random_bytes_rejected(junk, keep_header):
+    a, b = _pair()
+    raw = _first_message(a)
+    data = (raw[:8] + junk) if keep_header else junk
+    before = _snapshot(b)
+    with pytest.raises(WireFormatError):
+        b.receive(data)
+    with pytest.raises(WireFormatError):
+        decode(data)
+    assert _same(before, _snapshot(b))
