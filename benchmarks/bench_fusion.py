@@ -14,13 +14,16 @@ Usage::
 With ``--json`` the last printed line is one JSON object with the keys ``recover_s``,
 ``dense_s``, ``ratio_dense_over_ours`` (objects keyed by N as a string, seconds / ratio),
 ``ingest_node_per_s``, ``ingest_bary_per_s`` and the breakdowns ``symbolic_s``, ``factor_s``,
-``solve_s``, ``variances_s``, ``nnz_L`` and ``max_rel_err_vs_dense``.
+``solve_s``, ``variances_s``, ``nnz_L``, ``max_rel_err_vs_dense``, ``recover_cpu_s`` (process
+CPU time of the same recovery: less sensitive to other load on the machine) and
+``load_avg_1min`` (before, after).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -43,13 +46,13 @@ def _profile(level: int, n_obs: int, rng: np.random.Generator) -> AngularProfile
     return p
 
 
-def _median_time(fn, runs: int) -> tuple[float, object]:
+def _median_time(fn, runs: int, clock=time.perf_counter) -> tuple[float, object]:
     times = []
     out = None
     for _ in range(runs):
-        t = time.perf_counter()
+        t = clock()
         out = fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     return statistics.median(times), out
 
 
@@ -81,8 +84,10 @@ def main(argv: list[str] | None = None) -> int:
             "variances_s",
             "nnz_L",
             "max_rel_err_vs_dense",
+            "recover_cpu_s",
         )
     }
+    load_before = os.getloadavg()[0]
     for level in args.levels:
         p = _profile(level, args.n_obs, rng)
         N = p.mesh.N
@@ -93,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         res["nnz_L"][key] = rec.nnz_L
         t_rec, est = _median_time(p.estimate, args.runs)
         res["recover_s"][key] = t_rec
+        res["recover_cpu_s"][key], _ = _median_time(p.estimate, args.runs, time.process_time)
         res["factor_s"][key], f = _median_time(p.factor, args.runs)
         res["solve_s"][key], _ = _median_time(lambda f=f, y=p.y: f.solve(y), args.runs)
         res["variances_s"][key], _ = _median_time(
@@ -102,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"N={N:6d}  recover {t_rec:8.4f} s  (factor {res['factor_s'][key]:.4f}, solve "
             f"{res['solve_s'][key]:.4f}, variances {res['variances_s'][key]:.4f}; symbolic "
-            f"{res['symbolic_s'][key]:.3f} s once, nnz(L) {rec.nnz_L})",
+            f"{res['symbolic_s'][key]:.3f} s once, nnz(L) {rec.nnz_L}; process CPU "
+            f"{res['recover_cpu_s'][key]:.4f} s)",
             flush=True,
         )
         if N <= 2562 or (args.full and N <= 10242):
@@ -148,7 +155,10 @@ def main(argv: list[str] | None = None) -> int:
         "n_obs": args.n_obs,
         "runs": args.runs,
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+        "cpus": os.cpu_count(),
+        "load_avg_1min": [load_before, os.getloadavg()[0]],
     }
+    print(f"1-min load average before/after: {load_before:.2f} / {os.getloadavg()[0]:.2f}")
     if args.json:
         print(json.dumps(out))
     return 0

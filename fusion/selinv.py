@@ -137,14 +137,30 @@ def takahashi_supernodal(
     Zx = np.zeros(Lx.size, dtype=np.float64)
     pos = np.full(n, -1, dtype=np.int64)
     ns = sn.size - 1
+    mw = 1
+    mb = 1
+    for s in range(ns):
+        w = sn[s + 1] - sn[s]
+        nb_ = Lp[sn[s + 1]] - Lp[sn[s + 1] - 1] - 1
+        mw = max(mw, w)
+        mb = max(mb, nb_)
+    # workspaces reused by every supernode (views of the leading part)
+    buf_ls = np.empty(mw * mw)
+    buf_li = np.empty(mw * mw)
+    buf_zs = np.empty(mw * mw)
+    buf_lb = np.empty(mw * mb)
+    buf_wt = np.empty(mw * mb)
+    buf_zt = np.empty(mw * mb)
+    buf_zb = np.empty(mb * mb)
     for s in range(ns - 1, -1, -1):
         f = sn[s]
         w = sn[s + 1] - f
         last = f + w - 1
         b0 = Lp[last] + 1
         nb_ = Lp[last + 1] - b0
-        LS = np.zeros((w, w))
-        LBT = np.empty((w, nb_))
+        LS = buf_ls[: w * w].reshape(w, w)
+        LS[:, :] = 0.0
+        LBT = buf_lb[: w * nb_].reshape(w, nb_)
         for t in range(w):
             base = Lp[f + t]
             for u in range(t, w):
@@ -153,7 +169,8 @@ def takahashi_supernodal(
             for b in range(nb_):
                 LBT[t, b] = Lx[off + b]
         # Linv = L_SS^{-1} (lower triangular), row by row
-        Linv = np.zeros((w, w))
+        Linv = buf_li[: w * w].reshape(w, w)
+        Linv[:, :] = 0.0
         for u in range(w):
             for v in range(u):
                 c = LS[u, v]
@@ -165,7 +182,8 @@ def takahashi_supernodal(
             for t in range(u + 1):
                 Linv[u, t] *= d
         # ZSS = Linv^T Linv (+ W^T Z_BB W below)
-        ZSS = np.zeros((w, w))
+        ZSS = buf_zs[: w * w].reshape(w, w)
+        ZSS[:, :] = 0.0
         for v in range(w):
             for u in range(v + 1):
                 cu = Linv[v, u]
@@ -174,13 +192,14 @@ def takahashi_supernodal(
                         ZSS[u, t] += cu * Linv[v, t]
         if nb_ > 0:
             # WT = (L_BS Linv)^T: WT[t, :] = sum_{v >= t} Linv[v, t] * LBT[v, :]
-            WT = np.zeros((w, nb_))
+            WT = buf_wt[: w * nb_].reshape(w, nb_)
+            WT[:, :] = 0.0
             for t in range(w):
                 for v in range(t, w):
                     c = Linv[v, t]
                     for b in range(nb_):
                         WT[t, b] += c * LBT[v, b]
-            ZBB = np.empty((nb_, nb_))
+            ZBB = buf_zb[: nb_ * nb_].reshape(nb_, nb_)
             for b in range(nb_):
                 pos[Li[b0 + b]] = b
             rmax = Li[b0 + nb_ - 1]
@@ -200,7 +219,7 @@ def takahashi_supernodal(
             for b in range(nb_):
                 pos[Li[b0 + b]] = -1
             # ZBST[t, b] = (Z_BB W)[b, t] = dot(ZBB[b, :], WT[t, :])
-            ZBST = np.empty((w, nb_))
+            ZBST = buf_zt[: w * nb_].reshape(w, nb_)
             for t in range(w):
                 for b in range(nb_):
                     acc = 0.0
