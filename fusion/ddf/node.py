@@ -17,6 +17,7 @@ intersection (never into ``T``, so it cannot loop back into the tree).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -66,6 +67,27 @@ def _transpose_map(
     if not np.array_equal(keys[np.minimum(tpos, len(keys) - 1)], tkeys):
         raise FusionValueError("profile pattern is not structurally symmetric")
     return tpos, rows == cols
+
+
+def _as_checked_arrays(m: Message) -> Message:
+    """A :class:`Message` built in process: 1-D int32 / float64 arrays of matching lengths."""
+    try:
+        di = np.ascontiguousarray(m.data_idx, dtype=np.int32)
+        dv = np.ascontiguousarray(m.data_val, dtype=np.float64)
+        yi = np.ascontiguousarray(m.y_idx, dtype=np.int32)
+        yv = np.ascontiguousarray(m.y_val, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise WireFormatError(f"message arrays cannot be read as int32/float64: {e}") from e
+    if di.ndim != 1 or dv.shape != di.shape or yi.ndim != 1 or yv.shape != yi.shape:
+        raise WireFormatError(
+            f"message data_idx/data_val shapes {di.shape}/{dv.shape} and y_idx/y_val shapes "
+            f"{yi.shape}/{yv.shape} must be 1-D and match pairwise"
+        )
+    if not (np.array_equal(di, m.data_idx) and np.array_equal(yi, m.y_idx)):
+        raise WireFormatError("message indices do not fit in int32")
+    if di is m.data_idx and dv is m.data_val and yi is m.y_idx and yv is m.y_val:
+        return m
+    return dataclasses.replace(m, data_idx=di, data_val=dv, y_idx=yi, y_val=yv)
 
 
 def mesh_fingerprint16(mesh: Mesh) -> bytes:
@@ -376,7 +398,11 @@ class FusionNode:
         MeshMismatchError
             Another mesh, state size or consistency model.
         """
-        m = message if isinstance(message, Message) else decode(message, check_entries=False)
+        m = (
+            _as_checked_arrays(message)
+            if isinstance(message, Message)
+            else decode(message, check_entries=False)
+        )
         if m.receiver != self.node_id:
             raise UnknownSenderError(
                 f"message from {m.sender} is addressed to node {m.receiver}, "

@@ -337,3 +337,18 @@ def test_fuzz_random_bytes_rejected(junk, keep_header):
     with pytest.raises(WireFormatError):
         decode(data)
     assert _same(before, _snapshot(b))
+
+
+def test_in_process_message_arrays_checked():
+    a, b = _pair()
+    m = decode(_first_message(a))
+    import dataclasses
+
+    bad = dataclasses.replace(m, data_val=m.data_val[:-1])
+    with pytest.raises(WireFormatError, match="match pairwise"):
+        b.receive(bad)
+    bad = dataclasses.replace(m, y_idx=m.y_idx.astype(np.int64) + 2**33)
+    with pytest.raises(WireFormatError, match="int32"):
+        b.receive(bad)
+    assert b.object_ids == []
+    assert b.receive(dataclasses.replace(m, data_idx=m.data_idx.astype(np.int64))) is True
