@@ -36,6 +36,7 @@ from fusion.errors import FusionError, FusionValueError
 FRAG_MAGIC = b"APFG"
 _FRAG = struct.Struct("<4sIHH")
 _MAX_PENDING = 64
+_MAX_REJECTED = 1000
 
 
 class UdpEndpoint:
@@ -95,7 +96,8 @@ class UdpEndpoint:
         self.dropped = 0
         self.received = 0
         self.applied = 0
-        self.rejected: list[str] = []
+        self.rejected: list[str] = []  # the first _MAX_REJECTED reasons
+        self.n_rejected = 0
         self._last_rx = time.monotonic()
 
     @property
@@ -165,7 +167,9 @@ class UdpEndpoint:
 
     # ---------------------------------------------------------------- receiving
     def _reject(self, why: str) -> None:
-        self.rejected.append(why)
+        self.n_rejected += 1
+        if len(self.rejected) < _MAX_REJECTED:
+            self.rejected.append(why)
 
     def _datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         self.received += 1
