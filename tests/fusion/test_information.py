@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fusion.errors import FusionValueError, NotObservableError
 from fusion.information import (
@@ -145,6 +147,26 @@ def test_barycentric_gains_and_joint_gain_match_dense() -> None:
     ref = 0.5 * (np.linalg.slogdet(D2)[1] - np.linalg.slogdet(D)[1])
     assert joint == pytest.approx(ref, rel=1e-9)
     assert joint < gains.sum()  # sub-additive: the observations share information
+
+
+@settings(max_examples=25, deadline=None)
+@given(N=st.integers(3, 25), seed=st.integers(0, 2**31 - 1), k=st.integers(1, 3))
+def test_property_ring_gains_match_determinant_ratio(N: int, seed: int, k: int) -> None:
+    rng = np.random.default_rng(seed)
+    xyz, edges = ring_mesh(N)
+    Y = information_matrix(
+        N, 1, edges, edge_blocks(len(edges), 1, rng), node_blocks(N, 1, [int(rng.integers(N))], rng)
+    )
+    F = SparseRecovery(Y.indptr, Y.indices, 1, xyz).factor(Y.data)
+    nodes = rng.integers(0, N, (4, k))
+    w = rng.uniform(0.1, 1.0, (4, k))
+    R = rng.uniform(0.1, 3.0, 4)
+    gains = observation_gains(F, nodes, w, R)
+    D = Y.toarray()
+    for c in range(4):
+        assert gains[c] == pytest.approx(
+            _dense_gain(D, nodes[c], w[c][None, :], np.array([[R[c]]])), rel=1e-9, abs=1e-14
+        )
 
 
 # --------------------------------------------------------------------------- paper 5.5 (6f)
