@@ -15,6 +15,7 @@ once with the same singularity check.
 * :func:`observation_gains` / :func:`next_best_view` -- the same for mesh-located candidate
   directions given as node indices and interpolation weights (nearest node: ``k = 1``, weight 1;
   barycentric: ``k = 3`` on a sphere, ``k = 2`` on a ring), each observing all ``n`` components.
+* :func:`next_best_direction` -- the same for raw candidate directions, located on a mesh.
 * :func:`joint_information_gain` -- the gain of several observations taken together.
 
 The first observation.  With the consistency prior only, ``Y`` is singular (rank ``N - 1``, zero
@@ -43,6 +44,7 @@ __all__ = [
     "joint_information_gain",
     "log_determinant",
     "mutual_information",
+    "next_best_direction",
     "next_best_view",
     "observation_gains",
 ]
@@ -300,6 +302,47 @@ def next_best_view(
     if gains.size == 0:
         raise FusionValueError("nodes: expected at least one candidate, got 0")
     return int(np.argmax(gains)), gains
+
+
+def next_best_direction(
+    factor: Factor,
+    mesh,
+    directions: np.ndarray,
+    R: np.ndarray,
+    method: str = "barycentric",
+) -> tuple[int, np.ndarray]:
+    """The most informative of a batch of candidate viewing directions.
+
+    Parameters
+    ----------
+    factor : Factor
+        Factor of the current information matrix of a profile on ``mesh``.
+    mesh : fusion.mesh.Mesh
+        Provides ``nearest(directions)`` and ``barycentric(directions)``.
+    directions : (m, 3) float
+        Candidate unit viewing directions (object frame).
+    R : (m,), (m, n) or (m, n, n) float
+        Observation noise of each candidate.
+    method : {"barycentric", "nearest"}
+        Observation model, as in ``AngularProfile.observe``.
+
+    Returns
+    -------
+    best : int
+        Index of the best direction.
+    gains : (m,) float64
+        Gain of every direction, nats.
+    """
+    if mesh.N * factor.n != factor.size:
+        raise FusionValueError(
+            f"mesh: expected {factor.size // factor.n} nodes to match the factor, got {mesh.N}"
+        )
+    if method == "nearest":
+        return next_best_view(factor, mesh.nearest(directions), None, R)
+    if method == "barycentric":
+        idx, w = mesh.barycentric(directions)
+        return next_best_view(factor, idx, w, R)
+    raise FusionValueError(f"method: expected 'barycentric' or 'nearest', got {method!r}")
 
 
 def joint_information_gain(

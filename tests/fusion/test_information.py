@@ -16,6 +16,7 @@ from fusion.information import (
     joint_information_gain,
     log_determinant,
     mutual_information,
+    next_best_direction,
     next_best_view,
     observation_gains,
 )
@@ -258,3 +259,26 @@ def test_bad_candidates_are_rejected() -> None:
         information_gain(F, np.zeros((2, 1), dtype=np.int64), np.ones((2, 1, 2)), np.ones(2))
     with pytest.raises(FusionValueError, match=r"idx\[0, 0\]: state index 99"):
         information_gain(F, np.array([[99]]), np.ones((1, 1, 1)), np.ones(1))
+
+
+def test_next_best_direction_with_the_profile_api() -> None:
+    """Directions located by the lead's Mesh; after one view the opposite direction wins."""
+    from fusion import AngularProfile, ring
+
+    N = 48
+    p = AngularProfile(ring(N), n=1, rc=0.1)
+    th = np.deg2rad(30.0)
+    p.observe(np.array([[np.cos(th), np.sin(th), 0.0]]), np.array([1.0]), 0.05)
+    F = p.factor()
+    az = np.deg2rad(np.arange(0.0, 360.0, 2.5))
+    cand = np.c_[np.cos(az), np.sin(az), np.zeros_like(az)]
+    i210 = int(np.argmin(np.abs(np.rad2deg(az) - 210.0)))
+    best, gains = next_best_direction(F, p.mesh, cand, np.full(az.size, 0.05), "barycentric")
+    assert best == i210
+    assert np.all(np.delete(gains, best) < gains[best])
+    # nearest node: every direction within half a node spacing of 210 deg ties with it
+    best, gains = next_best_direction(F, p.mesh, cand, np.full(az.size, 0.05), "nearest")
+    assert abs(np.rad2deg(az[best]) - 210.0) < 7.5 / 2
+    assert gains[best] == gains[i210]
+    with pytest.raises(FusionValueError, match="method"):
+        next_best_direction(F, p.mesh, cand, np.ones(az.size), "closest")
