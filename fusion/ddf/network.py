@@ -51,6 +51,9 @@ class LinkModel:
     reorder_delay_s : float
     outages : tuple of (t0, t1)
         Windows ``[t0, t1)`` in which the link drops everything sent or arriving.
+    queue_s : float
+        Drop-tail limit of the send queue: a message that would wait longer than this for the
+        link (bandwidth backlog) is dropped, as a router would.
     """
 
     latency_s: float = 0.01
@@ -61,9 +64,10 @@ class LinkModel:
     reorder: float = 0.0
     reorder_delay_s: float = 0.0
     outages: tuple[tuple[float, float], ...] = ()
+    queue_s: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("latency_s", "jitter_s", "reorder_delay_s"):
+        for name in ("latency_s", "jitter_s", "reorder_delay_s", "queue_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise FusionValueError(f"LinkModel.{name}={v}; expected a finite value >= 0")
@@ -92,6 +96,7 @@ class NetworkStats:
     delivered: int = 0
     lost: int = 0
     duplicated: int = 0
+    queue_drops: int = 0
     bytes_sent: int = 0
     per_link_bytes: dict[tuple[int, int], int] = field(default_factory=dict)
 
@@ -195,6 +200,10 @@ class Network:
         self.stats.per_link_bytes[(s, d)] = self.stats.per_link_bytes.get((s, d), 0) + len(data)
         u = rng.random(5)  # fixed number of draws per message: loss, jitter, reorder, dup, jitter2
         start = max(self.now, self._busy[(s, d)])
+        if start - self.now > m.queue_s:  # drop-tail: the link's queue is full
+            self.stats.lost += 1
+            self.stats.queue_drops += 1
+            return
         done = start + (0.0 if math.isinf(m.bandwidth_bps) else 8.0 * len(data) / m.bandwidth_bps)
         self._busy[(s, d)] = done
         if self._down(s, d, self.now) or u[0] < m.loss:

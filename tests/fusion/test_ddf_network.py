@@ -242,3 +242,17 @@ def test_link_model_validation():
         LinkModel(outages=((2.0, 1.0),))
     with pytest.raises(FusionValueError, match="bandwidth_bps=0"):
         LinkModel(bandwidth_bps=0)
+
+
+def test_congested_link_drops_tail_and_still_converges():
+    rng = np.random.default_rng(13)
+    mesh = icosphere(1)
+    topo = Topology.chain(3)
+    nodes = build(topo, mesh, retransmit_s=0.0)  # resend on every tick: offered load >> capacity
+    rec = Recorder(AngularProfile(mesh))
+    link = LinkModel(latency_s=0.02, bandwidth_bps=2e4, queue_s=0.2, loss=0.1)
+    net = Network(nodes, topo, rng, link=link, tick_s=0.01)
+    schedule_stream(net, nodes, rec, rng, objects=[0], n=1, t_end=1.0, rate=3, m=5)
+    net.run_until_quiet(600.0)
+    assert net.stats.queue_drops > 0
+    assert_all_equal_central(nodes, rec)
