@@ -6,7 +6,9 @@ node coordinates are given), the elimination tree and the full structure of the 
 :meth:`SparseRecovery.factor` then runs only the numeric Cholesky factorisation and returns a
 :class:`Factor`, from which the mean, the log-determinant, the marginal variances and the
 covariance entries on the pattern (selected inversion, Takahashi recursion) are obtained without
-any dense inverse.
+any dense inverse.  Both numeric steps work on the fundamental supernodes of the factor (dense
+blocks, numba kernels in :mod:`fusion.cholesky` and :mod:`fusion.selinv`); simplicial kernels
+giving the same results are kept as ``supernodal=False``.
 
 Singularity.  The information matrix before any genuine observation (consistency prior only) has
 rank ``N - 1``.  A floating-point factorisation of such a matrix does not fail by itself: its
