@@ -1,10 +1,12 @@
-"""Numba kernels of a simplicial sparse Cholesky factorisation ``A = L L^T``.
+"""Numba kernels of a sparse Cholesky factorisation ``A = L L^T`` (simplicial and supernodal).
 
 All kernels work on an already permuted, structurally symmetric CSC pattern with sorted row
 indices.  ``L`` is stored column by column, the diagonal first in each column and the
 off-diagonal rows in increasing order.  The symbolic phase (elimination tree, row and column
-structure of ``L``) runs once per pattern; the numeric phase is a left-looking column
-factorisation that walks the precomputed row structure.
+structure of ``L``) runs once per pattern.  Two numeric phases write the same ``L``: a
+left-looking column factorisation that walks the precomputed row structure
+(:func:`numeric_cholesky`), and a left-looking supernodal one on dense row-major blocks
+(:func:`supernodal_cholesky`, the default).
 
 These are internal kernels used by :mod:`fusion.recovery`; they do not validate their input.
 """
@@ -20,6 +22,8 @@ __all__ = [
     "numeric_cholesky",
     "solve_lower",
     "solve_lower_transpose",
+    "supernodal_cholesky",
+    "supernodal_symbolic",
     "symbolic_cholesky",
 ]
 
@@ -220,7 +224,7 @@ def numeric_cholesky(
 
 @nb.njit(cache=True, nogil=True)
 def solve_lower(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, b: np.ndarray) -> None:
-    """In place ``b <- L^{-1} b``; ``b`` is (n,) or (n, m) C-contiguous."""
+    """In place ``b <- L^{-1} b``; ``b`` is (n, m) C-contiguous."""
     n = Lp.size - 1
     m = b.shape[1]
     for j in range(n):

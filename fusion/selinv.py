@@ -16,7 +16,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["takahashi"]
+__all__ = ["supernodes", "takahashi", "takahashi_supernodal"]
 
 
 @nb.njit(cache=True, nogil=True)
