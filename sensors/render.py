@@ -11,13 +11,13 @@ Usage::
     scene.set_pose(item_id, object_to_enu)    # for moving objects
     out = scene.render(cam_to_enu, camera)    # RenderOutput(rgb, ids, depth)
 
-Each frame is drawn twice: a colour pass into a 4x multisampled target that is resolved (the
-anti-aliased RGB), and an exact single-sample pass that writes the instance id (``int32``) and the
-inverse camera depth (``float32``) of the surface at each pixel centre. Lens distortion is applied
-by rendering a slightly wider pinhole image (same ``fx, fy``) and remapping it with
-``cv2.remap``: bilinear for RGB, nearest-pixel for ids and depth (so ids stay exact labels; the
-label of a distorted pixel is sampled up to ``0.5 / id_supersample`` px from its centre, see
-:class:`Scene`).
+Each frame is drawn twice: a colour pass into a 4x multisampled target that is resolved by a
+box-filter shader (the anti-aliased RGB), and an exact single-sample pass that writes the
+instance id (``int32``) and the inverse camera depth (``float32``) of the surface at each pixel
+centre. Lens distortion is applied by rendering a slightly wider pinhole image (same ``fx, fy``)
+and remapping it with ``cv2.remap``: bilinear for RGB, nearest-pixel for ids and depth (so ids
+stay exact labels; the label of a distorted pixel is sampled up to ``0.5 / id_supersample`` px
+from its centre, see :class:`Scene`).
 
 Shading is linear: ``rgb = reflectance * (ambient + sun * max(n . s, 0))`` with ``ambient + sun``
 = 1 by default, stored as 8-bit (255 = a white surface facing the sun). Layers: items with
@@ -107,6 +107,27 @@ layout(location = 1) out float f_invz;
 void main() {
     f_id = obj_id;
     f_invz = 1.0 / v_z;
+}
+"""
+
+
+_RESOLVE_VS = """
+#version 330
+in vec2 in_pos;
+void main() { gl_Position = vec4(in_pos, 0.0, 1.0); }
+"""
+
+# Box-filter MSAA resolve in a shader: on llvmpipe ~3x faster than glBlitFramebuffer.
+_RESOLVE_FS = """
+#version 330
+uniform sampler2DMS tex;
+uniform int samples;
+out vec4 f_colour;
+void main() {
+    ivec2 q = ivec2(gl_FragCoord.xy);
+    vec4 acc = vec4(0.0);
+    for (int i = 0; i < samples; ++i) acc += texelFetch(tex, q, i);
+    f_colour = acc / float(samples);
 }
 """
 
@@ -379,6 +400,12 @@ class Scene:
         resolution before the nearest-pixel remap, so the label at each distorted pixel is
         sampled within ``0.5 / id_supersample`` px of its centre (1: up to 0.5 px, fastest).
         Without distortion ids are sampled exactly at pixel centres whatever this is.
+    anisotropy : float
+        Anisotropic texture filtering (1: off; 4 sharpens the grass at grazing angles but costs
+        ~2x colour-pass time on llvmpipe).
+    texture_filter : {"bilinear_mipmap", "trilinear"}
+        Minification filter: bilinear within the nearest mip level (default, ~15% cheaper on
+        llvmpipe) or trilinear.
 
     Raises
     ------
@@ -389,7 +416,8 @@ class Scene:
     """
 
     def __init__(self, items, lighting: Lighting | None = None, msaa: int = 4, ctx=None,
-                 id_supersample: int = 1):
+                 id_supersample: int = 1, anisotropy: float = 1.0,
+                 texture_filter: str = "bilinear_mipmap"):
         items = list(items)
         ids = [it.instance_id for it in items]
         dup = sorted({i for i in ids if ids.count(i) > 1})
@@ -402,6 +430,13 @@ class Scene:
                 f"Scene: id_supersample={id_supersample!r}, expected an integer 1 .. 4"
             )
         self.id_supersample = id_supersample
+        self.anisotropy = float(anisotropy)
+        filters = {"bilinear_mipmap": "LINEAR_MIPMAP_NEAREST", "trilinear": "LINEAR_MIPMAP_LINEAR"}
+        if texture_filter not in filters:
+            raise SensorValueError(
+                f"Scene: texture_filter={texture_filter!r}, expected one of {sorted(filters)}"
+            )
+        self._min_filter = filters[texture_filter]
         self.lighting = lighting or Lighting()
         self.ctx = ctx if ctx is not None else create_context()
         import moderngl
@@ -410,6 +445,9 @@ class Scene:
         self.msaa = min(msaa, int(self.ctx.max_samples)) if msaa > 1 else 0
         self._prog_c = self.ctx.program(vertex_shader=_COLOUR_VS, fragment_shader=_COLOUR_FS)
         self._prog_i = self.ctx.program(vertex_shader=_ID_VS, fragment_shader=_ID_FS)
+        self._prog_r = self.ctx.program(vertex_shader=_RESOLVE_VS, fragment_shader=_RESOLVE_FS)
+        self._tri_buf = self.ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], "f4").tobytes())
+        self._tri_vao = self.ctx.vertex_array(self._prog_r, [(self._tri_buf, "2f", "in_pos")])
         self._textures: dict[int, Any] = {}
         white = np.full((1, 1, 3), 255, np.uint8)
         self._white = self._make_texture(white, True)
@@ -447,8 +485,8 @@ class Scene:
         tex.repeat_x = tex.repeat_y = bool(repeat)
         if w > 1 or h > 1:
             tex.build_mipmaps()
-            tex.filter = (self._mgl.LINEAR_MIPMAP_LINEAR, self._mgl.LINEAR)
-            tex.anisotropy = 4.0
+            tex.filter = (getattr(self._mgl, self._min_filter), self._mgl.LINEAR)
+            tex.anisotropy = self.anisotropy
         return tex
 
     def _texture_for(self, img: np.ndarray, repeat: bool):
@@ -487,8 +525,11 @@ class Scene:
     def release(self) -> None:
         """Free GL resources (the scene cannot be used afterwards)."""
         for tgt in self._targets.values():
-            for fbo in (tgt.msaa_fbo, tgt.resolve_fbo, tgt.id_fbo):
-                for att in (*fbo.color_attachments, fbo.depth_attachment):
+            fbos = [tgt.msaa_fbo, tgt.id_fbo]
+            if tgt.resolve_fbo is not tgt.msaa_fbo:
+                fbos.append(tgt.resolve_fbo)
+            for fbo in fbos:
+                for att in (*(fbo.color_attachments or ()), fbo.depth_attachment):
                     if att is not None:
                         att.release()
                 fbo.release()
@@ -499,6 +540,8 @@ class Scene:
                 vao_i.release()
                 buf.release()
         self._items.clear()
+        self._tri_vao.release()
+        self._tri_buf.release()
         for tex, _img in self._textures.values():
             tex.release()
         self._textures.clear()
@@ -537,7 +580,7 @@ class Scene:
             # pixel centre p of the 1x grid is at k * p + (k - 1) / 2 on the k-times finer grid
             iu = np.clip(np.rint(k * mx + (k - 1) / 2), 0, k * rw - 1).astype(np.int64)
             iv = np.clip(np.rint(k * my + (k - 1) / 2), 0, k * rh - 1).astype(np.int64)
-            nearest = (iv * (k * rw) + iu).ravel()
+            nearest = (iv * (k * rw) + iu).ravel().astype(np.intp)
         else:
             rw, rh, cx, cy = w, h, camera.cx, camera.cy
             map1 = map2 = nearest = None
@@ -546,7 +589,7 @@ class Scene:
         ctx = self.ctx
         if self.msaa:
             msaa_fbo = ctx.framebuffer(
-                [ctx.renderbuffer(size, 4, samples=self.msaa)],
+                [ctx.texture(size, 4, samples=self.msaa)],
                 ctx.depth_renderbuffer(size, samples=self.msaa),
             )
             resolve_fbo = ctx.framebuffer([ctx.renderbuffer(size, 4)])
@@ -612,8 +655,10 @@ class Scene:
         camera : CameraModel
             Intrinsics and distortion; FBOs and remap tables are cached per camera.
         timings : dict, optional
-            If given, ``"render"`` (both GL passes and read-back) and ``"remap"`` are set to the
-            seconds they took.
+            If given, set to the seconds taken by ``"render"`` (both GL passes and read-back),
+            ``"remap"`` (distortion remap and depth conversion) and, within ``"render"``,
+            ``"gl_colour"`` (MSAA colour pass + resolve), ``"gl_ids"`` (id / depth pass) and
+            ``"readback"``.
 
         Returns
         -------
@@ -634,31 +679,43 @@ class Scene:
         tgt.msaa_fbo.clear(*sky, 1.0, depth=1.0)
         self._draw(tgt, world_to_cam, colour=True)
         if tgt.resolve_fbo is not tgt.msaa_fbo:
-            ctx.copy_framebuffer(tgt.resolve_fbo, tgt.msaa_fbo)
-        rgba = np.frombuffer(tgt.resolve_fbo.read(components=4), np.uint8).reshape(rh, rw, 4)
-        # exact id + inverse depth pass
+            tgt.resolve_fbo.use()
+            tgt.msaa_fbo.color_attachments[0].use(0)
+            self._prog_r["samples"].value = self.msaa
+            self._tri_vao.render(self._mgl.TRIANGLES)
+        if timings is not None:
+            ctx.finish()
+            ta = time.perf_counter()
+        # exact id + inverse depth pass (single sample, pixel centres)
         tgt.id_fbo.use()
         tgt.id_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self._draw(tgt, world_to_cam, colour=False)
+        if timings is not None:
+            ctx.finish()
+            tb = time.perf_counter()
+        rgba = np.frombuffer(tgt.resolve_fbo.read(components=4), np.uint8).reshape(rh, rw, 4)
         ids = np.frombuffer(tgt.id_fbo.read(components=1, attachment=0, dtype="i4"), np.int32)
         invz = np.frombuffer(tgt.id_fbo.read(components=1, attachment=1, dtype="f4"), np.float32)
         t1 = time.perf_counter()
         import cv2
 
         if tgt.map1 is not None:
-            rgb = cv2.remap(rgba, tgt.map1, tgt.map2, cv2.INTER_LINEAR,
-                            borderMode=cv2.BORDER_REPLICATE)[:, :, :3]
+            rgb = cv2.cvtColor(cv2.remap(rgba, tgt.map1, tgt.map2, cv2.INTER_LINEAR,
+                                         borderMode=cv2.BORDER_REPLICATE), cv2.COLOR_RGBA2RGB)
             ids = ids[tgt.nearest_index].reshape(camera.height, camera.width)
             invz = invz[tgt.nearest_index].reshape(camera.height, camera.width)
         else:  # id_scale is 1 without distortion
-            rgb = rgba[:, :, :3]
+            rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
             ids = ids.reshape(rh, rw)
             invz = invz.reshape(rh, rw)
-        rgb = np.ascontiguousarray(rgb)
-        with np.errstate(divide="ignore"):
-            depth = np.where(invz > 0, 1.0 / invz, np.inf).astype(np.float32)
+        invz = np.ascontiguousarray(invz)
+        depth = cv2.divide(1.0, invz)  # OpenCV: x / 0 = 0
+        depth[invz <= 0] = np.inf
         t2 = time.perf_counter()
         if timings is not None:
             timings["render"] = t1 - t0
             timings["remap"] = t2 - t1
+            timings["gl_colour"] = ta - t0
+            timings["gl_ids"] = tb - ta
+            timings["readback"] = t1 - tb
         return RenderOutput(rgb=rgb, ids=np.ascontiguousarray(ids), depth=depth)

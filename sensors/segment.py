@@ -210,8 +210,7 @@ class Segmenter:
         if rule.dark_adjunct_v > 0:
             dark = cv2.inRange(hsv, (0, 0, 0), (179, 255, rule.dark_adjunct_v))
             r = rule.dark_adjunct_px
-            near = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
-                                                              (2 * r + 1, 2 * r + 1)))
+            near = cv2.dilate(mask, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
             mask = cv2.bitwise_or(mask, cv2.bitwise_and(dark, near))
         if rule.close_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
@@ -244,12 +243,17 @@ class Segmenter:
         kept_fg = {}
         for rule in self.rules:
             mask = self._hard_mask(hsv, rule)
-            n, labels, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
-            keep = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= rule.min_area_px)
+            _n, labels, stats, cents = _components(mask)
+            small = stats[:, 4] < rule.min_area_px
+            keep = np.flatnonzero(~small)
             keep = keep[keep > 0]
-            lut = np.zeros(n, np.uint8)
-            lut[keep] = 255
-            kept_fg[rule.kind] = lut[labels]
+            for lab in np.flatnonzero(small):  # erase small components, window by window
+                if lab == 0:
+                    continue
+                x, y, bw, bh = (int(v) for v in stats[lab, :4])
+                sub = mask[y:y + bh, x:x + bw]
+                sub[labels[y:y + bh, x:x + bw] == lab] = 0
+            kept_fg[rule.kind] = mask
             comps[rule.kind] = (labels, stats, cents, keep)
         any_fg = np.zeros((h, w), np.uint8)
         for m in kept_fg.values():
@@ -312,6 +316,37 @@ class Segmenter:
         alpha[interior > 0] = 1.0
         alpha[(band == 0) | (other > 0)] = 0.0
         return float(np.sum(alpha * weights)), alpha
+
+
+def _components(mask: np.ndarray):
+    """8-connected components with OpenCV's labelling and numpy statistics.
+
+    Same outputs as ``cv2.connectedComponentsWithStats`` (stats columns x, y, w, h, area;
+    centroids), which in this OpenCV build is ~20x slower than the labelling alone.
+    """
+    import cv2
+
+    n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
+    stats = np.zeros((n, 5), np.int64)
+    cents = np.zeros((n, 2), np.float64)
+    if n <= 1:
+        return n, labels, stats, cents
+    pts = cv2.findNonZero(mask).reshape(-1, 2)  # much faster than np.nonzero here
+    xs, ys = pts[:, 0].astype(np.int64), pts[:, 1].astype(np.int64)
+    lab = labels[ys, xs]
+    order = np.argsort(lab, kind="stable")
+    lab, xs, ys = lab[order], xs[order], ys[order]
+    starts = np.r_[0, np.flatnonzero(np.diff(lab)) + 1]
+    ids = lab[starts]
+    x0 = np.minimum.reduceat(xs, starts)
+    y0 = np.minimum.reduceat(ys, starts)
+    x1 = np.maximum.reduceat(xs, starts)
+    y1 = np.maximum.reduceat(ys, starts)
+    cnt = np.diff(np.r_[starts, lab.size])
+    stats[ids] = np.stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1, cnt], axis=1)
+    cents[ids, 0] = np.add.reduceat(xs.astype(np.float64), starts) / cnt
+    cents[ids, 1] = np.add.reduceat(ys.astype(np.float64), starts) / cnt
+    return n, labels, stats, cents
 
 
 def _shape(m: np.ndarray, alpha: np.ndarray, area: int) -> tuple[float, float]:
