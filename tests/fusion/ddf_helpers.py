@@ -59,7 +59,7 @@ def udp_peer_main(conn, spec: dict) -> None:
     with UdpEndpoint(node, drop=spec["drop"], rng=rng, max_datagram=spec["max_datagram"]) as ep:
         ep.set_peer(spec["peer_id"], spec["peer_addr"])
         conn.send(("port", ep.address[1]))
-        quiet = ep.run_until_quiet(quiet_s=0.6, max_s=spec["max_s"])
+        quiet = ep.run_until_quiet(quiet_s=1.0, max_s=spec["max_s"])
         info = {oid: node.information(oid) for oid in node.object_ids}
         conn.send(("done", quiet, info, list(ep.rejected)))
     conn.close()

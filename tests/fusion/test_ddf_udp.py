@@ -71,7 +71,7 @@ def test_udp_two_processes_match_in_process(level, m, drop, max_datagram):
             tag, port = parent_conn.recv()
             assert tag == "port"
             ep.set_peer(1, ("127.0.0.1", port))
-            assert ep.run_until_quiet(quiet_s=0.6, max_s=20.0)
+            assert ep.run_until_quiet(quiet_s=1.0, max_s=20.0)
             assert parent_conn.poll(30.0), "peer process did not finish"
             tag, quiet_b, info_b, rejected_b = parent_conn.recv()
         finally:
