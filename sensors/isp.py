@@ -26,7 +26,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from sensors.camera import CameraSettings
+from sensors.camera import CameraModel, CameraSettings
 from sensors.errors import SensorValueError
 
 __all__ = [
@@ -34,6 +34,7 @@ __all__ = [
     "SensorResponse",
     "demosaic",
     "expose",
+    "image_motion_px",
     "mosaic",
     "motion_blur",
 ]
@@ -163,6 +164,34 @@ def motion_blur(rgb: np.ndarray, displacement_px: tuple[float, float]) -> np.nda
         k[y0 + 1, x0 + 1] += fx * fy
     k /= k.sum()
     return cv2.filter2D(rgb, -1, k, borderType=cv2.BORDER_REPLICATE)
+
+
+def image_motion_px(camera: CameraModel, cam_to_enu_start: np.ndarray,
+                    cam_to_enu_end: np.ndarray, p_enu: np.ndarray) -> tuple[float, float]:
+    """Image displacement of a scene point between the start and end of an exposure.
+
+    Feed the result to :func:`expose` as ``motion_blur_px``.
+
+    Parameters
+    ----------
+    camera : CameraModel
+    cam_to_enu_start, cam_to_enu_end : (4, 4) float
+        Camera poses at the start and end of the exposure.
+    p_enu : (3,) float
+        A representative scene point (e.g. the ground point at the image centre).
+
+    Returns
+    -------
+    (du, dv) : tuple of float
+        Pixel displacement (0, 0 if the point is behind the camera at either pose).
+    """
+    p = np.asarray(p_enu, dtype=np.float64).reshape(1, 3)
+    uv0, z0 = camera.world_to_pixels(p, cam_to_enu_start)
+    uv1, z1 = camera.world_to_pixels(p, cam_to_enu_end)
+    if not (z0[0] > 0 and z1[0] > 0):
+        return (0.0, 0.0)
+    d = uv1[0] - uv0[0]
+    return (float(d[0]), float(d[1]))
 
 
 def mosaic(rgb: np.ndarray) -> np.ndarray:

@@ -83,6 +83,20 @@ def test_motion_blur_spreads_point_and_keeps_energy():
     assert raw.shape == (41, 41)
 
 
+def test_image_motion_from_poses():
+    from sensors.camera import CameraModel, look_at
+    from sensors.isp import image_motion_px
+
+    cam = CameraModel.xcd_x710cr(dist=(0, 0, 0, 0, 0))
+    T0 = look_at([0.0, -100.0, 100.0], [0.0, 0.0, 0.0])
+    T1 = T0.copy()
+    T1[0, 3] += 0.05  # camera moves 5 cm east (camera x = east here) during the exposure
+    du, dv = image_motion_px(cam, T0, T1, [0.0, 0.0, 0.0])
+    # the scene moves the other way by f * 0.05 / range
+    assert du == pytest.approx(-cam.fx * 0.05 / np.hypot(100, 100), rel=1e-3)
+    assert abs(dv) < 1e-6
+
+
 def test_bad_inputs():
     with pytest.raises(SensorValueError, match="rgb"):
         expose(np.zeros((4, 4), np.uint8), CameraSettings(), np.random.default_rng(0))
