@@ -1,0 +1,109 @@
+"""One vehicle's camera chain: trigger -> render -> ISP -> segmentation -> observations.
+
+The chain is pure sensing: it takes a camera pose and a trigger event and returns the frame's
+images and observations. It neither steps vehicles nor fuses nor records (the runner and its
+observers do).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sensors.camera import CameraModel, CameraSettings
+from sensors.isp import demosaic, expose
+from sensors.observe import FrameObservations, KnownObject, associate
+from sensors.render import Scene
+from sensors.segment import Segmenter
+from sensors.trigger import HardwareTrigger, TriggerEvent
+
+STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One delivered frame.
+
+    Attributes
+    ----------
+    vehicle : str
+    event : TriggerEvent
+    cam_to_enu : (4, 4) float
+        Camera pose at mid-exposure.
+    observations : FrameObservations
+    raw : (h, w) uint8 or None
+        Bayer frame (kept only when frames are saved).
+    rgb : (h, w, 3) uint8 or None
+        Demosaiced frame (kept only when frames are saved).
+    """
+
+    vehicle: str
+    event: TriggerEvent
+    cam_to_enu: np.ndarray
+    observations: FrameObservations
+    raw: np.ndarray | None = None
+    rgb: np.ndarray | None = None
+
+
+class CameraChain:
+    """The camera of one vehicle.
+
+    Parameters
+    ----------
+    vehicle : str
+        Owner's id.
+    camera : CameraModel
+    settings : CameraSettings
+    trigger : HardwareTrigger
+    scene : Scene
+        Shared renderer scene of the field.
+    known : list of KnownObject
+        The surveyed objects to associate blobs with.
+    rng : numpy.random.Generator
+        Image noise source (one per camera).
+    """
+
+    def __init__(
+        self,
+        vehicle: str,
+        camera: CameraModel,
+        settings: CameraSettings,
+        trigger: HardwareTrigger,
+        scene: Scene,
+        known: list[KnownObject],
+        rng: np.random.Generator,
+    ) -> None:
+        self.vehicle = vehicle
+        self.camera = camera
+        self.settings = settings
+        self.trigger = trigger
+        self.scene = scene
+        self.known = list(known)
+        self.rng = rng
+        self.segmenter = Segmenter(camera)
+        self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self.frames = 0
+
+    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
+        """Render, expose, demosaic, segment and observe one frame."""
+        timings: dict[str, float] = {}
+        out = self.scene.render(cam_to_enu, self.camera, timings=timings)
+        self.stage_s["render"] += timings.get("render", 0.0)
+        self.stage_s["remap"] += timings.get("remap", 0.0)
+        t0 = time.perf_counter()
+        raw = expose(out.rgb, self.settings, self.rng, exposure_s=event.exposure_s)
+        t1 = time.perf_counter()
+        rgb = demosaic(raw)
+        t2 = time.perf_counter()
+        blobs = self.segmenter.segment(rgb)
+        t3 = time.perf_counter()
+        obs = associate(blobs, self.known, cam_to_enu, self.camera, t_trigger=event.t_stamp,
+                        frame_seq=event.seq)
+        t4 = time.perf_counter()
+        for k, dt in zip(STAGES[2:], (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
+            self.stage_s[k] += dt
+        self.frames += 1
+        return Frame(self.vehicle, event, cam_to_enu, obs,
+                     raw if keep_images else None, rgb if keep_images else None)

@@ -1,0 +1,95 @@
+"""Scores of estimated profiles against the ground truth, and DDF-versus-central agreement.
+
+Scored nodes
+------------
+A profile is judged only where it claims to know something: the nodes whose posterior sigma is at
+most ``sigma_rel_max`` times the mean true value over the whole mesh (default 0.1, i.e. sigma
+below 10 % of the object's typical area). Over those nodes:
+
+* ``rmse_rel`` = RMS(estimate - truth) / mean(truth);
+* ``within_2sigma`` = fraction of nodes with ``|estimate - truth| <= 2 sigma`` (0.95 for an
+  honest Gaussian sigma);
+* ``nees`` = mean((estimate - truth)^2 / sigma^2) (1 for an honest sigma).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fusion import AngularProfile, Estimate
+
+DEFAULT_SIGMA_REL_MAX = 0.1
+
+
+@dataclass(frozen=True)
+class ProfileScore:
+    """How well one estimated profile matches the truth (see the module notes)."""
+
+    nodes_scored: int
+    sigma_threshold: float
+    rmse: float
+    rmse_rel: float
+    within_2sigma: float
+    nees: float
+    elevation_band_deg: tuple[float, float]
+
+    def to_dict(self) -> dict:
+        """JSON-compatible fields (NaN becomes None)."""
+        out = asdict(self)
+        for k, v in out.items():
+            if isinstance(v, float) and not np.isfinite(v):
+                out[k] = None
+        out["elevation_band_deg"] = list(self.elevation_band_deg)
+        return out
+
+
+def score_profile(
+    profile: AngularProfile,
+    estimate: Estimate,
+    truth: Callable[[NDArray], NDArray],
+    sigma_rel_max: float = DEFAULT_SIGMA_REL_MAX,
+    component: int = 0,
+) -> ProfileScore:
+    """Score an estimate against ``truth(directions (N, 3)) -> (N,)`` at the mesh nodes."""
+    t = np.asarray(truth(profile.mesh.nodes), dtype=float)
+    scale = float(np.mean(np.abs(t)))
+    thr = sigma_rel_max * scale
+    mu = estimate.mean[:, component]
+    sg = estimate.sigma[:, component]
+    sel = sg <= thr
+    if not sel.any():
+        nan = float("nan")
+        return ProfileScore(0, thr, nan, nan, nan, nan, (nan, nan))
+    err = mu[sel] - t[sel]
+    rmse = float(np.sqrt(np.mean(err**2)))
+    el = np.degrees(profile.mesh.elevation[sel])
+    return ProfileScore(
+        nodes_scored=int(sel.sum()),
+        sigma_threshold=thr,
+        rmse=rmse,
+        rmse_rel=rmse / float(np.mean(np.abs(t[sel]))),
+        within_2sigma=float(np.mean(np.abs(err) <= 2 * sg[sel])),
+        nees=float(np.mean((err / sg[sel]) ** 2)),
+        elevation_band_deg=(float(el.min()), float(el.max())),
+    )
+
+
+def observed_elevation_band(profile: AngularProfile, component: int = 0) -> tuple[float, float]:
+    """(min, max) elevation, degrees, of the nodes that received observation information."""
+    diag = profile.obs_data[profile.pattern.diag_pos[:, component, component]]
+    seen = diag > 1e-12 * max(1.0, float(diag.max(initial=0.0)))
+    if not seen.any():
+        return (float("nan"), float("nan"))
+    el = np.degrees(profile.mesh.elevation[seen])
+    return (float(el.min()), float(el.max()))
+
+
+def relative_difference(a: AngularProfile, b: AngularProfile) -> float:
+    """max(|Ya - Yb|) / max|Yb| and the same for y, whichever is larger."""
+    dy = np.abs(a.data - b.data).max() / max(np.abs(b.data).max(), 1e-300)
+    dv = np.abs(a.y - b.y).max() / max(np.abs(b.y).max(), 1e-300)
+    return float(max(dy, dv))

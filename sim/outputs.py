@@ -1,0 +1,352 @@
+"""The run directory: a :class:`~sim.runner.RunObserver` that records a run.
+
+Layout::
+
+    RUN/
+      scenario.resolved.json     every scenario value, defaults included
+      summary.json               complete flag, metrics, timings (written first as incomplete)
+      frames.csv                 one row per trigger pulse handled (seq, times, pose, dropped)
+      observations.csv           one row per object observation (fused or flagged)
+      frames/                    raw Bayer and RGB PNGs every ``frames_every`` frames
+      profiles/OBJECT_fused.h5   the fused profile (DDF node of the first vehicle)
+      profiles/OBJECT_VEHICLE.h5 each vehicle's own contribution
+      plots/trajectory.png       trajectories and observation positions (paper Fig. 3a)
+      plots/views_VEHICLE.png    a mosaic of views along the run (Fig. 3b)
+      plots/OBJECT_maps.png      fused / per-vehicle maps of mean, sigma, information (Fig. 5)
+
+``summary.json`` says ``"complete": false`` with a ``"status"`` reason until the run finishes
+and every file is written; an interrupted run keeps ``false`` and says why. Files are written
+to a temporary name and renamed. Wall-clock fields are confined to ``summary.json``'s
+``timing`` object (and ``wall_s``), so two runs of the same seed give byte-identical files
+otherwise.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fusion import AngularProfile
+from fusion.io import save_profile
+from fusion.profile import Estimate
+from sim.chain import Frame
+from sim.evaluate import observed_elevation_band, relative_difference, score_profile
+
+FRAME_FIELDS = ("vehicle", "seq", "pulse_index", "t_trigger", "t_stamp", "t_exposure_start",
+                "exposure_s", "cam_x", "cam_y", "cam_z", "qw", "qx", "qy", "qz", "dropped",
+                "n_observations", "n_unassociated", "n_ambiguous")
+#: Minimum time between two thumbnails of the views mosaic (s).
+THUMB_EVERY_S = 2.0
+OBS_FIELDS = ("vehicle", "frame_seq", "t_trigger", "object", "kind", "area_m2", "variance_m4",
+              "range_m", "pixel_area", "azimuth_deg", "elevation_deg", "dir_x", "dir_y", "dir_z",
+              "cut_by_border", "occluded", "ambiguous", "fused")
+
+
+def write_atomic(path: Path, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data.encode() if isinstance(data, str) else data)
+    os.replace(tmp, path)
+
+
+def _json(obj: Any) -> str:
+    def fix(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {str(k): fix(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [fix(x) for x in v]
+        if isinstance(v, np.generic):
+            return fix(v.item())
+        return v
+
+    return json.dumps(fix(obj), indent=2, sort_keys=True) + "\n"
+
+
+def _quat(r: np.ndarray) -> tuple[float, float, float, float]:
+    from vehicles.frames import matrix_to_quaternion
+
+    q = matrix_to_quaternion(r)
+    return tuple(float(x) for x in q)  # type: ignore[return-value]
+
+
+class CentralFusion:
+    """Observer keeping the central reference: all observations in one profile, and each
+    vehicle's own contribution (what its node observed itself)."""
+
+    def __init__(self) -> None:
+        self.central: dict[int, AngularProfile] = {}
+        self.own: dict[tuple[str, int], AngularProfile] = {}
+        self._method = "barycentric"
+        self._template: AngularProfile | None = None
+
+    def on_start(self, run) -> None:
+        fz = run.scenario.fusion
+        self._template = AngularProfile(run.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling)
+        self._method = fz.observation
+        self._profiled = set(run.profiled_ids)
+
+    def on_state(self, vehicle, state) -> None:
+        pass
+
+    def on_frame(self, frame: Frame, dropped: int) -> None:
+        good = [o for o in frame.observations.observations
+                if o.fusable and o.object_id in self._profiled]
+        for o in good:
+            for key, store in (((o.object_id), self.central), ((frame.vehicle, o.object_id),
+                                                                 self.own)):
+                if key not in store:
+                    store[key] = self._template.copy()
+                store[key].observe(o.direction[None], [o.area_m2], [o.variance_m4],
+                                   method=self._method)
+
+    def on_finish(self, run, result) -> None:
+        pass
+
+    def on_abort(self, run, reason: str) -> None:
+        pass
+
+
+class RunDirectory:
+    """Records a run into ``out_dir`` (see the module notes).
+
+    Parameters
+    ----------
+    out_dir : path-like
+    central : CentralFusion
+        The reference observer (also registered with the runner, before this one).
+    frames_every : int
+        Save the images of every k-th frame of each camera (0: none).
+    plots : bool
+        Write the PNG plots.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, central: CentralFusion,
+                 frames_every: int = 0, plots: bool = True) -> None:
+        self.out = Path(out_dir)
+        self.central = central
+        self.frames_every = int(frames_every)
+        self.plots = plots
+        self._frames = io.StringIO()
+        self._obs = io.StringIO()
+        self._fw = csv.writer(self._frames, lineterminator="\n")
+        self._ow = csv.writer(self._obs, lineterminator="\n")
+        self._fw.writerow(FRAME_FIELDS)
+        self._ow.writerow(OBS_FIELDS)
+        self._tracks: dict[str, list[tuple[float, float, float, float]]] = {}
+        self._obs_points: dict[str, list[tuple[float, float, float]]] = {}
+        self._thumbs: dict[str, list[tuple[float, np.ndarray]]] = {}
+        self._count: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ observer
+    def on_start(self, run) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        self._run = run
+        write_atomic(self.out / "summary.json",
+                     _json({"complete": False, "status": "running", "scenario": run.scenario.name}))
+        write_atomic(self.out / "scenario.resolved.json", _json(run.scenario.to_dict()))
+        self._names = {v: k for k, v in run.ids.objects.items()}
+
+    def on_state(self, vehicle: str, state) -> None:
+        p = state.p_enu
+        self._tracks.setdefault(vehicle, []).append((state.t, float(p[0]), float(p[1]),
+                                                     float(p[2])))
+
+    def on_frame(self, frame: Frame, dropped: int) -> None:
+        ev = frame.event
+        T = frame.cam_to_enu
+        q = _quat(T[:3, :3])
+        fo = frame.observations
+        self._fw.writerow([frame.vehicle, ev.seq, ev.pulse_index, repr(ev.t_trigger),
+                           repr(ev.t_stamp), repr(ev.t_exposure_start), repr(ev.exposure_s),
+                           *(repr(float(x)) for x in T[:3, 3]), *(repr(x) for x in q), dropped,
+                           len(fo.observations), len(fo.unassociated), len(fo.ambiguous)])
+        profiled = self._run.profiled_ids
+        for o in fo.observations:
+            az, el = o.azimuth_elevation
+            self._ow.writerow([frame.vehicle, o.frame_seq, repr(o.t_trigger),
+                               self._names.get(o.object_id, o.object_id), o.kind,
+                               repr(o.area_m2), repr(o.variance_m4), repr(o.range_m),
+                               repr(o.pixel_area), repr(math.degrees(az)), repr(math.degrees(el)),
+                               *(repr(float(x)) for x in o.direction), int(o.cut_by_border),
+                               int(o.occluded), int(o.ambiguous),
+                               int(o.fusable and o.object_id in profiled)])
+            if o.fusable:
+                self._obs_points.setdefault(frame.vehicle, []).append(tuple(T[:3, 3]))
+        k = self._count.get(frame.vehicle, 0)
+        self._count[frame.vehicle] = k + 1
+        if frame.rgb is not None and self.frames_every and k % self.frames_every == 0:
+            import cv2
+
+            _, raw = cv2.imencode(".png", frame.raw)
+            _, rgb = cv2.imencode(".png", cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+            stem = f"{frame.vehicle}_{ev.seq:06d}"
+            write_atomic(self.out / "frames" / f"{stem}_raw.png", raw.tobytes())
+            write_atomic(self.out / "frames" / f"{stem}_rgb.png", rgb.tobytes())
+        if frame.rgb is not None and fo.observations:
+            th = self._thumbs.setdefault(frame.vehicle, [])
+            if not th or ev.t_stamp - th[-1][0] >= THUMB_EVERY_S:
+                th.append((ev.t_stamp, frame.rgb[::4, ::4].copy()))
+
+    def on_abort(self, run, reason: str) -> None:
+        write_atomic(self.out / "frames.csv", self._frames.getvalue())
+        write_atomic(self.out / "observations.csv", self._obs.getvalue())
+        write_atomic(self.out / "summary.json", _json({
+            "complete": False, "status": "incomplete", "reason": reason,
+            "scenario": run.scenario.name, "sim_s": run.t,
+        }))
+
+    def on_finish(self, run, result) -> None:
+        write_atomic(self.out / "frames.csv", self._frames.getvalue())
+        write_atomic(self.out / "observations.csv", self._obs.getvalue())
+        objects: dict[str, Any] = {}
+        estimates: dict[str, dict[str, tuple[AngularProfile, Estimate]]] = {}
+        ddf_diff = 0.0
+        for oid, name in run.profiled_ids.items():
+            entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
+            kind = run.field.by_id(oid).kind
+            central = self.central.central.get(oid)
+            fused = result.fused.get(name)
+            per = estimates.setdefault(name, {})
+            if fused is not None and central is not None:
+                diffs = []
+                for v in run.vehicles:
+                    if oid in v.node.object_ids:
+                        diffs.append(relative_difference(v.node.fused_profile(oid)[0], central))
+                    else:
+                        diffs.append(math.inf)
+                entry["ddf_rel_diff"] = max(diffs)
+                ddf_diff = max(ddf_diff, entry["ddf_rel_diff"])
+            for label, prof in [("fused", fused)] + [
+                (v.name, self.central.own.get((v.name, oid))) for v in run.vehicles
+            ]:
+                if prof is None:
+                    continue
+                prof.metadata.update({"object": name, "kind": kind.kind, "source": label,
+                                      "observable": "area_m2"})
+                try:
+                    est = prof.estimate()
+                except Exception as exc:  # not observable: file without estimate
+                    entry.setdefault("errors", {})[label] = str(exc)
+                    est = None
+                save_profile(self.out / "profiles" / f"{name}_{label}.h5", prof, est)
+                if est is None:
+                    continue
+                per[label] = (prof, est)
+                score = score_profile(prof, est, kind.true_area)
+                if label == "fused":
+                    entry.update(score.to_dict())
+                else:
+                    entry.setdefault("contributions", {})[label] = {
+                        **score.to_dict(),
+                        "observed_elevation_band_deg": list(observed_elevation_band(prof)),
+                    }
+            objects[name] = entry
+        if self.plots:
+            self._plots(run, estimates)
+        fps = result.frames / result.wall_s if result.wall_s > 0 else None
+        summary = {
+            "complete": True,
+            "status": "complete",
+            "scenario": run.scenario.name,
+            "seed": run.scenario.seed,
+            "sim_s": result.sim_s,
+            "wall_s": result.wall_s,
+            "frames": result.frames,
+            "dropped_frames": result.dropped,
+            "objects": objects,
+            "ddf_max_rel_diff": ddf_diff,
+            "network": {**result.network, "quiet_at_s": result.quiet_at_s},
+            "timing": {
+                "wall_s": result.wall_s,
+                "rt_factor": result.sim_s / result.wall_s if result.wall_s > 0 else None,
+                "fps": fps,
+                "stage_s": result.stage_s,
+            },
+            "plans": {v.name: v.plan for v in run.vehicles if v.plan is not None},
+        }
+        write_atomic(self.out / "summary.json", _json(summary))
+
+    # ------------------------------------------------------------------ pictures
+    def _plots(self, run, estimates) -> None:
+        from fusion.plots import plot_sphere_maps
+
+        pdir = self.out / "plots"
+        pdir.mkdir(parents=True, exist_ok=True)
+        self._trajectory(run, pdir / "trajectory.png")
+        for vehicle, thumbs in self._thumbs.items():
+            self._mosaic(vehicle, thumbs, pdir / f"views_{vehicle}.png")
+        for name, per in estimates.items():
+            if not per:
+                continue
+            oid = run.ids.objects[name]
+            truth = run.field.by_id(oid).kind.true_area
+            if run.mesh.kind == "ring":
+                from fusion.plots import plot_ring
+
+                prof, est = per.get("fused", next(iter(per.values())))
+                plot_ring(prof, est, pdir / f"{name}_ring.png", truth=truth, title=name)
+            else:
+                fused = per.get("fused")
+                sig = None
+                if fused is not None:
+                    sig = float(np.percentile(fused[1].sigma, 95))
+                plot_sphere_maps(per, pdir / f"{name}_maps.png", truth=truth, sigma_max=sig,
+                                 title=f"{name}: projected area (m²)")
+
+    def _trajectory(self, run, path: Path) -> None:
+        from fusion.plots import _plt
+
+        plt = _plt()
+        fig, ax = plt.subplots(figsize=(7, 7))
+        for o in run.field.objects:
+            c = o.position_enu
+            style = {"square": ("s", "0.3"), "cylinder": ("o", "tab:purple"),
+                     "vehicle": ("^", "tab:red")}.get(o.kind.kind, (".", "tab:green"))
+            ax.plot(c[0], c[1], style[0], color=style[1], ms=5)
+        for vehicle, pts in self._tracks.items():
+            a = np.asarray(pts)
+            ax.plot(a[:, 1], a[:, 2], lw=1, label=f"{vehicle} track")
+            obs = np.asarray(self._obs_points.get(vehicle, []))
+            if obs.size:
+                ax.plot(obs[:, 0], obs[:, 1], ".", ms=2, label=f"{vehicle} observations")
+        ax.set_aspect("equal")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.legend(fontsize=8, loc="upper right")
+        ax.set_title(f"{run.scenario.name}: trajectories and observation positions")
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+
+    def _mosaic(self, vehicle: str, thumbs, path: Path, n: int = 12) -> None:
+        import cv2
+
+        if not thumbs:
+            return
+        pick = np.linspace(0, len(thumbs) - 1, min(n, len(thumbs))).round().astype(int)
+        tiles = []
+        for i in pick:
+            t, img = thumbs[i]
+            img = np.ascontiguousarray(img)
+            cv2.putText(img, f"t={t:.1f}s", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                        (255, 255, 0), 1, cv2.LINE_AA)
+            tiles.append(img)
+        cols = 4
+        h, w = tiles[0].shape[:2]
+        while len(tiles) % cols:
+            tiles.append(np.zeros((h, w, 3), np.uint8))
+        rows = [np.hstack(tiles[r * cols:(r + 1) * cols]) for r in range(len(tiles) // cols)]
+        _, buf = cv2.imencode(".png", cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
+        write_atomic(path, buf.tobytes())
