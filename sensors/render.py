@@ -708,9 +708,8 @@ class Scene:
             rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
             ids = ids.reshape(rh, rw)
             invz = invz.reshape(rh, rw)
-        invz = np.ascontiguousarray(invz)
-        depth = cv2.divide(1.0, invz)  # OpenCV: x / 0 = 0
-        depth[invz <= 0] = np.inf
+        with np.errstate(divide="ignore"):
+            depth = np.divide(np.float32(1.0), invz)  # sky: 1 / 0 = inf
         t2 = time.perf_counter()
         if timings is not None:
             timings["render"] = t1 - t0
