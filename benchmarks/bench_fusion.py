@@ -138,20 +138,45 @@ def main(argv: list[str] | None = None) -> int:
     d = _random_directions(rng, m)
     z = rng.standard_normal(m)
     rates = {}
+    mesh4 = icosphere(4)
     for method in ("nearest", "barycentric"):
-        p = AngularProfile(icosphere(4), n=1, rc=0.05)
+        p = AngularProfile(mesh4, n=1, rc=0.05)
         p.observe(d[:1000], z[:1000], 1.0, method=method)  # warm-up (kernels, locate tables)
 
-        def ingest(p=p, method=method):
+        def locate(method=method):
+            return mesh4.nearest(d) if method == "nearest" else mesh4.locate(d)
+
+        t_l, located = _median_time(locate, args.runs)
+        if method == "nearest":
+            p.observe_nodes(located[:10], z[:10], 1.0)
+
+            def ingest(p=p, nodes=located):
+                p.observe_nodes(nodes, z, 1.0)
+        else:
+            cells, w = located
+            p.observe_cells(cells[:10], w[:10], z[:10], 1.0)
+
+            def ingest(p=p, cells=cells, w=w):
+                p.observe_cells(cells, w, z, 1.0)
+
+        def both(p=p, method=method):
             p.observe(d, z, 1.0, method=method)
 
         t_i, _ = _median_time(ingest, args.runs)
+        t_b, _ = _median_time(both, args.runs)
         rates[method] = m / t_i
-        print(f"ingest {method:12s} {m / t_i:12.3e} obs/s  ({t_i:.3f} s for {m})", flush=True)
+        rates[method + "_locate"] = m / t_l
+        rates[method + "_with_locate"] = m / t_b
+        print(f"ingest {method:12s} {m / t_i:12.3e} obs/s  ({t_i:.3f} s for {m}); locate "
+              f"{m / t_l:.3e} dirs/s; observe(directions) {m / t_b:.3e} obs/s", flush=True)
     out = {
         **res,
         "ingest_node_per_s": rates["nearest"],
         "ingest_bary_per_s": rates["barycentric"],
+        "locate_nearest_per_s": rates["nearest_locate"],
+        "locate_bary_per_s": rates["barycentric_locate"],
+        "observe_dirs_node_per_s": rates["nearest_with_locate"],
+        "observe_dirs_bary_per_s": rates["barycentric_with_locate"],
         "n_obs": args.n_obs,
         "runs": args.runs,
         "machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
