@@ -69,10 +69,21 @@ class PID:
         float
             Saturated output.
         """
-        unsat = feedforward + self.kp * error + self.kd * rate + self.integral
+        base = feedforward + self.kp * error + self.kd * rate
+        integral = self.integral
+        unsat = base + integral
         inc = self.ki * error * dt
         if not ((unsat >= self.out_max and inc > 0.0) or (unsat <= self.out_min and inc < 0.0)):
-            i = self.integral + inc
-            self.integral = max(-self.i_limit, min(self.i_limit, i))
-        out = feedforward + self.kp * error + self.kd * rate + self.integral
-        return max(self.out_min, min(self.out_max, out))
+            integral += inc
+            lim = self.i_limit
+            if integral > lim:
+                integral = lim
+            elif integral < -lim:
+                integral = -lim
+            self.integral = integral
+        out = base + integral
+        if out > self.out_max:
+            return self.out_max
+        if out < self.out_min:
+            return self.out_min
+        return out
