@@ -33,6 +33,7 @@ __all__ = [
     "BAYER_CODE",
     "SensorResponse",
     "demosaic",
+    "expected_dn",
     "expose",
     "image_motion_px",
     "mosaic",
@@ -271,6 +272,19 @@ def expose(
     e += np.float32(0.5)  # round half up by truncation below (values are clipped >= 0 first)
     np.clip(e, 0.0, 255.5, out=e)
     return e.astype(np.uint8)
+
+
+def expected_dn(radiance: float, settings: CameraSettings, exposure_s: float | None = None,
+                response: SensorResponse | None = None) -> float:
+    """Noise-free DN of a surface of linear radiance ``radiance`` (1.0 = 255 in the render).
+
+    Use it to scale segmentation thresholds to the exposure, e.g.
+    ``default_rules(white_level_dn=expected_dn(0.96 * (ambient + sun * sun_up), settings))``.
+    """
+    resp = response or SensorResponse()
+    t = settings.shutter_s if exposure_s is None else float(exposure_s)
+    e = min(radiance * resp.signal_e_per_s * t + resp.dark_e_per_s * t, resp.full_well_e)
+    return float(min(255.0, e * settings.gain_linear * 255.0 / resp.full_scale_e))
 
 
 def demosaic(raw: np.ndarray, method: str = "bilinear") -> np.ndarray:

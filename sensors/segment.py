@@ -20,7 +20,8 @@ pixel's contribution is weighted by the distortion's pixel-area map
 *hard mask* for comparisons is ``alpha >= 0.5``.
 
 The default rules (:func:`default_rules`) match the field's materials at the default exposure
-(``CameraSettings()``: sunlit white ~170 DN); pass ``white_level_dn`` for other exposures.
+(``CameraSettings()``: a sunlit white square at ~186 DN); for other exposures pass
+``white_level_dn`` (e.g. from :func:`sensors.isp.expected_dn`) and the value thresholds scale.
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ class KindRule:
             )
 
 
-def default_rules(white_level_dn: float = 170.0) -> tuple[KindRule, ...]:
+def default_rules(white_level_dn: float = 186.0) -> tuple[KindRule, ...]:
     """Rules for the field's white squares, patterned cylinders and red utility vehicle.
 
     Parameters
@@ -106,7 +107,7 @@ def default_rules(white_level_dn: float = 170.0) -> tuple[KindRule, ...]:
     white_level_dn : float
         Expected DN of a sunlit white square (value thresholds scale with it).
     """
-    k = float(white_level_dn) / 170.0
+    k = float(white_level_dn) / 186.0
     if not k > 0:
         raise SensorValueError(f"white_level_dn={white_level_dn!r}, expected > 0")
 

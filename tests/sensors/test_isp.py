@@ -54,6 +54,16 @@ def test_gain_saturation_and_exposure():
     assert sat2.max() == 255 and sat2.dtype == np.uint8
 
 
+def test_expected_dn_matches_noisy_mean():
+    from sensors.isp import expected_dn
+
+    s = CameraSettings(shutter_s=0.8e-3, gain_db=3.0)
+    flat = np.full((128, 128, 3), 150, np.uint8)
+    raw = expose(flat, s, np.random.default_rng(4)).astype(float)
+    assert raw.mean() == pytest.approx(expected_dn(150 / 255, s), abs=0.05)
+    assert expected_dn(1.0, CameraSettings(shutter_s=1.0)) == 255.0
+
+
 def test_seeded_reproducible():
     img = (np.random.default_rng(0).random((48, 64, 3)) * 255).astype(np.uint8)
     a = expose(img, CameraSettings(), np.random.default_rng(7))
