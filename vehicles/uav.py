@@ -78,6 +78,34 @@ class Turbulence:
         return cls("milspec", 7.7, 1, int(rng.integers(1, 2**31 - 1)))
 
 
+def _Collector(jsbsim):  # builds a class deriving from jsbsim's logger lazily
+    class Collector(jsbsim.FGLogger):
+        """Keeps WARN-and-above JSBSim messages, drops the rest (banner, info)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.level = 0
+            self.records: list[str] = []
+
+        def set_level(self, level) -> None:
+            self.level = level
+
+        def file_location(self, filename, line) -> None:
+            pass
+
+        def message(self, message) -> None:
+            if self.level >= jsbsim.LogLevel.WARN and message.strip():
+                self.records.append(message.strip())
+
+        def format(self, format) -> None:
+            pass
+
+        def flush(self) -> None:
+            pass
+
+    return Collector()
+
+
 _READ = {
     "lat": "position/lat-geod-rad",
     "lon": "position/long-gc-rad",
@@ -181,17 +209,31 @@ class UAV:
         self._hold_speed = float(v0)
 
         acdir = resolve_aircraft(aircraft, aircraft_dir)
-        fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
-        fdm.set_debug_level(0)
-        fdm.set_aircraft_path(str(acdir))
-        if not fdm.load_model(aircraft):
-            raise VehicleError(f"JSBSim failed to load aircraft {aircraft!r} from {acdir}")
+        # JSBSim's banner and load messages go to a logger of our own for the load only (the
+        # previous logger is put back); warnings are kept in ``jsbsim_messages``
+        log = _Collector(jsbsim)
+        previous = jsbsim.get_logger()
+        jsbsim.set_logger(log)
+        try:
+            fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
+            fdm.set_debug_level(0)
+            fdm.set_aircraft_path(str(acdir))
+            ok = fdm.load_model(aircraft)
+        finally:
+            jsbsim.set_logger(previous)
+        self.jsbsim_messages = tuple(log.records)
+        if not ok:
+            raise VehicleError(
+                f"JSBSim failed to load aircraft {aircraft!r} from {acdir}: "
+                + " ".join(self.jsbsim_messages)
+            )
         fdm.set_dt(self.physics_dt)
         self.fdm = fdm
         pm = fdm.get_property_manager()
         self._n = {k: pm.get_node(v) for k, v in _READ.items()}
         self._w = [pm.get_node(p) for p in _WRITE]
-        self.autopilot = Autopilot(self.config.gains, self.config.limits.max_bank)
+        lim = self.config.limits
+        self.autopilot = Autopilot(self.config.gains, lim.max_bank, 1.1 * lim.stall_speed)
         self.set_wind(wind_enu)
         self.set_turbulence(turbulence)
         self._start = start

@@ -239,3 +239,26 @@ def test_bad_uav_inputs():
         uav.step(1.0 / 120.0)
     with pytest.raises(VehicleValueError, match="physics_dt"):
         uav.step(0.001)
+
+
+def test_autopilot_state_persists_and_envelope_protection():
+    uav = UAV(FRAME, start=(0.0, 0.0, 200.0))
+    ap = uav.autopilot
+    pids = (ap.roll, ap.pitch, ap.alt, ap.speed)
+    uav.step(2.0)
+    assert (ap.roll, ap.pitch, ap.alt, ap.speed) == pids  # same objects, not rebuilt
+    assert ap.speed.integral == pytest.approx(uav.trim_result["throttle"], abs=0.1)
+    # commanded far below the protection speed: the bank stays limited, the aircraft does
+    # not stall and keeps flying
+    g = orbit_guidance((0.0, 0.0), 60.0, "cw", 200.0, 18.0)  # 18 m/s is below stall
+    uav.set_guidance(g)
+    alphas, banks = [], []
+    for _ in range(int(40.0 / uav.control_dt)):
+        uav.step()
+        s = uav.state
+        alphas.append(s.alpha)
+        banks.append(abs(s.bank))
+    assert max(alphas) < math.radians(16.0)  # below the CL peak
+    assert uav.state.airspeed > LIMITS.stall_speed
+    # 60 m at about 25 m/s would need 47 deg; the protected limit is about 41 deg
+    assert max(banks[len(banks) // 2 :]) < math.radians(43.0)

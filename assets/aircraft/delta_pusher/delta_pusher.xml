@@ -98,8 +98,6 @@
 
   <propulsion>
     <engine file="electric_5kW">
-      <location unit="M"> <x> 1.85 </x> <y> 0 </y> <z> 0 </z> </location>
-      <orient unit="DEG"> <roll> 0 </roll> <pitch> 0 </pitch> <yaw> 0 </yaw> </orient>
       <thruster file="prop_22x16_pusher">
         <location unit="M"> <x> 1.90 </x> <y> 0 </y> <z> 0 </z> </location>
         <orient unit="DEG"> <roll> 0 </roll> <pitch> 0 </pitch> <yaw> 0 </yaw> </orient>
