@@ -169,6 +169,7 @@ def associate(
     gate_min_px: float = 6.0,
     gate_scale: float = 1.0,
     min_solidity: dict[str, float] | None = None,
+    observable_kinds: tuple[str, ...] = ("square", "cylinder", "vehicle"),
 ) -> FrameObservations:
     """Associate blobs with known objects and form observations.
 
@@ -190,6 +191,9 @@ def associate(
     min_solidity : dict, optional
         Per-kind solidity below which a blob is flagged occluded; default 0.85 for "square" and
         "cylinder".
+    observable_kinds : tuple of str
+        Kinds the segmentation rules detect; other known objects (clutter) are ignored, so they
+        appear neither in ``expected_ids`` nor in ``missed_ids``.
 
     Returns
     -------
@@ -208,7 +212,7 @@ def associate(
         centres = np.array([o.centre_enu for o in objects], dtype=np.float64)
         uv, z = camera.world_to_pixels(centres, T)
         for j, o in enumerate(objects):
-            if not z[j] > 0:
+            if o.kind not in observable_kinds or not z[j] > 0:
                 continue
             gate = gate_min_px + gate_scale * camera.f_px * o.radius_m / z[j]
             u, v = uv[j]

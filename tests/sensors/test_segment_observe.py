@@ -61,6 +61,10 @@ def test_paper_field_iou_and_no_false_associations(paper):
         out, rgb = _frame(scene, pose, cam, rng)
         blobs = seg.segment(rgb)
         res = associate(blobs, known, pose, cam, t_trigger=1.0)
+        assert set(res.missed_ids) <= {o.object_id for o in field.objects
+                                       if o.kind.kind in ("square", "cylinder", "vehicle")}
+        assert all(field.by_id(i).kind.kind in ("square", "cylinder", "vehicle")
+                   for i in res.expected_ids)
         blob_of = {}
         for ob in res.observations:
             # the associated blob is the one whose mask overlaps this object's id pixels most
