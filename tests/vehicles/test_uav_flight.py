@@ -252,13 +252,18 @@ def test_autopilot_state_persists_and_envelope_protection():
     # not stall and keeps flying
     g = orbit_guidance((0.0, 0.0), 60.0, "cw", 200.0, 18.0)  # 18 m/s is below stall
     uav.set_guidance(g)
-    alphas, banks = [], []
-    for _ in range(int(40.0 / uav.control_dt)):
+    alphas, banks, speeds = [], [], []
+    for _ in range(int(45.0 / uav.control_dt)):
         uav.step()
         s = uav.state
         alphas.append(s.alpha)
         banks.append(abs(s.bank))
+        speeds.append(s.airspeed)
     assert max(alphas) < math.radians(16.0)  # below the CL peak
-    assert uav.state.airspeed > LIMITS.stall_speed
-    # 60 m at about 25 m/s would need 47 deg; the protected limit is about 41 deg
-    assert max(banks[len(banks) // 2 :]) < math.radians(43.0)
+    assert min(speeds) > LIMITS.stall_speed
+    assert max(banks) < LIMITS.max_bank + math.radians(3.0)
+    # settled at the minimum commanded speed 1.15 x 1.1 x Vs = 25.3 m/s, where 60 m would need
+    # 47 deg but the protection allows acos((1.1 Vs / V)^2) = 41 deg
+    assert np.mean(speeds[-40:]) == pytest.approx(1.15 * 1.1 * LIMITS.stall_speed, abs=0.5)
+    lim = math.acos((1.1 * LIMITS.stall_speed / np.mean(speeds[-40:])) ** 2)
+    assert max(banks[-40:]) < lim + math.radians(1.0)
