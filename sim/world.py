@@ -31,6 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sensors.observe import KnownObject
 from sensors.render import Material, MeshPart, RenderItem
 from sim.errors import SimError
 
@@ -614,6 +615,11 @@ class WorldObject:
         d_obj = d @ self.object_to_enu[:3, :3]
         return d_obj / np.linalg.norm(d_obj, axis=1, keepdims=True)
 
+    def known_object(self) -> KnownObject:
+        """The observer's knowledge of this object (pose, centre, size) for association."""
+        return KnownObject(int(self.object_id), self.kind.kind, self.object_to_enu,
+                           self.centre_enu, self.kind.radius_m)
+
     def render_item(self) -> RenderItem:
         """Plain renderer input."""
         return RenderItem(int(self.object_id), self.kind.parts(), self.object_to_enu,
@@ -655,6 +661,11 @@ class Field:
     def of_kind(self, kind: str) -> tuple[WorldObject, ...]:
         """Objects whose ``kind.kind`` is ``kind``."""
         return tuple(o for o in self.objects if o.kind.kind == kind)
+
+    def known_objects(self) -> list[KnownObject]:
+        """Every object as a ``sensors.observe.KnownObject`` (clutter included; association
+        ignores kinds the segmentation does not detect)."""
+        return [o.known_object() for o in self.objects]
 
     def render_items(self) -> list[RenderItem]:
         """Ground, then ground-layer objects, then solids, as ``sensors.render.RenderItem``."""

@@ -120,6 +120,9 @@ def test_field_render_items_and_errors():
     assert {"square", "cylinder", "vehicle", "tree", "shed", "tank", "fence", "road",
             "dam"} <= kinds
     assert len(field.of_kind("square")) == 4 and field.by_id(30).kind.kind == "vehicle"
+    known = {k.object_id: k for k in field.known_objects()}
+    assert known[20].kind == "cylinder" and known[20].radius_m == pytest.approx(1.4577, abs=1e-4)
+    np.testing.assert_allclose(known[20].centre_enu, field.by_id(20).centre_enu)
     with pytest.raises(WorldError, match="no object with id 999"):
         field.by_id(999)
     with pytest.raises(WorldError, match="duplicate"):
