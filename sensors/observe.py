@@ -78,6 +78,10 @@ class KnownObject:
             raise SensorValueError(
                 f"KnownObject {self.object_id}: radius_m={self.radius_m!r}, expected > 0"
             )
+        for key, val in (("object_to_enu", self.object_to_enu), ("centre_enu", c)):
+            a = np.array(val, dtype=np.float64)  # private read-only copies
+            a.setflags(write=False)
+            object.__setattr__(self, key, a)
 
 
 @dataclass(frozen=True, eq=False)
