@@ -356,7 +356,8 @@ class PatternedCylinder(ObjectKind):
         """``2 r h cos(e) + pi r^2 sin(e)`` (lid term dropped below the horizon).
 
         The ideal cylinder; the rendered one is a ``sections``-gon prism whose silhouette width is
-        between ``2 r cos(pi / sections)`` and ``2 r`` (0.05% low on average for 96 sections).
+        between ``2 r cos(pi / sections)`` and ``2 r`` (0.02% low on average for 96 sections; its
+        lid 0.07% low).
         """
         d = _check_dirs(directions)
         cos_e = np.hypot(d[:, 0], d[:, 1])
@@ -437,7 +438,7 @@ class Shed(ObjectKind):
         return np.array([0.0, 0.0, self.ridge_height / 2])
 
     def true_area(self, directions: np.ndarray) -> np.ndarray:
-        """Convex closed form ``1/2 sum |n . d| A`` minus the hidden floor below the horizon."""
+        """Convex closed form ``1/2 sum |n . d| A`` over the closed hull (floor included)."""
         v, f = self._hull()
         return convex_mesh_projected_area(v, f, directions)
 
