@@ -297,15 +297,36 @@ def plan_orbit(
             )
         auto = replace(limits, max_bank=limits.max_bank - bank_margin)
         last: InfeasibleOrbitError | None = None
+
+        def feasible(rr: float) -> bool:
+            try:
+                hh = height_of_radius(rr)
+                _check(airspeed, rr, hh, w, lam, auto, mount, n_samples)
+                _check(airspeed, rr, hh, w, lam, limits, mount, n_samples)
+            except InfeasibleOrbitError:
+                return False
+            return True
+
+        prev = None
         for rr in cands:
             try:
                 hh = height_of_radius(rr)
                 _check(airspeed, rr, hh, w, lam, auto, mount, n_samples)
-                vg, banks, nz, vmin = _check(airspeed, rr, hh, w, lam, limits, mount, n_samples)
+                _check(airspeed, rr, hh, w, lam, limits, mount, n_samples)
             except InfeasibleOrbitError as exc:
                 last = exc
+                prev = rr
                 continue
-            r, h = rr, hh
+            r = rr
+            if height is None and prev is not None:
+                # refine the boundary between the last infeasible and this feasible radius
+                lo, hi = prev, rr
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+                r = hi
+            h = height_of_radius(r)
+            vg, banks, nz, vmin = _check(airspeed, r, h, w, lam, limits, mount, n_samples)
             break
         else:
             raise last if last is not None else InfeasibleOrbitError("no feasible orbit")

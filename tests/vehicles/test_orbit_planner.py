@@ -49,14 +49,14 @@ def test_default_is_smallest_feasible_radius():
     lim = AircraftLimits(max_bank=math.radians(40.0))
     p = plan_orbit(35.0, MOUNT, CAM, lim)
     # the default 5 deg margin below max bank is left for the guidance
-    assert math.degrees(abs(p.bank)) == pytest.approx(35.0, abs=0.5)
-    assert math.degrees(abs(p.bank)) <= 35.0
+    assert math.degrees(abs(p.bank)) == pytest.approx(35.0, abs=1e-3)
+    assert math.degrees(abs(p.bank)) <= 35.0 + 1e-6
     p0 = plan_orbit(35.0, MOUNT, CAM, lim, bank_margin=0.0)
-    assert math.degrees(abs(p0.bank)) == pytest.approx(40.0, abs=0.5)
+    assert math.degrees(abs(p0.bank)) == pytest.approx(40.0, abs=1e-3)
     # in wind the largest bank of the lap obeys the margin
     pw = plan_orbit(35.0, MOUNT, CAM, lim, wind=(5.0, 0.0))
     assert math.degrees(pw.bank_band[1]) <= 35.0 + 1e-9
-    assert math.degrees(pw.bank_band[1]) == pytest.approx(35.0, abs=0.5)
+    assert math.degrees(pw.bank_band[1]) == pytest.approx(35.0, abs=0.05)
 
 
 def test_wind_band_and_fov():
