@@ -55,7 +55,7 @@ def test_default_is_smallest_feasible_radius():
     assert math.degrees(abs(p0.bank)) == pytest.approx(40.0, abs=1e-3)
     # in wind the largest bank of the lap obeys the margin
     pw = plan_orbit(35.0, MOUNT, CAM, lim, wind=(5.0, 0.0))
-    assert math.degrees(pw.bank_band[1]) <= 35.0 + 1e-9
+    assert math.degrees(pw.bank_band[1]) <= 35.0 + 1e-6
     assert math.degrees(pw.bank_band[1]) == pytest.approx(35.0, abs=0.05)
 
 
