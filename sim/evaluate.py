@@ -2,9 +2,11 @@
 
 Scored nodes
 ------------
-A profile is judged only where it claims to know something: the nodes whose posterior sigma is at
-most ``sigma_rel_max`` times the mean true value over the whole mesh (default 0.1, i.e. sigma
-below 10 % of the object's typical area). Over those nodes:
+A profile is judged only where it claims to know something and where the truth is defined: the
+nodes at or above the object's horizontal plane (elevation >= 0; an object standing on the
+ground is never seen from below) whose posterior sigma is at most ``sigma_rel_max`` times the
+mean true value over that hemisphere (default 0.1, i.e. sigma below 10 % of the object's typical
+area). Over those nodes:
 
 * ``rmse_rel`` = RMS(estimate - truth) / mean(truth);
 * ``within_2sigma`` = fraction of nodes with ``|estimate - truth| <= 2 sigma`` (0.95 for an
@@ -56,12 +58,13 @@ def score_profile(
 ) -> ProfileScore:
     """Score an estimate against ``truth(directions (N, 3)) -> (N,)`` at the mesh nodes."""
     t = np.asarray(truth(profile.mesh.nodes), dtype=float)
-    scale = float(np.mean(np.abs(t)))
+    upper = profile.mesh.elevation >= 0
+    scale = float(np.mean(np.abs(t[upper])))
     thr = sigma_rel_max * scale
     mu = estimate.mean[:, component]
     sg = estimate.sigma[:, component]
-    sel = sg <= thr
-    if not sel.any():
+    sel = (sg <= thr) & upper
+    if not sel.any() or scale == 0:
         nan = float("nan")
         return ProfileScore(0, thr, nan, nan, nan, nan, (nan, nan))
     err = mu[sel] - t[sel]
@@ -71,7 +74,7 @@ def score_profile(
         nodes_scored=int(sel.sum()),
         sigma_threshold=thr,
         rmse=rmse,
-        rmse_rel=rmse / float(np.mean(np.abs(t[sel]))),
+        rmse_rel=rmse / max(float(np.mean(np.abs(t[sel]))), 1e-12 * scale),
         within_2sigma=float(np.mean(np.abs(err) <= 2 * sg[sel])),
         nees=float(np.mean((err / sg[sel]) ** 2)),
         elevation_band_deg=(float(el.min()), float(el.max())),

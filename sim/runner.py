@@ -314,15 +314,19 @@ class Runner:
             from tqdm import tqdm
 
             bar = tqdm(total=n_ticks, unit="tick", desc=self.scenario.name, leave=False)
+        loop_s = dict.fromkeys(("dynamics", "fusion", "network", "recording"), 0.0)
         self._emit("on_start", self)
         method = self.scenario.fusion.observation
         try:
             for k in range(1, n_ticks + 1):
                 t = k * self.tick
+                c0 = time.perf_counter()
                 for v in self.vehicles:
                     if k % v.every == 0:
                         v.sim.step(v.sim.control_dt)
                         self._emit("on_state", v.name, v.sim.state)
+                c1 = time.perf_counter()
+                loop_s["dynamics"] += c1 - c0
                 for v in self.vehicles:
                     before = v.chain.trigger.stats.n_dropped
                     events = v.chain.trigger.advance(t)
@@ -335,6 +339,7 @@ class Runner:
                         frames += 1
                         good = [o for o in fr.observations.observations
                                 if o.fusable and o.object_id in self.profiled_ids]
+                        c2 = time.perf_counter()
                         for oid in sorted({o.object_id for o in good}):
                             mine = [o for o in good if o.object_id == oid]
                             v.node.observe(
@@ -345,9 +350,14 @@ class Runner:
                                 method=method,
                             )
                             nobs[self.profiled_ids[oid]] += len(mine)
+                        c3 = time.perf_counter()
+                        loop_s["fusion"] += c3 - c2
                         self._emit("on_frame", fr, lost)
+                        loop_s["recording"] += time.perf_counter() - c3
                         lost = 0
+                c4 = time.perf_counter()
                 self.network.run(t)
+                loop_s["network"] += time.perf_counter() - c4
                 self.t = t
                 if bar is not None and k % self.tick_hz == 0:
                     wall = time.perf_counter() - wall0
@@ -377,7 +387,8 @@ class Runner:
             node = self.vehicles[0].node
             if oid in node.object_ids:
                 fused[name] = node.fused_profile(oid)[0]
-        stage = dict.fromkeys(STAGES, 0.0)
+        stage = dict(loop_s)
+        stage.update(dict.fromkeys(STAGES, 0.0))
         for v in self.vehicles:
             for s, x in v.chain.stage_s.items():
                 stage[s] += x
@@ -394,7 +405,12 @@ class Runner:
             network={"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
                      "bytes_sent": st.bytes_sent},
         )
-        self._emit("on_finish", self, result)
+        try:
+            self._emit("on_finish", self, result)
+        except BaseException as exc:
+            self._emit("on_abort", self, f"error while writing the results: "
+                       f"{type(exc).__name__}: {exc}")
+            raise
         return result
 
     def close(self) -> None:
