@@ -55,6 +55,7 @@ def test_paper_field_iou_and_no_false_associations(paper):
     known = _known(field)
     rng = np.random.default_rng(5)
     ious = []
+    errs = []
     n_obs = 0
     for eye in ORBIT:
         pose = look_at(eye, (0.0, -5.0, 0.0))
@@ -80,6 +81,10 @@ def test_paper_field_iou_and_no_false_associations(paper):
             if np.count_nonzero(truth) >= 100 and not ob.cut_by_border:
                 union = np.count_nonzero(best.full_mask(truth.shape) | truth)
                 ious.append((ob.kind, inter / union))
+                if ob.fusable and ob.kind in ("square", "cylinder"):
+                    # off-axis, distorted full frames: cos^3 and pixel-area weights matter here
+                    true = field.by_id(ob.object_id).kind.true_area(ob.direction)[0]
+                    errs.append(ob.area_m2 / true - 1.0)
         for b in res.unassociated + res.ambiguous:
             # anything not associated must not be one of the known objects
             ids, counts = np.unique(out.ids[b.full_mask(out.ids.shape)], return_counts=True)
@@ -95,6 +100,8 @@ def test_paper_field_iou_and_no_false_associations(paper):
                         and ys.max() < 765:
                     assert o.object_id in {ob.object_id for ob in res.observations}, o.name
     assert n_obs >= 20
+    print("paper-field metric-area errors", np.round(errs, 4))
+    assert len(errs) >= 10 and np.median(np.abs(errs)) <= 0.05 and np.max(np.abs(errs)) < 0.15
     worst = min(iou for _, iou in ious)
     print("IoU", [(k, round(i, 3)) for k, i in ious])
     assert worst >= 0.9, ious
