@@ -7,7 +7,9 @@ Figures:
   does. Target >= 200.
 - ``uav_rt_factor_no_state``: the same without reading the state.
 - ``jsbsim_bare_rt_factor``: the same model stepped by JSBSim alone, controls fixed at trim.
-- ``overhead_ratio``: ``jsbsim_bare_rt_factor / uav_rt_factor`` (target <= 3).
+- ``overhead_ratio``: cost of the UAV over bare JSBSim (target <= 3), the median over
+  back-to-back pairs of runs of the ratio of process CPU times (robust to other processes
+  loading the machine); ``overhead_ratio_wall`` is ``jsbsim_bare_rt_factor / uav_rt_factor``.
 - ``ugv_rt_factor``: the ground vehicle (bicycle at 100 Hz, pure pursuit at 20 Hz, state read
   every control step).
 
@@ -21,6 +23,7 @@ import argparse
 import json
 import math
 import platform
+import statistics
 import time
 
 from vehicles.frames import LocalFrame
@@ -32,13 +35,13 @@ from vehicles.ugv import UGV
 FRAME = LocalFrame.from_degrees(-33.9, 151.2, 50.0)
 
 
-def _uav(read_state: bool, seconds: float) -> float:
+def _uav(read_state: bool, seconds: float) -> tuple[float, float]:
     v, bank = 35.0, math.radians(35.0)
     r = v * v / (9.80665 * math.tan(bank))
     g = orbit_guidance((0.0, 0.0), r, "cw", 212.0, v)
     uav = UAV(FRAME, start=(-r, 0.0, 212.0), guidance=g)
     n = int(seconds / uav.control_dt)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if read_state:
         for _ in range(n):
             uav.step()
@@ -46,18 +49,20 @@ def _uav(read_state: bool, seconds: float) -> float:
     else:
         for _ in range(n):
             uav.step()
-    return n * uav.control_dt / (time.perf_counter() - t0)
+    sim = n * uav.control_dt
+    return sim / (time.perf_counter() - t0), sim / (time.process_time() - c0)
 
 
-def _bare(seconds: float) -> float:
+def _bare(seconds: float) -> tuple[float, float]:
     uav = UAV(FRAME, start=(0.0, 0.0, 212.0))
     fdm = uav.fdm
     n = int(seconds / uav.physics_dt)
     run = fdm.run
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         run()
-    return n * uav.physics_dt / (time.perf_counter() - t0)
+    sim = n * uav.physics_dt
+    return sim / (time.perf_counter() - t0), sim / (time.process_time() - c0)
 
 
 def _ugv(seconds: float) -> float:
@@ -76,16 +81,24 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=300.0, help="simulated seconds per run")
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure (best is kept)")
     args = ap.parse_args()
-    uav = max(_uav(True, args.seconds) for _ in range(args.repeat))
-    uav_ns = max(_uav(False, args.seconds) for _ in range(args.repeat))
-    bare = max(_bare(args.seconds) for _ in range(args.repeat))
+    uav, uav_ns, bare, pairs, pairs_ns = [], [], [], [], []
+    for _ in range(args.repeat):  # interleaved, so load changes hit all three alike
+        b = _bare(args.seconds)
+        u = _uav(True, args.seconds)
+        un = _uav(False, args.seconds)
+        bare.append(b[0])
+        uav.append(u[0])
+        uav_ns.append(un[0])
+        pairs.append(b[1] / u[1])
+        pairs_ns.append(b[1] / un[1])
     ugv = max(_ugv(args.seconds) for _ in range(args.repeat))
     out = {
-        "uav_rt_factor": uav,
-        "uav_rt_factor_no_state": uav_ns,
-        "jsbsim_bare_rt_factor": bare,
-        "overhead_ratio": bare / uav,
-        "overhead_ratio_no_state": bare / uav_ns,
+        "uav_rt_factor": max(uav),
+        "uav_rt_factor_no_state": max(uav_ns),
+        "jsbsim_bare_rt_factor": max(bare),
+        "overhead_ratio": statistics.median(pairs),
+        "overhead_ratio_no_state": statistics.median(pairs_ns),
+        "overhead_ratio_wall": max(bare) / max(uav),
         "ugv_rt_factor": ugv,
         "physics_hz": 120.0,
         "control_hz": 40.0,

@@ -232,6 +232,26 @@ class UAV:
         pm = fdm.get_property_manager()
         self._n = {k: pm.get_node(v) for k, v in _READ.items()}
         self._w = [pm.get_node(p) for p in _WRITE]
+        names = (
+            "lat",
+            "lon",
+            "alt",
+            "vn",
+            "ve",
+            "vd",
+            "phi",
+            "theta",
+            "psi",
+            "p",
+            "q",
+            "r",
+            "vt",
+            "beta",
+        )
+        self._getters = tuple(self._n[k].get_double_value for k in names)
+        self._getters_all = self._getters + tuple(
+            self._n[k].get_double_value for k in ("nz", "alpha", "t")
+        )
         lim = self.config.limits
         self.autopilot = Autopilot(self.config.gains, lim.max_bank, 1.1 * lim.stall_speed)
         self.set_wind(wind_enu)
@@ -362,17 +382,13 @@ class UAV:
 
     # -- stepping ---------------------------------------------------------------------------
     def _control(self, bank_override: float | None, alt_cmd: float, speed_cmd: float) -> None:
-        n = self._n
-        phi = n["phi"].get_double_value()
-        psi = n["psi"].get_double_value()
-        vn = n["vn"].get_double_value() * FT
-        ve = n["ve"].get_double_value() * FT
-        alt = n["alt"].get_double_value() * FT
+        lat, lon, alt, vn, ve, vd, phi, theta, psi, p, q, r, vt, beta = [g() for g in self._getters]
+        alt *= FT
+        vn *= FT
+        ve *= FT
         if bank_override is None:
-            e, nn, u = self.frame.geodetic_to_enu_scalar(
-                n["lat"].get_double_value(), n["lon"].get_double_value(), alt
-            )
-            bank = self.guidance.bank_command(e, nn, vn, ve, psi)
+            _e, _n, u = self.frame.geodetic_to_enu_scalar(lat, lon, alt)
+            bank = self.guidance.bank_command(_e, _n, vn, ve, psi)
         else:
             u = alt - self.frame.h0
             bank = bank_override
@@ -382,14 +398,14 @@ class UAV:
             alt_cmd,
             speed_cmd,
             phi,
-            n["theta"].get_double_value(),
-            n["p"].get_double_value(),
-            n["q"].get_double_value(),
-            n["r"].get_double_value(),
-            u if bank_override is None else alt - self.frame.h0,
-            -n["vd"].get_double_value() * FT,
-            n["vt"].get_double_value() * FT,
-            n["beta"].get_double_value(),
+            theta,
+            p,
+            q,
+            r,
+            u,
+            -vd * FT,
+            vt * FT,
+            beta,
         )
         w = self._w
         w[0].set_double_value(ail)
@@ -440,29 +456,22 @@ class UAV:
     @property
     def state(self) -> VehicleState:
         """The current :class:`VehicleState`."""
-        n = self._n
-        lat = n["lat"].get_double_value()
-        lon = n["lon"].get_double_value()
-        alt = n["alt"].get_double_value() * FT
-        phi = n["phi"].get_double_value()
-        theta = n["theta"].get_double_value()
-        psi = n["psi"].get_double_value()
+        lat, lon, alt, vn, ve, vd, phi, theta, psi, p, q, r, vt, _beta, nz, alpha, t = [
+            g() for g in self._getters_all
+        ]
+        alt *= FT
         return VehicleState._fast(
-            self.t,
+            t - self._t0,
             lat,
             lon,
             alt,
             self.frame.geodetic_to_enu_scalar(lat, lon, alt),
-            (
-                n["ve"].get_double_value() * FT,
-                n["vn"].get_double_value() * FT,
-                -n["vd"].get_double_value() * FT,
-            ),
+            (ve * FT, vn * FT, -vd * FT),
             euler_to_quaternion_enu(phi, theta, psi),
             (phi, theta, psi),
-            (n["p"].get_double_value(), n["q"].get_double_value(), n["r"].get_double_value()),
-            n["vt"].get_double_value() * FT,
+            (p, q, r),
+            vt * FT,
             phi,
-            n["nz"].get_double_value(),
-            n["alpha"].get_double_value(),
+            nz,
+            alpha,
         )
