@@ -120,6 +120,9 @@ class ArcLeg:
 class LegPath:
     """A chain of legs flown in order, looping back to the first after the last.
 
+    A ``LegPath`` holds the progress along it (``index`` of the current leg, ``passes``
+    completed), so each vehicle needs its own instance.
+
     Parameters
     ----------
     legs : sequence of StraightLeg or ArcLeg
@@ -208,14 +211,12 @@ def racetrack_passes(
     b0 = axis_bearing - lam * 0.5 * arc_sweep
     view = ArcLeg(tuple(center), radius, direction, b0, arc_sweep)
     p1 = view.end_point()
-    c1 = p1[0] + 0 * lam, p1[1]
     # exit tangent to the arc end
     crs = b0 + lam * arc_sweep + lam * 0.5 * math.pi
     p2 = (p1[0] + straight * math.sin(crs), p1[1] + straight * math.cos(crs))
     # turn-around: half circle, same sense, centre on the inside of the turn
     cb = crs + lam * 0.5 * math.pi
     c2 = (p2[0] + radius * math.sin(cb), p2[1] + radius * math.cos(cb))
-    del c1
     turn = ArcLeg(c2, radius, direction, cb + math.pi, math.pi)
     p3 = turn.end_point()
     # back towards the start of the viewing arc
