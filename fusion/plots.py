@@ -130,7 +130,8 @@ def plot_sphere_maps(
     path : path-like
         PNG to write.
     truth : callable, optional
-        Adds a ground-truth column.
+        ``truth(directions (m, 3)) -> (m,)``; adds a ground-truth column (evaluated at the mesh
+        nodes and interpolated like the estimate).
     sigma_max : float, optional
         Upper limit of the sigma colour scale.
     """
@@ -155,9 +156,9 @@ def plot_sphere_maps(
             (interpolate(prof, np.log10(info), d), f"{label}: log10 information", "cividis",
              (None, None)),
         ]
-        if truth is not None:
-            maps.append((truth(d.reshape(-1, 3)).reshape(d.shape[:2]), "truth", "viridis",
-                         (lo, hi)))
+        if truth is not None:  # at the nodes, interpolated like the estimate (truth may be slow)
+            t_nodes = np.asarray(truth(prof.mesh.nodes), dtype=float)
+            maps.append((interpolate(prof, t_nodes, d), "truth (at nodes)", "viridis", (lo, hi)))
         for c, (img, name, cmap, (vmin, vmax)) in enumerate(maps):
             ax = axes[r, c]
             im = ax.imshow(img, origin="lower", extent=ext, aspect="auto", cmap=cmap,

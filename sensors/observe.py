@@ -15,6 +15,11 @@ Observation model (:class:`AreaObservation`)
   ray to the centre (``cos(theta) = z / range``). The ``cos^3`` factor is the exact pinhole
   image-area-per-solid-angle term; without it an object at the corner of the 12 mm lens's field
   would be over-estimated by 9%. On the optical axis it is the plain ``(range / f_px)^2`` rule.
+  Near-field correction: an object seen from the side at elevation ``e`` has the top and bottom
+  edges of its silhouette on its near side, ``near_side_m * cos(e)`` closer than its centre, so
+  the area is further multiplied by ``1 - near_side_m cos(e) / range`` (for the 2.5 m x 1.5 m
+  cylinder seen from 1.5 m height this removes a bias of +5.6 % at 10 m, +2.5 % at 20 m and
+  +1.2 % at 30 m; ``near_side_m = 0`` for flat objects).
 * ``variance_m4 = var_px * (range / f_px)^4`` with
   ``var_px = P * sigma_edge^2 + (epsilon * P)^2 + (0.02 * pixel_area)^2``: ``P`` is the blob's
   outer boundary length in pixels, ``sigma_edge = 0.35 px`` the independent per-boundary-pixel
@@ -59,6 +64,10 @@ class KnownObject:
         Object centre (range and viewing-direction origin), ENU.
     radius_m : float
         Bounding radius about the centre (sets the gate).
+    near_side_m : float
+        How much nearer than the centre the silhouette's top and bottom edges lie when the
+        object is seen from the side (a standing cylinder: its radius; a flat square: 0). Used
+        by the near-field perspective correction of the metric area (module notes).
     """
 
     object_id: int
@@ -66,6 +75,7 @@ class KnownObject:
     object_to_enu: np.ndarray
     centre_enu: np.ndarray
     radius_m: float
+    near_side_m: float = 0.0
 
     def __post_init__(self) -> None:
         check_pose(f"KnownObject {self.object_id}.object_to_enu", self.object_to_enu)
@@ -77,6 +87,11 @@ class KnownObject:
         if not (math.isfinite(self.radius_m) and self.radius_m > 0):
             raise SensorValueError(
                 f"KnownObject {self.object_id}: radius_m={self.radius_m!r}, expected > 0"
+            )
+        if not (math.isfinite(self.near_side_m) and 0.0 <= self.near_side_m <= self.radius_m):
+            raise SensorValueError(
+                f"KnownObject {self.object_id}: near_side_m={self.near_side_m!r}, expected "
+                f"0 <= near_side_m <= radius_m = {self.radius_m}"
             )
         for key, val in (("object_to_enu", self.object_to_enu), ("centre_enu", c)):
             a = np.array(val, dtype=np.float64)  # private read-only copies
@@ -246,10 +261,13 @@ def associate(
         b = blobs[i]
         rng_m = float(np.linalg.norm(np.asarray(o.centre_enu) - cam_pos))
         cos_off = min(1.0, float(z[j]) / rng_m)
-        scale = (rng_m / f) ** 2 * cos_off**3
         d_enu = cam_pos - np.asarray(o.centre_enu)
         d_obj = np.asarray(o.object_to_enu)[:3, :3].T @ d_enu
         d_obj = d_obj / np.linalg.norm(d_obj)
+        # near-field: the silhouette's horizontal edges lie near_side * cos(e) nearer than the
+        # centre, so one image dimension is magnified by range / (range - that)
+        near = o.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1]))
+        scale = (rng_m / f) ** 2 * cos_off**3 * max(1.0 - near / rng_m, 0.5)
         d_obj.setflags(write=False)
         occluded = (b.touches_other or len(hits) > 1
                     or (b.solidity < sol.get(b.kind, 0.0)))

@@ -245,7 +245,9 @@ class Segmenter:
         for rule in self.rules:
             mask = self._hard_mask(hsv, rule)
             _n, labels, stats, cents = _components(mask)
-            small = stats[:, 4] < rule.min_area_px
+            # too small, or one pixel thin (anti-aliased rims and the horizon line, never an
+            # object of interest, must not count as occluders)
+            small = (stats[:, 4] < rule.min_area_px) | (np.minimum(stats[:, 2], stats[:, 3]) < 2)
             keep = np.flatnonzero(~small)
             keep = keep[keep > 0]
             for lab in np.flatnonzero(small):  # erase small components, window by window

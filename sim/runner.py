@@ -141,12 +141,7 @@ def camera_pose(state: VehicleState, mount: CameraMount, t: float) -> np.ndarray
 
 def known_objects(field_: Field, ids: IdMap, names: list[str]) -> list[KnownObject]:
     """The surveyed objects the cameras associate blobs with (the profiled ones)."""
-    out = []
-    for name in names:
-        o = field_.by_id(ids.objects[name])
-        out.append(KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu,
-                               o.kind.radius_m))
-    return out
+    return [field_.by_id(ids.objects[name]).known_object() for name in names]
 
 
 def _turbulence(kind: str, rng: np.random.Generator) -> Turbulence | None:

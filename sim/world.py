@@ -265,6 +265,12 @@ class ObjectKind:
         return np.zeros(3)
 
     @property
+    def near_side_m(self) -> float:
+        """How much nearer than the centre the silhouette's top and bottom edges lie when seen
+        from the side (see ``sensors.observe.KnownObject``); 0 for flat objects."""
+        return 0.0
+
+    @property
     def radius_m(self) -> float:
         """Bounding-sphere radius about :attr:`centre`, metres."""
         v = np.concatenate([np.asarray(p.vertices) for p in self.parts()])
@@ -352,6 +358,11 @@ class PatternedCylinder(ObjectKind):
     def radius_m(self) -> float:
         return math.hypot(self.radius, self.height / 2)
 
+    @property
+    def near_side_m(self) -> float:
+        """The radius: the top and bottom rims' near points form the silhouette's edges."""
+        return self.radius
+
     def true_area(self, directions: np.ndarray) -> np.ndarray:
         """``2 r h cos(e) + pi r^2 sin(e)`` (lid term dropped below the horizon).
 
@@ -407,6 +418,11 @@ class UtilityVehicle(ObjectKind):
     @property
     def centre(self) -> np.ndarray:
         return np.array([0.0, 0.0, 0.9])
+
+    @property
+    def near_side_m(self) -> float:
+        """Half the body width (the side-on view)."""
+        return 0.95
 
 
 @dataclass(frozen=True)
@@ -619,7 +635,8 @@ class WorldObject:
     def known_object(self) -> KnownObject:
         """The observer's knowledge of this object (pose, centre, size) for association."""
         return KnownObject(int(self.object_id), self.kind.kind, self.object_to_enu,
-                           self.centre_enu, self.kind.radius_m)
+                           self.centre_enu, self.kind.radius_m,
+                           min(self.kind.near_side_m, self.kind.radius_m))
 
     def render_item(self) -> RenderItem:
         """Plain renderer input."""
