@@ -40,6 +40,8 @@ from fusion.profile import Estimate
 from sim.chain import Frame
 from sim.evaluate import observed_elevation_band, relative_difference, score_profile
 
+#: frames.csv columns; a dropped pulse gets a row with ``dropped = 1`` and only its vehicle,
+#: pulse index and trigger time; a delivered frame has ``dropped = 0``.
 FRAME_FIELDS = ("vehicle", "seq", "pulse_index", "t_trigger", "t_stamp", "t_exposure_start",
                 "exposure_s", "cam_x", "cam_y", "cam_z", "qw", "qx", "qy", "qz", "dropped",
                 "n_observations", "n_unassociated", "n_ambiguous")
@@ -111,6 +113,9 @@ class CentralFusion:
                 store[key].observe(o.direction[None], [o.area_m2], [o.variance_m4],
                                    method=self._method)
 
+    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
+        pass
+
     def on_finish(self, run, result) -> None:
         pass
 
@@ -170,7 +175,7 @@ class RunDirectory:
         fo = frame.observations
         self._fw.writerow([frame.vehicle, ev.seq, ev.pulse_index, repr(ev.t_trigger),
                            repr(ev.t_stamp), repr(ev.t_exposure_start), repr(ev.exposure_s),
-                           *(repr(float(x)) for x in T[:3, 3]), *(repr(x) for x in q), dropped,
+                           *(repr(float(x)) for x in T[:3, 3]), *(repr(x) for x in q), 0,
                            len(fo.observations), len(fo.unassociated), len(fo.ambiguous)])
         profiled = self._run.profiled_ids
         for o in fo.observations:
@@ -198,6 +203,12 @@ class RunDirectory:
             th = self._thumbs.setdefault(frame.vehicle, [])
             if not th or ev.t_stamp - th[-1][0] >= THUMB_EVERY_S:
                 th.append((ev.t_stamp, frame.rgb[::4, ::4].copy()))
+
+    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
+        row = [""] * len(FRAME_FIELDS)
+        row[0], row[2], row[3] = vehicle, pulse_index, repr(float(t_trigger))
+        row[FRAME_FIELDS.index("dropped")] = 1
+        self._fw.writerow(row)
 
     def on_abort(self, run, reason: str) -> None:
         write_atomic(self.out / "frames.csv", self._frames.getvalue())

@@ -71,6 +71,7 @@ class RunObserver(Protocol):
     def on_start(self, run: Runner) -> None: ...
     def on_state(self, vehicle: str, state: VehicleState) -> None: ...
     def on_frame(self, frame: Frame, dropped: int) -> None: ...
+    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None: ...
     def on_finish(self, run: Runner, result: RunResult) -> None: ...
     def on_abort(self, run: Runner, reason: str) -> None: ...
 
@@ -327,6 +328,11 @@ class Runner:
                     events = v.chain.trigger.advance(t)
                     lost = v.chain.trigger.stats.n_dropped - before
                     dropped += lost
+                    if lost:
+                        cfg = v.chain.trigger.config
+                        for k_pulse in v.chain.trigger.stats.dropped_pulses[-lost:]:
+                            self._emit("on_dropped", v.name, k_pulse,
+                                       cfg.start_s + k_pulse * cfg.period_s)
                     state = v.sim.state
                     for ev in events:
                         pose = camera_pose(state, v.mount, ev.t_mid_exposure)

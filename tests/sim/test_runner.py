@@ -24,6 +24,9 @@ def _tree_bytes(root: Path) -> dict[str, bytes]:
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_every_scenario_runs_briefly_with_finite_outputs(path, tmp_path):
     summary, out = run_scenario(path, out=tmp_path / "run", duration=1.5, save_frames=False)
+    _, again = run_scenario(path, out=tmp_path / "again", duration=1.5, save_frames=False)
+    for name in ("frames.csv", "observations.csv"):
+        assert (out / name).read_bytes() == (again / name).read_bytes()
     assert summary["complete"] is True
     assert summary["sim_s"] == pytest.approx(1.5)
     assert summary["frames"] > 0
@@ -141,3 +144,31 @@ def test_cli_run_prints_the_object_table(tmp_path, capsys):
                  "--no-frames", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert "cylinder_1" in out and "NEES" in out and "rt_factor" in out
+
+
+def test_trigger_over_the_rate_limit_drops_frames_and_says_so(tmp_path):
+    import csv
+
+    from sim.outputs import CentralFusion, RunDirectory
+    from sim.scenario import validate_scenario
+
+    data = load_scenario(QUICK).to_dict()
+    data["vehicles"][0]["camera"]["trigger"]["rate_hz"] = 45.0  # camera: 30 fps at full size
+    sc = validate_scenario(data)
+    central = CentralFusion()
+    rec = RunDirectory(tmp_path / "r", central, plots=False)
+    r = Runner(sc, [central, rec])
+    try:
+        res = r.run(duration=2.0)
+    finally:
+        r.close()
+    assert res.dropped > 0
+    rows = list(csv.DictReader(open(tmp_path / "r" / "frames.csv")))
+    drops = [row for row in rows if row["dropped"] == "1"]
+    assert len(drops) == res.dropped
+    assert all(row["vehicle"] == "uav1" for row in drops)
+    delivered = [row for row in rows if row["vehicle"] == "uav1" and row["dropped"] == "0"]
+    # a 45 Hz trigger on a 30 fps camera delivers at most 30 frames per second
+    assert len(delivered) <= 2.0 * 30 + 1
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["dropped_frames"] == res.dropped
