@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numba
 import numpy as np
 
 from sensors.camera import CameraModel, CameraSettings
@@ -254,24 +255,37 @@ def expose(
         raise SensorValueError(f"exposure_s={exposure_s!r}, expected a finite value > 0")
     if motion_blur_px is not None:
         rgb = motion_blur(rgb, motion_blur_px)
-    raw = mosaic(rgb).astype(np.float32)
-    scale = resp.signal_e_per_s * t / 255.0
-    qe = resp.qe
-    if qe == (1.0, 1.0, 1.0):
-        e = raw * np.float32(scale)
-    else:
-        m = np.empty((2, 2), np.float32)
-        m[0, 0], m[0, 1], m[1, 0], m[1, 1] = qe[0], qe[1], qe[1], qe[2]
-        h, w = raw.shape
-        gain_map = np.tile(m, ((h + 1) // 2, (w + 1) // 2))[:h, :w]
-        e = raw * (gain_map * np.float32(scale))
-    e += np.float32(resp.dark_e_per_s * t)
-    e += np.sqrt(e + np.float32(resp.read_noise_e**2)) * standard_normal_fast(rng, e.shape)
-    np.minimum(e, np.float32(resp.full_well_e), out=e)
-    e *= np.float32(settings.gain_linear * 255.0 / resp.full_scale_e)
-    e += np.float32(0.5)  # round half up by truncation below (values are clipped >= 0 first)
-    np.clip(e, 0.0, 255.5, out=e)
-    return e.astype(np.uint8)
+    h, w = rgb.shape[:2]
+    qe = np.asarray(resp.qe, dtype=np.float32)
+    bits = np.frombuffer(rng.bytes(2 * h * w), dtype=np.uint16).reshape(h, w)
+    return _expose_kernel(
+        np.ascontiguousarray(rgb), bits, _normal_table(), qe,
+        np.float32(resp.signal_e_per_s * t / 255.0), np.float32(resp.dark_e_per_s * t),
+        np.float32(resp.read_noise_e**2), np.float32(resp.full_well_e),
+        np.float32(settings.gain_linear * 255.0 / resp.full_scale_e),
+    )
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _expose_kernel(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn):  # pragma: no cover
+    """Fused RGGB sampling, photon + read noise, full-well clip and 8-bit quantisation.
+
+    Per pixel, with ``x`` the rendered value of the pixel's filter colour and ``n`` the normal
+    sample ``table[bits]``: ``e = x * qe * scale + dark``; ``e += sqrt(e + read2) * n``;
+    ``e = min(e, full_well)``; ``dn = clip(e * to_dn + 0.5, 0, 255.5)`` truncated to uint8.
+    """
+    h, w = bits.shape
+    out = np.empty((h, w), np.uint8)
+    for i in numba.prange(h):
+        for j in range(w):
+            c = (i & 1) + (j & 1)  # 0 = R, 1 = G, 2 = B on RGGB
+            e = np.float32(rgb[i, j, c]) * (qe[c] * scale) + dark
+            e += np.sqrt(e + read2) * table[bits[i, j]]
+            e = min(e, full_well)
+            v = e * to_dn + np.float32(0.5)
+            v = min(max(v, np.float32(0.0)), np.float32(255.5))
+            out[i, j] = np.uint8(v)
+    return out
 
 
 def expected_dn(radiance: float, settings: CameraSettings, exposure_s: float | None = None,
