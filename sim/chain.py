@@ -86,14 +86,23 @@ class CameraChain:
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.frames = 0
 
-    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
-        """Render, expose, demosaic, segment and observe one frame."""
+    def render(self, cam_to_enu: np.ndarray) -> np.ndarray:
+        """Render the scene radiance (h, w, 3) uint8 seen from ``cam_to_enu`` (GL thread)."""
         timings: dict[str, float] = {}
         out = self.scene.render(cam_to_enu, self.camera, timings=timings)
         self.stage_s["render"] += timings.get("render", 0.0)
         self.stage_s["remap"] += timings.get("remap", 0.0)
+        return out.rgb
+
+    def develop(self, event: TriggerEvent, cam_to_enu: np.ndarray, radiance: np.ndarray,
+                keep_images: bool) -> Frame:
+        """Expose, demosaic, segment and observe a rendered frame.
+
+        May run on a worker thread (it touches only this chain's generator and segmenter);
+        frames of one chain must be developed in trigger order.
+        """
         t0 = time.perf_counter()
-        raw = expose(out.rgb, self.settings, self.rng, exposure_s=event.exposure_s)
+        raw = expose(radiance, self.settings, self.rng, exposure_s=event.exposure_s)
         t1 = time.perf_counter()
         rgb = demosaic(raw)
         t2 = time.perf_counter()
@@ -107,3 +116,7 @@ class CameraChain:
         self.frames += 1
         return Frame(self.vehicle, event, cam_to_enu, obs,
                      raw if keep_images else None, rgb if keep_images else None)
+
+    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
+        """Render and develop one frame."""
+        return self.develop(event, cam_to_enu, self.render(cam_to_enu), keep_images)

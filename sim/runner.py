@@ -7,9 +7,13 @@ One base tick ``dt = 1 / L`` with ``L`` the least common multiple of the vehicle
 step, checked by the vehicle) every ``L / control_hz`` ticks. After each tick every camera's
 hardware trigger is advanced to the tick's end; each delivered frame is rendered at the camera
 pose of its mid-exposure (the vehicle state at the tick's end, extrapolated with its velocity
-and body rates) and stamped with the trigger timestamp. Observations go to the vehicle's own
-:class:`~fusion.ddf.FusionNode`; the DDF messages travel over the in-process network model,
-which is run to the tick's end. At the end the network is run until it is quiet.
+and body rates) and stamped with the trigger timestamp. The frame is developed (exposure,
+demosaic, segmentation, observations; on a worker thread when ``pipeline`` is on) and its
+observations go to the vehicle's own :class:`~fusion.ddf.FusionNode` at the first tick at or
+after ``t_stamp + processing_latency_s`` (0.1 s by default), in trigger order, so the result
+does not depend on thread timing. The DDF messages travel over the in-process network model,
+which is run to the tick's end. At the end the pending frames are fused and the network is run
+until it is quiet.
 
 Separation
 ----------
@@ -25,6 +29,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -63,6 +69,19 @@ from vehicles.ugv import UGV
 MAX_TICK_HZ = 2000
 #: The network is run at most this long after the end to become quiet (s).
 FLUSH_S = 120.0
+#: Onboard image-processing latency: a frame's observations reach the vehicle's fusion node at
+#: the first tick at or after its trigger timestamp plus this (s).
+PROCESSING_LATENCY_S = 0.1
+
+
+class _Done:
+    """An already computed result with the ``Future.result()`` interface."""
+
+    def __init__(self, value) -> None:
+        self._value = value
+
+    def result(self):
+        return self._value
 
 
 class RunObserver(Protocol):
@@ -165,6 +184,13 @@ class Runner:
         Keep the raw and RGB images of each frame for the observers (frame saving).
     progress : bool
         Show a tqdm progress bar.
+    pipeline : bool
+        Develop frames (exposure, demosaic, segmentation, observations) on a worker thread
+        while the main thread steps the vehicles and renders the next frame. The results are
+        identical either way: a frame is fused at the first tick after its timestamp plus
+        ``processing_latency_s``, in trigger order, waiting for the worker if need be.
+    processing_latency_s : float
+        Onboard processing latency (s) of the camera chain.
     """
 
     def __init__(
@@ -173,8 +199,15 @@ class Runner:
         observers: list | None = None,
         keep_images: bool = False,
         progress: bool = False,
+        pipeline: bool = True,
+        processing_latency_s: float = PROCESSING_LATENCY_S,
     ) -> None:
         self.scenario = scenario
+        self.pipeline = pipeline
+        if not (math.isfinite(processing_latency_s) and processing_latency_s >= 0):
+            raise SimError(f"processing_latency_s={processing_latency_s!r}: expected a finite "
+                           "number of seconds >= 0")
+        self.processing_latency_s = float(processing_latency_s)
         self.observers = list(observers or [])
         self.keep_images = keep_images
         self.progress = progress
@@ -311,6 +344,8 @@ class Runner:
 
             bar = tqdm(total=n_ticks, unit="tick", desc=self.scenario.name, leave=False)
         loop_s = dict.fromkeys(("dynamics", "fusion", "network", "recording"), 0.0)
+        pending: deque = deque()
+        pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
         self._emit("on_start", self)
         method = self.scenario.fusion.observation
         try:
@@ -336,26 +371,17 @@ class Runner:
                     state = v.sim.state
                     for ev in events:
                         pose = camera_pose(state, v.mount, ev.t_mid_exposure)
-                        fr = v.chain.process(ev, pose, self.keep_images)
+                        radiance = v.chain.render(pose)
+                        args = (ev, pose, radiance, self.keep_images)
+                        job = (pool.submit(v.chain.develop, *args) if pool is not None
+                               else _Done(v.chain.develop(*args)))
+                        pending.append((ev.t_stamp + self.processing_latency_s, v, job, lost))
                         frames += 1
-                        good = [o for o in fr.observations.observations
-                                if o.fusable and o.object_id in self.profiled_ids]
-                        c2 = time.perf_counter()
-                        for oid in sorted({o.object_id for o in good}):
-                            mine = [o for o in good if o.object_id == oid]
-                            v.node.observe(
-                                oid,
-                                np.array([o.direction for o in mine]),
-                                np.array([o.area_m2 for o in mine]),
-                                np.array([o.variance_m4 for o in mine]),
-                                method=method,
-                            )
-                            nobs[self.profiled_ids[oid]] += len(mine)
-                        c3 = time.perf_counter()
-                        loop_s["fusion"] += c3 - c2
-                        self._emit("on_frame", fr, lost)
-                        loop_s["recording"] += time.perf_counter() - c3
                         lost = 0
+                # frames whose processing latency has passed are fused, in trigger order
+                while pending and pending[0][0] <= t:
+                    _, v, job, lost = pending.popleft()
+                    self._fuse(v, job.result(), lost, method, nobs, loop_s)
                 c4 = time.perf_counter()
                 self.network.run(t)
                 loop_s["network"] += time.perf_counter() - c4
@@ -365,6 +391,9 @@ class Runner:
                     bar.set_postfix(sim_s=f"{t:.0f}", fps=f"{frames / max(wall, 1e-9):.1f}",
                                     refresh=False)
                     bar.update(self.tick_hz)
+            while pending:
+                _, v, job, lost = pending.popleft()
+                self._fuse(v, job.result(), lost, method, nobs, loop_s)
             quiet_at = None
             try:
                 quiet_at = self.network.run_until_quiet(self.t + FLUSH_S)
@@ -383,6 +412,8 @@ class Runner:
         finally:
             if bar is not None:
                 bar.close()
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
         fused = {}
         for oid, name in self.profiled_ids.items():
             node = self.vehicles[0].node
@@ -413,6 +444,28 @@ class Runner:
                        f"{type(exc).__name__}: {exc}")
             raise
         return result
+
+    def _fuse(self, v: VehicleRun, fr: Frame, lost: int, method: str, nobs: dict,
+              loop_s: dict) -> None:
+        """Fuse a developed frame's fusable observations into the vehicle's node; tell the
+        observers."""
+        c2 = time.perf_counter()
+        good = [o for o in fr.observations.observations
+                if o.fusable and o.object_id in self.profiled_ids]
+        for oid in sorted({o.object_id for o in good}):
+            mine = [o for o in good if o.object_id == oid]
+            v.node.observe(
+                oid,
+                np.array([o.direction for o in mine]),
+                np.array([o.area_m2 for o in mine]),
+                np.array([o.variance_m4 for o in mine]),
+                method=method,
+            )
+            nobs[self.profiled_ids[oid]] += len(mine)
+        c3 = time.perf_counter()
+        loop_s["fusion"] += c3 - c2
+        self._emit("on_frame", fr, lost)
+        loop_s["recording"] += time.perf_counter() - c3
 
     def close(self) -> None:
         """Release the GL scene."""

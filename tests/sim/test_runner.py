@@ -111,7 +111,7 @@ def test_interrupted_run_is_marked_incomplete(tmp_path, monkeypatch):
     import sim.chain
 
     calls = {"n": 0}
-    orig = sim.chain.CameraChain.process
+    orig = sim.chain.CameraChain.render
 
     def boom(self, *a, **k):
         calls["n"] += 1
@@ -119,7 +119,7 @@ def test_interrupted_run_is_marked_incomplete(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return orig(self, *a, **k)
 
-    monkeypatch.setattr(sim.chain.CameraChain, "process", boom)
+    monkeypatch.setattr(sim.chain.CameraChain, "render", boom)
     with pytest.raises(KeyboardInterrupt):
         run_scenario(QUICK, out=tmp_path / "r", duration=5.0, save_frames=False)
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
@@ -172,3 +172,20 @@ def test_trigger_over_the_rate_limit_drops_frames_and_says_so(tmp_path):
     assert len(delivered) <= 2.0 * 30 + 1
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["dropped_frames"] == res.dropped
+
+
+def test_pipelined_and_serial_runs_are_identical():
+    sc = load_scenario(QUICK)
+    out = []
+    for pipeline in (False, True):
+        r = Runner(sc, pipeline=pipeline)
+        try:
+            res = r.run(duration=3.0)
+        finally:
+            r.close()
+        out.append(res)
+    a, b = out
+    assert a.frames == b.frames and a.observations == b.observations
+    for name in a.fused:
+        np.testing.assert_array_equal(a.fused[name].data, b.fused[name].data)
+        np.testing.assert_array_equal(a.fused[name].y, b.fused[name].y)
