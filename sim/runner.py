@@ -38,6 +38,7 @@ import numpy as np
 
 from fusion import AngularProfile, icosphere, ring
 from fusion.ddf import FusionNode, LinkModel, Network, Topology
+from fusion.errors import FusionValueError
 from sensors.camera import CameraSettings
 from sensors.observe import KnownObject
 from sensors.render import Lighting, Scene
@@ -61,6 +62,7 @@ from vehicles.frames import quaternion_to_matrix
 from vehicles.guidance import PathGuidance
 from vehicles.mounts import CameraMount
 from vehicles.orbit import plan_orbit
+from vehicles.paths import circle
 from vehicles.state import VehicleState
 from vehicles.uav import UAV, Turbulence
 from vehicles.ugv import UGV
@@ -270,8 +272,6 @@ class Runner:
                                    wind=env.wind.velocity_enu)
                     plan = p.to_dict()
                     c = sc.center_of(mission)
-                    from vehicles.paths import circle
-
                     target_z = 0.0
                     if mission.target is not None:
                         target_z = float(self.field.by_id(self.ids.objects[mission.target])
@@ -395,13 +395,11 @@ class Runner:
                 _, v, job, lost = pending.popleft()
                 self._fuse(v, job.result(), lost, method, nobs, loop_s)
             quiet_at = None
+            not_quiet = None
             try:
                 quiet_at = self.network.run_until_quiet(self.t + FLUSH_S)
-            except SimError:
-                raise
-            except Exception as exc:  # a network that will not settle is reported, not hidden
-                if "not quiet" not in str(exc):
-                    raise
+            except FusionValueError as exc:  # a network that will not settle is reported
+                not_quiet = str(exc)
         except KeyboardInterrupt:
             self._emit("on_abort", self, f"interrupted at t = {self.t:.2f} s (KeyboardInterrupt)")
             raise
@@ -435,7 +433,7 @@ class Runner:
             quiet_at_s=quiet_at,
             stage_s=stage,
             network={"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
-                     "bytes_sent": st.bytes_sent},
+                     "bytes_sent": st.bytes_sent, "not_quiet": not_quiet},
         )
         try:
             self._emit("on_finish", self, result)
