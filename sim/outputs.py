@@ -11,7 +11,8 @@ Layout::
       profiles/OBJECT_fused.h5   the fused profile (DDF node of the first vehicle)
       profiles/OBJECT_VEHICLE.h5 each vehicle's own contribution
       plots/trajectory.png       trajectories and observation positions (paper Fig. 3a)
-      plots/views_VEHICLE.png    a mosaic of views along the run (Fig. 3b)
+      plots/views_VEHICLE.png    a mosaic of whole views along the run
+      plots/closeups_VEHICLE.png close-ups of each profiled object along the run (Fig. 3b)
       plots/OBJECT_maps.png      fused / per-vehicle maps of mean, sigma, information (Fig. 5)
 
 ``summary.json`` says ``"complete": false`` with a ``"status"`` reason until the run finishes
@@ -45,8 +46,11 @@ from sim.evaluate import observed_elevation_band, relative_difference, score_pro
 FRAME_FIELDS = ("vehicle", "seq", "pulse_index", "t_trigger", "t_stamp", "t_exposure_start",
                 "exposure_s", "cam_x", "cam_y", "cam_z", "qw", "qx", "qy", "qz", "dropped",
                 "n_observations", "n_unassociated", "n_ambiguous")
-#: Minimum time between two thumbnails of the views mosaic (s).
+#: Minimum time between two thumbnails of the views mosaic, and between two close-ups of one
+#: object from one vehicle (s).
 THUMB_EVERY_S = 2.0
+#: Side of a close-up tile (px).
+CLOSEUP_PX = 96
 OBS_FIELDS = ("vehicle", "frame_seq", "t_trigger", "object", "kind", "area_m2", "variance_m4",
               "range_m", "pixel_area", "azimuth_deg", "elevation_deg", "dir_x", "dir_y", "dir_z",
               "cut_by_border", "occluded", "ambiguous", "fused")
@@ -152,6 +156,7 @@ class RunDirectory:
         self._tracks: dict[str, list[tuple[float, float, float, float]]] = {}
         self._obs_points: dict[str, list[tuple[float, float, float]]] = {}
         self._thumbs: dict[str, list[tuple[float, np.ndarray]]] = {}
+        self._crops: dict[tuple[str, str], list[tuple[float, float, float, np.ndarray]]] = {}
         self._count: dict[str, int] = {}
 
     # ------------------------------------------------------------------ observer
@@ -162,6 +167,8 @@ class RunDirectory:
                      _json({"complete": False, "status": "running", "scenario": run.scenario.name}))
         write_atomic(self.out / "scenario.resolved.json", _json(run.scenario.to_dict()))
         self._names = {v: k for k, v in run.ids.objects.items()}
+        self._cameras = {v.name: v.chain.camera for v in run.vehicles}
+        self._known = {k.object_id: k for k in run.known}
 
     def on_state(self, vehicle: str, state) -> None:
         p = state.p_enu
@@ -203,6 +210,33 @@ class RunDirectory:
             th = self._thumbs.setdefault(frame.vehicle, [])
             if not th or ev.t_stamp - th[-1][0] >= THUMB_EVERY_S:
                 th.append((ev.t_stamp, frame.rgb[::4, ::4].copy()))
+            for o in fo.observations:
+                if o.fusable and o.object_id in profiled:
+                    self._closeup(frame, o)
+
+    def _closeup(self, frame: Frame, o) -> None:
+        """Keep a square crop around an observed object (at most one per THUMB_EVERY_S)."""
+        import cv2
+
+        key = (frame.vehicle, self._names.get(o.object_id, str(o.object_id)))
+        crops = self._crops.setdefault(key, [])
+        if crops and o.t_trigger - crops[-1][0] < THUMB_EVERY_S:
+            return
+        camera = self._cameras[frame.vehicle]
+        known = self._known[o.object_id]
+        uv, _ = camera.world_to_pixels(np.asarray(known.centre_enu)[None], frame.cam_to_enu)
+        half = int(max(16, 1.6 * camera.f_px * known.radius_m / o.range_m))
+        u, v = (round(float(x)) for x in uv[0])
+        h, w = frame.rgb.shape[:2]
+        x0, y0 = max(0, u - half), max(0, v - half)
+        x1, y1 = min(w, u + half), min(h, v + half)
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return
+        tile = cv2.resize(np.ascontiguousarray(frame.rgb[y0:y1, x0:x1]), (CLOSEUP_PX, CLOSEUP_PX),
+                          interpolation=cv2.INTER_AREA if half * 2 > CLOSEUP_PX
+                          else cv2.INTER_NEAREST)
+        az, el = o.azimuth_elevation
+        crops.append((o.t_trigger, math.degrees(az), math.degrees(el), tile))
 
     def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
         row = [""] * len(FRAME_FIELDS)
@@ -298,6 +332,8 @@ class RunDirectory:
         self._trajectory(run, pdir / "trajectory.png")
         for vehicle, thumbs in self._thumbs.items():
             self._mosaic(vehicle, thumbs, pdir / f"views_{vehicle}.png")
+        for vehicle in sorted({v for v, _ in self._crops}):
+            self._closeups(vehicle, pdir / f"closeups_{vehicle}.png")
         for name, per in estimates.items():
             if not per:
                 continue
@@ -340,6 +376,32 @@ class RunDirectory:
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)
+
+    def _closeups(self, vehicle: str, path: Path, n: int = 10) -> None:
+        """Paper Fig. 3b: one row per object, crops along the run labelled with the view."""
+        import cv2
+
+        rows = []
+        for (veh, name), crops in sorted(self._crops.items()):
+            if veh != vehicle or not crops:
+                continue
+            pick = np.linspace(0, len(crops) - 1, min(n, len(crops))).round().astype(int)
+            tiles = []
+            for i in pick:
+                _t, az, el, tile = crops[i]
+                tile = tile.copy()
+                cv2.putText(tile, f"az {az:.0f} el {el:.0f}", (2, CLOSEUP_PX - 4),
+                            cv2.FONT_HERSHEY_SIMPLEX, 0.3, (255, 255, 0), 1, cv2.LINE_AA)
+                tiles.append(tile)
+            while len(tiles) < n:
+                tiles.append(np.zeros_like(tiles[0]))
+            label = np.zeros((CLOSEUP_PX, 90, 3), np.uint8)
+            cv2.putText(label, name[:12], (2, CLOSEUP_PX // 2), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                        (255, 255, 255), 1, cv2.LINE_AA)
+            rows.append(np.hstack([label, *tiles]))
+        if rows:
+            _, buf = cv2.imencode(".png", cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
+            write_atomic(path, buf.tobytes())
 
     def _mosaic(self, vehicle: str, thumbs, path: Path, n: int = 12) -> None:
         import cv2

@@ -30,7 +30,8 @@ def test_paper_field_completes(paper_run):
     assert s["complete"] is True and s["scenario"] == "paper_field"
     assert s["sim_s"] == pytest.approx(180.0)
     assert s["dropped_frames"] == 0
-    for name in ("trajectory.png", "cylinder_1_maps.png", "views_uav1.png", "views_ugv1.png"):
+    for name in ("trajectory.png", "cylinder_1_maps.png", "views_uav1.png", "views_ugv1.png",
+                 "closeups_uav1.png", "closeups_ugv1.png"):
         assert (out / "plots" / name).stat().st_size > 10_000
 
 
