@@ -152,14 +152,7 @@ class Mesh:
             raise FusionValueError(f"a mesh needs at least 3 nodes; got {n_nodes}")
         f = None
         if faces is not None:
-            f = np.array(faces, copy=True)
-            if f.ndim != 2 or f.shape[1] != 3 or not _int_like(f):
-                raise FusionValueError(
-                    f"mesh faces must be an (F, 3) integer array; got shape {f.shape}, "
-                    f"dtype {f.dtype}"
-                )
-            f = f.astype(np.int64)
-            _check_index_range(f, n_nodes, "mesh faces")
+            f = _index_array(faces, 3, "mesh faces", n_nodes)
             degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
             if degenerate.any():
                 i = int(np.flatnonzero(degenerate)[0])
@@ -170,14 +163,7 @@ class Mesh:
             e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
             e = np.unique(np.sort(e, axis=1), axis=0)
         else:
-            e = np.array(edges, copy=True)
-            if e.ndim != 2 or e.shape[1] != 2 or not _int_like(e):
-                raise FusionValueError(
-                    f"mesh edges must be an (E, 2) integer array; got shape {e.shape}, "
-                    f"dtype {e.dtype}"
-                )
-            e = e.astype(np.int64)
-            _check_index_range(e, n_nodes, "mesh edges")
+            e = _index_array(edges, 2, "mesh edges", n_nodes)
             loops = e[:, 0] == e[:, 1]
             if loops.any():
                 i = int(np.flatnonzero(loops)[0])
@@ -461,17 +447,24 @@ def _pick_around_node(d, node, node_faces, face_inv, cell_out, lam_out):  # prag
     return score
 
 
-def _int_like(a: NDArray) -> bool:
-    return a.size == 0 or np.issubdtype(a.dtype, np.integer)
-
-
-def _check_index_range(a: NDArray, n: int, name: str) -> None:
-    bad = (a < 0) | (a >= n)
+def _index_array(a: ArrayLike, cols: int, name: str, n: int) -> NDArray[np.int64]:
+    """A validated (m, cols) int64 copy of node indices in [0, n)."""
+    out = np.array(a, copy=True)
+    if out.ndim != 2 or out.shape[1] != cols or not (
+        out.size == 0 or np.issubdtype(out.dtype, np.integer)
+    ):
+        raise FusionValueError(
+            f"{name} must be an (m, {cols}) integer array; got shape {out.shape}, "
+            f"dtype {out.dtype}"
+        )
+    out = out.astype(np.int64)
+    bad = (out < 0) | (out >= n)
     if bad.any():
         i = int(np.flatnonzero(bad.any(axis=1))[0])
         raise FusionValueError(
-            f"{name}[{i}] = {a[i].tolist()} holds a node index outside [0, {n - 1}]"
+            f"{name}[{i}] = {out[i].tolist()} holds a node index outside [0, {n - 1}]"
         )
+    return out
 
 
 def ring(n: int) -> Mesh:
