@@ -17,12 +17,7 @@ import numpy as np
 
 from vehicles.errors import VehicleValueError
 from vehicles.state import VehicleState
-
-
-def _ro(a) -> np.ndarray:
-    arr = np.array(a, dtype=float)
-    arr.flags.writeable = False
-    return arr
+from vehicles.state import readonly_copy as _ro
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ import numpy as np
 from vehicles.frames import quaternion_to_matrix
 
 
-def _ro(a) -> np.ndarray:
+def readonly_copy(a) -> np.ndarray:
+    """A read-only float64 copy of ``a``."""
     arr = np.array(a, dtype=float)
     arr.flags.writeable = False
     return arr
@@ -70,7 +71,7 @@ class VehicleState:
             ("euler", (3,)),
             ("omega_body", (3,)),
         ):
-            arr = _ro(getattr(self, name))
+            arr = readonly_copy(getattr(self, name))
             if arr.shape != shape:
                 from vehicles.errors import VehicleValueError
 
