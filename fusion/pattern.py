@@ -62,13 +62,11 @@ class ProfilePattern:
         self.indptr = np.concatenate([[0], np.cumsum(col_cnt)]).astype(np.int64)
         blk_rows = (nrows[:, None] * n + np.arange(n)).reshape(-1)  # per node column, rows
         # for each expanded column b n + c, rows are the rows of node column b, expanded
-        pieces = []
         for_cols = np.repeat(np.arange(big_n), n)
         starts = nindptr[for_cols] * n
         stops = nindptr[for_cols + 1] * n
         idx = _ranges(starts, stops)
-        pieces = blk_rows[idx]
-        self.indices = pieces.astype(np.int32)
+        self.indices = blk_rows[idx].astype(np.int32)
         self.nnz = int(self.indptr[-1])
         for a in (self.indptr, self.indices, self.node_indptr, self.node_indices):
             a.setflags(write=False)

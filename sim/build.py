@@ -47,7 +47,6 @@ from vehicles.paths import ArcLeg, LegPath, StraightLeg, circle
 
 FIRST_OBJECT_ID = 10
 FIRST_CLUTTER_ID = 1000
-GRAVITY = 9.80665
 
 
 @dataclass(frozen=True)
@@ -56,20 +55,6 @@ class IdMap:
 
     objects: dict[str, int]
     vehicles: dict[str, int]
-
-    def object_name(self, oid: int) -> str:
-        """The scenario id of integer object id ``oid``."""
-        for k, v in self.objects.items():
-            if v == oid:
-                return k
-        raise KeyError(oid)
-
-    def vehicle_name(self, vid: int) -> str:
-        """The scenario id of integer vehicle id ``vid``."""
-        for k, v in self.vehicles.items():
-            if v == vid:
-                return k
-        raise KeyError(vid)
 
 
 def _kind(spec_kind: str, dims: dict[str, float], seed: int, where: str) -> ObjectKind:

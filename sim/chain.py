@@ -22,6 +22,24 @@ from sensors.trigger import HardwareTrigger, TriggerEvent
 STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
 
 
+def fusable_batches(
+    frame_obs: FrameObservations, object_ids
+) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The fusable observations of ``object_ids`` in a frame, grouped per object.
+
+    Returns
+    -------
+    dict of object id -> (directions (m, 3), area_m2 (m,), variance_m4 (m,)), ids in order.
+    """
+    out = {}
+    good = [o for o in frame_obs.observations if o.fusable and o.object_id in object_ids]
+    for oid in sorted({o.object_id for o in good}):
+        mine = [o for o in good if o.object_id == oid]
+        out[oid] = (np.array([o.direction for o in mine]), np.array([o.area_m2 for o in mine]),
+                    np.array([o.variance_m4 for o in mine]))
+    return out
+
+
 @dataclass(frozen=True)
 class Frame:
     """One delivered frame.

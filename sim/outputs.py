@@ -38,7 +38,7 @@ import numpy as np
 from fusion import AngularProfile
 from fusion.io import save_profile
 from fusion.profile import Estimate
-from sim.chain import Frame
+from sim.chain import Frame, fusable_batches
 from sim.evaluate import observed_elevation_band, relative_difference, score_profile
 
 #: frames.csv columns; a dropped pulse gets a row with ``dropped = 1`` and only its vehicle,
@@ -106,16 +106,12 @@ class CentralFusion:
     def on_state(self, vehicle, state) -> None:
         pass
 
-    def on_frame(self, frame: Frame, dropped: int) -> None:
-        good = [o for o in frame.observations.observations
-                if o.fusable and o.object_id in self._profiled]
-        for o in good:
-            for key, store in (((o.object_id), self.central), ((frame.vehicle, o.object_id),
-                                                                 self.own)):
+    def on_frame(self, frame: Frame) -> None:
+        for oid, (d, z, r) in fusable_batches(frame.observations, self._profiled).items():
+            for key, store in ((oid, self.central), ((frame.vehicle, oid), self.own)):
                 if key not in store:
                     store[key] = self._template.copy()
-                store[key].observe(o.direction[None], [o.area_m2], [o.variance_m4],
-                                   method=self._method)
+                store[key].observe(d, z, r, method=self._method)
 
     def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
         pass
@@ -175,7 +171,7 @@ class RunDirectory:
         self._tracks.setdefault(vehicle, []).append((state.t, float(p[0]), float(p[1]),
                                                      float(p[2])))
 
-    def on_frame(self, frame: Frame, dropped: int) -> None:
+    def on_frame(self, frame: Frame) -> None:
         ev = frame.event
         T = frame.cam_to_enu
         q = _quat(T[:3, :3])

@@ -40,11 +40,9 @@ from fusion import AngularProfile, icosphere, ring
 from fusion.ddf import FusionNode, LinkModel, Network, Topology
 from fusion.errors import FusionValueError
 from sensors.camera import CameraSettings
-from sensors.observe import KnownObject
 from sensors.render import Lighting, Scene
 from sensors.trigger import HardwareTrigger, TriggerConfig
 from sim.build import (
-    IdMap,
     build_camera,
     build_field,
     build_mount,
@@ -52,11 +50,10 @@ from sim.build import (
     mission_path,
     pinhole_of,
 )
-from sim.chain import STAGES, CameraChain, Frame
+from sim.chain import STAGES, CameraChain, Frame, fusable_batches
 from sim.errors import ScenarioError, SimError
 from sim.scenario import Scenario
 from sim.scenario_vehicles import PlannedMission, Uav
-from sim.world import Field
 from vehicles.errors import VehicleError
 from vehicles.frames import quaternion_to_matrix
 from vehicles.guidance import PathGuidance
@@ -91,7 +88,7 @@ class RunObserver(Protocol):
 
     def on_start(self, run: Runner) -> None: ...
     def on_state(self, vehicle: str, state: VehicleState) -> None: ...
-    def on_frame(self, frame: Frame, dropped: int) -> None: ...
+    def on_frame(self, frame: Frame) -> None: ...
     def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None: ...
     def on_finish(self, run: Runner, result: RunResult) -> None: ...
     def on_abort(self, run: Runner, reason: str) -> None: ...
@@ -161,11 +158,6 @@ def camera_pose(state: VehicleState, mount: CameraMount, t: float) -> np.ndarray
     return out
 
 
-def known_objects(field_: Field, ids: IdMap, names: list[str]) -> list[KnownObject]:
-    """The surveyed objects the cameras associate blobs with (the profiled ones)."""
-    return [field_.by_id(ids.objects[name]).known_object() for name in names]
-
-
 def _turbulence(kind: str, rng: np.random.Generator) -> Turbulence | None:
     if kind == "none":
         return None
@@ -223,7 +215,7 @@ class Runner:
         self.mesh = icosphere(fz.level) if fz.mesh == "icosphere" else ring(fz.ring_nodes)
         self.profiled = list(scenario.profiled_object_ids())
         self.profiled_ids = {self.ids.objects[n]: n for n in self.profiled}
-        self.known = known_objects(self.field, self.ids, self.profiled)
+        self.known = [self.field.by_id(self.ids.objects[n]).known_object() for n in self.profiled]
         rates = [v.control_hz for v in scenario.vehicles]
         self.tick_hz = _lcm(rates)
         if self.tick_hz > MAX_TICK_HZ:
@@ -375,13 +367,12 @@ class Runner:
                         args = (ev, pose, radiance, self.keep_images)
                         job = (pool.submit(v.chain.develop, *args) if pool is not None
                                else _Done(v.chain.develop(*args)))
-                        pending.append((ev.t_stamp + self.processing_latency_s, v, job, lost))
+                        pending.append((ev.t_stamp + self.processing_latency_s, v, job))
                         frames += 1
-                        lost = 0
                 # frames whose processing latency has passed are fused, in trigger order
                 while pending and pending[0][0] <= t:
-                    _, v, job, lost = pending.popleft()
-                    self._fuse(v, job.result(), lost, method, nobs, loop_s)
+                    _, v, job = pending.popleft()
+                    self._fuse(v, job.result(), method, nobs, loop_s)
                 c4 = time.perf_counter()
                 self.network.run(t)
                 loop_s["network"] += time.perf_counter() - c4
@@ -392,8 +383,8 @@ class Runner:
                                     refresh=False)
                     bar.update(self.tick_hz)
             while pending:
-                _, v, job, lost = pending.popleft()
-                self._fuse(v, job.result(), lost, method, nobs, loop_s)
+                _, v, job = pending.popleft()
+                self._fuse(v, job.result(), method, nobs, loop_s)
             quiet_at = None
             not_quiet = None
             try:
@@ -443,26 +434,16 @@ class Runner:
             raise
         return result
 
-    def _fuse(self, v: VehicleRun, fr: Frame, lost: int, method: str, nobs: dict,
-              loop_s: dict) -> None:
+    def _fuse(self, v: VehicleRun, fr: Frame, method: str, nobs: dict, loop_s: dict) -> None:
         """Fuse a developed frame's fusable observations into the vehicle's node; tell the
         observers."""
         c2 = time.perf_counter()
-        good = [o for o in fr.observations.observations
-                if o.fusable and o.object_id in self.profiled_ids]
-        for oid in sorted({o.object_id for o in good}):
-            mine = [o for o in good if o.object_id == oid]
-            v.node.observe(
-                oid,
-                np.array([o.direction for o in mine]),
-                np.array([o.area_m2 for o in mine]),
-                np.array([o.variance_m4 for o in mine]),
-                method=method,
-            )
-            nobs[self.profiled_ids[oid]] += len(mine)
+        for oid, (d, z, r) in fusable_batches(fr.observations, self.profiled_ids).items():
+            v.node.observe(oid, d, z, r, method=method)
+            nobs[self.profiled_ids[oid]] += len(z)
         c3 = time.perf_counter()
         loop_s["fusion"] += c3 - c2
-        self._emit("on_frame", fr, lost)
+        self._emit("on_frame", fr)
         loop_s["recording"] += time.perf_counter() - c3
 
     def close(self) -> None:
