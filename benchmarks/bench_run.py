@@ -23,6 +23,7 @@ import os
 import time
 from pathlib import Path
 
+from sim.plan import plan_run
 from sim.runner import Runner
 from sim.scenario import load_scenario
 
@@ -33,7 +34,7 @@ def bench(name: str, duration: float | None) -> dict:
     """Run one shipped scenario and return its figures."""
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     t0 = time.perf_counter()
-    runner = Runner(sc, [], keep_images=False)
+    runner = Runner(plan_run(sc), [], keep_images=False)
     build_s = time.perf_counter() - t0
     try:
         res = runner.run(duration)

@@ -33,10 +33,12 @@ State index ``node * n + component``. Files are written atomically (temporary fi
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -86,6 +88,30 @@ def _arrays(profile: AngularProfile, estimate: Estimate | None) -> dict[str, Any
     return out
 
 
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary file beside ``path``, renamed onto ``path`` when the block ends without error
+    (removed otherwise): readers never see a half-written file. The one atomic write of the
+    project (profiles, run directories, schema files)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Write ``data`` (str as UTF-8) to ``path`` atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data.encode() if isinstance(data, str) else data)
+    return Path(path)
+
+
 def save_profile(
     path: str | os.PathLike, profile: AngularProfile, estimate: Estimate | None = None
 ) -> Path:
@@ -114,10 +140,7 @@ def save_profile(
     except TypeError as exc:
         raise ProfileFileError(f"{path}: profile metadata is not JSON-serialisable: {exc}") from exc
     arrays = _arrays(profile, estimate)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         if suffix == ".npz":
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **{k: np.asarray(v) for k, v in arrays.items()})
@@ -127,10 +150,6 @@ def save_profile(
             with h5py.File(tmp, "w") as h:
                 for k, v in arrays.items():
                     h.create_dataset(k, data=v)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path
 
 

@@ -2,9 +2,6 @@
 
 * :func:`build_field` -- the world's objects (declared ones plus the clutter generator) as a
   :class:`sim.world.Field`, with integer ids for the renderer and the fusion nodes.
-* :func:`build_vehicle` -- a :class:`vehicles.uav.UAV` or :class:`vehicles.ugv.UGV` with its
-  guidance, wind and turbulence.
-* :func:`build_mount` / :func:`build_camera` -- the camera mount and the camera model.
 
 Ids: scenario ids are strings; the renderer and the DDF wire format use integers.
 :class:`IdMap` holds the mapping (objects from 10 up in file order, clutter from 1000, vehicles
@@ -18,14 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sensors.camera import CameraModel, load_calibration
 from sim.errors import ScenarioError
 from sim.scenario import Scenario
-from sim.scenario_vehicles import ArcLeg as ArcLegSpec
-from sim.scenario_vehicles import ArcsMission, CircleMission, OrbitMission, PlannedMission
-from sim.scenario_vehicles import StraightLeg as StraightLegSpec
-from sim.scenario_world import DEFAULT_SIZES
-from sim.scenario_world import WorldObject as ObjectSpec
+from sim.scenario.world import DEFAULT_SIZES
+from sim.scenario.world import WorldObject as ObjectSpec
 from sim.world import (
     Dam,
     FenceLine,
@@ -41,9 +34,6 @@ from sim.world import (
     WhiteSquare,
     WorldObject,
 )
-from vehicles.frames import LocalFrame
-from vehicles.mounts import CameraMount, Pinhole
-from vehicles.paths import ArcLeg, LegPath, StraightLeg, circle
 
 FIRST_OBJECT_ID = 10
 FIRST_CLUTTER_ID = 1000
@@ -146,80 +136,3 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
     vehicle_ids = {vid: i + 1 for i, vid in enumerate(scenario.vehicle_ids)}
     ground = Ground(extent=2.0 * max(hx, hy) + 2000.0)
     return Field(tuple(objs), ground=ground, ground_id=1), IdMap(ids, vehicle_ids)
-
-
-def local_frame(scenario: Scenario) -> LocalFrame:
-    """The ENU frame at the scenario's geodetic origin."""
-    o = scenario.origin
-    return LocalFrame.from_degrees(o.lat, o.lon, o.alt)
-
-
-def build_mount(spec, ground: bool = False, camera_height: float = 0.0) -> CameraMount:
-    """The lateral camera mount of a vehicle spec (UGV: lever arm raised to the camera height)."""
-    arm = np.asarray(spec.lever_arm, dtype=float)
-    if ground:
-        arm = arm + np.array([0.0, 0.0, -camera_height])
-    return CameraMount.lateral(spec.side, spec.depression_rad, arm)
-
-
-def build_camera(spec, scenario: Scenario) -> CameraModel:
-    """The camera model of a vehicle's camera spec (a calibration file replaces intrinsics)."""
-    if spec.calibration is not None:
-        path = scenario.resolve_path(spec.calibration)
-        return load_calibration(path, expected_size=(spec.width, spec.height),
-                                pixel_size_m=spec.pixel_size_um * 1e-6)
-    return CameraModel.from_physical(
-        focal_length_m=spec.focal_length_mm * 1e-3,
-        pixel_size_m=spec.pixel_size_um * 1e-6,
-        width=spec.width,
-        height=spec.height,
-        dist=tuple(spec.distortion),
-    )
-
-
-def pinhole_of(camera: CameraModel) -> Pinhole:
-    """The vehicles package's geometric pinhole of a camera model (no distortion)."""
-    K = camera.K
-    return Pinhole(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
-                   width=camera.width, height=camera.height)
-
-
-def mission_path(scenario: Scenario, mission, default_altitude: float | None = None) -> tuple[
-        LegPath, float | None, float]:
-    """The ground path of a mission, with its altitude (UAV) and speed.
-
-    Returns
-    -------
-    path : LegPath
-    altitude : float or None
-        Height above the origin for a UAV mission.
-    speed : float
-    """
-    if isinstance(mission, OrbitMission | CircleMission):
-        c = scenario.center_of(mission)
-        alt = getattr(mission, "altitude", None)
-        return circle(c, mission.radius, mission.direction), alt, mission.speed
-    if isinstance(mission, ArcsMission):
-        legs = []
-        pos = None
-        for leg in mission.legs:
-            if isinstance(leg, ArcLegSpec):
-                c = scenario.center_of(leg)
-                start = pos
-                if start is None:
-                    start_angle = 0.0
-                else:
-                    start_angle = math.atan2(start[0] - c[0], start[1] - c[1])
-                arc = ArcLeg(center=c, radius=leg.radius, direction=leg.direction,
-                             start_bearing=start_angle, sweep=leg.sweep_rad)
-                legs.append(arc)
-                pos = arc.end_point()
-            elif isinstance(leg, StraightLegSpec):
-                start = pos if pos is not None else (0.0, 0.0)
-                legs.append(StraightLeg(start=tuple(start), end=tuple(leg.to)))
-                pos = tuple(leg.to)
-        return LegPath(legs, loop=True), getattr(mission, "altitude", default_altitude), \
-            mission.speed
-    if isinstance(mission, PlannedMission):
-        raise ScenarioError("planned missions are resolved by the runner's orbit planner first")
-    raise ScenarioError(f"unknown mission kind {type(mission).__name__}")

@@ -41,7 +41,7 @@ def fusable_batches(
 
 
 @dataclass(frozen=True)
-class Frame:
+class CameraFrame:
     """One delivered frame.
 
     Attributes
@@ -113,7 +113,7 @@ class CameraChain:
         return out.rgb
 
     def develop(self, event: TriggerEvent, cam_to_enu: np.ndarray, radiance: np.ndarray,
-                keep_images: bool) -> Frame:
+                keep_images: bool) -> CameraFrame:
         """Expose, demosaic, segment and observe a rendered frame.
 
         May run on a worker thread (it touches only this chain's generator and segmenter);
@@ -132,9 +132,10 @@ class CameraChain:
         for k, dt in zip(STAGES[2:], (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
             self.stage_s[k] += dt
         self.frames += 1
-        return Frame(self.vehicle, event, cam_to_enu, obs,
+        return CameraFrame(self.vehicle, event, cam_to_enu, obs,
                      raw if keep_images else None, rgb if keep_images else None)
 
-    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
+    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray,
+                keep_images: bool) -> CameraFrame:
         """Render and develop one frame."""
         return self.develop(event, cam_to_enu, self.render(cam_to_enu), keep_images)

@@ -1,5 +1,7 @@
 """Scores of estimated profiles against the ground truth, and DDF-versus-central agreement.
 
+:func:`score_run` scores every profiled object of a finished run (``summary.json`` ``objects``).
+
 Scored nodes
 ------------
 A profile is judged only where it claims to know something and where the truth is defined: the
@@ -18,11 +20,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion import AngularProfile, Estimate
+
+if TYPE_CHECKING:
+    from sim.plan import RunPlan
+    from sim.reference import CentralFusion
+    from sim.runner import RunResult
 
 DEFAULT_SIGMA_REL_MAX = 0.1
 
@@ -96,3 +104,83 @@ def relative_difference(a: AngularProfile, b: AngularProfile) -> float:
     dy = np.abs(a.data - b.data).max() / max(np.abs(b.data).max(), 1e-300)
     dv = np.abs(a.y - b.y).max() / max(np.abs(b.y).max(), 1e-300)
     return float(max(dy, dv))
+
+
+@dataclass(frozen=True)
+class RunScores:
+    """The scores of a finished run (``summary.json``'s ``objects``) and what they came from.
+
+    Attributes
+    ----------
+    objects : dict
+        Per object id: ``observations``, the fused profile's :class:`ProfileScore` fields,
+        ``ddf_rel_diff``, per-vehicle ``contributions`` (with their observed elevation bands)
+        and ``errors`` for profiles that could not be recovered.
+    ddf_max_rel_diff : float
+        Largest relative difference between a node's fused profile and the central reference.
+    profiles : dict of (object, label) -> (AngularProfile, Estimate or None)
+        The profiles scored, ``label`` = ``fused`` or a vehicle id, with their metadata set.
+    estimates : dict of object -> dict of label -> (AngularProfile, Estimate)
+        The recovered ones, for plots.
+    """
+
+    objects: dict
+    ddf_max_rel_diff: float
+    profiles: dict
+    estimates: dict
+
+
+def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> RunScores:
+    """Score every profiled object of a finished run.
+
+    Parameters
+    ----------
+    plan : RunPlan
+        The run's plan (objects, their true areas, vehicles).
+    result : RunResult
+        Every node's fused profiles and the observation counts.
+    reference : CentralFusion
+        The central reference and each vehicle's own contribution.
+    """
+    import math
+
+    objects: dict[str, Any] = {}
+    profiles: dict[tuple[str, str], tuple[AngularProfile, Estimate | None]] = {}
+    estimates: dict[str, dict[str, tuple[AngularProfile, Estimate]]] = {}
+    ddf_diff = 0.0
+    names = [v.name for v in plan.vehicles]
+    for oid, name in plan.profiled.items():
+        entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
+        shape = plan.field.by_id(oid).kind
+        central = reference.central.get(oid)
+        fused = result.fused.get(name)
+        per = estimates.setdefault(name, {})
+        if fused is not None and central is not None:
+            diffs = [relative_difference(result.profiles[v][name], central)
+                     if name in result.profiles[v] else math.inf for v in names]
+            entry["ddf_rel_diff"] = max(diffs)
+            ddf_diff = max(ddf_diff, entry["ddf_rel_diff"])
+        for label, prof in [("fused", fused)] + [(v, reference.own.get((v, oid))) for v in names]:
+            if prof is None:
+                continue
+            prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
+                                  "observable": "area_m2"})
+            try:
+                est = prof.estimate()
+            except Exception as exc:  # not observable: file without estimate
+                entry.setdefault("errors", {})[label] = str(exc)
+                est = None
+            profiles[(name, label)] = (prof, est)
+            if est is None:
+                continue
+            per[label] = (prof, est)
+            score = score_profile(prof, est, shape.true_area)
+            if label == "fused":
+                entry.update(score.to_dict())
+            else:
+                entry.setdefault("contributions", {})[label] = {
+                    **score.to_dict(),
+                    "observed_elevation_band_deg": list(observed_elevation_band(prof)),
+                }
+        objects[name] = entry
+    return RunScores(objects, ddf_diff, profiles, estimates)

@@ -7,10 +7,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sim.outputs import CentralFusion, RunDirectory
+from sim.plan import check_scenario
+from sim.recording import RunDirectory
+from sim.reference import CentralFusion
 from sim.runner import Runner
-from sim.scenario import check_orbits, load_scenario
-from sim.scenario_orbits import planner_orbit_checker
+from sim.scenario import load_scenario
 
 
 def run_scenario(
@@ -53,17 +54,16 @@ def run_scenario(
         updates["duration"] = duration
     if updates:
         scenario = scenario.replaced(**updates)
-    check_orbits(scenario, planner_orbit_checker, source=str(path))
-    default = Path("runs") / f"{scenario.name}-seed{scenario.seed}"
+    plan = check_scenario(scenario)
+    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
     out_dir = Path(out) if out is not None else default
     if frames_every is None:
-        frames_every = scenario.outputs.frames_every
+        frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
-    recorder = RunDirectory(out_dir, central, frames_every=frames_every,
-                            plots=scenario.outputs.plots)
-    runner = Runner(scenario, [central, recorder],
-                    keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress)
+    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots)
+    runner = Runner(plan, [central, recorder], keep_images=bool(frames_every) or plan.plots,
+                    progress=progress)
     try:
         runner.run()
     finally:

@@ -1,27 +1,40 @@
-"""The lock-step simulation of a scenario: vehicles, cameras, fusion nodes and the network.
+"""The lock-step simulation of a run plan: poses, cameras, fusion nodes and the network.
+
+Input
+-----
+A :class:`sim.plan.RunPlan` (the scenario resolved once into plain data) and optionally one
+:class:`sim.poses.PoseSource` per vehicle (default: the simulated vehicles of the plan,
+:func:`sim.poses.dynamics_poses`; a replay passes poses read from a log). The runner never
+reads the scenario.
 
 Clock
 -----
-One base tick ``dt = 1 / L`` with ``L`` the least common multiple of the vehicles' control rates
-(Hz). Vehicle ``v`` steps its control (``control_dt``, itself a whole multiple of its physics
-step, checked by the vehicle) every ``L / control_hz`` ticks. After each tick every camera's
-hardware trigger is advanced to the tick's end; each delivered frame is rendered at the camera
-pose of its mid-exposure (the vehicle state at the tick's end, extrapolated with its velocity
-and body rates) and stamped with the trigger timestamp. The frame is developed (exposure,
-demosaic, segmentation, observations; on a worker thread when ``pipeline`` is on) and its
-observations go to the vehicle's own :class:`~fusion.ddf.FusionNode` at the first tick at or
-after ``t_stamp + processing_latency_s`` (0.1 s by default), in trigger order, so the result
-does not depend on thread timing. The DDF messages travel over the in-process network model,
-which is run to the tick's end. At the end the pending frames are fused and the network is run
-until it is quiet.
+One base tick ``dt = 1 / L`` with ``L = plan.tick_hz``, the least common multiple of the
+vehicles' control rates (Hz). Each tick runs the named steps of :meth:`Runner.run`:
 
-Separation
-----------
-Dynamics (``vehicles``), sensing (:class:`sim.chain.CameraChain`), fusion (``fusion.ddf``) and
-recording are separate: the runner only moves data between them and tells its *observers*
-(:class:`RunObserver`) what happened. Recording and the central reference fusion are observers.
+1. :meth:`Runner._step_vehicles` -- vehicle ``v``'s pose source steps every
+   ``L / control_hz`` ticks; observers get ``on_state``.
+2. :meth:`Runner._trigger_and_render` -- every camera's hardware trigger is advanced to the
+   tick's end; each delivered frame is rendered at the camera pose of its mid-exposure (the
+   vehicle state at the tick's end, extrapolated with its velocity and body rates), stamped
+   with the trigger timestamp and developed (exposure, demosaic, segmentation, observations;
+   on a worker thread when ``pipeline`` is on).
+3. :meth:`Runner._fuse_due` -- frames whose ``t_stamp + processing_latency_s`` has passed go
+   to the vehicle's own :class:`~fusion.ddf.FusionNode`, in trigger order (so the result does
+   not depend on thread timing); observers get ``on_frame``.
+4. :meth:`Runner._run_network` -- the DDF messages travel over the in-process network model,
+   run to the tick's end.
 
-Determinism: every random source is a Generator spawned from the scenario seed
+At the end :meth:`Runner._flush` fuses the pending frames and runs the network until quiet.
+
+Observers
+---------
+An observer (:class:`RunObserver`; :class:`NullObserver` has every method as a no-op) receives
+plain data only: the frozen :class:`~sim.plan.RunPlan` at start, states, frames and dropped
+pulses as they happen, and a :class:`RunResult` holding every node's fused profiles at the
+end (or the reason of an abort). No observer sees the runner.
+
+Determinism: every random source is a Generator spawned from the plan's seed
 (:class:`numpy.random.SeedSequence`), in a fixed order.
 """
 
@@ -30,42 +43,27 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from fusion import AngularProfile, icosphere, ring
-from fusion.ddf import FusionNode, LinkModel, Network, Topology
+from fusion import AngularProfile
+from fusion.ddf import FusionNode, Network
 from fusion.errors import FusionValueError
-from sensors.camera import CameraSettings
-from sensors.render import Lighting, Scene
-from sensors.trigger import HardwareTrigger, TriggerConfig
-from sim.build import (
-    build_camera,
-    build_field,
-    build_mount,
-    local_frame,
-    mission_path,
-    pinhole_of,
-)
-from sim.chain import STAGES, CameraChain, Frame, fusable_batches
+from sensors.render import Scene
+from sensors.trigger import HardwareTrigger
+from sim.chain import STAGES, CameraChain, CameraFrame, fusable_batches
 from sim.errors import ScenarioError, SimError
-from sim.scenario import Scenario
-from sim.scenario_vehicles import PlannedMission, Uav
+from sim.plan import RunPlan, VehiclePlan
+from sim.poses import PoseSource, dynamics_poses
 from vehicles.errors import VehicleError
 from vehicles.frames import quaternion_to_matrix
-from vehicles.guidance import PathGuidance
 from vehicles.mounts import CameraMount
-from vehicles.orbit import plan_orbit
-from vehicles.paths import circle
 from vehicles.state import VehicleState
-from vehicles.uav import UAV, Turbulence
-from vehicles.ugv import UGV
 
-#: Largest lock-step rate the runner accepts (Hz).
-MAX_TICK_HZ = 2000
 #: The network is run at most this long after the end to become quiet (s).
 FLUSH_S = 120.0
 #: Onboard image-processing latency: a frame's observations reach the vehicle's fusion node at
@@ -83,52 +81,108 @@ class _Done:
         return self._value
 
 
-class RunObserver(Protocol):
-    """What a recorder / evaluator of a run implements (every method may be a no-op)."""
-
-    def on_start(self, run: Runner) -> None: ...
-    def on_state(self, vehicle: str, state: VehicleState) -> None: ...
-    def on_frame(self, frame: Frame) -> None: ...
-    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None: ...
-    def on_finish(self, run: Runner, result: RunResult) -> None: ...
-    def on_abort(self, run: Runner, reason: str) -> None: ...
-
-
-@dataclass
-class VehicleRun:
-    """One vehicle in the run: its dynamics, camera and fusion node."""
-
-    name: str
-    node_id: int
-    kind: str
-    sim: UAV | UGV
-    mount: CameraMount
-    chain: CameraChain
-    node: FusionNode
-    every: int
-    plan: dict | None = None
-
-
-@dataclass
+@dataclass(frozen=True)
 class RunResult:
-    """What a finished run produced (the observers turn it into files)."""
+    """What a finished run produced (the observers turn it into files).
+
+    Attributes
+    ----------
+    sim_s, wall_s : float
+        Simulated and wall-clock seconds.
+    frames, dropped : int
+        Delivered frames and dropped trigger pulses.
+    observations : Mapping of str -> int
+        Fused observations per profiled object (scenario id).
+    profiles : Mapping of str -> Mapping of str -> AngularProfile
+        Every node's fused profile: vehicle id -> object id -> profile (objects the node holds).
+    fused : Mapping of str -> AngularProfile
+        The first vehicle's fused profiles (``profiles[first vehicle]``).
+    quiet_at_s : float or None
+        When the network became quiet after the end (None if it did not).
+    stage_s : Mapping of str -> float
+        Wall seconds per stage.
+    network : Mapping
+        Message statistics and ``not_quiet`` (the reason, or None).
+    """
 
     sim_s: float
     wall_s: float
     frames: int
     dropped: int
-    observations: dict[str, int]
-    fused: dict[str, AngularProfile]
+    observations: Mapping[str, int]
+    profiles: Mapping[str, Mapping[str, AngularProfile]]
+    fused: Mapping[str, AngularProfile]
     quiet_at_s: float | None
-    stage_s: dict[str, float] = field(default_factory=dict)
-    network: dict[str, Any] = field(default_factory=dict)
+    stage_s: Mapping[str, float] = field(default_factory=dict)
+    network: Mapping[str, Any] = field(default_factory=dict)
 
 
-def _lcm(values: list[int]) -> int:
-    out = 1
-    for v in values:
-        out = out * v // math.gcd(out, v)
-    return out
+class RunObserver(Protocol):
+    """What a recorder / evaluator of a run implements (stable contract).
+
+    ``on_start`` comes first, then any number of ``on_state`` / ``on_frame`` / ``on_dropped``
+    in simulation order, then exactly one of ``on_finish`` or ``on_abort`` (``on_abort`` also
+    follows an ``on_finish`` that raised).
+    """
+
+    def on_start(self, plan: RunPlan) -> None:
+        """The run begins: the frozen description of the run."""
+
+    def on_state(self, vehicle: str, state: VehicleState) -> None:
+        """A vehicle's state after a control step."""
+
+    def on_frame(self, frame: CameraFrame) -> None:
+        """A delivered, developed frame (after its observations were fused)."""
+
+    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
+        """A trigger pulse the camera could not take."""
+
+    def on_finish(self, result: RunResult) -> None:
+        """The run ended and the network is flushed."""
+
+    def on_abort(self, reason: str, sim_s: float) -> None:
+        """The run stopped early (``reason``) at simulated time ``sim_s``."""
+
+
+class NullObserver:
+    """A :class:`RunObserver` doing nothing: subclass it and override what you need."""
+
+    def on_start(self, plan: RunPlan) -> None:
+        pass
+
+    def on_state(self, vehicle: str, state: VehicleState) -> None:
+        pass
+
+    def on_frame(self, frame: CameraFrame) -> None:
+        pass
+
+    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
+        pass
+
+    def on_finish(self, result: RunResult) -> None:
+        pass
+
+    def on_abort(self, reason: str, sim_s: float) -> None:
+        pass
+
+
+@dataclass
+class VehicleRun:
+    """One vehicle in the run: its plan, pose source, camera chain and fusion node."""
+
+    plan: VehiclePlan
+    poses: PoseSource
+    chain: CameraChain
+    node: FusionNode
+    every: int
+
+    @property
+    def name(self) -> str:
+        return self.plan.name
+
+    @property
+    def mount(self) -> CameraMount:
+        return self.plan.mount
 
 
 def _skew(w: np.ndarray) -> np.ndarray:
@@ -147,32 +201,36 @@ def camera_pose(state: VehicleState, mount: CameraMount, t: float) -> np.ndarray
     """(4, 4) camera-to-ENU pose at time ``t``, extrapolated from ``state``.
 
     Position moves with the ground velocity, attitude with the body rates (constant over the
-    sub-tick interval).
+    sub-tick interval); the mount's :meth:`~vehicles.mounts.CameraMount.pose_enu` places the
+    camera on the extrapolated body.
     """
     dt = t - state.t
     r_b2e = quaternion_to_matrix(state.q_body_to_enu) @ _rot_exp(np.asarray(state.omega_body) * dt)
     p = np.asarray(state.p_enu) + np.asarray(state.v_enu) * dt
     out = np.eye(4)
-    out[:3, :3] = r_b2e @ mount.cam_to_body
-    out[:3, 3] = p + r_b2e @ mount.lever_arm_body
+    out[:3, :3], out[:3, 3] = mount.pose_enu(r_b2e, p)
     return out
 
 
-def _turbulence(kind: str, rng: np.random.Generator) -> Turbulence | None:
-    if kind == "none":
-        return None
-    if kind == "light":
-        return Turbulence.light(rng)
-    wind20, sev = {"moderate": (15.4, 3), "severe": (23.0, 5)}[kind]
-    return Turbulence("milspec", wind20, sev, int(rng.integers(1, 2**31 - 1)))
+@dataclass
+class _Loop:
+    """The mutable state of one :meth:`Runner.run`."""
+
+    pending: deque = field(default_factory=deque)
+    frames: int = 0
+    dropped: int = 0
+    nobs: dict[str, int] = field(default_factory=dict)
+    loop_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(
+        ("dynamics", "fusion", "network", "recording"), 0.0))
+    pool: ThreadPoolExecutor | None = None
 
 
 class Runner:
-    """Runs one scenario.
+    """Runs one :class:`~sim.plan.RunPlan`.
 
     Parameters
     ----------
-    scenario : Scenario
+    plan : RunPlan
     observers : list of RunObserver
     keep_images : bool
         Keep the raw and RGB images of each frame for the observers (frame saving).
@@ -185,138 +243,76 @@ class Runner:
         ``processing_latency_s``, in trigger order, waiting for the worker if need be.
     processing_latency_s : float
         Onboard processing latency (s) of the camera chain.
+    poses : mapping of vehicle id -> PoseSource, optional
+        Where each vehicle's poses come from (default: its simulated dynamics). A source's
+        ``control_hz`` must equal the plan's.
     """
 
     def __init__(
         self,
-        scenario: Scenario,
+        plan: RunPlan,
         observers: list | None = None,
         keep_images: bool = False,
         progress: bool = False,
         pipeline: bool = True,
         processing_latency_s: float = PROCESSING_LATENCY_S,
+        poses: Mapping[str, PoseSource] | None = None,
     ) -> None:
-        self.scenario = scenario
-        self.pipeline = pipeline
+        if not isinstance(plan, RunPlan):
+            raise SimError(f"Runner: expected a sim.plan.RunPlan (sim.plan.plan_run(scenario)), "
+                           f"got {type(plan).__name__}")
         if not (math.isfinite(processing_latency_s) and processing_latency_s >= 0):
             raise SimError(f"processing_latency_s={processing_latency_s!r}: expected a finite "
                            "number of seconds >= 0")
+        self.plan = plan
+        self.pipeline = pipeline
         self.processing_latency_s = float(processing_latency_s)
         self.observers = list(observers or [])
         self.keep_images = keep_images
         self.progress = progress
-        seeds = np.random.SeedSequence(scenario.seed).spawn(4)
-        self._rng_vehicles = np.random.default_rng(seeds[0])
-        self._rng_cameras = np.random.default_rng(seeds[1])
-        self._rng_network = np.random.default_rng(seeds[2])
-        self.frame = local_frame(scenario)
-        self.field, self.ids = build_field(scenario)
-        fz = scenario.fusion
-        self.mesh = icosphere(fz.level) if fz.mesh == "icosphere" else ring(fz.ring_nodes)
-        self.profiled = list(scenario.profiled_object_ids())
-        self.profiled_ids = {self.ids.objects[n]: n for n in self.profiled}
-        self.known = [self.field.by_id(self.ids.objects[n]).known_object() for n in self.profiled]
-        rates = [v.control_hz for v in scenario.vehicles]
-        self.tick_hz = _lcm(rates)
-        if self.tick_hz > MAX_TICK_HZ:
-            raise ScenarioError(
-                f"{scenario.source or '<scenario>'}: vehicles' control rates {rates} Hz need a "
-                f"lock-step clock of {self.tick_hz} Hz (> {MAX_TICK_HZ}); choose rates with a "
-                "smaller common multiple"
-            )
-        self.tick = 1.0 / self.tick_hz
-        self.topology = Topology(
-            [i + 1 for i in range(len(scenario.vehicles))],
-            [(self.ids.vehicles[ln.a], self.ids.vehicles[ln.b], ln.kind)
-             for ln in scenario.network_links()],
-        )
-        env = scenario.environment
-        sun = np.asarray(env.sun.direction_enu, dtype=float)
-        light = Lighting(sun_direction_enu=tuple(sun), sun=env.sun.intensity * (1 - env.ambient),
-                         ambient=env.ambient)
-        self.scene = Scene(self.field.render_items(), light)
-        self.vehicles: list[VehicleRun] = [self._vehicle(spec) for spec in scenario.vehicles]
+        poses = dict(poses or {})
+        unknown = sorted(set(poses) - {v.name for v in plan.vehicles})
+        if unknown:
+            raise SimError(f"Runner: poses for unknown vehicles {unknown}; the plan has "
+                           f"{[v.name for v in plan.vehicles]}")
+        seeds = np.random.SeedSequence(plan.seed).spawn(4)
+        rng_vehicles = np.random.default_rng(seeds[0])
+        rng_cameras = np.random.default_rng(seeds[1])
+        rng_network = np.random.default_rng(seeds[2])
+        self.tick = 1.0 / plan.tick_hz
+        self.scene = Scene(plan.field.render_items(), plan.lighting)
+        self.vehicles = [self._vehicle(v, poses.get(v.name), rng_vehicles, rng_cameras)
+                         for v in plan.vehicles]
         link_models = {}
-        for ln in scenario.network_links():
-            a, b = self.ids.vehicles[ln.a], self.ids.vehicles[ln.b]
-            lm = LinkModel(latency_s=ln.latency_s, jitter_s=ln.jitter_s, loss=ln.loss)
-            link_models[(a, b)] = link_models[(b, a)] = lm
-        self.network = Network({v.node_id: v.node for v in self.vehicles}, self.topology,
-                               self._rng_network, link_models=link_models,
-                               tick_s=scenario.network.period_s)
+        for ln in plan.links:
+            link_models[(ln.a, ln.b)] = link_models[(ln.b, ln.a)] = ln.model
+        self.network = Network({v.plan.node_id: v.node for v in self.vehicles}, plan.topology,
+                               rng_network, link_models=link_models,
+                               tick_s=plan.network_period_s)
         self.t = 0.0
 
     # ------------------------------------------------------------------ construction
-    def _vehicle(self, spec) -> VehicleRun:
-        sc = self.scenario
-        env = sc.environment
-        node_id = self.ids.vehicles[spec.id]
-        camera = build_camera(spec.camera, sc)
-        is_uav = isinstance(spec, Uav)
-        mount = build_mount(spec.mount, ground=not is_uav,
-                            camera_height=0.0 if is_uav else spec.camera_height)
-        plan = None
-        try:
-            if is_uav:
-                mission = spec.mission
-                if isinstance(mission, PlannedMission):
-                    p = plan_orbit(mission.speed, mount, pinhole_of(camera),
-                                   wind=env.wind.velocity_enu)
-                    plan = p.to_dict()
-                    c = sc.center_of(mission)
-                    target_z = 0.0
-                    if mission.target is not None:
-                        target_z = float(self.field.by_id(self.ids.objects[mission.target])
-                                         .centre_enu[2])
-                    path, alt, speed = (circle(c, p.radius, mission.direction),
-                                        p.height + target_z, mission.speed)
-                else:
-                    path, alt, speed = mission_path(sc, mission)
-                guidance = PathGuidance(path, alt, speed)
-                sim: UAV | UGV = UAV(
-                    self.frame,
-                    start=tuple(spec.start.position),
-                    heading=math.radians(spec.start.heading_deg),
-                    guidance=guidance,
-                    aircraft=spec.aircraft,
-                    airspeed=spec.start.airspeed,
-                    physics_hz=spec.physics_hz,
-                    control_hz=spec.control_hz,
-                    wind_enu=env.wind.velocity_enu,
-                    turbulence=_turbulence(env.turbulence, self._rng_vehicles),
-                )
-            else:
-                path, _, speed = mission_path(sc, spec.mission)
-                sim = UGV(
-                    self.frame,
-                    path,
-                    start=tuple(spec.start.position[:2]),
-                    heading=math.radians(spec.start.heading_deg),
-                    speed=speed,
-                    max_speed=spec.max_speed,
-                    physics_hz=spec.physics_hz,
-                    control_hz=spec.control_hz,
-                )
-        except VehicleError as exc:
-            raise ScenarioError(f"{sc.source or '<scenario>'}: vehicle {spec.id!r}: {exc}") from exc
-        cam = spec.camera
-        settings = CameraSettings(shutter_s=cam.shutter_s, gain_db=cam.gain_db)
-        trig = cam.trigger
-        config = TriggerConfig(
-            rate_hz=trig.rate_hz, mode=trig.mode,
-            pulse_width_s=trig.pulse_width_s if trig.pulse_width_s is not None else cam.shutter_s,
-            latency_s=trig.latency_s, jitter_std_s=trig.jitter_s, start_s=trig.phase_s,
-        )
-        rng = np.random.default_rng(self._rng_cameras.integers(0, 2**63))
-        trigger = HardwareTrigger(config, settings, np.random.default_rng(rng.integers(0, 2**63)))
-        chain = CameraChain(spec.id, camera, settings, trigger, self.scene, self.known, rng)
-        fz = sc.fusion
-        node = FusionNode.from_topology(self.topology, node_id, self.mesh, 1, rc=fz.rc,
-                                        rc_scaling=fz.rc_scaling,
-                                        objects=list(self.profiled_ids))
-        every = self.tick_hz // spec.control_hz
-        return VehicleRun(spec.id, node_id, "uav" if is_uav else "ugv", sim, mount, chain, node,
-                          every, plan)
+    def _vehicle(self, vp: VehiclePlan, poses: PoseSource | None, rng_vehicles,
+                 rng_cameras) -> VehicleRun:
+        plan = self.plan
+        if poses is None:
+            try:
+                poses = dynamics_poses(plan, vp, rng_vehicles)
+            except VehicleError as exc:
+                raise ScenarioError(f"{plan.source or '<scenario>'}: vehicle {vp.name!r}: "
+                                    f"{exc}") from exc
+        elif poses.control_hz != vp.control_hz:
+            raise SimError(f"Runner: pose source of {vp.name!r} runs at {poses.control_hz} Hz, "
+                           f"the plan at control_hz = {vp.control_hz}")
+        rng = np.random.default_rng(rng_cameras.integers(0, 2**63))
+        trigger = HardwareTrigger(vp.trigger, vp.settings,
+                                  np.random.default_rng(rng.integers(0, 2**63)))
+        chain = CameraChain(vp.name, vp.camera, vp.settings, trigger, self.scene,
+                            list(plan.known), rng)
+        fz = plan.fusion
+        node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=fz.rc,
+                                        rc_scaling=fz.rc_scaling, objects=list(plan.profiled))
+        return VehicleRun(vp, poses, chain, node, plan.tick_hz // vp.control_hz)
 
     # ------------------------------------------------------------------ the loop
     def _emit(self, method: str, *args) -> None:
@@ -324,127 +320,149 @@ class Runner:
             getattr(o, method)(*args)
 
     def run(self, duration: float | None = None) -> RunResult:
-        """Run to ``duration`` (default the scenario's) and flush the network."""
-        duration = self.scenario.duration if duration is None else float(duration)
-        n_ticks = round(duration * self.tick_hz)
+        """Run to ``duration`` (default the plan's) and flush the network."""
+        duration = self.plan.duration if duration is None else float(duration)
+        hz = self.plan.tick_hz
+        n_ticks = round(duration * hz)
         wall0 = time.perf_counter()
-        frames = dropped = 0
-        nobs = dict.fromkeys(self.profiled, 0)
+        loop = _Loop(nobs=dict.fromkeys(self.plan.profiled.values(), 0))
         bar = None
         if self.progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=n_ticks, unit="tick", desc=self.scenario.name, leave=False)
-        loop_s = dict.fromkeys(("dynamics", "fusion", "network", "recording"), 0.0)
-        pending: deque = deque()
-        pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
-        self._emit("on_start", self)
-        method = self.scenario.fusion.observation
+            bar = tqdm(total=n_ticks, unit="tick", desc=self.plan.name, leave=False)
+        loop.pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
+        self._emit("on_start", self.plan)
         try:
             for k in range(1, n_ticks + 1):
                 t = k * self.tick
-                c0 = time.perf_counter()
-                for v in self.vehicles:
-                    if k % v.every == 0:
-                        v.sim.step(v.sim.control_dt)
-                        self._emit("on_state", v.name, v.sim.state)
-                c1 = time.perf_counter()
-                loop_s["dynamics"] += c1 - c0
-                for v in self.vehicles:
-                    before = v.chain.trigger.stats.n_dropped
-                    events = v.chain.trigger.advance(t)
-                    lost = v.chain.trigger.stats.n_dropped - before
-                    dropped += lost
-                    if lost:
-                        cfg = v.chain.trigger.config
-                        for k_pulse in v.chain.trigger.stats.dropped_pulses[-lost:]:
-                            self._emit("on_dropped", v.name, k_pulse,
-                                       cfg.start_s + k_pulse * cfg.period_s)
-                    state = v.sim.state
-                    for ev in events:
-                        pose = camera_pose(state, v.mount, ev.t_mid_exposure)
-                        radiance = v.chain.render(pose)
-                        args = (ev, pose, radiance, self.keep_images)
-                        job = (pool.submit(v.chain.develop, *args) if pool is not None
-                               else _Done(v.chain.develop(*args)))
-                        pending.append((ev.t_stamp + self.processing_latency_s, v, job))
-                        frames += 1
-                # frames whose processing latency has passed are fused, in trigger order
-                while pending and pending[0][0] <= t:
-                    _, v, job = pending.popleft()
-                    self._fuse(v, job.result(), method, nobs, loop_s)
-                c4 = time.perf_counter()
-                self.network.run(t)
-                loop_s["network"] += time.perf_counter() - c4
+                self._step_vehicles(k, t, loop)
+                self._trigger_and_render(t, loop)
+                self._fuse_due(t, loop)
+                self._run_network(t, loop)
                 self.t = t
-                if bar is not None and k % self.tick_hz == 0:
+                if bar is not None and k % hz == 0:
                     wall = time.perf_counter() - wall0
-                    bar.set_postfix(sim_s=f"{t:.0f}", fps=f"{frames / max(wall, 1e-9):.1f}",
+                    bar.set_postfix(sim_s=f"{t:.0f}", fps=f"{loop.frames / max(wall, 1e-9):.1f}",
                                     refresh=False)
-                    bar.update(self.tick_hz)
-            while pending:
-                _, v, job = pending.popleft()
-                self._fuse(v, job.result(), method, nobs, loop_s)
-            quiet_at = None
-            not_quiet = None
-            try:
-                quiet_at = self.network.run_until_quiet(self.t + FLUSH_S)
-            except FusionValueError as exc:  # a network that will not settle is reported
-                not_quiet = str(exc)
+                    bar.update(hz)
+            quiet_at, not_quiet = self._flush(loop)
         except KeyboardInterrupt:
-            self._emit("on_abort", self, f"interrupted at t = {self.t:.2f} s (KeyboardInterrupt)")
+            self._emit("on_abort", f"interrupted at t = {self.t:.2f} s (KeyboardInterrupt)",
+                       self.t)
             raise
         except BaseException as exc:
-            self._emit("on_abort", self, f"error at t = {self.t:.2f} s: "
-                       f"{type(exc).__name__}: {exc}")
+            self._emit("on_abort", f"error at t = {self.t:.2f} s: {type(exc).__name__}: {exc}",
+                       self.t)
             raise
         finally:
             if bar is not None:
                 bar.close()
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
-        fused = {}
-        for oid, name in self.profiled_ids.items():
-            node = self.vehicles[0].node
-            if oid in node.object_ids:
-                fused[name] = node.fused_profile(oid)[0]
-        stage = dict(loop_s)
+            if loop.pool is not None:
+                loop.pool.shutdown(wait=True, cancel_futures=True)
+        result = self._result(loop, quiet_at, not_quiet, time.perf_counter() - wall0)
+        try:
+            self._emit("on_finish", result)
+        except BaseException as exc:
+            self._emit("on_abort", f"error while writing the results: {type(exc).__name__}: "
+                       f"{exc}", self.t)
+            raise
+        return result
+
+    def _step_vehicles(self, k: int, t: float, loop: _Loop) -> None:
+        """Step 1: every vehicle due at tick ``k`` advances its pose source to ``t``."""
+        c0 = time.perf_counter()
+        for v in self.vehicles:
+            if k % v.every == 0:
+                self._emit("on_state", v.name, v.poses.step(t))
+        loop.loop_s["dynamics"] += time.perf_counter() - c0
+
+    def _trigger_and_render(self, t: float, loop: _Loop) -> None:
+        """Step 2: advance every trigger to ``t``; render and develop each delivered frame."""
+        for v in self.vehicles:
+            trig = v.chain.trigger
+            before = trig.stats.n_dropped
+            events = trig.advance(t)
+            lost = trig.stats.n_dropped - before
+            loop.dropped += lost
+            if lost:
+                cfg = trig.config
+                for k_pulse in trig.stats.dropped_pulses[-lost:]:
+                    self._emit("on_dropped", v.name, k_pulse, cfg.start_s + k_pulse * cfg.period_s)
+            state = v.poses.state
+            for ev in events:
+                pose = camera_pose(state, v.mount, ev.t_mid_exposure)
+                radiance = v.chain.render(pose)
+                args = (ev, pose, radiance, self.keep_images)
+                job = (loop.pool.submit(v.chain.develop, *args) if loop.pool is not None
+                       else _Done(v.chain.develop(*args)))
+                loop.pending.append((ev.t_stamp + self.processing_latency_s, v, job))
+                loop.frames += 1
+
+    def _fuse_due(self, t: float, loop: _Loop) -> None:
+        """Step 3: fuse, in trigger order, the frames whose processing latency has passed."""
+        while loop.pending and loop.pending[0][0] <= t:
+            _, v, job = loop.pending.popleft()
+            self._fuse(v, job.result(), loop)
+
+    def _run_network(self, t: float, loop: _Loop) -> None:
+        """Step 4: deliver the DDF messages due by ``t``."""
+        c0 = time.perf_counter()
+        self.network.run(t)
+        loop.loop_s["network"] += time.perf_counter() - c0
+
+    def _flush(self, loop: _Loop) -> tuple[float | None, str | None]:
+        """After the last tick: fuse every pending frame, run the network until quiet.
+
+        Returns ``(quiet_at_s, None)`` or ``(None, reason)`` for a network that does not settle.
+        """
+        while loop.pending:
+            _, v, job = loop.pending.popleft()
+            self._fuse(v, job.result(), loop)
+        try:
+            return self.network.run_until_quiet(self.t + FLUSH_S), None
+        except FusionValueError as exc:  # a network that will not settle is reported
+            return None, str(exc)
+
+    def _fuse(self, v: VehicleRun, fr: CameraFrame, loop: _Loop) -> None:
+        """Fuse a developed frame's fusable observations into the vehicle's node; tell the
+        observers."""
+        c2 = time.perf_counter()
+        profiled = self.plan.profiled
+        for oid, (d, z, r) in fusable_batches(fr.observations, profiled).items():
+            v.node.observe(oid, d, z, r, method=self.plan.fusion.observation)
+            loop.nobs[profiled[oid]] += len(z)
+        c3 = time.perf_counter()
+        loop.loop_s["fusion"] += c3 - c2
+        self._emit("on_frame", fr)
+        loop.loop_s["recording"] += time.perf_counter() - c3
+
+    def _result(self, loop: _Loop, quiet_at: float | None, not_quiet: str | None,
+                wall_s: float) -> RunResult:
+        profiles = {}
+        for v in self.vehicles:
+            profiles[v.name] = {name: v.node.fused_profile(oid)[0]
+                                for oid, name in self.plan.profiled.items()
+                                if oid in v.node.object_ids}
+        stage = dict(loop.loop_s)
         stage.update(dict.fromkeys(STAGES, 0.0))
         for v in self.vehicles:
             for s, x in v.chain.stage_s.items():
                 stage[s] += x
         st = self.network.stats
-        result = RunResult(
+        return RunResult(
             sim_s=self.t,
-            wall_s=time.perf_counter() - wall0,
-            frames=frames,
-            dropped=dropped,
-            observations=nobs,
-            fused=fused,
+            wall_s=wall_s,
+            frames=loop.frames,
+            dropped=loop.dropped,
+            observations=loop.nobs,
+            profiles=profiles,
+            fused=profiles[self.vehicles[0].name],
             quiet_at_s=quiet_at,
             stage_s=stage,
             network={"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
                      "bytes_sent": st.bytes_sent, "not_quiet": not_quiet},
         )
-        try:
-            self._emit("on_finish", self, result)
-        except BaseException as exc:
-            self._emit("on_abort", self, f"error while writing the results: "
-                       f"{type(exc).__name__}: {exc}")
-            raise
-        return result
-
-    def _fuse(self, v: VehicleRun, fr: Frame, method: str, nobs: dict, loop_s: dict) -> None:
-        """Fuse a developed frame's fusable observations into the vehicle's node; tell the
-        observers."""
-        c2 = time.perf_counter()
-        for oid, (d, z, r) in fusable_batches(fr.observations, self.profiled_ids).items():
-            v.node.observe(oid, d, z, r, method=method)
-            nobs[self.profiled_ids[oid]] += len(z)
-        c3 = time.perf_counter()
-        loop_s["fusion"] += c3 - c2
-        self._emit("on_frame", fr)
-        loop_s["recording"] += time.perf_counter() - c3
 
     def close(self) -> None:
         """Release the GL scene."""

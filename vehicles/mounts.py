@@ -97,8 +97,17 @@ class CameraMount:
         p_cam_enu : (3,) float
             Camera centre in ENU (m).
         """
-        b2e = state.body_to_enu
-        return b2e @ self.cam_to_body, state.p_enu + b2e @ self.lever_arm_body
+        return self.pose_enu(state.body_to_enu, state.p_enu)
+
+    def pose_enu(self, body_to_enu: np.ndarray, p_enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Camera pose in ENU of a body at ``p_enu`` (3,) with attitude ``body_to_enu`` (3, 3).
+
+        Returns
+        -------
+        r_cam_to_enu : (3, 3) float
+        p_cam_enu : (3,) float
+        """
+        return body_to_enu @ self.cam_to_body, p_enu + body_to_enu @ self.lever_arm_body
 
 
 @dataclass(frozen=True)
@@ -132,11 +141,14 @@ class Pinhole:
 
     @classmethod
     def from_fov(cls, hfov: float, width: int = 1024, height: int = 768) -> Pinhole:
-        """Square pixels, principal point at the centre, horizontal field of view ``hfov`` (rad)."""
+        """Square pixels, horizontal field of view ``hfov`` (rad), principal point at the image
+        centre in the OpenCV convention (pixel centres at integers): ``((w - 1) / 2, (h - 1) / 2)``,
+        as ``sensors.camera.CameraModel`` has it; the simulation passes the camera model's own
+        principal point (``sim.mission.pinhole_of``)."""
         if not (0.0 < hfov < math.pi):
             raise VehicleValueError(f"hfov must be in (0, pi) rad, got {hfov!r}")
         f = 0.5 * width / math.tan(0.5 * hfov)
-        return cls(f, f, 0.5 * width, 0.5 * height, width, height)
+        return cls(f, f, 0.5 * (width - 1), 0.5 * (height - 1), width, height)
 
     @property
     def hfov(self) -> float:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from sim.errors import ScenarioError
@@ -29,42 +27,50 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=Path,
         default=None,
         metavar="SCENARIO",
-        help="validate these scenario files (exit 2 if any is invalid)",
+        help="validate these scenario files and resolve their missions, as a run would "
+        "(exit 2 if any is invalid)",
+    )
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="with --check: print one JSON object, per file its status, problems and "
+        "resolved missions (the numbers a run's summary.json 'plans' holds)",
     )
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Handle ``angprof schema``."""
-    from sim.scenario import load_scenario, scenario_json_schema
+    from fusion.io import write_atomic
+    from sim.plan import check_scenario
+    from sim.scenario import ScenarioValidationError, load_scenario, scenario_json_schema
 
+    if args.json and not args.check:
+        raise ScenarioError("--json: only with --check FILE...")
     if args.check:
         failed = 0
+        report: dict[str, dict] = {}
         for path in args.check:
             try:
-                scenario = load_scenario(path)
+                plan = check_scenario(load_scenario(path))
             except ScenarioError as exc:
                 failed += 1
-                print(f"invalid: {exc}", file=sys.stderr)
+                problems = ([str(p) for p in exc.problems]
+                            if isinstance(exc, ScenarioValidationError) else [str(exc)])
+                report[str(path)] = {"ok": False, "problems": problems}
+                if not args.json:
+                    print(f"invalid: {exc}", file=sys.stderr)
             else:
-                print(f"ok: {path} ({scenario.name}, {len(scenario.vehicles)} vehicles)")
+                report[str(path)] = {"ok": True, "name": plan.name, "missions": plan.missions()}
+                if not args.json:
+                    print(f"ok: {path} ({plan.name}, {len(plan.vehicles)} vehicles)")
+        if args.json:
+            print(json.dumps(report, indent=2, sort_keys=True))
         return 2 if failed else 0
     text = json.dumps(scenario_json_schema(), indent=2) + "\n"
     if args.out is None:
         sys.stdout.write(text)
         return 0
-    _write_atomic(args.out, text)
+    write_atomic(args.out, text)
     print(f"wrote {args.out}", file=sys.stderr)
     return 0
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

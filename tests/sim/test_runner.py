@@ -8,6 +8,7 @@ import pytest
 
 from fusion.io import load_profile
 from sim.cli import main
+from sim.plan import plan_run
 from sim.run import run_scenario
 from sim.runner import Runner, camera_pose
 from sim.scenario import load_scenario
@@ -87,21 +88,21 @@ def test_observation_geometry_matches_the_camera_pose(tmp_path):
 
 def test_camera_pose_extrapolation_is_rigid_and_consistent():
     sc = load_scenario(QUICK)
-    r = Runner(sc)
+    r = Runner(plan_run(sc))
     try:
         v = r.vehicles[0]
         for _ in range(40):
-            v.sim.step()
-        s = v.sim.state
+            v.poses.vehicle.step()
+        s = v.poses.vehicle.state
         p0 = camera_pose(s, v.mount, s.t)
         p1 = camera_pose(s, v.mount, s.t + 0.01)
         for p in (p0, p1):
             np.testing.assert_allclose(p[:3, :3] @ p[:3, :3].T, np.eye(3), atol=1e-12)
         np.testing.assert_allclose(p1[:3, 3] - p0[:3, 3], 0.01 * np.asarray(s.v_enu), atol=0.02)
         # one more physics step agrees with the extrapolation to a few centimetres
-        v.sim.step()
-        p2 = camera_pose(v.sim.state, v.mount, v.sim.state.t)
-        p_ex = camera_pose(s, v.mount, v.sim.state.t)
+        v.poses.vehicle.step()
+        p2 = camera_pose(v.poses.vehicle.state, v.mount, v.poses.vehicle.state.t)
+        p_ex = camera_pose(s, v.mount, v.poses.vehicle.state.t)
         assert np.linalg.norm(p2[:3, 3] - p_ex[:3, 3]) < 0.05
     finally:
         r.close()
@@ -149,7 +150,8 @@ def test_cli_run_prints_the_object_table(tmp_path, capsys):
 def test_trigger_over_the_rate_limit_drops_frames_and_says_so(tmp_path):
     import csv
 
-    from sim.outputs import CentralFusion, RunDirectory
+    from sim.recording import RunDirectory
+    from sim.reference import CentralFusion
     from sim.scenario import validate_scenario
 
     data = load_scenario(QUICK).to_dict()
@@ -157,7 +159,7 @@ def test_trigger_over_the_rate_limit_drops_frames_and_says_so(tmp_path):
     sc = validate_scenario(data)
     central = CentralFusion()
     rec = RunDirectory(tmp_path / "r", central, plots=False)
-    r = Runner(sc, [central, rec])
+    r = Runner(plan_run(sc), [central, rec])
     try:
         res = r.run(duration=2.0)
     finally:
@@ -178,7 +180,7 @@ def test_pipelined_and_serial_runs_are_identical():
     sc = load_scenario(QUICK)
     out = []
     for pipeline in (False, True):
-        r = Runner(sc, pipeline=pipeline)
+        r = Runner(plan_run(sc), pipeline=pipeline)
         try:
             res = r.run(duration=3.0)
         finally:

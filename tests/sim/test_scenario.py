@@ -18,16 +18,15 @@ import pytest
 
 from sim.cli import main
 from sim.errors import ScenarioError
+from sim.plan import check_scenario
 from sim.scenario import (
     Scenario,
     ScenarioValidationError,
-    check_orbits,
     load_scenario,
     scenario_json_schema,
     validate_scenario,
 )
-from sim.scenario_orbits import planner_orbit_checker
-from sim.scenario_vehicles import OrbitMission, Uav, Ugv
+from sim.scenario.vehicles import OrbitMission, Uav, Ugv
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -70,7 +69,8 @@ def test_the_shipped_set():
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_shipped_scenario_loads_round_trips_and_is_flyable(path):
-    scenario = load_scenario(path, orbit_checker=planner_orbit_checker)
+    scenario = load_scenario(path)
+    check_scenario(scenario)
     assert scenario.name == path.stem
     assert scenario.source == path
     data = scenario.to_dict()
@@ -147,7 +147,8 @@ def test_five_line_file_gets_sensible_defaults(tmp_path):
 
 
 def test_the_default_orbit_is_matched_to_the_default_camera(tmp_path):
-    s = load_scenario(write(tmp_path, MINIMAL), orbit_checker=planner_orbit_checker)
+    s = load_scenario(write(tmp_path, MINIMAL))
+    check_scenario(s)
     m = s.vehicles[0].mission
     # coordinated turn + line of sight to the centre: atan(h / R) = bank + depression
     bank = math.atan(m.speed**2 / (9.80665 * m.radius))
@@ -696,28 +697,25 @@ def test_infeasible_orbits_are_refused_with_the_planners_reason():
         ScenarioValidationError,
         match=r"vehicles\[0\]\.mission = 'orbit': infeasible orbit: .*stall",
     ):
-        check_orbits(_with_mission(s, speed=24.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, speed=24.0))
     with pytest.raises(ScenarioValidationError, match=r"bank 6\d deg exceeds max 45 deg"):
-        check_orbits(_with_mission(s, radius=60.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, radius=60.0))
     with pytest.raises(
         ScenarioValidationError, match=r"matched altitude for radius 130 m at 30 m/s is 131 m"
     ):
-        check_orbits(_with_mission(s, altitude=60.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, altitude=60.0))
 
 
-def test_orbit_checker_is_called_per_uav_and_may_raise(tmp_path):
+def test_every_infeasible_uav_is_named_at_its_key_path(tmp_path):
     path = write(
         tmp_path, UAV + '[[vehicles]]\ntype = "ugv"\nid = "g"\n' + UAV.replace("uav1", "u2")
     )
-    seen = []
-
-    def checker(scenario, uav):
-        seen.append(uav.id)
-        if uav.id == "u2":
-            raise ValueError("too windy")
-        return None
-
+    s = load_scenario(path)
+    vehicles = [v.model_dump(mode="json") for v in s.vehicles]
+    for i in (0, 2):
+        vehicles[i]["mission"]["speed"] = 24.0
     with pytest.raises(ScenarioValidationError) as info:
-        load_scenario(path, orbit_checker=checker)
-    assert seen == ["uav1", "u2"]
-    assert str(info.value) == f"{path}: vehicles[2].mission = 'orbit': infeasible orbit: too windy"
+        check_scenario(s.replaced(vehicles=vehicles))
+    paths = [p.path for p in info.value.problems]
+    assert paths == ["vehicles[0].mission", "vehicles[2].mission"]
+    assert all("stall" in p.expected for p in info.value.problems)

@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from sim.scenario_base import (
+from sim.scenario.base import (
     Bool,
     Float,
     Fraction,

@@ -1,5 +1,8 @@
 """The run directory: a :class:`~sim.runner.RunObserver` that records a run.
 
+Scores come from :func:`sim.evaluate.score_run` and the reference from
+:class:`sim.reference.CentralFusion`; this module only writes.
+
 Layout::
 
     RUN/
@@ -29,17 +32,17 @@ import io
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fusion import AngularProfile
-from fusion.io import save_profile
-from fusion.profile import Estimate
-from sim.chain import Frame, fusable_batches
-from sim.evaluate import observed_elevation_band, relative_difference, score_profile
+from fusion.io import save_profile, write_atomic
+from sim.chain import CameraFrame
+from sim.evaluate import score_run
+from sim.plan import RunPlan
+from sim.reference import CentralFusion
+from sim.runner import NullObserver, RunResult
 
 #: frames.csv columns; a dropped pulse gets a row with ``dropped = 1`` and only its vehicle,
 #: pulse index and trigger time; a delivered frame has ``dropped = 0``.
@@ -54,15 +57,6 @@ CLOSEUP_PX = 96
 OBS_FIELDS = ("vehicle", "frame_seq", "t_trigger", "object", "kind", "area_m2", "variance_m4",
               "range_m", "pixel_area", "azimuth_deg", "elevation_deg", "dir_x", "dir_y", "dir_z",
               "cut_by_border", "occluded", "ambiguous", "fused")
-
-
-def write_atomic(path: Path, data: bytes | str) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same directory."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data.encode() if isinstance(data, str) else data)
-    os.replace(tmp, path)
 
 
 def _json(obj: Any) -> str:
@@ -87,43 +81,7 @@ def _quat(r: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(x) for x in q)  # type: ignore[return-value]
 
 
-class CentralFusion:
-    """Observer keeping the central reference: all observations in one profile, and each
-    vehicle's own contribution (what its node observed itself)."""
-
-    def __init__(self) -> None:
-        self.central: dict[int, AngularProfile] = {}
-        self.own: dict[tuple[str, int], AngularProfile] = {}
-        self._method = "barycentric"
-        self._template: AngularProfile | None = None
-
-    def on_start(self, run) -> None:
-        fz = run.scenario.fusion
-        self._template = AngularProfile(run.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling)
-        self._method = fz.observation
-        self._profiled = set(run.profiled_ids)
-
-    def on_state(self, vehicle, state) -> None:
-        pass
-
-    def on_frame(self, frame: Frame) -> None:
-        for oid, (d, z, r) in fusable_batches(frame.observations, self._profiled).items():
-            for key, store in ((oid, self.central), ((frame.vehicle, oid), self.own)):
-                if key not in store:
-                    store[key] = self._template.copy()
-                store[key].observe(d, z, r, method=self._method)
-
-    def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
-        pass
-
-    def on_finish(self, run, result) -> None:
-        pass
-
-    def on_abort(self, run, reason: str) -> None:
-        pass
-
-
-class RunDirectory:
+class RunDirectory(NullObserver):
     """Records a run into ``out_dir`` (see the module notes).
 
     Parameters
@@ -156,22 +114,22 @@ class RunDirectory:
         self._count: dict[str, int] = {}
 
     # ------------------------------------------------------------------ observer
-    def on_start(self, run) -> None:
+    def on_start(self, plan: RunPlan) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
-        self._run = run
+        self._plan = plan
         write_atomic(self.out / "summary.json",
-                     _json({"complete": False, "status": "running", "scenario": run.scenario.name}))
-        write_atomic(self.out / "scenario.resolved.json", _json(run.scenario.to_dict()))
-        self._names = {v: k for k, v in run.ids.objects.items()}
-        self._cameras = {v.name: v.chain.camera for v in run.vehicles}
-        self._known = {k.object_id: k for k in run.known}
+                     _json({"complete": False, "status": "running", "scenario": plan.name}))
+        write_atomic(self.out / "scenario.resolved.json", _json(dict(plan.scenario)))
+        self._names = {v: k for k, v in plan.ids.objects.items()}
+        self._cameras = {v.name: v.camera for v in plan.vehicles}
+        self._known = {k.object_id: k for k in plan.known}
 
     def on_state(self, vehicle: str, state) -> None:
         p = state.p_enu
         self._tracks.setdefault(vehicle, []).append((state.t, float(p[0]), float(p[1]),
                                                      float(p[2])))
 
-    def on_frame(self, frame: Frame) -> None:
+    def on_frame(self, frame: CameraFrame) -> None:
         ev = frame.event
         T = frame.cam_to_enu
         q = _quat(T[:3, :3])
@@ -180,7 +138,7 @@ class RunDirectory:
                            repr(ev.t_stamp), repr(ev.t_exposure_start), repr(ev.exposure_s),
                            *(repr(float(x)) for x in T[:3, 3]), *(repr(x) for x in q), 0,
                            len(fo.observations), len(fo.unassociated), len(fo.ambiguous)])
-        profiled = self._run.profiled_ids
+        profiled = self._plan.profiled
         for o in fo.observations:
             az, el = o.azimuth_elevation
             self._ow.writerow([frame.vehicle, o.frame_seq, repr(o.t_trigger),
@@ -210,7 +168,7 @@ class RunDirectory:
                 if o.fusable and o.object_id in profiled:
                     self._closeup(frame, o)
 
-    def _closeup(self, frame: Frame, o) -> None:
+    def _closeup(self, frame: CameraFrame, o) -> None:
         """Keep a square crop around an observed object (at most one per THUMB_EVERY_S)."""
         import cv2
 
@@ -240,68 +198,31 @@ class RunDirectory:
         row[FRAME_FIELDS.index("dropped")] = 1
         self._fw.writerow(row)
 
-    def on_abort(self, run, reason: str) -> None:
+    def on_abort(self, reason: str, sim_s: float) -> None:
         write_atomic(self.out / "frames.csv", self._frames.getvalue())
         write_atomic(self.out / "observations.csv", self._obs.getvalue())
         write_atomic(self.out / "summary.json", _json({
             "complete": False, "status": "incomplete", "reason": reason,
-            "scenario": run.scenario.name, "sim_s": run.t,
+            "scenario": self._plan.name, "sim_s": sim_s,
         }))
 
-    def on_finish(self, run, result) -> None:
+    def on_finish(self, result: RunResult) -> None:
+        plan = self._plan
         write_atomic(self.out / "frames.csv", self._frames.getvalue())
         write_atomic(self.out / "observations.csv", self._obs.getvalue())
-        objects: dict[str, Any] = {}
-        estimates: dict[str, dict[str, tuple[AngularProfile, Estimate]]] = {}
-        ddf_diff = 0.0
-        for oid, name in run.profiled_ids.items():
-            entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
-            kind = run.field.by_id(oid).kind
-            central = self.central.central.get(oid)
-            fused = result.fused.get(name)
-            per = estimates.setdefault(name, {})
-            if fused is not None and central is not None:
-                diffs = []
-                for v in run.vehicles:
-                    if oid in v.node.object_ids:
-                        diffs.append(relative_difference(v.node.fused_profile(oid)[0], central))
-                    else:
-                        diffs.append(math.inf)
-                entry["ddf_rel_diff"] = max(diffs)
-                ddf_diff = max(ddf_diff, entry["ddf_rel_diff"])
-            for label, prof in [("fused", fused)] + [
-                (v.name, self.central.own.get((v.name, oid))) for v in run.vehicles
-            ]:
-                if prof is None:
-                    continue
-                prof.metadata.update({"object": name, "kind": kind.kind, "source": label,
-                                      "observable": "area_m2"})
-                try:
-                    est = prof.estimate()
-                except Exception as exc:  # not observable: file without estimate
-                    entry.setdefault("errors", {})[label] = str(exc)
-                    est = None
-                save_profile(self.out / "profiles" / f"{name}_{label}.h5", prof, est)
-                if est is None:
-                    continue
-                per[label] = (prof, est)
-                score = score_profile(prof, est, kind.true_area)
-                if label == "fused":
-                    entry.update(score.to_dict())
-                else:
-                    entry.setdefault("contributions", {})[label] = {
-                        **score.to_dict(),
-                        "observed_elevation_band_deg": list(observed_elevation_band(prof)),
-                    }
-            objects[name] = entry
+        scores = score_run(plan, result, self.central)
+        for (name, label), (prof, est) in scores.profiles.items():
+            save_profile(self.out / "profiles" / f"{name}_{label}.h5", prof, est)
+        objects, ddf_diff = scores.objects, scores.ddf_max_rel_diff
+        estimates = scores.estimates
         if self.plots:
-            self._plots(run, estimates)
+            self._plots(plan, estimates)
         fps = result.frames / result.wall_s if result.wall_s > 0 else None
         summary = {
             "complete": True,
             "status": "complete",
-            "scenario": run.scenario.name,
-            "seed": run.scenario.seed,
+            "scenario": plan.name,
+            "seed": plan.seed,
             "sim_s": result.sim_s,
             "wall_s": result.wall_s,
             "frames": result.frames,
@@ -315,17 +236,17 @@ class RunDirectory:
                 "fps": fps,
                 "stage_s": result.stage_s,
             },
-            "plans": {v.name: v.plan for v in run.vehicles if v.plan is not None},
+            "plans": plan.missions(),
         }
         write_atomic(self.out / "summary.json", _json(summary))
 
     # ------------------------------------------------------------------ pictures
-    def _plots(self, run, estimates) -> None:
+    def _plots(self, plan: RunPlan, estimates) -> None:
         from fusion.plots import plot_sphere_maps
 
         pdir = self.out / "plots"
         pdir.mkdir(parents=True, exist_ok=True)
-        self._trajectory(run, pdir / "trajectory.png")
+        self._trajectory(plan, pdir / "trajectory.png")
         for vehicle, thumbs in self._thumbs.items():
             self._mosaic(vehicle, thumbs, pdir / f"views_{vehicle}.png")
         for vehicle in sorted({v for v, _ in self._crops}):
@@ -333,9 +254,9 @@ class RunDirectory:
         for name, per in estimates.items():
             if not per:
                 continue
-            oid = run.ids.objects[name]
-            truth = run.field.by_id(oid).kind.true_area
-            if run.mesh.kind == "ring":
+            oid = plan.ids.objects[name]
+            truth = plan.field.by_id(oid).kind.true_area
+            if plan.mesh.kind == "ring":
                 from fusion.plots import plot_ring
 
                 prof, est = per.get("fused", next(iter(per.values())))
@@ -348,12 +269,12 @@ class RunDirectory:
                 plot_sphere_maps(per, pdir / f"{name}_maps.png", truth=truth, sigma_max=sig,
                                  title=f"{name}: projected area (m²)")
 
-    def _trajectory(self, run, path: Path) -> None:
+    def _trajectory(self, plan: RunPlan, path: Path) -> None:
         from fusion.plots import _plt
 
         plt = _plt()
         fig, ax = plt.subplots(figsize=(7, 7))
-        for o in run.field.objects:
+        for o in plan.field.objects:
             c = o.position_enu
             style = {"square": ("s", "0.3"), "cylinder": ("o", "tab:purple"),
                      "vehicle": ("^", "tab:red")}.get(o.kind.kind, (".", "tab:green"))
@@ -368,7 +289,7 @@ class RunDirectory:
         ax.set_xlabel("east [m]")
         ax.set_ylabel("north [m]")
         ax.legend(fontsize=8, loc="upper right")
-        ax.set_title(f"{run.scenario.name}: trajectories and observation positions")
+        ax.set_title(f"{plan.name}: trajectories and observation positions")
         fig.tight_layout()
         fig.savefig(path, dpi=110)
         plt.close(fig)

@@ -12,7 +12,7 @@ from typing import Literal, get_args
 
 from pydantic import Field, model_validator
 
-from sim.scenario_base import (
+from sim.scenario.base import (
     Bool,
     Float,
     Id,

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from sim.scenario_base import (
+from sim.scenario.base import (
     MISSING,
     Direction,
     Float,

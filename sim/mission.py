@@ -1,0 +1,297 @@
+"""Mission resolution: scenario + vehicle spec + camera -> what the vehicle flies or drives.
+
+One function, :func:`resolve_mission`, turns a vehicle's mission table into a
+:class:`ResolvedMission`: the ground path (legs), the commanded altitude, the speed and, for a
+``planned`` mission, the orbit planner's matched orbit. The scenario check
+(:func:`sim.plan.check_scenario`, ``angprof schema --check``) and the runner both call it, so
+the orbit that is checked is the orbit that is flown.
+
+How each mission kind resolves:
+
+``orbit``
+    A circle of the given radius about the target (or ``center``) at the given altitude. The
+    planner checks the orbit is flyable (bank, load factor, stall margin, wind) at that radius
+    within the aircraft's limits, and that the altitude keeps the line of sight to the aim
+    point within ``VIEW_TOLERANCE`` of half the vertical field of view.
+``planned``
+    The planner's matched orbit for the mission's speed, the aircraft's limits with the
+    mission's ``max_bank_deg`` / ``min_altitude`` / ``max_altitude`` applied, the scenario's
+    wind and the mission's pin (``radius``, ``altitude`` or ``bank_deg``, at most one). The
+    altitude flown is the plan's height above the aim point plus the aim point's height.
+``arcs``
+    The legs in order, looping; arcs in the turn sense of the camera are checked like orbits.
+``circle`` (UGV)
+    A circle on the ground at the mission's speed.
+
+The aim point of a mission with a ``target`` is the target object's centre (``aim_z`` gives its
+ENU height); with a ``center`` or neither, the ground (z = 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from sensors.camera import CameraModel
+from sim.errors import ScenarioError
+from sim.scenario.model import Scenario
+from sim.scenario.vehicles import (
+    ArcLeg as ArcLegSpec,
+)
+from sim.scenario.vehicles import (
+    ArcsMission,
+    CircleMission,
+    OrbitMission,
+    PlannedMission,
+    Uav,
+    Ugv,
+)
+from sim.scenario.vehicles import (
+    StraightLeg as StraightLegSpec,
+)
+from vehicles.aircraft import AircraftLimits, config_for
+from vehicles.errors import VehicleValueError
+from vehicles.mounts import CameraMount, Pinhole
+from vehicles.orbit import OrbitPlan, plan_orbit
+from vehicles.paths import ArcLeg, LegPath, StraightLeg
+
+#: Largest allowed line-of-sight error, as a fraction of the half vertical field of view.
+VIEW_TOLERANCE = 0.8
+
+
+class MissionError(ScenarioError):
+    """A mission that cannot be flown as written; ``path`` is its key path relative to the
+    vehicle (e.g. ``mission`` or ``mission.legs[2]``), ``reason`` says why."""
+
+    def __init__(self, path: str, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.path, self.reason))
+
+
+@dataclass(frozen=True)
+class ResolvedMission:
+    """What a vehicle follows: legs, altitude, speed and the planner's orbit.
+
+    Attributes
+    ----------
+    vehicle : str
+        The vehicle's id.
+    kind : str
+        The mission kind of the file (``orbit``, ``planned``, ``arcs`` or ``circle``).
+    legs : tuple of vehicles.paths.StraightLeg / ArcLeg
+        The ground path (ENU east, north; m), flown in order.
+    loop : bool
+        Start again at the first leg after the last.
+    altitude : float or None
+        Commanded altitude (ENU z, m above the origin) of a UAV; None for a UGV.
+    speed : float
+        Commanded airspeed (UAV) or ground speed (UGV), m/s.
+    aim_z : float
+        ENU height (m) of the point the camera is meant to centre (the target's centre).
+    plan : OrbitPlan or None
+        The planner's matched orbit of a ``planned`` mission (its ``height`` is above
+        ``aim_z``); None otherwise.
+    """
+
+    vehicle: str
+    kind: str
+    legs: tuple[StraightLeg | ArcLeg, ...]
+    loop: bool
+    altitude: float | None
+    speed: float
+    aim_z: float = 0.0
+    plan: OrbitPlan | None = None
+
+    def path(self) -> LegPath:
+        """A fresh :class:`~vehicles.paths.LegPath` (it holds progress: one per vehicle)."""
+        return LegPath(self.legs, loop=self.loop)
+
+    @property
+    def radius(self) -> float | None:
+        """Radius (m) of a one-arc (circular) mission, else None."""
+        if len(self.legs) == 1 and isinstance(self.legs[0], ArcLeg):
+            return self.legs[0].radius
+        return None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-able data (angles of the plan in degrees, see ``OrbitPlan.to_dict``)."""
+        legs = []
+        for leg in self.legs:
+            d = dataclasses.asdict(leg)
+            d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+            if isinstance(leg, ArcLeg):
+                d["start_bearing_deg"] = math.degrees(d.pop("start_bearing"))
+                d["sweep_deg"] = math.degrees(d.pop("sweep"))
+                d = {"kind": "arc", **d}
+            else:
+                d = {"kind": "straight", **d}
+            legs.append(d)
+        return {
+            "vehicle": self.vehicle,
+            "kind": self.kind,
+            "legs": legs,
+            "loop": self.loop,
+            "radius": self.radius,
+            "altitude": self.altitude,
+            "speed": self.speed,
+            "aim_z": self.aim_z,
+            "plan": None if self.plan is None else self.plan.to_dict(),
+        }
+
+
+def pinhole_of(camera: CameraModel) -> Pinhole:
+    """The vehicles package's geometric pinhole of a camera model (no distortion)."""
+    K = camera.K
+    return Pinhole(fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+                   width=camera.width, height=camera.height)
+
+
+def aircraft_limits(uav: Uav) -> AircraftLimits:
+    """The aircraft's limits with a planned mission's pins applied."""
+    limits = config_for(uav.aircraft).limits
+    mission = uav.mission
+    if isinstance(mission, PlannedMission):
+        overrides = {"max_bank": mission.max_bank_rad, "min_alt": mission.min_altitude,
+                     "max_alt": mission.max_altitude}
+        limits = dataclasses.replace(limits, **{k: v for k, v in overrides.items()
+                                                if v is not None})
+    return limits
+
+
+def center_of(item: Any, positions: Mapping[str, tuple[float, float, float]]) -> tuple[
+        float, float]:
+    """ENU ground point ``(x, y)`` of a mission or leg's ``target`` / ``center`` (origin if
+    neither)."""
+    if item.target is not None:
+        x, y, _ = positions[item.target]
+        return (float(x), float(y))
+    if item.center is not None:
+        return (float(item.center[0]), float(item.center[1]))
+    return (0.0, 0.0)
+
+
+def resolve_mission(
+    scenario: Scenario,
+    vehicle: Uav | Ugv,
+    camera: CameraModel,
+    mount: CameraMount,
+    aim_z: Mapping[str, float],
+) -> ResolvedMission:
+    """Resolve one vehicle's mission (see the module notes).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The validated scenario (object positions, wind).
+    vehicle : Uav or Ugv
+        One of its vehicles.
+    camera : CameraModel
+        The vehicle's camera (calibration applied); its pinhole sets the field of view.
+    mount : CameraMount
+        The vehicle's camera mount.
+    aim_z : mapping of object id -> float
+        ENU height (m) of each object's centre.
+
+    Raises
+    ------
+    MissionError
+        The planner finds no flyable orbit, or an altitude puts the target out of view.
+    """
+    positions = scenario.object_positions()
+    mission = vehicle.mission
+
+    def z_of(item: Any) -> float:
+        return float(aim_z[item.target]) if item.target is not None else 0.0
+
+    if isinstance(vehicle, Ugv):
+        if isinstance(mission, CircleMission):
+            leg = ArcLeg(center_of(mission, positions), mission.radius, mission.direction)
+            return ResolvedMission(vehicle.id, mission.kind, (leg,), True, None, mission.speed,
+                                   z_of(mission))
+        legs = _legs(mission, positions)
+        return ResolvedMission(vehicle.id, mission.kind, legs, True, None, mission.speed)
+
+    pinhole = pinhole_of(camera)
+    limits = aircraft_limits(vehicle)
+    wind = scenario.environment.wind.velocity_enu[:2]
+    vfov = pinhole.vfov
+
+    def check(where: str, speed: float, radius: float, altitude: float, z: float) -> None:
+        """A fixed orbit or arc: flyable at that radius, altitude keeps the aim point in view."""
+        try:
+            plan = plan_orbit(speed, mount, pinhole, limits, wind, radius=radius)
+        except VehicleValueError as exc:
+            raise MissionError(where, str(exc)) from None
+        height = altitude - z
+        if height <= 0:
+            raise MissionError(where, f"altitude {altitude:g} m is not above the aim point "
+                                      f"(z = {z:g} m)")
+        error = abs(math.atan2(height, radius) - math.atan2(plan.height, radius))
+        allowed = VIEW_TOLERANCE * 0.5 * vfov
+        if error > allowed:
+            raise MissionError(
+                where,
+                f"altitude {altitude:g} m puts the line of sight {math.degrees(error):.1f} deg "
+                f"off the orbit centre (at most {math.degrees(allowed):.1f} deg); the matched "
+                f"altitude for radius {radius:g} m at {speed:g} m/s is {plan.height + z:.0f} m")
+
+    if isinstance(mission, OrbitMission):
+        z = z_of(mission)
+        check("mission", mission.speed, mission.radius, mission.altitude, z)
+        leg = ArcLeg(center_of(mission, positions), mission.radius, mission.direction)
+        return ResolvedMission(vehicle.id, mission.kind, (leg,), True, mission.altitude,
+                               mission.speed, z)
+    if isinstance(mission, PlannedMission):
+        z = z_of(mission)
+        pins: dict[str, float] = {}
+        if mission.radius is not None:
+            pins["radius"] = mission.radius
+        elif mission.bank_rad is not None:
+            pins["bank"] = mission.bank_rad
+        elif mission.altitude is not None:
+            if mission.altitude <= z:
+                raise MissionError("mission.altitude", f"altitude {mission.altitude:g} m is not "
+                                                       f"above the aim point (z = {z:g} m)")
+            pins["height"] = mission.altitude - z
+        try:
+            plan = plan_orbit(mission.speed, mount, pinhole, limits, wind, **pins)
+        except VehicleValueError as exc:
+            raise MissionError("mission", str(exc)) from None
+        leg = ArcLeg(center_of(mission, positions), plan.radius, mission.direction)
+        return ResolvedMission(vehicle.id, mission.kind, (leg,), True, plan.height + z,
+                               mission.speed, z, plan)
+    assert isinstance(mission, ArcsMission)
+    want = mount.orbit_direction
+    for j, leg in enumerate(mission.legs):
+        if isinstance(leg, ArcLegSpec) and leg.direction == want:
+            speed = leg.speed if leg.speed is not None else mission.speed
+            altitude = leg.altitude if leg.altitude is not None else mission.altitude
+            check(f"mission.legs[{j}]", speed, leg.radius, altitude, z_of(leg))
+    return ResolvedMission(vehicle.id, mission.kind, _legs(mission, positions), True,
+                           mission.altitude, mission.speed)
+
+
+def _legs(mission: ArcsMission, positions) -> tuple[StraightLeg | ArcLeg, ...]:
+    """The legs of an ``arcs`` mission; each arc starts where the previous leg ended."""
+    legs: list[StraightLeg | ArcLeg] = []
+    pos: tuple[float, float] | None = None
+    for leg in mission.legs:
+        if isinstance(leg, ArcLegSpec):
+            c = center_of(leg, positions)
+            start_angle = 0.0 if pos is None else math.atan2(pos[0] - c[0], pos[1] - c[1])
+            arc = ArcLeg(center=c, radius=leg.radius, direction=leg.direction,
+                         start_bearing=start_angle, sweep=leg.sweep_rad)
+            legs.append(arc)
+            pos = arc.end_point()
+        elif isinstance(leg, StraightLegSpec):
+            start = pos if pos is not None else (0.0, 0.0)
+            legs.append(StraightLeg(start=tuple(start), end=tuple(leg.to)))
+            pos = tuple(leg.to)
+    return tuple(legs)

@@ -1,0 +1,110 @@
+"""Reading scenario files: TOML -> validated :class:`~sim.scenario.model.Scenario`."""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from sim.scenario.model import FORMAT_VERSION, Scenario
+from sim.scenario.problems import Problem, ScenarioValidationError, problems_from_pydantic
+
+_MISSING = Problem.MISSING
+
+
+def validate_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
+    """Validate already-parsed scenario data (a dict as TOML gives it).
+
+    Parameters
+    ----------
+    data : mapping
+        The scenario's tables and keys.
+    source : str
+        Name used in error messages (the file's path).
+
+    Raises
+    ------
+    ScenarioValidationError
+        Listing every problem found.
+    """
+    if not isinstance(data, Mapping):
+        raise ScenarioValidationError(
+            source, [Problem("", data, "expected a table of scenario keys")]
+        )
+    try:
+        return Scenario.model_validate(dict(data))
+    except ValidationError as exc:
+        raise ScenarioValidationError(source, problems_from_pydantic(exc, data)) from None
+
+
+def load_scenario(
+    path: str | Path,
+) -> Scenario:
+    """Read, parse and validate a scenario TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file.
+
+    Returns
+    -------
+    Scenario
+        Frozen, validated; ``name`` defaults to the file's stem.
+
+    Raises
+    ------
+    ScenarioValidationError
+        The file is missing, unreadable, not TOML, or invalid (every problem listed).
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioValidationError(
+            source, [Problem("", _MISSING, f"cannot read the file ({exc.strerror or exc})")]
+        ) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioValidationError(
+            source, [Problem("", _MISSING, f"not UTF-8 text (byte {exc.start})")]
+        ) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioValidationError(source, [Problem("", _MISSING, _toml_message(exc))]) from None
+    data.setdefault("name", path.stem)
+    scenario = validate_scenario(data, source=source)
+    scenario._source = path
+    return scenario
+
+
+def _toml_message(exc: tomllib.TOMLDecodeError) -> str:
+    text = str(exc)
+    m = re.search(r"\(at line (\d+), column (\d+)\)", text)
+    if m:
+        what = text[: m.start()].strip()
+        return f"invalid TOML at line {m.group(1)}, column {m.group(2)}: {what}"
+    m = re.search(r"\(at end of document\)", text)
+    if m:
+        return f"invalid TOML at the end of the file: {text[: m.start()].strip()}"
+    return f"invalid TOML: {text}"
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of scenario files, as a dict."""
+    schema = Scenario.model_json_schema(mode="validation")
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": "angprof scenario",
+        "description": (
+            f"angprof scenario file, format version {FORMAT_VERSION} (TOML). Units SI; keys "
+            "ending in _deg are degrees. See the README, section 'Scenario files'."
+        ),
+        **{k: v for k, v in schema.items() if k not in ("title", "description")},
+    }
+
