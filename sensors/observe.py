@@ -40,7 +40,7 @@ import numpy as np
 
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import SensorValueError
-from sensors.segment import Blob
+from sensors.segment import Blob, default_rules
 
 __all__ = ["AreaObservation", "FrameObservations", "KnownObject", "associate"]
 
@@ -188,7 +188,7 @@ def associate(
     gate_min_px: float = 6.0,
     gate_scale: float = 1.0,
     min_solidity: dict[str, float] | None = None,
-    observable_kinds: tuple[str, ...] = ("square", "cylinder", "vehicle"),
+    observable_kinds: tuple[str, ...] | None = None,
 ) -> FrameObservations:
     """Associate blobs with known objects and form observations.
 
@@ -208,11 +208,13 @@ def associate(
     gate_min_px, gate_scale : float
         Gate radius ``gate_min_px + gate_scale * f_px * radius_m / z``.
     min_solidity : dict, optional
-        Per-kind solidity below which a blob is flagged occluded; default 0.85 for "square" and
-        "cylinder".
-    observable_kinds : tuple of str
-        Kinds the segmentation rules detect; other known objects (clutter) are ignored, so they
-        appear neither in ``expected_ids`` nor in ``missed_ids``.
+        Per-kind solidity below which a blob is flagged occluded; default: each
+        :func:`~sensors.segment.default_rules` rule's ``min_solidity`` (pass the segmenter's
+        rules' values when it has its own).
+    observable_kinds : tuple of str, optional
+        Kinds the segmentation rules detect (default: those of ``default_rules()``); other
+        known objects (clutter) are ignored, so they appear neither in ``expected_ids`` nor in
+        ``missed_ids``.
 
     Returns
     -------
@@ -221,7 +223,13 @@ def associate(
     T = check_pose("cam_to_enu", cam_to_enu)
     if not math.isfinite(t_trigger):
         raise SensorValueError(f"t_trigger={t_trigger!r}, expected a finite time")
-    sol = {"square": 0.85, "cylinder": 0.85} if min_solidity is None else dict(min_solidity)
+    if min_solidity is None or observable_kinds is None:
+        rules = default_rules()
+        if min_solidity is None:
+            min_solidity = {r.kind: r.min_solidity for r in rules}
+        if observable_kinds is None:
+            observable_kinds = tuple(r.kind for r in rules)
+    sol = dict(min_solidity)
     cam_pos = T[:3, 3]
     kinds_seen = {b.kind for b in blobs}
     cand: dict[int, list[int]] = {}  # object index -> blob indices

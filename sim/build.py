@@ -17,7 +17,7 @@ import numpy as np
 
 from sim.errors import ScenarioError
 from sim.scenario import Scenario
-from sim.scenario.world import DEFAULT_SIZES
+from sim.scenario.world import DEFAULT_SIZES, PROFILED_KINDS
 from sim.scenario.world import WorldObject as ObjectSpec
 from sim.world import (
     Dam,
@@ -103,8 +103,7 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
     xr = cl.x_range or (-hx, hx)
     yr = cl.y_range or (-hy, hy)
     placed = [(np.asarray(positions[s.id][:2]), s.footprint_radius) for s in world.objects]
-    keep = [np.asarray(positions[s.id][:2]) for s in world.objects
-            if s.kind in ("square", "cylinder", "vehicle")]
+    keep = [np.asarray(positions[s.id][:2]) for s in world.objects if s.kind in PROFILED_KINDS]
     next_id = FIRST_CLUTTER_ID
     for kind_name, count in cl.counts.model_dump().items():
         for j in range(count):

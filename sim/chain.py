@@ -126,8 +126,11 @@ class CameraChain:
         t2 = time.perf_counter()
         blobs = self.segmenter.segment(rgb)
         t3 = time.perf_counter()
+        rules = self.segmenter.rules
         obs = associate(blobs, self.known, cam_to_enu, self.camera, t_trigger=event.t_stamp,
-                        frame_seq=event.seq)
+                        frame_seq=event.seq,
+                        min_solidity={r.kind: r.min_solidity for r in rules},
+                        observable_kinds=tuple(r.kind for r in rules))
         t4 = time.perf_counter()
         for k, dt in zip(STAGES[2:], (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
             self.stage_s[k] += dt

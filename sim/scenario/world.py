@@ -12,8 +12,8 @@ from typing import Literal, get_args
 
 from pydantic import Field, model_validator
 
+from sensors.segment import default_rules
 from sim.scenario.base import (
-    Bool,
     Float,
     Id,
     Issue,
@@ -22,7 +22,6 @@ from sim.scenario.base import (
     Point3,
     PosFloat,
     SpecModel,
-    Str,
     Vec2,
     raise_issues,
 )
@@ -32,8 +31,9 @@ ObjectKind = Literal[
 ]
 #: Every object kind, in documentation order.
 OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKind)
-#: Kinds profiled by default when ``fusion.objects`` is not given.
-PROFILED_KINDS: tuple[str, ...] = ("square", "cylinder", "vehicle")
+#: Kinds profiled by default when ``fusion.objects`` is not given: the kinds the camera's
+#: segmentation detects (``sensors.segment.default_rules``).
+PROFILED_KINDS: tuple[str, ...] = tuple(r.kind for r in default_rules())
 #: Default dimensions (m) of each kind; ``size`` may override only the keys listed for its kind.
 DEFAULT_SIZES: dict[str, dict[str, float]] = {
     "square": {"side": 1.0},
@@ -45,18 +45,6 @@ DEFAULT_SIZES: dict[str, dict[str, float]] = {
     "fence": {"length": 100.0, "height": 1.2},
     "road": {"length": 200.0, "width": 6.0},
     "dam": {"length": 40.0, "width": 25.0},
-}
-#: Default texture name of each kind (resolved against ``assets/`` by the world builder).
-DEFAULT_TEXTURES: dict[str, str] = {
-    "square": "white_plastic",
-    "cylinder": "cylinder_pattern",
-    "vehicle": "vehicle_paint",
-    "tree": "foliage",
-    "shed": "corrugated_iron",
-    "tank": "galvanised_steel",
-    "fence": "fence_wire",
-    "road": "gravel",
-    "dam": "water",
 }
 #: Prefix of the ids the clutter generator gives its objects; refused for declared objects.
 CLUTTER_ID_PREFIX = "clutter_"
@@ -97,10 +85,6 @@ class WorldObject(SpecModel):
     """Rotation of the object's x axis, counter-clockwise from east (deg)."""
     size: Size = Field(default_factory=Size)
     """Dimension overrides; defaults per kind in ``DEFAULT_SIZES``."""
-    texture: Str | None = None
-    """Texture name; None means the kind's default (``DEFAULT_TEXTURES``)."""
-    surveyed: Bool = False
-    """True for a surveyed marker (DGPS position known, e.g. the white squares)."""
 
     @model_validator(mode="after")
     def _check(self) -> WorldObject:
@@ -139,11 +123,6 @@ class WorldObject(SpecModel):
     def dims(self) -> dict[str, float]:
         """Every dimension of the object (m): the kind's defaults with the overrides applied."""
         return {**DEFAULT_SIZES[self.kind], **self.size.given()}
-
-    @property
-    def texture_name(self) -> str:
-        """The texture, or the kind's default."""
-        return self.texture or DEFAULT_TEXTURES[self.kind]
 
     @property
     def footprint_radius(self) -> float:
@@ -214,8 +193,6 @@ class World(SpecModel):
 
     size: tuple[PosFloat, PosFloat] = (1000.0, 1000.0)
     """East and north extent (m) of the field, centred on the origin."""
-    ground_texture: Str = "pasture"
-    """Texture of the ground plane."""
     objects: tuple[WorldObject, ...] = ()
     """Declared objects."""
     clutter: Clutter = Field(default_factory=Clutter)

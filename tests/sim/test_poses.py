@@ -110,3 +110,33 @@ def test_dynamics_poses_step_to_the_requested_time():
     assert s.t == pytest.approx(3 / ugv.control_hz)
     with pytest.raises(SimError, match="not after the last step"):
         src.step(1 / ugv.control_hz)
+
+
+def test_the_segmenter_rules_solidity_limit_reaches_the_observations():
+    """``KindRule.min_solidity`` flags low-solidity blobs occluded (not a constant in
+    ``associate``): a limit above 1 flags every cylinder blob of the run."""
+    import dataclasses
+
+    from sensors.segment import Segmenter, default_rules
+
+    plan = plan_run(load_scenario(QUICK))
+    scripts = {"uav1": circling((0.0, 0.0), 130.0, 131.0, 30.0),
+               "ugv1": circling((0.0, 0.0), 15.0, 0.0, 3.0)}
+    flags = {}
+    for limit in (None, 1.01):
+        sources = {v.name: ScriptedPoses(scripts[v.name], v.control_hz) for v in plan.vehicles}
+        obs = Collect()
+        runner = Runner(plan, [obs], poses=sources, pipeline=False)
+        if limit is not None:
+            rules = tuple(dataclasses.replace(r, min_solidity=limit) if r.kind == "cylinder"
+                          else r for r in default_rules())
+            for v in runner.vehicles:
+                v.chain.segmenter = Segmenter(v.chain.camera, rules)
+        try:
+            runner.run(duration=1.0)
+        finally:
+            runner.close()
+        flags[limit] = [o.occluded for fr in obs.frames for o in fr.observations.observations
+                        if o.kind == "cylinder"]
+    assert flags[None] and not all(flags[None])
+    assert flags[1.01] and all(flags[1.01])

@@ -93,7 +93,7 @@ def test_paper_field_is_the_papers_trial():
     s = load_scenario(ROOT / "scenarios" / "paper_field.toml")
     kinds = [o.kind for o in s.world.objects]
     squares = [o for o in s.world.objects if o.kind == "square"]
-    assert len(squares) >= 4 and all(o.surveyed and o.dims == {"side": 1.0} for o in squares)
+    assert len(squares) >= 4 and all(o.dims == {"side": 1.0} for o in squares)
     (cyl,) = [o for o in s.world.objects if o.kind == "cylinder"]
     assert cyl.dims == {"diameter": 1.5, "height": 2.5}
     assert "vehicle" in kinds
