@@ -219,7 +219,13 @@ def resolve_mission(
         return ResolvedMission(vehicle.id, mission.kind, legs, True, None, mission.speed)
 
     pinhole = pinhole_of(camera)
-    limits = aircraft_limits(vehicle)
+    try:
+        limits = aircraft_limits(vehicle)
+    except VehicleValueError as exc:
+        key = "max_altitude" if getattr(mission, "max_altitude", None) is not None else \
+            "min_altitude"
+        raise MissionError(f"mission.{key}", f"the aircraft's limits with this pin: {exc}") \
+            from None
     wind = scenario.environment.wind.velocity_enu[:2]
     vfov = pinhole.vfov
 

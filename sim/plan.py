@@ -234,10 +234,24 @@ def _trigger(cam) -> TriggerConfig:
     )
 
 
+class _KeyError(ScenarioError):
+    """A value the vehicles / sensors packages refuse, at its key path below the vehicle."""
+
+    def __init__(self, path: str, value: Any, reason: str) -> None:
+        self.path, self.value, self.reason = path, value, reason
+        super().__init__(f"{path}: {reason}")
+
+
 def _vehicle(scenario: Scenario, spec, node_id: int, aim_z: Mapping[str, float]) -> VehiclePlan:
     is_uav = isinstance(spec, Uav)
-    camera = build_camera(spec.camera, scenario)
-    mount = build_mount(spec.mount, camera_height=0.0 if is_uav else spec.camera_height)
+    try:
+        camera = build_camera(spec.camera, scenario)
+    except (SensorError, OSError) as exc:
+        raise _KeyError("camera", spec.camera.calibration or spec.camera.model, str(exc)) from None
+    try:
+        mount = build_mount(spec.mount, camera_height=0.0 if is_uav else spec.camera_height)
+    except VehicleError as exc:
+        raise _KeyError("mount", spec.mount.depression_deg, str(exc)) from None
     mission = resolve_mission(scenario, spec, camera, mount, aim_z)
     start = tuple(float(c) for c in spec.start.position)
     return VehiclePlan(
@@ -287,6 +301,8 @@ def plan_run(scenario: Scenario) -> RunPlan:
             value = spec.mission.kind
             problems.append(Problem(f"vehicles[{i}].{exc.path}", value,
                                     f"infeasible orbit: {exc.reason}"))
+        except _KeyError as exc:
+            problems.append(Problem(f"vehicles[{i}].{exc.path}", exc.value, exc.reason))
         except (VehicleError, SensorError) as exc:
             problems.append(Problem(f"vehicles[{i}]", spec.id, str(exc)))
     if problems:

@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from sensors.camera import GAIN_RANGE_DB, SHUTTER_RANGE_S
 from sim.scenario.base import (
     MISSING,
     Direction,
@@ -39,10 +40,9 @@ from sim.scenario.base import (
 
 #: Name of the project's small UAV model (``assets/aircraft/<name>/<name>.xml``).
 DEFAULT_AIRCRAFT = "delta_pusher"
-#: Shutter limits of the XCD-X710CR (s).
-SHUTTER_RANGE = (10e-6, 17.5)
-#: Gain limits of the XCD-X710CR (dB).
-GAIN_RANGE = (0.0, 18.0)
+#: Shutter (s) and gain (dB) limits of the camera, as the sensors package has them.
+SHUTTER_RANGE = SHUTTER_RANGE_S
+GAIN_RANGE = GAIN_RANGE_DB
 
 
 def _target_issues(model: Any) -> list[Issue]:
@@ -319,6 +319,15 @@ class Camera(SpecModel):
     trigger: Trigger = Field(default_factory=Trigger)
     """Trigger settings."""
 
+    @model_validator(mode="after")
+    def _check(self) -> Camera:
+        trig = self.trigger
+        if trig.mode == 0 and self.shutter_s >= trig.period_s:
+            raise_issues([Issue(("shutter_s",), self.shutter_s,
+                                f"a shutter shorter than the trigger period {trig.period_s:g} s "
+                                "(in trigger mode 0 the exposure is the shutter)")])
+        return self
+
     @property
     def focal_length_px(self) -> float:
         """Focal length in pixels."""
@@ -349,7 +358,7 @@ class Mount(SpecModel):
 
     side: Side = "right"
     """Which side the camera looks out of."""
-    depression_deg: float = Field(default=10.0, strict=True, ge=-90.0, le=90.0)
+    depression_deg: float = Field(default=10.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the body's x-y plane (deg)."""
     lever_arm: Vec3 = (0.3, 0.0, 0.0)
     """Camera position in the body frame (x forward, y right, z down), m."""
@@ -363,7 +372,7 @@ class Mount(SpecModel):
 class UgvMount(Mount):
     """The UGV's lateral mount; its lever arm is added to ``camera_height`` above the ground."""
 
-    depression_deg: float = Field(default=3.0, strict=True, ge=-90.0, le=90.0)
+    depression_deg: float = Field(default=3.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the horizontal (deg)."""
     lever_arm: Vec3 = (0.0, 0.0, 0.0)
     """Horizontal offset in the body frame (x forward, y right, z down) of the camera from the
@@ -463,8 +472,8 @@ class Uav(SpecModel):
     """Initial state."""
     mission: UavMission = Field(default_factory=OrbitMission)
     """Mission: ``kind`` = ``orbit`` (default), ``arcs`` or ``planned``."""
-    physics_hz: PosInt = 120
-    """Flight-dynamics rate (Hz)."""
+    physics_hz: int = Field(default=120, strict=True, ge=120)
+    """Flight-dynamics rate (Hz); JSBSim's models need at least 120 Hz."""
     control_hz: PosInt = 40
     """Autopilot / guidance rate (Hz); must divide physics_hz."""
     mount: Mount = Field(default_factory=Mount)
