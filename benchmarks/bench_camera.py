@@ -34,7 +34,8 @@ from sensors.isp import demosaic, expose  # noqa: E402
 from sensors.observe import KnownObject, associate  # noqa: E402
 from sensors.render import Scene  # noqa: E402
 from sensors.segment import Segmenter  # noqa: E402
-from sim.world import paper_field  # noqa: E402
+from sim.scenario import load_scenario  # noqa: E402
+from sim.world import build_field  # noqa: E402
 
 STAGES = ("render", "remap", "bayer_noise", "demosaic", "segment_observe")
 
@@ -49,13 +50,18 @@ def field_view_poses(n: int) -> list[np.ndarray]:
     return poses
 
 
+def paper_field():
+    """The field of ``scenarios/paper_field.toml`` and its ids."""
+    return build_field(load_scenario(ROOT / "scenarios" / "paper_field.toml"))
+
+
 def run(frames: int, msaa: int) -> dict:
-    field = paper_field()
+    field, _ = paper_field()
     scene = Scene(field.render_items(), msaa=msaa)
     cam = CameraModel.xcd_x710cr()
     seg = Segmenter(cam)
-    known = [KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu,
-                         o.kind.radius_m) for o in field.objects]
+    known = [KnownObject(o.object_id, o.shape.kind, o.object_to_enu, o.centre_enu,
+                         o.shape.radius_m) for o in field.objects]
     settings = CameraSettings()
     rng = np.random.default_rng(0)
     poses = field_view_poses(frames)
@@ -113,12 +119,12 @@ def orbit_mosaic(path: str, views: int = 8, rows_elev=(15.0, 40.0, 70.0)) -> str
     """
     import cv2
 
-    field = paper_field()
+    field, ids = paper_field()
     scene = Scene(field.render_items())
     cam = CameraModel.xcd_x710cr().with_size(256, 192)
     rng = np.random.default_rng(1)
     tiles = []
-    for oid in (30, 20):
+    for oid in (ids.objects["vehicle_1"], ids.objects["cylinder_1"]):
         o = field.by_id(oid)
         for el in rows_elev:
             row = []
@@ -130,7 +136,7 @@ def orbit_mosaic(path: str, views: int = 8, rows_elev=(15.0, 40.0, 70.0)) -> str
                 eye = o.centre_enu + 60.0 * (o.object_to_enu[:3, :3] @ d)
                 out = scene.render(look_at(eye, o.centre_enu), cam)
                 img = demosaic(expose(out.rgb, CameraSettings(), rng))[:, :, ::-1].copy()
-                cv2.putText(img, f"{o.kind.kind} az {az:.0f} el {el:.0f}", (4, 14),
+                cv2.putText(img, f"{o.shape.kind} az {az:.0f} el {el:.0f}", (4, 14),
                             cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
                 row.append(img)
             tiles.append(np.hstack(row))

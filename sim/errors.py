@@ -9,3 +9,7 @@ class SimError(Exception):
 
 class ScenarioError(SimError, ValueError):
     """A scenario file is invalid; the message names the file, key path, value and expectation."""
+
+
+class WorldError(SimError, ValueError):
+    """Bad object or field definition; the message names the parameter and value."""

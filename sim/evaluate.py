@@ -151,7 +151,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     names = [v.name for v in plan.vehicles]
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
-        shape = plan.field.by_id(oid).kind
+        shape = plan.field.by_id(oid).shape
         central = reference.central.get(oid)
         fused = result.fused.get(name)
         per = estimates.setdefault(name, {})

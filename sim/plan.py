@@ -32,12 +32,11 @@ from sensors.errors import SensorError
 from sensors.observe import KnownObject
 from sensors.render import Lighting
 from sensors.trigger import TriggerConfig
-from sim.build import IdMap, build_field
 from sim.errors import ScenarioError
 from sim.mission import MissionError, ResolvedMission, resolve_mission
 from sim.scenario import Problem, Scenario, ScenarioValidationError
 from sim.scenario.vehicles import Uav
-from sim.world import Field
+from sim.world import Field, IdMap, build_field
 from vehicles.errors import VehicleError
 from vehicles.frames import LocalFrame
 from vehicles.mounts import CameraMount

@@ -255,7 +255,7 @@ class RunDirectory(NullObserver):
             if not per:
                 continue
             oid = plan.ids.objects[name]
-            truth = plan.field.by_id(oid).kind.true_area
+            truth = plan.field.by_id(oid).shape.true_area
             if plan.mesh.kind == "ring":
                 from fusion.plots import plot_ring
 
@@ -277,7 +277,7 @@ class RunDirectory(NullObserver):
         for o in plan.field.objects:
             c = o.position_enu
             style = {"square": ("s", "0.3"), "cylinder": ("o", "tab:purple"),
-                     "vehicle": ("^", "tab:red")}.get(o.kind.kind, (".", "tab:green"))
+                     "vehicle": ("^", "tab:red")}.get(o.shape.kind, (".", "tab:green"))
             ax.plot(c[0], c[1], style[0], color=style[1], ms=5)
         for vehicle, pts in self._tracks.items():
             a = np.asarray(pts)

@@ -19,6 +19,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
+from scipy.optimize import brentq
 
 from vehicles.aircraft import AircraftLimits
 from vehicles.errors import InfeasibleOrbitError, VehicleValueError
@@ -279,13 +280,8 @@ def plan_orbit(
             for i in range(len(grid) - 1):
                 if np.isfinite(f[i]) and np.isfinite(f[i + 1]) and f[i] * f[i + 1] <= 0:
                     lo, hi = float(grid[i]), float(grid[i + 1])
-                    for _ in range(60):
-                        mid = 0.5 * (lo + hi)
-                        if (height_of_radius(lo) - height) * (height_of_radius(mid) - height) <= 0:
-                            hi = mid
-                        else:
-                            lo = mid
-                    cands.append(0.5 * (lo + hi))
+                    cands.append(float(brentq(lambda rr: height_of_radius(rr) - height, lo, hi,
+                                              xtol=1e-12 * hi, rtol=1e-14)))
             if not cands:
                 raise InfeasibleOrbitError(
                     f"no orbit at height {height:.0f} m keeps the target centred at "
@@ -320,11 +316,12 @@ def plan_orbit(
             r = rr
             if height is None and prev is not None:
                 # refine the boundary between the last infeasible and this feasible radius
-                lo, hi = prev, rr
-                for _ in range(30):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
-                r = hi
+                # (a root of the feasibility sign), keeping the feasible side
+                tol = 1e-9 * rr
+                edge = float(brentq(lambda x: 1.0 if feasible(x) else -1.0, prev, rr, xtol=tol))
+                r = edge
+                while not feasible(r):  # brentq's root is within tol of the jump
+                    r = min(r + tol, rr)
             h = height_of_radius(r)
             vg, banks, nz, vmin = _check(airspeed, r, h, w, lam, limits, mount, n_samples)
             break

@@ -26,7 +26,18 @@ class MeshMismatchError(DDFError, FusionValueError):
 
 
 class TopologyError(DDFError, FusionValueError):
-    """A network layout that is not allowed (a cycle of channel links, a self link ...)."""
+    """A network layout that is not allowed (a cycle of channel links, a self link ...).
+
+    ``cycle`` holds the node ids around a refused cycle (first node repeated at the end), or
+    is empty.
+    """
+
+    def __init__(self, message: str, cycle: tuple[int, ...] = ()) -> None:
+        super().__init__(message)
+        self.cycle = tuple(cycle)
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (str(self), self.cycle))
 
 
 class TransportError(DDFError):

@@ -92,7 +92,8 @@ class Topology:
                     cycle = " -> ".join(str(v) for v in [*path, a])
                     raise TopologyError(
                         f"channel link {k} ({a}, {b}) closes the cycle {cycle}; channel filters "
-                        "need a tree. Remove a link or declare one of them kind='ci'"
+                        "need a tree. Remove a link or declare one of them kind='ci'",
+                        cycle=(*path, a),
                     )
                 parent[ra] = rb
                 adj[a].append(b)

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 
+from sim.scenario.settings import wind_velocity_enu
 from vehicles.aircraft import AircraftLimits
 from vehicles.mounts import CameraMount, Pinhole
 from vehicles.orbit import plan_orbit
@@ -77,8 +78,7 @@ def _run(args: argparse.Namespace) -> int:
     )
     mount = CameraMount.lateral(args.side, math.radians(args.depression))
     camera = Pinhole.from_fov(math.radians(args.hfov), args.width, args.image_height)
-    to = math.radians(args.wind_from) + math.pi  # the air moves towards here
-    wind = (args.wind_speed * math.sin(to), args.wind_speed * math.cos(to))
+    wind = wind_velocity_enu(args.wind_speed, args.wind_from)[:2]
     plan = plan_orbit(
         args.airspeed,
         mount,

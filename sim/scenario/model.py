@@ -10,6 +10,8 @@ from typing import Any
 
 from pydantic import Field, PrivateAttr, model_validator
 
+from fusion.ddf import Topology
+from fusion.ddf.errors import TopologyError
 from sim.scenario.base import (
     Epoch,
     Issue,
@@ -22,7 +24,7 @@ from sim.scenario.base import (
 )
 from sim.scenario.settings import Environment, Fusion, Network, Outputs, ResolvedLink
 from sim.scenario.vehicles import ArcLeg, ArcsMission, Uav, Ugv, Vehicle
-from sim.scenario.world import CLUTTER_ID_PREFIX, PROFILED_KINDS, World, WorldObject
+from sim.scenario.world import CLUTTER_ID_PREFIX, PROFILED_KINDS, ObjectSpec, World
 
 #: Version of the scenario format described by this module.
 FORMAT_VERSION = 1
@@ -126,7 +128,7 @@ class Scenario(SpecModel):
                 return v
         raise KeyError(f"no vehicle with id {vehicle_id!r}; have {list(self.vehicle_ids)}")
 
-    def object(self, object_id: str) -> WorldObject:
+    def object(self, object_id: str) -> ObjectSpec:
         """The declared world object with this id (KeyError if none)."""
         return self.world.object(object_id)
 
@@ -272,22 +274,18 @@ def _target_refs(rel: tuple, mission: Any, object_ids: list[str]) -> list[Issue]
 
 
 def _network_issues(net: Network, vehicle_ids: list[str]) -> list[Issue]:
+    """Link ends exist, no self links, no pair twice; channel links form a tree, as
+    :class:`fusion.ddf.Topology` decides (a cycle is named)."""
     if net.links is None:
         return []
     issues: list[Issue] = []
     pairs: dict[frozenset, int] = {}
-    parent = {v: v for v in vehicle_ids}
-    adjacency: dict[str, list[str]] = {v: [] for v in vehicle_ids}
-
-    def root(v: str) -> str:
-        while parent[v] != v:
-            v = parent[v]
-        return v
-
+    index = {v: i for i, v in enumerate(vehicle_ids)}
+    tree: list[tuple[int, int]] = []
     for i, link in enumerate(net.links):
         a, b = link.between
         rel = ("network", "links", i, "between")
-        bad = [x for x in (a, b) if x not in vehicle_ids]
+        bad = [x for x in (a, b) if x not in index]
         for x in bad:
             issues.append(
                 Issue(
@@ -312,9 +310,11 @@ def _network_issues(net: Network, vehicle_ids: list[str]) -> list[Issue]:
         pairs[key] = i
         if link.kind != "channel":
             continue
-        ra, rb = root(a), root(b)
-        if ra == rb:
-            cycle = [*_path(adjacency, a, b), a]
+        edge = (index[a], index[b])
+        try:
+            Topology(range(len(vehicle_ids)), [*tree, edge])
+        except TopologyError as exc:
+            cycle = [vehicle_ids[v] for v in exc.cycle]
             issues.append(
                 Issue(
                     rel,
@@ -325,30 +325,8 @@ def _network_issues(net: Network, vehicle_ids: list[str]) -> list[Issue]:
                 )
             )
             continue
-        parent[ra] = rb
-        adjacency[a].append(b)
-        adjacency[b].append(a)
+        tree.append(edge)
     return issues
-
-
-def _path(adjacency: Mapping[str, list[str]], start: str, goal: str) -> list[str]:
-    """Nodes on the tree path from ``start`` to ``goal`` (breadth first)."""
-    prev: dict[str, str | None] = {start: None}
-    queue = [start]
-    while queue:
-        node = queue.pop(0)
-        if node == goal:
-            break
-        for nxt in adjacency[node]:
-            if nxt not in prev:
-                prev[nxt] = node
-                queue.append(nxt)
-    out: list[str] = []
-    node: str | None = goal
-    while node is not None:
-        out.append(node)
-        node = prev.get(node)
-    return out[::-1]
 
 
 def _merge(base: dict[str, Any], updates: Mapping[str, Any]) -> dict[str, Any]:

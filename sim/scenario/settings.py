@@ -23,6 +23,13 @@ from sim.scenario.base import (
 Turbulence = Literal["none", "light", "moderate", "severe"]
 
 
+def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, float, float]:
+    """ENU air-mass velocity (m/s) of a wind of ``speed`` blowing FROM the compass direction
+    ``direction_from_deg`` (deg, clockwise from north): the air moves the opposite way."""
+    rad = math.radians(direction_from_deg)
+    return (-speed * math.sin(rad), -speed * math.cos(rad), 0.0)
+
+
 class Wind(SpecModel):
     """Steady wind."""
 
@@ -34,8 +41,7 @@ class Wind(SpecModel):
     @property
     def velocity_enu(self) -> tuple[float, float, float]:
         """Air-mass velocity in ENU (m/s): where the air moves to."""
-        rad = math.radians(self.direction_from_deg)
-        return (-self.speed * math.sin(rad), -self.speed * math.cos(rad), 0.0)
+        return wind_velocity_enu(self.speed, self.direction_from_deg)
 
 
 class Sun(SpecModel):

@@ -26,11 +26,11 @@ from sim.scenario.base import (
     raise_issues,
 )
 
-ObjectKind = Literal[
+ObjectKindName = Literal[
     "square", "cylinder", "vehicle", "tree", "shed", "tank", "fence", "road", "dam"
 ]
 #: Every object kind, in documentation order.
-OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKind)
+OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKindName)
 #: Kinds profiled by default when ``fusion.objects`` is not given: the kinds the camera's
 #: segmentation detects (``sensors.segment.default_rules``).
 PROFILED_KINDS: tuple[str, ...] = tuple(r.kind for r in default_rules())
@@ -69,10 +69,10 @@ class Size(SpecModel):
         return {k: v for k, v in self.model_dump().items() if v is not None}
 
 
-class WorldObject(SpecModel):
+class ObjectSpec(SpecModel):
     """One declared object of the field."""
 
-    kind: ObjectKind
+    kind: ObjectKindName
     """Object kind."""
     id: Id
     """Unique identifier (shared namespace with vehicle ids)."""
@@ -87,7 +87,7 @@ class WorldObject(SpecModel):
     """Dimension overrides; defaults per kind in ``DEFAULT_SIZES``."""
 
     @model_validator(mode="after")
-    def _check(self) -> WorldObject:
+    def _check(self) -> ObjectSpec:
         issues = []
         allowed = DEFAULT_SIZES[self.kind]
         for key, value in self.size.given().items():
@@ -157,7 +157,7 @@ class ClutterCounts(SpecModel):
 class Clutter(SpecModel):
     """Random clutter: counts per kind, placed uniformly in an area with a minimum spacing.
 
-    The generator (``sim.build.build_field``) draws from
+    The generator (``sim.world.build_field``) draws from
     ``numpy.random.default_rng([scenario.seed, seed_offset])`` and names its objects
     ``clutter_<kind>_<n>``.
     """
@@ -193,7 +193,7 @@ class World(SpecModel):
 
     size: tuple[PosFloat, PosFloat] = (1000.0, 1000.0)
     """East and north extent (m) of the field, centred on the origin."""
-    objects: tuple[WorldObject, ...] = ()
+    objects: tuple[ObjectSpec, ...] = ()
     """Declared objects."""
     clutter: Clutter = Field(default_factory=Clutter)
     """Clutter generator (default: no clutter)."""
@@ -203,7 +203,7 @@ class World(SpecModel):
         """Half the east and north extents (m)."""
         return 0.5 * self.size[0], 0.5 * self.size[1]
 
-    def object(self, object_id: str) -> WorldObject:
+    def object(self, object_id: str) -> ObjectSpec:
         """The declared object with this id.
 
         Raises

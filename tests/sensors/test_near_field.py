@@ -8,12 +8,12 @@ from sensors.isp import demosaic, expose
 from sensors.observe import KnownObject, associate
 from sensors.render import Lighting, Scene
 from sensors.segment import Segmenter
-from sim.world import Field, PatternedCylinder, WorldObject
+from sim.world import Field, PatternedCylinder, PlacedObject
 
 
 @pytest.fixture(scope="module")
 def setup():
-    cyl = WorldObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.0, "cyl")
+    cyl = PlacedObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.0, "cyl")
     scene = Scene(Field((cyl,)).render_items(), Lighting())
     cam = CameraModel.from_physical(6e-3)
     yield cyl, scene, cam
@@ -32,7 +32,7 @@ def _area(setup, distance, near_side):
     fo = associate(Segmenter(cam).segment(rgb), [ko], pose, cam, t_trigger=0.0)
     (obs,) = fo.observations
     assert obs.fusable
-    return obs.area_m2 / float(cyl.kind.true_area(obs.direction[None])[0])
+    return obs.area_m2 / float(cyl.shape.true_area(obs.direction[None])[0])
 
 
 @pytest.mark.parametrize("distance", [12.0, 25.0])

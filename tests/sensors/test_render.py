@@ -70,12 +70,12 @@ def test_point_targets_land_where_cv2_projects_them(ctx):
 
 @pytest.fixture(scope="module")
 def object_scene(ctx):
-    from sim.world import PatternedCylinder, UtilityVehicle, WhiteSquare, WorldObject
+    from sim.world import PatternedCylinder, PlacedObject, UtilityVehicle, WhiteSquare
 
     objs = {
-        "square": WorldObject(2, WhiteSquare(), (0.0, 0.0, 0.0), 0.4),
-        "cylinder": WorldObject(3, PatternedCylinder(), (300.0, 0.0, 0.0), 0.0),
-        "vehicle": WorldObject(4, UtilityVehicle(), (-300.0, 0.0, 0.0), 0.7),
+        "square": PlacedObject(2, WhiteSquare(), (0.0, 0.0, 0.0), 0.4),
+        "cylinder": PlacedObject(3, PatternedCylinder(), (300.0, 0.0, 0.0), 0.0),
+        "vehicle": PlacedObject(4, UtilityVehicle(), (-300.0, 0.0, 0.0), 0.7),
     }
     scene = Scene([o.render_item() for o in objs.values()], ctx=ctx)
     yield scene, objs
@@ -100,12 +100,12 @@ def test_id_buffer_area_matches_analytic_projection(object_scene, kind, rng_m, a
     eye = o.centre_enu + rng_m * d_enu
     out = scene.render(look_at(eye, o.centre_enu), cam)
     n = int(np.count_nonzero(out.ids == o.object_id))
-    expected = o.kind.true_area(d_obj)[0] * (cam.f_px / rng_m) ** 2
+    expected = o.shape.true_area(d_obj)[0] * (cam.f_px / rng_m) ** 2
     assert n >= 500
     assert n == pytest.approx(expected, rel=0.01)
     # depth of the pixel at the object's centre is within the object's extent of the range
     dc = out.depth[200, 200]
-    assert rng_m - o.kind.radius_m - 0.1 <= dc <= rng_m + o.kind.radius_m
+    assert rng_m - o.shape.radius_m - 0.1 <= dc <= rng_m + o.shape.radius_m
 
 
 def test_depth_of_ground_plane_is_exact(ctx):

@@ -25,7 +25,7 @@ def ctx():
 
 
 def _known(field):
-    return [KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu, o.kind.radius_m)
+    return [KnownObject(o.object_id, o.shape.kind, o.object_to_enu, o.centre_enu, o.shape.radius_m)
             for o in field.objects]
 
 
@@ -36,9 +36,13 @@ def _frame(scene, pose, cam, rng):
 
 @pytest.fixture(scope="module")
 def paper(ctx):
-    from sim.world import paper_field
+    from pathlib import Path
 
-    field = paper_field()
+    from sim.scenario import load_scenario
+    from sim.world import build_field
+
+    toml = Path(__file__).resolve().parents[2] / "scenarios" / "paper_field.toml"
+    field, _ = build_field(load_scenario(toml))
     # ids sampled within 1/6 px of each distorted pixel's centre (ground truth for the IoU)
     scene = Scene(field.render_items(), ctx=ctx, id_supersample=3)
     yield field, scene
@@ -57,14 +61,17 @@ def test_paper_field_iou_and_no_false_associations(paper):
     ious = []
     errs = []
     n_obs = 0
+    # the views look at the middle of the field's artificial objects
+    target = np.mean([o.position_enu for o in field.objects
+                      if o.shape.kind in ("square", "cylinder", "vehicle")], axis=0)
     for eye in ORBIT:
-        pose = look_at(eye, (0.0, -5.0, 0.0))
+        pose = look_at(np.asarray(eye) + target * [1, 1, 0], target)
         out, rgb = _frame(scene, pose, cam, rng)
         blobs = seg.segment(rgb)
         res = associate(blobs, known, pose, cam, t_trigger=1.0)
         assert set(res.missed_ids) <= {o.object_id for o in field.objects
-                                       if o.kind.kind in ("square", "cylinder", "vehicle")}
-        assert all(field.by_id(i).kind.kind in ("square", "cylinder", "vehicle")
+                                       if o.shape.kind in ("square", "cylinder", "vehicle")}
+        assert all(field.by_id(i).shape.kind in ("square", "cylinder", "vehicle")
                    for i in res.expected_ids)
         blob_of = {}
         for ob in res.observations:
@@ -83,23 +90,25 @@ def test_paper_field_iou_and_no_false_associations(paper):
                 ious.append((ob.kind, inter / union))
                 if ob.fusable and ob.kind in ("square", "cylinder"):
                     # off-axis, distorted full frames: cos^3 and pixel-area weights matter here
-                    true = field.by_id(ob.object_id).kind.true_area(ob.direction)[0]
+                    true = field.by_id(ob.object_id).shape.true_area(ob.direction)[0]
                     errs.append(ob.area_m2 / true - 1.0)
         for b in res.unassociated + res.ambiguous:
             # anything not associated must not be one of the known objects
             ids, counts = np.unique(out.ids[b.full_mask(out.ids.shape)], return_counts=True)
             top = ids[np.argmax(counts)]
             assert top not in {o.object_id for o in field.objects
-                               if o.kind.kind in ("square", "cylinder", "vehicle")}
+                               if o.shape.kind in ("square", "cylinder", "vehicle")}
         # every visible artificial object (>= 100 px, not at the border) was observed
         for o in field.objects:
-            if o.kind.kind in ("square", "cylinder", "vehicle"):
+            if o.shape.kind in ("square", "cylinder", "vehicle"):
                 m = out.ids == o.object_id
                 ys, xs = np.nonzero(m)
                 if m.sum() >= 100 and xs.min() > 2 and ys.min() > 2 and xs.max() < 1021 \
                         and ys.max() < 765:
                     assert o.object_id in {ob.object_id for ob in res.observations}, o.name
-    assert n_obs >= 20
+    # most views see most objects (the old hard-coded field: 20 of 4 x 7; this one has 6)
+    n_art = sum(o.shape.kind in ("square", "cylinder", "vehicle") for o in field.objects)
+    assert n_obs >= 0.7 * len(ORBIT) * n_art
     print("paper-field metric-area errors", np.round(errs, 4))
     assert len(errs) >= 10 and np.median(np.abs(errs)) <= 0.05 and np.max(np.abs(errs)) < 0.15
     worst = min(iou for _, iou in ious)
@@ -123,15 +132,15 @@ def _sweep(kind_obj, scene, rng):
                 n_true = int(np.count_nonzero(out.ids == kind_obj.object_id))
                 if n_true < 100:
                     continue
-                known = [KnownObject(kind_obj.object_id, kind_obj.kind.kind,
+                known = [KnownObject(kind_obj.object_id, kind_obj.shape.kind,
                                      kind_obj.object_to_enu, kind_obj.centre_enu,
-                                     kind_obj.kind.radius_m)]
+                                     kind_obj.shape.radius_m)]
                 res = associate(seg.segment(rgb), known, pose, cam, 0.0)
                 assert len(res.observations) == 1, (el, rng_m, az)
                 ob = res.observations[0]
                 assert ob.fusable, (el, rng_m, az, ob)
                 np.testing.assert_allclose(ob.direction, d_obj, atol=1e-9)
-                true = kind_obj.kind.true_area(ob.direction)[0]
+                true = kind_obj.shape.true_area(ob.direction)[0]
                 rows.append((el, n_true, ob.area_m2 / true - 1.0, ob.variance_m4, true))
     return np.array(rows)
 
@@ -155,9 +164,9 @@ def _report(name, rows):
 
 @pytest.mark.parametrize("kind", ["square", "cylinder"])
 def test_metric_area_sweep(ctx, kind):
-    from sim.world import Field, PatternedCylinder, WhiteSquare, WorldObject
+    from sim.world import Field, PatternedCylinder, PlacedObject, WhiteSquare
 
-    obj = WorldObject(5, WhiteSquare() if kind == "square" else PatternedCylinder(),
+    obj = PlacedObject(5, WhiteSquare() if kind == "square" else PatternedCylinder(),
                       (3.0, -2.0, 0.0), 0.6)
     field = Field((obj,))
     scene = Scene(field.render_items(), ctx=ctx)
@@ -176,11 +185,11 @@ def test_metric_area_sweep(ctx, kind):
 
 
 def test_cut_and_occluded_objects_are_flagged_not_fusable(ctx):
-    from sim.world import Field, PatternedCylinder, UtilityVehicle, WhiteSquare, WorldObject
+    from sim.world import Field, PatternedCylinder, PlacedObject, UtilityVehicle, WhiteSquare
 
-    cyl = WorldObject(5, PatternedCylinder(), (0.0, 0.0, 0.0))
-    ute = WorldObject(6, UtilityVehicle(), (-8.0, 0.6, 0.0), math.pi / 2)
-    sq = WorldObject(7, WhiteSquare(), (0.0, -9.0, 0.0))
+    cyl = PlacedObject(5, PatternedCylinder(), (0.0, 0.0, 0.0))
+    ute = PlacedObject(6, UtilityVehicle(), (-8.0, 0.6, 0.0), math.pi / 2)
+    sq = PlacedObject(7, WhiteSquare(), (0.0, -9.0, 0.0))
     field = Field((cyl, ute, sq))
     scene = Scene(field.render_items(), ctx=ctx)
     cam = CameraModel.xcd_x710cr().with_size(400, 300)

@@ -591,7 +591,7 @@ BAD = {
         + '[[network.links]]\nbetween = ["uav1", "b"]\n[[network.links]]\nbetween = ["b", "c"]\n'
         + '[[network.links]]\nbetween = ["c", "uav1"]\n',
         "network.links[2].between = ['c', 'uav1']: expected channel links forming a tree; this one "
-        "closes the cycle c - b - uav1 - c",
+        "closes the cycle uav1 - b - c - uav1",
     ),
     "link_loss_range": (
         UAV + UAV.replace("uav1", "b") + '[[network.links]]\nbetween = ["uav1", "b"]\nloss = 1.5\n',

@@ -45,7 +45,7 @@ PLACES: dict[str, tuple[tuple, dict]] = {
     "Scenario": ((), {}),
     "Origin": (("origin",), {}),
     "World": (("world",), {}),
-    "WorldObject": (("world", "objects", 0), {}),
+    "ObjectSpec": (("world", "objects", 0), {}),
     "Size": (("world", "objects", 0, "size"), {}),
     "Clutter": (("world", "clutter"), {"clutter": {"counts": {"tree": 1}}}),
     "ClutterCounts": (("world", "clutter", "counts"), {}),

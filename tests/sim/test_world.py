@@ -1,16 +1,20 @@
 """The field's object kinds: geometry, closed-form areas against the meshes, conventions."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from sim.scenario import load_scenario
 from sim.world import (
+    ASSETS_DIR,
     Dam,
     FenceLine,
     Field,
     Ground,
     PatternedCylinder,
+    PlacedObject,
     Road,
     Shed,
     Tree,
@@ -18,14 +22,15 @@ from sim.world import (
     WaterTank,
     WhiteSquare,
     WorldError,
-    WorldObject,
     angles_from_direction,
+    build_field,
     convex_mesh_projected_area,
     direction_from_angles,
     load_obj_groups,
     mesh_projected_area,
-    paper_field,
 )
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_field.toml"
 
 rng = np.random.default_rng(0)
 DIRS = direction_from_angles(rng.uniform(0, 2 * np.pi, 12), rng.uniform(0.05, 1.5, 12))
@@ -81,9 +86,10 @@ def test_vehicle_mesh_size_and_area_bounds():
     ext = v.max(axis=0) - v.min(axis=0)
     assert ext[0] == pytest.approx(5.0, abs=0.15) and ext[1] == pytest.approx(1.9, abs=0.05)
     assert ext[2] == pytest.approx(1.8, abs=0.05) and v[:, 2].min() == pytest.approx(0.0)
-    groups = load_obj_groups(__import__("sim.world").world.ASSETS_DIR / "meshes" /
-                             "utility_vehicle.obj")
-    assert set(groups) == {"paint", "glass", "tyre", "trim"}
+    groups = load_obj_groups(ASSETS_DIR / "meshes" / "utility_vehicle.obj")
+    assert list(groups) == ["paint", "glass", "tyre", "trim"]  # file order
+    for v_g, f_g in groups.values():  # each group keeps only the vertices it uses
+        assert f_g.min() == 0 and f_g.max() == len(v_g) - 1 and len(np.unique(f_g)) == len(v_g)
     a = ute.true_area(DIRS)
     import trimesh
 
@@ -98,7 +104,7 @@ def test_vehicle_mesh_size_and_area_bounds():
 
 
 def test_view_direction_is_in_object_frame_with_yaw():
-    o = WorldObject(3, PatternedCylinder(), (10.0, 5.0, 0.0), yaw=math.radians(90))
+    o = PlacedObject(3, PatternedCylinder(), (10.0, 5.0, 0.0), yaw=math.radians(90))
     cam = o.centre_enu + np.array([0.0, 20.0, 20.0])  # north of it, 45 deg up
     d = o.view_direction(cam)[0]
     az, el = angles_from_direction(d)
@@ -111,26 +117,28 @@ def test_view_direction_is_in_object_frame_with_yaw():
 
 
 def test_field_render_items_and_errors():
-    field = paper_field()
+    field, idmap = build_field(load_scenario(PAPER))
     items = field.render_items()
     assert items[0].instance_id == 1 and items[0].layer == "ground"
     ids = [it.instance_id for it in items]
     assert len(ids) == len(set(ids))
-    kinds = {o.kind.kind for o in field.objects}
+    kinds = {o.shape.kind for o in field.objects}
     assert {"square", "cylinder", "vehicle", "tree", "shed", "tank", "fence", "road",
             "dam"} <= kinds
-    assert len(field.of_kind("square")) == 4 and field.by_id(30).kind.kind == "vehicle"
+    ute, cyl = idmap.objects["vehicle_1"], idmap.objects["cylinder_1"]
+    assert len(field.of_kind("square")) == 4 and field.by_id(ute).shape.kind == "vehicle"
     known = {k.object_id: k for k in field.known_objects()}
-    assert known[20].kind == "cylinder" and known[20].radius_m == pytest.approx(1.4577, abs=1e-4)
-    np.testing.assert_allclose(known[20].centre_enu, field.by_id(20).centre_enu)
+    assert known[cyl].kind == "cylinder"
+    assert known[cyl].radius_m == pytest.approx(1.4577, abs=1e-4)
+    np.testing.assert_allclose(known[cyl].centre_enu, field.by_id(cyl).centre_enu)
     with pytest.raises(WorldError, match="no object with id 999"):
         field.by_id(999)
     with pytest.raises(WorldError, match="duplicate"):
-        Field((WorldObject(1, WhiteSquare()),))
+        Field((PlacedObject(1, WhiteSquare()),))
     with pytest.raises(WorldError, match="object_id"):
-        WorldObject(0, WhiteSquare())
+        PlacedObject(0, WhiteSquare())
     with pytest.raises(WorldError, match="position_enu"):
-        WorldObject(2, WhiteSquare(), (0.0, float("nan"), 0.0))
+        PlacedObject(2, WhiteSquare(), (0.0, float("nan"), 0.0))
     with pytest.raises(WorldError, match="size"):
         WhiteSquare(-1.0)
     with pytest.raises(WorldError, match="radius"):
@@ -147,3 +155,18 @@ def test_clutter_kinds_build_and_have_areas(kind):
     a = kind.true_area(DIRS[:3])
     assert a.shape == (3,) and np.all(a > 0) and np.all(np.isfinite(a))
     assert kind.radius_m > 0
+
+
+def test_obj_reader_refuses_missing_and_bad_files(tmp_path):
+    with pytest.raises(WorldError, match="does not exist"):
+        load_obj_groups(tmp_path / "none.obj")
+    bad = tmp_path / "bad.obj"
+    bad.write_text("g a\nv 0 0 0\nv 1 0 0\n")
+    with pytest.raises(WorldError, match="bad.obj"):
+        load_obj_groups(bad)
+    ok = tmp_path / "two.obj"
+    ok.write_text("g a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\ng b\nv 0 0 1\nf 1 2 4\n")
+    groups = load_obj_groups(ok)
+    assert list(groups) == ["a", "b"]
+    np.testing.assert_array_equal(groups["b"][0], [[0, 0, 0], [1, 0, 0], [0, 0, 1]])
+    np.testing.assert_array_equal(groups["b"][1], [[0, 1, 2]])

@@ -1,7 +1,7 @@
-"""Turn a validated :class:`~sim.scenario.Scenario` into live components.
+"""Placing a scenario's objects: the declared ones and the clutter generator's.
 
-* :func:`build_field` -- the world's objects (declared ones plus the clutter generator) as a
-  :class:`sim.world.Field`, with integer ids for the renderer and the fusion nodes.
+* :func:`build_field` -- the world's objects as a :class:`sim.world.Field`, with integer ids
+  for the renderer and the fusion nodes.
 
 Ids: scenario ids are strings; the renderer and the DDF wire format use integers.
 :class:`IdMap` holds the mapping (objects from 10 up in file order, clutter from 1000, vehicles
@@ -17,14 +17,13 @@ import numpy as np
 
 from sim.errors import ScenarioError
 from sim.scenario import Scenario
-from sim.scenario.world import DEFAULT_SIZES, PROFILED_KINDS
-from sim.scenario.world import WorldObject as ObjectSpec
-from sim.world import (
+from sim.scenario.world import DEFAULT_SIZES, PROFILED_KINDS, ObjectSpec
+from sim.world.field import Field, PlacedObject
+from sim.world.shapes import (
     Dam,
     FenceLine,
-    Field,
     Ground,
-    ObjectKind,
+    ObjectShape,
     PatternedCylinder,
     Road,
     Shed,
@@ -32,7 +31,6 @@ from sim.world import (
     UtilityVehicle,
     WaterTank,
     WhiteSquare,
-    WorldObject,
 )
 
 FIRST_OBJECT_ID = 10
@@ -47,7 +45,7 @@ class IdMap:
     vehicles: dict[str, int]
 
 
-def _kind(spec_kind: str, dims: dict[str, float], seed: int, where: str) -> ObjectKind:
+def _shape(spec_kind: str, dims: dict[str, float], seed: int, where: str) -> ObjectShape:
     if spec_kind == "square":
         return WhiteSquare(size=dims["side"])
     if spec_kind == "cylinder":
@@ -90,13 +88,13 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
     """
     world = scenario.world
     positions = scenario.object_positions()
-    objs: list[WorldObject] = []
+    objs: list[PlacedObject] = []
     ids: dict[str, int] = {}
     for k, spec in enumerate(world.objects):
         oid = FIRST_OBJECT_ID + k
         ids[spec.id] = oid
-        kind = _kind(spec.kind, spec.dims, seed=oid, where=f"world.objects[{k}]")
-        objs.append(WorldObject(oid, kind, positions[spec.id], spec.yaw_rad, spec.id))
+        shape = _shape(spec.kind, spec.dims, seed=oid, where=f"world.objects[{k}]")
+        objs.append(PlacedObject(oid, shape, positions[spec.id], spec.yaw_rad, spec.id))
     rng = np.random.default_rng(scenario.clutter_seed)
     cl = world.clutter
     hx, hy = world.half_extent
@@ -127,8 +125,8 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
             seed = next_id
             if kind_name == "vehicle":
                 dims = dict(DEFAULT_SIZES["vehicle"])
-            kind = _kind(kind_name, dims, seed=seed, where=f"world.clutter ({name})")
-            objs.append(WorldObject(next_id, kind, (float(p[0]), float(p[1]), 0.0), yaw, name))
+            shape = _shape(kind_name, dims, seed=seed, where=f"world.clutter ({name})")
+            objs.append(PlacedObject(next_id, shape, (float(p[0]), float(p[1]), 0.0), yaw, name))
             ids[name] = next_id
             placed.append((p, radius))
             next_id += 1
