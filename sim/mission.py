@@ -165,18 +165,6 @@ def aircraft_limits(uav: Uav) -> AircraftLimits:
     return limits
 
 
-def center_of(item: Any, positions: Mapping[str, tuple[float, float, float]]) -> tuple[
-        float, float]:
-    """ENU ground point ``(x, y)`` of a mission or leg's ``target`` / ``center`` (origin if
-    neither)."""
-    if item.target is not None:
-        x, y, _ = positions[item.target]
-        return (float(x), float(y))
-    if item.center is not None:
-        return (float(item.center[0]), float(item.center[1]))
-    return (0.0, 0.0)
-
-
 def resolve_mission(
     scenario: Scenario,
     vehicle: Uav | Ugv,
@@ -204,7 +192,6 @@ def resolve_mission(
     MissionError
         The planner finds no flyable orbit, or an altitude puts the target out of view.
     """
-    positions = scenario.object_positions()
     mission = vehicle.mission
 
     def z_of(item: Any) -> float:
@@ -212,10 +199,10 @@ def resolve_mission(
 
     if isinstance(vehicle, Ugv):
         if isinstance(mission, CircleMission):
-            leg = ArcLeg(center_of(mission, positions), mission.radius, mission.direction)
+            leg = ArcLeg(scenario.center_of(mission), mission.radius, mission.direction)
             return ResolvedMission(vehicle.id, mission.kind, (leg,), True, None, mission.speed,
                                    z_of(mission))
-        legs = _legs(mission, positions)
+        legs = _legs(scenario, mission)
         return ResolvedMission(vehicle.id, mission.kind, legs, True, None, mission.speed)
 
     pinhole = pinhole_of(camera)
@@ -251,7 +238,7 @@ def resolve_mission(
     if isinstance(mission, OrbitMission):
         z = z_of(mission)
         check("mission", mission.speed, mission.radius, mission.altitude, z)
-        leg = ArcLeg(center_of(mission, positions), mission.radius, mission.direction)
+        leg = ArcLeg(scenario.center_of(mission), mission.radius, mission.direction)
         return ResolvedMission(vehicle.id, mission.kind, (leg,), True, mission.altitude,
                                mission.speed, z)
     if isinstance(mission, PlannedMission):
@@ -270,7 +257,7 @@ def resolve_mission(
             plan = plan_orbit(mission.speed, mount, pinhole, limits, wind, **pins)
         except VehicleValueError as exc:
             raise MissionError("mission", str(exc)) from None
-        leg = ArcLeg(center_of(mission, positions), plan.radius, mission.direction)
+        leg = ArcLeg(scenario.center_of(mission), plan.radius, mission.direction)
         return ResolvedMission(vehicle.id, mission.kind, (leg,), True, plan.height + z,
                                mission.speed, z, plan)
     assert isinstance(mission, ArcsMission)
@@ -280,17 +267,17 @@ def resolve_mission(
             speed = leg.speed if leg.speed is not None else mission.speed
             altitude = leg.altitude if leg.altitude is not None else mission.altitude
             check(f"mission.legs[{j}]", speed, leg.radius, altitude, z_of(leg))
-    return ResolvedMission(vehicle.id, mission.kind, _legs(mission, positions), True,
+    return ResolvedMission(vehicle.id, mission.kind, _legs(scenario, mission), True,
                            mission.altitude, mission.speed)
 
 
-def _legs(mission: ArcsMission, positions) -> tuple[StraightLeg | ArcLeg, ...]:
+def _legs(scenario: Scenario, mission: ArcsMission) -> tuple[StraightLeg | ArcLeg, ...]:
     """The legs of an ``arcs`` mission; each arc starts where the previous leg ended."""
     legs: list[StraightLeg | ArcLeg] = []
     pos: tuple[float, float] | None = None
     for leg in mission.legs:
         if isinstance(leg, ArcLegSpec):
-            c = center_of(leg, positions)
+            c = scenario.center_of(leg)
             start_angle = 0.0 if pos is None else math.atan2(pos[0] - c[0], pos[1] - c[1])
             arc = ArcLeg(center=c, radius=leg.radius, direction=leg.direction,
                          start_bearing=start_angle, sweep=leg.sweep_rad)

@@ -328,21 +328,6 @@ class Camera(SpecModel):
                                 "(in trigger mode 0 the exposure is the shutter)")])
         return self
 
-    @property
-    def focal_length_px(self) -> float:
-        """Focal length in pixels."""
-        return self.focal_length_mm * 1000.0 / self.pixel_size_um
-
-    @property
-    def hfov_rad(self) -> float:
-        """Horizontal field of view (rad), pinhole."""
-        return 2.0 * math.atan(0.5 * self.width / self.focal_length_px)
-
-    @property
-    def vfov_rad(self) -> float:
-        """Vertical field of view (rad), pinhole."""
-        return 2.0 * math.atan(0.5 * self.height / self.focal_length_px)
-
 
 class UgvCamera(Camera):
     """The UGV's camera: the same camera, a shorter lens and a 5 Hz trigger by default."""

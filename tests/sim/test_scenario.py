@@ -18,7 +18,8 @@ import pytest
 
 from sim.cli import main
 from sim.errors import ScenarioError
-from sim.plan import check_scenario
+from sim.mission import pinhole_of
+from sim.plan import build_camera, check_scenario
 from sim.scenario import (
     Scenario,
     ScenarioValidationError,
@@ -119,7 +120,8 @@ def test_paper_field_is_the_papers_trial():
     slant = math.hypot(m.radius, m.altitude)
     for oid in ("cylinder_1", "vehicle_1"):
         x, y, _ = s.object_positions()[oid]
-        assert math.atan2(math.hypot(x - cx, y - cy), slant) < 0.5 * uav.camera.vfov_rad
+        assert math.atan2(math.hypot(x - cx, y - cy), slant) < 0.5 * pinhole_of(
+            build_camera(uav.camera, s)).vfov
 
 
 def test_quick_is_short():
@@ -235,7 +237,8 @@ def test_degrees_become_radians_in_enu():
     assert np.allclose(s.environment.sun.direction_enu, ref, atol=1e-12)
     assert uav.mount.depression_rad == pytest.approx(math.radians(uav.mount.depression_deg))
     cam = uav.camera
-    assert cam.hfov_rad == pytest.approx(2 * math.atan(1024 * 4.65e-3 / 2 / cam.focal_length_mm))
+    assert pinhole_of(build_camera(cam, s)).hfov == pytest.approx(
+        2 * math.atan(1024 * 4.65e-3 / 2 / cam.focal_length_mm))
 
 
 def test_epoch_offsets_are_converted_to_utc(tmp_path):
