@@ -233,7 +233,7 @@ def _trigger(cam) -> TriggerConfig:
     )
 
 
-class _KeyError(ScenarioError):
+class _RefusedValue(ScenarioError):
     """A value the vehicles / sensors packages refuse, at its key path below the vehicle."""
 
     def __init__(self, path: str, value: Any, reason: str) -> None:
@@ -246,11 +246,12 @@ def _vehicle(scenario: Scenario, spec, node_id: int, aim_z: Mapping[str, float])
     try:
         camera = build_camera(spec.camera, scenario)
     except (SensorError, OSError) as exc:
-        raise _KeyError("camera", spec.camera.calibration or spec.camera.model, str(exc)) from None
+        raise _RefusedValue("camera", spec.camera.calibration or spec.camera.model,
+                            str(exc)) from None
     try:
         mount = build_mount(spec.mount, camera_height=0.0 if is_uav else spec.camera_height)
     except VehicleError as exc:
-        raise _KeyError("mount", spec.mount.depression_deg, str(exc)) from None
+        raise _RefusedValue("mount", spec.mount.depression_deg, str(exc)) from None
     mission = resolve_mission(scenario, spec, camera, mount, aim_z)
     start = tuple(float(c) for c in spec.start.position)
     return VehiclePlan(
@@ -300,7 +301,7 @@ def plan_run(scenario: Scenario) -> RunPlan:
             value = spec.mission.kind
             problems.append(Problem(f"vehicles[{i}].{exc.path}", value,
                                     f"infeasible orbit: {exc.reason}"))
-        except _KeyError as exc:
+        except _RefusedValue as exc:
             problems.append(Problem(f"vehicles[{i}].{exc.path}", exc.value, exc.reason))
         except (VehicleError, SensorError) as exc:
             problems.append(Problem(f"vehicles[{i}]", spec.id, str(exc)))

@@ -1,20 +1,22 @@
 """Building blocks shared by the scenario models (:mod:`sim.scenario`).
 
-Every scenario model derives from :class:`SpecModel`: frozen, unknown keys refused (with a
-"did you mean"), non-finite numbers refused, and numbers, booleans and strings validated strictly
+Every scenario model derives from :class:`SpecModel`: frozen, unknown keys refused (pydantic's
+plain ``extra="forbid"``; the error formatting in :mod:`sim.scenario.problems` adds a "did you
+mean"), non-finite numbers refused, and numbers, booleans and strings validated strictly
 (``"5"`` is not a number, ``true`` is not an integer). Values are stored as the file writes them
 (degrees where a key ends in ``_deg``); properties give SI radians.
 
-Cross-field checks report their problems through :func:`raise_issues`, which carries each
-problem's key path relative to the model that found it, so that the loader can name the exact key
-(``vehicles[0].mission.target``) rather than the model.
+Cross-field checks run after validation: each model's :meth:`SpecModel.issues` returns its
+problems as :class:`Issue` (key path relative to the model), and
+:func:`sim.scenario.checks.cross_field_problems` walks the validated scenario, collecting them
+all with their full key paths (``vehicles[0].mission.target``).
 """
 
 from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
@@ -25,19 +27,11 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
-    ModelWrapValidatorHandler,
     Strict,
     StringConstraints,
-    ValidationError,
     WithJsonSchema,
-    model_validator,
 )
-from pydantic_core import InitErrorDetails, PydanticCustomError
-
-#: Error type of the unknown-key check (carries ``key`` and ``allowed`` in its context).
-UNKNOWN_KEY = "unknown_key"
-#: Error type of cross-field problems (carries ``issues`` in its context).
-ISSUES = "scenario_issues"
+from pydantic_core import PydanticCustomError
 
 
 class _Missing:
@@ -73,19 +67,6 @@ class Issue:
     expected: str
 
 
-def raise_issues(issues: Sequence[Issue]) -> None:
-    """Raise one pydantic error carrying every issue, if there are any.
-
-    Parameters
-    ----------
-    issues : sequence of Issue
-        Problems found; nothing happens when empty.
-    """
-    if issues:
-        text = "; ".join(f"{'.'.join(map(str, i.rel))}: {i.expected}" for i in issues)
-        raise PydanticCustomError(ISSUES, "{text}", {"text": text, "issues": list(issues)})
-
-
 def suggest(word: str, choices: Sequence[str]) -> str | None:
     """Return the closest of ``choices`` to ``word`` (difflib), or None when none is close."""
     close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
@@ -93,7 +74,8 @@ def suggest(word: str, choices: Sequence[str]) -> str | None:
 
 
 class SpecModel(BaseModel):
-    """Base of every scenario model: frozen, strict, finite, unknown keys refused."""
+    """Base of every scenario model: frozen, strict, finite, unknown keys refused (plain
+    ``extra="forbid"``; :mod:`sim.scenario.problems` adds the "did you mean")."""
 
     model_config = ConfigDict(
         extra="forbid",
@@ -103,40 +85,13 @@ class SpecModel(BaseModel):
         validate_default=True,
     )
 
-    @model_validator(mode="wrap")
-    @classmethod
-    def _refuse_unknown_keys(cls, data: Any, handler: ModelWrapValidatorHandler[Any]) -> Any:
-        """Refuse unknown keys, yet still report every other problem of the same table."""
-        if not isinstance(data, Mapping):
-            return handler(data)
-        unknown = [k for k in data if k not in cls.model_fields]
-        if not unknown:
-            return handler(data)
-        allowed = list(cls.model_fields)
-        errors: list[InitErrorDetails] = []
-        try:
-            handler({k: v for k, v in data.items() if k in cls.model_fields})
-        except ValidationError as exc:
-            errors += [_reraise(e) for e in exc.errors(include_url=False)]
-        errors += [
-            InitErrorDetails(
-                type=PydanticCustomError(
-                    UNKNOWN_KEY, "unknown key {key}", {"key": key, "allowed": allowed}
-                ),
-                loc=(key,),
-                input=data[key],
-            )
-            for key in unknown
-        ]
-        raise ValidationError.from_exception_data(cls.__name__, errors)
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table, key paths relative to it (none by default).
 
-
-def _reraise(err: Any) -> InitErrorDetails:
-    """An error of a nested validation, carried up unchanged (type, ctx and message kept)."""
-    ctx = {**(err.get("ctx") or {}), "message": err["msg"]}
-    return InitErrorDetails(
-        type=PydanticCustomError(err["type"], "{message}", ctx), loc=err["loc"], input=err["input"]
-    )
+        Run after validation by :func:`sim.scenario.checks.cross_field_problems` on every table
+        of a scenario; a model with relations between its keys overrides this.
+        """
+        return []
 
 
 # ---------------------------------------------------------------------------- scalar types

@@ -10,6 +10,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from sim.scenario.checks import cross_field_problems
 from sim.scenario.model import FORMAT_VERSION, Scenario
 from sim.scenario.problems import Problem, ScenarioValidationError, problems_from_pydantic
 
@@ -17,7 +18,8 @@ _MISSING = Problem.MISSING
 
 
 def validate_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
-    """Validate already-parsed scenario data (a dict as TOML gives it).
+    """Validate already-parsed scenario data (a dict as TOML gives it), then run the
+    cross-field checks (:func:`sim.scenario.checks.cross_field_problems`).
 
     Parameters
     ----------
@@ -36,9 +38,13 @@ def validate_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") ->
             source, [Problem("", data, "expected a table of scenario keys")]
         )
     try:
-        return Scenario.model_validate(dict(data))
+        scenario = Scenario.model_validate(dict(data))
     except ValidationError as exc:
         raise ScenarioValidationError(source, problems_from_pydantic(exc, data)) from None
+    problems = cross_field_problems(scenario)
+    if problems:
+        raise ScenarioValidationError(source, problems)
+    return scenario
 
 
 def load_scenario(

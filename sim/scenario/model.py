@@ -8,7 +8,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, PrivateAttr, model_validator
+from pydantic import Field, PrivateAttr
 
 from fusion.ddf import Topology
 from fusion.ddf.errors import TopologyError
@@ -19,7 +19,6 @@ from sim.scenario.base import (
     PosFloat,
     SpecModel,
     Str,
-    raise_issues,
     suggest,
 )
 from sim.scenario.settings import Environment, Fusion, Network, Outputs, ResolvedLink
@@ -208,8 +207,8 @@ class Scenario(SpecModel):
 
     # ------------------------------------------------------------------ validation
 
-    @model_validator(mode="after")
-    def _check(self) -> Scenario:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues: list[Issue] = []
         object_ids = [o.id for o in self.world.objects]
         first: dict[str, int] = {}
@@ -248,8 +247,7 @@ class Scenario(SpecModel):
                         )
                     )
         issues += _network_issues(self.network, list(self.vehicle_ids))
-        raise_issues(issues)
-        return self
+        return issues
 
 
 def _one_of(value: str, ids: Sequence[str], what: str) -> str:

@@ -13,15 +13,16 @@ import functools
 import json
 import math
 import re
+import types
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any, get_args, get_origin
+from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
 from sim.errors import ScenarioError
-from sim.scenario.base import ISSUES, MISSING, UNKNOWN_KEY, suggest
+from sim.scenario.base import MISSING, suggest
 
 _MISSING = MISSING
 
@@ -88,7 +89,8 @@ def _show(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _format_path(parts: Sequence[str | int]) -> str:
+def format_path(parts: Sequence[str | int]) -> str:
+    """A key path as the README writes it: ``vehicles[0].mission.radius``."""
     out = ""
     for part in parts:
         if isinstance(part, int):
@@ -153,28 +155,19 @@ def problems_from_pydantic(exc: ValidationError, data: Any) -> list[Problem]:
             len(e["loc"]) > len(loc) and e["loc"][: len(loc)] == loc for e in errors
         ):
             continue  # pydantic counts only the valid items: the item errors say it all
-        if kind == UNKNOWN_KEY:
+        if kind == "extra_forbidden":
             parts, value = _walk(loc, data, keep_last=True)
-            hint = suggest(str(ctx["key"]), ctx["allowed"])
-            elsewhere = _key_elsewhere(str(ctx["key"])) if not hint else None
+            key = str(loc[-1])
+            allowed = _allowed_keys(loc[:-1])
+            hint = suggest(key, allowed)
+            elsewhere = _key_elsewhere(key) if not hint else None
             if hint:
                 text = f"unknown key; did you mean '{hint}'?"
             elif elsewhere:
                 text = f"unknown key here; did you mean '{elsewhere}'?"
             else:
-                text = f"unknown key; expected one of {ctx['allowed']}"
-            out.append(Problem(_format_path(parts), value, text))
-            continue
-        if kind == ISSUES:
-            parts, _ = _walk(loc, data, keep_last=False)
-            for issue in ctx["issues"]:
-                out.append(
-                    Problem(
-                        _format_path([*parts, *issue.rel]),
-                        issue.value,
-                        f"expected {issue.expected}",
-                    )
-                )
+                text = f"unknown key; expected one of {allowed}"
+            out.append(Problem(format_path(parts), err.get("input", value), text))
             continue
         if kind in ("union_tag_invalid", "union_tag_not_found"):
             parts, _ = _walk(loc, data, keep_last=False)
@@ -183,11 +176,11 @@ def problems_from_pydantic(exc: ValidationError, data: Any) -> list[Problem]:
                 tags = re.findall(r"'([^']*)'", str(ctx.get("expected_tags", "")))
                 hint = suggest(str(ctx.get("tag")), tags)
                 text = f"expected one of {tags}" + (f" (did you mean '{hint}'?)" if hint else "")
-                out.append(Problem(_format_path([*parts, key]), ctx.get("tag"), text))
+                out.append(Problem(format_path([*parts, key]), ctx.get("tag"), text))
             else:
                 out.append(
                     Problem(
-                        _format_path([*parts, key]),
+                        format_path([*parts, key]),
                         _MISSING,
                         f"missing required key '{key}' (the table's kind)",
                     )
@@ -196,18 +189,56 @@ def problems_from_pydantic(exc: ValidationError, data: Any) -> list[Problem]:
         parts, value = _walk(loc, data, keep_last=True)
         if kind == "missing":
             if parts and isinstance(parts[-1], int):
-                short[_format_path(parts[:-1])] = max(
-                    short.get(_format_path(parts[:-1]), 0), parts[-1] + 1
+                short[format_path(parts[:-1])] = max(
+                    short.get(format_path(parts[:-1]), 0), parts[-1] + 1
                 )
-                arrays[_format_path(parts[:-1])] = _walk(loc[:-1], data, keep_last=False)[1]
+                arrays[format_path(parts[:-1])] = _walk(loc[:-1], data, keep_last=False)[1]
             else:
-                out.append(Problem(_format_path(parts), _MISSING, "missing required key"))
+                out.append(Problem(format_path(parts), _MISSING, "missing required key"))
             continue
-        out.append(Problem(_format_path(parts), err.get("input", value), _expected(kind, ctx, err)))
+        out.append(Problem(format_path(parts), err.get("input", value), _expected(kind, ctx, err)))
     for path, need in short.items():
         got = arrays[path]
         out.append(Problem(path, got, f"expected {need} items, got {len(got)}"))
     return out
+
+
+def _members(annotation: Any) -> list[Any]:
+    """The alternatives of an annotation: ``Annotated`` and unions unwrapped, None dropped."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _members(get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        return [m for a in get_args(annotation) for m in _members(a)]
+    return [] if annotation is type(None) else [annotation]
+
+
+def _is_model(t: Any) -> bool:
+    return isinstance(t, type) and issubclass(t, BaseModel)
+
+
+def _allowed_keys(loc: Sequence[str | int]) -> list[str]:
+    """The keys of the table at pydantic location ``loc`` (union tags such as ``'uav'`` in
+    ``loc`` pick the member model)."""
+    from sim.scenario.model import Scenario
+
+    cands: list[Any] = [Scenario]
+    for el in loc:
+        nxt: list[Any] = []
+        for c in cands:
+            if isinstance(el, int):
+                if get_origin(c) in (tuple, list):
+                    nxt += _members(get_args(c)[0])
+            elif _is_model(c) and el in c.model_fields:
+                nxt += _members(c.model_fields[el].annotation)
+            elif _is_model(c) and any(
+                el in get_args(c.model_fields[tag].annotation)
+                for tag in ("type", "kind") if tag in c.model_fields
+            ):
+                nxt.append(c)  # a discriminated union's member, named by its tag
+        cands = nxt
+    models = [c for c in cands if _is_model(c)]
+    return list(models[0].model_fields) if len(models) == 1 else []
 
 
 def _key_paths(model: type[BaseModel], prefix: str, out: dict[str, str], depth: int = 0) -> None:

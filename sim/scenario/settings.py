@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from sim.scenario.base import (
     Bool,
@@ -17,7 +17,6 @@ from sim.scenario.base import (
     NonNegInt,
     PosFloat,
     SpecModel,
-    raise_issues,
 )
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
@@ -93,8 +92,8 @@ class Fusion(SpecModel):
     observation: Literal["barycentric", "nearest"] = "barycentric"
     """How an observation is spread onto the mesh nodes."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Fusion:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         if self.objects is not None:
             seen: set[str] = set()
             issues = []
@@ -102,8 +101,8 @@ class Fusion(SpecModel):
                 if oid in seen:
                     issues.append(Issue(("objects", i), oid, "each object listed once"))
                 seen.add(oid)
-            raise_issues(issues)
-        return self
+            return issues
+        return []
 
 
 class Link(SpecModel):

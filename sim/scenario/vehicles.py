@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
 from sensors.camera import GAIN_RANGE_DB, SHUTTER_RANGE_S
 from sim.scenario.base import (
@@ -35,7 +35,6 @@ from sim.scenario.base import (
     Vec2,
     Vec3,
     compass_to_enu_yaw,
-    raise_issues,
 )
 
 #: Name of the project's small UAV model (``assets/aircraft/<name>/<name>.xml``).
@@ -81,10 +80,9 @@ class OrbitMission(SpecModel):
     laps: PosFloat | None = None
     """Laps to fly after capture; None: until the scenario ends."""
 
-    @model_validator(mode="after")
-    def _check(self) -> OrbitMission:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
 
 class PlannedMission(SpecModel):
@@ -115,8 +113,8 @@ class PlannedMission(SpecModel):
     max_altitude: PosFloat | None = None
     """Highest altitude (m) the planner may choose; None: the aircraft's."""
 
-    @model_validator(mode="after")
-    def _check(self) -> PlannedMission:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = _target_issues(self)
         pins = [k for k in ("radius", "altitude", "bank_deg") if getattr(self, k) is not None]
         for key in pins[1:]:
@@ -130,8 +128,7 @@ class PlannedMission(SpecModel):
         lo, hi = self.min_altitude, self.max_altitude
         if lo is not None and hi is not None and not lo < hi:
             issues.append(Issue(("max_altitude",), hi, f"a value above min_altitude = {lo:g}"))
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def bank_rad(self) -> float | None:
@@ -164,10 +161,9 @@ class ArcLeg(SpecModel):
     speed: PosFloat | None = None
     """Speed (m/s) on this leg; None: the mission's."""
 
-    @model_validator(mode="after")
-    def _check(self) -> ArcLeg:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
     @property
     def sweep_rad(self) -> float:
@@ -227,10 +223,9 @@ class CircleMission(SpecModel):
     laps: PosFloat | None = None
     """Laps after capture; None: until the scenario ends."""
 
-    @model_validator(mode="after")
-    def _check(self) -> CircleMission:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
 
 UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
@@ -255,8 +250,8 @@ class Trigger(SpecModel):
     phase_s: NonNegFloat = 0.0
     """Time of the first trigger after the scenario start (s)."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Trigger:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         if self.mode == 1 and self.pulse_width_s is None:
             issues.append(Issue(("pulse_width_s",), MISSING, "a pulse width (s) in trigger mode 1"))
@@ -278,8 +273,7 @@ class Trigger(SpecModel):
                         f"a pulse shorter than the trigger period {1.0 / self.rate_hz:g} s",
                     )
                 )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def period_s(self) -> float:
@@ -319,14 +313,14 @@ class Camera(SpecModel):
     trigger: Trigger = Field(default_factory=Trigger)
     """Trigger settings."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Camera:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         trig = self.trigger
         if trig.mode == 0 and self.shutter_s >= trig.period_s:
-            raise_issues([Issue(("shutter_s",), self.shutter_s,
-                                f"a shutter shorter than the trigger period {trig.period_s:g} s "
-                                "(in trigger mode 0 the exposure is the shutter)")])
-        return self
+            return [Issue(("shutter_s",), self.shutter_s,
+                          f"a shutter shorter than the trigger period {trig.period_s:g} s "
+                          "(in trigger mode 0 the exposure is the shutter)")]
+        return []
 
 
 class UgvCamera(Camera):
@@ -408,11 +402,11 @@ class UgvStart(SpecModel):
         """Heading as an ENU yaw (rad, counter-clockwise from east)."""
         return compass_to_enu_yaw(self.heading_deg)
 
-    @model_validator(mode="after")
-    def _check(self) -> UgvStart:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         if self.position[2] != 0.0:
-            raise_issues([Issue(("position",), list(self.position), "z = 0 (the ground is flat)")])
-        return self
+            return [Issue(("position",), list(self.position), "z = 0 (the ground is flat)")]
+        return []
 
 
 def _rate_issues(physics_hz: int, control_hz: int) -> list[Issue]:
@@ -471,13 +465,10 @@ class Uav(SpecModel):
     def _mission_kind(cls, value: Any) -> Any:
         return _default_kind(value, "orbit")
 
-    @model_validator(mode="after")
-    def _check(self) -> Uav:
-        raise_issues(
-            _rate_issues(self.physics_hz, self.control_hz)
-            + _side_issues(self.mission, self.mount.side)
-        )
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _rate_issues(self.physics_hz, self.control_hz) + _side_issues(self.mission,
+                                                                             self.mount.side)
 
 
 class Ugv(SpecModel):
@@ -509,8 +500,8 @@ class Ugv(SpecModel):
     def _mission_kind(cls, value: Any) -> Any:
         return _default_kind(value, "circle")
 
-    @model_validator(mode="after")
-    def _check(self) -> Ugv:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = _rate_issues(self.physics_hz, self.control_hz) + _side_issues(
             self.mission, self.mount.side
         )
@@ -530,8 +521,7 @@ class Ugv(SpecModel):
                 issues.append(
                     Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
                 )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def camera_position_body(self) -> tuple[float, float, float]:

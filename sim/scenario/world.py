@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Literal, get_args
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from sensors.segment import default_rules
 from sim.scenario.base import (
@@ -23,7 +23,6 @@ from sim.scenario.base import (
     PosFloat,
     SpecModel,
     Vec2,
-    raise_issues,
 )
 
 ObjectKindName = Literal[
@@ -86,8 +85,8 @@ class ObjectSpec(SpecModel):
     size: Size = Field(default_factory=Size)
     """Dimension overrides; defaults per kind in ``DEFAULT_SIZES``."""
 
-    @model_validator(mode="after")
-    def _check(self) -> ObjectSpec:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         allowed = DEFAULT_SIZES[self.kind]
         for key, value in self.size.given().items():
@@ -111,8 +110,7 @@ class ObjectSpec(SpecModel):
             issues.append(
                 Issue(("relative_to",), self.relative_to, "another object's id, not its own")
             )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def yaw_rad(self) -> float:
@@ -177,15 +175,14 @@ class Clutter(SpecModel):
     seed_offset: NonNegInt = 1
     """Added to the scenario seed (as a second seed word) for the clutter generator."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Clutter:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         for key in ("x_range", "y_range"):
             rng = getattr(self, key)
             if rng is not None and not rng[0] < rng[1]:
                 issues.append(Issue((key,), list(rng), "[min, max] with min < max"))
-        raise_issues(issues)
-        return self
+        return issues
 
 
 class World(SpecModel):
@@ -251,8 +248,8 @@ class World(SpecModel):
             resolve(obj.id, ())
         return {o.id: out[o.id] for o in self.objects if o.id in out}
 
-    @model_validator(mode="after")
-    def _check(self) -> World:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues: list[Issue] = []
         seen: dict[str, int] = {}
         for i, obj in enumerate(self.objects):
@@ -314,5 +311,4 @@ class World(SpecModel):
                         f"a range inside the world, within [{-half:g}, {half:g}] m",
                     )
                 )
-        raise_issues(issues)
-        return self
+        return issues

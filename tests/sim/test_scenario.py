@@ -722,3 +722,13 @@ def test_every_infeasible_uav_is_named_at_its_key_path(tmp_path):
     paths = [p.path for p in info.value.problems]
     assert paths == ["vehicles[0].mission", "vehicles[2].mission"]
     assert all("stall" in p.expected for p in info.value.problems)
+
+
+def test_cross_field_checks_run_after_validation_and_list_every_level(tmp_path):
+    """A problem in the world no longer hides one at the top level: every table is checked."""
+    path = write(tmp_path, CYL + CYL + UAV + '[vehicles.mission]\ntarget = "cyl2"\n')
+    with pytest.raises(ScenarioValidationError) as info:
+        load_scenario(path)
+    paths = [p.path for p in info.value.problems]
+    assert paths == ["world.objects[1].id", "vehicles[0].mission.target"]
+    assert "did you mean 'cyl1'" in str(info.value)
