@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from sim.plan import check_scenario
+from sim.plan import RunPlan, check_scenario
+from sim.poses import PoseSource
 from sim.recording import RunDirectory
 from sim.reference import CentralFusion
 from sim.runner import Runner
@@ -54,7 +56,24 @@ def run_scenario(
         updates["duration"] = duration
     if updates:
         scenario = scenario.replaced(**updates)
-    plan = check_scenario(scenario)
+    return run_plan(check_scenario(scenario), out=out, save_frames=save_frames,
+                    progress=progress, frames_every=frames_every)
+
+
+def run_plan(
+    plan: RunPlan,
+    out: str | os.PathLike | None = None,
+    save_frames: bool = True,
+    progress: bool = False,
+    frames_every: int | None = None,
+    observers: list | None = None,
+    poses: Mapping[str, PoseSource] | None = None,
+) -> tuple[dict[str, Any], Path]:
+    """Run a resolved plan into a run directory (the central reference and the recorder are
+    observers; ``observers`` are added after them, ``poses`` replace the vehicles' dynamics).
+
+    Returns ``(summary, out)`` as :func:`run_scenario`.
+    """
     default = Path("runs") / f"{plan.name}-seed{plan.seed}"
     out_dir = Path(out) if out is not None else default
     if frames_every is None:
@@ -62,8 +81,8 @@ def run_scenario(
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
     recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots)
-    runner = Runner(plan, [central, recorder], keep_images=bool(frames_every) or plan.plots,
-                    progress=progress)
+    runner = Runner(plan, [central, recorder, *(observers or [])],
+                    keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses)
     try:
         runner.run()
     finally:

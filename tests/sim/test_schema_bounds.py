@@ -210,3 +210,13 @@ def test_a_uav_physics_rate_jsbsim_cannot_run_is_refused():
     with pytest.raises(ScenarioValidationError,
                        match=r"vehicles\[0\]\.physics_hz = 40: expected a number >= 120"):
         validate_scenario(data)
+
+
+def test_control_rates_whose_lock_step_clock_is_too_fast_are_refused():
+    data = copy.deepcopy(BASE)
+    data["vehicles"][1].update(physics_hz=106, control_hz=53)  # lcm(40, 53) = 2120 Hz
+    with pytest.raises(ScenarioValidationError, match=r"vehicles = .*least common multiple.*"
+                       r"2120 Hz\) is at most 2000 Hz"):
+        check_scenario(validate_scenario(data))
+    data["vehicles"][1].update(physics_hz=98, control_hz=49)  # 1960 Hz: runs
+    assert check_scenario(validate_scenario(data)).tick_hz == 1960
