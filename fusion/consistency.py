@@ -1,14 +1,20 @@
 """The consistency model: differential observations over the mesh's graph edges (paper 5.1, 5.3).
 
-Each edge ``e = (i, j)`` contributes one differential observation row ``(I at i, -F at j)`` of the
-difference ``x_i - F x_j``, whose true value ``w`` is zero-mean Gaussian noise of covariance
-``Rc_e``. Added to the information matrix as ``Hc^T Rc^-1 Hc``, edge ``e`` with
-``W = Rc_e^-1`` contributes the blocks::
+Each mesh edge is oriented: edge ``e = (i, j)`` (read "from ``i`` to ``j``") contributes one
+differential observation row ``(-F at i, I at j)`` of the difference ``x_j - F x_i``, whose true
+value ``w`` is zero-mean Gaussian noise of covariance ``Rc_e``: ``F`` carries the profile from
+``i`` to ``j`` as a process model carries a state forward in time. On :func:`fusion.ring` every
+edge points counter-clockwise, ``(k, k+1)`` and the closing edge ``(N-1, 0)``, which gives
+exactly the rows of the paper's equation (4) (``x_{k+1} - F x_k``, last row ``x_1 - F x_N``).
+The orientation of the other meshes is documented on :class:`fusion.mesh.Mesh`. Added to the
+information matrix as ``Hc^T Rc^-1 Hc``, edge ``e`` with ``W = Rc_e^-1`` contributes the
+blocks::
 
-    (i, i) += W           (i, j) += -W F
-    (j, j) += F^T W F     (j, i) += -F^T W
+    (i, i) += F^T W F     (i, j) += -F^T W
+    (j, j) += W           (j, i) += -W F
 
-With ``F = I`` and ``Rc^-1 = I`` on a ring this is the paper's equation (6).
+With ``F = I`` and ``Rc^-1 = I`` on a ring this is the paper's equation (6), whatever the
+orientation.
 
 ``rc_scaling="edge_length"`` makes ``Rc_e = rc * L_e`` with ``L_e`` the edge's great-circle
 length in radians: ``rc`` is then the variance of the difference per radian of separation (a
@@ -38,9 +44,11 @@ class ConsistencyModel:
     ----------
     rc : float or (E,) or (n, n) or (E, n, n) array_like
         Covariance of the edge difference: a scalar (times I), one scalar per edge, one shared
-        ``n x n`` matrix, or one matrix per edge. Must be positive (definite).
+        ``n x n`` matrix, or one matrix per edge. Must be positive (definite). Per-edge values
+        follow the order of ``mesh.edges`` (see :class:`fusion.mesh.Mesh`).
     F : (n, n) array_like or None
-        The consistency transition (``x_i ~ F x_j``); identity by default (constant model).
+        The consistency transition along each oriented edge ``(i, j)``: ``x_j ~ F x_i``;
+        identity by default (constant model).
     rc_scaling : {"none", "edge_length"}
         Scale each edge's ``Rc`` with its angular length (see module notes).
     """
@@ -110,9 +118,9 @@ class ConsistencyModel:
                 f"(smallest eigenvalue {low[i]:.3g})"
             )
         W = np.linalg.inv(rc_e)
-        w_ij = -W @ F
-        w_jj = F.T @ W @ F
-        return W, w_jj, w_ij
+        w_ij = -F.T @ W
+        w_ii = F.T @ W @ F
+        return w_ii, W, w_ij
 
 
 def consistency_matrix(mesh: Mesh, n: int = 1, model: ConsistencyModel | None = None):
@@ -135,13 +143,13 @@ def consistency_matrix(mesh: Mesh, n: int = 1, model: ConsistencyModel | None = 
 
     model = model or ConsistencyModel()
     F = np.eye(n) if model.F is None else np.asarray(model.F, dtype=np.float64)
-    W, _, _ = model.edge_blocks(mesh, n)
+    _, W, _ = model.edge_blocks(mesh, n)
     rows, cols, vals = [], [], []
     for k, (i, j) in enumerate(mesh.edges):
         for r in range(n):
             rows += [k * n + r] * (1 + n)
-            cols += [i * n + r] + [j * n + c for c in range(n)]
-            vals += [1.0] + [-F[r, c] for c in range(n)]
+            cols += [j * n + r] + [i * n + c for c in range(n)]
+            vals += [1.0] + [-F[r, c] for c in range(n)]  # row of x_j - F x_i
     hc = csr_matrix((vals, (rows, cols)), shape=(mesh.E * n, mesh.N * n))
     rinv = block_diag(list(W), format="csr")
     return (hc.T @ rinv @ hc).tocsc()

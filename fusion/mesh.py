@@ -1,6 +1,6 @@
 """Meshes over viewing directions: the discretisation of an angular profile.
 
-A :class:`Mesh` holds unit vectors (viewing directions in the object's frame), the undirected graph
+A :class:`Mesh` holds unit vectors (viewing directions in the object's frame), the oriented graph
 edges that the consistency model links, and, for 2D profiles, the triangles used for barycentric
 observations. Constructors:
 
@@ -94,7 +94,11 @@ class Mesh:
     nodes : (N, 3) float64
         Unit vectors.
     edges : (E, 2) int64
-        Undirected edges ``i < j``, sorted lexicographically, unique.
+        Oriented consistency edges, unique in either direction. Edge ``k = (i, j)`` is the
+        differential observation ``x_i - F x_j`` of the consistency model (paper eq. 4) and
+        takes the ``k``-th per-edge ``rc``. Orientation and order: around the ring for
+        :func:`ring` (``(i, i+1)``, closed by ``(N-1, 0)``); ``i < j`` in lexicographic order
+        for :func:`icosphere` and any mesh built from faces alone; as given for user edges.
     faces : (F, 3) int64 or None
         Triangles (counter-clockwise seen from outside) of a 2D mesh; ``None`` for a ring or a
         bare graph.
@@ -135,8 +139,11 @@ class Mesh:
         faces : (F, 3) array_like of int, optional
             Triangles; edges are derived from them when ``edges`` is not given.
         edges : (E, 2) array_like of int, optional
-            Graph edges. Required when ``faces`` is None. Duplicates (in either direction) and
-            self-loops are refused.
+            Oriented graph edges, kept in the order and orientation given: edge ``k = (i, j)``
+            links ``x_i - F x_j`` in the consistency model and takes the ``k``-th per-edge
+            ``rc``. Required when ``faces`` is None. Duplicates (in either direction) and
+            self-loops are refused. Without it, the edges are the faces' sides as ``i < j``
+            pairs in lexicographic order.
         kind, level
             See :class:`Mesh`.
 
@@ -176,13 +183,12 @@ class Mesh:
                 raise FusionValueError(
                     f"mesh edges[{b}] {e[b].tolist()} duplicates edges[{a}] {e[a].tolist()}"
                 )
-            e = es[order]
             if f is not None:
                 fe = np.unique(
                     np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1),
                     axis=0,
                 )
-                known = {tuple(r) for r in e.tolist()}
+                known = {tuple(r) for r in es.tolist()}
                 missing = [tuple(r) for r in fe.tolist() if tuple(r) not in known]
                 if missing:
                     raise FusionValueError(
@@ -478,8 +484,10 @@ def ring(n: int) -> Mesh:
     Returns
     -------
     Mesh
-        ``kind="ring"``, nodes ``(cos theta, sin theta, 0)``, edges ``(i, i+1)`` and the periodic
-        edge ``(0, n-1)``.
+        ``kind="ring"``, nodes ``(cos theta, sin theta, 0)``; edge ``k`` is ``(k, k+1)`` for
+        ``k < n-1`` and the periodic edge ``n-1`` is ``(n-1, 0)``: every edge points the same way
+        around the ring (counter-clockwise), so a consistency ``F`` acts in one sense
+        everywhere and the prior is invariant under rotation of the ring.
     """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 3:
         raise FusionValueError(f"ring(n) needs an integer n >= 3; got {n!r}")
@@ -497,7 +505,10 @@ def icosphere(level: int) -> Mesh:
     ----------
     level : int
         Subdivisions, ``0 <= level <= 8``. ``N = 10 * 4**level + 2`` nodes,
-        ``E = 30 * 4**level`` edges, ``F = 20 * 4**level`` faces.
+        ``E = 30 * 4**level`` edges, ``F = 20 * 4**level`` faces. Edges are oriented
+        ``i < j`` (node order of trimesh's icosphere) and sorted lexicographically; a
+        consistency ``F`` acts as ``x_i - F x_j`` on each (the sphere has no single "around"
+        direction, so a non-identity ``F`` suits a ring or a user mesh with chosen edges).
 
     Returns
     -------

@@ -223,3 +223,57 @@ def test_Y_view_is_scipy_csc_with_fixed_pattern():
     c.observe_nodes([0], [[1.0, 2.0]], 1.0)
     assert not np.array_equal(c.data, p.data)  # copies are independent
     assert c.indices is p.indices  # ... and share the pattern
+
+
+# ---------------------------------------------------------------- eq. (4): oriented ring edges
+def _hc_equation_4(n_angles: int, F: np.ndarray) -> np.ndarray:
+    """The paper's eq. (4) written out: rows ``x_{k+1} - F x_k``, last row ``x_1 - F x_N``."""
+    n = F.shape[0]
+    hc = np.zeros((n_angles * n, n_angles * n))
+    for k in range(n_angles):
+        nxt = (k + 1) % n_angles
+        hc[k * n:(k + 1) * n, nxt * n:(nxt + 1) * n] = np.eye(n)
+        hc[k * n:(k + 1) * n, k * n:(k + 1) * n] = -F
+    return hc
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_ring_prior_with_user_F_is_equation_4_and_rotation_invariant(n):
+    rng = np.random.default_rng(3)
+    n_angles = 8
+    F = np.array([[0.8]]) if n == 1 else np.array([[0.8, 0.3], [-0.1, 0.9]])
+    rc = np.array([[1.5, 0.2], [0.2, 0.7]])[:n, :n]
+    p = AngularProfile(ring(n_angles), n=n, rc=rc, F=F)
+    y = p.prior.toarray()
+    hc = _hc_equation_4(n_angles, F)
+    w = np.kron(np.eye(n_angles), np.linalg.inv(rc))
+    np.testing.assert_allclose(y, hc.T @ w @ hc, atol=1e-12)
+    # rotating the ring by one node leaves the prior unchanged (issue: it did not, 1.28 vs 1.64)
+    perm = np.kron(np.roll(np.eye(n_angles), 1, axis=0), np.eye(n))
+    np.testing.assert_allclose(perm.T @ y @ perm, y, atol=1e-12)
+    blocks = [y[k * n:(k + 1) * n, k * n:(k + 1) * n] for k in range(n_angles)]
+    for b in blocks[1:]:
+        np.testing.assert_allclose(b, blocks[0], atol=1e-12)
+    if n == 1:
+        np.testing.assert_allclose(np.diag(y), 1 / 1.5 * (1 + 0.8**2), atol=1e-12)
+    # per-edge rc follows the ring's edge order: edge k joins k -> k+1
+    rc_e = rng.uniform(0.3, 2.0, size=n_angles)
+    pe = AngularProfile(ring(n_angles), n=n, rc=rc_e, F=F)
+    we = np.kron(np.diag(1 / rc_e), np.eye(n))
+    np.testing.assert_allclose(pe.prior.toarray(), hc.T @ we @ hc, atol=1e-12)
+
+
+def test_user_edge_order_and_orientation_are_kept():
+    r = ring(5)
+    rev = r.edges[::-1, ::-1].copy()  # same graph, every edge reversed, reverse order
+    from fusion import Mesh
+
+    m = Mesh.from_arrays(r.nodes, edges=rev)
+    assert m.edges.tolist() == rev.tolist()
+    F = np.array([[0.5]])
+    rc_e = np.arange(1.0, 6.0)
+    y = AngularProfile(m, rc=rc_e, F=F).prior.toarray()
+    hc = np.zeros((5, 5))
+    for k, (i, j) in enumerate(rev):
+        hc[k, j], hc[k, i] = 1.0, -0.5
+    np.testing.assert_allclose(y, hc.T @ np.diag(1 / rc_e) @ hc, atol=1e-12)
