@@ -32,8 +32,13 @@ from fusion.errors import FusionValueError
 
 MeshKind = Literal["ring", "icosphere", "custom"]
 
-#: Tolerance on ``| |v| - 1 |`` for mesh nodes and observed directions.
+#: Tolerance on ``| |v| - 1 |`` for mesh nodes (they define the mesh and its fingerprint, so
+#: they are taken bit for bit, never normalised).
 UNIT_TOL = 1e-6
+#: Observed and candidate viewing directions within this of unit length are normalised; the
+#: rest are refused (a 4-decimal ``[0, -0.7071, 0.7071]`` is accepted, a vector of norm 1.01 is
+#: a bug upstream, not a direction).
+DIRECTION_TOL = 1e-3
 #: Barycentric coordinates down to ``-BARY_TOL`` still count as inside a triangle.
 BARY_TOL = 1e-9
 
@@ -44,15 +49,21 @@ def _readonly(a: NDArray) -> NDArray:
     return a
 
 
-def check_directions(directions: ArrayLike, name: str = "directions") -> NDArray[np.float64]:
-    """Validate a batch of unit vectors.
+def check_directions(
+    directions: ArrayLike, name: str = "directions", *, normalize: bool = True
+) -> NDArray[np.float64]:
+    """Validate a batch of viewing directions; the one rule for every entry point of fusion.
 
     Parameters
     ----------
     directions : (m, 3) or (3,) array_like
-        Unit vectors.
+        Viewing directions (unit vectors). One direction may be given as ``(3,)``.
     name : str
         Name used in error messages.
+    normalize : bool
+        True (observed / candidate directions): a vector whose norm is within
+        :data:`DIRECTION_TOL` of 1 is divided by its norm, others are refused. False (mesh
+        nodes): the norm must be 1 within :data:`UNIT_TOL` and the values are kept as given.
 
     Returns
     -------
@@ -62,26 +73,31 @@ def check_directions(directions: ArrayLike, name: str = "directions") -> NDArray
     Raises
     ------
     FusionValueError
-        Wrong shape, a non-finite entry, or a vector whose norm differs from 1 by more than
-        :data:`UNIT_TOL` (the message names the first offending index and its value).
+        Wrong shape, a non-finite entry, or a vector too far from unit length (the message names
+        the first offending index, its value and its norm).
     """
     d = np.array(directions, dtype=np.float64, copy=True)
     if d.ndim == 1:
         d = d[None, :]
     if d.ndim != 2 or d.shape[1] != 3:
-        raise FusionValueError(f"{name} must have shape (m, 3); got shape {np.shape(directions)}")
+        raise FusionValueError(
+            f"{name} must have shape (m, 3) or (3,); got shape {np.shape(directions)}"
+        )
     bad = ~np.isfinite(d).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FusionValueError(f"{name}[{i}] is not finite: {d[i].tolist()}")
     norms = np.linalg.norm(d, axis=1)
-    bad = np.abs(norms - 1.0) > UNIT_TOL
+    tol = DIRECTION_TOL if normalize else UNIT_TOL
+    bad = np.abs(norms - 1.0) > tol
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FusionValueError(
             f"{name}[{i}] is not a unit vector: {d[i].tolist()} has norm {norms[i]:.9g} "
-            f"(expected 1 within {UNIT_TOL:g})"
+            f"(expected 1 within {tol:g})"
         )
+    if normalize:
+        d /= norms[:, None]
     return d
 
 
@@ -135,7 +151,8 @@ class Mesh:
         Parameters
         ----------
         nodes : (N, 3) array_like
-            Unit vectors (not normalised for you: a non-unit node is an error).
+            Unit vectors within :data:`UNIT_TOL` (kept bit for bit, not normalised: a non-unit
+            node is an error; see :meth:`from_trimesh` ``normalize``).
         faces : (F, 3) array_like of int, optional
             Triangles; edges are derived from them when ``edges`` is not given.
         edges : (E, 2) array_like of int, optional
@@ -153,7 +170,7 @@ class Mesh:
             Bad shapes, non-unit or non-finite nodes, out-of-range indices, duplicate edges,
             degenerate faces, or a disconnected graph.
         """
-        p = check_directions(nodes, "mesh nodes")
+        p = check_directions(nodes, "mesh nodes", normalize=False)
         n_nodes = p.shape[0]
         if n_nodes < 3:
             raise FusionValueError(f"a mesh needs at least 3 nodes; got {n_nodes}")
@@ -289,7 +306,8 @@ class Mesh:
         Parameters
         ----------
         directions : (m, 3) array_like
-            Unit vectors in the object frame.
+            Viewing directions in the object frame; norms within :data:`DIRECTION_TOL` of 1
+            are normalised, others refused (:func:`check_directions`).
 
         Returns
         -------
@@ -309,7 +327,8 @@ class Mesh:
         Parameters
         ----------
         directions : (m, 3) array_like
-            Unit vectors in the object frame.
+            Viewing directions in the object frame; norms within :data:`DIRECTION_TOL` of 1
+            are normalised, others refused (:func:`check_directions`).
 
         Returns
         -------

@@ -134,3 +134,35 @@ def test_bad_directions_name_the_index():
         m.nearest(d)
     with pytest.raises(FusionValueError, match=r"shape \(m, 3\)"):
         m.nearest(np.zeros((4, 2)))
+
+
+def test_ring_edges_go_around_the_ring():
+    m = ring(6)
+    assert m.edges.tolist() == [[0, 1], [1, 2], [2, 3], [3, 4], [4, 5], [5, 0]]
+
+
+def test_directions_near_unit_are_normalised_the_rest_refused():
+    from fusion import AngularProfile
+    from fusion.mesh import DIRECTION_TOL, UNIT_TOL
+
+    m = icosphere(2)
+    exact = np.array([[0.0, -1.0, 1.0]]) / np.sqrt(2)
+    four_dp = np.array([[0.0, -0.7071, 0.7071]])  # norm 0.99999 (the README example)
+    a, b = AngularProfile(m), AngularProfile(m)
+    a.observe(exact, z=[3.9], R=[0.01])
+    b.observe(four_dp, z=[3.9], R=[0.01])
+    np.testing.assert_allclose(b.data, a.data, rtol=1e-9, atol=0)
+    np.testing.assert_array_equal(m.nearest(four_dp), m.nearest(exact))
+    # just inside and just outside the rule, on both sides of 1
+    for scale in (1 - 0.9 * DIRECTION_TOL, 1 + 0.9 * DIRECTION_TOL):
+        m.locate(exact * scale)
+    for scale in (1 - 1.1 * DIRECTION_TOL, 1 + 1.1 * DIRECTION_TOL):
+        d = np.concatenate([exact, exact * scale])
+        with pytest.raises(FusionValueError, match=r"directions\[1\] is not a unit vector: "
+                                                   r"\[.*\] has norm .* within 0\.001"):
+            a.observe(d, z=[1.0, 1.0], R=1.0)
+    # mesh nodes are not normalised: they must be unit within UNIT_TOL
+    nodes = m.nodes.copy()
+    nodes[3] *= 1 + 10 * UNIT_TOL
+    with pytest.raises(FusionValueError, match=r"mesh nodes\[3\] is not a unit vector"):
+        Mesh.from_arrays(nodes, faces=m.faces)
