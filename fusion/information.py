@@ -35,6 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fusion.errors import FusionValueError
+from fusion.observation import as_noise, resolve_method
 from fusion.recovery import Factor, SparseRecovery
 
 __all__ = [
@@ -149,33 +150,6 @@ def mutual_information(
     return 0.5 * (Fa.logdet() - Fb.logdet())
 
 
-def _check_noise(R: np.ndarray, m: int, r: int, name: str = "R") -> np.ndarray:
-    """Validate and expand noise to (m, r, r) symmetric positive definite."""
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape == (m,):
-        R = R[:, None, None] * np.eye(r)
-    elif R.shape == (m, r):
-        R = R[:, :, None] * np.eye(r)
-    elif R.shape != (m, r, r):
-        raise FusionValueError(
-            f"{name}: expected shape ({m},), ({m}, {r}) or ({m}, {r}, {r}), got {R.shape}"
-        )
-    if not np.all(np.isfinite(R)):
-        bad = int(np.flatnonzero(~np.isfinite(R).all(axis=(1, 2)))[0])
-        raise FusionValueError(f"{name}[{bad}]: expected finite values, got {R[bad].tolist()}")
-    asym = np.abs(R - np.swapaxes(R, 1, 2)).max(axis=(1, 2)) > 1e-12 * np.abs(R).max(axis=(1, 2))
-    if asym.any():
-        bad = int(np.flatnonzero(asym)[0])
-        raise FusionValueError(f"{name}[{bad}]: expected a symmetric matrix, got {R[bad].tolist()}")
-    ev_min = np.linalg.eigvalsh(R).min(axis=1)
-    if np.any(ev_min <= 0):
-        bad = int(np.flatnonzero(ev_min <= 0)[0])
-        raise FusionValueError(
-            f"{name}[{bad}]: expected a positive definite noise (R > 0), got {R[bad].tolist()}"
-        )
-    return R
-
-
 def information_gain(factor: Factor, idx: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Expected information gain of each candidate observation ``z = H x[idx] + v``.
 
@@ -190,8 +164,9 @@ def information_gain(factor: Factor, idx: np.ndarray, H: np.ndarray, R: np.ndarr
         State indices touched by each candidate.
     H : (m, r, k) float
         Observation matrix of each candidate, restricted to its ``idx``.
-    R : (m,), (m, r) or (m, r, r) float
-        Observation noise (scalar times identity, diagonal, or full), positive definite.
+    R : scalar, (m,), (m, r) or (m, r, r) float
+        Observation noise (scalar times identity, diagonal, or full), positive definite; the
+        shapes of :mod:`fusion.observation` (one candidate also ``(r,)`` / ``(r, r)``).
 
     Returns
     -------
@@ -209,7 +184,7 @@ def information_gain(factor: Factor, idx: np.ndarray, H: np.ndarray, R: np.ndarr
         bad = int(np.flatnonzero(~np.isfinite(H).all(axis=(1, 2)))[0])
         raise FusionValueError(f"H[{bad}]: expected finite values, got {H[bad].tolist()}")
     r = H.shape[1]
-    Rf = _check_noise(R, m, r)
+    Rf = as_noise(R, m, r)
     P = factor.covariance_blocks(idx)
     S = Rf + H @ P @ np.swapaxes(H, 1, 2)
     _, ld_s = np.linalg.slogdet(S)
@@ -269,8 +244,9 @@ def observation_gains(
         Node indices of each candidate.
     weights : (m, k) float or None
         Interpolation weights (None: all ones, i.e. nearest-node observations).
-    R : (m,), (m, n) or (m, n, n) float
-        Observation noise of each candidate.
+    R : scalar, (m,), (m, n) or (m, n, n) float
+        Observation noise of each candidate (shapes of :mod:`fusion.observation`; one
+        candidate also ``(n,)`` / ``(n, n)``).
 
     Returns
     -------
@@ -309,7 +285,7 @@ def next_best_direction(
     mesh,
     directions: np.ndarray,
     R: np.ndarray,
-    method: str = "barycentric",
+    method: str | None = None,
 ) -> tuple[int, np.ndarray]:
     """The most informative of a batch of candidate viewing directions.
 
@@ -319,12 +295,13 @@ def next_best_direction(
         Factor of the current information matrix of a profile on ``mesh``.
     mesh : fusion.mesh.Mesh
         Provides ``nearest(directions)`` and ``barycentric(directions)``.
-    directions : (m, 3) float
-        Candidate unit viewing directions (object frame).
-    R : (m,), (m, n) or (m, n, n) float
-        Observation noise of each candidate.
-    method : {"barycentric", "nearest"}
-        Observation model, as in ``AngularProfile.observe``.
+    directions : (m, 3) or (3,) float
+        Candidate viewing directions (object frame; norms within 1e-3 of 1 are normalised).
+    R : scalar, (m,), (m, n) or (m, n, n) float
+        Observation noise of each candidate (shapes of :mod:`fusion.observation`).
+    method : {"nearest", "barycentric"}, optional
+        Observation model, as in ``AngularProfile.observe``; default
+        :func:`fusion.observation.default_method` (nearest without faces, barycentric with).
 
     Returns
     -------
@@ -337,12 +314,10 @@ def next_best_direction(
         raise FusionValueError(
             f"mesh: expected {factor.size // factor.n} nodes to match the factor, got {mesh.N}"
         )
-    if method == "nearest":
+    if resolve_method(mesh, method) == "nearest":
         return next_best_view(factor, mesh.nearest(directions), None, R)
-    if method == "barycentric":
-        idx, w = mesh.barycentric(directions)
-        return next_best_view(factor, idx, w, R)
-    raise FusionValueError(f"method: expected 'barycentric' or 'nearest', got {method!r}")
+    idx, w = mesh.barycentric(directions)
+    return next_best_view(factor, idx, w, R)
 
 
 def joint_information_gain(
@@ -366,7 +341,7 @@ def joint_information_gain(
     """
     idx, H = _node_candidates(factor, nodes, weights)
     m, n, kn = H.shape
-    Rf = _check_noise(R, m, n)
+    Rf = as_noise(R, m, n)
     union, inv = np.unique(idx, return_inverse=True)
     inv = inv.reshape(idx.shape)
     Hs = np.zeros((m, n, union.size))

@@ -9,20 +9,22 @@ channels, ...). ``Y`` starts at zero (infinite uncertainty); the consistency mod
 Observation models
 ------------------
 ``"nearest"``
-    ``H`` selects the nearest node (the paper): ``z = x_i + v``.
+    ``H`` selects the nearest node (the paper): ``z = x_i + v``. The default on a mesh without
+    faces (a ring, a bare graph).
 ``"barycentric"``
     ``H`` interpolates over the containing triangle (two nodes on a ring) with barycentric
-    weights ``w``: ``z = sum_k w_k x_{i_k} + v``. The default wherever the mesh has cells.
+    weights ``w``: ``z = sum_k w_k x_{i_k} + v``. The default where the mesh has faces.
 
-``R`` is the observation noise covariance: a scalar variance (times ``I_n``), ``n`` variances, or
-an ``n x n`` matrix, per observation.
+The default and the accepted shapes of directions, ``z`` and ``R`` are those of
+:mod:`fusion.observation`, shared by every entry point (``R`` a scalar, ``(m,)``, ``(m, n)`` or
+``(m, n, n)``; one observation also as ``(n,)`` / ``(n, n)``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,9 +34,8 @@ from fusion import kernels
 from fusion.consistency import ConsistencyModel, RcScaling, as_model
 from fusion.errors import FusionValueError
 from fusion.mesh import Mesh, check_directions
+from fusion.observation import Method, as_values, noise_information, resolve_method
 from fusion.pattern import ProfilePattern, pattern_for
-
-Method = Literal["nearest", "barycentric"]
 
 
 @dataclass(frozen=True)
@@ -180,14 +181,17 @@ class AngularProfile:
 
         Parameters
         ----------
-        directions : (m, 3) array_like
-            Unit vectors from the object to the sensor, in the object frame.
+        directions : (m, 3) or (3,) array_like
+            Unit vectors from the object to the sensor, in the object frame. Norms within
+            :data:`fusion.mesh.DIRECTION_TOL` (1e-3) of 1 are normalised; others are refused.
         z : (m,) or (m, n) array_like
-            Observed values.
+            Observed values (one observation also as ``(n,)``).
         R : scalar, (m,), (m, n) or (m, n, n) array_like
-            Noise: isotropic variance, per-component variances, or full covariance.
+            Noise: isotropic variance, per-observation variance, per-component variances, or
+            full covariance (one observation also as ``(n,)`` or ``(n, n)``).
         method : {"nearest", "barycentric"}, optional
-            Observation model; barycentric wherever the mesh has cells, else nearest.
+            Observation model; default :func:`fusion.observation.default_method` (nearest on
+            a mesh without faces such as a ring, barycentric where the mesh has faces).
 
         Raises
         ------
@@ -195,15 +199,13 @@ class AngularProfile:
             Any bad value (the message names the index and value). Nothing is applied then.
         """
         d = check_directions(directions)
-        method = method or ("barycentric" if self._has_cells() else "nearest")
+        method = resolve_method(self.mesh, method)
         zz, rinv = self._check_zr(z, R, len(d))
         if method == "nearest":
             self._add_nodes(self.mesh.nearest(d), zz, rinv)
-        elif method == "barycentric":
+        else:
             cell, w = self.mesh.locate(d)
             self._add_cells(cell, w, zz, rinv)
-        else:
-            raise FusionValueError(f"method must be 'nearest' or 'barycentric'; got {method!r}")
 
     def observe_nodes(self, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
         """Fuse observations of given node states (``H`` selects node ``nodes[k]``).
@@ -262,63 +264,11 @@ class AngularProfile:
         zz, rinv = self._check_zr(z, R, len(c))
         self._add_cells(c.astype(np.int64), w, zz, rinv)
 
-    def _has_cells(self) -> bool:
-        return self.mesh.faces is not None or self.mesh.kind == "ring"
-
     def _check_zr(
         self, z: ArrayLike, R: ArrayLike, m: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Validate ``z`` and ``R``; return ``z`` (m, n) and ``R^-1`` (m, n, n)."""
-        n = self.n
-        zz = np.array(z, dtype=np.float64, copy=True)
-        if zz.ndim == 0:
-            zz = np.full(m, float(zz)) if m == 1 else zz
-        if n == 1 and zz.ndim == 1:
-            zz = zz[:, None]
-        if zz.shape != (m, n):
-            raise FusionValueError(
-                f"z must have shape ({m},)" + (f" or ({m}, {n})" if n > 1 else "")
-                + f" for {m} observations of dimension {n}; got shape {np.shape(z)}"
-            )
-        bad = ~np.isfinite(zz).all(axis=1)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise FusionValueError(f"z[{i}] is not finite: {zz[i].tolist()}")
-        rr = np.array(R, dtype=np.float64, copy=True)
-        if rr.ndim == 0:
-            rr = np.full(m, float(rr))
-        if rr.shape == (m,):
-            rr_full = rr[:, None, None] * np.eye(n)
-        elif rr.shape == (m, n):
-            rr_full = rr[:, :, None] * np.eye(n)
-        elif rr.shape == (m, n, n):
-            rr_full = rr
-        else:
-            raise FusionValueError(
-                f"R must be a scalar or have shape ({m},), ({m}, {n}) or ({m}, {n}, {n}); "
-                f"got shape {np.shape(R)}"
-            )
-        bad = ~np.isfinite(rr_full).all(axis=(1, 2))
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise FusionValueError(f"R[{i}] is not finite: {rr[i].tolist()}")
-        if n == 1:
-            low = rr_full[:, 0, 0]
-        else:
-            asym = np.abs(rr_full - np.swapaxes(rr_full, 1, 2)).max(axis=(1, 2))
-            if (asym > 1e-12 * np.abs(rr_full).max(axis=(1, 2))).any():
-                i = int(np.flatnonzero(asym > 0)[0])
-                raise FusionValueError(f"R[{i}] is not symmetric: {rr_full[i].tolist()}")
-            low = np.linalg.eigvalsh(rr_full).min(axis=1) if m else np.zeros(0)
-        bad = low <= 0
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise FusionValueError(
-                f"R[{i}] must be positive (definite); got {rr[i].tolist()}"
-            )
-        rinv = 1.0 / rr_full if n == 1 else np.linalg.inv(rr_full)
-        zz, rinv = np.ascontiguousarray(zz), np.ascontiguousarray(rinv)
-        return zz, rinv
+        """Validate ``z`` and ``R`` (:mod:`fusion.observation`); return ``z`` (m, n), ``R^-1``."""
+        return as_values(z, m, self.n), noise_information(R, m, self.n)
 
     def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
         kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)

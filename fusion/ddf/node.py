@@ -266,17 +266,21 @@ class FusionNode:
         directions: ArrayLike,
         z: ArrayLike,
         R: ArrayLike,
-        method: str = "barycentric",
+        method: str | None = None,
     ) -> None:
         """Fuse local observations of ``object_id`` (see :meth:`AngularProfile.observe`).
 
         Parameters
         ----------
-        directions : (m, 3) float
-            Unit viewing directions in the object frame.
+        directions : (m, 3) or (3,) float
+            Unit viewing directions in the object frame (norms within 1e-3 of 1 normalised).
         z : (m,) or (m, n) float
-        R : (m,) or (m, n) or (m, n, n) float
-        method : {"barycentric", "nearest"}
+            One observation also as ``(n,)``.
+        R : scalar, (m,), (m, n) or (m, n, n) float
+            One observation also as ``(n,)`` or ``(n, n)`` (:mod:`fusion.observation`).
+        method : {"nearest", "barycentric"}, optional
+            Default :func:`fusion.observation.default_method`, the same as
+            :meth:`AngularProfile.observe` (nearest without faces, barycentric with faces).
         """
         oid = self._check_object_id(object_id)
         obj = self._objects.get(oid)
