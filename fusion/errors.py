@@ -20,3 +20,7 @@ class NotObservableError(FusionError):
 
 class ProfileFileError(FusionError, OSError):
     """A profile file is truncated, corrupt, or of an unsupported format version."""
+
+
+class StrictModeError(FusionValueError):
+    """An invariant of a profile or node does not hold (:mod:`fusion.strict`)."""

@@ -142,6 +142,26 @@ class ProfilePattern:
         out.setflags(write=False)
         return out
 
+    @cached_property
+    def transpose_map(self) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
+        """Position of the transposed entry of every pattern entry, and which are diagonal.
+
+        Returns
+        -------
+        tpos : (nnz,) int64
+            ``data[tpos[k]]`` is the entry ``(c, r)`` of the entry ``k`` at ``(r, c)``.
+        is_diag : (nnz,) bool
+        """
+        size = self.mesh.N * self.n
+        rows = np.asarray(self.indices, dtype=np.int64)
+        cols = np.repeat(np.arange(size, dtype=np.int64), np.diff(self.indptr))
+        keys = cols * size + rows  # sorted: CSC with sorted row indices
+        tpos = np.searchsorted(keys, rows * size + cols)
+        is_diag = rows == cols
+        for a in (tpos, is_diag):
+            a.setflags(write=False)
+        return tpos, is_diag
+
     def csc(self, data: NDArray[np.float64]) -> csc_matrix:
         """The matrix with this pattern and ``data`` (no copy of the pattern arrays)."""
         size = self.mesh.N * self.n

@@ -36,6 +36,7 @@ from fusion.errors import FusionValueError
 from fusion.mesh import Mesh, check_directions
 from fusion.observation import Method, as_values, noise_information, resolve_method
 from fusion.pattern import ProfilePattern, pattern_for
+from fusion.strict import after_update, check_profile
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,7 @@ class AngularProfile:
         else:
             cell, w = self.mesh.locate(d)
             self._add_cells(cell, w, zz, rinv)
+        after_update(self)
 
     def observe_nodes(self, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
         """Fuse observations of given node states (``H`` selects node ``nodes[k]``).
@@ -227,6 +229,7 @@ class AngularProfile:
             )
         zz, rinv = self._check_zr(z, R, len(idx))
         self._add_nodes(idx.astype(np.int64), zz, rinv)
+        after_update(self)
 
     def observe_cells(
         self, cells: ArrayLike, weights: ArrayLike, z: ArrayLike, R: ArrayLike
@@ -263,6 +266,7 @@ class AngularProfile:
             )
         zz, rinv = self._check_zr(z, R, len(c))
         self._add_cells(c.astype(np.int64), w, zz, rinv)
+        after_update(self)
 
     def _check_zr(
         self, z: ArrayLike, R: ArrayLike, m: int
@@ -298,12 +302,14 @@ class AngularProfile:
         self._check_compatible(other)
         self.data += other.obs_data
         self.y += other.y
+        after_update(self)
 
     def subtract(self, other: AngularProfile) -> None:
         """Remove information held in common with ``other`` (its observation information)."""
         self._check_compatible(other)
         self.data -= other.obs_data
         self.y -= other.y
+        after_update(self)
 
     def add_information(self, d_data: ArrayLike, d_y: ArrayLike, sign: float = 1.0) -> None:
         """Add ``sign * (d_data, d_y)`` on the fixed pattern (validated, all or nothing).
@@ -331,6 +337,7 @@ class AngularProfile:
                 raise FusionValueError(f"{name}[{i}] is not finite: {a[i]}")
         self.data += sign * dd
         self.y += sign * dy
+        after_update(self)
 
     def subtract_information(self, d_data: ArrayLike, d_y: ArrayLike) -> None:
         """Subtract an information increment (see :meth:`add_information`)."""
@@ -376,6 +383,7 @@ class AngularProfile:
                 raise FusionValueError(f"{name} value [{i}] is not finite: {val[i]}")
         np.add.at(self.data, di, dv)
         np.add.at(self.y, yi, yv)
+        after_update(self)
 
     # ---------------------------------------------------------------- recovery
     def factor(self):
@@ -406,21 +414,14 @@ class AngularProfile:
         return Estimate(mean=mean, var=var, logdet=float(f.logdet()))
 
     def check_invariants(self, tol: float = 1e-9) -> None:
-        """Strict-mode check: ``Y`` symmetric, its diagonal non-negative, all finite.
+        """Check the strict-mode invariants now (:func:`fusion.strict.check_profile`).
+
+        Pattern, finiteness, symmetry, non-negative diagonal, and positive semi-definiteness
+        for small profiles.
 
         Raises
         ------
-        FusionValueError
-            An invariant does not hold (names the entry).
+        fusion.strict.StrictModeError
+            An invariant does not hold (names the entry); a :class:`FusionValueError`.
         """
-        if not (np.isfinite(self.data).all() and np.isfinite(self.y).all()):
-            raise FusionValueError("profile holds non-finite information")
-        y_mat = self.Y
-        asym = abs(y_mat - y_mat.T)
-        scale = max(1.0, float(np.abs(self.data).max(initial=0.0)))
-        if asym.nnz and asym.max() > tol * scale:
-            raise FusionValueError(f"Y is not symmetric: max |Y - Y^T| = {asym.max():.3g}")
-        diag = y_mat.diagonal()
-        if (diag < -tol * scale).any():
-            i = int(np.flatnonzero(diag < -tol * scale)[0])
-            raise FusionValueError(f"Y[{i}, {i}] = {diag[i]:.3g} is negative")
+        check_profile(self, tol)

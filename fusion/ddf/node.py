@@ -40,6 +40,7 @@ from fusion.ddf.wire import KIND_CHANNEL, KIND_CI, KIND_NAMES, Message, decode
 from fusion.errors import FusionValueError
 from fusion.mesh import Mesh
 from fusion.profile import AngularProfile
+from fusion.strict import StrictModeError, active, after_update
 
 _KIND_CODE = {"channel": KIND_CHANNEL, "ci": KIND_CI}
 _U32 = 2**32 - 1
@@ -47,26 +48,6 @@ _U32 = 2**32 - 1
 
 SYM_RTOL = 1e-9
 """Relative tolerance of the symmetry / non-negative-diagonal check on received values."""
-
-
-def _transpose_map(
-    indptr: NDArray, indices: NDArray, size: int
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """Position of the transposed entry of every pattern entry, and which entries are diagonal.
-
-    Returns
-    -------
-    tpos : (nnz,) int64
-    is_diag : (nnz,) bool
-    """
-    rows = np.asarray(indices, dtype=np.int64)
-    cols = np.repeat(np.arange(size, dtype=np.int64), np.diff(np.asarray(indptr)))
-    keys = cols * size + rows  # sorted: CSC with sorted row indices
-    tkeys = rows * size + cols
-    tpos = np.searchsorted(keys, tkeys)
-    if not np.array_equal(keys[np.minimum(tpos, len(keys) - 1)], tkeys):
-        raise FusionValueError("profile pattern is not structurally symmetric")
-    return tpos, rows == cols
 
 
 def _as_checked_arrays(m: Message) -> Message:
@@ -163,7 +144,7 @@ class FusionNode:
         h.update(np.ascontiguousarray(t.indices, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(t.prior_data, dtype=np.float64).tobytes())
         self._model_fp = h.digest()
-        self._tpos, self._is_diag = _transpose_map(t.indptr, t.indices, self.size)
+        self._tpos, self._is_diag = t.pattern.transpose_map
         self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
         self.retransmit_s = float(retransmit_s)
         self.ci_tol = float(ci_tol)
@@ -307,6 +288,28 @@ class FusionNode:
         obj.t_y[yi] += dy[yi]
         for st in obj.streams.values():
             st.mark_dirty(di, yi)
+        self._after_update(oid)
+
+    def _after_update(self, oid: int) -> None:
+        """Strict mode (:mod:`fusion.strict`): the profile's invariants and ``Y = prior + T``."""
+        stats = active()
+        if stats is None:
+            return
+        obj = self._objects[oid]
+        where = f"node {self.node_id}, object {oid}"
+        after_update(obj.profile, where)
+        scale = stats.tol * max(1.0, float(np.abs(obj.profile.data).max(initial=0.0)))
+        for name, have, want in (
+            ("Y", obj.profile.data, self._template.prior_data + obj.t_data),
+            ("y", obj.profile.y, obj.t_y),
+        ):
+            err = np.abs(have - want)
+            if err.size and err.max() > scale * 1e3:
+                k = int(np.argmax(err))
+                raise StrictModeError(
+                    f"{where}: {name} is not prior + tree information at entry {k}: "
+                    f"{have[k]!r} vs {want[k]!r}"
+                )
 
     def _closed(self, idx: NDArray) -> NDArray[np.int32]:
         """Sorted unique pattern entries ``idx`` together with their transposes."""
@@ -480,6 +483,7 @@ class FusionNode:
         else:
             _k.apply_ci(di, m.data_val, yi, m.y_val, st.recv_data, st.recv_y)
         st.recv_version = m.seq
+        self._after_update(oid)
         return True
 
     def _check_entries(self, m: Message, oid: int) -> None:
