@@ -79,7 +79,7 @@ def test_bad_files_give_clear_errors(tmp_path):
     nan.write_bytes(h5.read_bytes())
     with h5py.File(nan, "r+") as h:
         h["y"][3] = np.nan
-    with pytest.raises(ProfileFileError, match="key 'y' holds a non-finite value at flat index 3"):
+    with pytest.raises(ProfileFileError, match="'y' holds a non-finite value nan at flat index 3"):
         load_profile(nan)
     miss = tmp_path / "miss.h5"
     miss.write_bytes(h5.read_bytes())
@@ -91,7 +91,7 @@ def test_bad_files_give_clear_errors(tmp_path):
     pat.write_bytes(h5.read_bytes())
     with h5py.File(pat, "r+") as h:
         h["Y/indices"][0] = 5
-    with pytest.raises(ProfileFileError, match="Y/indices"):
+    with pytest.raises(ProfileFileError, match="does not match its digest"):
         load_profile(pat)
 
 
