@@ -30,6 +30,11 @@ from numpy.typing import NDArray
 _EMPTY = np.empty(0, dtype=np.int32)
 MAX_EPOCHS = 32
 """Unacknowledged epochs kept per stream before the oldest are merged (bounded memory)."""
+SEQ_WINDOW = 1024
+"""Most versions a stream runs ahead of its last acknowledged one. The sender cuts no new
+version beyond ``acked + SEQ_WINDOW`` (changes wait, marked dirty, until an ack arrives), so a
+receiver holding version ``r`` can only be sent versions up to ``r + SEQ_WINDOW``: a message
+beyond that is forged or corrupt and is dropped without touching the stream."""
 
 
 def _union(parts: list[NDArray[np.int32]]) -> NDArray[np.int32]:
@@ -96,7 +101,7 @@ class Stream:
 
     def cut_version(self) -> bool:
         """Close the current epoch of changes into a new stream version; True if one was cut."""
-        if not (self._dirty_d or self._dirty_y):
+        if not (self._dirty_d or self._dirty_y) or self.version - self.acked >= SEQ_WINDOW:
             return False
         self.version += 1
         self._epochs.append((self.version, _union(self._dirty_d), _union(self._dirty_y)))

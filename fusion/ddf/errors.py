@@ -31,3 +31,19 @@ class TopologyError(DDFError, FusionValueError):
 
 class TransportError(DDFError):
     """A transport (UDP socket) failed or timed out."""
+
+
+class AuthenticationError(DDFError):
+    """A datagram without the right HMAC-SHA256 tag (no key, wrong key, forged or corrupted)."""
+
+
+class KeyFileError(DDFError, FusionValueError):
+    """A DDF link key (file) that cannot be used: missing, not hexadecimal, too short ..."""
+
+
+class CapacityError(UnknownObjectError):
+    """A node without an object whitelist already tracks its maximum number of objects."""
+
+
+class OutOfWindowError(WireFormatError):
+    """A sequence number beyond the stream's window (ahead of anything the peer can have sent)."""

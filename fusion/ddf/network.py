@@ -10,6 +10,12 @@ The clock advances from event to event (a priority queue ordered by time, ties b
 order). Nodes are polled for their outbox every ``tick_s`` simulated seconds; delivered
 messages are applied at their arrival time. All randomness comes from the one
 ``numpy.random.Generator`` passed in, drawn in a fixed order, so a seed fixes the run.
+
+With a ``key`` (:func:`fusion.ddf.load_key`) every message travels sealed with its HMAC-SHA256
+tag (32 bytes more on the link, counted in the bandwidth) and is checked before decoding, as
+over a real radio (:mod:`fusion.ddf.auth`). :meth:`Network.inject` puts arbitrary bytes on a
+link (what anyone in radio range could send); what the receiver refuses is counted in
+:class:`NetworkStats` (``auth_refused`` before decoding, ``refused`` by the node).
 """
 
 from __future__ import annotations
@@ -22,10 +28,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fusion.ddf.errors import TopologyError
+from fusion.ddf.auth import Authenticator
+from fusion.ddf.errors import AuthenticationError, TopologyError
 from fusion.ddf.node import FusionNode
 from fusion.ddf.topology import Topology
-from fusion.errors import FusionValueError
+from fusion.errors import FusionError, FusionValueError
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,9 @@ class NetworkStats:
     queue_drops: int = 0
     bytes_sent: int = 0
     per_link_bytes: dict[tuple[int, int], int] = field(default_factory=dict)
+    injected: int = 0
+    auth_refused: int = 0
+    refused: int = 0
 
 
 class Network:
@@ -117,6 +127,8 @@ class Network:
         Per-direction overrides.
     tick_s : float
         Outbox polling period (s).
+    key : bytes, optional
+        Shared link key: authenticate every message with HMAC-SHA256 (module notes).
     """
 
     def __init__(
@@ -127,7 +139,9 @@ class Network:
         link: LinkModel | None = None,
         link_models: Mapping[tuple[int, int], LinkModel] | None = None,
         tick_s: float = 0.01,
+        key: bytes | None = None,
     ) -> None:
+        self._auth = None if key is None else Authenticator(key)
         if not (math.isfinite(tick_s) and tick_s > 0):
             raise FusionValueError(f"tick_s={tick_s}; expected a finite value > 0")
         if set(nodes) != set(topology.nodes):
@@ -224,7 +238,34 @@ class Network:
     def _poll(self) -> None:
         for v in sorted(self.nodes):
             for msg in self.nodes[v].outbox(self.now):
-                self._transmit(msg.to_bytes(), v, msg.receiver)
+                raw = msg.to_bytes()
+                self._transmit(raw if self._auth is None else self._auth.seal(raw), v,
+                               msg.receiver)
+
+    def inject(self, t: float, src: int, dst: int, data: bytes) -> None:
+        """Deliver raw ``data`` to node ``dst`` at time ``t`` as if sent over link ``src -> dst``.
+
+        No loss or delay is applied: this is traffic from a third party in radio range (tests
+        of forged or replayed datagrams). It is authenticated and decoded as any other.
+        """
+        if (src, dst) not in self._models:
+            raise TopologyError(f"inject: ({src}, {dst}) is not a link of the topology")
+        if t < self.now:
+            raise FusionValueError(f"cannot inject at t={t} < now={self.now}")
+        self.stats.injected += 1
+        self._push_delivery(float(t), src, dst, bytes(data))
+
+    def _deliver(self, d: int, data: bytes) -> None:
+        if self._auth is not None:
+            try:
+                data = self._auth.open(data)  # type: ignore[assignment]
+            except AuthenticationError:
+                self.stats.auth_refused += 1
+                return
+        try:
+            self.nodes[d].receive(data)
+        except FusionError:  # a radio does not crash on input: counted (and by the node)
+            self.stats.refused += 1
 
     # -------------------------------------------------------------------- running
     def quiet(self) -> bool:
@@ -247,7 +288,7 @@ class Network:
                     self.stats.lost += 1
                     return
                 self.stats.delivered += 1
-                self.nodes[d].receive(data)
+                self._deliver(d, data)
             else:
                 self._user_events -= 1
                 payload()  # type: ignore[operator]

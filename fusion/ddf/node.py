@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -26,10 +27,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fusion.ddf import kernels as _k
-from fusion.ddf.channel import Stream
+from fusion.ddf.channel import SEQ_WINDOW, Stream
 from fusion.ddf.ci import CIResult, ci_fuse
 from fusion.ddf.errors import (
+    CapacityError,
+    DDFError,
     MeshMismatchError,
+    OutOfWindowError,
     TopologyError,
     UnknownObjectError,
     UnknownSenderError,
@@ -45,6 +49,9 @@ from fusion.strict import StrictModeError, active, after_update
 _KIND_CODE = {"channel": KIND_CHANNEL, "ci": KIND_CI}
 _U32 = 2**32 - 1
 
+
+DEFAULT_MAX_OBJECTS = 256
+"""Objects a node without a whitelist tracks at most (each costs ``O(nnz)`` per link)."""
 
 SYM_RTOL = 1e-9
 """Relative tolerance of the symmetry / non-negative-diagonal check on received values."""
@@ -102,7 +109,12 @@ class FusionNode:
         Peers and link kinds (``"channel"`` or ``"ci"``); a plain iterable means channel links.
     objects : iterable of int, optional
         If given, the only object ids this node accepts (others raise
-        :class:`UnknownObjectError`); if None any id is tracked on first sight.
+        :class:`UnknownObjectError`); if None any id is tracked on first sight, up to
+        ``max_objects``.
+    max_objects : int
+        Without a whitelist, the most objects tracked; an observation or message that would
+        add one more raises :class:`~fusion.ddf.errors.CapacityError` (counted in
+        :attr:`refusals`). Bounds the memory a stream of forged object ids can take.
     retransmit_s : float
         Minimum time between resends of an unacknowledged version when :meth:`outbox` is
         given a clock (new versions and acks are always sent at once).
@@ -123,8 +135,11 @@ class FusionNode:
         objects: Iterable[int] | None = None,
         retransmit_s: float = 0.0,
         ci_tol: float = 1e-4,
+        max_objects: int = DEFAULT_MAX_OBJECTS,
     ) -> None:
         node_id = int(node_id)
+        if isinstance(max_objects, bool) or not isinstance(max_objects, int) or max_objects < 1:
+            raise FusionValueError(f"max_objects={max_objects!r}; expected an integer >= 1")
         if not 0 <= node_id <= _U32:
             raise FusionValueError(f"node_id={node_id} is outside uint32 [0, {_U32}]")
         if not (retransmit_s >= 0.0 and np.isfinite(retransmit_s)):
@@ -146,6 +161,11 @@ class FusionNode:
         self._model_fp = h.digest()
         self._tpos, self._is_diag = t.pattern.transpose_map
         self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
+        self.max_objects = (
+            int(max_objects) if self._objects_allowed is None else len(self._objects_allowed)
+        )
+        self.refusals: Counter[str] = Counter()
+        """Refused messages and observations, by error class name (e.g. ``CapacityError``)."""
         self.retransmit_s = float(retransmit_s)
         self.ci_tol = float(ci_tol)
         self._links: dict[int, str] = {}
@@ -219,6 +239,14 @@ class FusionNode:
             )
         return oid
 
+    def _check_capacity(self, oid: int) -> None:
+        if oid not in self._objects and len(self._objects) >= self.max_objects:
+            self.refusals["CapacityError"] += 1
+            raise CapacityError(
+                f"node {self.node_id} already tracks {len(self._objects)} objects, its maximum "
+                f"(max_objects={self.max_objects}); object {oid} refused"
+            )
+
     def _object(self, oid: int) -> _Object:
         obj = self._objects.get(oid)
         if obj is None:
@@ -264,6 +292,7 @@ class FusionNode:
             :meth:`AngularProfile.observe` (nearest without faces, barycentric with faces).
         """
         oid = self._check_object_id(object_id)
+        self._check_capacity(oid)
         obj = self._objects.get(oid)
         prof = (obj.profile if obj is not None else self._template).copy()
         prof.observe(directions, z, R, method=method)
@@ -272,6 +301,7 @@ class FusionNode:
     def observe_nodes(self, object_id: int, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
         """Fuse local observations at mesh nodes (see :meth:`AngularProfile.observe_nodes`)."""
         oid = self._check_object_id(object_id)
+        self._check_capacity(oid)
         obj = self._objects.get(oid)
         prof = (obj.profile if obj is not None else self._template).copy()
         prof.observe_nodes(nodes, z, R)
@@ -404,7 +434,21 @@ class FusionNode:
             An object id this node does not accept.
         MeshMismatchError
             Another mesh, state size or consistency model.
+        OutOfWindowError
+            A version more than :data:`~fusion.ddf.channel.SEQ_WINDOW` ahead of the one held.
+        CapacityError
+            A new object beyond ``max_objects``.
+
+        Every refusal is counted in :attr:`refusals`, by error class.
         """
+        try:
+            return self._receive(message)
+        except DDFError as e:
+            if not isinstance(e, CapacityError):  # counted where raised
+                self.refusals[type(e).__name__] += 1
+            raise
+
+    def _receive(self, message: Message | bytes | bytearray | memoryview) -> bool:
         m = (
             _as_checked_arrays(message)
             if isinstance(message, Message)
@@ -452,6 +496,11 @@ class FusionNode:
                 f"message from {m.sender} on object {oid} acknowledges version {m.ack}, but node "
                 f"{self.node_id} has only sent up to {version}"
             )
+        if m.carries_data and m.seq > recv_version + SEQ_WINDOW:
+            raise OutOfWindowError(
+                f"message from {m.sender} on object {oid} carries version {m.seq}, more than "
+                f"{SEQ_WINDOW} ahead of the {recv_version} node {self.node_id} holds: dropped"
+            )
         advance = m.carries_data and m.seq > recv_version
         if advance and m.base > recv_version:
             raise WireFormatError(
@@ -461,6 +510,8 @@ class FusionNode:
             )
         if obj is None and not m.carries_data:
             return False  # an ack for an object never seen: nothing to track
+        if obj is None:
+            self._check_capacity(oid)
         # ---- all checks passed: commit
         if obj is None:
             obj = self._object(oid)

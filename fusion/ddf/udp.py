@@ -11,10 +11,17 @@ bytes of :mod:`fusion.ddf.wire`; one larger than ``max_datagram`` is split into 
     10     2     fragment count (uint16)
     12     ...   bytes of the message
 
+With a ``key`` every datagram (fragment header and bytes) is followed by its 32-byte
+HMAC-SHA256 tag (:mod:`fusion.ddf.auth`); a datagram whose tag does not match is refused before
+its header is read, and counted in :attr:`UdpEndpoint.auth_refused`.
+
 A message with a lost fragment is simply lost (the channel filter's next message recovers it).
-Datagrams from an address that is not a registered neighbour, malformed fragments and messages
-the node rejects are counted in :attr:`UdpEndpoint.rejected` and otherwise ignored: a network
-endpoint must not crash on bad input. Loops are bounded by a wall-clock limit.
+Reassembly is bounded: incomplete messages are dropped after ``fragment_timeout_s``, and the
+bytes held for them never exceed ``max_reassembly_bytes`` (the oldest go first; a message that
+declares more fragments than fit is refused outright). Datagrams from an address that is not a
+registered neighbour, malformed fragments and messages the node rejects are counted in
+:attr:`UdpEndpoint.rejected` and otherwise ignored: a network endpoint must not crash on bad
+input. Loops are bounded by a wall-clock limit.
 """
 
 from __future__ import annotations
@@ -29,7 +36,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from fusion.ddf.errors import TransportError
+from fusion.ddf.auth import TAG_SIZE, Authenticator
+from fusion.ddf.errors import AuthenticationError, TransportError
 from fusion.ddf.node import FusionNode
 from fusion.errors import FusionError, FusionValueError
 
@@ -37,6 +45,17 @@ FRAG_MAGIC = b"APFG"
 _FRAG = struct.Struct("<4sIHH")
 _MAX_PENDING = 64
 _MAX_REJECTED = 1000
+
+
+class _Partial:
+    """The fragments of one incomplete message."""
+
+    __slots__ = ("nbytes", "parts", "t0")
+
+    def __init__(self, t0: float, parts: list[bytes | None]) -> None:
+        self.t0 = t0
+        self.parts = parts
+        self.nbytes = 0
 
 
 class UdpEndpoint:
@@ -55,6 +74,13 @@ class UdpEndpoint:
         Probability of dropping each outgoing datagram (testing retransmission over real
         sockets); needs ``rng`` when > 0.
     rng : numpy.random.Generator, optional
+    key : bytes, optional
+        Shared link key (:func:`fusion.ddf.load_key`): authenticate every datagram with
+        HMAC-SHA256 and refuse those without the right tag. None: no authentication.
+    max_reassembly_bytes : int
+        Most bytes held for incomplete fragmented messages.
+    fragment_timeout_s : float
+        Age after which an incomplete message's fragments are dropped.
     """
 
     def __init__(
@@ -66,15 +92,30 @@ class UdpEndpoint:
         max_datagram: int = 60_000,
         drop: float = 0.0,
         rng: np.random.Generator | None = None,
+        key: bytes | None = None,
+        max_reassembly_bytes: int = 32 << 20,
+        fragment_timeout_s: float = 2.0,
     ) -> None:
-        if not _FRAG.size < max_datagram <= 65_507:
-            raise FusionValueError(f"max_datagram={max_datagram}; expected ({_FRAG.size}, 65507]")
+        self._auth = None if key is None else Authenticator(key)
+        overhead = _FRAG.size + (0 if key is None else TAG_SIZE)
+        if not overhead < max_datagram <= 65_507:
+            raise FusionValueError(f"max_datagram={max_datagram}; expected ({overhead}, 65507]")
+        if not max_reassembly_bytes >= max_datagram:
+            raise FusionValueError(
+                f"max_reassembly_bytes={max_reassembly_bytes}; expected >= max_datagram "
+                f"({max_datagram})"
+            )
+        if not (np.isfinite(fragment_timeout_s) and fragment_timeout_s > 0):
+            raise FusionValueError(f"fragment_timeout_s={fragment_timeout_s}; expected > 0")
         if not 0.0 <= drop <= 1.0:
             raise FusionValueError(f"drop={drop}; expected a probability in [0, 1]")
         if drop > 0 and rng is None:
             raise FusionValueError("drop > 0 needs an rng (numpy.random.Generator)")
         self.node = node
         self.max_datagram = int(max_datagram)
+        self._chunk = self.max_datagram - overhead
+        self.max_reassembly_bytes = int(max_reassembly_bytes)
+        self.fragment_timeout_s = float(fragment_timeout_s)
         self.drop = float(drop)
         self.rng = rng
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -90,7 +131,12 @@ class UdpEndpoint:
         for pid, addr in (peers or {}).items():
             self.set_peer(pid, addr)
         self._ids = itertools.count()
-        self._partial: OrderedDict[tuple[tuple[str, int], int], list[bytes | None]] = OrderedDict()
+        # incomplete messages, oldest first: key -> (first arrival, parts, bytes held)
+        self._partial: OrderedDict[tuple[tuple[str, int], int], _Partial] = OrderedDict()
+        self._partial_bytes = 0
+        self.fragments_expired = 0
+        self.fragments_evicted = 0
+        self.auth_refused = 0
         self.sent = 0
         self.messages_sent = 0
         self.dropped = 0
@@ -130,6 +176,8 @@ class UdpEndpoint:
 
     # ------------------------------------------------------------------ sending
     def _sendto(self, datagram: bytes, addr: tuple[str, int]) -> None:
+        if self._auth is not None:
+            datagram = self._auth.seal(datagram)
         if self.drop > 0 and self.rng is not None and self.rng.random() < self.drop:
             self.dropped += 1
             return
@@ -146,7 +194,7 @@ class UdpEndpoint:
         :attr:`dropped` (datagrams dropped by ``drop`` or a full socket buffer).
         """
         msgs = self.node.outbox(time.monotonic() if now is None else now)
-        chunk = self.max_datagram - _FRAG.size
+        chunk = self._chunk
         for m in msgs:
             addr = self._peers.get(m.receiver)
             if addr is None:
@@ -155,8 +203,12 @@ class UdpEndpoint:
                 )
             raw = m.to_bytes()
             count = -(-len(raw) // chunk)
-            if count > 0xFFFF:
-                raise TransportError(f"message of {len(raw)} bytes needs {count} > 65535 fragments")
+            if count > 0xFFFF or count * chunk > self.max_reassembly_bytes:
+                raise TransportError(
+                    f"message of {len(raw)} bytes needs {count} fragments of {chunk} bytes, more "
+                    f"than 65535 or than max_reassembly_bytes={self.max_reassembly_bytes} (set "
+                    "it higher on every endpoint)"
+                )
             mid = next(self._ids) & 0xFFFFFFFF
             self.messages_sent += 1
             for k in range(count):
@@ -176,6 +228,13 @@ class UdpEndpoint:
         if addr not in self._by_addr:
             self._reject(f"datagram from unregistered address {addr[0]}:{addr[1]}")
             return
+        if self._auth is not None:
+            try:
+                data = bytes(self._auth.open(data))
+            except AuthenticationError as e:
+                self.auth_refused += 1
+                self._reject(f"datagram from {addr[0]}:{addr[1]} refused: {e}")
+                return
         if len(data) < _FRAG.size:
             self._reject(
                 f"datagram of {len(data)} bytes from {addr} is shorter than a fragment header"
@@ -185,21 +244,58 @@ class UdpEndpoint:
         if magic != FRAG_MAGIC or count == 0 or k >= count:
             self._reject(f"bad fragment header from {addr}: magic {magic!r}, index {k}/{count}")
             return
-        self._last_rx = time.monotonic()
+        now = time.monotonic()
+        self._last_rx = now
+        body = data[_FRAG.size :]
         if count == 1:
-            self._deliver(data[_FRAG.size :], addr)
+            self._deliver(body, addr)
+            return
+        self._expire(now)
+        if count * self._chunk > self.max_reassembly_bytes or len(body) > self._chunk:
+            self._reject(
+                f"fragment from {addr} of a message of {count} fragments (up to "
+                f"{count * self._chunk} bytes; reassembly holds at most "
+                f"{self.max_reassembly_bytes}) or of {len(body)} > {self._chunk} bytes"
+            )
             return
         key = (addr, mid)
-        parts = self._partial.get(key)
-        if parts is None or len(parts) != count:
-            parts = [None] * count
-            self._partial[key] = parts
-            while len(self._partial) > _MAX_PENDING:
-                self._partial.popitem(last=False)
-        parts[k] = data[_FRAG.size :]
-        if all(p is not None for p in parts):
-            del self._partial[key]
-            self._deliver(b"".join(parts), addr)  # type: ignore[arg-type]
+        part = self._partial.get(key)
+        if part is None or len(part.parts) != count:
+            if part is not None:
+                self._drop_partial(key)
+            part = _Partial(now, [None] * count)
+            self._partial[key] = part
+        old = part.parts[k]
+        part.parts[k] = body
+        grow = len(body) - (0 if old is None else len(old))
+        part.nbytes += grow
+        self._partial_bytes += grow
+        while self._partial_bytes > self.max_reassembly_bytes or len(self._partial) > _MAX_PENDING:
+            oldest = next(iter(self._partial))
+            if oldest == key:
+                break
+            self._drop_partial(oldest)
+            self.fragments_evicted += 1
+        if all(p is not None for p in part.parts):
+            self._drop_partial(key)
+            self._deliver(b"".join(part.parts), addr)  # type: ignore[arg-type]
+
+    def _drop_partial(self, key: tuple[tuple[str, int], int]) -> None:
+        part = self._partial.pop(key)
+        self._partial_bytes -= part.nbytes
+
+    def _expire(self, now: float) -> None:
+        while self._partial:
+            key, part = next(iter(self._partial.items()))
+            if now - part.t0 < self.fragment_timeout_s:
+                break
+            self._drop_partial(key)
+            self.fragments_expired += 1
+
+    @property
+    def reassembly_bytes(self) -> int:
+        """Bytes held now for incomplete fragmented messages."""
+        return self._partial_bytes
 
     def _deliver(self, raw: bytes, addr: tuple[str, int]) -> None:
         try:
