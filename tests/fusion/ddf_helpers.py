@@ -41,6 +41,40 @@ class Recorder:
         c.observe(d, z, r, method=method)
 
 
+def node_snapshot(node) -> dict:
+    """Copies of every object's profile, tree state and per-link stream state of a node."""
+    snap = {}
+    for oid in node.object_ids:
+        o = node._objects[oid]
+        snap[oid] = (
+            o.profile.data.copy(),
+            o.profile.y.copy(),
+            o.t_data.copy(),
+            o.t_y.copy(),
+            {
+                p: (s.recv_version, s.version, s.acked, s.ack_due, s.recv_data.copy())
+                for p, s in o.streams.items()
+            },
+        )
+    return snap
+
+
+def same_snapshot(s1: dict, s2: dict) -> bool:
+    """True if two :func:`node_snapshot` results are equal."""
+    if s1.keys() != s2.keys():
+        return False
+    for k in s1:
+        a, b = s1[k], s2[k]
+        if not all(np.array_equal(x, y) for x, y in zip(a[:4], b[:4], strict=True)):
+            return False
+        if a[4].keys() != b[4].keys():
+            return False
+        for p in a[4]:
+            if a[4][p][:4] != b[4][p][:4] or not np.array_equal(a[4][p][4], b[4][p][4]):
+                return False
+    return True
+
+
 def udp_peer_main(conn, spec: dict) -> None:
     """Child-process side of the UDP test: one node, its observations, exchange until quiet.
 

@@ -30,7 +30,7 @@ from fusion.ddf.wire import Message, encode
 from fusion.errors import FusionError
 from fusion.mesh import ring
 from fusion.profile import AngularProfile
-from tests.fusion.ddf_helpers import random_obs
+from tests.fusion.ddf_helpers import node_snapshot, random_obs, same_snapshot
 
 KEY = bytes(range(32))
 _FRAG = struct.Struct("<4sIHH")
@@ -38,6 +38,18 @@ _FRAG = struct.Struct("<4sIHH")
 
 def _pair(mesh, **kw):
     return FusionNode(0, mesh, neighbours=[1], **kw), FusionNode(1, mesh, neighbours=[0], **kw)
+
+
+def _observed_pair(mesh, oid, seed, m, **kw):
+    """Two linked nodes with ``m`` random observations each of ``oid``, and the central profile."""
+    a, b = _pair(mesh, **kw)
+    central = AngularProfile(mesh)
+    rng = np.random.default_rng(seed)
+    for node in (a, b):
+        d, z, r = random_obs(rng, m)
+        node.observe(oid, d, z, r)
+        central.observe(d, z, r)
+    return a, b, central, rng
 
 
 def _exchange(a, b, rounds=30):
@@ -54,31 +66,6 @@ def _genuine(mesh) -> Message:
     b = FusionNode(1, mesh, neighbours=[0])
     b.observe_nodes(9, [0, 1], [1.0, 2.0], 0.5)
     return b.outbox()[0]
-
-
-def _state(node):
-    out = {}
-    for oid in node.object_ids:
-        obj = node._objects[oid]
-        out[oid] = (obj.profile.data.copy(), obj.profile.y.copy(), obj.t_data.copy(),
-                    {p: (s.version, s.acked, s.recv_version, s.recv_data.copy())
-                     for p, s in obj.streams.items()})
-    return out
-
-
-def _same_state(s1, s2) -> bool:
-    if s1.keys() != s2.keys():
-        return False
-    for k in s1:
-        a, b = s1[k], s2[k]
-        if not all(np.array_equal(x, y) for x, y in zip(a[:3], b[:3], strict=True)):
-            return False
-        if a[3].keys() != b[3].keys():
-            return False
-        for p in a[3]:
-            if a[3][p][:3] != b[3][p][:3] or not np.array_equal(a[3][p][3], b[3][p][3]):
-                return False
-    return True
 
 
 # ------------------------------------------------------------------ bounded object set
@@ -109,23 +96,17 @@ def test_default_object_set_is_bounded_and_refusals_counted():
 # ------------------------------------------------------------------ sequence window
 def test_seq_2_pow_32_minus_1_is_dropped_and_the_nodes_converge():
     mesh = ring(16)
-    a, b = _pair(mesh)
-    central = AngularProfile(mesh)
-    rng = np.random.default_rng(5)
-    for node in (a, b):
-        d, z, r = random_obs(rng, 6)
-        node.observe(3, d, z, r)
-        central.observe(d, z, r)
+    a, b, central, rng = _observed_pair(mesh, 3, seed=5, m=6)
     _exchange(a, b)
     forged = dataclasses.replace(
         b.outbox()[0] if b.has_pending() else _genuine(mesh), object_id=3, seq=2**32 - 1,
         base=0, ack=0, data_idx=np.array([0], dtype=np.int32), data_val=np.array([1e6]),
         y_idx=np.array([0], dtype=np.int32), y_val=np.array([1e6]),
     )
-    before = _state(a)
+    before = node_snapshot(a)
     with pytest.raises(OutOfWindowError, match="4294967295"):
         a.receive(encode(forged))
-    assert _same_state(before, _state(a)) and a.refusals["OutOfWindowError"] == 1
+    assert same_snapshot(before, node_snapshot(a)) and a.refusals["OutOfWindowError"] == 1
     for _ in range(20):  # 20 more rounds of genuine traffic: no errors, same answer
         d, z, r = random_obs(rng, 2)
         b.observe(3, d, z, r)
@@ -222,13 +203,7 @@ def test_authenticator_refuses_wrong_key_and_tampering():
 
 def test_udp_with_a_key_converges_and_refuses_keyless_datagrams():
     mesh = ring(12)
-    a, b = _pair(mesh, retransmit_s=0.02)
-    central = AngularProfile(mesh)
-    rng = np.random.default_rng(8)
-    for node in (a, b):
-        d, z, r = random_obs(rng, 5)
-        node.observe(2, d, z, r)
-        central.observe(d, z, r)
+    a, b, central, _ = _observed_pair(mesh, 2, seed=8, m=5, retransmit_s=0.02)
     with UdpEndpoint(a, key=KEY) as ea, UdpEndpoint(b, key=KEY) as eb:
         ea.set_peer(1, eb.address)
         eb.set_peer(0, ea.address)
@@ -307,13 +282,13 @@ def test_fuzz_forged_messages_without_a_key():
             b[int(rng.integers(0, len(b)))] ^= 0xFF
             raw = bytes(b)
         counts["cases"] += 1
-        before = _state(a)
+        before = node_snapshot(a)
         try:
             a.receive(raw)
             counts["accepted"] += 1
         except FusionError:
             counts["refused"] += 1
-            counts["changed_on_refusal"] += not _same_state(before, _state(a))
+            counts["changed_on_refusal"] += not same_snapshot(before, node_snapshot(a))
         except Exception:  # what the fuzz counts
             counts["traceback"] += 1
         for obj in a._objects.values():  # what got in keeps the invariants (strict mode too)

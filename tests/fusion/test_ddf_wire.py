@@ -24,7 +24,7 @@ from fusion.ddf import (
 from fusion.ddf.wire import HEADER_SIZE
 from fusion.errors import FusionError
 from fusion.mesh import icosphere, ring
-from tests.fusion.ddf_helpers import random_obs
+from tests.fusion.ddf_helpers import node_snapshot, random_obs, same_snapshot
 
 MESH = icosphere(1)
 
@@ -40,38 +40,6 @@ def _first_message(a: FusionNode, oid=4, seed=0) -> bytes:
     a.observe(oid, d, z, r)
     (m,) = [m for m in a.outbox() if m.object_id == oid]
     return m.to_bytes()
-
-
-def _snapshot(node: FusionNode):
-    snap = {}
-    for oid in node.object_ids:
-        o = node._objects[oid]
-        snap[oid] = (
-            o.profile.data.copy(),
-            o.profile.y.copy(),
-            o.t_data.copy(),
-            o.t_y.copy(),
-            {
-                p: (s.recv_version, s.version, s.acked, s.ack_due, s.recv_data.copy())
-                for p, s in o.streams.items()
-            },
-        )
-    return snap
-
-
-def _same(s1, s2) -> bool:
-    if s1.keys() != s2.keys():
-        return False
-    for k in s1:
-        a, b = s1[k], s2[k]
-        if not all(np.array_equal(x, y) for x, y in zip(a[:4], b[:4], strict=True)):
-            return False
-        if a[4].keys() != b[4].keys():
-            return False
-        for p in a[4]:
-            if a[4][p][:4] != b[4][p][:4] or not np.array_equal(a[4][p][4], b[4][p][4]):
-                return False
-    return True
 
 
 def test_round_trip_exact():
@@ -123,9 +91,9 @@ def test_valid_message_applies_then_duplicate_is_ignored():
     a, b = _pair()
     raw = _first_message(a)
     assert b.receive(raw) is True
-    snap = _snapshot(b)
+    snap = node_snapshot(b)
     assert b.receive(raw) is False  # duplicate: stale, no change to the information
-    after = _snapshot(b)
+    after = node_snapshot(b)
     assert np.array_equal(snap[4][0], after[4][0]) and np.array_equal(snap[4][1], after[4][1])
 
 
@@ -135,14 +103,14 @@ def test_fuzz_truncated_or_corrupted_bytes_rejected_state_untouched(cut, pos, fl
     a, b = _pair()
     b.receive(_first_message(a, oid=9, seed=5))  # b holds some state already
     raw = _first_message(a, oid=4, seed=6)
-    before = _snapshot(b)
+    before = node_snapshot(b)
     truncated = raw[: cut % len(raw)]
     corrupt = bytearray(raw)
     corrupt[pos % len(raw)] ^= flip
     for bad in (truncated, bytes(corrupt)):
         with pytest.raises(WireFormatError):
             b.receive(bad)
-        assert _same(before, _snapshot(b))
+        assert same_snapshot(before, node_snapshot(b))
 
 
 def _recrc(buf: bytearray) -> bytes:
@@ -183,10 +151,10 @@ def test_crafted_valid_crc_messages_rejected(offset, fmt, value, exc, match):
     raw = _first_message(a)
     if offset == -1:  # the last data index
         offset = HEADER_SIZE + 4 * (struct.unpack_from("<I", raw, 62)[0] - 1)
-    before = _snapshot(b)
+    before = node_snapshot(b)
     with pytest.raises(exc, match=match):
         b.receive(_patched(raw, offset, fmt, value))
-    assert _same(before, _snapshot(b))
+    assert same_snapshot(before, node_snapshot(b))
     assert issubclass(exc, FusionError)
 
 
@@ -294,7 +262,7 @@ def test_asymmetric_or_negative_information_rejected():
         k = int(np.flatnonzero(rows[m.data_idx] == cols[m.data_idx])[0])
         v[k] = -1.0
 
-    before = _snapshot(b)
+    before = node_snapshot(b)
     with pytest.raises(WireFormatError, match="not symmetric at pattern entry"):
         b.receive(_with_values(raw, skew))
     with pytest.raises(WireFormatError, match="negative diagonal"):
@@ -321,7 +289,7 @@ def test_asymmetric_or_negative_information_rejected():
     )
     with pytest.raises(WireFormatError, match="without its transposed entry"):
         b.receive(lopsided.to_bytes())
-    assert _same(before, _snapshot(b))
+    assert same_snapshot(before, node_snapshot(b))
     assert b.receive(raw) is True  # the genuine message still applies
 
 
@@ -331,12 +299,12 @@ def test_fuzz_random_bytes_rejected(junk, keep_header):
     a, b = _pair()
     raw = _first_message(a)
     data = (raw[:8] + junk) if keep_header else junk
-    before = _snapshot(b)
+    before = node_snapshot(b)
     with pytest.raises(WireFormatError):
         b.receive(data)
     with pytest.raises(WireFormatError):
         decode(data)
-    assert _same(before, _snapshot(b))
+    assert same_snapshot(before, node_snapshot(b))
 
 
 def test_in_process_message_arrays_checked():
