@@ -251,11 +251,11 @@ class UdpEndpoint:
             self._deliver(body, addr)
             return
         self._expire(now)
-        if count * self._chunk > self.max_reassembly_bytes or len(body) > self._chunk:
+        # all fragments but the last have the sender's chunk size: the message's size follows
+        if k < count - 1 and count * len(body) > self.max_reassembly_bytes:
             self._reject(
-                f"fragment from {addr} of a message of {count} fragments (up to "
-                f"{count * self._chunk} bytes; reassembly holds at most "
-                f"{self.max_reassembly_bytes}) or of {len(body)} > {self._chunk} bytes"
+                f"fragment from {addr} of a message of {count} fragments of {len(body)} bytes; "
+                f"reassembly holds at most {self.max_reassembly_bytes} bytes"
             )
             return
         key = (addr, mid)
@@ -272,10 +272,14 @@ class UdpEndpoint:
         self._partial_bytes += grow
         while self._partial_bytes > self.max_reassembly_bytes or len(self._partial) > _MAX_PENDING:
             oldest = next(iter(self._partial))
-            if oldest == key:
-                break
             self._drop_partial(oldest)
             self.fragments_evicted += 1
+            if oldest == key:  # this message alone is over the limit
+                self._reject(
+                    f"message {mid} from {addr} grew past the {self.max_reassembly_bytes}-byte "
+                    "reassembly limit: dropped"
+                )
+                return
         if all(p is not None for p in part.parts):
             self._drop_partial(key)
             self._deliver(b"".join(part.parts), addr)  # type: ignore[arg-type]

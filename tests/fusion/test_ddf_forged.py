@@ -163,6 +163,15 @@ def test_udp_fragment_reassembly_is_capped_and_expires():
         attacker.sendto(_FRAG.pack(FRAG_MAGIC, 123_456, 0, 2) + body, ep.address)
         ep.poll(0.2)
         assert ep.fragments_expired > 0 and ep.reassembly_bytes == len(body)
+    with UdpEndpoint(node, max_datagram=1400, max_reassembly_bytes=48 * 1024) as ep:
+        ep.set_peer(1, attacker.getsockname())
+        # declares 30 x 1386 bytes (fits), but its last fragment is 60 kB: over the limit
+        attacker.sendto(_FRAG.pack(FRAG_MAGIC, 5, 0, 30) + body, ep.address)
+        attacker.sendto(_FRAG.pack(FRAG_MAGIC, 5, 29, 30) + bytes(60_000), ep.address)
+        time.sleep(0.05)
+        while ep.poll(0.05):
+            pass
+        assert ep.reassembly_bytes == 0 and "grew past" in ep.rejected[-1]
     attacker.close()
     assert node.object_ids == []
 
