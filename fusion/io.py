@@ -47,6 +47,7 @@ with a message saying so: re-save them with the version that wrote them.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import re
@@ -191,25 +192,31 @@ def save_profile(
     except TypeError as exc:
         raise ProfileFileError(f"{path}: profile metadata is not JSON-serialisable: {exc}") from exc
     arrays = {k: _stored(v) for k, v in _values(profile, estimate).items()}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        if suffix == ".npz":
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-        else:
-            import h5py
+    buf = io.BytesIO()  # built in memory: a full disk is then an OSError of a plain write
+    if suffix == ".npz":
+        np.savez_compressed(buf, **arrays)
+    else:
+        import h5py
 
-            with h5py.File(tmp, "w") as h:
-                for k, v in arrays.items():
-                    checked = v.ndim > 0 and v.size > 0
-                    h.create_dataset(
-                        k, data=v, fletcher32=checked, chunks=True if checked else None
-                    )
+        with h5py.File(buf, "w") as h:
+            for k, v in arrays.items():
+                checked = v.ndim > 0 and v.size > 0
+                h.create_dataset(
+                    k, data=v, fletcher32=checked, chunks=True if checked else None
+                )
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buf.getbuffer())
         os.replace(tmp, path)
+    except OSError as exc:
+        raise ProfileFileError(
+            f"{path}: cannot write profile file: {exc.strerror or _one_line(exc)}"
+        ) from exc
     finally:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
 
@@ -279,6 +286,7 @@ class _H5:
         self.path = path
         self.h = h5py.File(path, "r")
         self.ds: dict[str, Any] = {}
+        self._seen = 0
         try:
             self._walk(self.h, "", 0)
         except BaseException:
@@ -290,7 +298,8 @@ class _H5:
 
         for name in group:
             key = prefix + name
-            if len(self.ds) >= self.MAX_OBJECTS or depth > 2:
+            self._seen += 1
+            if self._seen > self.MAX_OBJECTS or depth > 2:
                 raise ProfileFileError(f"{self.path}: unexpected HDF5 object {key!r}")
             link = group.get(name, getlink=True)
             if not isinstance(link, h5py.HardLink):

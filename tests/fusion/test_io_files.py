@@ -263,3 +263,33 @@ def test_fuzz_corrupted_profile_files_never_load_wrong(tmp_path):
     assert counts["traceback"] == 0, tracebacks[:5]
     assert counts["altered"] == 0, counts
     assert counts["refused"] > counts["cases"] // 2  # the fuzz does reach the checks
+
+
+@pytest.mark.slow  # two fresh interpreters importing numpy, scipy and numba
+def test_a_full_disk_is_one_error_and_leaves_no_temporary_file(tmp_path):
+    import resource
+    import subprocess
+    import sys
+
+    script = (
+        "import sys\n"
+        "from fusion import AngularProfile, ProfileFileError, icosphere\n"
+        "from fusion.io import save_profile\n"
+        "try:\n"
+        "    save_profile(sys.argv[1], AngularProfile(icosphere(4)))\n"
+        "except ProfileFileError as e:\n"
+        "    print(e); sys.exit(2)\n"
+    )
+
+    def limit():  # 64 kB of file size, as `ulimit -f 64`
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+    for name in ("p.h5", "p.npz"):
+        out = subprocess.run(
+            [sys.executable, "-c", script, str(tmp_path / name)], preexec_fn=limit,
+            capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[2],
+        )
+        assert out.returncode == 2, out.stderr
+        assert f"{name}: cannot write profile file: File too large" in out.stdout
+        assert "Traceback" not in out.stderr
+    assert list(tmp_path.iterdir()) == []
