@@ -31,8 +31,9 @@ key                        shape, type  meaning
 
 State index ``node * n + component``; ``nnz = n^2 (N + 2E)``. Text is stored as fixed-length
 UTF-8 bytes (``|S``), integers as any integer dtype, floats as float64. In HDF5 every
-non-empty array dataset also carries the fletcher32 checksum filter. Files are written
-atomically (temporary file, then rename).
+non-empty array dataset also carries the fletcher32 checksum filter. Files are built in memory,
+then written atomically (a temporary ``NAME.*.tmp`` beside it, then rename), with the mode the
+umask gives; a write that fails (full disk) raises :class:`ProfileFileError` and leaves nothing.
 
 Reading (:func:`load_profile`) refuses, with one :class:`~fusion.errors.ProfileFileError`
 line naming the file and the key: anything that is not a regular file; a corrupt container;
@@ -51,9 +52,9 @@ import io
 import json
 import os
 import re
+import secrets
 import stat
 import struct
-import tempfile
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -207,7 +208,9 @@ def save_profile(
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        # O_EXCL with mode 0o666: a private new name, and the umask decides the mode
+        tmp = str(path.parent / f"{path.name}.{secrets.token_hex(6)}.tmp")
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         with os.fdopen(fd, "wb") as fh:
             fh.write(buf.getbuffer())
         os.replace(tmp, path)

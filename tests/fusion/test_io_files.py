@@ -293,3 +293,13 @@ def test_a_full_disk_is_one_error_and_leaves_no_temporary_file(tmp_path):
         assert f"{name}: cannot write profile file: File too large" in out.stdout
         assert "Traceback" not in out.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_profile_files_follow_the_umask(tmp_path):
+    old = os.umask(0o027)
+    try:
+        path = save_profile(tmp_path / "p.npz", P, EST)
+    finally:
+        os.umask(old)
+    assert (path.stat().st_mode & 0o777) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["p.npz"]
