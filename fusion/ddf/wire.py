@@ -26,7 +26,10 @@ Layout (version 1, little-endian, no padding)::
     end-4  4     CRC32 of every byte before it (uint32)
 
 A message of ``k`` pattern entries and ``j`` vector entries is ``74 + 12 k + 12 j`` bytes: it
-grows with the number of touched entries, never with the mesh size.
+grows with the number of touched entries, never with the mesh size. The CRC only catches
+accidents; over a link others can send on, transports given a key append a 32-byte
+HMAC-SHA256 tag to every datagram and check it before :func:`decode` sees the bytes
+(:mod:`fusion.ddf.auth`).
 
 :func:`decode` checks the framing (length, magic, version, CRC, counts, sorted indices, finite
 values). The receiving node then checks the addressing (receiver, sender, link kind), the mesh
