@@ -52,6 +52,8 @@ _U32 = 2**32 - 1
 
 DEFAULT_MAX_OBJECTS = 256
 """Objects a node without a whitelist tracks at most (each costs ``O(nnz)`` per link)."""
+DEFAULT_MAX_OBJECT_BYTES = 256 << 20
+"""Memory a node without a whitelist spends on object state at most (see ``max_object_bytes``)."""
 
 SYM_RTOL = 1e-9
 """Relative tolerance of the symmetry / non-negative-diagonal check on received values."""
@@ -115,6 +117,10 @@ class FusionNode:
         Without a whitelist, the most objects tracked; an observation or message that would
         add one more raises :class:`~fusion.ddf.errors.CapacityError` (counted in
         :attr:`refusals`). Bounds the memory a stream of forged object ids can take.
+    max_object_bytes : int
+        Without a whitelist, also at most this many bytes of object state: an object costs
+        ``8 (2 + links) (nnz + N n)`` bytes, so on a large mesh fewer than ``max_objects``
+        are tracked (at least one).
     retransmit_s : float
         Minimum time between resends of an unacknowledged version when :meth:`outbox` is
         given a clock (new versions and acks are always sent at once).
@@ -136,10 +142,13 @@ class FusionNode:
         retransmit_s: float = 0.0,
         ci_tol: float = 1e-4,
         max_objects: int = DEFAULT_MAX_OBJECTS,
+        max_object_bytes: int = DEFAULT_MAX_OBJECT_BYTES,
     ) -> None:
         node_id = int(node_id)
-        if isinstance(max_objects, bool) or not isinstance(max_objects, int) or max_objects < 1:
-            raise FusionValueError(f"max_objects={max_objects!r}; expected an integer >= 1")
+        for name, v in (("max_objects", max_objects), ("max_object_bytes", max_object_bytes)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise FusionValueError(f"{name}={v!r}; expected an integer >= 1")
+        self.max_object_bytes = int(max_object_bytes)
         if not 0 <= node_id <= _U32:
             raise FusionValueError(f"node_id={node_id} is outside uint32 [0, {_U32}]")
         if not (retransmit_s >= 0.0 and np.isfinite(retransmit_s)):
@@ -239,12 +248,25 @@ class FusionNode:
             )
         return oid
 
+    @property
+    def object_capacity(self) -> int:
+        """Objects this node may track: the whitelist's size, or the ``max_objects`` and
+        ``max_object_bytes`` bound for the current number of links."""
+        if self._objects_allowed is not None:
+            return self.max_objects
+        per_object = 8 * (2 + len(self._links)) * (self.nnz + self.size)
+        return max(1, min(self.max_objects, self.max_object_bytes // per_object))
+
     def _check_capacity(self, oid: int) -> None:
-        if oid not in self._objects and len(self._objects) >= self.max_objects:
+        if oid in self._objects:
+            return
+        cap = self.object_capacity
+        if len(self._objects) >= cap:
             self.refusals["CapacityError"] += 1
             raise CapacityError(
                 f"node {self.node_id} already tracks {len(self._objects)} objects, its maximum "
-                f"(max_objects={self.max_objects}); object {oid} refused"
+                f"(max_objects={self.max_objects}, max_object_bytes={self.max_object_bytes}: "
+                f"{cap} on this mesh); object {oid} refused"
             )
 
     def _object(self, oid: int) -> _Object:

@@ -91,6 +91,16 @@ def test_default_object_set_is_bounded_and_refusals_counted():
     with pytest.raises(CapacityError):
         small.observe_nodes(3, [0], [1.0], 1.0)
     assert small.object_ids == [1, 2]
+    # on a large mesh the memory bound is the tighter one
+    from fusion.mesh import icosphere
+
+    big = FusionNode(0, icosphere(4), neighbours=[1], max_object_bytes=4 << 20)
+    per_object = 8 * 3 * (big.nnz + big.size)
+    assert big.object_capacity == (4 << 20) // per_object < DEFAULT_MAX_OBJECTS
+    for oid in range(big.object_capacity):
+        big.observe_nodes(oid, [0], [1.0], 1.0)
+    with pytest.raises(CapacityError, match="max_object_bytes=4194304"):
+        big.observe_nodes(10_000, [0], [1.0], 1.0)
 
 
 # ------------------------------------------------------------------ sequence window
