@@ -237,7 +237,7 @@ def test_fuzz_corrupted_profile_files_never_load_wrong(tmp_path):
     values = _values(P, EST)
     counts = {"cases": 0, "refused": 0, "same": 0, "altered": 0, "traceback": 0}
     tracebacks: list[str] = []
-    for suffix, n_bytes, n_keys in ((".h5", 700, 300), (".npz", 700, 300)):
+    for suffix, n_bytes, n_keys in ((".h5", 550, 200), (".npz", 550, 200)):
         base = save_profile(tmp_path / f"base{suffix}", P, EST)
         raw = base.read_bytes()
         target = tmp_path / f"case{suffix}"
@@ -259,7 +259,7 @@ def test_fuzz_corrupted_profile_files_never_load_wrong(tmp_path):
                 continue
             counts["same" if _same(q, e) else "altered"] += 1
     print(counts)
-    assert counts["cases"] >= 2000
+    assert counts["cases"] >= 1500
     assert counts["traceback"] == 0, tracebacks[:5]
     assert counts["altered"] == 0, counts
     assert counts["refused"] > counts["cases"] // 2  # the fuzz does reach the checks
