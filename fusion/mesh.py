@@ -1,6 +1,6 @@
 """Meshes over viewing directions: the discretisation of an angular profile.
 
-A :class:`Mesh` holds unit vectors (viewing directions in the object's frame), the undirected graph
+A :class:`Mesh` holds unit vectors (viewing directions in the object's frame), the oriented graph
 edges that the consistency model links, and, for 2D profiles, the triangles used for barycentric
 observations. Constructors:
 
@@ -32,8 +32,13 @@ from fusion.errors import FusionValueError
 
 MeshKind = Literal["ring", "icosphere", "custom"]
 
-#: Tolerance on ``| |v| - 1 |`` for mesh nodes and observed directions.
+#: Tolerance on ``| |v| - 1 |`` for mesh nodes (they define the mesh and its fingerprint, so
+#: they are taken bit for bit, never normalised).
 UNIT_TOL = 1e-6
+#: Observed and candidate viewing directions within this of unit length are normalised; the
+#: rest are refused (a 4-decimal ``[0, -0.7071, 0.7071]`` is accepted, a vector of norm 1.01 is
+#: a bug upstream, not a direction).
+DIRECTION_TOL = 1e-3
 #: Barycentric coordinates down to ``-BARY_TOL`` still count as inside a triangle.
 BARY_TOL = 1e-9
 
@@ -44,15 +49,21 @@ def _readonly(a: NDArray) -> NDArray:
     return a
 
 
-def check_directions(directions: ArrayLike, name: str = "directions") -> NDArray[np.float64]:
-    """Validate a batch of unit vectors.
+def check_directions(
+    directions: ArrayLike, name: str = "directions", *, normalize: bool = True
+) -> NDArray[np.float64]:
+    """Validate a batch of viewing directions; the one rule for every entry point of fusion.
 
     Parameters
     ----------
     directions : (m, 3) or (3,) array_like
-        Unit vectors.
+        Viewing directions (unit vectors). One direction may be given as ``(3,)``.
     name : str
         Name used in error messages.
+    normalize : bool
+        True (observed / candidate directions): a vector whose norm is within
+        :data:`DIRECTION_TOL` of 1 is divided by its norm, others are refused. False (mesh
+        nodes): the norm must be 1 within :data:`UNIT_TOL` and the values are kept as given.
 
     Returns
     -------
@@ -62,26 +73,31 @@ def check_directions(directions: ArrayLike, name: str = "directions") -> NDArray
     Raises
     ------
     FusionValueError
-        Wrong shape, a non-finite entry, or a vector whose norm differs from 1 by more than
-        :data:`UNIT_TOL` (the message names the first offending index and its value).
+        Wrong shape, a non-finite entry, or a vector too far from unit length (the message names
+        the first offending index, its value and its norm).
     """
     d = np.array(directions, dtype=np.float64, copy=True)
     if d.ndim == 1:
         d = d[None, :]
     if d.ndim != 2 or d.shape[1] != 3:
-        raise FusionValueError(f"{name} must have shape (m, 3); got shape {np.shape(directions)}")
+        raise FusionValueError(
+            f"{name} must have shape (m, 3) or (3,); got shape {np.shape(directions)}"
+        )
     bad = ~np.isfinite(d).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FusionValueError(f"{name}[{i}] is not finite: {d[i].tolist()}")
     norms = np.linalg.norm(d, axis=1)
-    bad = np.abs(norms - 1.0) > UNIT_TOL
+    tol = DIRECTION_TOL if normalize else UNIT_TOL
+    bad = np.abs(norms - 1.0) > tol
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FusionValueError(
             f"{name}[{i}] is not a unit vector: {d[i].tolist()} has norm {norms[i]:.9g} "
-            f"(expected 1 within {UNIT_TOL:g})"
+            f"(expected 1 within {tol:g})"
         )
+    if normalize:
+        d /= norms[:, None]
     return d
 
 
@@ -94,7 +110,11 @@ class Mesh:
     nodes : (N, 3) float64
         Unit vectors.
     edges : (E, 2) int64
-        Undirected edges ``i < j``, sorted lexicographically, unique.
+        Oriented consistency edges, unique in either direction. Edge ``k = (i, j)`` is the
+        differential observation ``x_i - F x_j`` of the consistency model (paper eq. 4) and
+        takes the ``k``-th per-edge ``rc``. Orientation and order: around the ring for
+        :func:`ring` (``(i, i+1)``, closed by ``(N-1, 0)``); ``i < j`` in lexicographic order
+        for :func:`icosphere` and any mesh built from faces alone; as given for user edges.
     faces : (F, 3) int64 or None
         Triangles (counter-clockwise seen from outside) of a 2D mesh; ``None`` for a ring or a
         bare graph.
@@ -131,12 +151,16 @@ class Mesh:
         Parameters
         ----------
         nodes : (N, 3) array_like
-            Unit vectors (not normalised for you: a non-unit node is an error).
+            Unit vectors within :data:`UNIT_TOL` (kept bit for bit, not normalised: a non-unit
+            node is an error; see :meth:`from_trimesh` ``normalize``).
         faces : (F, 3) array_like of int, optional
             Triangles; edges are derived from them when ``edges`` is not given.
         edges : (E, 2) array_like of int, optional
-            Graph edges. Required when ``faces`` is None. Duplicates (in either direction) and
-            self-loops are refused.
+            Oriented graph edges, kept in the order and orientation given: edge ``k = (i, j)``
+            links ``x_i - F x_j`` in the consistency model and takes the ``k``-th per-edge
+            ``rc``. Required when ``faces`` is None. Duplicates (in either direction) and
+            self-loops are refused. Without it, the edges are the faces' sides as ``i < j``
+            pairs in lexicographic order.
         kind, level
             See :class:`Mesh`.
 
@@ -146,7 +170,7 @@ class Mesh:
             Bad shapes, non-unit or non-finite nodes, out-of-range indices, duplicate edges,
             degenerate faces, or a disconnected graph.
         """
-        p = check_directions(nodes, "mesh nodes")
+        p = check_directions(nodes, "mesh nodes", normalize=False)
         n_nodes = p.shape[0]
         if n_nodes < 3:
             raise FusionValueError(f"a mesh needs at least 3 nodes; got {n_nodes}")
@@ -176,13 +200,12 @@ class Mesh:
                 raise FusionValueError(
                     f"mesh edges[{b}] {e[b].tolist()} duplicates edges[{a}] {e[a].tolist()}"
                 )
-            e = es[order]
             if f is not None:
                 fe = np.unique(
                     np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1),
                     axis=0,
                 )
-                known = {tuple(r) for r in e.tolist()}
+                known = {tuple(r) for r in es.tolist()}
                 missing = [tuple(r) for r in fe.tolist() if tuple(r) not in known]
                 if missing:
                     raise FusionValueError(
@@ -283,7 +306,8 @@ class Mesh:
         Parameters
         ----------
         directions : (m, 3) array_like
-            Unit vectors in the object frame.
+            Viewing directions in the object frame; norms within :data:`DIRECTION_TOL` of 1
+            are normalised, others refused (:func:`check_directions`).
 
         Returns
         -------
@@ -303,7 +327,8 @@ class Mesh:
         Parameters
         ----------
         directions : (m, 3) array_like
-            Unit vectors in the object frame.
+            Viewing directions in the object frame; norms within :data:`DIRECTION_TOL` of 1
+            are normalised, others refused (:func:`check_directions`).
 
         Returns
         -------
@@ -478,8 +503,10 @@ def ring(n: int) -> Mesh:
     Returns
     -------
     Mesh
-        ``kind="ring"``, nodes ``(cos theta, sin theta, 0)``, edges ``(i, i+1)`` and the periodic
-        edge ``(0, n-1)``.
+        ``kind="ring"``, nodes ``(cos theta, sin theta, 0)``; edge ``k`` is ``(k, k+1)`` for
+        ``k < n-1`` and the periodic edge ``n-1`` is ``(n-1, 0)``: every edge points the same way
+        around the ring (counter-clockwise), so a consistency ``F`` acts in one sense
+        everywhere and the prior is invariant under rotation of the ring.
     """
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 3:
         raise FusionValueError(f"ring(n) needs an integer n >= 3; got {n!r}")
@@ -497,7 +524,10 @@ def icosphere(level: int) -> Mesh:
     ----------
     level : int
         Subdivisions, ``0 <= level <= 8``. ``N = 10 * 4**level + 2`` nodes,
-        ``E = 30 * 4**level`` edges, ``F = 20 * 4**level`` faces.
+        ``E = 30 * 4**level`` edges, ``F = 20 * 4**level`` faces. Edges are oriented
+        ``i < j`` (node order of trimesh's icosphere) and sorted lexicographically; a
+        consistency ``F`` acts as ``x_i - F x_j`` on each (the sphere has no single "around"
+        direction, so a non-identity ``F`` suits a ring or a user mesh with chosen edges).
 
     Returns
     -------

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -26,10 +27,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from fusion.ddf import kernels as _k
-from fusion.ddf.channel import Stream
+from fusion.ddf.channel import SEQ_WINDOW, Stream
 from fusion.ddf.ci import CIResult, ci_fuse
 from fusion.ddf.errors import (
+    CapacityError,
+    DDFError,
     MeshMismatchError,
+    OutOfWindowError,
     TopologyError,
     UnknownObjectError,
     UnknownSenderError,
@@ -40,33 +44,19 @@ from fusion.ddf.wire import KIND_CHANNEL, KIND_CI, KIND_NAMES, Message, decode
 from fusion.errors import FusionValueError
 from fusion.mesh import Mesh
 from fusion.profile import AngularProfile
+from fusion.strict import StrictModeError, active, after_update
 
 _KIND_CODE = {"channel": KIND_CHANNEL, "ci": KIND_CI}
 _U32 = 2**32 - 1
 
 
+DEFAULT_MAX_OBJECTS = 256
+"""Objects a node without a whitelist tracks at most (each costs ``O(nnz)`` per link)."""
+DEFAULT_MAX_OBJECT_BYTES = 256 << 20
+"""Memory a node without a whitelist spends on object state at most (see ``max_object_bytes``)."""
+
 SYM_RTOL = 1e-9
 """Relative tolerance of the symmetry / non-negative-diagonal check on received values."""
-
-
-def _transpose_map(
-    indptr: NDArray, indices: NDArray, size: int
-) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
-    """Position of the transposed entry of every pattern entry, and which entries are diagonal.
-
-    Returns
-    -------
-    tpos : (nnz,) int64
-    is_diag : (nnz,) bool
-    """
-    rows = np.asarray(indices, dtype=np.int64)
-    cols = np.repeat(np.arange(size, dtype=np.int64), np.diff(np.asarray(indptr)))
-    keys = cols * size + rows  # sorted: CSC with sorted row indices
-    tkeys = rows * size + cols
-    tpos = np.searchsorted(keys, tkeys)
-    if not np.array_equal(keys[np.minimum(tpos, len(keys) - 1)], tkeys):
-        raise FusionValueError("profile pattern is not structurally symmetric")
-    return tpos, rows == cols
 
 
 def _as_checked_arrays(m: Message) -> Message:
@@ -121,7 +111,16 @@ class FusionNode:
         Peers and link kinds (``"channel"`` or ``"ci"``); a plain iterable means channel links.
     objects : iterable of int, optional
         If given, the only object ids this node accepts (others raise
-        :class:`UnknownObjectError`); if None any id is tracked on first sight.
+        :class:`UnknownObjectError`); if None any id is tracked on first sight, up to
+        ``max_objects``.
+    max_objects : int
+        Without a whitelist, the most objects tracked; an observation or message that would
+        add one more raises :class:`~fusion.ddf.errors.CapacityError` (counted in
+        :attr:`refusals`). Bounds the memory a stream of forged object ids can take.
+    max_object_bytes : int
+        Without a whitelist, also at most this many bytes of object state: an object costs
+        ``8 (2 + links) (nnz + N n)`` bytes, so on a large mesh fewer than ``max_objects``
+        are tracked (at least one).
     retransmit_s : float
         Minimum time between resends of an unacknowledged version when :meth:`outbox` is
         given a clock (new versions and acks are always sent at once).
@@ -142,8 +141,14 @@ class FusionNode:
         objects: Iterable[int] | None = None,
         retransmit_s: float = 0.0,
         ci_tol: float = 1e-4,
+        max_objects: int = DEFAULT_MAX_OBJECTS,
+        max_object_bytes: int = DEFAULT_MAX_OBJECT_BYTES,
     ) -> None:
         node_id = int(node_id)
+        for name, v in (("max_objects", max_objects), ("max_object_bytes", max_object_bytes)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise FusionValueError(f"{name}={v!r}; expected an integer >= 1")
+        self.max_object_bytes = int(max_object_bytes)
         if not 0 <= node_id <= _U32:
             raise FusionValueError(f"node_id={node_id} is outside uint32 [0, {_U32}]")
         if not (retransmit_s >= 0.0 and np.isfinite(retransmit_s)):
@@ -163,8 +168,13 @@ class FusionNode:
         h.update(np.ascontiguousarray(t.indices, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(t.prior_data, dtype=np.float64).tobytes())
         self._model_fp = h.digest()
-        self._tpos, self._is_diag = _transpose_map(t.indptr, t.indices, self.size)
+        self._tpos, self._is_diag = t.pattern.transpose_map
         self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
+        self.max_objects = (
+            int(max_objects) if self._objects_allowed is None else len(self._objects_allowed)
+        )
+        self.refusals: Counter[str] = Counter()
+        """Refused messages and observations, by error class name (e.g. ``CapacityError``)."""
         self.retransmit_s = float(retransmit_s)
         self.ci_tol = float(ci_tol)
         self._links: dict[int, str] = {}
@@ -238,6 +248,27 @@ class FusionNode:
             )
         return oid
 
+    @property
+    def object_capacity(self) -> int:
+        """Objects this node may track: the whitelist's size, or the ``max_objects`` and
+        ``max_object_bytes`` bound for the current number of links."""
+        if self._objects_allowed is not None:
+            return self.max_objects
+        per_object = 8 * (2 + len(self._links)) * (self.nnz + self.size)
+        return max(1, min(self.max_objects, self.max_object_bytes // per_object))
+
+    def _check_capacity(self, oid: int) -> None:
+        if oid in self._objects:
+            return
+        cap = self.object_capacity
+        if len(self._objects) >= cap:
+            self.refusals["CapacityError"] += 1
+            raise CapacityError(
+                f"node {self.node_id} already tracks {len(self._objects)} objects, its maximum "
+                f"(max_objects={self.max_objects}, max_object_bytes={self.max_object_bytes}: "
+                f"{cap} on this mesh); object {oid} refused"
+            )
+
     def _object(self, oid: int) -> _Object:
         obj = self._objects.get(oid)
         if obj is None:
@@ -266,19 +297,24 @@ class FusionNode:
         directions: ArrayLike,
         z: ArrayLike,
         R: ArrayLike,
-        method: str = "barycentric",
+        method: str | None = None,
     ) -> None:
         """Fuse local observations of ``object_id`` (see :meth:`AngularProfile.observe`).
 
         Parameters
         ----------
-        directions : (m, 3) float
-            Unit viewing directions in the object frame.
+        directions : (m, 3) or (3,) float
+            Unit viewing directions in the object frame (norms within 1e-3 of 1 normalised).
         z : (m,) or (m, n) float
-        R : (m,) or (m, n) or (m, n, n) float
-        method : {"barycentric", "nearest"}
+            One observation also as ``(n,)``.
+        R : scalar, (m,), (m, n) or (m, n, n) float
+            One observation also as ``(n,)`` or ``(n, n)`` (:mod:`fusion.observation`).
+        method : {"nearest", "barycentric"}, optional
+            Default :func:`fusion.observation.default_method`, the same as
+            :meth:`AngularProfile.observe` (nearest without faces, barycentric with faces).
         """
         oid = self._check_object_id(object_id)
+        self._check_capacity(oid)
         obj = self._objects.get(oid)
         prof = (obj.profile if obj is not None else self._template).copy()
         prof.observe(directions, z, R, method=method)
@@ -287,6 +323,7 @@ class FusionNode:
     def observe_nodes(self, object_id: int, nodes: ArrayLike, z: ArrayLike, R: ArrayLike) -> None:
         """Fuse local observations at mesh nodes (see :meth:`AngularProfile.observe_nodes`)."""
         oid = self._check_object_id(object_id)
+        self._check_capacity(oid)
         obj = self._objects.get(oid)
         prof = (obj.profile if obj is not None else self._template).copy()
         prof.observe_nodes(nodes, z, R)
@@ -303,6 +340,28 @@ class FusionNode:
         obj.t_y[yi] += dy[yi]
         for st in obj.streams.values():
             st.mark_dirty(di, yi)
+        self._after_update(oid)
+
+    def _after_update(self, oid: int) -> None:
+        """Strict mode (:mod:`fusion.strict`): the profile's invariants and ``Y = prior + T``."""
+        stats = active()
+        if stats is None:
+            return
+        obj = self._objects[oid]
+        where = f"node {self.node_id}, object {oid}"
+        after_update(obj.profile, where)
+        scale = stats.tol * max(1.0, float(np.abs(obj.profile.data).max(initial=0.0)))
+        for name, have, want in (
+            ("Y", obj.profile.data, self._template.prior_data + obj.t_data),
+            ("y", obj.profile.y, obj.t_y),
+        ):
+            err = np.abs(have - want)
+            if err.size and err.max() > scale * 1e3:
+                k = int(np.argmax(err))
+                raise StrictModeError(
+                    f"{where}: {name} is not prior + tree information at entry {k}: "
+                    f"{have[k]!r} vs {want[k]!r}"
+                )
 
     def _closed(self, idx: NDArray) -> NDArray[np.int32]:
         """Sorted unique pattern entries ``idx`` together with their transposes."""
@@ -397,7 +456,21 @@ class FusionNode:
             An object id this node does not accept.
         MeshMismatchError
             Another mesh, state size or consistency model.
+        OutOfWindowError
+            A version more than :data:`~fusion.ddf.channel.SEQ_WINDOW` ahead of the one held.
+        CapacityError
+            A new object beyond ``max_objects``.
+
+        Every refusal is counted in :attr:`refusals`, by error class.
         """
+        try:
+            return self._receive(message)
+        except DDFError as e:
+            if not isinstance(e, CapacityError):  # counted where raised
+                self.refusals[type(e).__name__] += 1
+            raise
+
+    def _receive(self, message: Message | bytes | bytearray | memoryview) -> bool:
         m = (
             _as_checked_arrays(message)
             if isinstance(message, Message)
@@ -445,6 +518,11 @@ class FusionNode:
                 f"message from {m.sender} on object {oid} acknowledges version {m.ack}, but node "
                 f"{self.node_id} has only sent up to {version}"
             )
+        if m.carries_data and m.seq > recv_version + SEQ_WINDOW:
+            raise OutOfWindowError(
+                f"message from {m.sender} on object {oid} carries version {m.seq}, more than "
+                f"{SEQ_WINDOW} ahead of the {recv_version} node {self.node_id} holds: dropped"
+            )
         advance = m.carries_data and m.seq > recv_version
         if advance and m.base > recv_version:
             raise WireFormatError(
@@ -454,6 +532,8 @@ class FusionNode:
             )
         if obj is None and not m.carries_data:
             return False  # an ack for an object never seen: nothing to track
+        if obj is None:
+            self._check_capacity(oid)
         # ---- all checks passed: commit
         if obj is None:
             obj = self._object(oid)
@@ -476,6 +556,7 @@ class FusionNode:
         else:
             _k.apply_ci(di, m.data_val, yi, m.y_val, st.recv_data, st.recv_y)
         st.recv_version = m.seq
+        self._after_update(oid)
         return True
 
     def _check_entries(self, m: Message, oid: int) -> None:
