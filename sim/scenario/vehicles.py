@@ -60,29 +60,34 @@ def _default_kind(value: Any, kind: str) -> Any:
 # ---------------------------------------------------------------------------- missions
 
 
-class OrbitMission(SpecModel):
+class _Circling(SpecModel):
+    """Keys shared by the circling missions: what to circle, which way, how many laps."""
+
+    target: Id | None = None
+    """Id of the world object to circle (its resolved position); or give ``center``."""
+    center: Vec2 | None = None
+    """ENU point ``[x, y]`` (m) to circle; with neither ``target`` nor ``center``: the origin."""
+    direction: Direction = "cw"
+    """Turn direction seen from above."""
+    laps: PosFloat | None = None
+    """Laps after capture; None: until the scenario ends."""
+
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
+
+
+class OrbitMission(_Circling):
     """Orbit a ground point at a fixed radius, altitude and airspeed (the default mission)."""
 
     kind: Literal["orbit"] = "orbit"
     """Mission kind; may be left out."""
-    target: Id | None = None
-    """Id of the world object to orbit (its resolved position); or give ``center``."""
-    center: Vec2 | None = None
-    """ENU point ``[x, y]`` (m) to orbit; with neither ``target`` nor ``center``: the origin."""
     radius: PosFloat = 130.0
     """Ground-track radius (m)."""
     altitude: PosFloat = 131.0
     """Altitude above the origin (m)."""
     speed: PosFloat = 30.0
     """Commanded airspeed (m/s)."""
-    direction: Direction = "cw"
-    """Turn direction seen from above."""
-    laps: PosFloat | None = None
-    """Laps to fly after capture; None: until the scenario ends."""
-
-    def issues(self) -> list[Issue]:
-        """Cross-field problems of this table (key paths relative to it)."""
-        return _target_issues(self)
 
 
 class PlannedMission(SpecModel):
@@ -205,27 +210,15 @@ class ArcsMission(SpecModel):
 UavMission = Annotated[OrbitMission | ArcsMission | PlannedMission, Field(discriminator="kind")]
 
 
-class CircleMission(SpecModel):
+class CircleMission(_Circling):
     """UGV: drive a circle around a ground point (the default UGV mission)."""
 
     kind: Literal["circle"] = "circle"
     """Mission kind; may be left out."""
-    target: Id | None = None
-    """Id of the world object to circle; or give ``center``."""
-    center: Vec2 | None = None
-    """ENU point ``[x, y]`` (m) to circle; with neither: the origin."""
     radius: PosFloat = 15.0
     """Radius (m)."""
     speed: PosFloat = 3.0
     """Speed (m/s)."""
-    direction: Direction = "cw"
-    """Direction seen from above."""
-    laps: PosFloat | None = None
-    """Laps after capture; None: until the scenario ends."""
-
-    def issues(self) -> list[Issue]:
-        """Cross-field problems of this table (key paths relative to it)."""
-        return _target_issues(self)
 
 
 UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
