@@ -135,11 +135,16 @@ class RunDirectory:
         Save the images of every k-th frame of each camera (0: none).
     plots : bool
         Write the PNG plots.
+    sections : dict of str -> callable, optional
+        Extra ``summary.json`` entries, each computed when the run finishes (telemetry,
+        replay).
     """
 
     def __init__(self, out_dir: str | os.PathLike, central: CentralFusion,
-                 frames_every: int = 0, plots: bool = True) -> None:
+                 frames_every: int = 0, plots: bool = True,
+                 sections: dict[str, Any] | None = None) -> None:
         self.out = Path(out_dir)
+        self.sections = dict(sections or {})
         self.central = central
         self.frames_every = int(frames_every)
         self.plots = plots
@@ -317,6 +322,7 @@ class RunDirectory:
             },
             "plans": {v.name: v.plan for v in run.vehicles if v.plan is not None},
         }
+        summary.update({key: get() for key, get in self.sections.items()})
         write_atomic(self.out / "summary.json", _json(summary))
 
     # ------------------------------------------------------------------ pictures

@@ -11,6 +11,22 @@ from sim.outputs import CentralFusion, RunDirectory
 from sim.runner import Runner
 from sim.scenario import check_orbits, load_scenario
 from sim.scenario_orbits import planner_orbit_checker
+from sim.telemetry.encode import TelemetryRates
+from sim.telemetry.live import LiveSender
+from sim.telemetry.recorder import TLOG_NAME, TelemetryRecorder
+
+
+def telemetry_observer(scenario, out_dir: Path, mavlink: str | None = None,
+                       realtime: bool = False) -> TelemetryRecorder | None:
+    """The telemetry observer a run needs: ``out_dir/telemetry.tlog`` when
+    ``outputs.telemetry`` is on, a live stream when ``mavlink`` is given (None: neither)."""
+    out = scenario.outputs
+    if not out.telemetry and mavlink is None:
+        return None
+    r = out.telemetry_rates
+    rates = TelemetryRates(r.heartbeat_hz, r.attitude_hz, r.position_hz, r.local_hz)
+    live = LiveSender(mavlink, realtime=realtime) if mavlink is not None else None
+    return TelemetryRecorder(out_dir / TLOG_NAME if out.telemetry else None, live, rates)
 
 
 def run_scenario(
@@ -21,6 +37,8 @@ def run_scenario(
     save_frames: bool = True,
     progress: bool = False,
     frames_every: int | None = None,
+    mavlink: str | None = None,
+    realtime: bool = False,
 ) -> tuple[dict[str, Any], Path]:
     """Load, check, run and record a scenario.
 
@@ -38,6 +56,10 @@ def run_scenario(
         Show a progress bar.
     frames_every : int, optional
         Override ``outputs.frames_every`` (ignored when ``save_frames`` is False).
+    mavlink : str, optional
+        Also send the telemetry live over this pymavlink connection string.
+    realtime : bool
+        Pace the run at wall-clock speed (with ``mavlink``).
 
     Returns
     -------
@@ -60,9 +82,12 @@ def run_scenario(
         frames_every = scenario.outputs.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
+    telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
+    sections = {"telemetry": telemetry.summary} if telemetry is not None else {}
     recorder = RunDirectory(out_dir, central, frames_every=frames_every,
-                            plots=scenario.outputs.plots)
-    runner = Runner(scenario, [central, recorder],
+                            plots=scenario.outputs.plots, sections=sections)
+    observers = [central] + ([telemetry] if telemetry is not None else []) + [recorder]
+    runner = Runner(scenario, observers,
                     keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress)
     try:
         runner.run()

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, Strict, model_validator
 
 from sim.scenario_base import (
     Bool,
@@ -143,6 +143,24 @@ class Network(SpecModel):
     """Interval (s) between a node's sends on each link."""
 
 
+#: A telemetry message rate (Hz).
+RateHz = Annotated[float, Strict(), Field(gt=0, le=1000)]
+
+
+class TelemetryRates(SpecModel):
+    """MAVLink telemetry rates (Hz); the defaults are an autopilot's."""
+
+    heartbeat_hz: RateHz = 1.0
+    """HEARTBEAT (autopilot and camera), SYSTEM_TIME, HOME_POSITION, GPS_GLOBAL_ORIGIN."""
+    attitude_hz: RateHz = 10.0
+    """ATTITUDE."""
+    position_hz: RateHz = 5.0
+    """GLOBAL_POSITION_INT, GPS_RAW_INT, VFR_HUD, WIND (UAV)."""
+    local_hz: RateHz | None = None
+    """LOCAL_POSITION_NED and ATTITUDE_QUATERNION; unset: with every vehicle state (the
+    control rate), so that a replay of the log reproduces the run."""
+
+
 class Outputs(SpecModel):
     """What the run directory gets."""
 
@@ -151,4 +169,6 @@ class Outputs(SpecModel):
     plots: Bool = True
     """Write the plots (trajectory, mosaic, profile maps)."""
     telemetry: Bool = True
-    """Write the MAVLink telemetry log."""
+    """Write the MAVLink telemetry log ``telemetry.tlog``."""
+    telemetry_rates: TelemetryRates = Field(default_factory=TelemetryRates)
+    """Rates of the telemetry messages (the log and the live stream)."""

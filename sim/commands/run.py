@@ -30,7 +30,33 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="override the scenario's duration (s)")
     p.add_argument("--no-frames", action="store_true", help="do not save frame images")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_live_options(p)
     p.set_defaults(func=_run)
+
+
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """``--mavlink [CONN]`` and ``--realtime`` (run and replay)."""
+    from sim.telemetry.live import DEFAULT_CONNECTION
+
+    p.add_argument("--mavlink", nargs="?", const=DEFAULT_CONNECTION, default=None,
+                   metavar="CONN",
+                   help="send the telemetry live over a pymavlink connection string "
+                   f"(default {DEFAULT_CONNECTION}: loopback; another address only when given)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the run at wall-clock speed (for a live ground-control view)")
+
+
+def print_telemetry(summary: dict) -> None:
+    """One line on the telemetry written / sent."""
+    tel = summary.get("telemetry")
+    if not tel:
+        return
+    n = sum(tel["messages"].values())
+    where = [tel["file"]] if tel.get("file") else []
+    if tel.get("live"):
+        lv = tel["live"]
+        where.append(f"{lv['connection']}" + ("" if lv["loopback"] else " (not loopback)"))
+    print(f"telemetry: {n} MAVLink messages -> {', '.join(where)}")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -44,8 +70,10 @@ def _run(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
     summary, out = run_scenario(path, out=args.out, seed=args.seed, duration=args.duration,
                                 save_frames=not args.no_frames,
-                                progress=not args.no_progress and sys.stderr.isatty())
+                                progress=not args.no_progress and sys.stderr.isatty(),
+                                mavlink=args.mavlink, realtime=args.realtime)
     print(f"run directory: {out}")
+    print_telemetry(summary)
     print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'RMSE %':>8} {'in 2σ':>7} {'NEES':>7}")
     for name, o in summary["objects"].items():
         def fmt(v, spec):
