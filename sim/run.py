@@ -7,10 +7,11 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sim.outputs import CentralFusion, RunDirectory
+from sim.plan import check_scenario
+from sim.recording import RunDirectory
+from sim.reference import CentralFusion
 from sim.runner import Runner
-from sim.scenario import check_orbits, load_scenario
-from sim.scenario_orbits import planner_orbit_checker
+from sim.scenario import load_scenario
 from sim.telemetry.encode import TelemetryRates
 from sim.telemetry.live import LiveSender
 from sim.telemetry.recorder import TLOG_NAME, TelemetryRecorder
@@ -75,20 +76,20 @@ def run_scenario(
         updates["duration"] = duration
     if updates:
         scenario = scenario.replaced(**updates)
-    check_orbits(scenario, planner_orbit_checker, source=str(path))
-    default = Path("runs") / f"{scenario.name}-seed{scenario.seed}"
+    plan = check_scenario(scenario)
+    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
     out_dir = Path(out) if out is not None else default
     if frames_every is None:
-        frames_every = scenario.outputs.frames_every
+        frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
     telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
     sections = {"telemetry": telemetry.summary} if telemetry is not None else {}
-    recorder = RunDirectory(out_dir, central, frames_every=frames_every,
-                            plots=scenario.outputs.plots, sections=sections)
+    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots,
+                            sections=sections)
     observers = [central] + ([telemetry] if telemetry is not None else []) + [recorder]
-    runner = Runner(scenario, observers,
-                    keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress)
+    runner = Runner(plan, observers, keep_images=bool(frames_every) or plan.plots,
+                    progress=progress)
     try:
         runner.run()
     finally:

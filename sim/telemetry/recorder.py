@@ -1,7 +1,7 @@
 """The telemetry observer of a run: each vehicle's MAVLink messages into ``telemetry.tlog``
 and / or a live connection.
 
-It only receives plain data from the runner (the run's vehicles and scenario at start,
+It only receives plain data from the runner (the frozen :class:`~sim.plan.RunPlan` at start,
 states, frames and dropped pulses as they happen); the tlog timestamp of each record is the
 run's clock when it was sent (a frame's CAMERA_* messages are sent when the frame is
 developed, with the trigger timestamp inside).
@@ -41,17 +41,14 @@ class TelemetryRecorder:
         self._enc: dict[str, VehicleTelemetry] = {}
         self.now = 0.0
 
-    def on_start(self, run) -> None:
-        sc = run.scenario
-        specs = {v.id: v for v in sc.vehicles}
-        wind = tuple(float(x) for x in sc.environment.wind.velocity_enu)
-        for v in run.vehicles:
-            spec = specs[v.name]
+    def on_start(self, plan) -> None:
+        for v in plan.vehicles:
             info = VehicleInfo(v.name, int(v.node_id), v.kind, v.mount.cam_to_body,
                                v.mount.lever_arm_body,
-                               float(getattr(spec.camera, "focal_length_mm", 0.0) or 0.0),
-                               wind if v.kind == "uav" else (0.0, 0.0, 0.0))
-            self._enc[v.name] = VehicleTelemetry(info, run.frame, sc.epoch_usec, self.rates)
+                               1e3 * float(v.camera.fx) * v.camera.pixel_size_m,
+                               plan.wind_enu if v.kind == "uav" else (0.0, 0.0, 0.0))
+            self._enc[v.name] = VehicleTelemetry(info, plan.enu_frame, plan.epoch_usec,
+                                                 self.rates)
         if self.path is not None:
             self._writer = TlogWriter(self.path)
 
@@ -79,10 +76,10 @@ class TelemetryRecorder:
         if self.live is not None:
             self.live.close()
 
-    def on_finish(self, run, result) -> None:
+    def on_finish(self, result) -> None:
         self._close()
 
-    def on_abort(self, run, reason: str) -> None:
+    def on_abort(self, reason: str, sim_s: float) -> None:
         self._close()
 
     def summary(self) -> dict:
