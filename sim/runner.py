@@ -120,7 +120,8 @@ class RunResult:
 class RunObserver(Protocol):
     """What a recorder / evaluator of a run implements (stable contract).
 
-    ``on_start`` comes first, then any number of ``on_state`` / ``on_frame`` / ``on_dropped``
+    ``on_start`` comes first, then each vehicle's initial ``on_state``, then any number of
+    ``on_state`` / ``on_frame`` / ``on_dropped``
     in simulation order, then exactly one of ``on_finish`` or ``on_abort`` (``on_abort`` also
     follows an ``on_finish`` that raised).
     """
@@ -129,7 +130,8 @@ class RunObserver(Protocol):
         """The run begins: the frozen description of the run."""
 
     def on_state(self, vehicle: str, state: VehicleState) -> None:
-        """A vehicle's state after a control step."""
+        """A vehicle's state: its initial state right after ``on_start``, then its state after
+        each control step."""
 
     def on_frame(self, frame: CameraFrame) -> None:
         """A delivered, developed frame (after its observations were fused)."""
@@ -246,6 +248,10 @@ class Runner:
     poses : mapping of vehicle id -> PoseSource, optional
         Where each vehicle's poses come from (default: its simulated dynamics). A source's
         ``control_hz`` must equal the plan's.
+    triggers : mapping of vehicle id -> trigger, optional
+        A camera's trigger pulses (default: the plan's :class:`~sensors.trigger.HardwareTrigger`;
+        a replay passes the pulses of a log, :class:`sim.replay.LoggedTrigger`). The random
+        streams are drawn the same either way.
     """
 
     def __init__(
@@ -257,6 +263,7 @@ class Runner:
         pipeline: bool = True,
         processing_latency_s: float = PROCESSING_LATENCY_S,
         poses: Mapping[str, PoseSource] | None = None,
+        triggers: Mapping[str, Any] | None = None,
     ) -> None:
         if not isinstance(plan, RunPlan):
             raise SimError(f"Runner: expected a sim.plan.RunPlan (sim.plan.plan_run(scenario)), "
@@ -281,7 +288,9 @@ class Runner:
         rng_network = np.random.default_rng(seeds[2])
         self.tick = 1.0 / plan.tick_hz
         self.scene = Scene(plan.field.render_items(), plan.lighting)
-        self.vehicles = [self._vehicle(v, poses.get(v.name), rng_vehicles, rng_cameras)
+        triggers = dict(triggers or {})
+        self.vehicles = [self._vehicle(v, poses.get(v.name), rng_vehicles, rng_cameras,
+                                       triggers.get(v.name))
                          for v in plan.vehicles]
         link_models = {}
         for ln in plan.links:
@@ -293,7 +302,7 @@ class Runner:
 
     # ------------------------------------------------------------------ construction
     def _vehicle(self, vp: VehiclePlan, poses: PoseSource | None, rng_vehicles,
-                 rng_cameras) -> VehicleRun:
+                 rng_cameras, trigger=None) -> VehicleRun:
         plan = self.plan
         if poses is None:
             try:
@@ -305,8 +314,9 @@ class Runner:
             raise SimError(f"Runner: pose source of {vp.name!r} runs at {poses.control_hz} Hz, "
                            f"the plan at control_hz = {vp.control_hz}")
         rng = np.random.default_rng(rng_cameras.integers(0, 2**63))
-        trigger = HardwareTrigger(vp.trigger, vp.settings,
-                                  np.random.default_rng(rng.integers(0, 2**63)))
+        trigger_rng = np.random.default_rng(rng.integers(0, 2**63))
+        if trigger is None:
+            trigger = HardwareTrigger(vp.trigger, vp.settings, trigger_rng)
         chain = CameraChain(vp.name, vp.camera, vp.settings, trigger, self.scene,
                             list(plan.known), rng)
         fz = plan.fusion
@@ -333,6 +343,8 @@ class Runner:
             bar = tqdm(total=n_ticks, unit="tick", desc=self.plan.name, leave=False)
         loop.pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
         self._emit("on_start", self.plan)
+        for v in self.vehicles:  # the initial states (what the first frames may be posed on)
+            self._emit("on_state", v.name, v.poses.state)
         try:
             for k in range(1, n_ticks + 1):
                 t = k * self.tick

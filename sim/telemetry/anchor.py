@@ -105,8 +105,8 @@ def place(track: Track, field: LocalFrame, target_xy: tuple[float, float], t0_us
     anchor : str or (lat_deg, lon_deg), optional
         Mode (see the module); None: :func:`default_anchor`.
     """
-    ts = (track.t_pos - t0_us) * 1e-6
-    ta = (track.t_att - t0_us) * 1e-6
+    ts = (track.t_pos - t0_us) * 1e-6 + track.t_pos_res
+    ta = (track.t_att - t0_us) * 1e-6 + track.t_att_res
     lf = _log_frame(track)
     p_log = np.atleast_2d(lf.geodetic_to_enu(track.lat, track.lon, track.h))
     v_enu = track.v_ned @ NED_TO_ENU.T

@@ -12,7 +12,9 @@ heartbeat (1 Hz)           HEARTBEAT of the autopilot (fixed wing / ground rover
                            GPS_GLOBAL_ORIGIN
 attitude (10 Hz)           ATTITUDE
 position (5 Hz)            GLOBAL_POSITION_INT, GPS_RAW_INT, VFR_HUD, WIND (UAV only)
-local (every state)        LOCAL_POSITION_NED, ATTITUDE_QUATERNION (the replay round trip)
+local (every state)        LOCAL_POSITION_NED, ATTITUDE_QUATERNION and a DEBUG_FLOAT_ARRAY
+                           named ``ANGPROF_HP`` holding what their float32 fields and
+                           millisecond times round off (the replay round trip)
 per frame                  CAMERA_TRIGGER and CAMERA_FEEDBACK from the camera; a dropped
                            pulse gets both, with CAMERA_FEEDBACK flags = BADEXPOSURE
 ========================  ===================================================================
@@ -28,6 +30,7 @@ not modelled and is sent as 0.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +40,12 @@ from sim.telemetry.errors import TelemetryError
 from vehicles.frames import NED_TO_ENU, LocalFrame, matrix_to_quaternion
 from vehicles.state import VehicleState
 
+#: Name and array id of the DEBUG_FLOAT_ARRAY holding the high-precision residuals of the
+#: local group: ``[t - time_usec * 1e-6, x, y, z, vx, vy, vz, q1, q2, q3, q4, p, q, r]``, each
+#: the exact value minus what LOCAL_POSITION_NED / ATTITUDE_QUATERNION carry (float32) and
+#: ``time_usec`` (integer microseconds since boot).
+HP_NAME = "ANGPROF_HP"
+HP_ARRAY_ID = 1
 #: MAVLink ids valid for a vehicle system (255 is the usual ground station).
 MAX_SYSTEM_ID = 254
 _ARMED_AUTO = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
@@ -120,6 +129,11 @@ def _cdeg(rad: float) -> int:
 
 def _cm_s(v: float) -> int:
     return max(-32768, min(32767, round(v * 100.0)))
+
+
+def _f32(x: float) -> float:
+    """``x`` rounded to float32 (what a MAVLink float field carries)."""
+    return struct.unpack("<f", struct.pack("<f", x))[0]
 
 
 def euler_ned(r_body_to_ned: np.ndarray) -> tuple[float, float, float]:
@@ -241,6 +255,11 @@ class VehicleTelemetry:
             p, q, r = (float(v) for v in s.omega_body)
             self._pack(ap, ap.attitude_quaternion_encode(boot, qw, qx, qy, qz, p, q, r),
                        out, ts)
+            usec = round(s.t * 1e6)
+            exact = (x, y, z, vn, ve, vd, qw, qx, qy, qz, p, q, r)
+            res = [s.t - usec * 1e-6] + [v - _f32(v) for v in exact]
+            self._pack(ap, ap.debug_float_array_encode(usec, HP_NAME.encode(), HP_ARRAY_ID,
+                                                       res + [0.0] * (58 - len(res))), out, ts)
         return out
 
     # ------------------------------------------------------------------ camera

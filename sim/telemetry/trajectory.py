@@ -25,6 +25,7 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.telemetry.dialect import COMP_CAMERA, VEHICLE_TYPES, mavlink
+from sim.telemetry.encode import HP_ARRAY_ID, HP_NAME
 from sim.telemetry.errors import TelemetryLogError
 from sim.telemetry.tlog import TlogContents
 from vehicles.frames import NED_TO_ENU, LocalFrame
@@ -32,6 +33,8 @@ from vehicles.state import VehicleState
 
 #: A message whose boot time and tlog time disagree by more than this is a time jump (s).
 MAX_CLOCK_DISAGREEMENT_S = 5.0
+#: Largest |residual| accepted from an ``ANGPROF_HP`` array (beyond: not ours, ignored).
+MAX_HP_RESIDUAL = 1e-2
 #: A drop of ``time_boot_ms`` by more than this is a reboot (s).
 REBOOT_DROP_S = 5.0
 _G = 9.80665
@@ -89,6 +92,8 @@ class Track:
     kind : str
     t_pos : (n,) int64
         Position sample times (Unix us).
+    t_pos_res : (n,) float
+        What the times round off (s; from ``ANGPROF_HP`` arrays, else 0).
     lat, lon, h : (n,) float
         Geodetic position (rad, rad, m).
     v_ned : (n, 3) float
@@ -98,6 +103,7 @@ class Track:
     origin : (lat, lon, h) or None
     home : (lat, lon, h) or None
     t_att : (m,) int64
+    t_att_res : (m,) float
     q_b2n : (m, 4) float
         ``body_to_ned`` quaternions, scalar first.
     omega : (m, 3) float
@@ -124,9 +130,17 @@ class Track:
     t_att: np.ndarray
     q_b2n: np.ndarray
     omega: np.ndarray
+    t_pos_res: np.ndarray = None  # type: ignore[assignment]
+    t_att_res: np.ndarray = None  # type: ignore[assignment]
     camera: list = field(default_factory=list)
     sources: dict = field(default_factory=dict)
     skipped: Counter = field(default_factory=Counter)
+
+    def __post_init__(self) -> None:
+        if self.t_pos_res is None:
+            self.t_pos_res = np.zeros(len(self.t_pos))
+        if self.t_att_res is None:
+            self.t_att_res = np.zeros(len(self.t_att))
 
     @property
     def ground_h(self) -> float:
@@ -188,6 +202,7 @@ def extract_track(log: TlogContents, system: int) -> Track:
                                 f"(systems in the log: {sorted(list_systems(log))})")
     skipped: Counter = Counter()
     gpi, lpn, att, attq = [], [], [], []
+    hp: dict[int, tuple] = {}
     origin = home = None
     camera_trig: dict[int, int] = {}
     feedback: list[tuple[int, int, int]] = []
@@ -210,6 +225,13 @@ def extract_track(log: TlogContents, system: int) -> Track:
             elif name == "ATTITUDE_QUATERNION":
                 attq.append((ts, m.time_boot_ms, m.q1, m.q2, m.q3, m.q4, m.rollspeed,
                              m.pitchspeed, m.yawspeed))
+            elif name == "DEBUG_FLOAT_ARRAY":
+                if m.name == HP_NAME and m.array_id == HP_ARRAY_ID:
+                    d = tuple(float(v) for v in m.data[:14])
+                    if all(math.isfinite(v) and abs(v) <= MAX_HP_RESIDUAL for v in d):
+                        hp[round(m.time_usec / 1000)] = (m.time_usec, d)
+                    else:
+                        skipped["ANGPROF_HP: out of range"] += 1
             elif name == "GPS_GLOBAL_ORIGIN":
                 origin = (math.radians(m.latitude * 1e-7), math.radians(m.longitude * 1e-7),
                           m.altitude * 1e-3)
@@ -236,6 +258,24 @@ def extract_track(log: TlogContents, system: int) -> Track:
         skipped[f"{what}: not finite"] += int(np.count_nonzero(~ok))
         return [r for r, g in zip(rows, ok, strict=True) if g]
 
+    # high-precision residuals of our own logs (matched on the boot millisecond); each row
+    # gets a last column: its time's residual (s) relative to time_boot_ms
+    def refine(rows, first):
+        out = []
+        for r in rows:
+            got = hp.get(r[1])
+            if got is None:
+                out.append((*r, 0.0))
+                continue
+            usec, d = got
+            vals = [v + d[first + i] for i, v in enumerate(r[2:])]
+            out.append((r[0], r[1], *vals, (usec - r[1] * 1000) * 1e-6 + d[0]))
+        return out
+
+    lpn = refine(lpn, 1)
+    attq = refine(attq, 7)
+    gpi = [(*r, 0.0) for r in gpi]
+    att = [(*r, 0.0) for r in att]
     # positions: LOCAL_POSITION_NED with a known origin, else GLOBAL_POSITION_INT
     local_ned = None
     use_local = bool(lpn) and origin is not None
@@ -269,6 +309,7 @@ def extract_track(log: TlogContents, system: int) -> Track:
                                         "position (latitudes / longitudes out of range)")
         lat, lon, h = np.radians(arr[:, 0]), np.radians(arr[:, 1]), arr[:, 2]
     v_ned = arr[:, 3:6]
+    t_res = arr[:, 6]
     sources = {"position": "LOCAL_POSITION_NED" if use_local else "GLOBAL_POSITION_INT"}
 
     # attitude: ATTITUDE_QUATERNION, else ATTITUDE, else from the velocity
@@ -282,18 +323,21 @@ def extract_track(log: TlogContents, system: int) -> Track:
         ta[bad] = -1
         ta, (a,) = _sorted_unique(ta, [a], skipped, "attitude")
         q, omega = a[:, :4] / np.linalg.norm(a[:, :4], axis=1, keepdims=True), a[:, 4:7]
+        ta_res = a[:, 7]
         sources["attitude"] = "ATTITUDE_QUATERNION"
     else:
         rows_e = finite_rows(att, "attitude") if att else []
         ta = _clock([(r[0], r[1]) for r in rows_e], skipped)
-        a = np.array([r[2:] for r in rows_e], dtype=float).reshape(len(rows_e), 6)
+        a = np.array([r[2:] for r in rows_e], dtype=float).reshape(len(rows_e), 7)
         ta, (a,) = _sorted_unique(ta, [a], skipped, "attitude")
         if len(ta):
             q = Rotation.from_euler("ZYX", a[:, [2, 1, 0]]).as_quat(scalar_first=True)
             omega = a[:, 3:6]
+            ta_res = a[:, 6]
             sources["attitude"] = "ATTITUDE"
         else:
             ta, q, omega = _attitude_from_velocity(t, v_ned)
+            ta_res = arr[:, 6].copy()
             skipped["no attitude: from the velocity (coordinated flight)"] += 1
             sources["attitude"] = "velocity"
     camera = []
@@ -303,8 +347,10 @@ def extract_track(log: TlogContents, system: int) -> Track:
         else:
             skipped["CAMERA_FEEDBACK without CAMERA_TRIGGER"] += 1
     kind = info.kind or "uav"
+    if hp and use_local:
+        sources["precision"] = "ANGPROF_HP"
     return Track(system, kind, t, lat, lon, h, v_ned, local_ned, origin, home, ta, q, omega,
-                 camera, sources, skipped)
+                 t_res, ta_res, camera, sources, skipped)
 
 
 def _attitude_from_velocity(t_us: np.ndarray, v_ned: np.ndarray):
@@ -324,8 +370,8 @@ class Trajectory:
     """Poses of a track in the field's ENU frame, interpolated at any time.
 
     Position: cubic Hermite through the samples with their velocities (exact at the samples);
-    attitude: slerp between the samples; body rates: linear. Outside the samples the end
-    values are held.
+    attitude: slerp between the samples; body rates: linear. Before the first sample and after
+    the last, the end sample moves on at its velocity with its attitude held.
 
     Parameters
     ----------
@@ -362,12 +408,11 @@ class Trajectory:
         return float(self.t[-1])
 
     def position(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """ENU position (3,) and velocity (3,) at ``t``."""
-        if self._spline is None or t <= self.t[0]:
-            return self.p[0].copy(), (self.v[0].copy() if self._spline is None else
-                                      np.zeros(3) if t < self.t[0] else self.v[0].copy())
-        if t >= self.t[-1]:
-            return self.p[-1].copy(), (self.v[-1].copy() if t == self.t[-1] else np.zeros(3))
+        """ENU position (3,) and velocity (3,) at ``t`` (outside the samples: the end sample
+        moved on at its velocity)."""
+        if self._spline is None or t <= self.t[0] or t >= self.t[-1]:
+            i = 0 if (self._spline is None or t <= self.t[0]) else -1
+            return self.p[i] + self.v[i] * (t - self.t[i]), self.v[i].copy()
         i = int(np.searchsorted(self.t, t))
         if self.t[i] == t:
             return self.p[i].copy(), self.v[i].copy()
