@@ -34,6 +34,8 @@ class Flight:
     home_alt_m: float = 584.0
     epoch_usec: int = 1_700_000_000_000_000
     ground_s: float = 60.0
+    climb_s: float = 30.0
+    transit_s: float = 25.0
     speed: float = 20.0
     altitude: float = 100.0
     radius: float = 80.0
@@ -54,13 +56,13 @@ def _legs(f: Flight):
     """Segments ``(duration, speed, turn rate (rad/s, + right), climb (m/s), mode)`` and the
     loiter centre."""
     w = f.speed / f.radius
-    climb_s = 30.0
+    climb_s = f.climb_s
     legs = [
         (f.ground_s, 0.0, 0.0, 0.0, MODE_MANUAL),
         (5.0, f.speed, 0.0, 0.0, MODE_AUTO),
         (climb_s, f.speed, 0.0, f.altitude / climb_s, MODE_AUTO),
         (0.5 * math.pi / w, f.speed, w, 0.0, MODE_AUTO),
-        (25.0, f.speed, 0.0, 0.0, MODE_AUTO),
+        (f.transit_s, f.speed, 0.0, 0.0, MODE_AUTO),
         (2 * math.pi * f.laps / w, f.speed, w, 0.0, MODE_LOITER),
         (10.0, f.speed, 0.0, 0.0, MODE_AUTO),
         (math.pi / w, f.speed, w, 0.0, MODE_AUTO),
@@ -70,7 +72,7 @@ def _legs(f: Flight):
     ]
     # the loiter starts after take-off (north), a quarter right turn and the transit east
     y_turn = 5.0 * f.speed + climb_s * f.speed
-    x0 = f.radius + 25.0 * f.speed
+    x0 = f.radius + f.transit_s * f.speed
     y0 = y_turn + f.radius
     return legs, (x0, y0 - f.radius)
 

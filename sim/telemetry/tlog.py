@@ -27,6 +27,8 @@ _SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
 _EXTRA_V2 = mavlink.HEADER_LEN_V2 + 2
 _EXTRA_V1 = mavlink.HEADER_LEN_V1 + 2
 _SIG_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+#: Timestamps at or beyond this (us, about year 148,000) are not times: kept as -1.
+_MAX_TS = 1 << 62
 #: Smallest record (timestamp + empty MAVLink 1 frame).
 _MIN_RECORD = 8 + _EXTRA_V1
 
@@ -68,8 +70,8 @@ class TlogContents:
     ----------
     path : Path
     records : list of (int, MAVLink_message)
-        ``(tlog unix time in microseconds, message)`` in file order; bad-data and unknown
-        messages excluded.
+        ``(tlog unix time in microseconds, message)`` in file order (-1: a timestamp that is
+        not a time); bad-data and unknown messages excluded.
     skipped : Counter
         Why bytes or records were skipped: ``"garbage bytes"`` (bytes, not records),
         ``"bad CRC"``, ``"unknown message id"``, ``"undecodable frame"``, ``"truncated end"``.
@@ -143,12 +145,17 @@ def read_tlog(path: str | os.PathLike) -> TlogContents:
                     skipped["garbage bytes"] += pos - lost_at
                     lost_at = -1
                     cut = False
-                records.append((int.from_bytes(data[pos:pos + 8], "big"), msg))
+                ts = int.from_bytes(data[pos:pos + 8], "big")
+                if ts >= _MAX_TS:
+                    skipped["bad tlog timestamp"] += 1
+                    ts = -1
+                records.append((ts, msg))
                 pos = end
                 continue
             if lost_at < 0:
                 skipped[reason] += 1
-                if reason == "unknown message id":  # framing intact (no CRC to check): skip
+                # an unknown id has no CRC to check: skip it when a whole record follows it
+                if reason == "unknown message id" and _decodes(decode, data, end):
                     pos = end
                     continue
                 lost_at = pos
@@ -169,6 +176,19 @@ def read_tlog(path: str | os.PathLike) -> TlogContents:
     elif pos < n:
         skipped["truncated end"] += 1
     return out
+
+
+def _decodes(decode, data: bytes, i: int) -> bool:
+    """Whether a known, CRC-valid record starts at ``data[i]``."""
+    if i + _MIN_RECORD > len(data):
+        return i == len(data)
+    length = _frame_len(data, i + 8)
+    if not length or i + 8 + length > len(data):
+        return False
+    try:
+        return not decode(bytearray(data[i + 8:i + 8 + length])).get_type().startswith("UNKNOWN")
+    except Exception:
+        return False
 
 
 def _next_marker(data: bytes, start: int) -> int:

@@ -11,7 +11,10 @@ Time. Messages carry the autopilot's ``time_boot_ms``; the tlog carries the grou
 receive time. Each boot session of a system (a reboot restarts ``time_boot_ms``) gets its offset
 to the tlog clock as the median of ``tlog_us - boot_us``, so a few bad tlog stamps do not move
 it; a message whose two clocks disagree by more than :data:`MAX_CLOCK_DISAGREEMENT_S` is
-dropped as a time jump. Samples are then sorted on that common clock and duplicates dropped.
+dropped as a time jump. A reboot is a drop of ``time_boot_ms`` by more than
+:data:`REBOOT_DROP_S` below the last credible value (a single backward glitch also counts
+as one; its few messages are then dropped as time jumps). Samples are then sorted on that
+common clock and duplicates dropped.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ MAX_CLOCK_DISAGREEMENT_S = 5.0
 MAX_HP_RESIDUAL = 1e-2
 #: A drop of ``time_boot_ms`` by more than this is a reboot (s).
 REBOOT_DROP_S = 5.0
+#: A jump of ``time_boot_ms`` forward by more than this is not trusted as the new boot time (s).
+FORWARD_JUMP_S = 60.0
 _G = 9.80665
 
 
@@ -148,27 +153,41 @@ class Track:
         return float(self.home[2]) if self.home is not None else float(np.min(self.h))
 
 
-def _clock(stamps: list[tuple[int, int]], skipped: Counter) -> np.ndarray:
+def _clock(stamps: list[tuple[int, int]], skipped: Counter, what: str) -> np.ndarray:
     """Common-clock times (Unix us) of ``(tlog_us, boot_ms)`` pairs; -1 where rejected."""
     if not stamps:
         return np.zeros(0, dtype=np.int64)
     ts = np.array([a for a, _ in stamps], dtype=np.int64)
     boot = np.array([b for _, b in stamps], dtype=np.int64) * 1000
-    # sessions: a drop of the boot clock by more than REBOOT_DROP_S starts a new one
-    run_max = np.maximum.accumulate(boot)
+    # sessions: a drop of the boot clock by more than REBOOT_DROP_S below the last credible
+    # boot time starts a new one; a jump forward by more than FORWARD_JUMP_S is not credible
+    # (not taken as the last boot time) until the clocks say otherwise below
     new = np.zeros(len(boot), dtype=bool)
-    new[1:] = boot[1:] < run_max[:-1] - int(REBOOT_DROP_S * 1e6)
-    # the running maximum restarts at each reboot
+    drop, jump = int(REBOOT_DROP_S * 1e6), int(FORWARD_JUMP_S * 1e6)
+    last = int(boot[0])
+    for i in range(1, len(boot)):
+        b = int(boot[i])
+        if b < last - drop:
+            new[i] = True
+            last = b
+        elif b <= last + jump:
+            last = max(last, b)
     session = np.cumsum(new)
     out = np.full(len(boot), -1, dtype=np.int64)
     for s in np.unique(session):
         idx = np.flatnonzero(session == s)
-        off = int(np.median(ts[idx] - boot[idx]))
+        timed = idx[ts[idx] >= 0]
+        if len(timed) == 0:
+            skipped[f"{what}: time jump"] += len(idx)
+            continue
+        off = int(np.median(ts[timed] - boot[timed]))
         common = boot[idx] + off
-        good = np.abs(ts[idx] - common) <= int(MAX_CLOCK_DISAGREEMENT_S * 1e6)
-        skipped["time jump"] += int(np.count_nonzero(~good))
+        good = (ts[idx] >= 0) & (np.abs(ts[idx] - common)
+                                 <= int(MAX_CLOCK_DISAGREEMENT_S * 1e6))
+        skipped[f"{what}: time jump"] += int(np.count_nonzero(~good))
         out[idx[good]] = common[good]
-    skipped["reboots"] += int(np.count_nonzero(new))
+    if what == "position":  # (the attitude stream sees the same reboots)
+        skipped["reboots (boot time restarted)"] += int(np.count_nonzero(new))
     return out
 
 
@@ -253,6 +272,8 @@ def extract_track(log: TlogContents, system: int) -> Track:
         home = None
 
     def finite_rows(rows, what):
+        if not rows:
+            return []
         arr = np.array([r[2:] for r in rows], dtype=float).reshape(len(rows), -1)
         ok = np.all(np.isfinite(arr), axis=1)
         skipped[f"{what}: not finite"] += int(np.count_nonzero(~ok))
@@ -288,7 +309,7 @@ def extract_track(log: TlogContents, system: int) -> Track:
         raise TelemetryLogError(
             f"{log.path}: MAVLink system {system} has no usable position ({have}; "
             f"{len(gpi)} GLOBAL_POSITION_INT with a fix, {len(lpn)} LOCAL_POSITION_NED)")
-    t = _clock([(r[0], r[1]) for r in rows], skipped)
+    t = _clock([(r[0], r[1]) for r in rows], skipped, "position")
     arr = np.array([r[2:] for r in rows], dtype=float)
     t, (arr,) = _sorted_unique(t, [arr], skipped, "position")
     if len(t) == 0:
@@ -313,21 +334,23 @@ def extract_track(log: TlogContents, system: int) -> Track:
     sources = {"position": "LOCAL_POSITION_NED" if use_local else "GLOBAL_POSITION_INT"}
 
     # attitude: ATTITUDE_QUATERNION, else ATTITUDE, else from the velocity
-    rows_q = finite_rows(attq, "attitude") if attq else []
+    ta = np.zeros(0, dtype=np.int64)
+    rows_q = finite_rows(attq, "attitude")
     if rows_q:
-        ta = _clock([(r[0], r[1]) for r in rows_q], skipped)
+        ta = _clock([(r[0], r[1]) for r in rows_q], skipped, "attitude")
         a = np.array([r[2:] for r in rows_q], dtype=float)
         norm = np.linalg.norm(a[:, :4], axis=1)
         bad = np.abs(norm - 1.0) > 1e-3
         skipped["ATTITUDE_QUATERNION: not unit"] += int(np.count_nonzero(bad))
         ta[bad] = -1
         ta, (a,) = _sorted_unique(ta, [a], skipped, "attitude")
-        q, omega = a[:, :4] / np.linalg.norm(a[:, :4], axis=1, keepdims=True), a[:, 4:7]
-        ta_res = a[:, 7]
-        sources["attitude"] = "ATTITUDE_QUATERNION"
-    else:
-        rows_e = finite_rows(att, "attitude") if att else []
-        ta = _clock([(r[0], r[1]) for r in rows_e], skipped)
+        if len(ta):
+            q, omega = a[:, :4] / np.linalg.norm(a[:, :4], axis=1, keepdims=True), a[:, 4:7]
+            ta_res = a[:, 7]
+            sources["attitude"] = "ATTITUDE_QUATERNION"
+    if not len(ta):
+        rows_e = finite_rows(att, "attitude")
+        ta = _clock([(r[0], r[1]) for r in rows_e], skipped, "attitude")
         a = np.array([r[2:] for r in rows_e], dtype=float).reshape(len(rows_e), 7)
         ta, (a,) = _sorted_unique(ta, [a], skipped, "attitude")
         if len(ta):
@@ -335,11 +358,11 @@ def extract_track(log: TlogContents, system: int) -> Track:
             omega = a[:, 3:6]
             ta_res = a[:, 6]
             sources["attitude"] = "ATTITUDE"
-        else:
-            ta, q, omega = _attitude_from_velocity(t, v_ned)
-            ta_res = arr[:, 6].copy()
-            skipped["no attitude: from the velocity (coordinated flight)"] += 1
-            sources["attitude"] = "velocity"
+    if not len(ta):
+        ta, q, omega = _attitude_from_velocity(t, v_ned)
+        ta_res = arr[:, 6].copy()
+        skipped["no attitude: from the velocity (coordinated flight)"] += 1
+        sources["attitude"] = "velocity"
     camera = []
     for stamp, img, flags in feedback:
         if stamp in camera_trig:
