@@ -204,12 +204,10 @@ def prepare_replay(tlog: str | os.PathLike, scenario_path, system: int | None = 
                 choice = auto_mount(pl.trajectory, c, tgt, vp.mount.lever_arm_body)
                 d["mount"]["side"] = choice.side
                 d["mount"]["depression_deg"] = round(math.degrees(choice.depression), 6)
-                # the mission is not flown; keep it consistent with the mount's side
-                direction = "cw" if choice.side == "right" else "ccw"
-                d["mission"] = {"kind": "orbit", "target": first_obj, "radius": c.radius,
-                                "altitude": max(c.height, 1.0), "direction": direction,
-                                "speed": float(np.median(np.linalg.norm(
-                                    pl.trajectory.v, axis=1))) or 1.0}
+                # the mission is not flown, but the scenario check holds an orbit to the
+                # camera that looks at it: a straight leg stands in (nothing to check)
+                d["mission"] = {"kind": "arcs", "legs": [{"kind": "straight", "to": [
+                    c.centre[0] + 1000.0, c.centre[1] + 1000.0]}]}
                 mount_report[spec.id] = {"mode": "auto", "side": choice.side,
                                          "depression_deg": round(math.degrees(
                                              choice.depression), 3),

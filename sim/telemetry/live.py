@@ -18,6 +18,8 @@ from sim.telemetry.errors import TelemetryError
 #: Where ``--mavlink`` sends with no address: a ground-control program on this machine
 #: (QGroundControl listens on UDP 14550; MAVProxy ``--master udpin:127.0.0.1:14550``).
 DEFAULT_CONNECTION = "udpout:127.0.0.1:14550"
+#: Largest datagram the sender builds from whole frames (bytes; below a 1500-byte MTU).
+DATAGRAM_BYTES = 1400
 _KINDS = ("udpout", "udpin", "udp", "udpbcast", "tcp", "tcpin")
 
 
@@ -95,12 +97,21 @@ class LiveSender:
             wait = self._t0[0] + (t_sim - self._t0[1]) - now
             if wait > 0:
                 self._sleep(wait)
-        for _, buf in records:
-            try:
-                self._conn.write(buf)
-                self.sent += 1
-            except OSError:  # nobody listening (ICMP refused) must not stop the run
-                self.errors += 1
+        # the records of one call go out together, several frames per datagram (as MAVLink
+        # over UDP allows) up to DATAGRAM_BYTES
+        chunk: list[bytes] = []
+        size = 0
+        for i, (_, buf) in enumerate(records):
+            chunk.append(buf)
+            size += len(buf)
+            last = i == len(records) - 1
+            if last or size + len(records[i + 1][1]) > DATAGRAM_BYTES:
+                try:
+                    self._conn.write(b"".join(chunk))
+                    self.sent += len(chunk)
+                except OSError:  # nobody listening (ICMP refused) must not stop the run
+                    self.errors += len(chunk)
+                chunk, size = [], 0
 
     def close(self) -> None:
         try:

@@ -1,0 +1,182 @@
+"""Telemetry of a real run (pymavlink's mavlogdump and a live UDP client agree with the run),
+the replay round trip of a run's own log, and the replay of an ArduPlane-style log."""
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+
+from fusion.io import load_profile
+from sim.cli import main
+from sim.replay import replay_log
+from sim.run import run_scenario
+from sim.telemetry.dialect import mavlink, new_link
+from sim.telemetry.synthetic import Flight, write_arduplane_log
+
+QUICK = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
+
+
+def _scenario(tmp_path, uav_camera="", outputs="", ugv=True, duration=2.0):
+    text = QUICK.read_text()
+    text = text.replace("duration = 10.0", f"duration = {duration}")
+    text = text.replace('mission = { target = "cylinder_1", radius = 130.0, altitude = 131.0, '
+                        'speed = 30.0 }',
+                        'mission = { target = "cylinder_1", radius = 130.0, altitude = 131.0, '
+                        f'speed = 30.0 }}\n{uav_camera}')
+    text = text.replace("telemetry = false", f"telemetry = true\n{outputs}")
+    if not ugv:
+        i = text.index('[[vehicles]]\ntype = "ugv"')
+        j = text.index("[outputs]")
+        text = text[:i] + text[j:]
+    p = tmp_path / "scenario.toml"
+    p.write_text(text)
+    return p
+
+
+def _free_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _mavlogdump_counts(tlog: Path) -> Counter:
+    tool = Path(sys.executable).parent / "mavlogdump.py"
+    out = subprocess.run([sys.executable, str(tool), str(tlog)], capture_output=True, text=True,
+                         check=True)
+    assert "BAD_DATA" not in out.stdout
+    counts = Counter()
+    for line in out.stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 4 and parts[3].startswith("{"):
+            counts[parts[2]] += 1
+    return counts
+
+
+@pytest.mark.slow
+def test_run_telemetry_matches_the_run_and_replays_to_the_same_profiles(tmp_path):
+    # a 40 Hz trigger on a 30 fps camera drops pulses; non-default rates must be honoured
+    sc = _scenario(tmp_path, uav_camera="camera = { trigger = { rate_hz = 40.0 } }",
+                   outputs="telemetry_rates = { heartbeat_hz = 2.0, attitude_hz = 8.0, "
+                           "position_hz = 4.0 }")
+    port = _free_port()
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+    live = Counter()
+    done = threading.Event()
+
+    def listen():  # a ground station reading as the run goes
+        while not done.is_set():
+            m = client.recv_match(blocking=True, timeout=0.2)
+            if m is not None:
+                live[m.get_type()] += 1
+
+    reader = threading.Thread(target=listen)
+    reader.start()
+    try:
+        summary, out = run_scenario(sc, out=tmp_path / "run", save_frames=False,
+                                    mavlink=f"udpout:127.0.0.1:{port}")
+        time.sleep(1.0)
+    finally:
+        done.set()
+        reader.join()
+        client.close()
+    tel = summary["telemetry"]
+    tlog = out / "telemetry.tlog"
+    dump = _mavlogdump_counts(tlog)
+    assert dump == Counter(tel["messages"])
+    assert live == dump and tel["live"]["loopback"] and tel["live"]["send_errors"] == 0
+    # the run's own counts: frames, dropped pulses, the configured rates (2 s, 2 vehicles)
+    assert summary["dropped_frames"] > 0
+    assert dump["CAMERA_TRIGGER"] == summary["frames"] + summary["dropped_frames"]
+    conn = mavutil.mavlink_connection(str(tlog))
+    flags = Counter()
+    while (m := conn.recv_match(type="CAMERA_FEEDBACK")) is not None:
+        flags[m.flags] += 1
+    assert flags[mavlink.CAMERA_FEEDBACK_BADEXPOSURE] == summary["dropped_frames"]
+    assert flags[mavlink.CAMERA_FEEDBACK_PHOTO] == summary["frames"]
+    assert dump["HEARTBEAT"] == 2 * 2 * (2 * 2 + 1)  # autopilot + camera, t = 0, 0.5 .. 2
+    assert dump["ATTITUDE"] == 2 * (8 * 2 + 1)
+    assert dump["GLOBAL_POSITION_INT"] == 2 * (4 * 2 + 1) and dump["WIND"] == 4 * 2 + 1
+    assert dump["LOCAL_POSITION_NED"] == (40 * 2 + 1) + (20 * 2 + 1)  # every state
+    # the replay of that log on the same scenario reproduces the run
+    rsum, rout = replay_log(tlog, sc, out=tmp_path / "replay", save_frames=False)
+    rep = rsum["replay"]
+    assert {s["vehicle"] for s in rep["systems"].values()} == {"uav1", "ugv1"}
+    assert all(s["anchor"]["mode"] == "field" and s["sources"]["precision"] == "ANGPROF_HP"
+               and s["pulses_on_schedule"] for s in rep["systems"].values())
+    assert rsum["frames"] == summary["frames"]
+    assert rsum["dropped_frames"] == summary["dropped_frames"]
+    for name, o in summary["objects"].items():
+        assert rsum["objects"][name]["observations"] == o["observations"]
+    worst = 0.0
+    for f in sorted((out / "profiles").glob("*_fused.h5")):
+        _, a = load_profile(f)
+        _, b = load_profile(rout / "profiles" / f.name)
+        worst = max(worst, float(np.max(np.abs(a.mean - b.mean) / np.abs(a.mean))))
+    assert worst <= 1e-4, worst
+
+
+@pytest.mark.slow
+def test_arduplane_log_replay_finds_the_loiter_and_profiles_the_field(tmp_path, capsys):
+    f = Flight(ground_s=5.0, climb_s=10.0, transit_s=2.0, laps=1.0)
+    w = write_arduplane_log(tmp_path / "ap.tlog", f, seed=2)
+    sc = _scenario(tmp_path, uav_camera="camera = { trigger = { rate_hz = 2.0 } }")
+    assert main(["replay", str(tmp_path / "ap.tlog"), "--scenario", str(sc), "--out",
+                 str(tmp_path / "r"), "--duration", "40", "--no-frames", "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "circling" in text and "--mount auto: lateral right camera" in text
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    rep = s["replay"]
+    assert list(rep["systems"]) == ["1"]  # the ground station (255) is not replayed
+    sys1 = rep["systems"]["1"]
+    assert sys1["vehicle"] == "uav1" and sys1["sources"] == {
+        "position": "GLOBAL_POSITION_INT", "attitude": "ATTITUDE"}
+    assert sys1["frame_times"].startswith("trigger rate 2")
+    assert rep["skipped"]["garbage bytes"] == w.bad_bytes
+    [c] = sys1["circling"]
+    assert sys1["anchor"]["mode"] == "orbit"
+    assert c["centre_enu_m"] == pytest.approx([0.0, 0.0], abs=1e-3)  # on cylinder_1
+    assert c["radius_m"] == pytest.approx(f.radius, abs=1.0) and c["direction"] == "cw"
+    m = rep["mount"]["uav1"]
+    assert m["mode"] == "auto" and m["side"] == "right"
+    assert m["depression_deg"] == pytest.approx(
+        math.degrees(math.atan2(f.altitude, f.radius)
+                     - math.atan(f.speed**2 / (9.80665 * f.radius))), abs=1.5)
+    resolved = json.loads((tmp_path / "r" / "scenario.resolved.json").read_text())
+    assert [v["id"] for v in resolved["vehicles"]] == ["uav1"]  # the UGV has no log
+    assert s["objects"]["cylinder_1"]["observations"] > 10
+    _, est = load_profile(tmp_path / "r" / "profiles" / "cylinder_1_fused.h5")
+    assert est is not None and np.isfinite(est.mean).all()
+
+
+def test_replay_of_a_log_without_vehicles_is_one_clear_error(tmp_path, capsys):
+    g = new_link(255, 190)
+    data = b"".join((1_700_000_000_000_000 + k).to_bytes(8, "big")
+                    + g.heartbeat_encode(mavlink.MAV_TYPE_GCS, 8, 0, 0, 0).pack(g)
+                    for k in range(3))
+    (tmp_path / "gcs.tlog").write_bytes(data)
+    assert main(["replay", str(tmp_path / "gcs.tlog"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("angprof replay: error: ") and "gcs.tlog" in err
+    assert "no system whose HEARTBEAT says it is a vehicle (systems: 255 (MAV_TYPE_GCS))" in err
+    assert len(err.splitlines()) == 1
+    assert main(["replay", str(tmp_path / "gcs.tlog"), "--system", "255"]) == 2
+    assert "no usable position" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "missing.tlog")]) == 2
+    assert "missing.tlog: cannot read" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "gcs.tlog"), "--anchor", "nowhere"]) == 2
+    assert "--anchor 'nowhere'" in capsys.readouterr().err
+
+
+def test_run_refuses_a_file_as_mavlink_connection(tmp_path, capsys):
+    assert main(["run", str(QUICK), "--mavlink", "out.tlog", "--duration", "0.1",
+                 "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert "--mavlink 'out.tlog'" in capsys.readouterr().err
