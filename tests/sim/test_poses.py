@@ -67,12 +67,13 @@ def test_a_scripted_pose_source_drives_the_same_loop():
         result = runner.run(duration=1.5)
     finally:
         runner.close()
-    # the runner asked each source at its control rate, on the lock-step clock
+    # the observers got each initial state, then the runner asked each source at its control
+    # rate, on the lock-step clock
     for v in plan.vehicles:
         times = [s.t for s in obs.states[v.name]]
-        np.testing.assert_allclose(times, np.arange(1, len(times) + 1) / v.control_hz,
+        np.testing.assert_allclose(times, np.arange(0, len(times)) / v.control_hz,
                                    atol=1e-12)
-        assert len(times) == round(1.5 * v.control_hz)
+        assert len(times) == round(1.5 * v.control_hz) + 1
     # every frame was rendered from the scripted pose at mid-exposure (the lever arm on the
     # body, extrapolated from the last step with the scripted velocity and body rates)
     assert obs.frames

@@ -73,6 +73,7 @@ PLACES: dict[str, tuple[tuple, dict]] = {
     "Network": (("network",), {}),
     "Link": (("network", "links", 0), {"links": [{"between": ["uav1", "ugv1"]}]}),
     "Outputs": (("outputs",), {}),
+    "TelemetryRates": (("outputs", "telemetry_rates"), {}),
 }
 #: Keys whose value only matters in relation to another (set in the same table).
 SIZE_KEYS = {"side": "square", "length": "shed", "width": "shed", "height": "cylinder",
