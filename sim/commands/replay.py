@@ -7,7 +7,12 @@ import json
 import sys
 from pathlib import Path
 
-from sim.commands.run import DEFAULT_SCENARIO, add_live_options, print_telemetry
+from sim.commands.run import (
+    DEFAULT_SCENARIO,
+    add_output_options,
+    check_output_options,
+    print_telemetry,
+)
 from sim.errors import ScenarioError
 
 
@@ -24,8 +29,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", type=Path, default=None,
                    help=f"scenario giving the field, cameras and fusion "
                    f"(default: scenarios/{DEFAULT_SCENARIO.name})")
-    p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default: runs/replay-LOGNAME)")
     p.add_argument("--system", type=int, default=None,
                    help="MAVLink system id to replay (default: every system whose HEARTBEAT "
                    "says it is a vehicle)")
@@ -37,12 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--mount", default=None, choices=("auto", "scenario"),
                    help="camera mount: auto (a lateral camera pointed at the circle centre; "
                    "default when the scenario's mount would not see it) or scenario")
-    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, default=None,
-                   help="seconds to replay (default: to the end of the log)")
-    p.add_argument("--no-frames", action="store_true", help="do not save frame images")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_live_options(p)
+    add_output_options(p, "runs/replay-LOGNAME",
+                       "seconds to replay (default: to the end of the log)")
     p.set_defaults(func=_replay)
 
 
@@ -50,11 +49,7 @@ def _replay(args: argparse.Namespace) -> int:
     from sim.replay import replay_log, skipped_total
     from sim.telemetry.anchor import parse_anchor
 
-    if args.duration is not None and not (0 < args.duration < float("inf")):
-        raise ScenarioError(f"--duration: expected a finite number of seconds > 0, got "
-                            f"{args.duration}")
-    if args.seed is not None and args.seed < 0:
-        raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
+    check_output_options(args)
     if args.system is not None and not 0 <= args.system <= 255:
         raise ScenarioError(f"--system: expected a MAVLink system id 0 .. 255, got "
                             f"{args.system}")

@@ -23,20 +23,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", nargs="?", type=Path, default=None,
                    help=f"scenario TOML (default: scenarios/{DEFAULT_SCENARIO.name})")
-    p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default: runs/NAME-seedN)")
-    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, default=None,
-                   help="override the scenario's duration (s)")
-    p.add_argument("--no-frames", action="store_true", help="do not save frame images")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_live_options(p)
+    add_output_options(p, "runs/NAME-seedN", "override the scenario's duration (s)")
     p.set_defaults(func=_run)
 
 
-def add_live_options(p: argparse.ArgumentParser) -> None:
-    """``--mavlink [CONN]`` and ``--realtime`` (run and replay)."""
+def add_output_options(p: argparse.ArgumentParser, default_out: str, duration_help: str) -> None:
+    """The output options of ``run`` and ``replay``: ``--out``, ``--seed``, ``--duration``,
+    ``--no-frames``, ``--no-progress``, ``--mavlink [CONN]``, ``--realtime``."""
     from sim.telemetry.live import DEFAULT_CONNECTION
+
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"run directory (default: {default_out})")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
+    p.add_argument("--duration", type=float, default=None, help=duration_help)
+    p.add_argument("--no-frames", action="store_true", help="do not save frame images")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p.add_argument("--mavlink", nargs="?", const=DEFAULT_CONNECTION, default=None,
                    metavar="CONN",
@@ -59,15 +60,20 @@ def print_telemetry(summary: dict) -> None:
     print(f"telemetry: {n} MAVLink messages -> {', '.join(where)}")
 
 
-def _run(args: argparse.Namespace) -> int:
-    from sim.run import run_scenario
-
-    path = args.scenario or DEFAULT_SCENARIO
+def check_output_options(args: argparse.Namespace) -> None:
+    """Refuse a bad ``--duration`` / ``--seed`` (ScenarioError)."""
     if args.duration is not None and not (args.duration > 0 and args.duration < float("inf")):
         raise ScenarioError(f"--duration: expected a finite number of seconds > 0, got "
                             f"{args.duration}")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from sim.run import run_scenario
+
+    path = args.scenario or DEFAULT_SCENARIO
+    check_output_options(args)
     summary, out = run_scenario(path, out=args.out, seed=args.seed, duration=args.duration,
                                 save_frames=not args.no_frames,
                                 progress=not args.no_progress and sys.stderr.isatty(),

@@ -184,5 +184,6 @@ def write_arduplane_log(path, flight: Flight | None = None, seed: int = 0) -> Sy
             next_bad += f.bad_data_every_s
     from pathlib import Path
 
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_bytes(bytes(out))
     return SyntheticLog(f, counts, bad)

@@ -28,7 +28,7 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial.transform import Rotation, Slerp
 
 from sim.telemetry.dialect import COMP_CAMERA, VEHICLE_TYPES, mavlink
-from sim.telemetry.encode import HP_ARRAY_ID, HP_NAME
+from sim.telemetry.encode import HP_ARRAY_ID, HP_NAME, euler_ned
 from sim.telemetry.errors import TelemetryLogError
 from sim.telemetry.tlog import TlogContents
 from vehicles.frames import NED_TO_ENU, LocalFrame
@@ -465,10 +465,8 @@ class Trajectory:
         """The :class:`~vehicles.state.VehicleState` at ``t``."""
         p, v = self.position(t)
         q, w = self.attitude(t)
-        r_b2n = NED_TO_ENU @ Rotation.from_quat(q, scalar_first=True).as_matrix()
-        roll = math.atan2(r_b2n[2, 1], r_b2n[2, 2])
-        pitch = -math.asin(max(-1.0, min(1.0, r_b2n[2, 0])))
-        yaw = math.atan2(r_b2n[1, 0], r_b2n[0, 0])
+        roll, pitch, yaw = euler_ned(NED_TO_ENU @ Rotation.from_quat(q, scalar_first=True)
+                                     .as_matrix())
         lat, lon, h = self.frame.enu_to_geodetic(p)
         speed = float(np.linalg.norm(v))
         return VehicleState(t=float(t), lat=float(lat), lon=float(lon), alt=float(h), p_enu=p,
