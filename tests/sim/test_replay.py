@@ -180,3 +180,66 @@ def test_run_refuses_a_file_as_mavlink_connection(tmp_path, capsys):
     assert main(["run", str(QUICK), "--mavlink", "out.tlog", "--duration", "0.1",
                  "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     assert "--mavlink 'out.tlog'" in capsys.readouterr().err
+
+
+def test_replay_choices_anchor_mount_and_system_without_rendering(tmp_path):
+    from sim.replay import prepare_replay
+
+    f = Flight(ground_s=5.0, climb_s=10.0, transit_s=2.0, laps=1.0)
+    write_arduplane_log(tmp_path / "ap.tlog", f, seed=4)
+    sc = _scenario(tmp_path)
+    auto = prepare_replay(tmp_path / "ap.tlog", sc)
+    assert auto.report["mount"]["uav1"]["mode"] == "auto"
+    assert auto.scenario.vehicles[0].mount.side == "right"
+    assert [v.id for v in auto.scenario.vehicles] == ["uav1"]
+    kept = prepare_replay(tmp_path / "ap.tlog", sc, mount="scenario")
+    assert kept.report["mount"]["uav1"] == {"mode": "scenario", "side": "right",
+                                            "depression_deg": 10.0,
+                                            "sees_circle_centre": False}
+    assert kept.scenario.vehicles[0].mount.depression_deg == 10.0
+    home = prepare_replay(tmp_path / "ap.tlog", sc, anchor="home")
+    [c] = home.report["systems"]["1"]["circling"]
+    cx, cy = f.loiter_centre
+    assert c["centre_enu_m"] == pytest.approx([cx, cy], abs=1.0)  # home on the cylinder
+    point = prepare_replay(tmp_path / "ap.tlog", sc, anchor=(f.home_lat_deg, f.home_lon_deg))
+    assert point.report["systems"]["1"]["anchor"]["mode"] == "point"
+    assert point.report["systems"]["1"]["circling"][0]["centre_enu_m"] == pytest.approx(
+        [cx, cy], abs=1.0)
+    # t = 0 is the whole second before take-off; the default duration runs to the last sample
+    assert auto.t0_us == (f.epoch_usec + int((f.ground_s + 5.0) * 1e6)) // 10**6 * 10**6
+    with pytest.raises(Exception, match="--system 9: no messages from that system"):
+        prepare_replay(tmp_path / "ap.tlog", sc, system=9)
+    with pytest.raises(Exception, match="no usable position"):
+        prepare_replay(tmp_path / "ap.tlog", sc, system=255)
+
+
+def test_logged_trigger_on_and_off_the_scenario_schedule():
+    from sensors.camera import CameraSettings
+    from sensors.trigger import TriggerConfig
+    from sim.replay import LoggedTrigger
+
+    cfg = TriggerConfig(rate_hz=10.0, latency_s=1e-5)
+    on = LoggedTrigger(cfg, CameraSettings(), [(0.100004, 1, 0, False), (0.2, 2, 1, True),
+                                               (0.299998, 3, 1, False)])
+    assert on.on_schedule
+    evs = on.advance(0.25)
+    assert [(e.seq, e.pulse_index, e.t_trigger) for e in evs] == [(0, 1, 0.1)]
+    assert evs[0].t_stamp == 0.100004 and evs[0].t_exposure_start == pytest.approx(0.10001)
+    assert on.stats.n_dropped == 1 and on.stats.dropped_pulses == [2]
+    assert [e.t_trigger for e in on.advance(1.0)] == [cfg.start_s + 3 * cfg.period_s]
+    off = LoggedTrigger(cfg, CameraSettings(), [(0.137, 0, 0, False), (0.611, 1, 1, False)])
+    assert not off.on_schedule
+    assert [e.t_trigger for e in off.advance(1.0)] == [0.137, 0.611]
+
+
+def test_telemetry_setting_and_rates_reach_the_observer(tmp_path):
+    from sim.run import telemetry_observer
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(QUICK)
+    assert telemetry_observer(sc, tmp_path) is None  # quick: telemetry = false
+    on = sc.replaced(outputs={"telemetry": True,
+                              "telemetry_rates": {"attitude_hz": 2.0, "local_hz": 8.0}})
+    obs = telemetry_observer(on, tmp_path)
+    assert obs.path == tmp_path / "telemetry.tlog"
+    assert (obs.rates.attitude_hz, obs.rates.position_hz, obs.rates.local_hz) == (2.0, 5.0, 8.0)

@@ -209,13 +209,23 @@ def test_fuzzed_logs_raise_nothing_but_the_documented_error(tmp_path):
                                                         altitude=20.0, bad_data_every_s=2.0),
                             seed=1)
     assert w.messages
-    data = (tmp_path / "ap.tlog").read_bytes()[:6000]
+    # and a log of our own (local positions, residual arrays, camera messages)
+    enc = _encoder()
+    pose = np.eye(4)
+    own = []
+    for k in range(41):
+        own += enc.state(_state(k / 40, p=(30.0 * k / 40, -130.0, 131.0), v=(30.0, 0.0, 0.0)))
+        if k % 4 == 0:
+            own += (enc.frame_taken(k / 40, k // 4, k // 4, k / 40, pose) if k % 8
+                    else enc.pulse_dropped(k / 40, k // 4, k / 40))
+    bases = [(tmp_path / "ap.tlog").read_bytes()[:6000],
+             _write(tmp_path / "own.tlog", own).read_bytes()[:6000]]
     rng = np.random.default_rng(1234)
     p = tmp_path / "fuzz.tlog"
     outcomes = {"ok": 0, "error": 0}
     for case in range(1000):
-        buf = bytearray(data)
-        kind = case % 4
+        buf = bytearray(bases[case % 2])
+        kind = (case // 2) % 4
         if kind == 0:  # byte flips
             for i in rng.integers(0, len(buf), int(rng.integers(1, 200))):
                 buf[i] = int(rng.integers(0, 256))
