@@ -21,7 +21,6 @@ its own clock. The default duration runs to the last sample.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections import Counter
@@ -35,10 +34,7 @@ from sensors.trigger import TriggerConfig, TriggerEvent, TriggerStats
 from sim.errors import ScenarioError
 from sim.plan import check_scenario
 from sim.poses import ScriptedPoses
-from sim.recording import RunDirectory
-from sim.reference import CentralFusion
-from sim.run import telemetry_observer
-from sim.runner import Runner
+from sim.run import run_plan, telemetry_observer
 from sim.scenario import load_scenario
 from sim.telemetry.anchor import Placed, auto_mount, mean_line_of_sight, place, sees
 from sim.telemetry.circling import AIRBORNE_H
@@ -266,7 +262,6 @@ def replay_log(tlog: str | os.PathLike, scenario_path, out: str | os.PathLike | 
     inp = prepare_replay(tlog, scenario_path, system, anchor, mount, seed, duration)
     plan = check_scenario(inp.scenario)
     out_dir = Path(out) if out is not None else Path("runs") / f"replay-{Path(tlog).stem}"
-    frames_every = plan.frames_every if save_frames else 0
     poses = {name: ScriptedPoses(p.trajectory.state_at, plan.vehicle(name).control_hz)
              for name, p in inp.placed.items()}
     triggers = {name: LoggedTrigger(plan.vehicle(name).trigger, plan.vehicle(name).settings,
@@ -276,21 +271,13 @@ def replay_log(tlog: str | os.PathLike, scenario_path, out: str | os.PathLike | 
         inp.report["systems"][next(k for k, v in inp.report["systems"].items()
                                    if v["vehicle"] == name)]["pulses_on_schedule"] = \
             trig.on_schedule
-    central = CentralFusion()
     telemetry = telemetry_observer(inp.scenario, out_dir, mavlink_conn, realtime)
     sections: dict[str, Any] = {"replay": lambda: inp.report}
     if telemetry is not None:
         sections["telemetry"] = telemetry.summary
-    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots,
-                            sections=sections)
-    observers = [central] + ([telemetry] if telemetry is not None else []) + [recorder]
-    runner = Runner(plan, observers, keep_images=bool(frames_every) or plan.plots,
-                    progress=progress, poses=poses, triggers=triggers)
-    try:
-        runner.run()
-    finally:
-        runner.close()
-    return json.loads((out_dir / "summary.json").read_text()), out_dir
+    return run_plan(plan, out=out_dir, save_frames=save_frames, progress=progress,
+                    observers=[telemetry] if telemetry is not None else None, poses=poses,
+                    triggers=triggers, sections=sections)
 
 
 def skipped_total(report: dict) -> Counter:

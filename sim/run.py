@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from sim.plan import check_scenario
+from sim.plan import RunPlan, check_scenario
+from sim.poses import PoseSource
 from sim.recording import RunDirectory
 from sim.reference import CentralFusion
 from sim.runner import Runner
@@ -77,19 +79,47 @@ def run_scenario(
     if updates:
         scenario = scenario.replaced(**updates)
     plan = check_scenario(scenario)
-    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
-    out_dir = Path(out) if out is not None else default
+    out_dir = Path(out) if out is not None else default_out(plan)
+    telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
+    return run_plan(plan, out=out_dir, save_frames=save_frames, progress=progress,
+                    frames_every=frames_every,
+                    observers=[telemetry] if telemetry is not None else None,
+                    sections={"telemetry": telemetry.summary} if telemetry is not None else None)
+
+
+def default_out(plan: RunPlan) -> Path:
+    """The default run directory ``runs/NAME-seedSEED``."""
+    return Path("runs") / f"{plan.name}-seed{plan.seed}"
+
+
+def run_plan(
+    plan: RunPlan,
+    out: str | os.PathLike | None = None,
+    save_frames: bool = True,
+    progress: bool = False,
+    frames_every: int | None = None,
+    observers: list | None = None,
+    poses: Mapping[str, PoseSource] | None = None,
+    triggers: Mapping[str, Any] | None = None,
+    sections: Mapping[str, Any] | None = None,
+) -> tuple[dict[str, Any], Path]:
+    """Run a resolved plan into a run directory (the central reference and the recorder are
+    observers; ``observers`` are added after them, ``poses`` replace the vehicles' dynamics,
+    ``triggers`` their cameras' triggers; ``sections`` are extra ``summary.json`` entries,
+    name -> callable evaluated at the end).
+
+    Returns ``(summary, out)`` as :func:`run_scenario`.
+    """
+    out_dir = Path(out) if out is not None else default_out(plan)
     if frames_every is None:
         frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
-    telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
-    sections = {"telemetry": telemetry.summary} if telemetry is not None else {}
     recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots,
                             sections=sections)
-    observers = [central] + ([telemetry] if telemetry is not None else []) + [recorder]
-    runner = Runner(plan, observers, keep_images=bool(frames_every) or plan.plots,
-                    progress=progress)
+    runner = Runner(plan, [central, recorder, *(observers or [])],
+                    keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses,
+                    triggers=triggers)
     try:
         runner.run()
     finally:
