@@ -64,9 +64,10 @@ def _mavlogdump_counts(tlog: Path) -> Counter:
 @pytest.mark.slow
 def test_run_telemetry_matches_the_run_and_replays_to_the_same_profiles(tmp_path):
     # a 40 Hz trigger on a 30 fps camera drops pulses; non-default rates must be honoured
+    d = 1.5
     sc = _scenario(tmp_path, uav_camera="camera = { trigger = { rate_hz = 40.0 } }",
                    outputs="telemetry_rates = { heartbeat_hz = 2.0, attitude_hz = 8.0, "
-                           "position_hz = 4.0 }")
+                           "position_hz = 4.0 }", duration=d)
     port = _free_port()
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
     live = Counter()
@@ -102,10 +103,14 @@ def test_run_telemetry_matches_the_run_and_replays_to_the_same_profiles(tmp_path
         flags[m.flags] += 1
     assert flags[mavlink.CAMERA_FEEDBACK_BADEXPOSURE] == summary["dropped_frames"]
     assert flags[mavlink.CAMERA_FEEDBACK_PHOTO] == summary["frames"]
-    assert dump["HEARTBEAT"] == 2 * 2 * (2 * 2 + 1)  # autopilot + camera, t = 0, 0.5 .. 2
-    assert dump["ATTITUDE"] == 2 * (8 * 2 + 1)
-    assert dump["GLOBAL_POSITION_INT"] == 2 * (4 * 2 + 1) and dump["WIND"] == 4 * 2 + 1
-    assert dump["LOCAL_POSITION_NED"] == (40 * 2 + 1) + (20 * 2 + 1)  # every state
+    def n(rate):  # floor(d * rate) + 1 per vehicle, from t = 0
+        return math.floor(d * rate + 1e-9) + 1
+
+    assert dump["HEARTBEAT"] == 2 * 2 * n(2.0)  # two vehicles, autopilot + camera
+    assert dump["SYSTEM_TIME"] == 2 * n(2.0)
+    assert dump["ATTITUDE"] == 2 * n(8.0)
+    assert dump["GLOBAL_POSITION_INT"] == 2 * n(4.0) and dump["WIND"] == n(4.0)
+    assert dump["LOCAL_POSITION_NED"] == n(40.0) + n(20.0)  # every state (40 / 20 Hz)
     # the replay of that log on the same scenario reproduces the run
     rsum, rout = replay_log(tlog, sc, out=tmp_path / "replay", save_frames=False)
     rep = rsum["replay"]
