@@ -38,6 +38,10 @@ from vehicles.state import VehicleState
 MAX_CLOCK_DISAGREEMENT_S = 5.0
 #: Largest |residual| accepted from an ``ANGPROF_HP`` array (beyond: not ours, ignored).
 MAX_HP_RESIDUAL = 1e-2
+#: Largest plausible LOCAL_POSITION_NED coordinate (m), height (m) and velocity (m/s).
+MAX_LOCAL_M = 1.0e6
+MAX_HEIGHT_M = 1.0e5
+MAX_SPEED = 1.0e3
 #: A drop of ``time_boot_ms`` by more than this is a reboot (s).
 REBOOT_DROP_S = 5.0
 #: A jump of ``time_boot_ms`` forward by more than this is not trusted as the new boot time (s).
@@ -251,26 +255,21 @@ def extract_track(log: TlogContents, system: int) -> Track:
                         hp[round(m.time_usec / 1000)] = (m.time_usec, d)
                     else:
                         skipped["ANGPROF_HP: out of range"] += 1
-            elif name == "GPS_GLOBAL_ORIGIN":
-                origin = (math.radians(m.latitude * 1e-7), math.radians(m.longitude * 1e-7),
-                          m.altitude * 1e-3)
-            elif name == "HOME_POSITION":
-                home = (math.radians(m.latitude * 1e-7), math.radians(m.longitude * 1e-7),
-                        m.altitude * 1e-3)
+            elif name in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+                g = (math.radians(m.latitude * 1e-7), math.radians(m.longitude * 1e-7),
+                     m.altitude * 1e-3)
+                if abs(g[0]) > math.pi / 2 or abs(g[1]) > math.pi or abs(g[2]) > MAX_HEIGHT_M:
+                    skipped[f"{name}: out of range"] += 1
+                elif name == "HOME_POSITION":
+                    home = g
+                else:
+                    origin = g
             elif name == "CAMERA_TRIGGER":
                 camera_trig[m.time_usec] = m.seq
             elif name == "CAMERA_FEEDBACK":
                 feedback.append((m.time_usec, m.img_idx, m.flags))
         except AttributeError:
             skipped[f"{name}: missing fields"] += 1
-    for a, lo, hi in ((origin, -math.pi / 2, math.pi / 2), (home, -math.pi / 2, math.pi / 2)):
-        if a is not None and not (lo <= a[0] <= hi and all(map(math.isfinite, a))):
-            skipped["bad origin / home"] += 1
-    if origin is not None and not all(map(math.isfinite, origin)):
-        origin = None
-    if home is not None and not all(map(math.isfinite, home)):
-        home = None
-
     def finite_rows(rows, what):
         if not rows:
             return []
@@ -315,19 +314,25 @@ def extract_track(log: TlogContents, system: int) -> Track:
     if len(t) == 0:
         raise TelemetryLogError(f"{log.path}: MAVLink system {system} has no usable position "
                                 "(every position message had an inconsistent time)")
+    # plausible values only: the earth's surface +- MAX_HEIGHT_M, speeds below MAX_SPEED
+    if use_local:
+        bad = (np.abs(arr[:, :3]) > MAX_LOCAL_M).any(axis=1)
+    else:
+        bad = (np.abs(arr[:, 0]) > 90) | (np.abs(arr[:, 1]) > 180) | (
+            np.abs(arr[:, 2]) > MAX_HEIGHT_M)
+    bad |= (np.abs(arr[:, 3:6]) > MAX_SPEED).any(axis=1)
+    if bad.any():
+        skipped["position: out of range"] += int(np.count_nonzero(bad))
+        t, arr = t[~bad], arr[~bad]
+        if len(t) == 0:
+            raise TelemetryLogError(f"{log.path}: MAVLink system {system} has no usable "
+                                    "position (every position or velocity out of range)")
     if use_local:
         local_ned = arr[:, :3]
         of = LocalFrame(*origin)
         lat, lon, h = of.enu_to_geodetic(local_ned @ NED_TO_ENU.T)
         lat, lon, h = np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(h)
     else:
-        if np.any(np.abs(arr[:, 0]) > 90) or np.any(np.abs(arr[:, 1]) > 180):
-            bad = (np.abs(arr[:, 0]) > 90) | (np.abs(arr[:, 1]) > 180)
-            skipped["position: out of range"] += int(np.count_nonzero(bad))
-            t, arr = t[~bad], arr[~bad]
-            if len(t) == 0:
-                raise TelemetryLogError(f"{log.path}: MAVLink system {system} has no usable "
-                                        "position (latitudes / longitudes out of range)")
         lat, lon, h = np.radians(arr[:, 0]), np.radians(arr[:, 1]), arr[:, 2]
     v_ned = arr[:, 3:6]
     t_res = arr[:, 6]

@@ -245,6 +245,9 @@ def test_fuzzed_logs_raise_nothing_but_the_documented_error(tmp_path):
                     tr = extract_track(log, s)
                     assert np.all(np.diff(tr.t_pos) > 0)
                     assert np.all(np.isfinite(tr.lat)) and np.all(np.isfinite(tr.q_b2n))
+                    placed = place(tr, FRAME, (0.0, 0.0), int(tr.t_pos[0]) // 10**6 * 10**6)
+                    st = placed.trajectory.state_at(1.0)
+                    assert np.all(np.isfinite(st.p_enu)) and np.all(np.isfinite(st.q_body_to_enu))
             outcomes["ok"] += 1
         except TelemetryLogError:
             outcomes["error"] += 1
