@@ -36,7 +36,7 @@ from sim.plan import check_scenario
 from sim.poses import ScriptedPoses
 from sim.run import run_plan, telemetry_observer
 from sim.scenario import load_scenario
-from sim.telemetry.anchor import Placed, auto_mount, mean_line_of_sight, place, sees
+from sim.telemetry.anchor import Placed, auto_mount, fraction_in_view, place
 from sim.telemetry.circling import AIRBORNE_H
 from sim.telemetry.dialect import mavlink
 from sim.telemetry.errors import TelemetryLogError
@@ -190,12 +190,11 @@ def prepare_replay(tlog: str | os.PathLike, scenario_path, system: int | None = 
         if pl.circles and tr.kind == "uav":
             c = max(pl.circles, key=lambda c: c.duration)
             tgt = (c.centre[0], c.centre[1], float(target[2]))
-            los = mean_line_of_sight(pl.trajectory, c.t_start, c.t_end, tgt,
-                                     vp.mount.lever_arm_body)
-            half = math.atan2(0.5 * min(vp.camera.width, vp.camera.height),
-                              max(vp.camera.fx, vp.camera.fy))
-            visible = sees(vp.mount.cam_to_body, los, half)
-            use_auto = mount == "auto" or (mount is None and not visible)
+            cam = vp.camera
+            seen = fraction_in_view(pl.trajectory, c.t_start, c.t_end, tgt,
+                                    vp.mount.cam_to_body, vp.mount.lever_arm_body, cam.fx,
+                                    cam.fy, cam.cx, cam.cy, cam.width, cam.height)
+            use_auto = mount == "auto" or (mount is None and seen == 0.0)
             if use_auto:
                 choice = auto_mount(pl.trajectory, c, tgt, vp.mount.lever_arm_body)
                 d["mount"]["side"] = choice.side
@@ -209,12 +208,13 @@ def prepare_replay(tlog: str | os.PathLike, scenario_path, system: int | None = 
                                              choice.depression), 3),
                                          "line_of_sight_body": [round(x, 4)
                                                                 for x in choice.los_body],
+                                         "scenario_mount_in_view": round(seen, 4),
                                          "text": choice.describe()}
             else:
                 mount_report[spec.id] = {"mode": "scenario", "side": vp.mount.side,
                                          "depression_deg": round(math.degrees(
                                              vp.mount.depression), 3),
-                                         "sees_circle_centre": visible}
+                                         "in_view": round(seen, 4)}
         new_vehicles.append((mapping[s], d))
         if tr.camera:
             triggers[spec.id] = [((ts - t0_us) * 1e-6, k, img,

@@ -67,6 +67,9 @@ def check_output_options(args: argparse.Namespace) -> None:
                             f"{args.duration}")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
+    if args.realtime and args.mavlink is None:
+        raise ScenarioError("--realtime paces the live telemetry stream: give --mavlink too "
+                            "(e.g. --mavlink for udpout:127.0.0.1:14550)")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -14,7 +14,7 @@ sample). Modes:
 
 The automatic camera mount is a lateral mount pointed at the circle centre from the segment's
 mean geometry: the side the circle turns to and the depression of the mean line of sight in
-the body frame.
+the body frame. :func:`fraction_in_view` says how often a mount would see the centre.
 """
 
 from __future__ import annotations
@@ -195,8 +195,20 @@ def auto_mount(traj: Trajectory, circle: Circle, target_enu,
     return MountChoice(side, dep, tuple(float(x) for x in los))
 
 
-def sees(cam_to_body: np.ndarray, los_body: np.ndarray, half_fov: float) -> bool:
-    """Whether a camera's optical axis is within ``half_fov`` (rad) of a body-frame direction."""
-    axis = np.asarray(cam_to_body, dtype=float)[:, 2]
-    c = float(np.clip(axis @ np.asarray(los_body, dtype=float), -1.0, 1.0))
-    return math.acos(c) <= half_fov
+def fraction_in_view(traj: Trajectory, t_start: float, t_end: float, target_enu,
+                     cam_to_body, lever_arm_body, fx: float, fy: float, cx: float, cy: float,
+                     width: int, height: int, n: int = 200) -> float:
+    """Fraction of ``n`` instants over a span at which ``target_enu`` projects inside a pinhole
+    camera's image (no distortion) on the given mount."""
+    tgt = np.asarray(target_enu, dtype=float)
+    r_c2b = np.asarray(cam_to_body, dtype=float)
+    arm = np.asarray(lever_arm_body, dtype=float)
+    seen = 0
+    for t in np.linspace(t_start, t_end, n):
+        s = traj.state_at(float(t))
+        r = s.body_to_enu
+        d = r_c2b.T @ (r.T @ (tgt - (s.p_enu + r @ arm)))
+        if d[2] > 0:
+            u, v = fx * d[0] / d[2] + cx, fy * d[1] / d[2] + cy
+            seen += bool(0 <= u < width and 0 <= v < height)
+    return seen / n

@@ -181,10 +181,12 @@ def test_replay_of_a_log_without_vehicles_is_one_clear_error(tmp_path, capsys):
     assert "--anchor 'nowhere'" in capsys.readouterr().err
 
 
-def test_run_refuses_a_file_as_mavlink_connection(tmp_path, capsys):
+def test_run_refuses_a_file_as_mavlink_connection_and_realtime_alone(tmp_path, capsys):
     assert main(["run", str(QUICK), "--mavlink", "out.tlog", "--duration", "0.1",
                  "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     assert "--mavlink 'out.tlog'" in capsys.readouterr().err
+    assert main(["run", str(QUICK), "--realtime", "--duration", "0.1"]) == 2
+    assert "--realtime paces the live telemetry stream" in capsys.readouterr().err
 
 
 def test_replay_choices_anchor_mount_and_system_without_rendering(tmp_path):
@@ -199,9 +201,18 @@ def test_replay_choices_anchor_mount_and_system_without_rendering(tmp_path):
     assert [v.id for v in auto.scenario.vehicles] == ["uav1"]
     kept = prepare_replay(tmp_path / "ap.tlog", sc, mount="scenario")
     assert kept.report["mount"]["uav1"] == {"mode": "scenario", "side": "right",
-                                            "depression_deg": 10.0,
-                                            "sees_circle_centre": False}
+                                            "depression_deg": 10.0, "in_view": 0.0}
+    assert auto.report["mount"]["uav1"]["scenario_mount_in_view"] == 0.0
     assert kept.scenario.vehicles[0].mount.depression_deg == 10.0
+    # a scenario mount that sees the circle centre is kept
+    text = sc.read_text().replace(
+        'mission = { target = "cylinder_1", radius = 130.0, altitude = 131.0, speed = 30.0 }',
+        'mission = { kind = "arcs", legs = [{ kind = "straight", to = [500.0, 0.0] }] }\n'
+        'mount = { side = "right", depression_deg = 25.0 }')
+    (tmp_path / "sees.toml").write_text(text)
+    sees = prepare_replay(tmp_path / "ap.tlog", tmp_path / "sees.toml")
+    assert sees.report["mount"]["uav1"]["mode"] == "scenario"
+    assert sees.report["mount"]["uav1"]["in_view"] > 0.9
     home = prepare_replay(tmp_path / "ap.tlog", sc, anchor="home")
     [c] = home.report["systems"]["1"]["circling"]
     cx, cy = f.loiter_centre
