@@ -13,10 +13,11 @@ track, map it to a scenario vehicle of its kind (the one with its node id first)
 circling segments, anchor the log over the field (:mod:`sim.telemetry.anchor`), choose the
 mount, then run.
 
-Clock: the replay's ``t = 0`` is the whole Unix second at or before the first airborne sample
-(UAV: :data:`~sim.telemetry.circling.AIRBORNE_H` above the ground; UGV: the first sample) of
-the replayed systems, so a project log (whose ``t = 0`` is the scenario's epoch) is replayed on
-its own clock. The default duration runs to the last sample.
+Clock: the replay's ``t = 0`` is, over the replayed systems, the earliest of: a system's boot
+time when its first active sample (UAV: :data:`~sim.telemetry.circling.AIRBORNE_H` above the
+ground; UGV: the first sample) comes within a second of it (a project log, whose boot is the
+scenario's epoch, so it is replayed on its own clock), else the whole Unix second at or before
+that first active sample. The default duration runs to the last sample.
 """
 
 from __future__ import annotations
@@ -116,12 +117,18 @@ class ReplayInputs:
     report: dict
 
 
-def _first_active_us(tr: Track) -> int:
+def _start_us(tr: Track) -> int:
+    """Where the replay clock starts for a track: its boot time when it is active within a
+    second of it (a project log: the scenario's epoch), else the whole second at or before its
+    first active sample."""
+    first = int(tr.t_pos[0])
     if tr.kind == "uav":
         up = np.flatnonzero(tr.h - tr.ground_h > AIRBORNE_H)
         if len(up):
-            return int(tr.t_pos[up[0]])
-    return int(tr.t_pos[0])
+            first = int(tr.t_pos[up[0]])
+    if 0 <= first - tr.boot_us < 1_000_000:
+        return tr.boot_us
+    return first // 1_000_000 * 1_000_000
 
 
 def _choose_systems(log, system: int | None) -> list[int]:
@@ -165,7 +172,7 @@ def prepare_replay(tlog: str | os.PathLike, scenario_path, system: int | None = 
         pick = next((i for i in same if i + 1 == s), same[0])
         mapping[s] = pick
         free.remove(pick)
-    t0_us = min(_first_active_us(t) for t in tracks_by_sys.values()) // 1_000_000 * 1_000_000
+    t0_us = min(_start_us(t) for t in tracks_by_sys.values())
     end_s = max(float(t.t_pos[-1] - t0_us) * 1e-6 for t in tracks_by_sys.values())
     if duration is None:
         duration = end_s

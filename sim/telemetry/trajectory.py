@@ -124,6 +124,9 @@ class Track:
         Message type used for ``"position"`` and ``"attitude"``.
     skipped : Counter
         Messages of this system not used, and why.
+    boot_us : int
+        The boot time (``time_boot_ms = 0``) of the first position sample's session on the
+        common clock (Unix us).
     """
 
     system: int
@@ -144,6 +147,7 @@ class Track:
     camera: list = field(default_factory=list)
     sources: dict = field(default_factory=dict)
     skipped: Counter = field(default_factory=Counter)
+    boot_us: int = 0
 
     def __post_init__(self) -> None:
         if self.t_pos_res is None:
@@ -157,8 +161,10 @@ class Track:
         return float(self.home[2]) if self.home is not None else float(np.min(self.h))
 
 
-def _clock(stamps: list[tuple[int, int]], skipped: Counter, what: str) -> np.ndarray:
-    """Common-clock times (Unix us) of ``(tlog_us, boot_ms)`` pairs; -1 where rejected."""
+def _clock(stamps: list[tuple[int, int]], skipped: Counter, what: str,
+           boot_zero: np.ndarray | None = None) -> np.ndarray:
+    """Common-clock times (Unix us) of ``(tlog_us, boot_ms)`` pairs; -1 where rejected.
+    ``boot_zero`` (n,) is filled with each sample's boot time on the common clock."""
     if not stamps:
         return np.zeros(0, dtype=np.int64)
     ts = np.array([a for a, _ in stamps], dtype=np.int64)
@@ -178,6 +184,7 @@ def _clock(stamps: list[tuple[int, int]], skipped: Counter, what: str) -> np.nda
             last = max(last, b)
     session = np.cumsum(new)
     out = np.full(len(boot), -1, dtype=np.int64)
+    zero = np.zeros(len(boot), dtype=np.int64)
     for s in np.unique(session):
         idx = np.flatnonzero(session == s)
         timed = idx[ts[idx] >= 0]
@@ -190,8 +197,11 @@ def _clock(stamps: list[tuple[int, int]], skipped: Counter, what: str) -> np.nda
                                  <= int(MAX_CLOCK_DISAGREEMENT_S * 1e6))
         skipped[f"{what}: time jump"] += int(np.count_nonzero(~good))
         out[idx[good]] = common[good]
+        zero[idx] = off
     if what == "position":  # (the attitude stream sees the same reboots)
         skipped["reboots (boot time restarted)"] += int(np.count_nonzero(new))
+    if boot_zero is not None:
+        boot_zero[:] = zero
     return out
 
 
@@ -308,9 +318,10 @@ def extract_track(log: TlogContents, system: int) -> Track:
         raise TelemetryLogError(
             f"{log.path}: MAVLink system {system} has no usable position ({have}; "
             f"{len(gpi)} GLOBAL_POSITION_INT with a fix, {len(lpn)} LOCAL_POSITION_NED)")
-    t = _clock([(r[0], r[1]) for r in rows], skipped, "position")
+    zero = np.zeros(len(rows), dtype=np.int64)
+    t = _clock([(r[0], r[1]) for r in rows], skipped, "position", zero)
     arr = np.array([r[2:] for r in rows], dtype=float)
-    t, (arr,) = _sorted_unique(t, [arr], skipped, "position")
+    t, (arr, zero) = _sorted_unique(t, [arr, zero], skipped, "position")
     if len(t) == 0:
         raise TelemetryLogError(f"{log.path}: MAVLink system {system} has no usable position "
                                 "(every position message had an inconsistent time)")
@@ -323,7 +334,7 @@ def extract_track(log: TlogContents, system: int) -> Track:
     bad |= (np.abs(arr[:, 3:6]) > MAX_SPEED).any(axis=1)
     if bad.any():
         skipped["position: out of range"] += int(np.count_nonzero(bad))
-        t, arr = t[~bad], arr[~bad]
+        t, arr, zero = t[~bad], arr[~bad], zero[~bad]
         if len(t) == 0:
             raise TelemetryLogError(f"{log.path}: MAVLink system {system} has no usable "
                                     "position (every position or velocity out of range)")
@@ -378,7 +389,7 @@ def extract_track(log: TlogContents, system: int) -> Track:
     if hp and use_local:
         sources["precision"] = "ANGPROF_HP"
     return Track(system, kind, t, lat, lon, h, v_ned, local_ned, origin, home, ta, q, omega,
-                 t_res, ta_res, camera, sources, skipped)
+                 t_res, ta_res, camera, sources, skipped, int(zero[0]))
 
 
 def _attitude_from_velocity(t_us: np.ndarray, v_ned: np.ndarray):

@@ -259,3 +259,32 @@ def test_telemetry_setting_and_rates_reach_the_observer(tmp_path):
     obs = telemetry_observer(on, tmp_path)
     assert obs.path == tmp_path / "telemetry.tlog"
     assert (obs.rates.attitude_hz, obs.rates.position_hz, obs.rates.local_hz) == (2.0, 5.0, 8.0)
+
+
+def test_a_project_log_keeps_its_clock_with_a_fractional_epoch(tmp_path):
+    from sim.replay import prepare_replay
+    from sim.telemetry.encode import TelemetryRates, VehicleInfo, VehicleTelemetry
+    from sim.telemetry.tlog import TlogWriter
+    from vehicles.frames import LocalFrame, euler_to_quaternion_enu
+    from vehicles.mounts import CameraMount
+    from vehicles.state import VehicleState
+
+    frame = LocalFrame.from_degrees(-34.70, 150.0, 600.0)
+    epoch = 1_142_384_400_500_000  # half a second past the minute
+    m = CameraMount.lateral("right", 0.2)
+    enc = VehicleTelemetry(VehicleInfo("uav1", 1, "uav", m.cam_to_body, m.lever_arm_body),
+                           frame, epoch, TelemetryRates())
+    w = TlogWriter(tmp_path / "own.tlog")
+    for k in range(81):
+        t = k / 40
+        p = np.array([30.0 * t, -130.0, 131.0])
+        lat, lon, h = frame.enu_to_geodetic(p)
+        w.write(enc.state(VehicleState(t, float(lat), float(lon), float(h), p, (30.0, 0, 0),
+                                       euler_to_quaternion_enu(0, 0, math.pi / 2),
+                                       (0, 0, math.pi / 2), (0, 0, 0), 30.0, 0.0, 1.0)))
+    w.close()
+    inp = prepare_replay(tmp_path / "own.tlog", _scenario(tmp_path, ugv=False))
+    assert inp.t0_us == epoch and inp.duration == pytest.approx(2.0)
+    traj = inp.placed["uav1"].trajectory
+    assert traj.start == 0.0
+    assert traj.state_at(1.0).p_enu == pytest.approx([30.0, -130.0, 131.0], abs=1e-9)
