@@ -176,6 +176,9 @@ def prepare_replay(tlog: str | os.PathLike, scenario_path, system: int | None = 
     end_s = max(float(t.t_pos[-1] - t0_us) * 1e-6 for t in tracks_by_sys.values())
     if duration is None:
         duration = end_s
+    elif duration > end_s + 1e-6:
+        raise TelemetryLogError(f"{log.path}: --duration {duration:g} s runs past the end of "
+                                f"the log ({end_s:.3f} s after the replay's start)")
     if not (duration > 0 and math.isfinite(duration)):
         raise TelemetryLogError(f"{log.path}: the usable log spans {end_s:.3f} s from its start "
                                 "(t = 0 at the first airborne sample); nothing to replay")

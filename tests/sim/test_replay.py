@@ -285,6 +285,8 @@ def test_a_project_log_keeps_its_clock_with_a_fractional_epoch(tmp_path):
     w.close()
     inp = prepare_replay(tmp_path / "own.tlog", _scenario(tmp_path, ugv=False))
     assert inp.t0_us == epoch and inp.duration == pytest.approx(2.0)
+    with pytest.raises(Exception, match=r"--duration 3 s runs past the end of the log \(2.000"):
+        prepare_replay(tmp_path / "own.tlog", _scenario(tmp_path, ugv=False), duration=3.0)
     traj = inp.placed["uav1"].trajectory
     assert traj.start == 0.0
     assert traj.state_at(1.0).p_enu == pytest.approx([30.0, -130.0, 131.0], abs=1e-9)
