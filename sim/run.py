@@ -14,6 +14,22 @@ from sim.recording import RunDirectory
 from sim.reference import CentralFusion
 from sim.runner import Runner
 from sim.scenario import load_scenario
+from sim.telemetry.encode import TelemetryRates
+from sim.telemetry.live import LiveSender
+from sim.telemetry.recorder import TLOG_NAME, TelemetryRecorder
+
+
+def telemetry_observer(scenario, out_dir: Path, mavlink: str | None = None,
+                       realtime: bool = False) -> TelemetryRecorder | None:
+    """The telemetry observer a run needs: ``out_dir/telemetry.tlog`` when
+    ``outputs.telemetry`` is on, a live stream when ``mavlink`` is given (None: neither)."""
+    out = scenario.outputs
+    if not out.telemetry and mavlink is None:
+        return None
+    r = out.telemetry_rates
+    rates = TelemetryRates(r.heartbeat_hz, r.attitude_hz, r.position_hz, r.local_hz)
+    live = LiveSender(mavlink, realtime=realtime) if mavlink is not None else None
+    return TelemetryRecorder(out_dir / TLOG_NAME if out.telemetry else None, live, rates)
 
 
 def run_scenario(
@@ -24,6 +40,8 @@ def run_scenario(
     save_frames: bool = True,
     progress: bool = False,
     frames_every: int | None = None,
+    mavlink: str | None = None,
+    realtime: bool = False,
 ) -> tuple[dict[str, Any], Path]:
     """Load, check, run and record a scenario.
 
@@ -41,6 +59,10 @@ def run_scenario(
         Show a progress bar.
     frames_every : int, optional
         Override ``outputs.frames_every`` (ignored when ``save_frames`` is False).
+    mavlink : str, optional
+        Also send the telemetry live over this pymavlink connection string.
+    realtime : bool
+        Pace the run at wall-clock speed (with ``mavlink``).
 
     Returns
     -------
@@ -56,8 +78,18 @@ def run_scenario(
         updates["duration"] = duration
     if updates:
         scenario = scenario.replaced(**updates)
-    return run_plan(check_scenario(scenario), out=out, save_frames=save_frames,
-                    progress=progress, frames_every=frames_every)
+    plan = check_scenario(scenario)
+    out_dir = Path(out) if out is not None else default_out(plan)
+    telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
+    return run_plan(plan, out=out_dir, save_frames=save_frames, progress=progress,
+                    frames_every=frames_every,
+                    observers=[telemetry] if telemetry is not None else None,
+                    sections={"telemetry": telemetry.summary} if telemetry is not None else None)
+
+
+def default_out(plan: RunPlan) -> Path:
+    """The default run directory ``runs/NAME-seedSEED``."""
+    return Path("runs") / f"{plan.name}-seed{plan.seed}"
 
 
 def run_plan(
@@ -68,21 +100,26 @@ def run_plan(
     frames_every: int | None = None,
     observers: list | None = None,
     poses: Mapping[str, PoseSource] | None = None,
+    triggers: Mapping[str, Any] | None = None,
+    sections: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, Any], Path]:
     """Run a resolved plan into a run directory (the central reference and the recorder are
-    observers; ``observers`` are added after them, ``poses`` replace the vehicles' dynamics).
+    observers; ``observers`` are added after them, ``poses`` replace the vehicles' dynamics,
+    ``triggers`` their cameras' triggers; ``sections`` are extra ``summary.json`` entries,
+    name -> callable evaluated at the end).
 
     Returns ``(summary, out)`` as :func:`run_scenario`.
     """
-    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
-    out_dir = Path(out) if out is not None else default
+    out_dir = Path(out) if out is not None else default_out(plan)
     if frames_every is None:
         frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
-    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots)
+    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots,
+                            sections=sections)
     runner = Runner(plan, [central, recorder, *(observers or [])],
-                    keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses)
+                    keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses,
+                    triggers=triggers)
     try:
         runner.run()
     finally:

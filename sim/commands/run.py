@@ -23,29 +23,66 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", nargs="?", type=Path, default=None,
                    help=f"scenario TOML (default: scenarios/{DEFAULT_SCENARIO.name})")
+    add_output_options(p, "runs/NAME-seedN", "override the scenario's duration (s)")
+    p.set_defaults(func=_run)
+
+
+def add_output_options(p: argparse.ArgumentParser, default_out: str, duration_help: str) -> None:
+    """The output options of ``run`` and ``replay``: ``--out``, ``--seed``, ``--duration``,
+    ``--no-frames``, ``--no-progress``, ``--mavlink [CONN]``, ``--realtime``."""
+    from sim.telemetry.live import DEFAULT_CONNECTION
+
     p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default: runs/NAME-seedN)")
+                   help=f"run directory (default: {default_out})")
     p.add_argument("--seed", type=int, default=None, help="override the scenario's seed")
-    p.add_argument("--duration", type=float, default=None,
-                   help="override the scenario's duration (s)")
+    p.add_argument("--duration", type=float, default=None, help=duration_help)
     p.add_argument("--no-frames", action="store_true", help="do not save frame images")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=_run)
+
+    p.add_argument("--mavlink", nargs="?", const=DEFAULT_CONNECTION, default=None,
+                   metavar="CONN",
+                   help="send the telemetry live over a pymavlink connection string "
+                   f"(default {DEFAULT_CONNECTION}: loopback; another address only when given)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the run at wall-clock speed (for a live ground-control view)")
+
+
+def print_telemetry(summary: dict) -> None:
+    """One line on the telemetry written / sent."""
+    tel = summary.get("telemetry")
+    if not tel:
+        return
+    n = sum(tel["messages"].values())
+    where = [tel["file"]] if tel.get("file") else []
+    if tel.get("live"):
+        lv = tel["live"]
+        where.append(f"{lv['connection']}" + ("" if lv["loopback"] else " (not loopback)"))
+    print(f"telemetry: {n} MAVLink messages -> {', '.join(where)}")
+
+
+def check_output_options(args: argparse.Namespace) -> None:
+    """Refuse a bad ``--duration`` / ``--seed`` (ScenarioError)."""
+    if args.duration is not None and not (args.duration > 0 and args.duration < float("inf")):
+        raise ScenarioError(f"--duration: expected a finite number of seconds > 0, got "
+                            f"{args.duration}")
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
+    if args.realtime and args.mavlink is None:
+        raise ScenarioError("--realtime paces the live telemetry stream: give --mavlink too "
+                            "(e.g. --mavlink for udpout:127.0.0.1:14550)")
 
 
 def _run(args: argparse.Namespace) -> int:
     from sim.run import run_scenario
 
     path = args.scenario or DEFAULT_SCENARIO
-    if args.duration is not None and not (args.duration > 0 and args.duration < float("inf")):
-        raise ScenarioError(f"--duration: expected a finite number of seconds > 0, got "
-                            f"{args.duration}")
-    if args.seed is not None and args.seed < 0:
-        raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
+    check_output_options(args)
     summary, out = run_scenario(path, out=args.out, seed=args.seed, duration=args.duration,
                                 save_frames=not args.no_frames,
-                                progress=not args.no_progress and sys.stderr.isatty())
+                                progress=not args.no_progress and sys.stderr.isatty(),
+                                mavlink=args.mavlink, realtime=args.realtime)
     print(f"run directory: {out}")
+    print_telemetry(summary)
     print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'RMSE %':>8} {'in 2σ':>7} {'NEES':>7}")
     for name, o in summary["objects"].items():
         def fmt(v, spec):
