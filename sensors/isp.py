@@ -36,6 +36,7 @@ __all__ = [
     "demosaic",
     "expected_dn",
     "expose",
+    "expose_windows",
     "image_motion_px",
     "mosaic",
     "motion_blur",
@@ -247,23 +248,84 @@ def expose(
         Raw RGGB frame.
     """
     rgb = _check_rgb(rgb)
+    params = _exposure_params(settings, rng, exposure_s, response)
+    if motion_blur_px is not None:
+        rgb = motion_blur(rgb, motion_blur_px)
+    h, w = rgb.shape[:2]
+    bits = np.frombuffer(rng.bytes(2 * h * w), dtype=np.uint16).reshape(h, w)
+    return _expose_kernel(np.ascontiguousarray(rgb), bits, _normal_table(), *params)
+
+
+def _exposure_params(settings: CameraSettings, rng: np.random.Generator,
+                     exposure_s: float | None, response: SensorResponse | None) -> tuple:
+    """Validated ``(qe, scale, dark, read2, full_well, to_dn)`` arguments of the kernel."""
     if not isinstance(rng, np.random.Generator):
         raise SensorValueError(f"rng={rng!r}, expected a numpy.random.Generator")
     resp = response or SensorResponse()
     t = settings.shutter_s if exposure_s is None else float(exposure_s)
     if not (math.isfinite(t) and t > 0):
         raise SensorValueError(f"exposure_s={exposure_s!r}, expected a finite value > 0")
-    if motion_blur_px is not None:
-        rgb = motion_blur(rgb, motion_blur_px)
-    h, w = rgb.shape[:2]
-    qe = np.asarray(resp.qe, dtype=np.float32)
+    return (np.asarray(resp.qe, dtype=np.float32), np.float32(resp.signal_e_per_s * t / 255.0),
+            np.float32(resp.dark_e_per_s * t), np.float32(resp.read_noise_e**2),
+            np.float32(resp.full_well_e),
+            np.float32(settings.gain_linear * 255.0 / resp.full_scale_e))
+
+
+def expose_windows(
+    patches,
+    windows,
+    frame_shape: tuple[int, int],
+    settings: CameraSettings,
+    rng: np.random.Generator,
+    exposure_s: float | None = None,
+    response: SensorResponse | None = None,
+) -> list[np.ndarray]:
+    """Form the raw Bayer frame in windows of it only.
+
+    The noise of the whole frame is drawn from ``rng`` exactly as :func:`expose` draws it, and
+    each window is exposed with its own pixels' draws: every returned window equals the same
+    window of ``expose(full_rgb, settings, rng)`` bit for bit, and ``rng`` advances the same way
+    (drawing costs ~1 ms a megapixel; the exposure is what the windows save).
+
+    Parameters
+    ----------
+    patches : sequence of (y1 - y0, x1 - x0, 3) uint8
+        Rendered radiance of the windows.
+    windows : sequence of (x0, y0, x1, y1) int
+        Half-open windows of the frame, with even ``x0`` and ``y0`` (the RGGB phase).
+    frame_shape : (height, width)
+        The whole frame.
+    settings, rng, exposure_s, response
+        As :func:`expose` (no motion blur: it needs the whole frame).
+
+    Returns
+    -------
+    list of (y1 - y0, x1 - x0) uint8
+        Raw RGGB windows.
+    """
+    params = _exposure_params(settings, rng, exposure_s, response)
+    h, w = (int(v) for v in frame_shape)
+    if len(patches) != len(windows):
+        raise SensorValueError(f"expose_windows: {len(patches)} patches for {len(windows)} windows")
     bits = np.frombuffer(rng.bytes(2 * h * w), dtype=np.uint16).reshape(h, w)
-    return _expose_kernel(
-        np.ascontiguousarray(rgb), bits, _normal_table(), qe,
-        np.float32(resp.signal_e_per_s * t / 255.0), np.float32(resp.dark_e_per_s * t),
-        np.float32(resp.read_noise_e**2), np.float32(resp.full_well_e),
-        np.float32(settings.gain_linear * 255.0 / resp.full_scale_e),
-    )
+    out = []
+    for i, (p, win) in enumerate(zip(patches, windows, strict=True)):
+        x0, y0, x1, y1 = (int(v) for v in win)
+        a = _check_rgb(p)
+        if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h) or x0 % 2 or y0 % 2:
+            raise SensorValueError(
+                f"expose_windows: window {i} = {tuple(win)} must lie in the {w} x {h} frame "
+                "with an even origin (RGGB phase)"
+            )
+        if a.shape[:2] != (y1 - y0, x1 - x0):
+            raise SensorValueError(
+                f"expose_windows: patch {i} has shape {a.shape}, expected "
+                f"({y1 - y0}, {x1 - x0}, 3) for window {tuple(win)}"
+            )
+        out.append(_expose_kernel(np.ascontiguousarray(a),
+                                  np.ascontiguousarray(bits[y0:y1, x0:x1]), _normal_table(),
+                                  *params))
+    return out
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

@@ -25,14 +25,28 @@ Shading is linear: ``rgb = reflectance * (ambient + sun * max(n . s, 0))`` with 
 decals lying on it: road, dam); ``"solid"`` items are drawn after with depth testing, so nothing
 on the ground z-fights with it.
 
+Passes are optional: ``render(..., ids=False)`` skips the id / depth pass (the camera chain
+needs only the colour), and :meth:`Scene.render_windows` rasterises only given image windows of
+the frame (scissored colour pass and resolve, same 4x MSAA, same sample positions, same remap),
+so each window's pixels equal those of the whole-frame render.
+
+Threads: llvmpipe rasterises on its own threads (``LP_NUM_THREADS``, read when the context is
+created, see :func:`create_context`); moderngl's calls do not release the GIL, so the renderer
+waits for the rasteriser in ``glFinish`` called through ctypes (which releases it) before the
+resolve and before the read-back, letting a worker thread's Python run meanwhile.
+
 The GL backend is imported lazily (at :class:`Scene` construction); a missing ``libEGL`` /
 ``libGL`` raises :class:`sensors.errors.DependencyNotInstalled` naming the library and the fix.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import os
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -132,8 +146,30 @@ void main() {
 """
 
 
-def create_context(backend: str = "egl") -> Any:
+@lru_cache(maxsize=1)
+def _gl_finish_fn():
+    """``glFinish`` of libGL through ctypes (a foreign call releases the GIL), or None."""
+    name = ctypes.util.find_library("GL") or "libGL.so.1"
+    try:
+        fn = ctypes.CDLL(name).glFinish
+    except (OSError, AttributeError):
+        return None
+    fn.restype = None
+    fn.argtypes = []
+    return fn
+
+
+def create_context(backend: str = "egl", raster_threads: int | None = None) -> Any:
     """Create a headless moderngl context (EGL by default).
+
+    Parameters
+    ----------
+    backend : str
+        glcontext backend.
+    raster_threads : int, optional
+        llvmpipe rasteriser threads: sets ``LP_NUM_THREADS`` (process environment, read by Mesa
+        when it creates its first context) unless the user has set it already; None leaves
+        Mesa's default (one thread per CPU). Ignored by hardware drivers.
 
     Raises
     ------
@@ -148,6 +184,12 @@ def create_context(backend: str = "egl") -> Any:
             f"sensors.render needs the Python package 'moderngl' ({exc}); "
             "install it with: pip install moderngl glcontext"
         ) from exc
+    if raster_threads is not None:
+        if not isinstance(raster_threads, int) or raster_threads < 0:
+            raise SensorValueError(
+                f"create_context: raster_threads={raster_threads!r}, expected an integer >= 0"
+            )
+        os.environ.setdefault("LP_NUM_THREADS", str(raster_threads))
     try:
         return moderngl.create_standalone_context(require=330, backend=backend)
     except Exception as exc:  # glcontext raises plain Exception subclasses
@@ -336,15 +378,17 @@ class RenderOutput:
     ----------
     rgb : (h, w, 3) uint8
         Linear scene radiance, anti-aliased (255 = white surface facing the sun).
-    ids : (h, w) int32
-        Instance id of the surface at each pixel centre, 0 where only sky is seen.
-    depth : (h, w) float32
-        Camera z-depth (along the optical axis) of that surface, metres; ``inf`` for sky.
+    ids : (h, w) int32 or None
+        Instance id of the surface at each pixel centre, 0 where only sky is seen (None when
+        the id pass was skipped).
+    depth : (h, w) float32 or None
+        Camera z-depth (along the optical axis) of that surface, metres; ``inf`` for sky (None
+        when the id pass was skipped).
     """
 
     rgb: np.ndarray
-    ids: np.ndarray
-    depth: np.ndarray
+    ids: np.ndarray | None
+    depth: np.ndarray | None
 
 
 def _projection(fx: float, fy: float, cx: float, cy: float, w: int, h: int) -> np.ndarray:
@@ -381,6 +425,19 @@ class _Target:
     nearest_index: np.ndarray | None = None
     id_scale: int = 1
 
+    def source_rect(self, window: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        """Render-grid rectangle ``(x0, y0, x1, y1)`` (half-open) that the bilinear remap of the
+        image window ``(x0, y0, x1, y1)`` reads (the window itself without distortion)."""
+        x0, y0, x1, y1 = window
+        if self.map1 is None:
+            return window
+        src = self.map1[y0:y1, x0:x1].reshape(-1, 2)  # integer (floor) source coordinates
+        rw, rh = self.render_size
+        lo = src.min(axis=0)
+        hi = src.max(axis=0)
+        return (max(0, int(lo[0])), max(0, int(lo[1])), min(rw, int(hi[0]) + 2),
+                min(rh, int(hi[1]) + 2))
+
 
 class Scene:
     """GPU-resident scene: meshes uploaded once, rendered from any camera pose.
@@ -406,6 +463,8 @@ class Scene:
     texture_filter : {"bilinear_mipmap", "trilinear"}
         Minification filter: bilinear within the nearest mip level (default, ~15% cheaper on
         llvmpipe) or trilinear.
+    raster_threads : int, optional
+        llvmpipe rasteriser threads when the context is created here (:func:`create_context`).
 
     Raises
     ------
@@ -417,7 +476,7 @@ class Scene:
 
     def __init__(self, items, lighting: Lighting | None = None, msaa: int = 4, ctx=None,
                  id_supersample: int = 1, anisotropy: float = 1.0,
-                 texture_filter: str = "bilinear_mipmap"):
+                 texture_filter: str = "bilinear_mipmap", raster_threads: int | None = None):
         items = list(items)
         ids = [it.instance_id for it in items]
         dup = sorted({i for i in ids if ids.count(i) > 1})
@@ -438,7 +497,7 @@ class Scene:
             )
         self._min_filter = filters[texture_filter]
         self.lighting = lighting or Lighting()
-        self.ctx = ctx if ctx is not None else create_context()
+        self.ctx = ctx if ctx is not None else create_context(raster_threads=raster_threads)
         import moderngl
 
         self._mgl = moderngl
@@ -643,8 +702,51 @@ class Scene:
                     vao_i.render(mgl.TRIANGLES)
         self.ctx.disable(mgl.DEPTH_TEST)
 
+    def finish(self) -> None:
+        """Wait for the GL queue to drain, releasing the GIL meanwhile (ctypes ``glFinish``)."""
+        fn = _gl_finish_fn()
+        if fn is None:
+            self.ctx.finish()
+        else:
+            fn()
+
+    def _begin(self, cam_to_enu: np.ndarray, camera: CameraModel):
+        T = check_pose("cam_to_enu", cam_to_enu)
+        tgt = self._target(camera)
+        R, t = T[:3, :3], T[:3, 3]
+        world_to_cam = np.eye(4)
+        world_to_cam[:3, :3] = R.T
+        world_to_cam[:3, 3] = -R.T @ t
+        return tgt, world_to_cam
+
+    def _colour_pass(self, tgt: _Target, world_to_cam: np.ndarray,
+                     rects: list[tuple[int, int, int, int]] | None) -> None:
+        """Colour pass into the MSAA target and its resolve, whole frame or scissored to
+        ``rects`` (render-grid ``(x0, y0, x1, y1)``); waits for the rasteriser without the GIL
+        before the resolve (which would otherwise wait for it inside moderngl)."""
+        sky = tuple(float(c) for c in self.lighting.sky_colour)
+        boxes = [None] if rects is None else [(x0, y0, x1 - x0, y1 - y0)
+                                             for x0, y0, x1, y1 in rects]
+        for box in boxes:
+            tgt.msaa_fbo.scissor = box
+            tgt.msaa_fbo.use()
+            tgt.msaa_fbo.clear(*sky, 1.0, depth=1.0, viewport=box)
+            self._draw(tgt, world_to_cam, colour=True)
+        tgt.msaa_fbo.scissor = None
+        self.finish()
+        if tgt.resolve_fbo is not tgt.msaa_fbo:
+            tgt.msaa_fbo.color_attachments[0].use(0)
+            self._prog_r["samples"].value = self.msaa
+            for box in boxes:
+                tgt.resolve_fbo.scissor = box
+                tgt.resolve_fbo.use()
+                self._tri_vao.render(self._mgl.TRIANGLES)
+            tgt.resolve_fbo.scissor = None
+            self.finish()
+
     def render(
-        self, cam_to_enu: np.ndarray, camera: CameraModel, timings: dict | None = None
+        self, cam_to_enu: np.ndarray, camera: CameraModel, timings: dict | None = None,
+        ids: bool = True,
     ) -> RenderOutput:
         """Render one frame.
 
@@ -659,57 +761,44 @@ class Scene:
             ``"remap"`` (distortion remap and depth conversion) and, within ``"render"``,
             ``"gl_colour"`` (MSAA colour pass + resolve), ``"gl_ids"`` (id / depth pass) and
             ``"readback"``.
+        ids : bool
+            Render the id / depth pass (False: ``ids`` and ``depth`` are None; the colour is
+            the same).
 
         Returns
         -------
         RenderOutput
         """
-        T = check_pose("cam_to_enu", cam_to_enu)
         t0 = time.perf_counter()
-        tgt = self._target(camera)
-        R, t = T[:3, :3], T[:3, 3]
-        world_to_cam = np.eye(4)
-        world_to_cam[:3, :3] = R.T
-        world_to_cam[:3, 3] = -R.T @ t
+        tgt, world_to_cam = self._begin(cam_to_enu, camera)
         rw, rh = tgt.render_size
-        ctx = self.ctx
-        sky = tuple(float(c) for c in self.lighting.sky_colour)
-        # colour pass (multisampled), resolved
-        tgt.msaa_fbo.use()
-        tgt.msaa_fbo.clear(*sky, 1.0, depth=1.0)
-        self._draw(tgt, world_to_cam, colour=True)
-        if tgt.resolve_fbo is not tgt.msaa_fbo:
-            tgt.resolve_fbo.use()
-            tgt.msaa_fbo.color_attachments[0].use(0)
-            self._prog_r["samples"].value = self.msaa
-            self._tri_vao.render(self._mgl.TRIANGLES)
-        if timings is not None:
-            ctx.finish()
-            ta = time.perf_counter()
-        # exact id + inverse depth pass (single sample, pixel centres)
-        tgt.id_fbo.use()
-        tgt.id_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self._draw(tgt, world_to_cam, colour=False)
-        if timings is not None:
-            ctx.finish()
-            tb = time.perf_counter()
+        self._colour_pass(tgt, world_to_cam, None)
+        ta = time.perf_counter()
+        if ids:  # exact id + inverse depth pass (single sample, pixel centres)
+            tgt.id_fbo.use()
+            tgt.id_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self._draw(tgt, world_to_cam, colour=False)
+            self.finish()
+        tb = time.perf_counter()
         rgba = np.frombuffer(tgt.resolve_fbo.read(components=4), np.uint8).reshape(rh, rw, 4)
-        ids = np.frombuffer(tgt.id_fbo.read(components=1, attachment=0, dtype="i4"), np.int32)
-        invz = np.frombuffer(tgt.id_fbo.read(components=1, attachment=1, dtype="f4"), np.float32)
+        if ids:
+            idb = np.frombuffer(tgt.id_fbo.read(components=1, attachment=0, dtype="i4"),
+                                np.int32)
+            invz = np.frombuffer(tgt.id_fbo.read(components=1, attachment=1, dtype="f4"),
+                                 np.float32)
         t1 = time.perf_counter()
-        import cv2
-
-        if tgt.map1 is not None:
-            rgb = cv2.cvtColor(cv2.remap(rgba, tgt.map1, tgt.map2, cv2.INTER_LINEAR,
-                                         borderMode=cv2.BORDER_REPLICATE), cv2.COLOR_RGBA2RGB)
-            ids = ids[tgt.nearest_index].reshape(camera.height, camera.width)
-            invz = invz[tgt.nearest_index].reshape(camera.height, camera.width)
-        else:  # id_scale is 1 without distortion
-            rgb = cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
-            ids = ids.reshape(rh, rw)
-            invz = invz.reshape(rh, rw)
-        with np.errstate(divide="ignore"):
-            depth = np.divide(np.float32(1.0), invz)  # sky: 1 / 0 = inf
+        rgb = self._remap_rgb(tgt, rgba, None)
+        id_img = depth = None
+        if ids:
+            if tgt.map1 is not None:
+                idb = idb[tgt.nearest_index].reshape(camera.height, camera.width)
+                invz = invz[tgt.nearest_index].reshape(camera.height, camera.width)
+            else:  # id_scale is 1 without distortion
+                idb = idb.reshape(rh, rw)
+                invz = invz.reshape(rh, rw)
+            with np.errstate(divide="ignore"):
+                depth = np.divide(np.float32(1.0), invz)  # sky: 1 / 0 = inf
+            id_img = np.ascontiguousarray(idb)
         t2 = time.perf_counter()
         if timings is not None:
             timings["render"] = t1 - t0
@@ -717,4 +806,77 @@ class Scene:
             timings["gl_colour"] = ta - t0
             timings["gl_ids"] = tb - ta
             timings["readback"] = t1 - tb
-        return RenderOutput(rgb=rgb, ids=np.ascontiguousarray(ids), depth=depth)
+        return RenderOutput(rgb=rgb, ids=id_img, depth=depth)
+
+    @staticmethod
+    def _remap_rgb(tgt: _Target, rgba: np.ndarray,
+                   window: tuple[int, int, int, int] | None,
+                   origin: tuple[int, int] = (0, 0)) -> np.ndarray:
+        """Distortion remap of a read-back RGBA block (whole render, or the source rectangle of
+        an image ``window`` whose top-left render pixel is ``origin``) to RGB."""
+        import cv2
+
+        if tgt.map1 is None:
+            return cv2.cvtColor(rgba, cv2.COLOR_RGBA2RGB)
+        if window is None:
+            m1, m2 = tgt.map1, tgt.map2
+        else:
+            x0, y0, x1, y1 = window
+            m1 = tgt.map1[y0:y1, x0:x1] - np.array(origin, np.int16)
+            m2 = tgt.map2[y0:y1, x0:x1]
+        return cv2.cvtColor(cv2.remap(rgba, m1, m2, cv2.INTER_LINEAR,
+                                      borderMode=cv2.BORDER_REPLICATE), cv2.COLOR_RGBA2RGB)
+
+    def render_windows(
+        self, cam_to_enu: np.ndarray, camera: CameraModel, windows, timings: dict | None = None,
+    ) -> list[np.ndarray]:
+        """Render only some windows of the frame (colour only).
+
+        The colour pass and the resolve are scissored to the render-grid rectangles that the
+        windows' distortion remap reads; rasterisation (4x MSAA sample positions, shading,
+        resolve) and the remap are those of :meth:`render`, so every returned pixel equals the
+        same pixel of ``render(cam_to_enu, camera).rgb``.
+
+        Parameters
+        ----------
+        cam_to_enu : (4, 4) float
+        camera : CameraModel
+        windows : sequence of (x0, y0, x1, y1) int
+            Half-open pixel windows of the (distorted) image, inside ``0 .. width`` /
+            ``0 .. height`` and non-empty.
+        timings : dict, optional
+            As :meth:`render` (``"gl_ids"`` is 0).
+
+        Returns
+        -------
+        list of (y1 - y0, x1 - x0, 3) uint8
+            The windows' linear radiance, in the order given.
+        """
+        wins = [tuple(int(v) for v in win) for win in windows]
+        for i, (x0, y0, x1, y1) in enumerate(wins):
+            if not (0 <= x0 < x1 <= camera.width and 0 <= y0 < y1 <= camera.height):
+                raise SensorValueError(
+                    f"render_windows: window {i} = {(x0, y0, x1, y1)} is empty or outside the "
+                    f"{camera.width} x {camera.height} image"
+                )
+        t0 = time.perf_counter()
+        tgt, world_to_cam = self._begin(cam_to_enu, camera)
+        rects = [tgt.source_rect(win) for win in wins]
+        if rects:
+            self._colour_pass(tgt, world_to_cam, rects)
+        ta = time.perf_counter()
+        blocks = []
+        for x0, y0, x1, y1 in rects:
+            buf = tgt.resolve_fbo.read(viewport=(x0, y0, x1 - x0, y1 - y0), components=4)
+            blocks.append(np.frombuffer(buf, np.uint8).reshape(y1 - y0, x1 - x0, 4))
+        t1 = time.perf_counter()
+        out = [self._remap_rgb(tgt, blk, win, rect[:2])
+               for blk, win, rect in zip(blocks, wins, rects, strict=True)]
+        t2 = time.perf_counter()
+        if timings is not None:
+            timings["render"] = t1 - t0
+            timings["remap"] = t2 - t1
+            timings["gl_colour"] = ta - t0
+            timings["gl_ids"] = 0.0
+            timings["readback"] = t1 - ta
+        return out

@@ -149,7 +149,8 @@ class Blob:
     solidity : float
         Hard area / convex hull area of the outer contour (1 for small blobs).
     touches_border : bool
-        Within 1 px of the image edge (the object may be cut).
+        Within 1 px of the image edge, or of the edge of the window segmented
+        (:meth:`Segmenter.segment_windows`): the object may be cut.
     touches_other : bool
         Adjacent (<= 2 px) to a blob of another kind (occlusion cue).
     mask : (h, w) bool
@@ -218,26 +219,82 @@ class Segmenter:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
         return mask
 
-    def segment(self, rgb: np.ndarray) -> list[Blob]:
+    def segment(self, rgb: np.ndarray, windows=None) -> list[Blob]:
         """Find blobs of every kind.
 
         Parameters
         ----------
         rgb : (h, w, 3) uint8
             Demosaiced frame of this camera's size.
+        windows : sequence of (x0, y0, x1, y1) int, optional
+            Segment only these disjoint windows of the frame (:meth:`segment_windows` on the
+            crops); None: the whole frame.
 
         Returns
         -------
         list of Blob
+            Coordinates (``bbox``, ``centroid``, ``window``) in the frame.
         """
-        import cv2
-
         a = np.asarray(rgb)
         h, w = self.camera.height, self.camera.width
         if a.shape != (h, w, 3) or a.dtype != np.uint8:
             raise SensorValueError(
                 f"rgb has shape {a.shape} dtype {a.dtype}, expected ({h}, {w}, 3) uint8"
             )
+        if windows is None:
+            return self._segment_region(a, (0, 0))
+        wins = [tuple(int(v) for v in win) for win in windows]
+        return self.segment_windows([a[y0:y1, x0:x1] for x0, y0, x1, y1 in wins], wins)
+
+    def segment_windows(self, patches, windows) -> list[Blob]:
+        """Find blobs in windows of a frame only.
+
+        Each window is segmented on its own, exactly as a whole frame is; a blob within 1 px of
+        a window's edge is flagged ``touches_border`` (it may be cut, by the window or by the
+        image). With windows wide enough around a blob (:func:`sensors.windows.object_windows`)
+        the blob is the one whole-frame segmentation finds.
+
+        Parameters
+        ----------
+        patches : sequence of (y1 - y0, x1 - x0, 3) uint8
+            Demosaiced windows.
+        windows : sequence of (x0, y0, x1, y1) int
+            Their half-open positions in the frame (disjoint).
+
+        Returns
+        -------
+        list of Blob
+            Frame coordinates, windows in the given order.
+        """
+        h, w = self.camera.height, self.camera.width
+        if len(patches) != len(windows):
+            raise SensorValueError(
+                f"segment_windows: {len(patches)} patches for {len(windows)} windows"
+            )
+        blobs: list[Blob] = []
+        for i, (p, win) in enumerate(zip(patches, windows, strict=True)):
+            x0, y0, x1, y1 = (int(v) for v in win)
+            a = np.asarray(p)
+            if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
+                raise SensorValueError(
+                    f"segment_windows: window {i} = {tuple(win)} is empty or outside the "
+                    f"{w} x {h} frame"
+                )
+            if a.shape != (y1 - y0, x1 - x0, 3) or a.dtype != np.uint8:
+                raise SensorValueError(
+                    f"segment_windows: patch {i} has shape {a.shape} dtype {a.dtype}, expected "
+                    f"({y1 - y0}, {x1 - x0}, 3) uint8 for window {tuple(win)}"
+                )
+            blobs.extend(self._segment_region(a, (x0, y0)))
+        return blobs
+
+    def _segment_region(self, a: np.ndarray, origin: tuple[int, int]) -> list[Blob]:
+        """Segment one region ``a`` (h, w, 3) of the frame whose top-left pixel is ``origin``."""
+        import cv2
+
+        ox, oy = origin
+        h, w = a.shape[:2]
+        weights = self._weights[oy:oy + h, ox:ox + w]
         hsv = cv2.cvtColor(a, cv2.COLOR_RGB2HSV)
         # pass 1: components per kind, keep those large enough
         comps = {}
@@ -277,14 +334,16 @@ class Segmenter:
                 touches_other = bool(np.any(cv2.dilate(m, k3, iterations=2) & (oth > 0)))
                 fg_else = ((any_fg[y0:y1, x0:x1] > 0) & (m == 0)).astype(np.uint8)
                 soft, alpha = self._soft_area(a[y0:y1, x0:x1], m, fg_else, rule,
-                                              self._weights[y0:y1, x0:x1])
+                                              weights[y0:y1, x0:x1])
                 perim, solidity = _shape(m, alpha, area)
                 border = x <= 0 or y <= 0 or x + bw >= w or y + bh >= h
                 blobs.append(Blob(
-                    kind=rule.kind, bbox=(x, y, bw, bh), area_px=area, soft_area_px=soft,
-                    centroid=np.array(cents[lab], dtype=np.float64), perimeter_px=perim,
-                    solidity=solidity, touches_border=bool(border),
-                    touches_other=touches_other, mask=alpha >= 0.5, window=(x0, y0, x1, y1),
+                    kind=rule.kind, bbox=(x + ox, y + oy, bw, bh), area_px=area,
+                    soft_area_px=soft,
+                    centroid=np.array(cents[lab], dtype=np.float64) + np.array([ox, oy]),
+                    perimeter_px=perim, solidity=solidity, touches_border=bool(border),
+                    touches_other=touches_other, mask=alpha >= 0.5,
+                    window=(x0 + ox, y0 + oy, x1 + ox, y1 + oy),
                 ))
         return blobs
 

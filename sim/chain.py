@@ -3,23 +3,62 @@
 The chain is pure sensing: it takes a camera pose and a trigger event and returns the frame's
 images and observations. It neither steps vehicles nor fuses nor records (the runner and its
 observers do).
+
+Sensing modes (:data:`SENSING_MODES`)
+-------------------------------------
+``"windows"`` (default)
+    Only windows of the frame around the known objects are rendered, exposed, demosaiced and
+    segmented (:func:`sensors.windows.object_windows`: the association gate, the object's extent
+    and a margin for the segmentation's neighbourhood). Each window's rendered pixels and raw
+    values equal those of the whole frame (same MSAA samples, same remap, the same per-pixel
+    noise draws), so the known objects' observations are those of ``"full_frame"``
+    (``tests/sim/test_chain_windows.py``). Full frames are still rendered for the frames whose
+    images are kept (saved every ``frames_every`` frames, and one every ``image_every_s`` for
+    the thumbnails), and are then segmented in the same windows, so keeping images does not
+    change the observations.
+``"full_frame"``
+    The whole frame goes through the chain. Use it to see what a camera would see: a blob
+    outside every window (an unexpected object, a false detection, clutter that looks like a
+    target) is only found in this mode, and ``frames.csv``'s ``n_unassociated`` counts the
+    blobs of the whole frame here but only those inside the windows in ``"windows"`` mode.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from sensors.camera import CameraModel, CameraSettings
-from sensors.isp import demosaic, expose
+from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import FrameObservations, KnownObject, associate
 from sensors.render import Scene
 from sensors.segment import Segmenter
 from sensors.trigger import HardwareTrigger, TriggerEvent
+from sensors.windows import object_windows
+from sim.errors import SimError
 
 STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
+#: What :class:`CameraChain` processes of each frame (module notes).
+SENSING_MODES = ("windows", "full_frame")
+#: Association gate of the chain (``sensors.observe.associate``), also sizing the windows.
+GATE_MIN_PX = 6.0
+GATE_SCALE = 1.0
+#: In ``"windows"`` mode with images kept, a full frame at least this often (s) for thumbnails.
+IMAGE_EVERY_S = 1.0
+
+
+def init_develop_worker() -> None:
+    """Thread initializer of the develop worker: one numba thread for the ISP kernel there.
+
+    On a few cores the worker's numba threads would compete with the renderer's llvmpipe
+    threads; the setting is local to the calling thread.
+    """
+    import numba
+
+    numba.set_num_threads(1)
 
 
 def fusable_batches(
@@ -38,6 +77,25 @@ def fusable_batches(
         out[oid] = (np.array([o.direction for o in mine]), np.array([o.area_m2 for o in mine]),
                     np.array([o.variance_m4 for o in mine]))
     return out
+
+
+@dataclass(frozen=True)
+class Radiance:
+    """What the render thread hands to :meth:`CameraChain.develop`.
+
+    Attributes
+    ----------
+    windows : tuple of (x0, y0, x1, y1) int or None
+        The frame's windows (None: the whole frame is developed and segmented).
+    rgb : (h, w, 3) uint8 or None
+        The whole rendered frame (None when only the windows were rendered).
+    patches : tuple of (y1 - y0, x1 - x0, 3) uint8
+        The windows' radiance when only they were rendered.
+    """
+
+    windows: tuple[tuple[int, int, int, int], ...] | None
+    rgb: np.ndarray | None = None
+    patches: tuple[np.ndarray, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -81,6 +139,19 @@ class CameraChain:
         The surveyed objects to associate blobs with.
     rng : numpy.random.Generator
         Image noise source (one per camera).
+    sensing : {"windows", "full_frame"}
+        What of each frame is processed (module notes).
+    keep_images : bool
+        Images of some frames are kept for the observers (then full frames are rendered for
+        them in ``"windows"`` mode).
+    frames_every : int
+        With ``keep_images``: every ``frames_every``-th frame (counting from 0) is a full frame
+        (the frames saved); 0: none for that reason.
+    image_every_s : float
+        With ``keep_images``: a full frame at least every this many seconds (thumbnails).
+    pose_uncertainty_rad : float
+        Widening of the windows for the uncertainty of the pose placing them (see
+        :func:`sensors.windows.object_windows`; 0 in the simulation, where it is exact).
     """
 
     def __init__(
@@ -92,7 +163,28 @@ class CameraChain:
         scene: Scene,
         known: list[KnownObject],
         rng: np.random.Generator,
+        sensing: str = "windows",
+        keep_images: bool = False,
+        frames_every: int = 0,
+        image_every_s: float = IMAGE_EVERY_S,
+        pose_uncertainty_rad: float = 0.0,
     ) -> None:
+        if sensing not in SENSING_MODES:
+            raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "
+                           f"{list(SENSING_MODES)}")
+        if not (isinstance(frames_every, int) and frames_every >= 0):
+            raise SimError(f"camera chain of {vehicle!r}: frames_every={frames_every!r}, "
+                           "expected an integer >= 0")
+        if not (math.isfinite(image_every_s) and image_every_s > 0):
+            raise SimError(f"camera chain of {vehicle!r}: image_every_s={image_every_s!r}, "
+                           "expected a finite number of seconds > 0")
+        self.sensing = sensing
+        self.keep_images = bool(keep_images)
+        self.frames_every = frames_every
+        self.image_every_s = float(image_every_s)
+        self.pose_uncertainty_rad = float(pose_uncertainty_rad)
+        self._rendered = 0
+        self._last_image_t = -math.inf
         self.vehicle = vehicle
         self.camera = camera
         self.settings = settings
@@ -104,37 +196,80 @@ class CameraChain:
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.frames = 0
 
-    def render(self, cam_to_enu: np.ndarray) -> np.ndarray:
-        """Render the scene radiance (h, w, 3) uint8 seen from ``cam_to_enu`` (GL thread)."""
+    def windows(self, cam_to_enu: np.ndarray) -> tuple[tuple[int, int, int, int], ...]:
+        """The frame's windows around the known objects at pose ``cam_to_enu``."""
+        return tuple(object_windows(self.known, cam_to_enu, self.camera, GATE_MIN_PX, GATE_SCALE,
+                                    self.pose_uncertainty_rad))
+
+    def _wants_image(self, event: TriggerEvent | None) -> bool:
+        k = self._rendered
+        if not self.keep_images:
+            return False
+        if self.frames_every and k % self.frames_every == 0:
+            return True
+        t = event.t_stamp if event is not None else 0.0
+        return t - self._last_image_t >= self.image_every_s
+
+    def render(self, cam_to_enu: np.ndarray, event: TriggerEvent | None = None) -> Radiance:
+        """Render the scene radiance seen from ``cam_to_enu`` (GL thread).
+
+        The whole frame in ``"full_frame"`` mode and for the frames whose images are kept, the
+        windows only otherwise; frames must be rendered in trigger order (``event`` gives the
+        time of the thumbnails' full frames).
+        """
         timings: dict[str, float] = {}
-        out = self.scene.render(cam_to_enu, self.camera, timings=timings)
+        wins = None if self.sensing == "full_frame" else self.windows(cam_to_enu)
+        if wins is None or self._wants_image(event):
+            rgb = self.scene.render(cam_to_enu, self.camera, timings=timings, ids=False).rgb
+            if self.keep_images:
+                self._last_image_t = event.t_stamp if event is not None else 0.0
+            out = Radiance(wins, rgb=rgb)
+        else:
+            out = Radiance(wins, patches=tuple(
+                self.scene.render_windows(cam_to_enu, self.camera, wins, timings=timings)))
+        self._rendered += 1
         self.stage_s["render"] += timings.get("render", 0.0)
         self.stage_s["remap"] += timings.get("remap", 0.0)
-        return out.rgb
+        return out
 
-    def develop(self, event: TriggerEvent, cam_to_enu: np.ndarray, radiance: np.ndarray,
+    def develop(self, event: TriggerEvent, cam_to_enu: np.ndarray, radiance: Radiance,
                 keep_images: bool) -> Frame:
         """Expose, demosaic, segment and observe a rendered frame.
 
         May run on a worker thread (it touches only this chain's generator and segmenter);
-        frames of one chain must be developed in trigger order.
+        frames of one chain must be developed in trigger order. The noise of the whole frame is
+        drawn in every mode, so the generator advances the same way whatever is rendered.
         """
         t0 = time.perf_counter()
-        raw = expose(radiance, self.settings, self.rng, exposure_s=event.exposure_s)
+        shape = (self.camera.height, self.camera.width)
+        raw = rgb = None
+        wins = radiance.windows
+        if radiance.rgb is not None:
+            raw = expose(radiance.rgb, self.settings, self.rng, exposure_s=event.exposure_s)
+            raws = None if wins is None else [raw[y0:y1, x0:x1] for x0, y0, x1, y1 in wins]
+        else:
+            raws = expose_windows(radiance.patches, wins, shape, self.settings, self.rng,
+                                  exposure_s=event.exposure_s)
         t1 = time.perf_counter()
-        rgb = demosaic(raw)
+        if raw is not None and (keep_images or raws is None):
+            rgb = demosaic(raw)
+        patches = None if raws is None else [demosaic(r) for r in raws]
         t2 = time.perf_counter()
-        blobs = self.segmenter.segment(rgb)
+        if patches is None:
+            blobs = self.segmenter.segment(rgb)
+        else:
+            blobs = self.segmenter.segment_windows(patches, wins)
         t3 = time.perf_counter()
         obs = associate(blobs, self.known, cam_to_enu, self.camera, t_trigger=event.t_stamp,
-                        frame_seq=event.seq)
+                        frame_seq=event.seq, gate_min_px=GATE_MIN_PX, gate_scale=GATE_SCALE)
         t4 = time.perf_counter()
         for k, dt in zip(STAGES[2:], (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
             self.stage_s[k] += dt
         self.frames += 1
-        return Frame(self.vehicle, event, cam_to_enu, obs,
-                     raw if keep_images else None, rgb if keep_images else None)
+        keep = keep_images and rgb is not None
+        return Frame(self.vehicle, event, cam_to_enu, obs, raw if keep else None,
+                     rgb if keep else None)
 
     def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
         """Render and develop one frame."""
-        return self.develop(event, cam_to_enu, self.render(cam_to_enu), keep_images)
+        return self.develop(event, cam_to_enu, self.render(cam_to_enu, event), keep_images)

@@ -21,6 +21,7 @@ def run_scenario(
     save_frames: bool = True,
     progress: bool = False,
     frames_every: int | None = None,
+    sensing: str = "windows",
 ) -> tuple[dict[str, Any], Path]:
     """Load, check, run and record a scenario.
 
@@ -38,6 +39,8 @@ def run_scenario(
         Show a progress bar.
     frames_every : int, optional
         Override ``outputs.frames_every`` (ignored when ``save_frames`` is False).
+    sensing : {"windows", "full_frame"}
+        What the camera chains process of each frame (:mod:`sim.chain`).
 
     Returns
     -------
@@ -63,7 +66,8 @@ def run_scenario(
     recorder = RunDirectory(out_dir, central, frames_every=frames_every,
                             plots=scenario.outputs.plots)
     runner = Runner(scenario, [central, recorder],
-                    keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress)
+                    keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress,
+                    sensing=sensing, frames_every=frames_every)
     try:
         runner.run()
     finally:

@@ -50,7 +50,7 @@ from sim.build import (
     mission_path,
     pinhole_of,
 )
-from sim.chain import STAGES, CameraChain, Frame, fusable_batches
+from sim.chain import STAGES, CameraChain, Frame, fusable_batches, init_develop_worker
 from sim.errors import ScenarioError, SimError
 from sim.scenario import Scenario
 from sim.scenario_vehicles import PlannedMission, Uav
@@ -185,6 +185,11 @@ class Runner:
         ``processing_latency_s``, in trigger order, waiting for the worker if need be.
     processing_latency_s : float
         Onboard processing latency (s) of the camera chain.
+    sensing : {"windows", "full_frame"}
+        What the camera chains process of each frame (:mod:`sim.chain`).
+    frames_every : int
+        With ``keep_images``: the frames whose images are saved (every ``frames_every``-th of
+        each camera) are rendered whole in ``"windows"`` mode.
     """
 
     def __init__(
@@ -195,8 +200,12 @@ class Runner:
         progress: bool = False,
         pipeline: bool = True,
         processing_latency_s: float = PROCESSING_LATENCY_S,
+        sensing: str = "windows",
+        frames_every: int = 0,
     ) -> None:
         self.scenario = scenario
+        self.sensing = sensing
+        self.frames_every = frames_every
         self.pipeline = pipeline
         if not (math.isfinite(processing_latency_s) and processing_latency_s >= 0):
             raise SimError(f"processing_latency_s={processing_latency_s!r}: expected a finite "
@@ -309,7 +318,9 @@ class Runner:
         )
         rng = np.random.default_rng(self._rng_cameras.integers(0, 2**63))
         trigger = HardwareTrigger(config, settings, np.random.default_rng(rng.integers(0, 2**63)))
-        chain = CameraChain(spec.id, camera, settings, trigger, self.scene, self.known, rng)
+        chain = CameraChain(spec.id, camera, settings, trigger, self.scene, self.known, rng,
+                            sensing=self.sensing, keep_images=self.keep_images,
+                            frames_every=self.frames_every)
         fz = sc.fusion
         node = FusionNode.from_topology(self.topology, node_id, self.mesh, 1, rc=fz.rc,
                                         rc_scaling=fz.rc_scaling,
@@ -337,7 +348,8 @@ class Runner:
             bar = tqdm(total=n_ticks, unit="tick", desc=self.scenario.name, leave=False)
         loop_s = dict.fromkeys(("dynamics", "fusion", "network", "recording"), 0.0)
         pending: deque = deque()
-        pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
+        pool = (ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker)
+                if self.pipeline else None)
         self._emit("on_start", self)
         method = self.scenario.fusion.observation
         try:
@@ -363,7 +375,7 @@ class Runner:
                     state = v.sim.state
                     for ev in events:
                         pose = camera_pose(state, v.mount, ev.t_mid_exposure)
-                        radiance = v.chain.render(pose)
+                        radiance = v.chain.render(pose, ev)
                         args = (ev, pose, radiance, self.keep_images)
                         job = (pool.submit(v.chain.develop, *args) if pool is not None
                                else _Done(v.chain.develop(*args)))
