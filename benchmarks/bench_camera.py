@@ -3,14 +3,19 @@
     python benchmarks/bench_camera.py [--json] [--frames N] [--msaa 4]
     python benchmarks/bench_camera.py --mosaic orbit.png     # Fig. 3b-like orbit mosaic
 
-Stages per frame: ``render`` (RGB with MSAA + exact id + depth passes, read back), ``remap``
-(lens distortion), ``bayer_noise`` (exposure, mosaic, shot/read noise, 8-bit), ``demosaic``,
-``segment_observe`` (segmentation and association into area observations). With ``--json`` the
-last line printed is one JSON object: ``fps``, ``stage_ms`` (median per stage), ``frame_ms``
-(median total), ``width``, ``height``, ``device`` (GL renderer string), ``triangles``, ``msaa``,
-``frames``, ``observations_per_frame``, ``cpu_ms_per_frame`` (process CPU time, all threads),
-``load_average_1min`` (the machine's load while measuring), ``render_detail_ms`` (colour pass +
-MSAA resolve, id/depth pass, read-back, all inside ``render``).
+The chain is the run's (:class:`sim.chain.CameraChain`, one frame after another on one thread),
+in both sensing modes: ``"windows"`` (the run's default: render, ISP and segmentation only in
+windows around the field's known objects) and ``"full_frame"`` (the whole frame, as for saved
+frames). Stages per frame: ``render`` (colour pass with MSAA, resolve, read-back), ``remap``
+(lens distortion), ``isp`` (exposure, Bayer mosaic, shot/read noise, 8-bit), ``demosaic``,
+``segment``, ``observe`` (association into area observations). With ``--json`` the last line
+printed is one JSON object: ``fps`` (windows), ``fps_full_frame``, ``stage_ms`` and
+``stage_ms_full_frame`` (median per stage), ``frame_ms`` / ``frame_ms_full_frame`` (median
+total), ``cpu_ms_per_frame`` / ``cpu_ms_per_frame_full_frame`` (process CPU time, all threads,
+median), ``window_fraction`` (mean share of the frame's pixels in windows), ``width``,
+``height``, ``device`` (GL renderer string), ``triangles``, ``msaa``, ``frames``,
+``observations_per_frame``, ``load_average_1min`` (the machine's load while measuring) and
+``render_ids_ms`` (median render time with the id / depth pass, which the chain skips).
 """
 
 from __future__ import annotations
@@ -31,12 +36,12 @@ if str(ROOT) not in sys.path:
 
 from sensors.camera import CameraModel, CameraSettings, look_at  # noqa: E402
 from sensors.isp import demosaic, expose  # noqa: E402
-from sensors.observe import KnownObject, associate  # noqa: E402
 from sensors.render import Scene  # noqa: E402
-from sensors.segment import Segmenter  # noqa: E402
+from sensors.trigger import HardwareTrigger, TriggerConfig  # noqa: E402
+from sim.chain import STAGES, CameraChain  # noqa: E402
 from sim.world import paper_field  # noqa: E402
 
-STAGES = ("render", "remap", "bayer_noise", "demosaic", "segment_observe")
+MODES = ("windows", "full_frame")
 
 
 def field_view_poses(n: int) -> list[np.ndarray]:
@@ -49,57 +54,70 @@ def field_view_poses(n: int) -> list[np.ndarray]:
     return poses
 
 
+def _time_mode(scene: Scene, field, cam: CameraModel, poses, mode: str) -> dict:
+    settings = CameraSettings()
+    trig = HardwareTrigger(TriggerConfig(rate_hz=15.0), settings, np.random.default_rng(1))
+    chain = CameraChain("bench", cam, settings, trig, scene, field.known_objects(),
+                        np.random.default_rng(0), sensing=mode)
+    events = trig.advance(len(poses) / 15.0 - 1e-6)
+    chain.process(events[0], poses[0], keep_images=False)  # warm-up: shaders, FBOs, numba
+    rows, cpu, n_obs, frac = [], [], [], []
+    for ev, pose in zip(events, poses, strict=True):
+        before = dict(chain.stage_s)
+        c0 = time.process_time()
+        t0 = time.perf_counter()
+        fr = chain.process(ev, pose, keep_images=False)
+        t1 = time.perf_counter()
+        cpu.append(time.process_time() - c0)
+        rows.append([chain.stage_s[s] - before[s] for s in STAGES] + [t1 - t0])
+        n_obs.append(len(fr.observations.observations))
+        wins = chain.windows(pose) if mode == "windows" else [(0, 0, cam.width, cam.height)]
+        frac.append(sum((w[2] - w[0]) * (w[3] - w[1]) for w in wins) / (cam.width * cam.height))
+    a = np.array(rows) * 1e3
+    med = np.median(a, axis=0)
+    return {"fps": round(1000.0 / float(np.mean(a[:, -1])), 2),
+            "stage_ms": {s: round(float(m), 2) for s, m in zip(STAGES, med[:-1], strict=True)},
+            "frame_ms": round(float(med[-1]), 2),
+            "cpu_ms_per_frame": round(float(np.median(cpu)) * 1e3, 2),
+            "observations_per_frame": round(float(np.mean(n_obs)), 2),
+            "window_fraction": round(float(np.mean(frac)), 4)}
+
+
 def run(frames: int, msaa: int) -> dict:
     field = paper_field()
     scene = Scene(field.render_items(), msaa=msaa)
     cam = CameraModel.xcd_x710cr()
-    seg = Segmenter(cam)
-    known = [KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu,
-                         o.kind.radius_m) for o in field.objects]
-    settings = CameraSettings()
-    rng = np.random.default_rng(0)
     poses = field_view_poses(frames)
     tri = sum(len(p.faces) for it in field.render_items() for p in it.parts)
-    # warm-up: shader compilation, FBOs, remap tables
-    scene.render(poses[0], cam)
-    rows, n_obs, gl, cpu = [], [], [], []
-    for k, pose in enumerate(poses):
+    res = {m: _time_mode(scene, field, cam, poses, m) for m in MODES}
+    with_ids = []
+    for pose in poses[: max(1, frames // 3)]:
         tm: dict[str, float] = {}
-        c0 = time.process_time()
-        t0 = time.perf_counter()
-        out = scene.render(pose, cam, timings=tm)
-        t1 = time.perf_counter()
-        raw = expose(out.rgb, settings, rng)
-        t2 = time.perf_counter()
-        rgb = demosaic(raw)
-        t3 = time.perf_counter()
-        res = associate(seg.segment(rgb), known, pose, cam, t_trigger=k / 15.0, frame_seq=k)
-        t4 = time.perf_counter()
-        cpu.append(time.process_time() - c0)
-        rows.append([tm["render"], tm["remap"], t2 - t1, t3 - t2, t4 - t3, t4 - t0])
-        gl.append([tm["gl_colour"], tm["gl_ids"], tm["readback"]])
-        n_obs.append(len(res.observations))
-    a = np.array(rows) * 1e3
-    med = np.median(a, axis=0)
-    glm = np.median(np.array(gl) * 1e3, axis=0)
+        scene.render(pose, cam, timings=tm, ids=True)
+        with_ids.append(tm["render"])
     scene_device = scene.renderer_string
     scene.release()
+    w, f = res["windows"], res["full_frame"]
     return {
-        "fps": round(1000.0 / float(np.mean(a[:, -1])), 2),
-        "stage_ms": {s: round(float(m), 2) for s, m in zip(STAGES, med[:-1], strict=True)},
-        "frame_ms": round(float(med[-1]), 2),
-        "cpu_ms_per_frame": round(float(np.median(cpu)) * 1e3, 2),
+        "fps": w["fps"],
+        "fps_full_frame": f["fps"],
+        "stage_ms": w["stage_ms"],
+        "stage_ms_full_frame": f["stage_ms"],
+        "frame_ms": w["frame_ms"],
+        "frame_ms_full_frame": f["frame_ms"],
+        "cpu_ms_per_frame": w["cpu_ms_per_frame"],
+        "cpu_ms_per_frame_full_frame": f["cpu_ms_per_frame"],
+        "window_fraction": w["window_fraction"],
+        "observations_per_frame": w["observations_per_frame"],
+        "observations_per_frame_full_frame": f["observations_per_frame"],
+        "render_ids_ms": round(float(np.median(with_ids)) * 1e3, 2),
         "load_average_1min": round(os.getloadavg()[0], 2),
-        "render_detail_ms": {k: round(float(v), 2) for k, v in
-                             zip(("gl_colour_msaa_resolve", "gl_ids_depth", "readback"), glm,
-                                 strict=True)},
         "width": cam.width,
         "height": cam.height,
         "device": scene_device,
         "triangles": int(tri),
         "msaa": msaa,
         "frames": frames,
-        "observations_per_frame": round(float(np.mean(n_obs)), 2),
     }
 
 
@@ -155,13 +173,15 @@ def main(argv=None) -> int:
         print(json.dumps(res))
     else:
         print(f"device: {res['device']}")
-        print(f"{res['width']}x{res['height']}, {res['triangles']} triangles, MSAA {res['msaa']}x")
-        for s, v in res["stage_ms"].items():
-            print(f"  {s:16s} {v:8.2f} ms")
-        for s, v in res["render_detail_ms"].items():
-            print(f"    ({s} {v:.2f} ms)")
-        print(f"  {'frame':16s} {res['frame_ms']:8.2f} ms  -> {res['fps']:.1f} fps "
-              f"(CPU {res['cpu_ms_per_frame']:.1f} ms/frame, load {res['load_average_1min']})")
+        print(f"{res['width']}x{res['height']}, {res['triangles']} triangles, MSAA {res['msaa']}x, "
+              f"load {res['load_average_1min']}")
+        for suffix, label in (("", "windows"), ("_full_frame", "full frame")):
+            print(f"{label}:")
+            for s, v in res["stage_ms" + suffix].items():
+                print(f"  {s:16s} {v:8.2f} ms")
+            print(f"  {'frame':16s} {res['frame_ms' + suffix]:8.2f} ms  -> "
+                  f"{res['fps' + suffix]:.1f} fps (CPU {res['cpu_ms_per_frame' + suffix]:.1f} "
+                  "ms/frame)")
     return 0
 
 

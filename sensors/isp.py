@@ -322,31 +322,47 @@ def expose_windows(
                 f"expose_windows: patch {i} has shape {a.shape}, expected "
                 f"({y1 - y0}, {x1 - x0}, 3) for window {tuple(win)}"
             )
-        out.append(_expose_kernel(np.ascontiguousarray(a),
+        out.append(_expose_kernel_serial(np.ascontiguousarray(a),
                                   np.ascontiguousarray(bits[y0:y1, x0:x1]), _normal_table(),
                                   *params))
     return out
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _expose_kernel(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn):  # pragma: no cover
-    """Fused RGGB sampling, photon + read noise, full-well clip and 8-bit quantisation.
+@numba.njit(cache=True, nogil=True, inline="always")
+def _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i,
+                out):  # pragma: no cover
+    """Fused RGGB sampling, photon + read noise, full-well clip and 8-bit quantisation of row i.
 
     Per pixel, with ``x`` the rendered value of the pixel's filter colour and ``n`` the normal
     sample ``table[bits]``: ``e = x * qe * scale + dark``; ``e += sqrt(e + read2) * n``;
     ``e = min(e, full_well)``; ``dn = clip(e * to_dn + 0.5, 0, 255.5)`` truncated to uint8.
     """
-    h, w = bits.shape
-    out = np.empty((h, w), np.uint8)
-    for i in numba.prange(h):
-        for j in range(w):
-            c = (i & 1) + (j & 1)  # 0 = R, 1 = G, 2 = B on RGGB
-            e = np.float32(rgb[i, j, c]) * (qe[c] * scale) + dark
-            e += np.sqrt(e + read2) * table[bits[i, j]]
-            e = min(e, full_well)
-            v = e * to_dn + np.float32(0.5)
-            v = min(max(v, np.float32(0.0)), np.float32(255.5))
-            out[i, j] = np.uint8(v)
+    for j in range(bits.shape[1]):
+        c = (i & 1) + (j & 1)  # 0 = R, 1 = G, 2 = B on RGGB
+        e = np.float32(rgb[i, j, c]) * (qe[c] * scale) + dark
+        e += np.sqrt(e + read2) * table[bits[i, j]]
+        e = min(e, full_well)
+        v = e * to_dn + np.float32(0.5)
+        v = min(max(v, np.float32(0.0)), np.float32(255.5))
+        out[i, j] = np.uint8(v)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _expose_kernel(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn):  # pragma: no cover
+    """The exposure of a whole frame, rows on numba's threads (:func:`_expose_row`)."""
+    out = np.empty(bits.shape, np.uint8)
+    for i in numba.prange(bits.shape[0]):
+        _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _expose_kernel_serial(rgb, bits, table, qe, scale, dark, read2, full_well,
+                          to_dn):  # pragma: no cover
+    """The same on the calling thread only (windows: too small to pay for the threads)."""
+    out = np.empty(bits.shape, np.uint8)
+    for i in range(bits.shape[0]):
+        _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i, out)
     return out
 
 

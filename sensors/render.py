@@ -528,12 +528,23 @@ class Scene:
                     else self._texture_for(mat.texture, mat.repeat)
                 )
                 parts.append((vao_c, vao_i, tex, tuple(float(c) for c in mat.base_colour), buf))
+            verts = np.concatenate([np.asarray(p.vertices, np.float64) for p in it.parts])
+            lo, hi = verts.min(axis=0), verts.max(axis=0)
+            centre = 0.5 * (lo + hi)
             self._items[it.instance_id] = {
                 "pose": np.asarray(it.object_to_enu, dtype=np.float64).copy(),
                 "layer": it.layer,
                 "parts": parts,
                 "name": it.name,
+                # bounding sphere in the object frame (culling)
+                "bound": (centre, float(np.linalg.norm(verts - centre, axis=1).max())),
             }
+        # uniform handles, looked up once (a lookup per draw call costs as much as the call)
+        self._uniforms = {
+            True: {k: self._prog_c[k]
+                   for k in ("mvp", "normal_mat", "base", "sun_dir", "sun", "ambient")},
+            False: {k: self._prog_i[k] for k in ("mvp", "mv", "obj_id")},
+        }
         self._targets: dict[CameraModel, _Target] = {}
 
     # ------------------------------------------------------------------ resources
@@ -666,37 +677,61 @@ class Scene:
         return tgt
 
     # ------------------------------------------------------------------ drawing
-    def _draw(self, tgt: _Target, world_to_cam: np.ndarray, colour: bool) -> None:
+    def _in_view(self, tgt: _Target, world_to_cam: np.ndarray,
+                 rect: tuple[int, int, int, int] | None) -> list[bool]:
+        """Per item (draw order): may its bounding sphere reach the render-grid ``rect``
+        (``(x0, y0, x1, y1)``, None: the whole render) in front of the near plane? Items that
+        cannot are skipped: they would write no pixel there, so the image is unchanged."""
+        rw, rh = tgt.render_size
+        x0, y0, x1, y1 = (0, 0, rw, rh) if rect is None else rect
+        # pixel i spans image coordinates i - 0.5 .. i + 0.5; one more pixel of slack
+        tx0, tx1 = (x0 - 1.5 - tgt.cx) / tgt.fx, (x1 + 0.5 - tgt.cx) / tgt.fx
+        ty0, ty1 = (y0 - 1.5 - tgt.cy) / tgt.fy, (y1 + 0.5 - tgt.cy) / tgt.fy
+        planes = np.array([[1.0, 0.0, -tx0], [-1.0, 0.0, tx1], [0.0, 1.0, -ty0],
+                           [0.0, -1.0, ty1]])
+        planes /= np.linalg.norm(planes, axis=1, keepdims=True)
+        out = []
+        for item in self._items.values():
+            c_obj, r = item["bound"]
+            c = world_to_cam[:3, :3] @ (item["pose"][:3, :3] @ c_obj + item["pose"][:3, 3]) \
+                + world_to_cam[:3, 3]
+            out.append(bool(c[2] + r > _NEAR and np.all(planes @ c >= -r)))
+        return out
+
+    def _draw(self, tgt: _Target, world_to_cam: np.ndarray, colour: bool,
+              keep: list[bool] | None = None) -> None:
         mgl = self._mgl
         k = 1 if colour else tgt.id_scale
         rw, rh = tgt.render_size
         P = _projection(k * tgt.fx, k * tgt.fy, k * tgt.cx + (k - 1) / 2,
                         k * tgt.cy + (k - 1) / 2, k * rw, k * rh)
-        prog = self._prog_c if colour else self._prog_i
+        u = self._uniforms[colour]
         if colour:
             L = self.lighting
             s = np.asarray(L.sun_direction_enu, dtype=np.float64)
-            prog["sun_dir"].value = tuple(s / np.linalg.norm(s))
-            prog["sun"].value = float(L.sun)
-            prog["ambient"].value = float(L.ambient)
+            u["sun_dir"].value = tuple(s / np.linalg.norm(s))
+            u["sun"].value = float(L.sun)
+            u["ambient"].value = float(L.ambient)
         depth_on = None
-        for iid, item in self._items.items():
+        for n, (iid, item) in enumerate(self._items.items()):
+            if keep is not None and not keep[n]:
+                continue
             want = item["layer"] == "solid"
             if want != depth_on:
                 (self.ctx.enable if want else self.ctx.disable)(mgl.DEPTH_TEST)
                 depth_on = want
             mv = world_to_cam @ item["pose"]
             mvp = (P @ mv).astype("f4")
-            prog["mvp"].write(mvp.T.tobytes())
+            u["mvp"].write(mvp.T.tobytes())
             if colour:
-                prog["normal_mat"].write(item["pose"][:3, :3].astype("f4").T.tobytes())
+                u["normal_mat"].write(item["pose"][:3, :3].astype("f4").T.tobytes())
             else:
-                prog["mv"].write(mv.astype("f4").T.tobytes())
-                prog["obj_id"].value = int(iid)
+                u["mv"].write(mv.astype("f4").T.tobytes())
+                u["obj_id"].value = int(iid)
             for vao_c, vao_i, tex, base, _buf in item["parts"]:
                 if colour:
                     tex.use(0)
-                    prog["base"].value = base
+                    u["base"].value = base
                     vao_c.render(mgl.TRIANGLES)
                 else:
                     vao_i.render(mgl.TRIANGLES)
@@ -727,11 +762,11 @@ class Scene:
         sky = tuple(float(c) for c in self.lighting.sky_colour)
         boxes = [None] if rects is None else [(x0, y0, x1 - x0, y1 - y0)
                                              for x0, y0, x1, y1 in rects]
-        for box in boxes:
+        for rect, box in zip([None] if rects is None else rects, boxes, strict=True):
             tgt.msaa_fbo.scissor = box
             tgt.msaa_fbo.use()
             tgt.msaa_fbo.clear(*sky, 1.0, depth=1.0, viewport=box)
-            self._draw(tgt, world_to_cam, colour=True)
+            self._draw(tgt, world_to_cam, colour=True, keep=self._in_view(tgt, world_to_cam, rect))
         tgt.msaa_fbo.scissor = None
         self.finish()
         if tgt.resolve_fbo is not tgt.msaa_fbo:
@@ -777,7 +812,8 @@ class Scene:
         if ids:  # exact id + inverse depth pass (single sample, pixel centres)
             tgt.id_fbo.use()
             tgt.id_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            self._draw(tgt, world_to_cam, colour=False)
+            self._draw(tgt, world_to_cam, colour=False,
+                       keep=self._in_view(tgt, world_to_cam, None))
             self.finish()
         tb = time.perf_counter()
         rgba = np.frombuffer(tgt.resolve_fbo.read(components=4), np.uint8).reshape(rh, rw, 4)
