@@ -4,15 +4,19 @@ For each scenario: wall time, simulated seconds per wall second (``rt_factor``),
 second and a breakdown by stage (vehicle dynamics, the camera chain's render / remap / isp /
 demosaic / segment / observe, fusion, network, recording). The runs use the scenario files as
 shipped (their documented trigger rates: paper_field's UAV camera 10 Hz, UGV camera 5 Hz) with
-no run directory observers, so the figures are the simulation itself.
+no run directory observers, so the figures are the simulation itself. The camera chains run in
+the default ``"windows"`` sensing mode; ``--full-frame`` adds the same run in ``"full_frame"``
+mode (``rt_factor_full_frame``...).
 
 Usage::
 
-    python benchmarks/bench_run.py [--json] [--duration S] [--only NAME]
+    python benchmarks/bench_run.py [--json] [--duration S] [--only NAME] [--full-frame]
 
 With ``--json`` the last line printed is one JSON object: ``{"quick": {...}, "paper_field":
-{...}}``, each with ``rt_factor``, ``fps``, ``wall_s``, ``sim_s``, ``frames``, ``stage_s``
-and ``device`` (the GL renderer).
+{...}}``, each with ``rt_factor``, ``fps``, ``wall_s``, ``sim_s``, ``frames``, ``stage_s``,
+``cpu_s`` (process CPU time of the run, all threads), ``cpu_ms_per_frame``, ``sim_s_per_cpu_s``
+(simulated seconds per CPU second: on an idle machine with ``n`` cores ``rt_factor`` is at most
+``n`` times this), ``device`` (the GL renderer) and ``load_avg_1min`` (before, after).
 """
 
 from __future__ import annotations
@@ -29,18 +33,26 @@ from sim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def bench(name: str, duration: float | None) -> dict:
+def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     """Run one shipped scenario and return its figures."""
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     t0 = time.perf_counter()
-    runner = Runner(sc, [], keep_images=False)
+    runner = Runner(sc, [], keep_images=False, sensing=sensing)
     build_s = time.perf_counter() - t0
+    load0 = os.getloadavg()[0]
+    c0 = time.process_time()
     try:
         res = runner.run(duration)
     finally:
+        cpu_s = time.process_time() - c0
         device = runner.scene.renderer_string
         runner.close()
     return {
+        "sensing": sensing,
+        "cpu_s": cpu_s,
+        "cpu_ms_per_frame": 1e3 * cpu_s / max(res.frames, 1),
+        "sim_s_per_cpu_s": res.sim_s / cpu_s,
+        "load_avg_1min": [load0, os.getloadavg()[0]],
         "sim_s": res.sim_s,
         "wall_s": res.wall_s,
         "build_s": build_s,
@@ -59,18 +71,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None,
                     help="simulated seconds per scenario (default: the scenario's own)")
     ap.add_argument("--only", choices=("quick", "paper_field"), default=None)
+    ap.add_argument("--full-frame", action="store_true",
+                    help="also run each scenario in full-frame sensing mode")
     args = ap.parse_args(argv)
     out = {}
     load = os.getloadavg()[0]
     for name in ("quick", "paper_field"):
         if args.only and name != args.only:
             continue
-        r = bench(name, args.duration)
-        out[name] = r
-        print(f"{name:12s} sim {r['sim_s']:7.1f} s  wall {r['wall_s']:7.1f} s  "
-              f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s", flush=True)
-        for k, v in r["stage_ms_per_frame"].items():
-            print(f"    {k:10s} {v:8.2f} ms/frame")
+        modes = ["windows"] + (["full_frame"] if args.full_frame else [])
+        for mode in modes:
+            r = bench(name, args.duration, mode)
+            if mode == "windows":
+                out[name] = r
+            else:
+                for key in ("rt_factor", "fps", "wall_s", "cpu_ms_per_frame", "sim_s_per_cpu_s",
+                            "stage_ms_per_frame"):
+                    out[name][f"{key}_full_frame"] = r[key]
+            print(f"{name:12s} {mode:10s} sim {r['sim_s']:7.1f} s  wall {r['wall_s']:7.1f} s  "
+                  f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s  CPU "
+                  f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)
+            for k, v in r["stage_ms_per_frame"].items():
+                print(f"    {k:10s} {v:8.2f} ms/frame")
     out["load_avg_1min"] = [load, os.getloadavg()[0]]
     if args.json:
         print(json.dumps(out))

@@ -2,12 +2,15 @@
 
 A known object can only be observed through a blob whose centroid lies within its association
 gate (:func:`sensors.observe.associate`: ``gate_min_px + gate_scale * f_px * radius_m / z`` about
-its projected centre). Its window is that gate, plus the object's own projected extent (a blob
-centred on the gate's rim still fits), plus a margin for the segmentation's neighbourhood
-operations (opening / closing, the dark adjunct, the soft-area ring, demosaic borders), plus a
-widening for the uncertainty of the camera pose that placed it. Windows that overlap are merged
-(a blob is never segmented twice). Origins and sizes are even, so the Bayer phase of a window is
-the frame's.
+its projected centre). Its window reaches the larger of that gate and the object's own projected
+extent (so the object's whole blob, and the centroid of any other blob that gates with it, are
+inside), plus a margin for the segmentation's neighbourhood operations (opening / closing, the
+dark adjunct, the soft-area ring, demosaic borders), plus a widening for the uncertainty of the
+camera pose that placed it. A foreign blob that gates with the object but reaches beyond the
+window is cut there and flagged ``touches_border``; it makes the object's observation
+non-fusable in both modes (several blobs in the gate flag it ``occluded``). Windows that
+overlap are merged (a blob is never segmented twice). Origins and sizes are even, so the Bayer
+phase of a window is the frame's.
 
 Windows only ever look where a known object may appear: a blob outside every window (an
 unexpected object) is not seen. That is what a chain's full-frame mode is for.
@@ -129,7 +132,7 @@ def object_windows(
         if not (-gate <= u <= w - 1 + gate and -gate <= v <= h - 1 + gate):
             continue  # the association would not consider it
         extent = EXTENT_SLACK * f * o.radius_m / max(z[j] - o.radius_m, 0.5 * z[j])
-        half = gate + extent + margin_px + f * pose_uncertainty_rad
+        half = max(gate, extent) + margin_px + f * pose_uncertainty_rad
         x0, y0 = max(0, _even_down(u - half)), max(0, _even_down(v - half))
         x1, y1 = min(w, _even_up(u + half + 1)), min(h, _even_up(v + half + 1))
         if x1 > x0 and y1 > y0:

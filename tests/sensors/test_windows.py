@@ -96,7 +96,7 @@ def test_windows_contain_every_known_object_and_segment_as_the_whole_frame(paper
                 assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3])
         uv, z = cam.world_to_pixels(np.array([o.centre_enu for o in known]), pose)
         for o, (u, v), zz in zip(known, uv, z, strict=True):
-            reach = 6.0 + cam.f_px * o.radius_m / zz  # the association gate
+            reach = 6.0 + cam.f_px * o.radius_m / zz  # the association gate (>= the extent)
             if not (zz > 0 and 0 <= u < cam.width and 0 <= v < cam.height):
                 continue
             box = (max(0, u - reach - MARGIN_PX), max(0, v - reach - MARGIN_PX),

@@ -1,0 +1,247 @@
+"""Analytic sensing: area observations without pixels, for large sweeps.
+
+Instead of rendering, developing and segmenting a frame, :class:`AnalyticSensor` decides from
+geometry which known objects the frame would observe and draws each observation's metric area
+from the observation model around the object's true projected area:
+
+* **visibility**: the object's centre in front of the camera and within the association gate of
+  the image (as :func:`sensors.observe.associate` considers it); its silhouette points (hull
+  vertices) inside the image, else the observation is ``cut_by_border``; its true pixel area
+  at least the segmentation rule's ``min_area_px`` (else it is *missed*);
+* **ambiguity**: another known object of the same kind projects within its gate;
+* **occlusion**: rays from the camera to the object's silhouette points and centre are tested
+  against every other object's mesh (trimesh with the embree engine, ``embreex``); a ray that
+  hits something nearer than its point flags the observation ``occluded``;
+* **area**: ``area_m2 ~ N(a_true, var)``, ``a_true`` the object's orthographic projected area
+  along the viewing direction (closed form, or an :class:`AreaTable` for meshes), and
+  ``var = area_variance_px(A, P) * (range / f_px)^4`` the rendered chain's variance formula
+  (:mod:`sensors.observe`) at the true pixel area ``A = a_true / (range / f_px)^2 / cos^3`` and
+  the perimeter of a disc of that area times :data:`PERIMETER_FACTOR`.
+
+Interim model: this variance is the rendered chain's own error budget, not yet a calibrated
+observation model (the fidelity issue's ``sensors/obsmodel.py`` replaces it when it lands). What
+the analytic mode does not model: segmentation biases (the vehicle's dark glass and tyres), blobs
+adjacent in the image without one hiding the other, unexpected blobs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from sensors.camera import CameraModel, check_pose
+from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.observe import AreaObservation, FrameObservations, KnownObject, area_variance_px
+
+__all__ = ["PERIMETER_FACTOR", "AnalyticObject", "AnalyticSensor", "AreaTable"]
+
+#: Silhouette perimeter over that of a disc of the same area (the field's objects: 1.1 - 1.3).
+PERIMETER_FACTOR = 1.2
+
+
+class AreaTable:
+    """A projected-area function tabulated on an azimuth x elevation grid, interpolated bilinearly.
+
+    Parameters
+    ----------
+    true_area : callable
+        ``true_area(directions (m, 3)) -> (m,)`` in the object frame, m^2.
+    step_deg : float
+        Grid step in azimuth and elevation (degrees).
+    elevation_deg : (2,) float
+        Elevation range tabulated; directions outside are clamped to it.
+    """
+
+    def __init__(self, true_area: Callable[[np.ndarray], np.ndarray], step_deg: float = 5.0,
+                 elevation_deg: tuple[float, float] = (-90.0, 90.0)) -> None:
+        if not (math.isfinite(step_deg) and 0 < step_deg <= 30):
+            raise SensorValueError(f"AreaTable: step_deg={step_deg!r}, expected 0 < step <= 30")
+        lo, hi = (math.radians(e) for e in elevation_deg)
+        if not -math.pi / 2 <= lo < hi <= math.pi / 2:
+            raise SensorValueError(f"AreaTable: elevation_deg={elevation_deg!r}, expected "
+                                   "-90 <= low < high <= 90")
+        step = math.radians(step_deg)
+        self.az = np.arange(0.0, 2 * math.pi + 0.5 * step, step)  # wraps: last == first
+        n_el = max(2, math.ceil((hi - lo) / step) + 1)
+        self.el = np.linspace(lo, hi, n_el)
+        A, E = np.meshgrid(self.az[:-1], self.el, indexing="ij")
+        d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], -1).reshape(-1, 3)
+        t = np.asarray(true_area(d), dtype=np.float64).reshape(len(self.az) - 1, len(self.el))
+        if not np.all(np.isfinite(t)):
+            raise SensorValueError("AreaTable: true_area returned non-finite values")
+        self.table = np.concatenate([t, t[:1]], axis=0)
+
+    def __call__(self, directions: np.ndarray) -> np.ndarray:
+        """(m,) interpolated areas along unit ``directions`` (m, 3)."""
+        d = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+        az = np.arctan2(d[:, 1], d[:, 0]) % (2 * math.pi)
+        el = np.clip(np.arcsin(np.clip(d[:, 2], -1.0, 1.0)), self.el[0], self.el[-1])
+        da, de = self.az[1] - self.az[0], self.el[1] - self.el[0]
+        i = np.minimum((az / da).astype(int), len(self.az) - 2)
+        j = np.minimum(((el - self.el[0]) / de).astype(int), len(self.el) - 2)
+        fa = az / da - i
+        fe = (el - self.el[0]) / de - j
+        t = self.table
+        return ((1 - fa) * (1 - fe) * t[i, j] + fa * (1 - fe) * t[i + 1, j]
+                + (1 - fa) * fe * t[i, j + 1] + fa * fe * t[i + 1, j + 1])
+
+
+@dataclass(frozen=True)
+class AnalyticObject:
+    """What the analytic sensor knows of one known object.
+
+    Parameters
+    ----------
+    known : KnownObject
+        Pose, centre, bounding radius, kind.
+    true_area : callable
+        ``true_area(directions (m, 3), object frame) -> (m,)`` m^2 (closed form or AreaTable).
+    points_obj : (k, 3) float
+        Silhouette points (e.g. convex-hull vertices) in the object frame, for the image-border
+        and occlusion tests.
+    min_area_px : float
+        Smallest blob the segmentation keeps for this kind (pixels).
+    """
+
+    known: KnownObject
+    true_area: Callable[[np.ndarray], np.ndarray]
+    points_obj: np.ndarray
+    min_area_px: float = 6.0
+
+
+class AnalyticSensor:
+    """Observations of a frame from geometry and the observation model (module notes).
+
+    Parameters
+    ----------
+    camera : CameraModel
+    objects : list of AnalyticObject
+        The known objects to observe.
+    occluders : list of (object_id, vertices (n, 3) ENU, faces (m, 3))
+        Meshes of everything that can hide an object; an object's own mesh (same id) is left out
+        of its own test. Empty: no occlusion.
+    rng : numpy.random.Generator
+        Source of the area noise.
+    gate_min_px, gate_scale : float
+        The association gate.
+    max_points : int
+        Silhouette points per object used for the ray test.
+
+    Raises
+    ------
+    DependencyNotInstalled
+        With occluders, if trimesh's embree engine (``embreex``) is missing.
+    """
+
+    def __init__(self, camera: CameraModel, objects: list[AnalyticObject], occluders,
+                 rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
+                 max_points: int = 24) -> None:
+        self.camera = camera
+        self.objects = list(objects)
+        self.rng = rng
+        self.gate_min_px = float(gate_min_px)
+        self.gate_scale = float(gate_scale)
+        self._centres = np.array([o.known.centre_enu for o in self.objects]).reshape(-1, 3)
+        self._points = []
+        for o in self.objects:
+            p = np.asarray(o.points_obj, dtype=np.float64).reshape(-1, 3)
+            if len(p) > max_points:
+                p = p[np.linspace(0, len(p) - 1, max_points).round().astype(int)]
+            T = np.asarray(o.known.object_to_enu)
+            self._points.append(p @ T[:3, :3].T + T[:3, 3])
+        self._rays: dict[int, object] = {}
+        occluders = list(occluders)
+        if occluders:
+            try:
+                import trimesh
+                from trimesh.ray.ray_pyembree import RayMeshIntersector
+            except ImportError as exc:  # pragma: no cover
+                raise DependencyNotInstalled(
+                    f"analytic sensing needs trimesh with embree ({exc}); install it with: "
+                    "pip install trimesh embreex"
+                ) from exc
+            for j, o in enumerate(self.objects):
+                others = [(np.asarray(v, np.float64), np.asarray(fc)) for oid, v, fc in occluders
+                          if oid != o.known.object_id]
+                if not others:
+                    continue
+                offs = np.cumsum([0] + [len(v) for v, _ in others[:-1]])
+                v = np.concatenate([v for v, _ in others])
+                fc = np.concatenate([fc + k for (_, fc), k in zip(others, offs, strict=True)])
+                self._rays[j] = RayMeshIntersector(trimesh.Trimesh(v, fc, process=False))
+
+    def _occluded(self, cam_pos: np.ndarray, idx: list[int]) -> dict[int, bool]:
+        """Per object index: does a ray to one of its points hit another object first?"""
+        out = {}
+        for j in idx:
+            rays = self._rays.get(j)
+            if rays is None:
+                out[j] = False
+                continue
+            p = np.vstack([self._points[j], self._centres[j][None]])
+            d = p - cam_pos
+            dist = np.linalg.norm(d, axis=1)
+            d /= dist[:, None]
+            locs, ray_idx, _ = rays.intersects_location(
+                np.repeat(cam_pos[None], len(p), axis=0), d, multiple_hits=False)
+            hit = np.linalg.norm(locs - cam_pos, axis=1) if len(ray_idx) else np.zeros(0)
+            out[j] = bool(np.any(hit < dist[ray_idx] - 1e-3))
+        return out
+
+    def observe(self, cam_to_enu: np.ndarray, t_trigger: float, frame_seq: int = 0
+                ) -> FrameObservations:
+        """The frame's observations (same structure as :func:`sensors.observe.associate`)."""
+        T = check_pose("cam_to_enu", cam_to_enu)
+        cam = self.camera
+        f = cam.f_px
+        cam_pos = T[:3, 3]
+        if not self.objects:
+            return FrameObservations(())
+        uv, z = cam.world_to_pixels(self._centres, T)
+        w, h = cam.width, cam.height
+        cand, expected, gates = [], [], {}
+        for j, o in enumerate(self.objects):
+            if not z[j] > 0:
+                continue
+            gate = self.gate_min_px + self.gate_scale * f * o.known.radius_m / z[j]
+            u, v = uv[j]
+            if not (-gate <= u <= w - 1 + gate and -gate <= v <= h - 1 + gate):
+                continue
+            if 0 <= u <= w - 1 and 0 <= v <= h - 1:
+                expected.append(o.known.object_id)
+            gates[j] = gate
+            cand.append(j)
+        occl = self._occluded(cam_pos, cand)
+        obs, observed = [], set()
+        for j in cand:
+            o = self.objects[j]
+            k = o.known
+            rng_m = float(np.linalg.norm(k.centre_enu - cam_pos))
+            cos_off = min(1.0, float(z[j]) / rng_m)
+            d_obj = np.asarray(k.object_to_enu)[:3, :3].T @ (cam_pos - k.centre_enu)
+            d_obj = d_obj / np.linalg.norm(d_obj)
+            near = k.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1]))
+            scale = (rng_m / f) ** 2 * cos_off**3 * max(1.0 - near / rng_m, 0.5)
+            a_true = float(o.true_area(d_obj[None])[0])
+            a_px = a_true / scale
+            if a_px < o.min_area_px:
+                continue  # too small to segment: missed
+            puv, pz = cam.world_to_pixels(self._points[j], T)
+            cut = bool(np.any(pz <= 0) or np.any(puv[:, 0] < 1) or np.any(puv[:, 1] < 1)
+                       or np.any(puv[:, 0] > w - 2) or np.any(puv[:, 1] > h - 2))
+            amb = any(self.objects[i].known.kind == k.kind
+                      and math.hypot(*(uv[i] - uv[j])) <= gates[j] for i in cand if i != j)
+            perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
+            var_m4 = area_variance_px(a_px, perim) * scale * scale
+            area = a_true + math.sqrt(var_m4) * float(self.rng.standard_normal())
+            d_obj.setflags(write=False)
+            obs.append(AreaObservation(
+                object_id=k.object_id, t_trigger=float(t_trigger), direction=d_obj,
+                area_m2=area, variance_m4=var_m4, range_m=rng_m, pixel_area=a_px, kind=k.kind,
+                frame_seq=int(frame_seq), cut_by_border=cut, occluded=occl[j], ambiguous=amb))
+            observed.add(k.object_id)
+        return FrameObservations(observations=tuple(obs), expected_ids=tuple(expected),
+                                 missed_ids=tuple(i for i in expected if i not in observed))
