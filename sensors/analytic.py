@@ -9,9 +9,10 @@ from the observation model around the object's true projected area:
   vertices) inside the image, else the observation is ``cut_by_border``; its true pixel area
   at least the segmentation rule's ``min_area_px`` (else it is *missed*);
 * **ambiguity**: another known object of the same kind projects within its gate;
-* **occlusion**: rays from the camera to the object's silhouette points and centre are tested
-  against every other object's mesh (trimesh with the embree engine, ``embreex``); a ray that
-  hits something nearer than its point flags the observation ``occluded``;
+* **occlusion**: rays from the camera to the object's silhouette points and centre are cast
+  into a scene of every solid object's mesh (the embree ray tracer, ``embreex``, which is
+  trimesh's fast ray engine, called directly: one query a frame); a ray whose first hit, nearer
+  than its point, is another object flags the observation ``occluded``;
 * **area**: ``area_m2 ~ N(a_true, var)``, ``a_true`` the object's orthographic projected area
   along the viewing direction (closed form, or an :class:`AreaTable` for meshes), and
   ``var = area_variance_px(A, P) * (range / f_px)^4`` the rendered chain's variance formula
@@ -121,8 +122,9 @@ class AnalyticSensor:
     objects : list of AnalyticObject
         The known objects to observe.
     occluders : list of (object_id, vertices (n, 3) ENU, faces (m, 3))
-        Meshes of everything that can hide an object; an object's own mesh (same id) is left out
-        of its own test. Empty: no occlusion.
+        Meshes of everything that can hide an object (the observed objects' own meshes
+        included: a ray whose first hit is the object itself is not blocked). Empty: no
+        occlusion.
     rng : numpy.random.Generator
         Source of the area noise.
     gate_min_px, gate_scale : float
@@ -152,43 +154,46 @@ class AnalyticSensor:
                 p = p[np.linspace(0, len(p) - 1, max_points).round().astype(int)]
             T = np.asarray(o.known.object_to_enu)
             self._points.append(p @ T[:3, :3].T + T[:3, 3])
-        self._rays: dict[int, object] = {}
+        self._rays = None
         occluders = list(occluders)
         if occluders:
             try:
-                import trimesh
-                from trimesh.ray.ray_pyembree import RayMeshIntersector
+                from embreex import rtcore_scene
+                from embreex.mesh_construction import TriangleMesh
             except ImportError as exc:  # pragma: no cover
                 raise DependencyNotInstalled(
-                    f"analytic sensing needs trimesh with embree ({exc}); install it with: "
-                    "pip install trimesh embreex"
+                    f"analytic sensing needs the embree ray tracer ({exc}); install it with: "
+                    "pip install embreex"
                 ) from exc
-            for j, o in enumerate(self.objects):
-                others = [(np.asarray(v, np.float64), np.asarray(fc)) for oid, v, fc in occluders
-                          if oid != o.known.object_id]
-                if not others:
-                    continue
-                offs = np.cumsum([0] + [len(v) for v, _ in others[:-1]])
-                v = np.concatenate([v for v, _ in others])
-                fc = np.concatenate([fc + k for (_, fc), k in zip(others, offs, strict=True)])
-                self._rays[j] = RayMeshIntersector(trimesh.Trimesh(v, fc, process=False))
+            tris = np.concatenate([np.asarray(v, np.float64)[np.asarray(f)]
+                                   for _, v, f in occluders])
+            #: object id of each triangle of the occluder scene
+            self._tri_owner = np.concatenate([np.full(len(f), oid) for oid, _, f in occluders])
+            self._rays = rtcore_scene.EmbreeScene()
+            TriangleMesh(scene=self._rays, vertices=tris.astype(np.float32))
 
     def _occluded(self, cam_pos: np.ndarray, idx: list[int]) -> dict[int, bool]:
-        """Per object index: does a ray to one of its points hit another object first?"""
-        out = {}
-        for j in idx:
-            rays = self._rays.get(j)
-            if rays is None:
-                out[j] = False
-                continue
-            p = np.vstack([self._points[j], self._centres[j][None]])
-            d = p - cam_pos
-            dist = np.linalg.norm(d, axis=1)
-            d /= dist[:, None]
-            locs, ray_idx, _ = rays.intersects_location(
-                np.repeat(cam_pos[None], len(p), axis=0), d, multiple_hits=False)
-            hit = np.linalg.norm(locs - cam_pos, axis=1) if len(ray_idx) else np.zeros(0)
-            out[j] = bool(np.any(hit < dist[ray_idx] - 1e-3))
+        """Per object index: is the first surface a ray to one of its points meets (nearer than
+        the point) another object's? One ray query (embree) for the frame."""
+        if self._rays is None or not idx:
+            return dict.fromkeys(idx, False)
+        targets = [np.vstack([self._points[j], self._centres[j][None]]) for j in idx]
+        p = np.concatenate(targets)
+        d = p - cam_pos
+        dist = np.linalg.norm(d, axis=1)
+        d /= dist[:, None]
+        res = self._rays.run(np.repeat(cam_pos[None], len(p), axis=0).astype(np.float32),
+                             d.astype(np.float32), output=1)
+        tri, hit = res["primID"], res["tfar"]
+        owner = np.repeat([self.objects[j].known.object_id for j in idx],
+                          [len(t) for t in targets])
+        # float32 scene: 1 cm of slack on the distance to the point
+        blocked = (tri >= 0) & (hit < dist - 0.01)
+        blocked[blocked] = self._tri_owner[tri[blocked]] != owner[blocked]
+        out, k = {}, 0
+        for j, t in zip(idx, targets, strict=True):
+            out[j] = bool(blocked[k:k + len(t)].any())
+            k += len(t)
         return out
 
     def observe(self, cam_to_enu: np.ndarray, t_trigger: float, frame_seq: int = 0
@@ -200,7 +205,11 @@ class AnalyticSensor:
         cam_pos = T[:3, 3]
         if not self.objects:
             return FrameObservations(())
-        uv, z = cam.world_to_pixels(self._centres, T)
+        allp = np.concatenate([self._centres, *self._points])
+        uv_all, z_all = cam.world_to_pixels(allp, T)
+        n = len(self.objects)
+        uv, z = uv_all[:n], z_all[:n]
+        bounds = np.cumsum([n] + [len(p) for p in self._points])
         w, h = cam.width, cam.height
         cand, expected, gates = [], [], {}
         for j, o in enumerate(self.objects):
@@ -214,8 +223,7 @@ class AnalyticSensor:
                 expected.append(o.known.object_id)
             gates[j] = gate
             cand.append(j)
-        occl = self._occluded(cam_pos, cand)
-        obs, observed = [], set()
+        obs, observed, seen = [], set(), []
         for j in cand:
             o = self.objects[j]
             k = o.known
@@ -229,11 +237,15 @@ class AnalyticSensor:
             a_px = a_true / scale
             if a_px < o.min_area_px:
                 continue  # too small to segment: missed
-            puv, pz = cam.world_to_pixels(self._points[j], T)
-            cut = bool(np.any(pz <= 0) or np.any(puv[:, 0] < 1) or np.any(puv[:, 1] < 1)
-                       or np.any(puv[:, 0] > w - 2) or np.any(puv[:, 1] > h - 2))
+            puv, pz = uv_all[bounds[j]:bounds[j + 1]], z_all[bounds[j]:bounds[j + 1]]
+            cut = not (pz.min() > 0 and puv.min() >= 1 and puv[:, 0].max() <= w - 2
+                       and puv[:, 1].max() <= h - 2)
             amb = any(self.objects[i].known.kind == k.kind
                       and math.hypot(*(uv[i] - uv[j])) <= gates[j] for i in cand if i != j)
+            seen.append((j, a_true, a_px, scale, rng_m, d_obj, cut, amb))
+        occl = self._occluded(cam_pos, [x[0] for x in seen])
+        for j, a_true, a_px, scale, rng_m, d_obj, cut, amb in seen:
+            k = self.objects[j].known
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
             var_m4 = area_variance_px(a_px, perim) * scale * scale
             area = a_true + math.sqrt(var_m4) * float(self.rng.standard_normal())

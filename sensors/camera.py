@@ -563,6 +563,10 @@ class CameraModel:
         return area.astype(np.float32)
 
 
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_LAST_ROW.setflags(write=False)
+
+
 def check_pose(name: str, T: np.ndarray) -> np.ndarray:
     """Validate a (4, 4) rigid transform; return it as float64.
 
@@ -575,9 +579,10 @@ def check_pose(name: str, T: np.ndarray) -> np.ndarray:
     a = np.asarray(T, dtype=np.float64)
     if a.shape != (4, 4):
         raise SensorValueError(f"{name} has shape {np.shape(T)}, expected (4, 4)")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise SensorValueError(f"{name} has non-finite entries: {a.tolist()}")
-    if not np.allclose(a[3], [0, 0, 0, 1], atol=1e-9):
+    # np.allclose(a[3], [0, 0, 0, 1], atol=1e-9) without its overhead (called every frame)
+    if not (np.abs(a[3] - _LAST_ROW) <= 1e-9 + 1e-5 * _LAST_ROW).all():
         raise SensorValueError(f"{name} last row is {a[3].tolist()}, expected [0, 0, 0, 1]")
     R = a[:3, :3]
     err = float(np.max(np.abs(R.T @ R - np.eye(3))))

@@ -16,6 +16,11 @@ Sensing modes (:data:`SENSING_MODES`)
     images are kept (saved every ``frames_every`` frames, and one every ``image_every_s`` for
     the thumbnails), and are then segmented in the same windows, so keeping images does not
     change the observations.
+``"analytic"``
+    No pixels (:class:`AnalyticChain`, :mod:`sensors.analytic`): the same trigger, mounts and
+    frames, each observation drawn from the observation model around the object's true
+    projected area, visibility by the frustum, the association gate and ray-tested occlusion.
+    For large sweeps; it models no segmentation bias nor any unexpected blob.
 ``"full_frame"``
     The whole frame goes through the chain. Use it to see what a camera would see: a blob
     outside every window (an unexpected object, a false detection, clutter that looks like a
@@ -43,6 +48,8 @@ from sim.errors import SimError
 STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
 #: What :class:`CameraChain` processes of each frame (module notes).
 SENSING_MODES = ("windows", "full_frame")
+#: Every mode of :func:`make_chain`: the pixel modes and ``"analytic"`` (:class:`AnalyticChain`).
+ALL_SENSING_MODES = (*SENSING_MODES, "analytic")
 #: Association gate of the chain (``sensors.observe.associate``), also sizing the windows.
 GATE_MIN_PX = 6.0
 GATE_SCALE = 1.0
@@ -273,3 +280,73 @@ class CameraChain:
     def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
         """Render and develop one frame."""
         return self.develop(event, cam_to_enu, self.render(cam_to_enu, event), keep_images)
+
+
+class AnalyticChain:
+    """The camera of one vehicle in ``"analytic"`` sensing mode: no pixels.
+
+    Same trigger, mount and frames as :class:`CameraChain` and the same interface
+    (:meth:`render` then :meth:`develop`), but each frame's observations come from
+    :class:`sensors.analytic.AnalyticSensor` (geometry, ray-tested occlusion and the observation
+    model around the true projected area). Frames carry no images.
+
+    Parameters
+    ----------
+    vehicle : str
+    camera : CameraModel
+    settings : CameraSettings
+    trigger : HardwareTrigger
+    sensor : AnalyticSensor
+    """
+
+    sensing = "analytic"
+
+    def __init__(self, vehicle: str, camera: CameraModel, settings: CameraSettings,
+                 trigger: HardwareTrigger, sensor) -> None:
+        self.vehicle = vehicle
+        self.camera = camera
+        self.settings = settings
+        self.trigger = trigger
+        self.sensor = sensor
+        self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self.frames = 0
+
+    def render(self, cam_to_enu: np.ndarray, event: TriggerEvent | None = None) -> None:
+        """Nothing to render."""
+        return None
+
+    def develop(self, event: TriggerEvent, cam_to_enu: np.ndarray, radiance: None,
+                keep_images: bool) -> Frame:
+        """The frame's observations (timed as the ``observe`` stage)."""
+        t0 = time.perf_counter()
+        obs = self.sensor.observe(cam_to_enu, event.t_stamp, frame_seq=event.seq)
+        self.stage_s["observe"] += time.perf_counter() - t0
+        self.frames += 1
+        return Frame(self.vehicle, event, cam_to_enu, obs)
+
+    def process(self, event: TriggerEvent, cam_to_enu: np.ndarray, keep_images: bool) -> Frame:
+        """Develop one frame."""
+        return self.develop(event, cam_to_enu, None, keep_images)
+
+
+def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
+               trigger: HardwareTrigger, scene: Scene | None, known: list[KnownObject],
+               rng: np.random.Generator, sensing: str = "windows", field=None,
+               keep_images: bool = False, frames_every: int = 0):
+    """The camera chain of one vehicle for a sensing mode (:data:`ALL_SENSING_MODES`).
+
+    ``"analytic"`` needs the ``field`` (:class:`sim.world.Field`) and no ``scene``; the pixel
+    modes need the ``scene``.
+    """
+    if sensing == "analytic":
+        from sim.analytic import analytic_sensor
+
+        if field is None:
+            raise SimError(f"camera chain of {vehicle!r}: analytic sensing needs the field")
+        sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE)
+        return AnalyticChain(vehicle, camera, settings, trigger, sensor)
+    if sensing not in SENSING_MODES:
+        raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "
+                       f"{list(ALL_SENSING_MODES)}")
+    return CameraChain(vehicle, camera, settings, trigger, scene, known, rng, sensing=sensing,
+                       keep_images=keep_images, frames_every=frames_every)

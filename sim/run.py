@@ -39,7 +39,7 @@ def run_scenario(
         Show a progress bar.
     frames_every : int, optional
         Override ``outputs.frames_every`` (ignored when ``save_frames`` is False).
-    sensing : {"windows", "full_frame"}
+    sensing : {"windows", "full_frame", "analytic"}
         What the camera chains process of each frame (:mod:`sim.chain`).
 
     Returns

@@ -50,7 +50,15 @@ from sim.build import (
     mission_path,
     pinhole_of,
 )
-from sim.chain import STAGES, CameraChain, Frame, fusable_batches, init_develop_worker
+from sim.chain import (
+    STAGES,
+    AnalyticChain,
+    CameraChain,
+    Frame,
+    fusable_batches,
+    init_develop_worker,
+    make_chain,
+)
 from sim.errors import ScenarioError, SimError
 from sim.scenario import Scenario
 from sim.scenario_vehicles import PlannedMission, Uav
@@ -103,7 +111,7 @@ class VehicleRun:
     kind: str
     sim: UAV | UGV
     mount: CameraMount
-    chain: CameraChain
+    chain: CameraChain | AnalyticChain
     node: FusionNode
     every: int
     plan: dict | None = None
@@ -185,11 +193,18 @@ class Runner:
         ``processing_latency_s``, in trigger order, waiting for the worker if need be.
     processing_latency_s : float
         Onboard processing latency (s) of the camera chain.
-    sensing : {"windows", "full_frame"}
-        What the camera chains process of each frame (:mod:`sim.chain`).
+    sensing : {"windows", "full_frame", "analytic"}
+        What the camera chains process of each frame (:mod:`sim.chain`; ``"analytic"``: no
+        pixels and no GL context).
     frames_every : int
         With ``keep_images``: the frames whose images are saved (every ``frames_every``-th of
         each camera) are rendered whole in ``"windows"`` mode.
+    batch_fusion : bool, optional
+        Fuse each vehicle's due observations in one batch per object at the network's polling
+        rate (``network.period_s``, just before each poll) instead of frame by frame; the nodes
+        then hold the same information at every poll, so the result is the same within
+        rounding. Default: on in ``"analytic"`` mode (where per-frame fusion would dominate),
+        off otherwise.
     """
 
     def __init__(
@@ -202,10 +217,13 @@ class Runner:
         processing_latency_s: float = PROCESSING_LATENCY_S,
         sensing: str = "windows",
         frames_every: int = 0,
+        batch_fusion: bool | None = None,
     ) -> None:
         self.scenario = scenario
         self.sensing = sensing
         self.frames_every = frames_every
+        self.batch_fusion = sensing == "analytic" if batch_fusion is None else bool(batch_fusion)
+        self._batches: dict[str, dict[int, list]] = {}
         self.pipeline = pipeline
         if not (math.isfinite(processing_latency_s) and processing_latency_s >= 0):
             raise SimError(f"processing_latency_s={processing_latency_s!r}: expected a finite "
@@ -243,7 +261,8 @@ class Runner:
         sun = np.asarray(env.sun.direction_enu, dtype=float)
         light = Lighting(sun_direction_enu=tuple(sun), sun=env.sun.intensity * (1 - env.ambient),
                          ambient=env.ambient)
-        self.scene = Scene(self.field.render_items(), light)
+        self.scene = (Scene(self.field.render_items(), light) if sensing != "analytic"
+                      else None)
         self.vehicles: list[VehicleRun] = [self._vehicle(spec) for spec in scenario.vehicles]
         link_models = {}
         for ln in scenario.network_links():
@@ -254,6 +273,9 @@ class Runner:
                                self._rng_network, link_models=link_models,
                                tick_s=scenario.network.period_s)
         self.t = 0.0
+        # load the fusion kernels (numba's cache) now, not inside the timed loop
+        AngularProfile(self.mesh, 1).observe(np.array([[0.0, 0.0, 1.0]]), np.ones(1), np.ones(1),
+                                             method=fz.observation)
 
     # ------------------------------------------------------------------ construction
     def _vehicle(self, spec) -> VehicleRun:
@@ -318,9 +340,9 @@ class Runner:
         )
         rng = np.random.default_rng(self._rng_cameras.integers(0, 2**63))
         trigger = HardwareTrigger(config, settings, np.random.default_rng(rng.integers(0, 2**63)))
-        chain = CameraChain(spec.id, camera, settings, trigger, self.scene, self.known, rng,
-                            sensing=self.sensing, keep_images=self.keep_images,
-                            frames_every=self.frames_every)
+        chain = make_chain(spec.id, camera, settings, trigger, self.scene, self.known, rng,
+                           sensing=self.sensing, field=self.field,
+                           keep_images=self.keep_images, frames_every=self.frames_every)
         fz = sc.fusion
         node = FusionNode.from_topology(self.topology, node_id, self.mesh, 1, rc=fz.rc,
                                         rc_scaling=fz.rc_scaling,
@@ -352,6 +374,7 @@ class Runner:
                 if self.pipeline else None)
         self._emit("on_start", self)
         method = self.scenario.fusion.observation
+        next_poll = 0.0  # the network's poll times, accumulated as it does (batch_fusion)
         try:
             for k in range(1, n_ticks + 1):
                 t = k * self.tick
@@ -385,6 +408,10 @@ class Runner:
                 while pending and pending[0][0] <= t:
                     _, v, job = pending.popleft()
                     self._fuse(v, job.result(), method, nobs, loop_s)
+                if self.batch_fusion and next_poll <= t:  # the network polls in this tick
+                    self._flush(method, loop_s)
+                    while next_poll <= t:
+                        next_poll += self.network.tick_s
                 c4 = time.perf_counter()
                 self.network.run(t)
                 loop_s["network"] += time.perf_counter() - c4
@@ -397,6 +424,7 @@ class Runner:
             while pending:
                 _, v, job = pending.popleft()
                 self._fuse(v, job.result(), method, nobs, loop_s)
+            self._flush(method, loop_s)
             quiet_at = None
             not_quiet = None
             try:
@@ -451,13 +479,27 @@ class Runner:
         observers."""
         c2 = time.perf_counter()
         for oid, (d, z, r) in fusable_batches(fr.observations, self.profiled_ids).items():
-            v.node.observe(oid, d, z, r, method=method)
+            if self.batch_fusion:
+                self._batches.setdefault(v.name, {}).setdefault(oid, []).append((d, z, r))
+            else:
+                v.node.observe(oid, d, z, r, method=method)
             nobs[self.profiled_ids[oid]] += len(z)
         c3 = time.perf_counter()
         loop_s["fusion"] += c3 - c2
         self._emit("on_frame", fr)
         loop_s["recording"] += time.perf_counter() - c3
 
+    def _flush(self, method: str, loop_s: dict) -> None:
+        """Fuse the batched observations, per vehicle and object, in order (``batch_fusion``)."""
+        c0 = time.perf_counter()
+        for v in self.vehicles:
+            for oid, parts in sorted(self._batches.pop(v.name, {}).items()):
+                v.node.observe(oid, np.concatenate([p[0] for p in parts]),
+                               np.concatenate([p[1] for p in parts]),
+                               np.concatenate([p[2] for p in parts]), method=method)
+        loop_s["fusion"] += time.perf_counter() - c0
+
     def close(self) -> None:
         """Release the GL scene."""
-        self.scene.release()
+        if self.scene is not None:
+            self.scene.release()

@@ -1,0 +1,145 @@
+"""Analytic sensing: the area table, visibility, occlusion, batched fusion, and fidelity against
+the rendered chain on the quick scenario."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sensors.analytic import AnalyticObject, AnalyticSensor, AreaTable
+from sensors.camera import CameraModel, look_at
+from sensors.errors import SensorValueError
+from sim.analytic import area_table
+from sim.evaluate import score_profile
+from sim.runner import Runner
+from sim.scenario import load_scenario
+from sim.world import UtilityVehicle, direction_from_angles, paper_field
+
+from .test_runner import QUICK
+
+
+def test_area_table_interpolates_the_vehicle_mesh_area():
+    kind = UtilityVehicle()
+    table = area_table(kind)
+    rng = np.random.default_rng(4)
+    az = rng.uniform(0, 2 * math.pi, 40)
+    el = rng.uniform(math.radians(-15), math.radians(88), 40)
+    d = direction_from_angles(az, el)
+    exact = kind.true_area(d)
+    rel = np.abs(table(d) - exact) / exact
+    assert np.median(rel) < 0.005 and rel.max() < 0.03
+    # at the grid nodes the table is the function itself
+    node = direction_from_angles(np.radians([35.0]), np.radians([40.0]))
+    assert table(node)[0] == pytest.approx(kind.true_area(node)[0], rel=1e-9)
+    with pytest.raises(SensorValueError, match="step_deg"):
+        AreaTable(kind.true_area, step_deg=0.0)
+
+
+def _sensor(objs, occluders, seed=0):
+    return AnalyticSensor(CameraModel.xcd_x710cr(), objs, occluders, np.random.default_rng(seed))
+
+
+def _field_objects():
+    field = paper_field()
+    objs = {}
+    for o in field.objects:
+        if o.kind.kind in ("cylinder", "square"):
+            v, _ = o.kind.solid_mesh()
+            objs[o.object_id] = AnalyticObject(o.known_object(), o.kind.true_area,
+                                               np.unique(v, axis=0), 6.0)
+    occ = [(o.object_id, *_enu_mesh(o)) for o in field.objects if o.kind.layer == "solid"]
+    return field, objs, occ
+
+
+def _enu_mesh(o):
+    v, f = o.kind.solid_mesh()
+    T = o.object_to_enu
+    return v @ T[:3, :3].T + T[:3, 3], f
+
+
+def test_analytic_observation_is_the_true_area_with_the_model_noise():
+    field, objs, _ = _field_objects()
+    cyl = objs[20]
+    c = cyl.known.centre_enu
+    pose = look_at(c + np.array([-60.0, -20.0, 50.0]), c)
+    areas = []
+    for seed in range(300):
+        fo = _sensor([cyl], [], seed).observe(pose, 1.0)
+        (ob,) = fo.observations
+        areas.append(ob.area_m2)
+    d = ob.direction
+    truth = float(field.by_id(20).kind.true_area(d[None])[0])
+    z = (np.array(areas) - truth) / math.sqrt(ob.variance_m4)
+    assert abs(z.mean()) < 4 / math.sqrt(300) and 0.85 < z.std() < 1.15
+    assert ob.fusable and fo.expected_ids == (20,)
+    assert ob.range_m == pytest.approx(np.linalg.norm(pose[:3, 3] - c))
+
+
+def test_visibility_border_size_and_occlusion():
+    field, objs, occ = _field_objects()
+    cyl = objs[20]
+    c = cyl.known.centre_enu
+    cam = CameraModel.xcd_x710cr()
+    # behind the camera: not expected, not observed
+    pose = look_at(c + np.array([-60.0, 0, 30.0]), c + np.array([-120.0, 0, 30.0]))
+    assert _sensor([cyl], []).observe(pose, 0.0).observations == ()
+    # centre near the image edge: cut by the border (observed, not fusable)
+    pose = look_at(c + np.array([-40.0, 0, 20.0]), c)
+    R = pose[:3, :3]
+    dist = float(np.linalg.norm(pose[:3, 3] - c))
+    edge = c + R @ np.array([1.0, 0, 0]) * dist * (cam.width / 2 - 20) / cam.fx  # u ~ 20 px
+    (ob,) = _sensor([cyl], []).observe(look_at(pose[:3, 3], edge), 0.0).observations
+    assert ob.cut_by_border and not ob.fusable
+    # far away: too few pixels, missed
+    far = _sensor([cyl], []).observe(look_at(c + np.array([-4000.0, 0, 500.0]), c), 0.0)
+    assert far.observations == () and far.missed_ids == (20,)
+    # a low view past the vehicle (30, 10) onto the cylinder (0, 0): the vehicle hides it
+    veh = field.by_id(30).centre_enu
+    eye = c + 4.0 * (veh - c)
+    eye[2] = 1.2
+    seen = _sensor([cyl], occ).observe(look_at(eye, c), 0.0).observations
+    clear = _sensor([cyl], []).observe(look_at(eye, c), 0.0).observations
+    assert seen[0].occluded and not clear[0].occluded
+    # from above nothing hides it, though its own mesh is in the ray scene
+    (top,) = _sensor([cyl], occ).observe(look_at(c + np.array([-50.0, 0, 90.0]), c),
+                                         0.0).observations
+    assert not top.occluded
+
+
+def _run(sensing, duration, **kw):
+    sc = load_scenario(QUICK)
+    r = Runner(sc, sensing=sensing, **kw)
+    try:
+        return r, r.run(duration=duration)
+    finally:
+        r.close()
+
+
+def test_batched_fusion_equals_frame_by_frame_fusion_within_rounding():
+    _, a = _run("analytic", 6.0, batch_fusion=False)
+    _, b = _run("analytic", 6.0, batch_fusion=True)
+    assert a.observations == b.observations and sum(a.observations.values()) > 20
+    for name in a.fused:
+        pa, pb = a.fused[name], b.fused[name]
+        scale = np.abs(pa.data).max()
+        np.testing.assert_allclose(pb.data, pa.data, atol=1e-12 * scale)
+        np.testing.assert_allclose(pb.y, pa.y, atol=1e-12 * np.abs(pa.y).max())
+
+
+@pytest.mark.slow
+def test_analytic_profiles_match_the_rendered_ones_on_the_quick_scenario():
+    scores = {}
+    for sensing in ("windows", "analytic"):
+        runner, res = _run(sensing, None)
+        for name, prof in res.fused.items():
+            kind = runner.field.by_id(runner.ids.objects[name]).kind
+            scores[(sensing, name)] = score_profile(prof, prof.estimate(), kind.true_area)
+    names = {n for _, n in scores}
+    assert names
+    for name in names:
+        r, a = scores[("windows", name)], scores[("analytic", name)]
+        print(f"{name}: RMSE rendered {100 * r.rmse_rel:.2f} % analytic {100 * a.rmse_rel:.2f} %,"
+              f" NEES {r.nees:.2f} / {a.nees:.2f}, nodes {r.nodes_scored} / {a.nodes_scored}")
+        assert r.nodes_scored > 0 and a.nodes_scored > 0
+        assert abs(100 * (a.rmse_rel - r.rmse_rel)) <= 2.0
+        assert 1 / 1.5 <= a.nees / r.nees <= 1.5
