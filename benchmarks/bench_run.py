@@ -5,8 +5,10 @@ second and a breakdown by stage (vehicle dynamics, the camera chain's render / r
 demosaic / segment / observe, fusion, network, recording). The runs use the scenario files as
 shipped (their documented trigger rates: paper_field's UAV camera 10 Hz, UGV camera 5 Hz) with
 no run directory observers, so the figures are the simulation itself. The camera chains run in
-the default ``"windows"`` sensing mode; ``--full-frame`` adds the same run in ``"full_frame"``
-mode (``rt_factor_full_frame``...).
+the default ``"windows"`` sensing mode, then the same run in ``"analytic"`` mode (no pixels,
+fusion batched at the network's rate: ``analytic_rt_factor``, ``analytic_cpu_ms_per_frame``,
+``analytic_sim_s_per_cpu_s``, ``analytic_stage_ms_per_frame``); ``--full-frame`` adds the run
+in ``"full_frame"`` mode (``rt_factor_full_frame``...).
 
 Usage::
 
@@ -45,7 +47,7 @@ def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
         res = runner.run(duration)
     finally:
         cpu_s = time.process_time() - c0
-        device = runner.scene.renderer_string
+        device = runner.scene.renderer_string if runner.scene is not None else "none (analytic)"
         runner.close()
     return {
         "sensing": sensing,
@@ -79,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("quick", "paper_field"):
         if args.only and name != args.only:
             continue
-        modes = ["windows"] + (["full_frame"] if args.full_frame else [])
+        modes = ["windows"] + (["full_frame"] if args.full_frame else []) + ["analytic"]
         for mode in modes:
             r = bench(name, args.duration, mode)
             if mode == "windows":
@@ -87,7 +89,10 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 for key in ("rt_factor", "fps", "wall_s", "cpu_ms_per_frame", "sim_s_per_cpu_s",
                             "stage_ms_per_frame"):
-                    out[name][f"{key}_full_frame"] = r[key]
+                    if mode == "analytic":
+                        out[name][f"analytic_{key}"] = r[key]
+                    else:
+                        out[name][f"{key}_full_frame"] = r[key]
             print(f"{name:12s} {mode:10s} sim {r['sim_s']:7.1f} s  wall {r['wall_s']:7.1f} s  "
                   f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s  CPU "
                   f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 from sensors.camera import CameraModel, CameraSettings, look_at
-from sensors.errors import DependencyNotInstalled
-from sensors.render import Scene, create_context
 from sensors.trigger import HardwareTrigger, TriggerConfig
 from sim.chain import CameraChain
 from sim.errors import SimError
 from sim.runner import Runner
 from sim.scenario import load_scenario
-from sim.world import paper_field
 
+from ..sensors.test_windows import paper as _paper_scene
 from .test_runner import SCENARIOS
+
+paper = _paper_scene  # the paper field's scene (a module fixture)
 
 
 class _Frames:
@@ -87,18 +87,6 @@ def test_windowed_and_full_frame_runs_observe_the_known_objects_alike(name, dura
         np.testing.assert_array_equal(res_w.fused[k].y, res_f.fused[k].y)
 
 
-@pytest.fixture(scope="module")
-def field_scene():
-    try:
-        ctx = create_context()
-    except DependencyNotInstalled as exc:  # pragma: no cover
-        pytest.skip(str(exc))
-    field = paper_field()
-    scene = Scene(field.render_items(), ctx=ctx)
-    yield field, scene
-    scene.release()
-
-
 def _chain(field, scene, known_ids, **kw):
     cam = CameraModel.xcd_x710cr()
     settings = CameraSettings()
@@ -118,8 +106,8 @@ def _frames(chain, n=5):
     return out
 
 
-def test_full_frame_mode_sees_the_blobs_outside_every_window(field_scene):
-    field, scene = field_scene
+def test_full_frame_mode_sees_the_blobs_outside_every_window(paper):
+    field, scene = paper
     # the observer knows only the cylinder: the squares and the vehicle are "unexpected"
     full = _frames(_chain(field, scene, [20], sensing="full_frame"), 3)
     win = _frames(_chain(field, scene, [20], sensing="windows"), 3)
@@ -132,8 +120,8 @@ def test_full_frame_mode_sees_the_blobs_outside_every_window(field_scene):
             o.area_m2 for o in w.observations.observations]
 
 
-def test_kept_images_are_full_frames_and_do_not_change_the_observations(field_scene):
-    field, scene = field_scene
+def test_kept_images_are_full_frames_and_do_not_change_the_observations(paper):
+    field, scene = paper
     ids = [10, 11, 12, 13, 20, 30]
     kept = _frames(_chain(field, scene, ids, keep_images=True, frames_every=2,
                           image_every_s=100.0), 5)
