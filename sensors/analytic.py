@@ -199,14 +199,15 @@ class AnalyticSensor:
     def observe(self, cam_to_enu: np.ndarray, t_trigger: float, frame_seq: int = 0
                 ) -> FrameObservations:
         """The frame's observations (same structure as :func:`sensors.observe.associate`)."""
-        T = check_pose("cam_to_enu", cam_to_enu)
         cam = self.camera
-        f = cam.f_px
-        cam_pos = T[:3, 3]
         if not self.objects:
+            check_pose("cam_to_enu", cam_to_enu)
             return FrameObservations(())
         allp = np.concatenate([self._centres, *self._points])
-        uv_all, z_all = cam.world_to_pixels(allp, T)
+        uv_all, z_all = cam.world_to_pixels(allp, cam_to_enu)  # validates the pose
+        T = np.asarray(cam_to_enu, dtype=np.float64)
+        f = cam.f_px
+        cam_pos = T[:3, 3]
         n = len(self.objects)
         uv, z = uv_all[:n], z_all[:n]
         bounds = np.cumsum([n] + [len(p) for p in self._points])

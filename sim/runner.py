@@ -190,7 +190,8 @@ class Runner:
         Develop frames (exposure, demosaic, segmentation, observations) on a worker thread
         while the main thread steps the vehicles and renders the next frame. The results are
         identical either way: a frame is fused at the first tick after its timestamp plus
-        ``processing_latency_s``, in trigger order, waiting for the worker if need be.
+        ``processing_latency_s``, in trigger order, waiting for the worker if need be. Not used
+        in ``"analytic"`` sensing (nothing to overlap; the hand-over would cost more).
     processing_latency_s : float
         Onboard processing latency (s) of the camera chain.
     sensing : {"windows", "full_frame", "analytic"}
@@ -371,7 +372,7 @@ class Runner:
         loop_s = dict.fromkeys(("dynamics", "fusion", "network", "recording"), 0.0)
         pending: deque = deque()
         pool = (ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker)
-                if self.pipeline else None)
+                if self.pipeline and self.sensing != "analytic" else None)
         self._emit("on_start", self)
         method = self.scenario.fusion.observation
         next_poll = 0.0  # the network's poll times, accumulated as it does (batch_fusion)
@@ -395,7 +396,7 @@ class Runner:
                         for k_pulse in v.chain.trigger.stats.dropped_pulses[-lost:]:
                             self._emit("on_dropped", v.name, k_pulse,
                                        cfg.start_s + k_pulse * cfg.period_s)
-                    state = v.sim.state
+                    state = v.sim.state if events else None  # built only when needed
                     for ev in events:
                         pose = camera_pose(state, v.mount, ev.t_mid_exposure)
                         radiance = v.chain.render(pose, ev)
