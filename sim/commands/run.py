@@ -30,6 +30,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="override the scenario's duration (s)")
     p.add_argument("--no-frames", action="store_true", help="do not save frame images")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default="windows",
+                   help="camera chain: windows around the known objects (default), whole frames "
+                   "(to see unexpected blobs), or analytic (no pixels, for sweeps)")
     p.set_defaults(func=_run)
 
 
@@ -44,7 +47,8 @@ def _run(args: argparse.Namespace) -> int:
         raise ScenarioError(f"--seed: expected an integer >= 0, got {args.seed}")
     summary, out = run_scenario(path, out=args.out, seed=args.seed, duration=args.duration,
                                 save_frames=not args.no_frames,
-                                progress=not args.no_progress and sys.stderr.isatty())
+                                progress=not args.no_progress and sys.stderr.isatty(),
+                                sensing=args.sensing)
     print(f"run directory: {out}")
     print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'RMSE %':>8} {'in 2σ':>7} {'NEES':>7}")
     for name, o in summary["objects"].items():

@@ -143,3 +143,28 @@ def test_analytic_profiles_match_the_rendered_ones_on_the_quick_scenario():
         assert r.nodes_scored > 0 and a.nodes_scored > 0
         assert abs(100 * (a.rmse_rel - r.rmse_rel)) <= 2.0
         assert 1 / 1.5 <= a.nees / r.nees <= 1.5
+
+
+def test_cli_selects_the_sensing_mode(tmp_path, capsys):
+    import csv
+
+    from sim.cli import main
+
+    rows = {}
+    for mode in ("analytic", "windows"):
+        out = tmp_path / mode
+        assert main(["run", str(QUICK), "--duration", "3", "--out", str(out), "--no-frames",
+                     "--no-progress", "--sensing", mode]) == 0
+        with open(out / "observations.csv") as fh:
+            rows[mode] = list(csv.DictReader(fh))
+    assert rows["analytic"] and rows["windows"]
+    # same frames and objects, different area values: the mode is not ignored
+    key = [(r["vehicle"], r["frame_seq"], r["object"]) for r in rows["analytic"]]
+    areas = {(r["vehicle"], r["frame_seq"], r["object"]): r["area_m2"] for r in rows["windows"]}
+    shared = [k for k in key if k in areas]
+    assert len(shared) >= 0.8 * len(key)
+    a = {(r["vehicle"], r["frame_seq"], r["object"]): r["area_m2"] for r in rows["analytic"]}
+    assert all(a[k] != areas[k] for k in shared)
+    with pytest.raises(SystemExit) as exc:  # argparse: one usage line and status 2
+        main(["run", str(QUICK), "--sensing", "pixels", "--out", str(tmp_path / "x")])
+    assert exc.value.code == 2 and "pixels" in capsys.readouterr().err
