@@ -275,7 +275,7 @@ class Runner:
                                tick_s=scenario.network.period_s)
         self.t = 0.0
         # load the fusion kernels (numba's cache) now, not inside the timed loop
-        AngularProfile(self.mesh, 1).observe(np.array([[0.0, 0.0, 1.0]]), np.ones(1), np.ones(1),
+        AngularProfile(self.mesh, 1).observe(np.array([[1.0, 0.0, 0.0]]), np.ones(1), np.ones(1),
                                              method=fz.observation)
 
     # ------------------------------------------------------------------ construction
