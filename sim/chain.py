@@ -225,7 +225,9 @@ class CameraChain:
         time of the thumbnails' full frames).
         """
         timings: dict[str, float] = {}
+        t0 = time.perf_counter()
         wins = None if self.sensing == "full_frame" else self.windows(cam_to_enu)
+        t_win = time.perf_counter() - t0  # placing the windows counts as rendering
         if wins is None or self._wants_image(event):
             rgb = self.scene.render(cam_to_enu, self.camera, timings=timings, ids=False).rgb
             if self.keep_images:
@@ -235,7 +237,7 @@ class CameraChain:
             out = Radiance(wins, patches=tuple(
                 self.scene.render_windows(cam_to_enu, self.camera, wins, timings=timings)))
         self._rendered += 1
-        self.stage_s["render"] += timings.get("render", 0.0)
+        self.stage_s["render"] += timings.get("render", 0.0) + t_win
         self.stage_s["remap"] += timings.get("remap", 0.0)
         return out
 
