@@ -2,6 +2,7 @@
 
     python benchmarks/bench_camera.py [--json] [--frames N] [--msaa 4]
     python benchmarks/bench_camera.py --mosaic orbit.png     # Fig. 3b-like orbit mosaic
+    python benchmarks/bench_camera.py --windows windows.png  # a frame with its windows outlined
 
 The chain is the run's (:class:`sim.chain.CameraChain`, one frame after another on one thread),
 in both sensing modes: ``"windows"`` (the run's default: render, ISP and segmentation only in
@@ -158,15 +159,47 @@ def orbit_mosaic(path: str, views: int = 8, rows_elev=(15.0, 40.0, 70.0)) -> str
     return path
 
 
+def windows_picture(path: str, k: int = 3) -> str:
+    """Write a PNG of one benchmark view (a kept frame: rendered whole) with the windows the
+    ``"windows"`` mode processes outlined in yellow."""
+    import cv2
+
+    field = paper_field()
+    scene = Scene(field.render_items())
+    cam = CameraModel.xcd_x710cr()
+    settings = CameraSettings()
+    trig = HardwareTrigger(TriggerConfig(rate_hz=15.0), settings, np.random.default_rng(1))
+    chain = CameraChain("bench", cam, settings, trig, scene, field.known_objects(),
+                        np.random.default_rng(0), keep_images=True, frames_every=1)
+    pose = field_view_poses(8)[k]
+    ev = trig.advance(0.01)[0]
+    fr = chain.process(ev, pose, keep_images=True)
+    img = np.ascontiguousarray(fr.rgb[:, :, ::-1])
+    wins = chain.windows(pose)
+    for x0, y0, x1, y1 in wins:
+        cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), (0, 255, 255), 1)
+    frac = sum((w[2] - w[0]) * (w[3] - w[1]) for w in wins) / (cam.width * cam.height)
+    cv2.putText(img, f"windows: {100 * frac:.1f} % of the pixels, "
+                f"{len(fr.observations.observations)} observations", (8, cam.height - 10),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    scene.release()
+    cv2.imwrite(path, img)
+    return path
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--json", action="store_true", help="print one JSON object last")
     p.add_argument("--frames", type=int, default=30, help="frames to time (default 30)")
     p.add_argument("--msaa", type=int, default=4, help="colour-pass samples (default 4)")
     p.add_argument("--mosaic", metavar="PNG", help="write the orbit mosaic PNG and exit")
+    p.add_argument("--windows", metavar="PNG", help="write a frame with its windows and exit")
     args = p.parse_args(argv)
     if args.mosaic:
         print(orbit_mosaic(args.mosaic))
+        return 0
+    if args.windows:
+        print(windows_picture(args.windows))
         return 0
     res = run(args.frames, args.msaa)
     if args.json:
