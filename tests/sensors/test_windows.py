@@ -179,3 +179,17 @@ def test_culling_items_out_of_view_leaves_every_pixel_unchanged(paper, monkeypat
     everything = scene.render(pose, cam)
     np.testing.assert_array_equal(culled.rgb, everything.rgb)
     np.testing.assert_array_equal(culled.ids, everything.ids)
+
+
+def test_raster_threads_sets_llvmpipe_threads_unless_the_user_did(monkeypatch):
+    import os
+
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    ctx = create_context(raster_threads=1)
+    assert os.environ["LP_NUM_THREADS"] == "1"
+    ctx.release()
+    monkeypatch.setenv("LP_NUM_THREADS", "2")
+    create_context(raster_threads=1).release()
+    assert os.environ["LP_NUM_THREADS"] == "2"
+    with pytest.raises(SensorValueError, match="raster_threads=-1"):
+        create_context(raster_threads=-1)
