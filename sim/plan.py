@@ -164,6 +164,8 @@ class RunPlan:
         Save every k-th frame of each camera (0: none).
     plots, telemetry : bool
         Whether the run writes plots / a telemetry log.
+    sensing : str
+        ``windows``, ``full_frame`` or ``analytic`` (the scenario's ``sensing``).
     """
 
     name: str
@@ -190,6 +192,7 @@ class RunPlan:
     frames_every: int
     plots: bool
     telemetry: bool
+    sensing: str = "windows"
 
     def vehicle(self, name: str) -> VehiclePlan:
         """The vehicle with this scenario id (KeyError if none)."""
@@ -350,6 +353,7 @@ def plan_run(scenario: Scenario) -> RunPlan:
         frames_every=out.frames_every,
         plots=out.plots,
         telemetry=out.telemetry,
+        sensing=scenario.sensing,
     )
 
 

@@ -42,6 +42,7 @@ def run_scenario(
     frames_every: int | None = None,
     mavlink: str | None = None,
     realtime: bool = False,
+    sensing: str | None = None,
 ) -> tuple[dict[str, Any], Path]:
     """Load, check, run and record a scenario.
 
@@ -63,6 +64,8 @@ def run_scenario(
         Also send the telemetry live over this pymavlink connection string.
     realtime : bool
         Pace the run at wall-clock speed (with ``mavlink``).
+    sensing : {"windows", "full_frame", "analytic"}, optional
+        Override the scenario's ``sensing`` (what the camera chains process of each frame).
 
     Returns
     -------
@@ -76,6 +79,8 @@ def run_scenario(
         updates["seed"] = seed
     if duration is not None:
         updates["duration"] = duration
+    if sensing is not None:
+        updates["sensing"] = sensing
     if updates:
         scenario = scenario.replaced(**updates)
     plan = check_scenario(scenario)
@@ -119,7 +124,7 @@ def run_plan(
                             sections=sections)
     runner = Runner(plan, [central, recorder, *(observers or [])],
                     keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses,
-                    triggers=triggers)
+                    triggers=triggers, frames_every=frames_every)
     try:
         runner.run()
     finally:

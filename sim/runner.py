@@ -55,7 +55,16 @@ from fusion.ddf import FusionNode, Network
 from fusion.errors import FusionValueError
 from sensors.render import Scene
 from sensors.trigger import HardwareTrigger
-from sim.chain import STAGES, CameraChain, CameraFrame, fusable_batches
+from sim.chain import (
+    ALL_SENSING_MODES,
+    STAGES,
+    AnalyticChain,
+    CameraChain,
+    CameraFrame,
+    fusable_batches,
+    init_develop_worker,
+    make_chain,
+)
 from sim.errors import ScenarioError, SimError
 from sim.plan import RunPlan, VehiclePlan
 from sim.poses import PoseSource, dynamics_poses
@@ -174,7 +183,7 @@ class VehicleRun:
 
     plan: VehiclePlan
     poses: PoseSource
-    chain: CameraChain
+    chain: CameraChain | AnalyticChain
     node: FusionNode
     every: int
 
@@ -225,6 +234,7 @@ class _Loop:
     loop_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(
         ("dynamics", "fusion", "network", "recording"), 0.0))
     pool: ThreadPoolExecutor | None = None
+    next_poll: float = 0.0
 
 
 class Runner:
@@ -252,6 +262,18 @@ class Runner:
         A camera's trigger pulses (default: the plan's :class:`~sensors.trigger.HardwareTrigger`;
         a replay passes the pulses of a log, :class:`sim.replay.LoggedTrigger`). The random
         streams are drawn the same either way.
+    sensing : {"windows", "full_frame", "analytic"}
+        What the camera chains process of each frame (:mod:`sim.chain`; ``"analytic"``: no
+        pixels and no GL context). Default: the plan's.
+    frames_every : int
+        With ``keep_images``: the frames whose images are saved (every ``frames_every``-th of
+        each camera) are rendered whole in ``"windows"`` mode.
+    batch_fusion : bool, optional
+        Fuse each vehicle's due observations in one batch per object at the network's polling
+        rate (``network.period_s``, just before each poll) instead of frame by frame; the nodes
+        then hold the same information at every poll, so the result is the same within
+        rounding. Default: on in ``"analytic"`` mode (where per-frame fusion would dominate),
+        off otherwise.
     """
 
     def __init__(
@@ -264,6 +286,9 @@ class Runner:
         processing_latency_s: float = PROCESSING_LATENCY_S,
         poses: Mapping[str, PoseSource] | None = None,
         triggers: Mapping[str, Any] | None = None,
+        sensing: str | None = None,
+        frames_every: int = 0,
+        batch_fusion: bool | None = None,
     ) -> None:
         if not isinstance(plan, RunPlan):
             raise SimError(f"Runner: expected a sim.plan.RunPlan (sim.plan.plan_run(scenario)), "
@@ -272,7 +297,15 @@ class Runner:
             raise SimError(f"processing_latency_s={processing_latency_s!r}: expected a finite "
                            "number of seconds >= 0")
         self.plan = plan
-        self.pipeline = pipeline
+        self.sensing = plan.sensing if sensing is None else sensing
+        if self.sensing not in ALL_SENSING_MODES:
+            raise SimError(f"Runner: sensing={self.sensing!r}: expected one of "
+                           f"{list(ALL_SENSING_MODES)}")
+        self.frames_every = int(frames_every)
+        self.batch_fusion = (self.sensing == "analytic" if batch_fusion is None
+                             else bool(batch_fusion))
+        self._batches: dict[str, dict[int, list]] = {}
+        self.pipeline = pipeline and self.sensing != "analytic"
         self.processing_latency_s = float(processing_latency_s)
         self.observers = list(observers or [])
         self.keep_images = keep_images
@@ -287,7 +320,8 @@ class Runner:
         rng_cameras = np.random.default_rng(seeds[1])
         rng_network = np.random.default_rng(seeds[2])
         self.tick = 1.0 / plan.tick_hz
-        self.scene = Scene(plan.field.render_items(), plan.lighting)
+        self.scene = (Scene(plan.field.render_items(), plan.lighting)
+                      if self.sensing != "analytic" else None)
         triggers = dict(triggers or {})
         self.vehicles = [self._vehicle(v, poses.get(v.name), rng_vehicles, rng_cameras,
                                        triggers.get(v.name))
@@ -299,6 +333,9 @@ class Runner:
                                rng_network, link_models=link_models,
                                tick_s=plan.network_period_s)
         self.t = 0.0
+        # load the fusion kernels (numba's cache) now, not inside the timed loop
+        AngularProfile(plan.mesh, 1).observe(np.array([[1.0, 0.0, 0.0]]), np.ones(1),
+                                             np.ones(1), method=plan.fusion.observation)
 
     # ------------------------------------------------------------------ construction
     def _vehicle(self, vp: VehiclePlan, poses: PoseSource | None, rng_vehicles,
@@ -317,8 +354,9 @@ class Runner:
         trigger_rng = np.random.default_rng(rng.integers(0, 2**63))
         if trigger is None:
             trigger = HardwareTrigger(vp.trigger, vp.settings, trigger_rng)
-        chain = CameraChain(vp.name, vp.camera, vp.settings, trigger, self.scene,
-                            list(plan.known), rng)
+        chain = make_chain(vp.name, vp.camera, vp.settings, trigger, self.scene,
+                           list(plan.known), rng, sensing=self.sensing, field=plan.field,
+                           keep_images=self.keep_images, frames_every=self.frames_every)
         fz = plan.fusion
         node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=fz.rc,
                                         rc_scaling=fz.rc_scaling, objects=list(plan.profiled))
@@ -341,7 +379,8 @@ class Runner:
             from tqdm import tqdm
 
             bar = tqdm(total=n_ticks, unit="tick", desc=self.plan.name, leave=False)
-        loop.pool = ThreadPoolExecutor(max_workers=1) if self.pipeline else None
+        loop.pool = (ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker)
+                     if self.pipeline else None)
         self._emit("on_start", self.plan)
         for v in self.vehicles:  # the initial states (what the first frames may be posed on)
             self._emit("on_state", v.name, v.poses.state)
@@ -401,10 +440,10 @@ class Runner:
                 cfg = trig.config
                 for k_pulse in trig.stats.dropped_pulses[-lost:]:
                     self._emit("on_dropped", v.name, k_pulse, cfg.start_s + k_pulse * cfg.period_s)
-            state = v.poses.state
+            state = v.poses.state if events else None
             for ev in events:
                 pose = camera_pose(state, v.mount, ev.t_mid_exposure)
-                radiance = v.chain.render(pose)
+                radiance = v.chain.render(pose, ev)
                 args = (ev, pose, radiance, self.keep_images)
                 job = (loop.pool.submit(v.chain.develop, *args) if loop.pool is not None
                        else _Done(v.chain.develop(*args)))
@@ -418,7 +457,12 @@ class Runner:
             self._fuse(v, job.result(), loop)
 
     def _run_network(self, t: float, loop: _Loop) -> None:
-        """Step 4: deliver the DDF messages due by ``t``."""
+        """Step 4: deliver the DDF messages due by ``t`` (with ``batch_fusion``, the batched
+        observations are fused first when the network polls in this tick)."""
+        if self.batch_fusion and loop.next_poll <= t:
+            self._fuse_batches(loop)
+            while loop.next_poll <= t:  # the network's poll times, accumulated as it does
+                loop.next_poll += self.network.tick_s
         c0 = time.perf_counter()
         self.network.run(t)
         loop.loop_s["network"] += time.perf_counter() - c0
@@ -431,6 +475,7 @@ class Runner:
         while loop.pending:
             _, v, job = loop.pending.popleft()
             self._fuse(v, job.result(), loop)
+        self._fuse_batches(loop)
         try:
             return self.network.run_until_quiet(self.t + FLUSH_S), None
         except FusionValueError as exc:  # a network that will not settle is reported
@@ -442,12 +487,26 @@ class Runner:
         c2 = time.perf_counter()
         profiled = self.plan.profiled
         for oid, (d, z, r) in fusable_batches(fr.observations, profiled).items():
-            v.node.observe(oid, d, z, r, method=self.plan.fusion.observation)
+            if self.batch_fusion:
+                self._batches.setdefault(v.name, {}).setdefault(oid, []).append((d, z, r))
+            else:
+                v.node.observe(oid, d, z, r, method=self.plan.fusion.observation)
             loop.nobs[profiled[oid]] += len(z)
         c3 = time.perf_counter()
         loop.loop_s["fusion"] += c3 - c2
         self._emit("on_frame", fr)
         loop.loop_s["recording"] += time.perf_counter() - c3
+
+    def _fuse_batches(self, loop: _Loop) -> None:
+        """Fuse the batched observations, per vehicle and object, in order (``batch_fusion``)."""
+        c0 = time.perf_counter()
+        for v in self.vehicles:
+            for oid, parts in sorted(self._batches.pop(v.name, {}).items()):
+                v.node.observe(oid, np.concatenate([p[0] for p in parts]),
+                               np.concatenate([p[1] for p in parts]),
+                               np.concatenate([p[2] for p in parts]),
+                               method=self.plan.fusion.observation)
+        loop.loop_s["fusion"] += time.perf_counter() - c0
 
     def _result(self, loop: _Loop, quiet_at: float | None, not_quiet: str | None,
                 wall_s: float) -> RunResult:
@@ -478,4 +537,5 @@ class Runner:
 
     def close(self) -> None:
         """Release the GL scene."""
-        self.scene.release()
+        if self.scene is not None:
+            self.scene.release()

@@ -24,6 +24,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", nargs="?", type=Path, default=None,
                    help=f"scenario TOML (default: scenarios/{DEFAULT_SCENARIO.name})")
     add_output_options(p, "runs/NAME-seedN", "override the scenario's duration (s)")
+    p.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default=None,
+                   help="override the scenario's sensing: windows around the known objects "
+                   "(default), whole frames (to see unexpected blobs), or analytic (no pixels, "
+                   "for sweeps)")
     p.set_defaults(func=_run)
 
 
@@ -80,7 +84,8 @@ def _run(args: argparse.Namespace) -> int:
     summary, out = run_scenario(path, out=args.out, seed=args.seed, duration=args.duration,
                                 save_frames=not args.no_frames,
                                 progress=not args.no_progress and sys.stderr.isatty(),
-                                mavlink=args.mavlink, realtime=args.realtime)
+                                mavlink=args.mavlink, realtime=args.realtime,
+                                sensing=args.sensing)
     print(f"run directory: {out}")
     print_telemetry(summary)
     print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'RMSE %':>8} {'in 2σ':>7} {'NEES':>7}")

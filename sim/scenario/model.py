@@ -6,7 +6,7 @@ import math
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, PrivateAttr
 
@@ -78,6 +78,11 @@ class Scenario(SpecModel):
     network: Network = Field(default_factory=Network)
     """DDF network between the vehicles."""
     outputs: Outputs = Field(default_factory=Outputs)
+    sensing: Literal["windows", "full_frame", "analytic"] = "windows"
+    """What each camera chain processes of a frame: ``windows`` (render, ISP and segmentation in
+    windows around the known objects; the default), ``full_frame`` (whole frames: what sees
+    unexpected blobs outside every window) or ``analytic`` (no pixels: areas drawn from the
+    observation model around the true projected area, for large sweeps)."""
     """What the run writes."""
 
     _source: Path | None = PrivateAttr(default=None)
