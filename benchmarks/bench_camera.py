@@ -34,6 +34,7 @@ from sensors.isp import demosaic, expose  # noqa: E402
 from sensors.observe import KnownObject, associate  # noqa: E402
 from sensors.render import Scene  # noqa: E402
 from sensors.segment import Segmenter  # noqa: E402
+from sim.calibrate import area_model_for  # noqa: E402
 from sim.world import paper_field  # noqa: E402
 
 STAGES = ("render", "remap", "bayer_noise", "demosaic", "segment_observe")
@@ -54,6 +55,7 @@ def run(frames: int, msaa: int) -> dict:
     scene = Scene(field.render_items(), msaa=msaa)
     cam = CameraModel.xcd_x710cr()
     seg = Segmenter(cam)
+    area_model = area_model_for(cam)
     known = [KnownObject(o.object_id, o.kind.kind, o.object_to_enu, o.centre_enu,
                          o.kind.radius_m) for o in field.objects]
     settings = CameraSettings()
@@ -73,7 +75,8 @@ def run(frames: int, msaa: int) -> dict:
         t2 = time.perf_counter()
         rgb = demosaic(raw)
         t3 = time.perf_counter()
-        res = associate(seg.segment(rgb), known, pose, cam, t_trigger=k / 15.0, frame_seq=k)
+        res = associate(seg.segment(rgb), known, pose, cam, t_trigger=k / 15.0, frame_seq=k,
+                        area_model=area_model)
         t4 = time.perf_counter()
         cpu.append(time.process_time() - c0)
         rows.append([tm["render"], tm["remap"], t2 - t1, t3 - t2, t4 - t3, t4 - t0])

@@ -7,28 +7,29 @@ A blob with no candidate object is *unassociated*; a blob that gates with two or
 *ambiguous* (no observation is made from it); an object gating with several blobs is
 observed from the largest and flagged *occluded* (it is fragmented).
 
-Observation model (:class:`AreaObservation`)
--------------------------------------------
-* ``area_m2 = pixel_area * (range / f_px)^2 * cos(theta)^3``: ``pixel_area`` is the blob's soft
-  area in ideal pinhole pixels, ``range`` the distance from the camera centre to the object's
-  centre, ``f_px`` the mean focal length, ``theta`` the angle between the optical axis and the
-  ray to the centre (``cos(theta) = z / range``). The ``cos^3`` factor is the exact pinhole
-  image-area-per-solid-angle term; without it an object at the corner of the 12 mm lens's field
-  would be over-estimated by 9%. On the optical axis it is the plain ``(range / f_px)^2`` rule.
-  Near-field correction: an object seen from the side at elevation ``e`` has the top and bottom
-  edges of its silhouette on its near side, ``near_side_m * cos(e)`` closer than its centre, so
-  the area is further multiplied by ``1 - near_side_m cos(e) / range`` (for the 2.5 m x 1.5 m
-  cylinder seen from 1.5 m height this removes a bias of +5.6 % at 10 m, +2.5 % at 20 m and
-  +1.2 % at 30 m; ``near_side_m = 0`` for flat objects).
-* ``variance_m4 = var_px * (range / f_px)^4`` with
-  ``var_px = P * sigma_edge^2 + (epsilon * P)^2 + (0.02 * pixel_area)^2``: ``P`` is the blob's
-  outer boundary length in pixels, ``sigma_edge = 0.35 px`` the independent per-boundary-pixel
-  coverage error (noise, anti-aliasing, demosaic), ``epsilon = 0.05 px`` a common shift of the
-  whole outline, and 2% for the perspective / centre-range approximation.
+Observations (:class:`AreaObservation`)
+---------------------------------------
+* ``area_m2`` and ``variance_m4`` come from the camera's calibrated area model
+  (:class:`sensors.obsmodel.AreaModel`): ``area = s (A + beta P)`` with ``s = (range / f_px)^2
+  cos(theta)^3 (1 - near / range)`` the metric area of one ideal pinhole pixel at the object and
+  ``beta P`` the outline band that segmentation loses; the variance adds boundary, noise, blur,
+  outline-shift and relative terms (module notes there). ``A`` is the blob's soft area in ideal
+  pinhole pixels, ``P`` its outer boundary length, ``range`` the distance from the camera centre
+  to the object's centre, ``theta`` the angle between the optical axis and the ray to the centre
+  (``cos(theta) = z / range``; the ``cos^3`` factor is the exact pinhole image-area-per-solid-angle
+  term: without it an object at the corner of the 12 mm lens's field would be over-estimated by
+  9%). Near-field: an object seen from the side at elevation ``e`` has the top and bottom edges of
+  its silhouette on its near side, ``near = near_side_m * cos(e)`` closer than its centre (for the
+  2.5 m x 1.5 m cylinder seen from 1.5 m height this removes a bias of +5.6 % at 10 m, +2.5 % at
+  20 m and +1.2 % at 30 m; ``near_side_m = 0`` for flat objects). Seen from above its top
+  (``KnownObject.top_m``) the top edge is the far rim, whose reduction cancels the near bottom
+  rim's magnification to first order, and ``near = 0`` (the calibration measured a bias of
+  ``-near / range`` at 40 deg elevation with the side-on correction applied there).
 * ``direction``: unit vector from the object's centre to the camera in the object's frame.
 * flags: ``cut_by_border`` (blob touches the image edge), ``occluded`` (blob adjacent to another
   kind's blob, solidity below the kind's convex limit, or fragmented into several blobs),
-  ``ambiguous``. Only observations with no flag set are :attr:`AreaObservation.fusable`.
+  ``ambiguous``, ``outside_model`` (too small or thin for the calibration). Only observations
+  with no flag set are :attr:`AreaObservation.fusable`.
 """
 
 from __future__ import annotations
@@ -40,13 +41,10 @@ import numpy as np
 
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import SensorValueError
+from sensors.obsmodel import AreaInputs, AreaModel
 from sensors.segment import Blob
 
 __all__ = ["AreaObservation", "FrameObservations", "KnownObject", "associate"]
-
-SIGMA_EDGE_PX = 0.35
-EPSILON_EDGE_PX = 0.05
-REL_MODEL = 0.02
 
 
 @dataclass(frozen=True)
@@ -68,6 +66,10 @@ class KnownObject:
         How much nearer than the centre the silhouette's top and bottom edges lie when the
         object is seen from the side (a standing cylinder: its radius; a flat square: 0). Used
         by the near-field perspective correction of the metric area (module notes).
+    top_m : float
+        Height of the object's top above its centre. While the camera is higher than that, the
+        silhouette's top edge is the far rim (nearer top and bottom magnifications cancel to
+        first order) and no near-field correction is made; ``inf``: always corrected.
     """
 
     object_id: int
@@ -76,6 +78,7 @@ class KnownObject:
     centre_enu: np.ndarray
     radius_m: float
     near_side_m: float = 0.0
+    top_m: float = math.inf
 
     def __post_init__(self) -> None:
         check_pose(f"KnownObject {self.object_id}.object_to_enu", self.object_to_enu)
@@ -92,6 +95,10 @@ class KnownObject:
             raise SensorValueError(
                 f"KnownObject {self.object_id}: near_side_m={self.near_side_m!r}, expected "
                 f"0 <= near_side_m <= radius_m = {self.radius_m}"
+            )
+        if math.isnan(self.top_m) or self.top_m < 0:
+            raise SensorValueError(
+                f"KnownObject {self.object_id}: top_m={self.top_m!r}, expected >= 0 (or inf)"
             )
         for key, val in (("object_to_enu", self.object_to_enu), ("centre_enu", c)):
             a = np.array(val, dtype=np.float64)  # private read-only copies
@@ -111,15 +118,20 @@ class AreaObservation:
     direction : (3,) float
         Unit vector from the object's centre to the camera, object frame (read-only).
     area_m2 : float
-        ``pixel_area * (range / f_px)^2 * cos(theta)^3`` (see module docstring).
+        Calibrated metric area (:meth:`AreaModel.evaluate`, module notes).
     variance_m4 : float
-        Variance of ``area_m2`` (see module docstring).
+        Its variance (:meth:`AreaModel.covariance`).
     range_m : float
     pixel_area : float
         Soft area, ideal pinhole pixels.
     kind : str
     frame_seq : int
     cut_by_border, occluded, ambiguous : bool
+    outside_model : bool
+        The blob is too small or thin for the calibrated area model
+        (:meth:`AreaModel.in_domain`).
+    inputs : AreaInputs or None
+        The area model's inputs (pixel area, perimeter, range, incidence, blur, exposure).
     """
 
     object_id: int
@@ -134,11 +146,14 @@ class AreaObservation:
     cut_by_border: bool = False
     occluded: bool = False
     ambiguous: bool = False
+    outside_model: bool = False
+    inputs: AreaInputs | None = None
 
     @property
     def fusable(self) -> bool:
         """True if no flag is set (the observation may be fused)."""
-        return not (self.cut_by_border or self.occluded or self.ambiguous)
+        return not (self.cut_by_border or self.occluded or self.ambiguous
+                    or self.outside_model)
 
     @property
     def azimuth_elevation(self) -> tuple[float, float]:
@@ -172,12 +187,6 @@ class FrameObservations:
     missed_ids: tuple[int, ...] = field(default=())
 
 
-def area_variance_px(pixel_area: float, perimeter_px: float) -> float:
-    """Pixel-area variance of a blob (see module docstring)."""
-    return (perimeter_px * SIGMA_EDGE_PX**2 + (EPSILON_EDGE_PX * perimeter_px) ** 2
-            + (REL_MODEL * pixel_area) ** 2)
-
-
 def associate(
     blobs: list[Blob],
     objects: list[KnownObject],
@@ -189,6 +198,9 @@ def associate(
     gate_scale: float = 1.0,
     min_solidity: dict[str, float] | None = None,
     observable_kinds: tuple[str, ...] = ("square", "cylinder", "vehicle"),
+    area_model: AreaModel | None = None,
+    blur_px: float = 0.0,
+    exposure: float = 1.0,
 ) -> FrameObservations:
     """Associate blobs with known objects and form observations.
 
@@ -213,12 +225,24 @@ def associate(
     observable_kinds : tuple of str
         Kinds the segmentation rules detect; other known objects (clutter) are ignored, so they
         appear neither in ``expected_ids`` nor in ``missed_ids``.
+    area_model : AreaModel
+        The camera's calibrated area model (required; :meth:`AreaModel.load`).
+    blur_px : float
+        Motion blur of the frame, pixels.
+    exposure : float
+        Relative exposure of the frame (:func:`sensors.obsmodel.relative_exposure`).
 
     Returns
     -------
     FrameObservations
     """
     T = check_pose("cam_to_enu", cam_to_enu)
+    if area_model is None:
+        raise SensorValueError(
+            "associate: area_model is required (the camera's calibrated AreaModel, "
+            "AreaModel.load(file) of its assets/calibration/area_*.json)"
+        )
+    area_model.check_camera(camera)
     if not math.isfinite(t_trigger):
         raise SensorValueError(f"t_trigger={t_trigger!r}, expected a finite time")
     sol = {"square": 0.85, "cylinder": 0.85} if min_solidity is None else dict(min_solidity)
@@ -251,7 +275,6 @@ def associate(
     ambiguous_blobs = {i for i, js in by_blob.items() if len(js) > 1}
     obs = []
     observed = set()
-    f = camera.f_px
     for j, hits in cand.items():
         o = objects[j]
         usable = [i for i in hits if i not in ambiguous_blobs]
@@ -264,20 +287,26 @@ def associate(
         d_enu = cam_pos - np.asarray(o.centre_enu)
         d_obj = np.asarray(o.object_to_enu)[:3, :3].T @ d_enu
         d_obj = d_obj / np.linalg.norm(d_obj)
-        # near-field: the silhouette's horizontal edges lie near_side * cos(e) nearer than the
-        # centre, so one image dimension is magnified by range / (range - that)
-        near = o.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1]))
-        scale = (rng_m / f) ** 2 * cos_off**3 * max(1.0 - near / rng_m, 0.5)
+        # near-field: seen from below its top, the silhouette's horizontal edges lie
+        # near_side * cos(e) nearer than the centre, so one image dimension is magnified by
+        # range / (range - that); from above its top, the top edge is the far rim (cancels)
+        near = 0.0
+        if float(d_obj[2]) * rng_m <= o.top_m:
+            near = min(o.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1])),
+                       0.99 * rng_m)
         d_obj.setflags(write=False)
         occluded = (b.touches_other or len(hits) > 1
                     or (b.solidity < sol.get(b.kind, 0.0)))
-        area_px = max(b.soft_area_px, 0.0)
+        x = AreaInputs(pixel_area=max(b.soft_area_px, 0.0), perimeter_px=max(b.perimeter_px, 0.0),
+                       range_m=rng_m, incidence_rad=math.acos(cos_off), blur_px=float(blur_px),
+                       exposure=float(exposure), near_m=near)
+        area, _ = area_model.evaluate(b.kind, x)
         obs.append(AreaObservation(
             object_id=o.object_id, t_trigger=float(t_trigger), direction=d_obj,
-            area_m2=area_px * scale,
-            variance_m4=area_variance_px(area_px, b.perimeter_px) * scale * scale,
-            range_m=rng_m, pixel_area=area_px, kind=b.kind, frame_seq=int(frame_seq),
+            area_m2=area, variance_m4=area_model.covariance(b.kind, x),
+            range_m=rng_m, pixel_area=x.pixel_area, kind=b.kind, frame_seq=int(frame_seq),
             cut_by_border=b.touches_border, occluded=bool(occluded), ambiguous=amb,
+            outside_model=not area_model.in_domain(b.kind, x), inputs=x,
         ))
         observed.add(o.object_id)
     unassoc = tuple(b for i, b in enumerate(blobs) if not by_blob[i])

@@ -58,10 +58,15 @@ class KindRule:
         Weights of the linear feature ``F = w . (R, G, B)``; None: the soft area is the hard
         pixel count (weighted for distortion).
     dark_adjunct_v : int
-        If > 0, pixels with ``V <= dark_adjunct_v`` within ``dark_adjunct_px`` of the hard mask
-        are added to it (the vehicle's glass and tyres next to its paint); 0 disables.
+        If > 0, *part* pixels connected to the colour mask within ``dark_adjunct_px`` of it are
+        added to it (the vehicle's glass, tyres and grey trim next to its paint): dark pixels
+        (``V <= dark_adjunct_v``) and, if ``neutral_chroma_rel > 0``, neutral ones (module
+        notes); 0 disables.
     dark_adjunct_px : int
-        Reach of the dark adjunct, pixels.
+        Reach of the adjunct, pixels.
+    neutral_chroma_rel : float
+        A pixel is neutral when ``max(R, G, B) - min(R, G, B) <= neutral_chroma_rel *
+        max(R, G, B) + 4`` DN; 0 disables the neutral parts.
     min_solidity : float
         Below this ``area / convex-hull area`` a blob is flagged as occluded (the kind's
         projections are convex); 0 disables.
@@ -80,6 +85,7 @@ class KindRule:
     min_solidity: float = 0.85
     dark_adjunct_v: int = 0
     dark_adjunct_px: int = 6
+    neutral_chroma_rel: float = 0.0
 
     def __post_init__(self) -> None:
         for lo, hi in self.hue_ranges:
@@ -92,6 +98,11 @@ class KindRule:
             v = getattr(self, key)
             if not 0 <= v <= 255:
                 raise SensorValueError(f"KindRule {self.kind!r}: {key}={v!r}, expected 0..255")
+        if not 0.0 <= self.neutral_chroma_rel < 1.0:
+            raise SensorValueError(
+                f"KindRule {self.kind!r}: neutral_chroma_rel={self.neutral_chroma_rel!r}, "
+                "expected 0 <= value < 1"
+            )
         if self.close_px < 0 or self.min_area_px < 1:
             raise SensorValueError(
                 f"KindRule {self.kind!r}: close_px={self.close_px!r} (>= 0) / "
@@ -122,10 +133,10 @@ def default_rules(white_level_dn: float = 186.0) -> tuple[KindRule, ...]:
         KindRule("cylinder", ((100, 170),), s_min=130, v_min=v(18), close_px=3, open_px=3,
                  min_area_px=6,
                  feature=(0.0, -2.14, 1.0)),
-        # red paint plus the dark glass / tyres next to it; hard area
+        # red paint plus the dark glass / tyres and the grey trim connected to it; hard area
         KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
                  open_px=3, min_area_px=20, feature=None, min_solidity=0.0,
-                 dark_adjunct_v=v(30), dark_adjunct_px=8),
+                 dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15),
     )
 
 
@@ -197,7 +208,8 @@ class Segmenter:
             raise SensorValueError(f"Segmenter: duplicate kinds in rules {kinds}")
         self._weights = camera.pixel_area_weights()
 
-    def _hard_mask(self, hsv: np.ndarray, rule: KindRule) -> np.ndarray:
+    def _hard_mask(self, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None = None
+                   ) -> np.ndarray:
         import cv2
 
         ranges = rule.hue_ranges or ((0, 179),)
@@ -209,10 +221,7 @@ class Segmenter:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.open_px, rule.open_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
         if rule.dark_adjunct_v > 0:
-            dark = cv2.inRange(hsv, (0, 0, 0), (179, 255, rule.dark_adjunct_v))
-            r = rule.dark_adjunct_px
-            near = cv2.dilate(mask, np.ones((2 * r + 1, 2 * r + 1), np.uint8))
-            mask = cv2.bitwise_or(mask, cv2.bitwise_and(dark, near))
+            mask = _with_parts(mask, hsv, rule, rgb)
         if rule.close_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
@@ -243,7 +252,7 @@ class Segmenter:
         comps = {}
         kept_fg = {}
         for rule in self.rules:
-            mask = self._hard_mask(hsv, rule)
+            mask = self._hard_mask(hsv, rule, a)
             _n, labels, stats, cents = _components(mask)
             # too small, or one pixel thin (anti-aliased rims and the horizon line, never an
             # object of interest, must not count as occluders)
@@ -319,6 +328,49 @@ class Segmenter:
         alpha[interior > 0] = 1.0
         alpha[(band == 0) | (other > 0)] = 0.0
         return float(np.sum(alpha * weights)), alpha
+
+
+def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
+                rgb: np.ndarray | None) -> np.ndarray:
+    """The colour mask plus the dark / neutral part pixels connected to it within the reach.
+
+    Part pixels (dark: ``V <= dark_adjunct_v``; neutral: chroma at most ``neutral_chroma_rel``
+    of the brightest channel plus 4 DN) within ``dark_adjunct_px`` of the colour mask are kept
+    where their 8-connected component comes within 2 px of colour pixels, so a vehicle's glass,
+    tyres and grey trim join its paint while the saturated grass, its shadow and the sky never
+    do.
+    """
+    import cv2
+
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return mask
+    r = rule.dark_adjunct_px
+    h, w = mask.shape
+    x, y, bw, bh = cv2.boundingRect(pts)
+    x0, y0, x1, y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+    m = mask[y0:y1, x0:x1]
+    part = cv2.inRange(hsv[y0:y1, x0:x1], (0, 0, 0), (179, 255, rule.dark_adjunct_v))
+    if rule.neutral_chroma_rel > 0 and rgb is not None:
+        win = rgb[y0:y1, x0:x1]
+        hi = np.max(win, axis=2)
+        chroma = hi - np.min(win, axis=2)
+        neutral = chroma <= rule.neutral_chroma_rel * hi + 4.0
+        part = cv2.bitwise_or(part, neutral.view(np.uint8) * np.uint8(255))
+    k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
+    cand = cv2.bitwise_and(part, cv2.dilate(m, k))
+    n, labels = cv2.connectedComponents(cand, connectivity=8, ltype=cv2.CV_32S)
+    out = mask.copy()
+    if n > 1:
+        # a part joins if it comes within 2 px of the colour (a thin band of shaded,
+        # desaturated paint may lie between them)
+        touch = cv2.dilate(m, np.ones((5, 5), np.uint8)) > 0
+        keep = np.zeros(n, bool)
+        keep[np.unique(labels[touch & (cand > 0)])] = True
+        keep[0] = False
+        joined = keep[labels] | (m > 0)
+        out[y0:y1, x0:x1] = joined.view(np.uint8) * np.uint8(255)
+    return out
 
 
 def _components(mask: np.ndarray):

@@ -15,9 +15,11 @@ import numpy as np
 from sensors.camera import CameraModel, CameraSettings
 from sensors.isp import demosaic, expose
 from sensors.observe import FrameObservations, KnownObject, associate
+from sensors.obsmodel import AreaModel, relative_exposure
 from sensors.render import Scene
 from sensors.segment import Segmenter
 from sensors.trigger import HardwareTrigger, TriggerEvent
+from sim.calibrate import area_model_for
 
 STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
 
@@ -81,6 +83,8 @@ class CameraChain:
         The surveyed objects to associate blobs with.
     rng : numpy.random.Generator
         Image noise source (one per camera).
+    area_model : AreaModel, optional
+        The camera's calibrated area model; default: its file in ``assets/calibration/``.
     """
 
     def __init__(
@@ -92,6 +96,7 @@ class CameraChain:
         scene: Scene,
         known: list[KnownObject],
         rng: np.random.Generator,
+        area_model: AreaModel | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.camera = camera
@@ -101,6 +106,7 @@ class CameraChain:
         self.known = list(known)
         self.rng = rng
         self.segmenter = Segmenter(camera)
+        self.area_model = area_model if area_model is not None else area_model_for(camera)
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.frames = 0
 
@@ -127,7 +133,8 @@ class CameraChain:
         blobs = self.segmenter.segment(rgb)
         t3 = time.perf_counter()
         obs = associate(blobs, self.known, cam_to_enu, self.camera, t_trigger=event.t_stamp,
-                        frame_seq=event.seq)
+                        frame_seq=event.seq, area_model=self.area_model,
+                        exposure=relative_exposure(self.settings, event.exposure_s))
         t4 = time.perf_counter()
         for k, dt in zip(STAGES[2:], (t1 - t0, t2 - t1, t3 - t2, t4 - t3), strict=True):
             self.stage_s[k] += dt

@@ -12,6 +12,11 @@ area). Over those nodes:
 * ``within_2sigma`` = fraction of nodes with ``|estimate - truth| <= 2 sigma`` (0.95 for an
   honest Gaussian sigma);
 * ``nees`` = mean((estimate - truth)^2 / sigma^2) (1 for an honest sigma).
+
+``coverage`` is the fraction of the upper-hemisphere nodes in the scored set (how much of the
+profile the scores speak for). The same three scores are also given on the *directly observed*
+upper-hemisphere nodes alone (``*_observed``: nodes whose own information diagonal received
+observations, whatever their sigma), which the consistency prior does not fill in.
 """
 
 from __future__ import annotations
@@ -38,6 +43,11 @@ class ProfileScore:
     within_2sigma: float
     nees: float
     elevation_band_deg: tuple[float, float]
+    coverage: float = float("nan")
+    nodes_observed: int = 0
+    rmse_rel_observed: float = float("nan")
+    within_2sigma_observed: float = float("nan")
+    nees_observed: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-compatible fields (NaN becomes None)."""
@@ -64,27 +74,48 @@ def score_profile(
     mu = estimate.mean[:, component]
     sg = estimate.sigma[:, component]
     sel = (sg <= thr) & upper
+    seen = upper & observed_nodes(profile, component)
+    nan = float("nan")
+    obs_scores = _scores(mu, sg, t, seen, scale) if seen.any() and scale > 0 else (nan,) * 3
+    extra = {"coverage": float(np.count_nonzero(sel) / max(np.count_nonzero(upper), 1)),
+             "nodes_observed": int(seen.sum()), "rmse_rel_observed": obs_scores[0],
+             "within_2sigma_observed": obs_scores[1], "nees_observed": obs_scores[2]}
     if not sel.any() or scale == 0:
-        nan = float("nan")
-        return ProfileScore(0, thr, nan, nan, nan, nan, (nan, nan))
+        return ProfileScore(0, thr, nan, nan, nan, nan, (nan, nan), **extra)
     err = mu[sel] - t[sel]
     rmse = float(np.sqrt(np.mean(err**2)))
     el = np.degrees(profile.mesh.elevation[sel])
+    rmse_rel, within, nees = _scores(mu, sg, t, sel, scale)
     return ProfileScore(
         nodes_scored=int(sel.sum()),
         sigma_threshold=thr,
         rmse=rmse,
-        rmse_rel=rmse / max(float(np.mean(np.abs(t[sel]))), 1e-12 * scale),
-        within_2sigma=float(np.mean(np.abs(err) <= 2 * sg[sel])),
-        nees=float(np.mean((err / sg[sel]) ** 2)),
+        rmse_rel=rmse_rel,
+        within_2sigma=within,
+        nees=nees,
         elevation_band_deg=(float(el.min()), float(el.max())),
+        **extra,
     )
+
+
+def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float
+            ) -> tuple[float, float, float]:
+    """(rmse_rel, within_2sigma, nees) over the nodes ``sel``."""
+    err = mu[sel] - t[sel]
+    rmse = float(np.sqrt(np.mean(err**2)))
+    return (rmse / max(float(np.mean(np.abs(t[sel]))), 1e-12 * scale),
+            float(np.mean(np.abs(err) <= 2 * sg[sel])), float(np.mean((err / sg[sel]) ** 2)))
+
+
+def observed_nodes(profile: AngularProfile, component: int = 0) -> NDArray:
+    """(N,) bool: nodes whose own information diagonal received observations."""
+    diag = profile.obs_data[profile.pattern.diag_pos[:, component, component]]
+    return diag > 1e-12 * max(1.0, float(diag.max(initial=0.0)))
 
 
 def observed_elevation_band(profile: AngularProfile, component: int = 0) -> tuple[float, float]:
     """(min, max) elevation, degrees, of the nodes that received observation information."""
-    diag = profile.obs_data[profile.pattern.diag_pos[:, component, component]]
-    seen = diag > 1e-12 * max(1.0, float(diag.max(initial=0.0)))
+    seen = observed_nodes(profile, component)
     if not seen.any():
         return (float("nan"), float("nan"))
     el = np.degrees(profile.mesh.elevation[seen])

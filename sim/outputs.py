@@ -53,7 +53,8 @@ THUMB_EVERY_S = 2.0
 CLOSEUP_PX = 96
 OBS_FIELDS = ("vehicle", "frame_seq", "t_trigger", "object", "kind", "area_m2", "variance_m4",
               "range_m", "pixel_area", "azimuth_deg", "elevation_deg", "dir_x", "dir_y", "dir_z",
-              "cut_by_border", "occluded", "ambiguous", "fused")
+              "cut_by_border", "occluded", "ambiguous", "fused", "outside_model",
+              "true_area_m2")
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:
@@ -171,6 +172,11 @@ class RunDirectory:
         self._tracks.setdefault(vehicle, []).append((state.t, float(p[0]), float(p[1]),
                                                      float(p[2])))
 
+    def _true_area(self, o) -> float:
+        """Analytic projected area of the observed object at the observed direction, m^2."""
+        kind = self._run.field.by_id(o.object_id).kind
+        return float(kind.true_area(np.asarray(o.direction)[None])[0])
+
     def on_frame(self, frame: Frame) -> None:
         ev = frame.event
         T = frame.cam_to_enu
@@ -189,7 +195,8 @@ class RunDirectory:
                                repr(o.pixel_area), repr(math.degrees(az)), repr(math.degrees(el)),
                                *(repr(float(x)) for x in o.direction), int(o.cut_by_border),
                                int(o.occluded), int(o.ambiguous),
-                               int(o.fusable and o.object_id in profiled)])
+                               int(o.fusable and o.object_id in profiled),
+                               int(o.outside_model), repr(self._true_area(o))])
             if o.fusable:
                 self._obs_points.setdefault(frame.vehicle, []).append(tuple(T[:3, 3]))
         k = self._count.get(frame.vehicle, 0)

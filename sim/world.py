@@ -271,6 +271,12 @@ class ObjectKind:
         return 0.0
 
     @property
+    def top_m(self) -> float:
+        """Height of the object's highest point above :attr:`centre`, metres."""
+        v = np.concatenate([np.asarray(p.vertices) for p in self.parts()])
+        return max(float(v[:, 2].max() - self.centre[2]), 0.0)
+
+    @property
     def radius_m(self) -> float:
         """Bounding-sphere radius about :attr:`centre`, metres."""
         v = np.concatenate([np.asarray(p.vertices) for p in self.parts()])
@@ -636,7 +642,7 @@ class WorldObject:
         """The observer's knowledge of this object (pose, centre, size) for association."""
         return KnownObject(int(self.object_id), self.kind.kind, self.object_to_enu,
                            self.centre_enu, self.kind.radius_m,
-                           min(self.kind.near_side_m, self.kind.radius_m))
+                           min(self.kind.near_side_m, self.kind.radius_m), self.kind.top_m)
 
     def render_item(self) -> RenderItem:
         """Plain renderer input."""

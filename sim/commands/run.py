@@ -46,11 +46,13 @@ def _run(args: argparse.Namespace) -> int:
                                 save_frames=not args.no_frames,
                                 progress=not args.no_progress and sys.stderr.isatty())
     print(f"run directory: {out}")
-    print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'RMSE %':>8} {'in 2σ':>7} {'NEES':>7}")
+    print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'cover':>6} {'RMSE %':>8} {'in 2σ':>7} "
+          f"{'NEES':>7}")
     for name, o in summary["objects"].items():
         def fmt(v, spec):
             return format(v, spec) if isinstance(v, int | float) else "-"
         print(f"{name:<16} {o['observations']:>6} {fmt(o.get('nodes_scored'), '6d'):>6} "
+              f"{fmt(o.get('coverage'), '6.2f'):>6} "
               f"{fmt(None if o.get('rmse_rel') is None else 100 * o['rmse_rel'], '8.2f'):>8} "
               f"{fmt(o.get('within_2sigma'), '7.3f'):>7} {fmt(o.get('nees'), '7.2f'):>7}")
     t = summary["timing"]

@@ -8,6 +8,7 @@ from sensors.isp import demosaic, expose
 from sensors.observe import KnownObject, associate
 from sensors.render import Lighting, Scene
 from sensors.segment import Segmenter
+from sim.calibrate import area_model_for
 from sim.world import Field, PatternedCylinder, WorldObject
 
 
@@ -29,7 +30,8 @@ def _area(setup, distance, near_side):
     ko = cyl.known_object()
     ko = KnownObject(ko.object_id, ko.kind, ko.object_to_enu, ko.centre_enu, ko.radius_m,
                      near_side)
-    fo = associate(Segmenter(cam).segment(rgb), [ko], pose, cam, t_trigger=0.0)
+    fo = associate(Segmenter(cam).segment(rgb), [ko], pose, cam, t_trigger=0.0,
+                   area_model=area_model_for(cam))
     (obs,) = fo.observations
     assert obs.fusable
     return obs.area_m2 / float(cyl.kind.true_area(obs.direction[None])[0])

@@ -13,7 +13,11 @@ from sensors.errors import DependencyNotInstalled, SensorValueError
 from sensors.isp import demosaic, expose
 from sensors.observe import KnownObject, associate
 from sensors.render import Scene, create_context
-from sensors.segment import KindRule, Segmenter
+from sensors.segment import KindRule, Segmenter, default_rules
+from sim.calibrate import area_model_for
+
+#: The 12 mm XCD-X710CR's calibrated area model (assets/calibration/).
+AM = area_model_for(CameraModel.xcd_x710cr())
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +65,7 @@ def test_paper_field_iou_and_no_false_associations(paper):
         pose = look_at(eye, (0.0, -5.0, 0.0))
         out, rgb = _frame(scene, pose, cam, rng)
         blobs = seg.segment(rgb)
-        res = associate(blobs, known, pose, cam, t_trigger=1.0)
+        res = associate(blobs, known, pose, cam, t_trigger=1.0, area_model=AM)
         assert set(res.missed_ids) <= {o.object_id for o in field.objects
                                        if o.kind.kind in ("square", "cylinder", "vehicle")}
         assert all(field.by_id(i).kind.kind in ("square", "cylinder", "vehicle")
@@ -126,7 +130,7 @@ def _sweep(kind_obj, scene, rng):
                 known = [KnownObject(kind_obj.object_id, kind_obj.kind.kind,
                                      kind_obj.object_to_enu, kind_obj.centre_enu,
                                      kind_obj.kind.radius_m)]
-                res = associate(seg.segment(rgb), known, pose, cam, 0.0)
+                res = associate(seg.segment(rgb), known, pose, cam, 0.0, area_model=AM)
                 assert len(res.observations) == 1, (el, rng_m, az)
                 ob = res.observations[0]
                 assert ob.fusable, (el, rng_m, az, ob)
@@ -189,7 +193,8 @@ def test_cut_and_occluded_objects_are_flagged_not_fusable(ctx):
     # low view from the west: the vehicle hides part of the cylinder
     pose = look_at([-40.0, 0.0, 3.0], cyl.centre_enu)
     _, rgb = _frame(scene, pose, cam, rng)
-    res = associate(seg.segment(rgb), _known(field), pose, cam, 2.0, frame_seq=4)
+    res = associate(seg.segment(rgb), _known(field), pose, cam, 2.0, frame_seq=4,
+                    area_model=AM)
     by_id = {ob.object_id: ob for ob in res.observations}
     assert by_id[5].occluded and not by_id[5].fusable
     assert by_id[5].frame_seq == 4 and by_id[5].t_trigger == 2.0
@@ -197,7 +202,7 @@ def test_cut_and_occluded_objects_are_flagged_not_fusable(ctx):
     pose = look_at([0.0, -60.0, 50.0], [5.9, -9.0, 0.0])
     out, rgb = _frame(scene, pose, cam, rng)
     assert np.count_nonzero(out.ids == 7) > 50 and np.any(out.ids[:, 0] == 7)
-    res = associate(seg.segment(rgb), _known(field), pose, cam, 0.0)
+    res = associate(seg.segment(rgb), _known(field), pose, cam, 0.0, area_model=AM)
     ob = {o.object_id: o for o in res.observations}[7]
     assert ob.cut_by_border and not ob.fusable
     scene.release()
@@ -215,4 +220,37 @@ def test_bad_inputs():
     with pytest.raises(SensorValueError, match="radius_m"):
         KnownObject(1, "square", np.eye(4), np.zeros(3), 0.0)
     with pytest.raises(SensorValueError, match="t_trigger"):
-        associate([], [], np.eye(4), cam, float("nan"))
+        associate([], [], np.eye(4), cam, float("nan"), area_model=AM)
+    with pytest.raises(SensorValueError, match="area_model is required"):
+        associate([], [], np.eye(4), cam, 0.0)
+    with pytest.raises(SensorValueError, match="calibrate that camera"):
+        associate([], [], np.eye(4), CameraModel.from_physical(6e-3), 0.0, area_model=AM)
+    with pytest.raises(SensorValueError, match="neutral_chroma_rel"):
+        KindRule("x", (), neutral_chroma_rel=1.5)
+
+
+@pytest.mark.parametrize("az_deg", [0.0, 60.0, 180.0])
+def test_vehicle_is_segmented_whole(ctx, az_deg):
+    """Paint, glass, tyres and grey trim: the mask covers the id buffer's silhouette."""
+    from sim.world import Field, Ground, UtilityVehicle, WorldObject, direction_from_angles
+
+    ute = WorldObject(6, UtilityVehicle(), (0.0, 0.0, 0.0), 0.4)
+    scene = Scene(Field((ute,), ground=Ground(), ground_id=1).render_items(), ctx=ctx)
+    cam = CameraModel.from_physical(6e-3).with_size(400, 300)
+    d = direction_from_angles(math.radians(az_deg), math.radians(4.0))
+    pose = look_at(ute.centre_enu + 35.0 * (ute.object_to_enu[:3, :3] @ d), ute.centre_enu)
+    out, rgb = _frame(scene, pose, cam, np.random.default_rng(8))
+    scene.release()
+    truth = out.ids == 6
+    paint_only = [r if r.kind != "vehicle" else KindRule(
+        r.kind, r.hue_ranges, s_min=r.s_min, v_min=r.v_min, close_px=r.close_px,
+        open_px=r.open_px, min_area_px=r.min_area_px, feature=None, min_solidity=0.0,
+        dark_adjunct_v=r.dark_adjunct_v, dark_adjunct_px=8) for r in default_rules()]
+    whole, old = (max((b for b in Segmenter(cam, rules).segment(rgb) if b.kind == "vehicle"),
+                      key=lambda b: b.area_px) for rules in (None, paint_only))
+    iou = [np.count_nonzero(b.full_mask(truth.shape) & truth)
+           / np.count_nonzero(b.full_mask(truth.shape) | truth) for b in (whole, old)]
+    print("vehicle IoU whole / paint and dark only", np.round(iou, 3))
+    assert iou[0] >= 0.93 and iou[0] > iou[1]
+    # nothing of the ground (its shadow included) joins it
+    assert np.count_nonzero(whole.full_mask(truth.shape) & ~truth) < 0.04 * truth.sum()

@@ -1,0 +1,151 @@
+"""Honesty of the profiles (issue 12): scores per scenario, seed and object, pooled, and z-scores.
+
+Runs each scenario with each seed through ``sim.run.run_scenario`` (frames not saved) and reads
+back ``summary.json`` and ``observations.csv``:
+
+* per scenario, seed and profiled object: ``rmse_rel``, ``within_2sigma``, ``nees`` (on the
+  scored set: upper-hemisphere nodes with sigma <= 10 % of the mean truth), ``coverage``,
+  ``nodes_scored``, the same scores on the directly observed nodes (``*_observed``) and the
+  consistency noise ``rc`` used (the run's re-estimate where the summary carries one, else the
+  scenario's ``fusion.rc``);
+* pooled per scenario over its objects and seeds, weighted by scored nodes: ``within_2sigma``,
+  ``nees`` and the node-weighted RMS of ``rmse_rel``;
+* ``zscore_sd`` (and mean, count) of the fused observations' standardised residuals
+  ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
+  pooled over all runs, and per scenario.
+
+Usage::
+
+    python benchmarks/bench_fidelity.py [--json] [--quick] [--seeds 1 2 3] [--duration S]
+                                        [--scenarios NAME ...] [--out DIR]
+
+``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
+for the full runs). With ``--json`` the last line printed is one JSON object
+``{"runs": {scenario: {seed: {object: {...}}}}, "pooled": {scenario: {...}}, "zscore_sd":
+{"kind/camera": sd}, "zscores": {"kind/camera": {n, sd, mean}},
+"zscores_by_scenario": {...}, "config": {...}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from sim.run import run_scenario
+from sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ("paper_field", "two_uavs_ugv", "strong_wind", "banked_passes")
+SCORE_KEYS = ("rmse_rel", "within_2sigma", "nees", "coverage", "nodes_scored",
+              "rmse_rel_observed", "within_2sigma_observed", "nees_observed", "nodes_observed")
+
+
+def _cameras(path: Path) -> dict[str, str]:
+    """Vehicle id -> camera label ``xcd_x710cr_<f>mm``."""
+    sc = load_scenario(path)
+    return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
+
+
+def _zscores(obs_csv: Path, cameras: dict[str, str]) -> dict[tuple[str, str], list[float]]:
+    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+    with obs_csv.open() as fh:
+        for row in csv.DictReader(fh):
+            if row.get("fused") != "1":
+                continue
+            var = float(row["variance_m4"])
+            z = (float(row["area_m2"]) - float(row["true_area_m2"])) / math.sqrt(var)
+            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append(z)
+    return out
+
+
+def _stats(z: list[float]) -> dict:
+    n = len(z)
+    if n < 2:
+        return {"n": n, "sd": None, "mean": None}
+    m = sum(z) / n
+    sd = math.sqrt(sum((x - m) ** 2 for x in z) / (n - 1))
+    return {"n": n, "sd": sd, "mean": m}
+
+
+def _pool(objs: list[dict]) -> dict:
+    good = [o for o in objs if o.get("nodes_scored") and o.get("nees") is not None]
+    n = sum(o["nodes_scored"] for o in good)
+    if n == 0:
+        return {"nodes": 0, "within_2sigma": None, "nees": None, "rmse_rel": None}
+    return {"nodes": n,
+            "within_2sigma": sum(o["within_2sigma"] * o["nodes_scored"] for o in good) / n,
+            "nees": sum(o["nees"] * o["nodes_scored"] for o in good) / n,
+            "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n)}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="40 s runs, seed 1")
+    ap.add_argument("--seeds", type=int, nargs="+", default=None)
+    ap.add_argument("--duration", type=float, default=None, help="override the durations (s)")
+    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    ap.add_argument("--out", type=Path, default=None, help="keep the run directories here")
+    args = ap.parse_args(argv)
+    seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
+    duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
+    base = args.out or Path(tempfile.mkdtemp(prefix="bench_fidelity-"))
+    runs: dict = {}
+    pooled: dict = {}
+    z_all: dict[tuple[str, str], list[float]] = defaultdict(list)
+    z_by: dict = {}
+    t0 = time.perf_counter()
+    for name in args.scenarios:
+        path = ROOT / "scenarios" / f"{name}.toml"
+        cams = _cameras(path)
+        fusion_rc = load_scenario(path).fusion.rc
+        objs_all = []
+        z_sc: dict[tuple[str, str], list[float]] = defaultdict(list)
+        for seed in seeds:
+            out = base / f"{name}-seed{seed}"
+            summary, out = run_scenario(path, out=out, seed=seed, duration=duration,
+                                        save_frames=False)
+            per = {}
+            for obj, o in summary["objects"].items():
+                rec = {k: o.get(k) for k in SCORE_KEYS}
+                rec["observations"] = o.get("observations")
+                rec["rc"] = o.get("rc", fusion_rc)
+                per[obj] = rec
+                objs_all.append(rec)
+            runs.setdefault(name, {})[str(seed)] = per
+            for key, z in _zscores(out / "observations.csv", cams).items():
+                z_sc[key].extend(z)
+                z_all[key].extend(z)
+            if not args.json:
+                for obj, r in per.items():
+                    print(f"{name:<14} seed {seed} {obj:<12} " + " ".join(
+                        f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
+                        for k in ("rmse_rel", "within_2sigma", "nees", "coverage", "rc")),
+                        flush=True)
+        pooled[name] = _pool(objs_all)
+        z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
+    result = {
+        "runs": runs, "pooled": pooled,
+        "zscore_sd": {f"{k}/{c}": _stats(z)["sd"] for (k, c), z in sorted(z_all.items())},
+        "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
+        "zscores_by_scenario": z_by,
+        "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
+                   "wall_s": time.perf_counter() - t0, "run_dirs": str(base)},
+    }
+    if not args.json:
+        for name, p in pooled.items():
+            print(f"pooled {name}: {p}")
+        for key, st in result["zscores"].items():
+            print(f"z {key}: {st}")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,465 @@
+"""Calibration of the area observation model from rendered views with analytic truth.
+
+:func:`render_views` renders one known object (a :class:`CalibrationTarget`: its render items
+with the ground, the surveyed :class:`~sensors.observe.KnownObject` and the closed-form true
+projected area) through the project's own chain -- :class:`~sensors.render.Scene`,
+:func:`~sensors.isp.expose` (with optional motion blur), :func:`~sensors.isp.demosaic`,
+:class:`~sensors.segment.Segmenter` and :func:`~sensors.observe.associate` -- over random views
+(:class:`ViewSampling`: range, view direction, position in the image, sun, exposure, blur and
+noise draws). Each fusable observation becomes one row of a :class:`CalibrationSet`: the model's
+inputs and the true area at the observed direction.
+
+:func:`fit_kind` fits one kind's :class:`~sensors.obsmodel.KindParams` by maximum likelihood:
+with the true pixel area ``t = truth / s`` (``s`` the pixel's metric area,
+:meth:`AreaModel.scale`), the residual ``t - (A + beta P)`` is Gaussian with the model's
+variance, and ``-log L = 1/2 sum(res^2 / var + log var)`` is minimised (scipy L-BFGS-B; the
+variance terms as logarithms). Terms the data cannot identify (blur terms without blurred views,
+the noise term at a single exposure) are held at 0; ``near_fraction`` is held at 1, the
+first-order side-on value (fitted freely it absorbs the lid that the orthographic truth counts
+but a camera below the cylinder's top cannot see, and then biases the side-on views).
+Observations beyond 6 sigma after a first fit (segmentation failures) are left out of the second
+fit and counted.
+
+:func:`zscore_table` gives the standardised residuals ``(area - truth) / sigma`` of a set under a
+model, by decile of pixel area (the held-out check of the issue: sd within [0.85, 1.2], mean
+within +-0.2 in each decile).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sensors.camera import CameraModel, CameraSettings, look_at
+from sensors.errors import SensorValueError
+from sensors.isp import demosaic, expose, motion_blur
+from sensors.observe import KnownObject, associate
+from sensors.obsmodel import AreaInputs, AreaModel, KindParams, relative_exposure
+from sensors.render import Lighting, RenderItem, Scene
+from sensors.segment import Segmenter
+
+__all__ = [
+    "CalibrationSet",
+    "CalibrationTarget",
+    "ViewSampling",
+    "fit_kind",
+    "render_views",
+    "zscore_table",
+]
+
+COLUMNS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
+           "near_m", "true_area_m2", "elevation_rad", "seed")
+
+
+@dataclass(frozen=True)
+class CalibrationTarget:
+    """One object to calibrate on.
+
+    Parameters
+    ----------
+    kind : str
+        Its kind (a segmentation rule's kind).
+    items : sequence of RenderItem
+        The object and its ground (and nothing else), placed.
+    known : KnownObject
+        The object as the observer knows it.
+    true_area : callable
+        ``true_area(directions (n, 3) in the object frame) -> (n,)`` projected area, m^2.
+    """
+
+    kind: str
+    items: tuple[RenderItem, ...]
+    known: KnownObject
+    true_area: Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class ViewSampling:
+    """How calibration views are drawn (all ranges inclusive, angles in degrees at this edge).
+
+    Parameters
+    ----------
+    elevation_deg : (lo, hi)
+        Elevation of the camera above the object's horizontal plane, uniform.
+    size_px : (lo, hi)
+        Apparent bounding radius ``f_px * radius_m / range`` in pixels, log-uniform; sets the
+        range.
+    range_m : (lo, hi)
+        Range limits applied after ``size_px``.
+    off_axis : float
+        Largest angle of the object's centre off the optical axis, as a fraction of the half
+        height of the field of view.
+    shutter_s : (lo, hi)
+        Shutter, log-uniform (gain 0 dB).
+    blur_fraction : float
+        Fraction of views with motion blur.
+    blur_px : (lo, hi)
+        Blur length of those, uniform, in a uniform random direction.
+    sun_elevation_deg : (lo, hi)
+    ambient : (lo, hi)
+    """
+
+    elevation_deg: tuple[float, float] = (0.0, 75.0)
+    size_px: tuple[float, float] = (7.0, 160.0)
+    range_m: tuple[float, float] = (6.0, 400.0)
+    off_axis: float = 0.7
+    shutter_s: tuple[float, float] = (0.6e-3, 1.4e-3)
+    blur_fraction: float = 0.25
+    blur_px: tuple[float, float] = (0.5, 4.0)
+    sun_elevation_deg: tuple[float, float] = (30.0, 70.0)
+    ambient: tuple[float, float] = (0.2, 0.4)
+
+    def __post_init__(self) -> None:
+        for key in ("elevation_deg", "size_px", "range_m", "shutter_s", "blur_px",
+                    "sun_elevation_deg", "ambient"):
+            lo, hi = getattr(self, key)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                raise SensorValueError(f"ViewSampling.{key}=({lo!r}, {hi!r}), expected lo <= hi")
+        if not 0 <= self.blur_fraction <= 1 or not 0 <= self.off_axis < 1:
+            raise SensorValueError(
+                f"ViewSampling: blur_fraction={self.blur_fraction!r} (0..1), "
+                f"off_axis={self.off_axis!r} (0..<1)"
+            )
+
+
+@dataclass
+class CalibrationSet:
+    """Rows of calibration observations of one kind and camera (columns :data:`COLUMNS`)."""
+
+    kind: str
+    columns: dict[str, np.ndarray] = field(default_factory=dict)
+    rendered: int = 0
+    """Views rendered (rows are the fusable observations among them)."""
+
+    def __len__(self) -> int:
+        return len(self.columns.get("pixel_area", ()))
+
+    def inputs(self, i: int) -> AreaInputs:
+        """The model inputs of row ``i``."""
+        c = self.columns
+        return AreaInputs(*(float(c[k][i]) for k in COLUMNS[:7]))
+
+    def subset(self, sel: np.ndarray) -> CalibrationSet:
+        """Rows where ``sel`` (bool or index array)."""
+        return CalibrationSet(self.kind, {k: v[sel] for k, v in self.columns.items()},
+                              self.rendered)
+
+    @classmethod
+    def concat(cls, sets: Sequence[CalibrationSet]) -> CalibrationSet:
+        """Rows of several sets of one kind."""
+        if not sets:
+            raise SensorValueError("CalibrationSet.concat: no sets")
+        cols = {k: np.concatenate([s.columns[k] for s in sets]) for k in COLUMNS}
+        return cls(sets[0].kind, cols, sum(s.rendered for s in sets))
+
+
+def _uniform(rng: np.random.Generator, lo_hi: tuple[float, float], log: bool = False) -> float:
+    lo, hi = lo_hi
+    if log:
+        return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+    return float(rng.uniform(lo, hi))
+
+
+CROP_SIZES = (128, 256, 512)
+CROP_GRID = 3
+
+
+def crop_cameras(camera: CameraModel) -> dict[tuple[int, int, int], CameraModel]:
+    """Square sub-windows of ``camera`` (same intrinsics and distortion, shifted principal point).
+
+    Keys ``(size, column, row)``: sizes :data:`CROP_SIZES` (those that fit), placed on a
+    :data:`CROP_GRID` x :data:`CROP_GRID` grid over the frame. A crop is an exact part of the
+    full frame (the distortion and the pixel-area map are functions of the full frame's
+    coordinates), so calibrating on crops is calibrating the camera, at a fraction of the cost.
+    """
+    out = {}
+    for size in CROP_SIZES:
+        if size > min(camera.width, camera.height):
+            continue
+        for ci in range(CROP_GRID):
+            for ri in range(CROP_GRID):
+                x0 = round(ci * (camera.width - size) / (CROP_GRID - 1))
+                y0 = round(ri * (camera.height - size) / (CROP_GRID - 1))
+                out[(size, ci, ri)] = CameraModel(
+                    size, size, camera.fx, camera.fy, camera.cx - x0, camera.cy - y0,
+                    camera.dist, camera.pixel_size_m, camera.name)
+    if not out:
+        raise SensorValueError(
+            f"camera {camera.width}x{camera.height} is smaller than the smallest calibration "
+            f"crop {CROP_SIZES[0]} px"
+        )
+    return out
+
+
+def _rotation_z_to(q: np.ndarray) -> np.ndarray:
+    """Rotation taking the unit z axis onto the unit vector ``q`` (Rodrigues)."""
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(z, q)
+    c = float(q @ z)
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def render_views(
+    target: CalibrationTarget,
+    camera: CameraModel,
+    n_views: int,
+    rng: np.random.Generator,
+    sampling: ViewSampling | None = None,
+    seed: int = 0,
+    ctx=None,
+) -> CalibrationSet:
+    """Render ``n_views`` random views of a target and keep its fusable observations.
+
+    Each view is rendered into the smallest crop of the camera (:func:`crop_cameras`) that holds
+    the object with a margin, the camera turned so that the object's centre falls on the crop's
+    centre (so the incidence off the optical axis varies with the crop's place in the frame).
+
+    Parameters
+    ----------
+    target : CalibrationTarget
+    camera : CameraModel
+        The full camera.
+    n_views : int
+    rng : numpy.random.Generator
+        Draws the views and the image noise.
+    sampling : ViewSampling, optional
+    seed : int
+        Recorded in the rows' ``seed`` column (to split fit and held-out sets).
+    ctx : moderngl.Context, optional
+        Shared GL context.
+
+    Returns
+    -------
+    CalibrationSet
+    """
+    sp = sampling or ViewSampling()
+    if n_views < 0:
+        raise SensorValueError(f"n_views={n_views!r}, expected >= 0")
+    crops = crop_cameras(camera)
+    sizes = sorted({k[0] for k in crops})
+    segs = {k: Segmenter(c) for k, c in crops.items()}
+    model = AreaModel.identity(camera, (target.kind,))
+    ko = target.known
+    centre = np.asarray(ko.centre_enu)
+    R_obj = np.asarray(ko.object_to_enu)[:3, :3]
+    scene = Scene(list(target.items), ctx=ctx)
+    rows: dict[str, list[float]] = {k: [] for k in COLUMNS}
+    try:
+        for _ in range(n_views):
+            el = math.radians(_uniform(rng, sp.elevation_deg))
+            az = rng.uniform(0, 2 * math.pi)
+            size = _uniform(rng, sp.size_px, log=True)
+            rng_m = min(max(camera.f_px * ko.radius_m / size, sp.range_m[0]), sp.range_m[1])
+            size = camera.f_px * ko.radius_m / rng_m
+            fit = [s for s in sizes if s >= 2.5 * size + 24] or sizes[-1:]
+            key = (fit[0], int(rng.integers(CROP_GRID)), int(rng.integers(CROP_GRID)))
+            cam = crops[key]
+            d_obj = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az),
+                              math.sin(el)])
+            eye = centre + rng_m * (R_obj @ d_obj)
+            pose = look_at(eye, centre)
+            # turn the camera so that the centre lies on the ray through the crop's centre
+            q = np.array([(0.5 * (cam.width - 1) - cam.cx) / cam.fx,
+                          (0.5 * (cam.height - 1) - cam.cy) / cam.fy, 1.0])
+            q /= np.linalg.norm(q)
+            pose[:3, :3] = pose[:3, :3] @ _rotation_z_to(q).T
+            s_el = math.radians(_uniform(rng, sp.sun_elevation_deg))
+            s_az = rng.uniform(0, 2 * math.pi)
+            amb = _uniform(rng, sp.ambient)
+            scene.lighting = Lighting(
+                sun_direction_enu=(math.cos(s_el) * math.sin(s_az),
+                                   math.cos(s_el) * math.cos(s_az), math.sin(s_el)),
+                sun=1.0 - amb, ambient=amb)
+            settings = CameraSettings(shutter_s=_uniform(rng, sp.shutter_s, log=True))
+            blur = 0.0
+            radiance = scene.render(pose, cam).rgb
+            if rng.uniform() < sp.blur_fraction:
+                blur = _uniform(rng, sp.blur_px)
+                ang = rng.uniform(0, 2 * math.pi)
+                radiance = motion_blur(radiance, (blur * math.cos(ang), blur * math.sin(ang)))
+            rgb = demosaic(expose(radiance, settings, rng))
+            fo = associate(segs[key].segment(rgb), [ko], pose, cam, t_trigger=0.0,
+                           area_model=model, blur_px=blur, exposure=relative_exposure(settings))
+            for ob in fo.observations:
+                if not ob.fusable or ob.inputs is None:
+                    continue
+                x = ob.inputs
+                for k in COLUMNS[:7]:
+                    rows[k].append(getattr(x, k))
+                rows["true_area_m2"].append(float(target.true_area(ob.direction[None])[0]))
+                rows["elevation_rad"].append(ob.azimuth_elevation[1])
+                rows["seed"].append(seed)
+    finally:
+        scene.release()
+    cols = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
+    return CalibrationSet(target.kind, cols, n_views)
+
+
+# ---------------------------------------------------------------------------- fit
+_VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_blur_px2", "shift_px", "rel")
+
+
+def _arrays(model: AreaModel, cs: CalibrationSet) -> dict[str, np.ndarray]:
+    c = cs.columns
+    base = np.array([model.scale(cs.inputs(i).replace(near_m=0.0))[0] for i in range(len(cs))])
+    return {"A": c["pixel_area"], "P": c["perimeter_px"], "b": c["blur_px"],
+            "e": c["exposure"], "base": base, "truth": c["true_area_m2"],
+            "nr": c["near_m"] / c["range_m"], "ir2": 1.0 / c["range_m"] ** 2}
+
+
+def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict) -> KindParams:
+    vals = dict(zip(free, theta, strict=True))
+    out = {k: float(vals.get(k, 0.0))
+           for k in ("edge_loss_px", "edge_loss_per_blur_px", "perspective_m2")}
+    out["near_fraction"] = float(vals.get("near_fraction", 1.0))
+    for k in _VAR_TERMS:
+        out[k] = float(math.exp(vals[k])) if k in vals else 0.0
+    out["rel"] = min(out["rel"], 1.0)
+    return KindParams(**out, **domain)
+
+
+def _res_var(p: KindParams, a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals and variances in true pixels (``truth / s``)."""
+    t = a["truth"] / (a["base"] * np.maximum(1.0 - p.near_fraction * a["nr"], 0.5))
+    beta = p.edge_loss_px + p.edge_loss_per_blur_px * a["b"]
+    corr = np.maximum(a["A"] + beta * a["P"], 0.0)
+    var = (a["P"] * (p.var_edge_px2 + p.var_noise_px2 / a["e"] + p.var_blur_px2 * a["b"])
+           + (p.shift_px * a["P"]) ** 2 + (p.rel * corr) ** 2)
+    g = 1.0 + p.perspective_m2 * a["ir2"]
+    return t - g * corr, np.maximum(g * g * var, 1e-12)
+
+
+def in_domain(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
+    """(n,) bool: the rows inside the model's domain for the set's kind."""
+    return np.array([model.in_domain(cs.kind, cs.inputs(i)) for i in range(len(cs))], bool)
+
+
+def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
+             min_pixel_area: float = 0.0, min_width_px: float = 0.0
+             ) -> tuple[KindParams, dict]:
+    """Maximum-likelihood parameters of one kind (module notes).
+
+    Parameters
+    ----------
+    model : AreaModel
+        Supplies the geometry (camera focal length); its parameters are not used.
+    cs : CalibrationSet
+        Rows to fit (at least 20).
+    clip_sigma : float
+        Rows beyond this many sigma after the first fit are left out of the second.
+    min_pixel_area, min_width_px : float
+        The model's domain (rows outside it are not fitted; stored in the parameters).
+
+    Returns
+    -------
+    params : KindParams
+    report : dict
+        ``n``, ``n_clipped``, ``free`` (fitted terms), ``neg_log_likelihood``.
+    """
+    from scipy.optimize import minimize
+
+    domain = {"min_pixel_area": float(min_pixel_area), "min_width_px": float(min_width_px)}
+    n_all = len(cs)
+    c = cs.columns
+    cs = cs.subset((c["pixel_area"] >= min_pixel_area)
+                   & (2 * c["pixel_area"] >= min_width_px * c["perimeter_px"]))
+    if len(cs) < 20:
+        raise SensorValueError(
+            f"calibration of {cs.kind!r}: {len(cs)} usable observations in the domain, need >= 20"
+        )
+    a = _arrays(model, cs)
+    free = ["edge_loss_px", "perspective_m2", "var_edge_px2", "shift_px", "rel"]
+    if np.count_nonzero(a["b"] > 0) >= 10:
+        free[1:1] = ["edge_loss_per_blur_px"]
+        free.append("var_blur_px2")
+    if np.ptp(np.log(a["e"])) > 0.2:
+        free.append("var_noise_px2")
+    t0 = a["truth"] / (a["base"] * np.maximum(1.0 - a["nr"], 0.5))
+    edge = (t0 - a["A"]) / np.maximum(a["P"], 1.0)
+    beta0 = float(np.median(edge))
+    res0 = t0 - a["A"] - beta0 * a["P"]
+    mad2 = float(np.median(res0**2 / np.maximum(a["P"], 1.0)))
+    start = {"edge_loss_px": beta0, "edge_loss_per_blur_px": 0.0, "perspective_m2": 0.0,
+             "near_fraction": 1.0,
+             "var_edge_px2": math.log(max(0.5 * mad2, 1e-4)),
+             "var_noise_px2": math.log(max(0.2 * mad2, 1e-4)),
+             "var_blur_px2": math.log(max(0.1 * mad2, 1e-4)), "shift_px": math.log(0.01),
+             "rel": math.log(0.005)}
+    theta0 = np.array([start[k] for k in free])
+    special = {"perspective_m2": (-100.0, 100.0), "near_fraction": (0.0, 2.0),
+               "rel": (-30.0, 0.0)}
+    bounds = [(-5.0, 5.0) if k.startswith("edge") else special.get(k, (-30.0, 3.0))
+              for k in free]
+
+    def nll(theta: np.ndarray, sel: np.ndarray) -> float:
+        p = _params_of(theta, free, domain)
+        res, var = _res_var(p, {k: v[sel] for k, v in a.items()})
+        return 0.5 * float(np.sum(res * res / var + np.log(var)))
+
+    keep = np.ones(len(cs), bool)
+    theta = theta0
+    n_clip = 0
+    for _ in range(3):
+        best = None
+        for method in ("L-BFGS-B", "Powell"):
+            r = minimize(nll, theta, args=(keep,), method=method, bounds=bounds)
+            if best is None or r.fun < best.fun:
+                best = r
+        theta = best.x
+        res, var = _res_var(_params_of(theta, free, domain), a)
+        z = res / np.sqrt(var)
+        new_keep = np.abs(z) <= clip_sigma
+        n_clip = int(np.count_nonzero(~new_keep))
+        if np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    p = _params_of(theta, free, domain)
+    return p, {"n": len(cs), "n_outside_domain": n_all - len(cs), "n_clipped": n_clip,
+               "free": free,
+               "neg_log_likelihood": float(nll(theta, keep))}
+
+
+def zscores(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
+    """(n,) ``(predicted area - truth) / sigma`` of every row under ``model``."""
+    z = np.empty(len(cs))
+    for i in range(len(cs)):
+        x = cs.inputs(i)
+        a, _ = model.evaluate(cs.kind, x)
+        z[i] = (a - cs.columns["true_area_m2"][i]) / math.sqrt(model.covariance(cs.kind, x))
+    return z
+
+
+def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
+                 sd_range: tuple[float, float] = (0.85, 1.2), mean_tol: float = 0.2) -> dict:
+    """Standardised residuals of a set, overall and per quantile bin of pixel area.
+
+    Returns
+    -------
+    dict
+        ``n``, ``sd``, ``mean``, ``rel_rmse`` (of area), ``bins`` (list of dicts with
+        ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd``, ``ok``) and ``ok`` (every bin within
+        ``sd_range`` and ``+-mean_tol``); ``n_outside_domain`` rows are left out.
+    """
+    n_all = len(cs)
+    cs = cs.subset(in_domain(model, cs))
+    z = zscores(model, cs)
+    A = cs.columns["pixel_area"]
+    edges = np.quantile(A, np.linspace(0, 1, bins + 1))
+    which = np.clip(np.searchsorted(edges, A, side="right") - 1, 0, bins - 1)
+    rows = []
+    for k in range(bins):
+        zk = z[which == k]
+        m, s = (float(np.mean(zk)), float(np.std(zk, ddof=1))) if zk.size > 1 else (math.nan,) * 2
+        rows.append({"pixel_area": [float(edges[k]), float(edges[k + 1])], "n": int(zk.size),
+                     "mean": m, "sd": s,
+                     "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol)})
+    pred = np.array([model.evaluate(cs.kind, cs.inputs(i))[0] for i in range(len(cs))])
+    t = cs.columns["true_area_m2"]
+    return {"n": len(cs), "n_outside_domain": n_all - len(cs),
+            "sd": float(np.std(z, ddof=1)), "mean": float(np.mean(z)),
+            "rel_rmse": float(np.sqrt(np.mean(((pred - t) / t) ** 2))),
+            "bins": rows, "ok": all(r["ok"] for r in rows)}

@@ -1,0 +1,375 @@
+"""The metric-area observation model of one camera, with parameters from a calibration file.
+
+Like a navlie measurement model, :class:`AreaModel` maps the measured inputs of one observation
+(:class:`AreaInputs`: the blob's pixel area ``A`` and outer perimeter ``P``, the range ``r`` to
+the object's centre, the incidence ``theta`` of the ray off the optical axis, the motion blur
+``b`` and the relative exposure ``e``) to the predicted metric area and its derivatives
+(:meth:`AreaModel.evaluate`), and to the variance of one observation
+(:meth:`AreaModel.covariance`). Per object kind ``k`` (parameters :class:`KindParams`):
+
+* geometry: ``s = (r / f)^2 cos(theta)^3 max(1 - near_fraction n / r, 0.5)``, the metric area
+  of one ideal pinhole pixel at the object (``f`` the focal length in pixels, ``n`` the near-side
+  distance of :class:`sensors.observe.KnownObject` along the view, see :mod:`sensors.observe`;
+  ``near_fraction`` the calibrated share of the first-order near-field magnification);
+* bias: segmentation loses a band of the outline, ``beta = edge_loss_px + edge_loss_per_blur_px
+  * b`` pixels wide, and the pinhole rule misses the second-order perspective of an object of
+  finite size (``perspective_m2 / r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``:
+  the band is a fixed width in *pixels*, hence a larger fraction of the area the fewer pixels the
+  object covers;
+* variance: ``var = s^2 [P (var_edge + var_noise / e + var_blur b) + (shift P)^2 + (rel (A +
+  beta P))^2]``: independent coverage errors along the boundary (quantisation, demosaic; image
+  noise, which falls as ``1 / e``; blur), a common shift of the whole outline, and a relative
+  model error (3-D perspective, self-shadowing, parts missed by the colour rules), with the
+  bracket times ``(1 + perspective_m2 / r^2)^2``;
+* domain: the calibration holds for blobs of at least ``min_pixel_area`` pixels and a mean width
+  ``2 A / P`` of at least ``min_width_px`` (:meth:`AreaModel.in_domain`); smaller or thinner blobs
+  (an object a few pixels across, a flat square seen edge-on) lose parts to the morphological
+  opening in ways no smooth model follows, and are not fused.
+
+The parameters of each camera come from ``assets/calibration/`` (written by ``angprof
+calibrate``, fitted on renders against the analytic areas); the file format is documented in the
+README and validated on load (:meth:`AreaModel.load`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from sensors.camera import CameraModel, CameraSettings
+from sensors.errors import SensorValueError
+
+__all__ = [
+    "FORMAT",
+    "INPUTS",
+    "REFERENCE_EXPOSURE_S",
+    "AreaInputs",
+    "AreaModel",
+    "KindParams",
+    "relative_exposure",
+]
+
+FORMAT = "angprof-area-model"
+VERSION = 1
+#: Names of the inputs, in the order of :meth:`AreaModel.evaluate`'s derivatives.
+INPUTS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure")
+#: Exposure (shutter times linear gain) of relative exposure 1.
+REFERENCE_EXPOSURE_S = 1.0e-3
+
+
+def relative_exposure(settings: CameraSettings, exposure_s: float | None = None) -> float:
+    """Shutter (or the actual exposure) times the linear gain, over :data:`REFERENCE_EXPOSURE_S`."""
+    t = settings.shutter_s if exposure_s is None else float(exposure_s)
+    return t * settings.gain_linear / REFERENCE_EXPOSURE_S
+
+
+@dataclass(frozen=True)
+class AreaInputs:
+    """Measured inputs of one area observation.
+
+    Parameters
+    ----------
+    pixel_area : float
+        Soft area of the blob, ideal pinhole pixels (>= 0).
+    perimeter_px : float
+        Outer boundary length, pixels (>= 0).
+    range_m : float
+        Camera centre to object centre, m (> 0).
+    incidence_rad : float
+        Angle between the optical axis and the ray to the object's centre, rad, in [0, pi/2).
+    blur_px : float
+        Length of the motion blur in the exposure, pixels (>= 0).
+    exposure : float
+        Relative exposure (:func:`relative_exposure`, > 0).
+    near_m : float
+        Near-side distance of the silhouette's edges along the view (geometry, not
+        differentiated), m, in [0, range_m).
+    """
+
+    pixel_area: float
+    perimeter_px: float
+    range_m: float
+    incidence_rad: float = 0.0
+    blur_px: float = 0.0
+    exposure: float = 1.0
+    near_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("pixel_area", self.pixel_area >= 0), ("perimeter_px", self.perimeter_px >= 0),
+            ("range_m", self.range_m > 0),
+            ("incidence_rad", 0 <= self.incidence_rad < math.pi / 2),
+            ("blur_px", self.blur_px >= 0), ("exposure", self.exposure > 0),
+            ("near_m", 0 <= self.near_m < self.range_m),
+        )
+        for key, ok in checks:
+            v = getattr(self, key)
+            if not (math.isfinite(v) and ok):
+                raise SensorValueError(f"AreaInputs.{key}={v!r} is out of its domain (see docs)")
+
+    def vector(self) -> np.ndarray:
+        """(6,) the inputs in :data:`INPUTS` order."""
+        return np.array([getattr(self, k) for k in INPUTS], dtype=np.float64)
+
+    def replace(self, **values: float) -> AreaInputs:
+        """A copy with some inputs changed."""
+        d = {k: getattr(self, k) for k in (*INPUTS, "near_m")}
+        d.update(values)
+        return AreaInputs(**d)
+
+
+class KindParams(BaseModel):
+    """Fitted parameters of one object kind (see the module notes for the model)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    edge_loss_px: float = Field(ge=-5.0, le=5.0)
+    """Width of the outline band lost (> 0) or gained (< 0) by segmentation, pixels."""
+    edge_loss_per_blur_px: float = Field(default=0.0, ge=-5.0, le=5.0)
+    """Extra band width per pixel of motion blur."""
+    var_edge_px2: float = Field(ge=0.0)
+    """Variance per boundary pixel at any exposure, px^2 per px."""
+    var_noise_px2: float = Field(default=0.0, ge=0.0)
+    """Variance per boundary pixel at relative exposure 1 that scales as 1 / exposure."""
+    var_blur_px2: float = Field(default=0.0, ge=0.0)
+    """Variance per boundary pixel per pixel of blur."""
+    shift_px: float = Field(default=0.0, ge=0.0)
+    """Standard deviation of a common shift of the whole outline, pixels."""
+    rel: float = Field(default=0.0, ge=0.0, le=1.0)
+    """Relative model error (standard deviation as a fraction of the corrected pixel area)."""
+    near_fraction: float = Field(default=1.0, ge=0.0, le=2.0)
+    """Share of the first-order near-field correction ``1 - near / range`` applied."""
+    perspective_m2: float = Field(default=0.0, ge=-100.0, le=100.0)
+    """Second-order perspective: the area is multiplied by ``1 + perspective_m2 / range^2``."""
+    min_pixel_area: float = Field(default=0.0, ge=0.0)
+    """Smallest blob (pixels) the calibration holds for."""
+    min_width_px: float = Field(default=0.0, ge=0.0)
+    """Smallest mean width ``2 A / P`` (pixels) the calibration holds for."""
+
+    @field_validator("*")
+    @classmethod
+    def _finite(cls, v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"value {v!r} is not finite")
+        return v
+
+
+class CameraRecord(BaseModel):
+    """The camera a calibration file belongs to."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str
+    focal_length_mm: float = Field(gt=0)
+    focal_length_px: float = Field(gt=0)
+    width: int = Field(gt=0)
+    height: int = Field(gt=0)
+
+    @classmethod
+    def of(cls, camera: CameraModel) -> CameraRecord:
+        """The record of ``camera``."""
+        return cls(name=camera.name, focal_length_mm=round(camera.focal_length_m * 1e3, 6),
+                   focal_length_px=camera.f_px, width=camera.width, height=camera.height)
+
+
+class CalibrationFile(BaseModel):
+    """Schema of an area-model calibration file (JSON)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    format: str
+    version: int
+    camera: CameraRecord
+    kinds: dict[str, KindParams] = Field(min_length=1)
+    diagnostics: dict = Field(default_factory=dict)
+
+    @field_validator("format")
+    @classmethod
+    def _format(cls, v: str) -> str:
+        if v != FORMAT:
+            raise ValueError(f"format {v!r}, expected {FORMAT!r}")
+        return v
+
+    @field_validator("version")
+    @classmethod
+    def _version(cls, v: int) -> int:
+        if v != VERSION:
+            raise ValueError(f"version {v!r}, expected {VERSION}")
+        return v
+
+
+class AreaModel:
+    """Metric-area observation model of one camera (see the module notes).
+
+    Parameters
+    ----------
+    camera : CameraRecord
+        Which camera the parameters belong to (focal length in pixels used by the geometry).
+    kinds : dict of str -> KindParams
+    diagnostics : dict, optional
+        The calibration's fit report (kept with the file).
+    """
+
+    def __init__(self, camera: CameraRecord, kinds: dict[str, KindParams],
+                 diagnostics: dict | None = None) -> None:
+        self.camera = camera
+        self.kinds = dict(kinds)
+        self.diagnostics = dict(diagnostics or {})
+
+    @classmethod
+    def identity(cls, camera: CameraModel, kinds: tuple[str, ...]) -> AreaModel:
+        """The *uncalibrated* model: no bias correction, a unit variance per boundary pixel.
+
+        Only for producing a calibration set (:mod:`sensors.calibration`), whose rows keep the
+        raw inputs; never for fusion.
+        """
+        p = KindParams(edge_loss_px=0.0, var_edge_px2=1.0)
+        return cls(CameraRecord.of(camera), dict.fromkeys(kinds, p), {"uncalibrated": True})
+
+    # ------------------------------------------------------------------ files
+    @classmethod
+    def load(cls, path: str | Path) -> AreaModel:
+        """Read and validate a calibration file; errors name the file and the key."""
+        p = Path(path)
+        try:
+            raw = json.loads(p.read_text())
+        except OSError as exc:
+            raise SensorValueError(f"{p}: cannot read the area calibration: {exc}") from exc
+        except json.JSONDecodeError as exc:
+            raise SensorValueError(f"{p}: not valid JSON: {exc}") from exc
+        try:
+            f = CalibrationFile.model_validate(raw)
+        except ValidationError as exc:
+            e = exc.errors()[0]
+            where = ".".join(str(x) for x in e["loc"]) or "<top level>"
+            got = e.get("input")
+            got_s = repr(got) if not isinstance(got, dict) else "an object"
+            raise SensorValueError(
+                f"{p}: {where}: {e['msg']} (got {got_s}); {len(exc.errors())} problem(s) in all"
+            ) from exc
+        return cls(f.camera, f.kinds, f.diagnostics)
+
+    def to_dict(self) -> dict:
+        """The calibration file's JSON object."""
+        return {"format": FORMAT, "version": VERSION, "camera": self.camera.model_dump(),
+                "kinds": {k: p.model_dump() for k, p in sorted(self.kinds.items())},
+                "diagnostics": self.diagnostics}
+
+    def save(self, path: str | Path) -> None:
+        """Write the calibration file (JSON, indented)."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1, sort_keys=False) + "\n")
+
+    def check_camera(self, camera: CameraModel) -> None:
+        """Raise unless ``camera`` is the one this model was calibrated for (name and focal
+        length in pixels; a sub-window of it is the same camera)."""
+        c = self.camera
+        if camera.name != c.name or not math.isclose(camera.f_px, c.focal_length_px,
+                                                     rel_tol=1e-3):
+            raise SensorValueError(
+                f"area model of camera {c.name} {c.focal_length_mm:g} mm ({c.width}x{c.height},"
+                f" f = {c.focal_length_px:.1f} px) used with camera {camera.name} "
+                f"{camera.width}x{camera.height}, f = {camera.f_px:.1f} px; calibrate that camera"
+            )
+
+    def params(self, kind: str) -> KindParams:
+        """Parameters of ``kind``; an error names the kinds the file holds."""
+        try:
+            return self.kinds[kind]
+        except KeyError:
+            raise SensorValueError(
+                f"area model of {self.camera.name} {self.camera.focal_length_mm:g} mm has no "
+                f"kind {kind!r}, only {sorted(self.kinds)}"
+            ) from None
+
+    # ------------------------------------------------------------------ model
+    def scale(self, x: AreaInputs, near_fraction: float = 1.0) -> tuple[float, float, float]:
+        """Metric area of one pixel at the object, and its derivatives by range and incidence."""
+        f = self.camera.focal_length_px
+        c = math.cos(x.incidence_rad)
+        base = (x.range_m / f) ** 2 * c**3
+        n = near_fraction * x.near_m
+        nf = 1.0 - n / x.range_m
+        if nf > 0.5:
+            s = base * nf
+            ds_dr = base * (2.0 / x.range_m * nf + n / x.range_m**2)
+        else:
+            s = base * 0.5
+            ds_dr = s * 2.0 / x.range_m
+        ds_dth = -3.0 * math.tan(x.incidence_rad) * s
+        return s, ds_dr, ds_dth
+
+    def in_domain(self, kind: str, x: AreaInputs) -> bool:
+        """True if the blob is large and wide enough for the calibration (module notes)."""
+        p = self.params(kind)
+        return x.pixel_area >= p.min_pixel_area and \
+            2.0 * x.pixel_area >= p.min_width_px * x.perimeter_px
+
+    def evaluate(self, kind: str, x: AreaInputs) -> tuple[float, np.ndarray]:
+        """Predicted (bias-corrected) metric area and its derivatives.
+
+        Returns
+        -------
+        area_m2 : float
+        jacobian : (6,) float
+            d area / d input, in :data:`INPUTS` order (exposure: 0, the bias does not depend
+            on it).
+        """
+        p = self.params(kind)
+        s, ds_dr, ds_dth = self.scale(x, p.near_fraction)
+        r = x.range_m
+        g = 1.0 + p.perspective_m2 / r**2
+        dg_dr = -2.0 * p.perspective_m2 / r**3
+        beta = p.edge_loss_px + p.edge_loss_per_blur_px * x.blur_px
+        raw = x.pixel_area + beta * x.perimeter_px
+        a_px = max(raw, 0.0)
+        if raw > 0:
+            jac = np.array([s * g, s * g * beta, (ds_dr * g + s * dg_dr) * a_px,
+                            ds_dth * g * a_px, s * g * p.edge_loss_per_blur_px * x.perimeter_px,
+                            0.0])
+        else:
+            jac = np.zeros(6)
+        return s * g * a_px, jac
+
+    def covariance(self, kind: str, x: AreaInputs) -> float:
+        """Variance of one observation's metric area, m^4."""
+        p = self.params(kind)
+        s, _, _ = self.scale(x, p.near_fraction)
+        g = 1.0 + p.perspective_m2 / x.range_m**2
+        return (s * g) ** 2 * self.variance_px(p, x)
+
+    @staticmethod
+    def variance_px(p: KindParams, x: AreaInputs) -> float:
+        """Variance in ideal pixels squared (the bracket of the module notes)."""
+        P = x.perimeter_px
+        beta = p.edge_loss_px + p.edge_loss_per_blur_px * x.blur_px
+        a_px = max(x.pixel_area + beta * P, 0.0)
+        per_edge = p.var_edge_px2 + p.var_noise_px2 / x.exposure + p.var_blur_px2 * x.blur_px
+        return P * per_edge + (p.shift_px * P) ** 2 + (p.rel * a_px) ** 2
+
+
+def find_model(directory: str | Path, camera: CameraModel) -> AreaModel:
+    """The area model in ``directory`` (files ``area_*.json``) calibrated for ``camera``.
+
+    Raises
+    ------
+    SensorValueError
+        If none matches (the message lists the cameras the directory holds).
+    """
+    d = Path(directory)
+    seen = []
+    for p in sorted(d.glob("area_*.json")):
+        m = AreaModel.load(p)
+        c = m.camera
+        seen.append(f"{p.name} ({c.name} {c.width}x{c.height} f = {c.focal_length_px:.1f} px)")
+        if c.name == camera.name and math.isclose(camera.f_px, c.focal_length_px, rel_tol=1e-3):
+            return m
+    raise SensorValueError(
+        f"no area calibration for camera {camera.name} {camera.width}x{camera.height} "
+        f"f = {camera.f_px:.1f} px ({camera.focal_length_m * 1e3:.3g} mm) in {d}; found "
+        f"{seen or 'none'}; run `angprof calibrate` for it"
+    )

@@ -1,0 +1,256 @@
+"""Area-model calibration of the project's cameras, and the lookup of their calibration files.
+
+:func:`calibrate_camera` builds one calibration target per profiled kind (square, cylinder,
+vehicle of :mod:`sim.world`, at a place and yaw no scenario uses, on the field's ground), renders
+two disjoint sets of views through :func:`sensors.calibration.render_views` (the *fit* set with
+seeds ``seed`` and the *held-out* set with seed ``seed + 1``, other views, lights, exposures and
+noise), fits each kind's parameters on the fit set and checks the standardised residuals of the
+held-out set by decile of pixel area (:func:`sensors.calibration.zscore_table`).
+
+:func:`area_model_for` finds the calibration file of a camera in ``assets/calibration/``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from sensors.calibration import (
+    COLUMNS,
+    CalibrationSet,
+    CalibrationTarget,
+    ViewSampling,
+    fit_kind,
+    in_domain,
+    render_views,
+    zscore_table,
+    zscores,
+)
+from sensors.camera import CameraModel
+from sensors.obsmodel import AreaModel, CameraRecord, find_model
+from sim.errors import SimError
+from sim.world import (
+    ASSETS_DIR,
+    Field,
+    Ground,
+    PatternedCylinder,
+    UtilityVehicle,
+    WhiteSquare,
+    WorldObject,
+)
+
+CALIBRATION_DIR = ASSETS_DIR / "calibration"
+KINDS = ("square", "cylinder", "vehicle")
+#: Where the calibration objects stand (no scenario places a profiled object there).
+CALIBRATION_SITE = (731.0, -587.0)
+#: The model's domain per kind: smallest pixel area and mean width 2 A / P (pixels). Below
+#: them the morphological opening takes whole parts (a vehicle under ~350 px, i.e. ~30 px long,
+#: loses its tyres and pillars: up to 30 % of its area) and a flat square seen edge-on is a
+#: sliver without interior; such blobs are not fused.
+DOMAIN = {"square": (60.0, 4.0), "cylinder": (100.0, 4.0), "vehicle": (350.0, 4.0)}
+#: Views of a UAV camera: from above (10..75 deg elevation), 0.8..1.25 ms shutter.
+AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=(0.8e-3, 1.25e-3))
+#: Views of a UGV camera: near the horizontal (0..12 deg), closer, 0.8..1.25 ms shutter.
+GROUND = ViewSampling(elevation_deg=(0.0, 12.0), size_px=(10.0, 200.0), range_m=(6.0, 250.0),
+                      shutter_s=(0.8e-3, 1.25e-3))
+
+
+def area_model_for(camera: CameraModel, directory: Path | None = None) -> AreaModel:
+    """The calibrated area model of ``camera`` (``assets/calibration/area_*.json``)."""
+    return find_model(directory or CALIBRATION_DIR, camera)
+
+
+def file_name(camera: CameraModel) -> str:
+    """``area_<name>_<focal length>mm.json``."""
+    return f"area_{camera.name}_{camera.focal_length_m * 1e3:g}mm.json"
+
+
+def targets(rng: np.random.Generator) -> list[CalibrationTarget]:
+    """One target per profiled kind at the calibration site, random yaw."""
+    out = []
+    for i, kind in enumerate((WhiteSquare(), PatternedCylinder(), UtilityVehicle())):
+        yaw = float(rng.uniform(0, 2 * math.pi))
+        obj = WorldObject(20 + i, kind, (*CALIBRATION_SITE, 0.0), yaw, f"calibration_{kind.kind}")
+        field = Field((obj,), ground=Ground(), ground_id=1)
+        out.append(CalibrationTarget(kind.kind, tuple(field.render_items()), obj.known_object(),
+                                     kind.true_area))
+    return out
+
+
+def calibrate_camera(camera: CameraModel, views: int, seed: int, out_dir: Path,
+                     sampling: ViewSampling | None = None, ctx=None,
+                     progress=None) -> tuple[AreaModel, dict[str, dict[str, CalibrationSet]]]:
+    """Calibrate one camera; write ``<file_name>``, its rows (CSV) and a residual PNG.
+
+    Parameters
+    ----------
+    camera : CameraModel
+    views : int
+        Views rendered per kind for each of the fit and held-out sets.
+    seed : int
+        Fit set seed (held out: ``seed + 1``).
+    out_dir : Path
+        Where the calibration file, ``<stem>_rows.csv`` and ``<stem>_zscores.png`` go.
+    sampling : ViewSampling, optional
+    ctx : moderngl.Context, optional
+    progress : callable, optional
+        Called with a line of text after each kind.
+
+    Returns
+    -------
+    model : AreaModel
+    sets : dict
+        ``sets[kind]["fit" | "held_out"]``.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sets: dict[str, dict[str, CalibrationSet]] = {}
+    tg = targets(np.random.default_rng(seed))
+    for role, s in (("fit", seed), ("held_out", seed + 1)):
+        rng = np.random.default_rng([s, 7919])
+        for t in tg:
+            cs = render_views(t, camera, views, rng, sampling, seed=s, ctx=ctx)
+            sets.setdefault(t.kind, {})[role] = cs
+            if progress:
+                progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {t.kind} {role}: "
+                         f"{len(cs)} observations of {cs.rendered} views")
+    model = fit_sets(camera, sets, {"views_per_kind": views, "seeds": [seed, seed + 1],
+                                    "sampling": _sampling_dict(sampling)})
+    stem = Path(file_name(camera)).stem
+    model.save(out_dir / file_name(camera))
+    _write_rows(out_dir / f"{stem}_rows.csv", sets)
+    plot_residuals(model, sets, out_dir / f"{stem}_zscores.png")
+    return model, sets
+
+
+def fit_sets(camera: CameraModel, sets: dict[str, dict[str, CalibrationSet]],
+             info: dict | None = None) -> AreaModel:
+    """Fit every kind on its ``"fit"`` set and check it on its ``"held_out"`` set.
+
+    Returns the model with its diagnostics (``info`` added to them).
+    """
+    ident = AreaModel.identity(camera, KINDS)
+    params, report = {}, {}
+    for kind in KINDS:
+        p, rep = fit_kind(ident, sets[kind]["fit"], min_pixel_area=DOMAIN[kind][0],
+                          min_width_px=DOMAIN[kind][1])
+        params[kind] = p
+        report[kind] = {"fit": rep}
+    model = AreaModel(CameraRecord.of(camera), params)
+    for kind in KINDS:
+        report[kind]["held_out"] = zscore_table(model, sets[kind]["held_out"])
+        report[kind]["fit_zscores"] = zscore_table(model, sets[kind]["fit"])
+        report[kind]["uncorrected_rel_bias"] = _raw_bias(sets[kind]["held_out"], ident, kind)
+    model.diagnostics.update({
+        "generated_by": "angprof calibrate", **(info or {}),
+        "site_enu": list(CALIBRATION_SITE),
+        "domain": {k: {"min_pixel_area": v[0], "min_width_px": v[1]} for k, v in DOMAIN.items()},
+        "kinds": report, "held_out_ok": all(report[k]["held_out"]["ok"] for k in KINDS),
+    })
+    return model
+
+
+def read_rows(path: Path) -> dict[str, dict[str, CalibrationSet]]:
+    """The sets of a ``<stem>_rows.csv`` written by :func:`calibrate_camera`."""
+    cols: dict[tuple[str, str], dict[str, list[float]]] = {}
+    try:
+        with path.open(newline="") as fh:
+            for i, row in enumerate(csv.DictReader(fh)):
+                try:
+                    c = cols.setdefault((row["kind"], row["set"]), {k: [] for k in COLUMNS})
+                    for k in COLUMNS:
+                        c[k].append(float(row[k]))
+                except (KeyError, TypeError, ValueError) as exc:
+                    raise SimError(f"{path}: row {i + 1}: {exc!r}; expected the columns kind, "
+                                   f"set, {', '.join(COLUMNS)}") from exc
+    except OSError as exc:
+        raise SimError(f"{path}: cannot read calibration rows: {exc}") from exc
+    sets: dict[str, dict[str, CalibrationSet]] = {}
+    for (kind, role), c in cols.items():
+        sets.setdefault(kind, {})[role] = CalibrationSet(
+            kind, {k: np.asarray(v) for k, v in c.items()}, len(c["seed"]))
+    missing = [f"{k}/{r}" for k in KINDS for r in ("fit", "held_out")
+               if r not in sets.get(k, {})]
+    if missing:
+        raise SimError(f"{path}: no rows for {', '.join(missing)}")
+    return sets
+
+
+def _raw_bias(cs: CalibrationSet, ident: AreaModel, kind: str) -> float:
+    """Mean relative error of the uncorrected geometric area (what the bias term removes)."""
+    pred = np.array([ident.evaluate(kind, cs.inputs(i))[0] for i in range(len(cs))])
+    t = cs.columns["true_area_m2"]
+    return float(np.mean(pred / t - 1.0))
+
+
+def _sampling_dict(sampling: ViewSampling | None) -> dict:
+    from dataclasses import asdict
+
+    return {k: list(v) if isinstance(v, tuple) else v
+            for k, v in asdict(sampling or ViewSampling()).items()}
+
+
+def _write_rows(path: Path, sets: dict[str, dict[str, CalibrationSet]]) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(("kind", "set", *COLUMNS))
+        for kind, by_role in sets.items():
+            for role, cs in by_role.items():
+                for i in range(len(cs)):
+                    w.writerow((kind, role, *(repr(float(cs.columns[k][i])) for k in COLUMNS)))
+
+
+def plot_residuals(model: AreaModel, sets: dict[str, dict[str, CalibrationSet]],
+                   path: Path) -> Path:
+    """PNG: held-out standardised residuals against pixel area and range, one row per kind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = list(sets)
+    fig, axes = plt.subplots(len(kinds), 2, figsize=(11, 3.2 * len(kinds)), squeeze=False)
+    c = model.camera
+    for row, kind in zip(axes, kinds, strict=True):
+        cs = sets[kind]["held_out"]
+        cs = cs.subset(in_domain(model, cs))
+        z = zscores(model, cs)
+        tab = zscore_table(model, cs)
+        for ax, col, label in ((row[0], "pixel_area", "pixel area (px)"),
+                               (row[1], "range_m", "range (m)")):
+            x = cs.columns[col]
+            ax.scatter(x, z, s=5, alpha=0.45, color="tab:blue", lw=0)
+            for y, ls in ((0, "-"), (1, "--"), (-1, "--"), (2, ":"), (-2, ":")):
+                ax.axhline(y, color="k", lw=0.7, ls=ls)
+            ax.set_xscale("log")
+            ax.set_xlabel(label)
+            ax.set_ylabel(f"{kind}: z")
+            ax.set_ylim(-5, 5)
+        for b in tab["bins"]:
+            lo, hi = b["pixel_area"]
+            xm = math.sqrt(max(lo, 1e-9) * hi)
+            colr = "tab:green" if b["ok"] else "tab:red"
+            row[0].errorbar(xm, b["mean"], yerr=b["sd"], fmt="s", color=colr, ms=5, capsize=3)
+        row[0].set_title(f"{kind}, held out (n = {tab['n']}): sd {tab['sd']:.2f}, mean "
+                         f"{tab['mean']:+.2f}; deciles mean +- sd (green: within target)",
+                         fontsize=9)
+        row[1].set_title(f"area RMSE {100 * tab['rel_rmse']:.1f} %", fontsize=9)
+    fig.suptitle(f"{c.name} {c.focal_length_mm:g} mm: standardised residuals (area - truth) / "
+                 "sigma", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def summary_line(model: AreaModel) -> str:
+    """One line per kind of the held-out check."""
+    out = []
+    for kind, rep in model.diagnostics.get("kinds", {}).items():
+        h = rep["held_out"]
+        bad = sum(not b["ok"] for b in h["bins"])
+        out.append(f"{kind}: n {h['n']}, z sd {h['sd']:.2f}, mean {h['mean']:+.2f}, "
+                   f"deciles off target {bad}/{len(h['bins'])}")
+    return "; ".join(out)

@@ -1,0 +1,113 @@
+"""``angprof calibrate``: fit the area observation model of the project's cameras on renders."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from sim.errors import SimError
+
+DEFAULT_AIR_MM = (12.0, 8.0)
+DEFAULT_GROUND_MM = (6.0,)
+
+
+class CalibrateArgumentError(SimError, ValueError):
+    """A bad ``angprof calibrate`` argument."""
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``calibrate``."""
+    from sim.calibrate import CALIBRATION_DIR
+
+    p = subparsers.add_parser(
+        "calibrate",
+        help="fit the cameras' area observation models on rendered views",
+        description="Render each profiled kind (square, cylinder, vehicle) over random ranges, "
+        "view directions, positions in the frame, sun, exposure, motion blur and noise; fit the "
+        "area model's bias and variance per kind on one set and check the standardised "
+        "residuals on a disjoint held-out set. Writes area_<camera>_<f>mm.json per camera, "
+        "with the rows (CSV) and a PNG of the residuals in the report directory.",
+    )
+    p.add_argument("--air-mm", type=float, nargs="*", default=list(DEFAULT_AIR_MM),
+                   help="focal lengths (mm) of the XCD-X710CR UAV cameras, calibrated on views "
+                   "from above (default: 12 8)")
+    p.add_argument("--ground-mm", type=float, nargs="*", default=list(DEFAULT_GROUND_MM),
+                   help="focal lengths (mm) of the UGV cameras, calibrated on views near the "
+                   "horizontal (default: 6)")
+    p.add_argument("--views", type=int, default=1500,
+                   help="views per kind in each of the fit and held-out sets (default 1500)")
+    p.add_argument("--seed", type=int, default=20240,
+                   help="seed of the fit set; the held-out set uses seed + 1 (default 20240)")
+    p.add_argument("--out", type=Path, default=CALIBRATION_DIR,
+                   help="directory for the calibration files (default: assets/calibration)")
+    p.add_argument("--report", type=Path, default=Path("runs") / "calibration",
+                   help="directory for the rows CSV and residual PNGs (default: "
+                   "runs/calibration)")
+    p.add_argument("--from-rows", type=Path, nargs="+", default=None, metavar="CSV",
+                   help="re-fit from the rows CSVs of an earlier calibration (no rendering); "
+                   "the camera is read from the file name area_<camera>_<f>mm_rows.csv")
+    p.set_defaults(func=_calibrate)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from sensors.camera import CameraModel
+    from sim.calibrate import AIR, GROUND, calibrate_camera, file_name, summary_line
+
+    if args.views < 20:
+        raise CalibrateArgumentError(f"--views: expected an integer >= 20, got {args.views}")
+    if args.seed < 0:
+        raise CalibrateArgumentError(f"--seed: expected an integer >= 0, got {args.seed}")
+    jobs = [(f, AIR) for f in args.air_mm] + [(f, GROUND) for f in args.ground_mm]
+    for f, _ in jobs:
+        if not (math.isfinite(f) and 1.0 <= f <= 100.0):
+            raise CalibrateArgumentError(f"--air-mm / --ground-mm: expected 1 .. 100 mm, got {f}")
+    if not jobs:
+        raise CalibrateArgumentError("no camera to calibrate: give --air-mm or --ground-mm")
+    status = 0
+    if args.from_rows:
+        return _refit(args)
+    for f, sampling in jobs:
+        cam = CameraModel.from_physical(f * 1e-3)
+        model, _ = calibrate_camera(cam, args.views, args.seed, args.report, sampling,
+                                    progress=lambda line: print(line, flush=True))
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = args.out / file_name(cam)
+        model.save(path)
+        print(f"{path}: {summary_line(model)}")
+        if not model.diagnostics["held_out_ok"]:
+            status = 1
+    return status
+
+
+def _refit(args: argparse.Namespace) -> int:
+    import re
+
+    from sensors.camera import CameraModel
+    from sensors.obsmodel import AreaModel
+    from sim.calibrate import file_name, fit_sets, plot_residuals, read_rows, summary_line
+
+    status = 0
+    for path in args.from_rows:
+        m = re.fullmatch(r"area_xcd_x710cr_([0-9.]+)mm_rows\.csv", path.name)
+        if m is None:
+            raise CalibrateArgumentError(
+                f"--from-rows: {path.name}: expected a file named "
+                "area_xcd_x710cr_<f>mm_rows.csv")
+        cam = CameraModel.from_physical(float(m.group(1)) * 1e-3)
+        sets = read_rows(path)
+        info = {"refit_from": path.name}
+        before = path.with_name(file_name(cam))  # the calibration that wrote the rows
+        if before.exists():
+            old = AreaModel.load(before).diagnostics
+            info.update({k: old[k] for k in ("views_per_kind", "seeds", "sampling") if k in old})
+        model = fit_sets(cam, sets, info)
+        args.out.mkdir(parents=True, exist_ok=True)
+        out = args.out / file_name(cam)
+        model.save(out)
+        args.report.mkdir(parents=True, exist_ok=True)
+        plot_residuals(model, sets, args.report / f"{out.stem}_zscores.png")
+        print(f"{out}: {summary_line(model)}")
+        if not model.diagnostics["held_out_ok"]:
+            status = 1
+    return status

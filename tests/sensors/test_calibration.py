@@ -1,0 +1,128 @@
+"""Calibration of the area model: the fit recovers known parameters, crops are exact windows,
+and a small rendered calibration gives honest held-out z-scores."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sensors.calibration import (
+    COLUMNS,
+    CalibrationSet,
+    crop_cameras,
+    fit_kind,
+    render_views,
+    zscore_table,
+)
+from sensors.camera import CameraModel, look_at
+from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams
+
+CAM = CameraModel.from_physical(12e-3)
+TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, var_edge_px2=0.5,
+                  var_noise_px2=0.3, var_blur_px2=0.2, shift_px=0.02, rel=0.01,
+                  perspective_m2=1.5)
+
+
+def _synthetic(params, n, rng):
+    """Rows drawn from the model itself: truth = observed + Gaussian error with its variance."""
+    m = AreaModel(CameraRecord.of(CAM), {"vehicle": params})
+    cols = {k: [] for k in COLUMNS}
+    for _ in range(n):
+        r = float(np.exp(rng.uniform(np.log(20), np.log(300))))
+        a = float(np.exp(rng.uniform(np.log(300), np.log(3e4))))
+        blur = float(rng.uniform(0, 3)) if rng.uniform() < 0.4 else 0.0
+        near = float(rng.uniform(0, 0.9)) if rng.uniform() < 0.3 else 0.0
+        x = AreaInputs(a, 4.5 * math.sqrt(a), r, float(rng.uniform(0, 0.2)), blur,
+                       float(rng.uniform(0.6, 1.5)), near)
+        pred, _ = m.evaluate("vehicle", x)
+        truth = pred - math.sqrt(m.covariance("vehicle", x)) * rng.normal()
+        for k in COLUMNS[:7]:
+            cols[k].append(getattr(x, k))
+        cols["true_area_m2"].append(truth)
+        cols["elevation_rad"].append(0.5)
+        cols["seed"].append(0)
+    return CalibrationSet("vehicle", {k: np.array(v) for k, v in cols.items()}, n), m
+
+
+def test_fit_recovers_known_parameters():
+    cs, _ = _synthetic(TRUE, 3000, np.random.default_rng(11))
+    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs)
+    assert rep["n_clipped"] <= 3
+    assert p.edge_loss_px == pytest.approx(0.3, abs=0.05)
+    assert p.near_fraction == 1.0  # held at the first-order side-on value
+    assert p.rel == pytest.approx(0.01, rel=0.2)
+    assert p.perspective_m2 == pytest.approx(1.5, abs=1.5)
+    # the variance terms trade off against each other; their sum at typical inputs must match
+    x = AreaInputs(3000.0, 250.0, 100.0, blur_px=1.0, exposure=1.0)
+    assert AreaModel.variance_px(p, x) == pytest.approx(AreaModel.variance_px(TRUE, x), rel=0.2)
+
+
+def test_zscores_of_the_true_model_are_standard_in_every_decile():
+    cs, m = _synthetic(TRUE, 2000, np.random.default_rng(12))
+    tab = zscore_table(m, cs)
+    assert tab["n"] == 2000 and abs(tab["mean"]) < 0.1 and abs(tab["sd"] - 1) < 0.06
+    assert all(0.8 < b["sd"] < 1.25 and abs(b["mean"]) < 0.25 for b in tab["bins"])
+    # a model with the wrong bias fails the check
+    wrong = AreaModel(m.camera, {"vehicle": TRUE.model_copy(update={"edge_loss_px": -0.3})})
+    assert not zscore_table(wrong, cs)["ok"]
+
+
+def test_domain_limits_leave_rows_out():
+    cs, _ = _synthetic(TRUE, 300, np.random.default_rng(13))
+    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, min_pixel_area=3000.0)
+    assert rep["n_outside_domain"] == np.count_nonzero(cs.columns["pixel_area"] < 3000.0) > 0
+    assert p.min_pixel_area == 3000.0
+    with pytest.raises(SensorValueError, match="need >= 20"):
+        fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, min_pixel_area=1e9)
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    from sensors.render import create_context
+
+    try:
+        return create_context()
+    except DependencyNotInstalled as exc:  # pragma: no cover
+        pytest.skip(str(exc))
+
+
+def test_crops_are_exact_windows_of_the_full_frame(ctx):
+    from sensors.render import Scene
+    from sim.world import Field, Ground, PatternedCylinder, WorldObject
+
+    cam = CameraModel.xcd_x710cr()  # distorted: the crop must carry the full frame's geometry
+    cyl = WorldObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.2)
+    scene = Scene(Field((cyl,), ground=Ground(), ground_id=1).render_items(), ctx=ctx)
+    pose = look_at([60.0, -40.0, 50.0], [3.0, 2.0, 1.0])
+    full = scene.render(pose, cam)
+    crops = crop_cameras(cam)
+    for key in ((256, 0, 2), (128, 2, 1)):
+        c = crops[key]
+        x0, y0 = round(cam.cx - c.cx), round(cam.cy - c.cy)
+        part = scene.render(pose, c)
+        win = full.ids[y0:y0 + c.height, x0:x0 + c.width]
+        assert np.mean(part.ids == win) > 0.999
+        diff = np.abs(part.rgb.astype(int) - full.rgb[y0:y0 + c.height, x0:x0 + c.width])
+        assert np.percentile(diff, 99) <= 2
+    scene.release()
+
+
+@pytest.mark.slow
+def test_small_rendered_calibration_is_honest_on_held_out_views(ctx):
+    from sim.calibrate import AIR, targets
+
+    t = next(t for t in targets(np.random.default_rng(5)) if t.kind == "cylinder")
+    fit_set = render_views(t, CAM, 90, np.random.default_rng(1), AIR, seed=1, ctx=ctx)
+    held = render_views(t, CAM, 90, np.random.default_rng(2), AIR, seed=2, ctx=ctx)
+    assert len(fit_set) >= 80 and len(held) >= 80
+    ident = AreaModel.identity(CAM, ("cylinder",))
+    p, _ = fit_kind(ident, fit_set)
+    model = AreaModel(CameraRecord.of(CAM), {"cylinder": p})
+    tab = zscore_table(model, held, bins=3)
+    raw = zscore_table(AreaModel(CameraRecord.of(CAM), {"cylinder": p.model_copy(
+        update={"edge_loss_px": 0.0, "perspective_m2": 0.0})}), held, bins=3)
+    print("held-out z", round(tab["sd"], 3), round(tab["mean"], 3), "rel RMSE",
+          round(tab["rel_rmse"], 4), "without the bias terms", round(raw["mean"], 3))
+    assert 0.7 <= tab["sd"] <= 1.4 and abs(tab["mean"]) <= 0.35
+    assert tab["rel_rmse"] < 0.02

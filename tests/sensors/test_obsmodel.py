@@ -1,0 +1,129 @@
+"""The area observation model: derivatives against finite differences, file validation."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sensors.camera import CameraModel
+from sensors.errors import SensorValueError
+from sensors.obsmodel import INPUTS, AreaInputs, AreaModel, CameraRecord, KindParams, find_model
+
+CAM = CameraModel.from_physical(12e-3)
+PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, var_edge_px2=0.4,
+                    var_noise_px2=0.2, var_blur_px2=0.05, shift_px=0.03, rel=0.01,
+                    near_fraction=0.8, perspective_m2=2.0)
+
+
+def _model(**kinds):
+    return AreaModel(CameraRecord.of(CAM), kinds or {"vehicle": PARAMS})
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.floats(50, 5e4), p=st.floats(20, 900), r=st.floats(5, 400),
+       th=st.floats(0, 0.35), b=st.floats(0, 4), e=st.floats(0.3, 3), near=st.floats(0, 0.95))
+def test_jacobian_matches_central_differences(a, p, r, th, b, e, near):
+    m = _model()
+    x = AreaInputs(a, p, r, th, b, e, near)
+    _, jac = m.evaluate("vehicle", x)
+    for k, name in enumerate(INPUTS):
+        v = getattr(x, name)
+        h = 1e-6 * max(abs(v), 1.0)
+        lo = max(v - h, 0.0) if name != "exposure" else v - h
+        up, dn = x.replace(**{name: v + h}), x.replace(**{name: lo})
+        fd = (m.evaluate("vehicle", up)[0] - m.evaluate("vehicle", dn)[0]) / (v + h - lo)
+        # abs: one-sided differences at a domain edge (incidence 0) are O(h)
+        assert jac[k] == pytest.approx(fd, rel=1e-5, abs=1e-5 * abs(m.evaluate("vehicle", x)[0]))
+
+
+def test_geometry_is_the_pinhole_rule_on_axis_and_bias_is_a_pixel_band():
+    m = _model()
+    x = AreaInputs(1000.0, 130.0, 100.0)
+    s = (100.0 / CAM.f_px) ** 2
+    assert m.evaluate("vehicle", x)[0] == pytest.approx(
+        s * (1000.0 + 0.31 * 130.0) * (1 + 2.0 / 100.0**2))
+    # off axis: cos^3; near side: 1 - near_fraction near / range
+    x2 = AreaInputs(1000.0, 130.0, 100.0, incidence_rad=0.3, near_m=0.9)
+    assert m.evaluate("vehicle", x2)[0] == pytest.approx(
+        m.evaluate("vehicle", x)[0] * math.cos(0.3) ** 3 * (1 - 0.8 * 0.9 / 100.0))
+
+
+def test_covariance_terms():
+    m = _model()
+    x = AreaInputs(1000.0, 130.0, 100.0, blur_px=2.0, exposure=0.5)
+    s = (100.0 / CAM.f_px) ** 2 * (1 + 2.0 / 100.0**2)
+    corr = 1000.0 + (0.31 + 0.12 * 2.0) * 130.0
+    var_px = 130.0 * (0.4 + 0.2 / 0.5 + 0.05 * 2.0) + (0.03 * 130) ** 2 + (0.01 * corr) ** 2
+    assert m.covariance("vehicle", x) == pytest.approx(s * s * var_px)
+    # more exposure, less noise; more blur, more variance
+    assert m.covariance("vehicle", x.replace(exposure=2.0)) < m.covariance("vehicle", x)
+    assert m.covariance("vehicle", x.replace(blur_px=4.0)) > m.covariance("vehicle", x)
+
+
+def test_inputs_are_validated():
+    with pytest.raises(SensorValueError, match="range_m"):
+        AreaInputs(10.0, 5.0, 0.0)
+    with pytest.raises(SensorValueError, match="exposure"):
+        AreaInputs(10.0, 5.0, 10.0, exposure=float("nan"))
+    with pytest.raises(SensorValueError, match="no kind 'tree'"):
+        _model().evaluate("tree", AreaInputs(10.0, 5.0, 10.0))
+
+
+def test_file_round_trip_and_lookup(tmp_path):
+    m = _model(square=PARAMS, vehicle=PARAMS)
+    m.diagnostics["note"] = "test"
+    m.save(tmp_path / "area_xcd_x710cr_12mm.json")
+    back = find_model(tmp_path, CAM)
+    assert back.kinds == m.kinds and back.diagnostics["note"] == "test"
+    x = AreaInputs(500.0, 90.0, 60.0)
+    assert back.covariance("square", x) == m.covariance("square", x)
+    with pytest.raises(SensorValueError, match=r"no area calibration .* f = 1290.3 px"):
+        find_model(tmp_path, CameraModel.from_physical(6e-3))
+    with pytest.raises(SensorValueError, match="calibrate that camera"):
+        back.check_camera(CameraModel.from_physical(6e-3))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d.update(format="other"), r"format: Value error, format 'other'"),
+    (lambda d: d.update(version=2), "version"),
+    (lambda d: d["kinds"]["vehicle"].pop("var_edge_px2"), r"kinds.vehicle.var_edge_px2: Field "
+                                                           "required"),
+    (lambda d: d["kinds"]["vehicle"].update(var_edge_px2=-1.0),
+     r"kinds.vehicle.var_edge_px2: .*greater than or equal to 0 \(got -1.0\)"),
+    (lambda d: d["kinds"]["vehicle"].update(rel=float("nan")), r"kinds.vehicle.rel"),
+    (lambda d: d["kinds"]["vehicle"].update(colour=3), r"kinds.vehicle.colour: Extra inputs"),
+    (lambda d: d["camera"].update(focal_length_px=0), r"camera.focal_length_px"),
+    (lambda d: d.update(kinds={}), r"kinds: .*at least 1"),
+])
+def test_bad_files_name_the_key(tmp_path, edit, match):
+    d = _model().to_dict()
+    edit(d)
+    p = tmp_path / "area_bad.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(SensorValueError, match=match) as ei:
+        AreaModel.load(p)
+    assert "area_bad.json" in str(ei.value)
+
+
+def test_unreadable_files(tmp_path):
+    p = tmp_path / "area_x.json"
+    p.write_text("{not json")
+    with pytest.raises(SensorValueError, match="not valid JSON"):
+        AreaModel.load(p)
+    with pytest.raises(SensorValueError, match="cannot read"):
+        AreaModel.load(tmp_path / "missing.json")
+
+
+def test_shipped_files_load_and_cover_the_scenario_cameras():
+    from sim.calibrate import area_model_for
+
+    for f in (6e-3, 8e-3, 12e-3):
+        m = area_model_for(CameraModel.from_physical(f))
+        assert set(m.kinds) == {"square", "cylinder", "vehicle"}
+        assert m.diagnostics["held_out_ok"] in (True, False)
+    # the default distorted XCD-X710CR has the 12 mm lens's focal length
+    assert area_model_for(CameraModel.xcd_x710cr()).camera.focal_length_mm == pytest.approx(12)
+    assert np.isfinite(m.covariance("square", AreaInputs(100.0, 40.0, 50.0)))
