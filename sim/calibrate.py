@@ -37,9 +37,9 @@ from sim.world import (
     Field,
     Ground,
     PatternedCylinder,
+    PlacedObject,
     UtilityVehicle,
     WhiteSquare,
-    WorldObject,
 )
 
 CALIBRATION_DIR = ASSETS_DIR / "calibration"
@@ -73,7 +73,7 @@ def targets(rng: np.random.Generator) -> list[CalibrationTarget]:
     out = []
     for i, kind in enumerate((WhiteSquare(), PatternedCylinder(), UtilityVehicle())):
         yaw = float(rng.uniform(0, 2 * math.pi))
-        obj = WorldObject(20 + i, kind, (*CALIBRATION_SITE, 0.0), yaw, f"calibration_{kind.kind}")
+        obj = PlacedObject(20 + i, kind, (*CALIBRATION_SITE, 0.0), yaw, f"calibration_{kind.kind}")
         field = Field((obj,), ground=Ground(), ground_id=1)
         out.append(CalibrationTarget(kind.kind, tuple(field.render_items()), obj.known_object(),
                                      kind.true_area))

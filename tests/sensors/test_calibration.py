@@ -89,10 +89,10 @@ def ctx():
 
 def test_crops_are_exact_windows_of_the_full_frame(ctx):
     from sensors.render import Scene
-    from sim.world import Field, Ground, PatternedCylinder, WorldObject
+    from sim.world import Field, Ground, PatternedCylinder, PlacedObject
 
     cam = CameraModel.xcd_x710cr()  # distorted: the crop must carry the full frame's geometry
-    cyl = WorldObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.2)
+    cyl = PlacedObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.2)
     scene = Scene(Field((cyl,), ground=Ground(), ground_id=1).render_items(), ctx=ctx)
     pose = look_at([60.0, -40.0, 50.0], [3.0, 2.0, 1.0])
     full = scene.render(pose, cam)

@@ -9,12 +9,12 @@ from sensors.observe import KnownObject, associate
 from sensors.render import Lighting, Scene
 from sensors.segment import Segmenter
 from sim.calibrate import area_model_for
-from sim.world import Field, PatternedCylinder, WorldObject
+from sim.world import Field, PatternedCylinder, PlacedObject
 
 
 @pytest.fixture(scope="module")
 def setup():
-    cyl = WorldObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.0, "cyl")
+    cyl = PlacedObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.0, "cyl")
     scene = Scene(Field((cyl,)).render_items(), Lighting())
     cam = CameraModel.from_physical(6e-3)
     yield cyl, scene, cam
@@ -34,7 +34,7 @@ def _area(setup, distance, near_side):
                    area_model=area_model_for(cam))
     (obs,) = fo.observations
     assert obs.fusable
-    return obs.area_m2 / float(cyl.kind.true_area(obs.direction[None])[0])
+    return obs.area_m2 / float(cyl.shape.true_area(obs.direction[None])[0])
 
 
 @pytest.mark.parametrize("distance", [12.0, 25.0])

@@ -1,24 +1,15 @@
-"""The field's objects: kinds with meshes, materials and ground-truth projected area.
+"""Object shapes: meshes, materials and the ground-truth projected area of each kind.
 
-Every object kind has its own frame: origin on the ground at the object's footprint centre, z up,
-x along the object's "forward" (the vehicle's nose). A :class:`WorldObject` places a kind in the
-ENU field with a position and a yaw (counter-clockwise about z from east).
-
-Viewing direction (DESIGN.md): unit vector from the object's centre to the camera, in the
-object's frame. Azimuth is counter-clockwise from the object's x axis, elevation is above its
-horizontal plane; :func:`direction_from_angles` / :func:`angles_from_direction` convert.
-
-Ground-truth projected area ``true_area(directions (m, 3)) -> (m,)`` (m^2, orthographic
-projection along the direction):
+Every shape has its own frame: origin on the ground at the footprint centre, z up, x along the
+object's "forward" (the vehicle's nose). Ground-truth projected area
+``true_area(directions (m, 3)) -> (m,)`` (m^2, orthographic projection along the direction):
 
 * :class:`WhiteSquare`: ``A = s^2 sin(e)`` (0 below the horizon).
 * :class:`PatternedCylinder`, :class:`WaterTank`: ``A = 2 r h cos(e) + pi r^2 sin(e)`` (lid only,
   the base is on the ground; for ``e < 0`` the lid term is dropped).
 * convex closed meshes (:class:`Shed`): ``A = 1/2 sum_f |n_f . d| A_f``.
 * anything else (:class:`UtilityVehicle`, :class:`Tree`): the area of the union of the projected
-  triangles, rasterised on a fine grid (:func:`mesh_projected_area`).
-
-The renderer receives plain data: :meth:`Field.render_items` gives ``sensors.render.RenderItem``.
+  triangles, rasterised on a fine grid (:func:`~sim.world.geometry.mesh_projected_area`).
 """
 
 from __future__ import annotations
@@ -26,186 +17,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from pathlib import Path
 
-import cv2
 import numpy as np
 
-from sensors.observe import KnownObject
-from sensors.render import Material, MeshPart, RenderItem
-from sim.errors import SimError
-
-__all__ = [
-    "ASSETS_DIR",
-    "Dam",
-    "FenceLine",
-    "Field",
-    "Ground",
-    "ObjectKind",
-    "PatternedCylinder",
-    "Road",
-    "Shed",
-    "Tree",
-    "UtilityVehicle",
-    "WaterTank",
-    "WhiteSquare",
-    "WorldError",
-    "WorldObject",
-    "angles_from_direction",
-    "convex_mesh_projected_area",
-    "direction_from_angles",
-    "load_obj_groups",
-    "mesh_projected_area",
-    "paper_field",
-]
-
-#: Repository ``assets/`` folder (meshes, textures, calibration files).
-ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets"
-
-
-class WorldError(SimError, ValueError):
-    """Bad object or field definition; the message names the parameter and value."""
-
-
-# ----------------------------------------------------------------------------- helpers
-def _check_dirs(directions: np.ndarray) -> np.ndarray:
-    d = np.asarray(directions, dtype=np.float64)
-    if d.ndim == 1 and d.shape[0] == 3:
-        d = d[None]
-    if d.ndim != 2 or d.shape[1] != 3:
-        raise WorldError(f"directions has shape {np.shape(directions)}, expected (m, 3)")
-    n = np.linalg.norm(d, axis=1, keepdims=True)
-    if not np.all(np.isfinite(d)) or np.any(n == 0):
-        raise WorldError("directions must be finite and non-zero")
-    return d / n
-
-
-def direction_from_angles(azimuth: np.ndarray, elevation: np.ndarray) -> np.ndarray:
-    """Unit directions (m, 3) from azimuth (CCW from +x) and elevation (above x-y), radians."""
-    az = np.asarray(azimuth, dtype=np.float64)
-    el = np.asarray(elevation, dtype=np.float64)
-    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1)
-
-
-def angles_from_direction(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth in [0, 2 pi) and elevation in [-pi/2, pi/2] of (m, 3) directions, radians."""
-    d = _check_dirs(direction)
-    az = np.mod(np.arctan2(d[:, 1], d[:, 0]), 2 * np.pi)
-    el = np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
-    return az, el
-
-
-def convex_mesh_projected_area(vertices, faces, directions) -> np.ndarray:
-    """Projected area of a closed convex mesh: ``1/2 sum_f |n_f . d| A_f``.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (k, 3) int
-    directions : (m, 3) float
-
-    Returns
-    -------
-    (m,) float, m^2
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    d = _check_dirs(directions)
-    tri = v[f]
-    an = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])  # area * normal
-    return 0.5 * np.abs(d @ an.T).sum(axis=1)
-
-
-def mesh_projected_area(vertices, faces, directions, resolution: int = 1200) -> np.ndarray:
-    """Area of the union of a mesh's triangles projected along each direction.
-
-    Each direction's projection is rasterised with ``cv2.fillConvexPoly`` (8 bits of sub-pixel
-    precision) onto a ``resolution``-wide grid spanning the mesh's projected extent, and the
-    covered cells are counted. Relative error ~ perimeter / (2 * extent * resolution) (~0.1%).
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (k, 3) int
-    directions : (m, 3) float
-    resolution : int
-        Grid cells across the larger projected extent.
-
-    Returns
-    -------
-    (m,) float, m^2
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    d = _check_dirs(directions)
-    out = np.empty(d.shape[0])
-    shift = 8
-    for i, di in enumerate(d):
-        a = np.cross(di, [0.0, 0.0, 1.0] if abs(di[2]) < 0.9 else [1.0, 0.0, 0.0])
-        a /= np.linalg.norm(a)
-        b = np.cross(di, a)
-        p = np.stack([v @ a, v @ b], axis=1)
-        lo = p.min(axis=0)
-        ext = float((p.max(axis=0) - lo).max())
-        cell = ext / resolution
-        q = np.rint((p - lo) / cell * (1 << shift) + (2 << shift)).astype(np.int32)
-        img = np.zeros((resolution + 5, resolution + 5), np.uint8)
-        for tri in q[f]:
-            cv2.fillConvexPoly(img, tri, 1, lineType=cv2.LINE_8, shift=shift)
-        # fillConvexPoly includes boundary cells; remove the half-cell bias along the outline.
-        n = float(np.count_nonzero(img))
-        contours, _ = cv2.findContours(img, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        perim = sum(cv2.arcLength(c, True) for c in contours)
-        out[i] = (n - 0.5 * perim) * cell * cell
-    return out
-
-
-def _read_texture(name: str) -> np.ndarray:
-    path = ASSETS_DIR / "textures" / name
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise WorldError(f"texture {str(path)!r} is missing or unreadable")
-    return np.ascontiguousarray(img[:, :, ::-1])
-
-
-def load_obj_groups(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """Read a triangle OBJ with ``g`` groups: {group: (vertices (n, 3), faces (k, 3))}.
-
-    Only ``v``, ``f`` (triangles, ``a/b/c`` index forms allowed) and ``g`` lines are used.
-
-    Raises
-    ------
-    WorldError
-        If the file is missing or a face is not a triangle / references a missing vertex.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise WorldError(f"mesh file {str(path)!r} does not exist")
-    verts: list[list[float]] = []
-    groups: dict[str, list[list[int]]] = {}
-    cur = "default"
-    for lineno, line in enumerate(path.read_text().splitlines(), 1):
-        tok = line.split()
-        if not tok or tok[0].startswith("#"):
-            continue
-        if tok[0] == "v":
-            verts.append([float(x) for x in tok[1:4]])
-        elif tok[0] == "g":
-            cur = tok[1] if len(tok) > 1 else "default"
-        elif tok[0] == "f":
-            idx = [int(t.split("/")[0]) for t in tok[1:]]
-            if len(idx) != 3 or min(idx) < 1 or max(idx) > len(verts):
-                raise WorldError(f"{path}:{lineno}: face {tok[1:]} is not a valid triangle")
-            groups.setdefault(cur, []).append([i - 1 for i in idx])
-    v = np.array(verts, dtype=np.float64)
-    out = {}
-    for g, fl in groups.items():
-        f = np.array(fl)
-        used = np.unique(f)
-        remap = np.full(len(v), -1)
-        remap[used] = np.arange(used.size)
-        out[g] = (v[used], remap[f])
-    return out
+from sensors.render import Material, MeshPart
+from sim.errors import WorldError
+from sim.world.assets import ASSETS_DIR, load_obj_groups, read_texture
+from sim.world.geometry import _check_dirs, convex_mesh_projected_area, mesh_projected_area
 
 
 def _cylinder(r: float, h: float, sections: int, z0: float = 0.0, cap: bool = True,
@@ -245,9 +63,8 @@ def _box(x0, x1, y0, y1, z0, z1):
     return v, f
 
 
-# ----------------------------------------------------------------------------- kinds
 @dataclass(frozen=True)
-class ObjectKind:
+class ObjectShape:
     """Base of all object kinds (abstract)."""
 
     #: name used by segmentation rules and observations ("square", "cylinder", ...)
@@ -298,7 +115,7 @@ class ObjectKind:
 
 
 @dataclass(frozen=True)
-class WhiteSquare(ObjectKind):
+class WhiteSquare(ObjectShape):
     """Flat white plastic square lying on the ground, ``size`` x ``size`` metres."""
 
     size: float = 1.0
@@ -312,7 +129,7 @@ class WhiteSquare(ObjectKind):
         s = self.size / 2
         v, f, _ = _quad(-s, s, -s, s, 0.003)
         uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
-        return (MeshPart(v, f, Material((1.0, 1.0, 1.0), _read_texture("white_plastic.png"),
+        return (MeshPart(v, f, Material((1.0, 1.0, 1.0), read_texture("white_plastic.png"),
                                         name="white plastic"), uv=uv),)
 
     @property
@@ -330,7 +147,7 @@ class WhiteSquare(ObjectKind):
 
 
 @dataclass(frozen=True)
-class PatternedCylinder(ObjectKind):
+class PatternedCylinder(ObjectShape):
     """Upright cylinder (default 2.5 m tall, 1.5 m diameter) with a printed pattern."""
 
     radius: float = 0.75
@@ -347,7 +164,7 @@ class PatternedCylinder(ObjectKind):
             raise WorldError(f"{type(self).__name__}.sections={self.sections!r}, expected >= 8")
 
     def _materials(self) -> tuple[Material, Material]:
-        side = Material((1.0, 1.0, 1.0), _read_texture("cylinder_pattern.png"), name="pattern")
+        side = Material((1.0, 1.0, 1.0), read_texture("cylinder_pattern.png"), name="pattern")
         lid = Material((25 / 255, 55 / 255, 225 / 255), name="blue lid")
         return side, lid
 
@@ -401,7 +218,7 @@ class WaterTank(PatternedCylinder):
 
 
 @dataclass(frozen=True)
-class UtilityVehicle(ObjectKind):
+class UtilityVehicle(ObjectShape):
     """4WD utility (5.0 x 1.9 x 1.8 m) from ``assets/meshes/utility_vehicle.obj``; x = nose."""
 
     mesh_file: str = "utility_vehicle.obj"
@@ -413,7 +230,7 @@ class UtilityVehicle(ObjectKind):
 
     def parts(self) -> tuple[MeshPart, ...]:
         mats = {
-            "paint": Material((1.0, 1.0, 1.0), _read_texture("vehicle_paint.png"), name="paint"),
+            "paint": Material((1.0, 1.0, 1.0), read_texture("vehicle_paint.png"), name="paint"),
             "glass": Material((0.05, 0.07, 0.08), name="glass"),
             "tyre": Material((0.04, 0.04, 0.04), name="tyre"),
             "trim": Material((0.35, 0.35, 0.36), name="trim"),
@@ -432,7 +249,7 @@ class UtilityVehicle(ObjectKind):
 
 
 @dataclass(frozen=True)
-class Shed(ObjectKind):
+class Shed(ObjectShape):
     """Galvanised shed: a box with a low gable roof (convex)."""
 
     length: float = 8.0
@@ -466,7 +283,7 @@ class Shed(ObjectKind):
 
 
 @dataclass(frozen=True)
-class Tree(ObjectKind):
+class Tree(ObjectShape):
     """Eucalypt-like tree: a trunk and a lumpy canopy (non-convex; area from the mesh)."""
 
     height: float = 9.0
@@ -493,7 +310,7 @@ class Tree(ObjectKind):
 
 
 @dataclass(frozen=True)
-class FenceLine(ObjectKind):
+class FenceLine(ObjectShape):
     """Straight fence along the object's x axis: posts every ``spacing`` m and three wires."""
 
     length: float = 100.0
@@ -521,7 +338,7 @@ class FenceLine(ObjectKind):
 
 
 @dataclass(frozen=True)
-class Road(ObjectKind):
+class Road(ObjectShape):
     """Straight gravel road along the object's x axis, flat on the ground (ground layer)."""
 
     length: float = 400.0
@@ -539,7 +356,7 @@ class Road(ObjectKind):
 
 
 @dataclass(frozen=True)
-class Dam(ObjectKind):
+class Dam(ObjectShape):
     """Farm dam: a disc of muddy water on the ground (ground layer)."""
 
     radius: float = 15.0
@@ -560,7 +377,7 @@ class Dam(ObjectKind):
 
 
 @dataclass(frozen=True)
-class Ground(ObjectKind):
+class Ground(ObjectShape):
     """The field's ground plane, ``extent`` x ``extent`` metres, tiled grass texture."""
 
     extent: float = 4000.0
@@ -571,158 +388,9 @@ class Ground(ObjectKind):
     def parts(self) -> tuple[MeshPart, ...]:
         e = self.extent / 2
         v, f, uv = _quad(-e, e, -e, e, 0.0, uv_scale=self.tile_m)
-        return (MeshPart(v, f, Material((1.0, 1.0, 1.0), _read_texture("ground_grass.png"),
+        return (MeshPart(v, f, Material((1.0, 1.0, 1.0), read_texture("ground_grass.png"),
                                         name="grass"), uv=uv),)
 
     def true_area(self, directions: np.ndarray) -> np.ndarray:
         d = _check_dirs(directions)
         return self.extent**2 * np.clip(d[:, 2], 0.0, None)
-
-
-# ----------------------------------------------------------------------------- placement
-@dataclass(frozen=True)
-class WorldObject:
-    """An object kind placed in the field.
-
-    Parameters
-    ----------
-    object_id : int
-        Unique id (>= 1), also the renderer's instance id.
-    kind : ObjectKind
-        What it is.
-    position_enu : (3,) float
-        Position of the object frame's origin (footprint centre on the ground), ENU metres.
-    yaw : float
-        Rotation about up, radians, counter-clockwise from east.
-    name : str
-        Label.
-    """
-
-    object_id: int
-    kind: ObjectKind
-    position_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    yaw: float = 0.0
-    name: str = ""
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.object_id, int | np.integer) or self.object_id < 1:
-            raise WorldError(f"WorldObject.object_id={self.object_id!r}, expected an int >= 1")
-        p = np.asarray(self.position_enu, dtype=np.float64)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
-            raise WorldError(
-                f"WorldObject {self.object_id}: position_enu={self.position_enu!r}, expected "
-                "3 finite numbers"
-            )
-        if not math.isfinite(self.yaw):
-            raise WorldError(f"WorldObject {self.object_id}: yaw={self.yaw!r}, expected finite")
-
-    @property
-    def object_to_enu(self) -> np.ndarray:
-        """(4, 4) rigid transform of the object frame into ENU."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        T = np.eye(4)
-        T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-        T[:3, 3] = self.position_enu
-        return T
-
-    @property
-    def centre_enu(self) -> np.ndarray:
-        """(3,) the object's centre in ENU."""
-        T = self.object_to_enu
-        return T[:3, :3] @ self.kind.centre + T[:3, 3]
-
-    def view_direction(self, camera_enu: np.ndarray) -> np.ndarray:
-        """Unit vector(s) (m, 3) from the object's centre to camera position(s), object frame."""
-        cam = np.atleast_2d(np.asarray(camera_enu, dtype=np.float64))
-        d = cam - self.centre_enu
-        d_obj = d @ self.object_to_enu[:3, :3]
-        return d_obj / np.linalg.norm(d_obj, axis=1, keepdims=True)
-
-    def known_object(self) -> KnownObject:
-        """The observer's knowledge of this object (pose, centre, size) for association."""
-        return KnownObject(int(self.object_id), self.kind.kind, self.object_to_enu,
-                           self.centre_enu, self.kind.radius_m,
-                           min(self.kind.near_side_m, self.kind.radius_m), self.kind.top_m)
-
-    def render_item(self) -> RenderItem:
-        """Plain renderer input."""
-        return RenderItem(int(self.object_id), self.kind.parts(), self.object_to_enu,
-                          layer=self.kind.layer, name=self.name or self.kind.kind)
-
-
-@dataclass(frozen=True)
-class Field:
-    """The whole field: ground plus objects.
-
-    Parameters
-    ----------
-    objects : tuple of WorldObject
-        Objects with unique ids.
-    ground : Ground
-        The ground plane (id :attr:`ground_id`).
-    ground_id : int
-        Renderer id of the ground.
-    """
-
-    objects: tuple[WorldObject, ...]
-    ground: Ground = field(default_factory=Ground)
-    ground_id: int = 1
-
-    def __post_init__(self) -> None:
-        ids = [o.object_id for o in self.objects] + [self.ground_id]
-        dup = sorted({i for i in ids if ids.count(i) > 1})
-        if dup:
-            raise WorldError(f"Field: duplicate object ids {dup} (ground_id={self.ground_id})")
-
-    def by_id(self, object_id: int) -> WorldObject:
-        """The object with this id."""
-        for o in self.objects:
-            if o.object_id == object_id:
-                return o
-        raise WorldError(f"Field: no object with id {object_id!r}; "
-                         f"ids are {[o.object_id for o in self.objects]}")
-
-    def of_kind(self, kind: str) -> tuple[WorldObject, ...]:
-        """Objects whose ``kind.kind`` is ``kind``."""
-        return tuple(o for o in self.objects if o.kind.kind == kind)
-
-    def known_objects(self) -> list[KnownObject]:
-        """Every object as a ``sensors.observe.KnownObject`` (clutter included; association
-        ignores kinds the segmentation does not detect)."""
-        return [o.known_object() for o in self.objects]
-
-    def render_items(self) -> list[RenderItem]:
-        """Ground, then ground-layer objects, then solids, as ``sensors.render.RenderItem``."""
-        ground = RenderItem(self.ground_id, self.ground.parts(), np.eye(4), layer="ground",
-                            name="ground")
-        return [ground] + [o.render_item() for o in self.objects]
-
-
-def paper_field() -> Field:
-    """A field like the paper's trial site (section 3), centred on the ENU origin.
-
-    Artificial features: 4 white squares, 2 patterned cylinders, the utility vehicle.
-    Clutter: 4 trees, a shed, a water tank, a fence line, a road and a dam.
-    Ids: squares 10-13, cylinders 20-21, vehicle 30, clutter >= 100, ground 1.
-    """
-    objs = [
-        WorldObject(10, WhiteSquare(), (-12.0, 8.0, 0.0), 0.3, "square 1"),
-        WorldObject(11, WhiteSquare(), (14.0, 10.0, 0.0), 1.1, "square 2"),
-        WorldObject(12, WhiteSquare(), (10.0, -14.0, 0.0), 0.0, "square 3"),
-        WorldObject(13, WhiteSquare(), (-16.0, -12.0, 0.0), 0.7, "square 4"),
-        WorldObject(20, PatternedCylinder(), (0.0, 0.0, 0.0), 0.0, "cylinder 1"),
-        WorldObject(21, PatternedCylinder(), (25.0, 2.0, 0.0), 1.0, "cylinder 2"),
-        WorldObject(30, UtilityVehicle(), (-4.0, -22.0, 0.0), math.radians(30), "ute"),
-        WorldObject(100, Tree(seed=1), (-45.0, 30.0, 0.0), 0.0, "tree 1"),
-        WorldObject(101, Tree(height=11.0, canopy_radius=3.5, seed=2), (52.0, 38.0, 0.0), 0.0,
-                    "tree 2"),
-        WorldObject(102, Tree(height=7.0, canopy_radius=2.5, seed=3), (40.0, -48.0, 0.0), 0.0,
-                    "tree 3"),
-        WorldObject(103, Tree(seed=4), (-60.0, -35.0, 0.0), 0.0, "tree 4"),
-        WorldObject(110, Shed(), (-70.0, 60.0, 0.0), 0.2, "shed"),
-        WorldObject(111, WaterTank(), (-58.0, 62.0, 0.0), 0.0, "water tank"),
-        WorldObject(112, FenceLine(), (0.0, 75.0, 0.0), 0.0, "fence"),
-        WorldObject(113, Road(), (0.0, -80.0, 0.0), 0.05, "road"),
-        WorldObject(114, Dam(), (85.0, -5.0, 0.0), 0.0, "dam"),
-    ]
-    return Field(tuple(objs))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from sim.scenario_base import (
+from sim.scenario.base import (
     Bool,
     Float,
     Fraction,
@@ -17,10 +17,16 @@ from sim.scenario_base import (
     NonNegInt,
     PosFloat,
     SpecModel,
-    raise_issues,
 )
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
+
+
+def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, float, float]:
+    """ENU air-mass velocity (m/s) of a wind of ``speed`` blowing FROM the compass direction
+    ``direction_from_deg`` (deg, clockwise from north): the air moves the opposite way."""
+    rad = math.radians(direction_from_deg)
+    return (-speed * math.sin(rad), -speed * math.cos(rad), 0.0)
 
 
 class Wind(SpecModel):
@@ -34,8 +40,7 @@ class Wind(SpecModel):
     @property
     def velocity_enu(self) -> tuple[float, float, float]:
         """Air-mass velocity in ENU (m/s): where the air moves to."""
-        rad = math.radians(self.direction_from_deg)
-        return (-self.speed * math.sin(rad), -self.speed * math.cos(rad), 0.0)
+        return wind_velocity_enu(self.speed, self.direction_from_deg)
 
 
 class Sun(SpecModel):
@@ -87,8 +92,8 @@ class Fusion(SpecModel):
     observation: Literal["barycentric", "nearest"] = "barycentric"
     """How an observation is spread onto the mesh nodes."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Fusion:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         if self.objects is not None:
             seen: set[str] = set()
             issues = []
@@ -96,8 +101,8 @@ class Fusion(SpecModel):
                 if oid in seen:
                     issues.append(Issue(("objects", i), oid, "each object listed once"))
                 seen.add(oid)
-            raise_issues(issues)
-        return self
+            return issues
+        return []
 
 
 class Link(SpecModel):
