@@ -14,15 +14,15 @@ from the observation model around the object's true projected area:
   trimesh's fast ray engine, called directly: one query a frame); a ray whose first hit, nearer
   than its point, is another object flags the observation ``occluded``;
 * **area**: ``area_m2 ~ N(a_true, var)``, ``a_true`` the object's orthographic projected area
-  along the viewing direction (closed form, or an :class:`AreaTable` for meshes), and
-  ``var = area_variance_px(A, P) * (range / f_px)^4`` the rendered chain's variance formula
-  (:mod:`sensors.observe`) at the true pixel area ``A = a_true / (range / f_px)^2 / cos^3`` and
-  the perimeter of a disc of that area times :data:`PERIMETER_FACTOR`.
+  along the viewing direction (closed form, or an :class:`AreaTable` for meshes), and ``var``
+  the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered chain's
+  own, :mod:`sensors.obsmodel`) at the true pixel area ``A = a_true / (range / f_px)^2 / cos^3``,
+  the perimeter of a disc of that area times :data:`PERIMETER_FACTOR`, the range, the incidence
+  and the exposure.
 
-Interim model: this variance is the rendered chain's own error budget, not yet a calibrated
-observation model (the fidelity issue's ``sensors/obsmodel.py`` replaces it when it lands). What
-the analytic mode does not model: segmentation biases (the vehicle's dark glass and tyres), blobs
-adjacent in the image without one hiding the other, unexpected blobs.
+The calibrated model corrects the segmentation's bias, so the analytic areas are drawn around
+the truth. What the analytic mode does not model: residual segmentation biases, blobs adjacent in
+the image without one hiding the other, unexpected blobs.
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ import numpy as np
 
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import DependencyNotInstalled, SensorValueError
-from sensors.observe import AreaObservation, FrameObservations, KnownObject, area_variance_px
+from sensors.observe import AreaObservation, FrameObservations, KnownObject
+from sensors.obsmodel import AreaInputs, AreaModel
 
 __all__ = ["PERIMETER_FACTOR", "AnalyticObject", "AnalyticSensor", "AreaTable"]
 
@@ -131,6 +132,10 @@ class AnalyticSensor:
         The association gate.
     max_points : int
         Silhouette points per object used for the ray test.
+    area_model : AreaModel
+        The camera's calibrated area model (the variance of each observation).
+    exposure : float
+        Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`).
 
     Raises
     ------
@@ -140,7 +145,14 @@ class AnalyticSensor:
 
     def __init__(self, camera: CameraModel, objects: list[AnalyticObject], occluders,
                  rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
-                 max_points: int = 24) -> None:
+                 max_points: int = 24, area_model: AreaModel | None = None,
+                 exposure: float = 1.0) -> None:
+        if area_model is None:
+            raise SensorValueError("AnalyticSensor: area_model is required (the camera's "
+                                   "calibrated AreaModel, sensors.obsmodel)")
+        area_model.check_camera(camera)
+        self.area_model = area_model
+        self.exposure = float(exposure)
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
@@ -245,16 +257,20 @@ class AnalyticSensor:
                       and math.hypot(*(uv[i] - uv[j])) <= gates[j] for i in cand if i != j)
             seen.append((j, a_true, a_px, scale, rng_m, d_obj, cut, amb))
         occl = self._occluded(cam_pos, [x[0] for x in seen])
-        for j, a_true, a_px, scale, rng_m, d_obj, cut, amb in seen:
+        for j, a_true, a_px, _scale, rng_m, d_obj, cut, amb in seen:
             k = self.objects[j].known
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
-            var_m4 = area_variance_px(a_px, perim) * scale * scale
+            x = AreaInputs(pixel_area=a_px, perimeter_px=perim, range_m=rng_m,
+                           incidence_rad=math.acos(min(1.0, float(z[j]) / rng_m)),
+                           exposure=self.exposure)
+            var_m4 = self.area_model.covariance(k.kind, x)
             area = a_true + math.sqrt(var_m4) * float(self.rng.standard_normal())
             d_obj.setflags(write=False)
             obs.append(AreaObservation(
                 object_id=k.object_id, t_trigger=float(t_trigger), direction=d_obj,
                 area_m2=area, variance_m4=var_m4, range_m=rng_m, pixel_area=a_px, kind=k.kind,
-                frame_seq=int(frame_seq), cut_by_border=cut, occluded=occl[j], ambiguous=amb))
+                frame_seq=int(frame_seq), cut_by_border=cut, occluded=occl[j], ambiguous=amb,
+                outside_model=not self.area_model.in_domain(k.kind, x), inputs=x))
             observed.add(k.object_id)
         return FrameObservations(observations=tuple(obs), expected_ids=tuple(expected),
                                  missed_ids=tuple(i for i in expected if i not in observed))

@@ -39,10 +39,12 @@ import numpy as np
 from sensors.camera import CameraModel, CameraSettings
 from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import FrameObservations, KnownObject, associate
+from sensors.obsmodel import AreaModel, relative_exposure
 from sensors.render import Scene
 from sensors.segment import Segmenter
 from sensors.trigger import HardwareTrigger, TriggerEvent
 from sensors.windows import object_windows
+from sim.calibrate import area_model_for
 from sim.errors import SimError
 
 STAGES = ("render", "remap", "isp", "demosaic", "segment", "observe")
@@ -159,6 +161,8 @@ class CameraChain:
     pose_uncertainty_rad : float
         Widening of the windows for the uncertainty of the pose placing them (see
         :func:`sensors.windows.object_windows`; 0 in the simulation, where it is exact).
+    area_model : AreaModel, optional
+        The camera's calibrated area model; default: its file in ``assets/calibration/``.
     """
 
     def __init__(
@@ -175,6 +179,7 @@ class CameraChain:
         frames_every: int = 0,
         image_every_s: float = IMAGE_EVERY_S,
         pose_uncertainty_rad: float = 0.0,
+        area_model: AreaModel | None = None,
     ) -> None:
         if sensing not in SENSING_MODES:
             raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "
@@ -200,6 +205,7 @@ class CameraChain:
         self.known = list(known)
         self.rng = rng
         self.segmenter = Segmenter(camera)
+        self.area_model = area_model if area_model is not None else area_model_for(camera)
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.frames = 0
 
@@ -272,6 +278,8 @@ class CameraChain:
         rules = self.segmenter.rules
         obs = associate(blobs, self.known, cam_to_enu, self.camera, t_trigger=event.t_stamp,
                         frame_seq=event.seq, gate_min_px=GATE_MIN_PX, gate_scale=GATE_SCALE,
+                        area_model=self.area_model,
+                        exposure=relative_exposure(self.settings, event.exposure_s),
                         min_solidity={r.kind: r.min_solidity for r in rules},
                         observable_kinds=tuple(r.kind for r in rules))
         t4 = time.perf_counter()
@@ -350,7 +358,8 @@ def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
 
         if field is None:
             raise SimError(f"camera chain of {vehicle!r}: analytic sensing needs the field")
-        sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE)
+        sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE,
+                                 exposure=relative_exposure(settings))
         return AnalyticChain(vehicle, camera, settings, trigger, sensor)
     if sensing not in SENSING_MODES:
         raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "

@@ -80,7 +80,7 @@ class PlacedObject:
         """The observer's knowledge of this object (pose, centre, size) for association."""
         return KnownObject(int(self.object_id), self.shape.kind, self.object_to_enu,
                            self.centre_enu, self.shape.radius_m,
-                           min(self.shape.near_side_m, self.shape.radius_m))
+                           min(self.shape.near_side_m, self.shape.radius_m), self.shape.top_m)
 
     def render_item(self) -> RenderItem:
         """Plain renderer input."""

@@ -88,6 +88,12 @@ class ObjectShape:
         return 0.0
 
     @property
+    def top_m(self) -> float:
+        """Height of the object's highest point above :attr:`centre`, metres."""
+        v = np.concatenate([np.asarray(p.vertices) for p in self.parts()])
+        return max(float(v[:, 2].max() - self.centre[2]), 0.0)
+
+    @property
     def radius_m(self) -> float:
         """Bounding-sphere radius about :attr:`centre`, metres."""
         v = np.concatenate([np.asarray(p.vertices) for p in self.parts()])

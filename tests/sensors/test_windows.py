@@ -18,7 +18,9 @@ from sensors.observe import associate
 from sensors.render import Scene, create_context
 from sensors.segment import Segmenter
 from sensors.windows import MARGIN_PX, merge_windows, object_windows
+from sim.calibrate import area_model_for
 
+AM = area_model_for(CameraModel.xcd_x710cr())
 VIEWS = [(-120.0, -60.0, 90.0), (110.0, 40.0, 70.0), (-30.0, 95.0, 45.0), (20.0, -40.0, 12.0)]
 
 
@@ -110,8 +112,8 @@ def test_windows_contain_every_known_object_and_segment_as_the_whole_frame(paper
         rgb = _frame(scene, cam, eye, k)
         full = seg.segment(rgb)
         windowed = seg.segment(rgb, windows=wins)
-        obs_full = associate(full, known, pose, cam, t_trigger=0.0)
-        obs_win = associate(windowed, known, pose, cam, t_trigger=0.0)
+        obs_full = associate(full, known, pose, cam, t_trigger=0.0, area_model=AM)
+        obs_win = associate(windowed, known, pose, cam, t_trigger=0.0, area_model=AM)
         a = {o.object_id: o for o in obs_full.observations}
         b = {o.object_id: o for o in obs_win.observations}
         assert a.keys() == b.keys() and a

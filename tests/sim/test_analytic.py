@@ -10,6 +10,7 @@ from sensors.analytic import AnalyticObject, AnalyticSensor, AreaTable
 from sensors.camera import CameraModel, look_at
 from sensors.errors import SensorValueError
 from sim.analytic import area_table
+from sim.calibrate import area_model_for
 from sim.evaluate import score_profile
 from sim.plan import plan_run
 from sim.runner import Runner
@@ -41,7 +42,9 @@ def test_area_table_interpolates_the_vehicle_mesh_area():
 
 
 def _sensor(objs, occluders, seed=0):
-    return AnalyticSensor(CameraModel.xcd_x710cr(), objs, occluders, np.random.default_rng(seed))
+    cam = CameraModel.xcd_x710cr()
+    return AnalyticSensor(cam, objs, occluders, np.random.default_rng(seed),
+                          area_model=area_model_for(cam))
 
 
 def _field_objects():
