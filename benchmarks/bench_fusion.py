@@ -17,6 +17,14 @@ With ``--json`` the last printed line is one JSON object with the keys ``recover
 ``solve_s``, ``variances_s``, ``nnz_L``, ``max_rel_err_vs_dense``, ``recover_cpu_s`` (process
 CPU time of the same recovery: less sensitive to other load on the machine) and
 ``load_avg_1min`` (before, after).
+
+``rc_auto_s`` (keyed by N, icosphere levels ``--rc-levels``, default 3 and 4, with ``--rc-obs``
+barycentric observations, default 3000): median seconds of :func:`fusion.choose_rc` (type-II
+maximum likelihood of the consistency scale over 12 decades: grid, then root of the derivative),
+with ``rc_auto_cpu_s``, ``rc_auto_evaluations`` (factorisations), ``rc_auto_over_recover`` (its
+time over one ``estimate()`` of the same profile, measured in the same run) and ``rc_auto_rc``
+(the chosen rc). Its profiles use their own generator (``--seed`` + 1), so the figures above do
+not change.
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ import time
 
 import numpy as np
 
-from fusion import AngularProfile, icosphere
+from fusion import AngularProfile, choose_rc, icosphere
 
 
 def _random_directions(rng: np.random.Generator, m: int) -> np.ndarray:
@@ -65,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--n-obs", type=int, default=5000)
     ap.add_argument("--ingest", type=int, default=1_000_000, help="observations per ingestion")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--rc-levels", type=int, nargs="*", default=[3, 4])
+    ap.add_argument("--rc-obs", type=int, default=3000, help="observations per rc_auto profile")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
@@ -169,8 +179,31 @@ def main(argv: list[str] | None = None) -> int:
         rates[method + "_with_locate"] = m / t_b
         print(f"ingest {method:12s} {m / t_i:12.3e} obs/s  ({t_i:.3f} s for {m}); locate "
               f"{m / t_l:.3e} dirs/s; observe(directions) {m / t_b:.3e} obs/s", flush=True)
+    rc_res: dict[str, dict[str, float]] = {
+        k: {} for k in ("rc_auto_s", "rc_auto_cpu_s", "rc_auto_evaluations",
+                        "rc_auto_over_recover", "rc_auto_rc")
+    }
+    rc_rng = np.random.default_rng(args.seed + 1)
+    for level in args.rc_levels:
+        p = _profile(level, args.rc_obs, rc_rng)
+        key = str(p.mesh.N)
+        choose_rc(p)  # warm-up (symbolic analysis of this mesh)
+        t_rc, choice = _median_time(lambda p=p: choose_rc(p), args.runs)
+        rc_res["rc_auto_s"][key] = t_rc
+        rc_res["rc_auto_cpu_s"][key], _ = _median_time(
+            lambda p=p: choose_rc(p), args.runs, time.process_time
+        )
+        t_est, _ = _median_time(p.estimate, args.runs)
+        rc_res["rc_auto_over_recover"][key] = t_rc / t_est
+        rc_res["rc_auto_evaluations"][key] = choice.evaluations
+        rc_res["rc_auto_rc"][key] = float(choice.rc)
+        print(f"rc auto N={p.mesh.N:6d}  {t_rc:8.4f} s  (process CPU "
+              f"{rc_res['rc_auto_cpu_s'][key]:.4f} s, {choice.evaluations} factorisations, "
+              f"{t_rc / t_est:.1f} x one estimate(); rc = {float(choice.rc):.4g}, "
+              f"sd(log rc) = {choice.log_scale_sd:.3f})", flush=True)
     out = {
         **res,
+        **rc_res,
         "ingest_node_per_s": rates["nearest"],
         "ingest_bary_per_s": rates["barycentric"],
         "locate_nearest_per_s": rates["nearest_locate"],

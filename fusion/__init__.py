@@ -6,6 +6,15 @@
 
 from fusion.consistency import ConsistencyModel
 from fusion.errors import FusionError, FusionValueError, NotObservableError, ProfileFileError
+from fusion.evidence import (
+    Evidence,
+    RcChoice,
+    choose_rc,
+    log_evidence,
+    log_evidence_gradient,
+    log_pdet_prior,
+    replace_prior,
+)
 from fusion.information import (
     entropic_information,
     information_gain,
@@ -17,6 +26,7 @@ from fusion.information import (
     observation_gains,
 )
 from fusion.mesh import Mesh, icosphere, ring
+from fusion.observation_statistics import ObservationStatistics
 from fusion.profile import AngularProfile, Estimate
 from fusion.recovery import Factor, SparseRecovery
 
@@ -24,21 +34,29 @@ __all__ = [
     "AngularProfile",
     "ConsistencyModel",
     "Estimate",
+    "Evidence",
     "Factor",
     "FusionError",
     "FusionValueError",
     "Mesh",
     "NotObservableError",
+    "ObservationStatistics",
     "ProfileFileError",
+    "RcChoice",
     "SparseRecovery",
+    "choose_rc",
     "entropic_information",
     "icosphere",
     "information_gain",
     "joint_information_gain",
     "log_determinant",
+    "log_evidence",
+    "log_evidence_gradient",
+    "log_pdet_prior",
     "mutual_information",
     "next_best_direction",
     "next_best_view",
     "observation_gains",
+    "replace_prior",
     "ring",
 ]

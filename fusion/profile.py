@@ -32,6 +32,7 @@ from fusion import kernels
 from fusion.consistency import ConsistencyModel, RcScaling, as_model
 from fusion.errors import FusionValueError
 from fusion.mesh import Mesh, check_directions
+from fusion.observation_statistics import ObservationStatistics
 from fusion.pattern import ProfilePattern, pattern_for
 
 Method = Literal["nearest", "barycentric"]
@@ -110,6 +111,8 @@ class AngularProfile:
         self.prior_data.setflags(write=False)
         self.data = self.prior_data.copy()
         self.y = np.zeros(self.size)
+        # evidence statistics (fusion.evidence); None once information of unknown origin is added
+        self.obs_stats: ObservationStatistics | None = ObservationStatistics()
 
     # ---------------------------------------------------------------- structure
     @property
@@ -166,6 +169,7 @@ class AngularProfile:
         other.metadata = dict(self.metadata)
         other._pattern, other.prior_data = self._pattern, self.prior_data
         other.data, other.y = self.data.copy(), self.y.copy()
+        other.obs_stats = self.obs_stats
         return other
 
     # ---------------------------------------------------------------- observations
@@ -321,13 +325,25 @@ class AngularProfile:
         return zz, rinv
 
     def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
+        self._track_stats(z, rinv)
         kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)
 
     def _add_cells(self, cell: NDArray, w: NDArray, z: NDArray, rinv: NDArray) -> None:
+        self._track_stats(z, rinv)
         kernels.add_cells(
             self.data, self.y, self._pattern.cell_pos, self.mesh.cells, cell,
             np.ascontiguousarray(w), z, rinv,
         )
+
+    # ---------------------------------------------------------------- evidence statistics
+    def _track_stats(self, z: NDArray, rinv: NDArray) -> None:
+        """Accumulate ``z^T R^-1 z``, ``log |R|`` and the counts (see :mod:`fusion.evidence`)."""
+        if self.obs_stats is not None:
+            self.obs_stats = self.obs_stats + ObservationStatistics.of(z, rinv)
+
+    def _merge_stats(self, other: AngularProfile, sign: int) -> None:
+        a, b = self.obs_stats, other.obs_stats
+        self.obs_stats = None if a is None or b is None else (a + b if sign > 0 else a - b)
 
     # ---------------------------------------------------------------- information algebra
     def _check_compatible(self, other: AngularProfile) -> None:
@@ -348,12 +364,14 @@ class AngularProfile:
         self._check_compatible(other)
         self.data += other.obs_data
         self.y += other.y
+        self._merge_stats(other, +1)
 
     def subtract(self, other: AngularProfile) -> None:
         """Remove information held in common with ``other`` (its observation information)."""
         self._check_compatible(other)
         self.data -= other.obs_data
         self.y -= other.y
+        self._merge_stats(other, -1)
 
     def add_information(self, d_data: ArrayLike, d_y: ArrayLike, sign: float = 1.0) -> None:
         """Add ``sign * (d_data, d_y)`` on the fixed pattern (validated, all or nothing).
@@ -381,6 +399,7 @@ class AngularProfile:
                 raise FusionValueError(f"{name}[{i}] is not finite: {a[i]}")
         self.data += sign * dd
         self.y += sign * dy
+        self.obs_stats = None  # information of unknown origin: evidence statistics unknown
 
     def subtract_information(self, d_data: ArrayLike, d_y: ArrayLike) -> None:
         """Subtract an information increment (see :meth:`add_information`)."""
@@ -426,6 +445,7 @@ class AngularProfile:
                 raise FusionValueError(f"{name} value [{i}] is not finite: {val[i]}")
         np.add.at(self.data, di, dv)
         np.add.at(self.y, yi, yv)
+        self.obs_stats = None  # information of unknown origin: evidence statistics unknown
 
     # ---------------------------------------------------------------- recovery
     def factor(self):
