@@ -440,12 +440,11 @@ def choose_rc(
     at_bound: Literal["lower", "upper"] | None = None
     t_best = float(grid[ibest])
     g_best = grad(t_best)
-    if ibest == 0 and g_best <= 0:
-        at_bound = "lower"
-    elif ibest == k - 1 and g_best >= 0:
-        at_bound = "upper"
+    j = ibest + 1 if g_best > 0 else ibest - 1
+    if not (0 <= j < k and np.isfinite(vals[j])):
+        # uphill lies past an end of the range (or of the scales at which Y is observable)
+        at_bound = "upper" if g_best > 0 else "lower"
     else:
-        j = ibest + 1 if g_best > 0 else ibest - 1
         a, b = sorted((t_best, float(grid[j])))
         ga, gb = (g_best, grad(b)) if a == t_best else (grad(a), g_best)
         if ga > 0 > gb:

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fusion import (
     AngularProfile,
@@ -149,6 +151,28 @@ def test_constant_offset_leaves_restricted_likelihood_unchanged(mesh, n):
     assert choose_rc(b).scale == pytest.approx(choose_rc(a).scale, rel=1e-6)
 
 
+@settings(max_examples=25, deadline=None)
+@given(
+    N=st.integers(4, 24),
+    offset=st.floats(-100.0, 100.0),
+    log_scale=st.floats(-4.0, 4.0),
+    seed=st.integers(0, 2**16),
+)
+def test_offset_invariance_property(N, offset, log_scale, seed):
+    rng = np.random.default_rng(seed)
+    mesh = ring(N)
+    d = _directions(rng, mesh, N + 3)
+    z = rng.standard_normal(N + 3)
+    R = rng.uniform(0.01, 1.0, N + 3)
+    a, b = AngularProfile(mesh, rc=0.2), AngularProfile(mesh, rc=0.2)
+    a.observe(d, z, R)
+    b.observe(d, z + offset, R)
+    s = math.exp(log_scale)
+    va, vb = log_evidence(a, s).value, log_evidence(b, s).value
+    # both sides are differences of terms as large as z^T R^-1 z: compare at that scale
+    assert abs(vb - va) <= 1e-11 * (1.0 + b.obs_stats.zrz)
+
+
 # ---------------------------------------------------------------- (2) a known rc is recovered
 def _sample_prior(profile: AngularProfile, scale: float, rng) -> np.ndarray:
     """x from the proper part of N(0, scale * Q1^+), plus an offset along the null space."""
@@ -168,6 +192,7 @@ def _observe_truth(profile, x, rng, m, sigma):
     profile.observe_cells(cell, w, z if n > 1 else z[:, 0], sigma**2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("scaling", "true_scale"), [("none", 0.05), ("edge_length", 0.3)])
 def test_known_rc_is_recovered_within_its_spread(scaling, true_scale):
     mesh = icosphere(2)  # N = 162
@@ -178,7 +203,7 @@ def test_known_rc_is_recovered_within_its_spread(scaling, true_scale):
         p = AngularProfile(mesh, rc=1.0, rc_scaling=scaling)
         x = _sample_prior(p, true_scale, rng)
         _observe_truth(p, x, rng, 500, 0.05)
-        c = choose_rc(p, bounds=(1e-4, 1e2))
+        c = choose_rc(p, bounds=(1e-3, 1e1), points_per_decade=1)
         assert c.at_bound is None
         assert abs(c.gradient) * c.log_scale_sd**2 < 1e-4  # Newton step left, in log rc
         zs.append((math.log(c.scale) - math.log(true_scale)) / c.log_scale_sd)
@@ -199,10 +224,27 @@ def test_exactly_constant_data_give_the_lower_bound():
     p = AngularProfile(mesh, rc=1.0)
     d = _directions(rng, mesh, 300)
     p.observe(d, np.full(300, 3.0), rng.uniform(0.01, 0.1, 300))
-    assert np.all(np.diff(choose_rc(p, bounds=(1e-3, 1e3)).grid_relative) < 0)
     c = choose_rc(p, bounds=(1e-3, 1e3))
-    assert c.at_bound == "lower" and c.scale == pytest.approx(1e-3)
+    assert np.all(np.diff(c.grid_relative) < 0)
+    assert c.at_bound == "lower" and c.scale == pytest.approx(1e-3) and c.gradient < 0
     assert math.isnan(c.log_scale_sd)
+    assert c.summary()["at_bound"] == "lower" and c.summary()["log_rc_sd"] is None
+
+
+def test_search_settings_shape_the_grid():
+    rng = np.random.default_rng(12)
+    p, *_ = _observed(icosphere(1), 1, 0.3, rng, 100)
+    a = choose_rc(p, bounds=(1e-2, 1e2), points_per_decade=1)
+    b = choose_rc(p, bounds=(1e-3, 1e3), points_per_decade=3)
+    np.testing.assert_allclose(a.grid_log_scale, np.log(np.logspace(-2, 2, 5)), atol=1e-12)
+    np.testing.assert_allclose(b.grid_log_scale, np.log(np.logspace(-3, 3, 19)), atol=1e-12)
+    assert a.at_bound is None and b.at_bound is None
+    assert a.scale == pytest.approx(b.scale, rel=1e-5)
+    loose = choose_rc(p, bounds=(1e-2, 1e2), xtol=0.3)
+    assert abs(math.log(loose.scale / a.scale)) < 0.3 and loose.evaluations <= a.evaluations
+    # the evidence there is a maximum: a slightly different scale has less
+    assert log_evidence(p, a.scale * 1.05).relative < a.relative_log_evidence
+    assert log_evidence(p, a.scale / 1.05).relative < a.relative_log_evidence
 
 
 # ---------------------------------------------------------------- (4) per-edge and edge-length
