@@ -174,13 +174,18 @@ def test_offset_invariance_property(N, offset, log_scale, seed):
 
 
 # ---------------------------------------------------------------- (2) a known rc is recovered
-def _sample_prior(profile: AngularProfile, scale: float, rng) -> np.ndarray:
-    """x from the proper part of N(0, scale * Q1^+), plus an offset along the null space."""
+def _prior_root(profile: AngularProfile) -> np.ndarray:
+    """(N n, r) matrix ``B`` with ``B B^T = Q1^+`` (dense eigen-decomposition, once per shape)."""
     w, v = np.linalg.eigh(profile.prior.toarray())
     n = profile.n
-    eps = rng.standard_normal(len(w) - n)
-    x = v[:, n:] @ (np.sqrt(scale / w[n:]) * eps)
-    return x + np.tile(np.arange(1, n + 1) * 5.0, profile.mesh.N)
+    return v[:, n:] / np.sqrt(w[n:])
+
+
+def _sample_prior(profile: AngularProfile, scale: float, rng, root=None) -> np.ndarray:
+    """x from the proper part of N(0, scale * Q1^+), plus an offset along the null space."""
+    root = _prior_root(profile) if root is None else root
+    x = root @ (math.sqrt(scale) * rng.standard_normal(root.shape[1]))
+    return x + np.tile(np.arange(1, profile.n + 1) * 5.0, profile.mesh.N)
 
 
 def _observe_truth(profile, x, rng, m, sigma):
@@ -192,16 +197,16 @@ def _observe_truth(profile, x, rng, m, sigma):
     profile.observe_cells(cell, w, z if n > 1 else z[:, 0], sigma**2)
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize(("scaling", "true_scale"), [("none", 0.05), ("edge_length", 0.3)])
 def test_known_rc_is_recovered_within_its_spread(scaling, true_scale):
     mesh = icosphere(2)  # N = 162
     seeds = range(40)
     zs, sds = [], []
+    root = _prior_root(AngularProfile(mesh, rc=1.0, rc_scaling=scaling))
     for seed in seeds:
         rng = np.random.default_rng(1000 + seed)
         p = AngularProfile(mesh, rc=1.0, rc_scaling=scaling)
-        x = _sample_prior(p, true_scale, rng)
+        x = _sample_prior(p, true_scale, rng, root)
         _observe_truth(p, x, rng, 500, 0.05)
         c = choose_rc(p, bounds=(1e-3, 1e1), points_per_decade=1)
         assert c.at_bound is None
