@@ -181,6 +181,21 @@ class Evidence:
             + self.relative
         )
 
+    @property
+    def noise_ratio(self) -> float | None:
+        """``(z^T R^-1 z - y^T xhat) / (M - n)``: REML residual per degree of freedom.
+
+        ``z^T R^-1 z - y^T xhat = min_x [(z - H x)^T R^-1 (z - H x) + x^T Q x]`` is the REML
+        quadratic form ``z^T P z``, whose expectation is ``M - n`` when the model holds. About 1
+        for honest ``R`` (spread ``sqrt(2 / (M - n))``); well below 1 says ``R`` overstates the
+        noise (the data then look smoother than they are and rc comes out small), above 1 that it
+        understates it. None when the statistics are unknown or ``M <= n``.
+        """
+        st = self.stats
+        if st is None or st.dims <= self.null_dim:
+            return None
+        return (st.zrz - self.quadratic) / (st.dims - self.null_dim)
+
 
 def _check_profile(profile: object) -> AngularProfile:
     if not isinstance(profile, AngularProfile):
@@ -323,6 +338,8 @@ class RcChoice:
         statistics are unknown.
     relative_log_evidence : float
         Its ``s``-dependent part (always available).
+    noise_ratio : float or None
+        :attr:`Evidence.noise_ratio` at ``s_hat``: about 1 when ``R`` is honest.
     gradient : float
         ``d log p / d log s`` at ``s_hat`` (about 0 inside the bounds).
     log_scale_sd : float
@@ -340,6 +357,7 @@ class RcChoice:
     rc: float | NDArray[np.float64]
     log_evidence: float | None
     relative_log_evidence: float
+    noise_ratio: float | None
     gradient: float
     log_scale_sd: float
     at_bound: Literal["lower", "upper"] | None
@@ -354,6 +372,7 @@ class RcChoice:
             "rc": float(rc) if np.ndim(rc) == 0 else None,
             "rc_scale": self.scale,
             "log_evidence": self.log_evidence,
+            "noise_ratio": self.noise_ratio,
             "log_rc_sd": None if math.isnan(self.log_scale_sd) else self.log_scale_sd,
             "at_bound": self.at_bound,
         }
@@ -465,6 +484,7 @@ def choose_rc(
         rc=rc,
         log_evidence=None if ev.stats is None else ev.value,
         relative_log_evidence=ev.relative,
+        noise_ratio=ev.noise_ratio,
         gradient=g,
         log_scale_sd=sd,
         at_bound=at_bound,

@@ -201,7 +201,7 @@ def _observe_truth(profile, x, rng, m, sigma):
 def test_known_rc_is_recovered_within_its_spread(scaling, true_scale):
     mesh = icosphere(2)  # N = 162
     seeds = range(40)
-    zs, sds = [], []
+    zs, sds, ratios = [], [], []
     root = _prior_root(AngularProfile(mesh, rc=1.0, rc_scaling=scaling))
     for seed in seeds:
         rng = np.random.default_rng(1000 + seed)
@@ -213,12 +213,35 @@ def test_known_rc_is_recovered_within_its_spread(scaling, true_scale):
         assert abs(c.gradient) * c.log_scale_sd**2 < 1e-4  # Newton step left, in log rc
         zs.append((math.log(c.scale) - math.log(true_scale)) / c.log_scale_sd)
         sds.append(c.log_scale_sd)
+        ratios.append(c.noise_ratio)
     zs = np.asarray(zs)
     k = len(zs)
+    # honest R: the REML residual per degree of freedom is 1 with spread sqrt(2 / (M - n))
+    assert abs(np.mean(ratios) - 1.0) < 3.0 * math.sqrt(2.0 / 499) / math.sqrt(k)
     # standardised errors: mean 0 (+- 3 standard errors), sd 1 (+- about 3 sd of a sample sd)
     assert abs(zs.mean()) < 3.0 / math.sqrt(k)
     assert 0.65 < zs.std(ddof=1) < 1.4
     assert 0.05 < np.mean(sds) < 0.5  # a useful estimate: log rc to better than a factor 1.6
+
+
+def test_overstated_noise_shows_in_the_noise_ratio():
+    mesh = icosphere(2)
+    rng = np.random.default_rng(31)
+    p = AngularProfile(mesh, rc=1.0)
+    x = _sample_prior(p, 0.05, rng)
+    d = _directions(rng, mesh, 600)
+    cell, w = mesh.locate(d)
+    z = np.einsum("mk,mk->m", w, x[mesh.cells[cell]]) + 0.05 * rng.standard_normal(600)
+    honest, claimed = AngularProfile(mesh, rc=1.0), AngularProfile(mesh, rc=1.0)
+    honest.observe_cells(cell, w, z, 0.05**2)
+    claimed.observe_cells(cell, w, z, 4 * 0.05**2)  # R stated 4 times too large
+    ch, cc = choose_rc(honest), choose_rc(claimed)
+    spread = math.sqrt(2.0 / 599)
+    assert abs(ch.noise_ratio - 1.0) < 4 * spread
+    # overstated R: data look smoother than they are; rc shrinks and the ratio flags it
+    assert cc.noise_ratio < 1.0 - 4 * spread
+    assert cc.rc < 0.7 * ch.rc
+    assert ch.summary()["noise_ratio"] == ch.noise_ratio
 
 
 def test_exactly_constant_data_give_the_lower_bound():
@@ -325,7 +348,7 @@ def test_replace_prior_on_fused_information_matches_central():
     fused.add_information(nodes[1].obs_data, nodes[1].y)  # as a DDF channel would
     assert fused.obs_stats is None
     c = choose_rc(fused)
-    assert c.log_evidence is None
+    assert c.log_evidence is None and c.noise_ratio is None
     central = AngularProfile(mesh, rc=0.1)
     for d, z in obs:
         central.observe(d, z, 0.04)
