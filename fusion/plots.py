@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from fusion.evidence import RcChoice
 from fusion.profile import AngularProfile, Estimate
 
 #: Largest ring whose dense covariance image is drawn.
@@ -201,3 +202,50 @@ def plot_profile(
             paths.append(plot_sphere_maps({stem: (profile, estimate)},
                                           out_dir / f"{stem}{suffix}_maps.png", truth, c))
     return paths
+
+
+def plot_rc_evidence(choices: Mapping[str, RcChoice], path: str | Path) -> Path:
+    """The restricted log evidence against rc for each profile, with the chosen rc.
+
+    Parameters
+    ----------
+    choices : mapping of label -> :class:`~fusion.evidence.RcChoice`
+        Results of :func:`fusion.choose_rc` (scalar rc: the x axis is rc; otherwise the scale
+        on the profile's Rc).
+    path : path-like
+        PNG to write.
+
+    Returns
+    -------
+    Path
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2), constrained_layout=True)
+    floor = -50.0
+    span: list[float] = []
+    for label, c in choices.items():
+        unit = float(c.rc) / c.scale if np.ndim(c.rc) == 0 else 1.0
+        x = np.exp(c.grid_log_scale) * unit
+        ok = np.isfinite(c.grid_relative)
+        y = c.grid_relative - c.relative_log_evidence
+        line = ax.plot(x[ok], y[ok], "o-", ms=3, label=label)[0]
+        span += list(x[ok & (y > floor)])
+        best = c.scale * unit
+        ax.plot([best], [0.0], "*", ms=12, color=line.get_color())
+        if np.isfinite(c.log_scale_sd):
+            lo, hi = best * np.exp(-2 * c.log_scale_sd), best * np.exp(2 * c.log_scale_sd)
+            ax.axvspan(lo, hi, color=line.get_color(), alpha=0.15)
+    ax.set_xscale("log")
+    ax.set_ylim(floor, 5.0)
+    if span:
+        ax.set_xlim(min(span) / 10.0, max(span) * 10.0)
+    scalar = all(np.ndim(c.rc) == 0 for c in choices.values())
+    ax.set_xlabel("rc" if scalar else "scale on Rc")
+    ax.set_ylabel("log evidence - max (nats)")
+    ax.set_title("Restricted evidence of the consistency noise (star: chosen, band: +-2 sd)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

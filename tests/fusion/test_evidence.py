@@ -436,3 +436,13 @@ def test_unobserved_or_single_observation_profiles():
     blank.add_information(np.zeros(blank.nnz), np.zeros(blank.size))
     with pytest.raises(NotObservableError, match="not observable at any rc scale"):
         choose_rc(blank)
+
+
+def test_evidence_plot_is_written(tmp_path):
+    from fusion.plots import plot_rc_evidence
+
+    rng = np.random.default_rng(14)
+    p, *_ = _observed(icosphere(2), 1, 0.3, rng, 300)
+    q, *_ = _observed(icosphere(2), 1, 0.3, rng, 60)
+    out = plot_rc_evidence({"300 obs": choose_rc(p), "60 obs": choose_rc(q)}, tmp_path / "e.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
