@@ -219,6 +219,16 @@ def _check_scale(scale: float, name: str = "scale") -> float:
     return s
 
 
+def _check_log_pdet(value: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise FusionValueError(f"log_pdet must be a finite number; got {value!r}") from None
+    if not math.isfinite(v):
+        raise FusionValueError(f"log_pdet must be a finite number; got {value!r}")
+    return v
+
+
 def log_pdet_prior(profile: AngularProfile) -> float:
     """``log pdet`` of the profile's consistency prior ``Q1`` (product of nonzero eigenvalues).
 
@@ -299,7 +309,7 @@ def log_evidence(
     """
     p = _check_profile(profile)
     s = _check_scale(scale)
-    lpd1 = log_pdet_prior(p) if log_pdet is None else float(log_pdet)
+    lpd1 = log_pdet_prior(p) if log_pdet is None else _check_log_pdet(log_pdet)
     return _evaluate(p, s, lpd1, grad=False)[0]
 
 
@@ -318,7 +328,7 @@ def log_evidence_gradient(
     """
     p = _check_profile(profile)
     s = _check_scale(scale)
-    lpd1 = log_pdet_prior(p) if log_pdet is None else float(log_pdet)
+    lpd1 = log_pdet_prior(p) if log_pdet is None else _check_log_pdet(log_pdet)
     return _evaluate(p, s, lpd1, grad=True)
 
 

@@ -406,6 +406,9 @@ def test_bad_input_is_named():
     for bad in (0.0, -1.0, float("nan"), float("inf"), "x"):
         with pytest.raises(FusionValueError, match="scale must be a positive finite"):
             log_evidence(p, bad)  # type: ignore[arg-type]
+    with pytest.raises(FusionValueError, match="log_pdet must be a finite number"):
+        log_evidence_gradient(p, 1.0, log_pdet=float("nan"))
+    assert log_evidence(p, 2.0, log_pdet=log_pdet_prior(p)) == log_evidence(p, 2.0)
     with pytest.raises(FusionValueError, match="low < high"):
         choose_rc(p, bounds=(10.0, 1.0))
     with pytest.raises(FusionValueError, match=r"bounds\[0\]"):
