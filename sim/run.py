@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from sim.outputs import CentralFusion, RunDirectory
+from sim.plan import RunPlan, check_scenario
+from sim.poses import PoseSource
+from sim.recording import RunDirectory
+from sim.reference import CentralFusion
 from sim.runner import Runner
-from sim.scenario import check_orbits, load_scenario
-from sim.scenario_orbits import planner_orbit_checker
+from sim.scenario import load_scenario
 
 
 def run_scenario(
@@ -53,17 +56,33 @@ def run_scenario(
         updates["duration"] = duration
     if updates:
         scenario = scenario.replaced(**updates)
-    check_orbits(scenario, planner_orbit_checker, source=str(path))
-    default = Path("runs") / f"{scenario.name}-seed{scenario.seed}"
+    return run_plan(check_scenario(scenario), out=out, save_frames=save_frames,
+                    progress=progress, frames_every=frames_every)
+
+
+def run_plan(
+    plan: RunPlan,
+    out: str | os.PathLike | None = None,
+    save_frames: bool = True,
+    progress: bool = False,
+    frames_every: int | None = None,
+    observers: list | None = None,
+    poses: Mapping[str, PoseSource] | None = None,
+) -> tuple[dict[str, Any], Path]:
+    """Run a resolved plan into a run directory (the central reference and the recorder are
+    observers; ``observers`` are added after them, ``poses`` replace the vehicles' dynamics).
+
+    Returns ``(summary, out)`` as :func:`run_scenario`.
+    """
+    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
     out_dir = Path(out) if out is not None else default
     if frames_every is None:
-        frames_every = scenario.outputs.frames_every
+        frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
     central = CentralFusion()
-    recorder = RunDirectory(out_dir, central, frames_every=frames_every,
-                            plots=scenario.outputs.plots)
-    runner = Runner(scenario, [central, recorder],
-                    keep_images=bool(frames_every) or scenario.outputs.plots, progress=progress)
+    recorder = RunDirectory(out_dir, central, frames_every=frames_every, plots=plan.plots)
+    runner = Runner(plan, [central, recorder, *(observers or [])],
+                    keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses)
     try:
         runner.run()
     finally:
