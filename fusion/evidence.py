@@ -43,7 +43,8 @@ information on ``s`` when ``M > n``. Only the second line of (E) depends on ``s`
 (:attr:`Evidence.relative`): choosing ``s`` needs ``(Y, y)`` alone; the absolute value also
 needs the data term, from :class:`~fusion.observation_statistics.ObservationStatistics`, which
 ``AngularProfile`` keeps as ``obs_stats`` while its information comes from ``observe*``,
-``fuse`` and ``subtract``.
+``fuse`` and ``subtract`` only (any other change of ``(Y, y)``, e.g. DDF messages, drops them:
+they no longer describe the information).
 
 Pseudo-determinant from the mesh graph. Let ``D`` (``n x n``) be positive definite and add it to
 node ``k``'s diagonal block. Partition node ``k`` against the rest ``b``: ``Q_bb`` (``Q1``

@@ -251,7 +251,6 @@ def load_profile(path: str | os.PathLike) -> tuple[AngularProfile, Estimate | No
         raise ProfileFileError(f"{path}: key 'prior/data' disagrees with consistency/rc and F")
     profile.data[:] = a["Y/data"]
     profile.y[:] = a["y"]
-    profile.obs_stats = None  # not stored in the file (see fusion.evidence)
     estimate = None
     if "estimate/mean" in a:
         shape = (mesh.N, profile.n)

@@ -111,8 +111,7 @@ class AngularProfile:
         self.prior_data.setflags(write=False)
         self.data = self.prior_data.copy()
         self.y = np.zeros(self.size)
-        # evidence statistics (fusion.evidence); None once information of unknown origin is added
-        self.obs_stats: ObservationStatistics | None = ObservationStatistics()
+        self.obs_stats = ObservationStatistics()
 
     # ---------------------------------------------------------------- structure
     @property
@@ -169,7 +168,7 @@ class AngularProfile:
         other.metadata = dict(self.metadata)
         other._pattern, other.prior_data = self._pattern, self.prior_data
         other.data, other.y = self.data.copy(), self.y.copy()
-        other.obs_stats = self.obs_stats
+        other._stats = self._stats
         return other
 
     # ---------------------------------------------------------------- observations
@@ -325,25 +324,48 @@ class AngularProfile:
         return zz, rinv
 
     def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
-        self._track_stats(z, rinv)
+        before = self.obs_stats
         kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)
+        self._extend_stats(before, z, rinv)
 
     def _add_cells(self, cell: NDArray, w: NDArray, z: NDArray, rinv: NDArray) -> None:
-        self._track_stats(z, rinv)
+        before = self.obs_stats
         kernels.add_cells(
             self.data, self.y, self._pattern.cell_pos, self.mesh.cells, cell,
             np.ascontiguousarray(w), z, rinv,
         )
+        self._extend_stats(before, z, rinv)
 
     # ---------------------------------------------------------------- evidence statistics
-    def _track_stats(self, z: NDArray, rinv: NDArray) -> None:
-        """Accumulate ``z^T R^-1 z``, ``log |R|`` and the counts (see :mod:`fusion.evidence`)."""
-        if self.obs_stats is not None:
-            self.obs_stats = self.obs_stats + ObservationStatistics.of(z, rinv)
+    @property
+    def obs_stats(self) -> ObservationStatistics | None:
+        """``z^T R^-1 z``, ``log |R|`` and counts of the observations behind ``(Y, y)``.
 
-    def _merge_stats(self, other: AngularProfile, sign: int) -> None:
-        a, b = self.obs_stats, other.obs_stats
-        self.obs_stats = None if a is None or b is None else (a + b if sign > 0 else a - b)
+        Needed only for the absolute evidence (:mod:`fusion.evidence`). Kept through
+        ``observe*``, :meth:`fuse`, :meth:`subtract` and :meth:`copy`; None as soon as ``data``
+        or ``y`` changed by any other means (DDF messages, :meth:`add_information`, a file),
+        since the statistics no longer describe them. Assigning declares that the given
+        statistics describe the current ``(data, y)``.
+        """
+        rec = self._stats
+        if rec is None:
+            return None
+        stats, data, y = rec
+        if np.array_equal(self.data, data) and np.array_equal(self.y, y):
+            return stats
+        self._stats = None
+        return None
+
+    @obs_stats.setter
+    def obs_stats(self, stats: ObservationStatistics | None) -> None:
+        self._stats = None if stats is None else (stats, self.data.copy(), self.y.copy())
+
+    def _extend_stats(
+        self, before: ObservationStatistics | None, z: NDArray, rinv: NDArray
+    ) -> None:
+        if before is not None:
+            self.obs_stats = before + ObservationStatistics.of(z, rinv)
+
 
     # ---------------------------------------------------------------- information algebra
     def _check_compatible(self, other: AngularProfile) -> None:
@@ -362,16 +384,18 @@ class AngularProfile:
     def fuse(self, other: AngularProfile) -> None:
         """Add another independent profile's observation information (its prior is not added)."""
         self._check_compatible(other)
+        a, b = self.obs_stats, other.obs_stats
         self.data += other.obs_data
         self.y += other.y
-        self._merge_stats(other, +1)
+        self.obs_stats = None if a is None or b is None else a + b
 
     def subtract(self, other: AngularProfile) -> None:
         """Remove information held in common with ``other`` (its observation information)."""
         self._check_compatible(other)
+        a, b = self.obs_stats, other.obs_stats
         self.data -= other.obs_data
         self.y -= other.y
-        self._merge_stats(other, -1)
+        self.obs_stats = None if a is None or b is None else a - b
 
     def add_information(self, d_data: ArrayLike, d_y: ArrayLike, sign: float = 1.0) -> None:
         """Add ``sign * (d_data, d_y)`` on the fixed pattern (validated, all or nothing).
@@ -399,7 +423,6 @@ class AngularProfile:
                 raise FusionValueError(f"{name}[{i}] is not finite: {a[i]}")
         self.data += sign * dd
         self.y += sign * dy
-        self.obs_stats = None  # information of unknown origin: evidence statistics unknown
 
     def subtract_information(self, d_data: ArrayLike, d_y: ArrayLike) -> None:
         """Subtract an information increment (see :meth:`add_information`)."""
@@ -445,7 +468,6 @@ class AngularProfile:
                 raise FusionValueError(f"{name} value [{i}] is not finite: {val[i]}")
         np.add.at(self.data, di, dv)
         np.add.at(self.y, yi, yv)
-        self.obs_stats = None  # information of unknown origin: evidence statistics unknown
 
     # ---------------------------------------------------------------- recovery
     def factor(self):

@@ -385,6 +385,51 @@ def test_statistics_follow_the_information():
     assert ObservationStatistics() + st == st
 
 
+def test_statistics_are_dropped_when_the_information_changes_otherwise():
+    rng = np.random.default_rng(3)
+    p, *_ = _observed(icosphere(1), 1, 0.3, rng, 20)
+    assert p.obs_stats is not None
+    q = p.copy()
+    q.data[0] += 1.0  # a direct write (as DDF kernels and file loading do)
+    assert q.obs_stats is None and p.obs_stats is not None
+    q.observe([[0.0, 0.0, 1.0]], [1.0], [0.1])
+    assert q.obs_stats is None  # stays unknown: later observations cannot repair it
+    r = p.copy()
+    r.y[3] -= 0.5
+    assert r.obs_stats is None
+    r.fuse(p)
+    assert r.obs_stats is None
+    r.obs_stats = ObservationStatistics(count=1, dims=1, zrz=2.0, logdet_r=0.0)  # declared
+    assert r.obs_stats.zrz == 2.0
+
+
+def test_ddf_node_profiles_know_their_statistics_only_before_messages():
+    from fusion.ddf import FusionNode
+
+    mesh = icosphere(2)
+    a = FusionNode(1, mesh, neighbours=[2], rc=0.1)
+    b = FusionNode(2, mesh, neighbours=[1], rc=0.1)
+    rng = np.random.default_rng(7)
+    obs = [(_directions(rng, mesh, 80), rng.standard_normal(80)) for _ in range(2)]
+    a.observe(5, obs[0][0], obs[0][1], 0.05)
+    b.observe(5, obs[1][0], obs[1][1], 0.05)
+    assert a.profile(5).obs_stats.count == 80
+    for _ in range(3):
+        for m in a.outbox():
+            b.receive(m.to_bytes())
+        for m in b.outbox():
+            a.receive(m.to_bytes())
+    central = AngularProfile(mesh, rc=0.1)
+    for d, z in obs:
+        central.observe(d, z, 0.05)
+    for node in (a, b):
+        fused = node.profile(5)
+        assert fused.obs_stats is None  # information came over the channel
+        c = choose_rc(fused)
+        assert c.log_evidence is None
+        assert c.scale == pytest.approx(choose_rc(central).scale, rel=1e-8)
+
+
 def test_loaded_profile_has_unknown_statistics(tmp_path):
     rng = np.random.default_rng(1)
     p, *_ = _observed(icosphere(1), 1, 0.3, rng, 50)
@@ -435,10 +480,11 @@ def test_unobserved_or_single_observation_profiles():
         one = AngularProfile(mesh)
         one.observe([[0.0, 0.0, 1.0]], [1.0], [0.1])
         choose_rc(one)
-    blank = AngularProfile(mesh)
-    blank.add_information(np.zeros(blank.nnz), np.zeros(blank.size))
+    with pytest.raises(FusionValueError, match="the profile holds 0"):
+        choose_rc(empty)
+    empty.obs_stats = None  # e.g. information from elsewhere: the search itself finds out
     with pytest.raises(NotObservableError, match="not observable at any rc scale"):
-        choose_rc(blank)
+        choose_rc(empty)
 
 
 def test_evidence_plot_is_written(tmp_path):
