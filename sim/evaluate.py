@@ -19,13 +19,14 @@ area). Over those nodes:
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from fusion import AngularProfile, Estimate
+from sim.consistency import learn_rc
 
 if TYPE_CHECKING:
     from sim.plan import RunPlan
@@ -122,12 +123,15 @@ class RunScores:
         The profiles scored, ``label`` = ``fused`` or a vehicle id, with their metadata set.
     estimates : dict of object -> dict of label -> (AngularProfile, Estimate)
         The recovered ones, for plots.
+    rc_choices : dict of object -> fusion.RcChoice
+        With ``fusion.rc = "auto"``: the rc learnt on each object's fused profile.
     """
 
     objects: dict
     ddf_max_rel_diff: float
     profiles: dict
     estimates: dict
+    rc_choices: dict = field(default_factory=dict)
 
 
 def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> RunScores:
@@ -141,8 +145,20 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         Every node's fused profiles and the observation counts.
     reference : CentralFusion
         The central reference and each vehicle's own contribution.
+
+    With ``plan.fusion.rc_auto`` every profile first takes the rc learnt on the object's fused
+    information (:func:`sim.consistency.learn_rc`); each object's entry gives the ``rc`` its
+    profiles use and, then, ``rc_auto`` (what was learnt).
     """
     import math
+
+    fused_of, node_profiles = result.fused, result.profiles
+    central_of, own_of = reference.central, reference.own
+    learnt = None
+    if plan.fusion.rc_auto:
+        learnt = learn_rc(plan, result, reference)
+        fused_of, node_profiles = learnt.fused, learnt.profiles
+        central_of, own_of = learnt.central, learnt.own
 
     objects: dict[str, Any] = {}
     profiles: dict[tuple[str, str], tuple[AngularProfile, Estimate | None]] = {}
@@ -152,15 +168,19 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
-        central = reference.central.get(oid)
-        fused = result.fused.get(name)
+        central = central_of.get(oid)
+        fused = fused_of.get(name)
+        choice = None if learnt is None else learnt.choices.get(name)
+        entry["rc"] = plan.fusion.rc if choice is None else choice.rc
+        if learnt is not None and name in learnt.reports:
+            entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
         if fused is not None and central is not None:
-            diffs = [relative_difference(result.profiles[v][name], central)
-                     if name in result.profiles[v] else math.inf for v in names]
+            diffs = [relative_difference(node_profiles[v][name], central)
+                     if name in node_profiles[v] else math.inf for v in names]
             entry["ddf_rel_diff"] = max(diffs)
             ddf_diff = max(ddf_diff, entry["ddf_rel_diff"])
-        for label, prof in [("fused", fused)] + [(v, reference.own.get((v, oid))) for v in names]:
+        for label, prof in [("fused", fused)] + [(v, own_of.get((v, oid))) for v in names]:
             if prof is None:
                 continue
             prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
@@ -183,4 +203,5 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                     "observed_elevation_band_deg": list(observed_elevation_band(prof)),
                 }
         objects[name] = entry
-    return RunScores(objects, ddf_diff, profiles, estimates)
+    return RunScores(objects, ddf_diff, profiles, estimates,
+                     {} if learnt is None else dict(learnt.choices))

@@ -35,6 +35,7 @@ from sensors.trigger import TriggerConfig
 from sim.errors import ScenarioError
 from sim.mission import MissionError, ResolvedMission, resolve_mission
 from sim.scenario import Problem, Scenario, ScenarioValidationError
+from sim.scenario.settings import RC_AUTO_START
 from sim.scenario.vehicles import Uav
 from sim.world import Field, IdMap, build_field
 from vehicles.errors import VehicleError
@@ -109,11 +110,17 @@ class LinkPlan:
 
 @dataclass(frozen=True)
 class FusionSettings:
-    """How every node (and the central reference) builds and feeds its profiles."""
+    """How every node (and the central reference) builds and feeds its profiles.
+
+    ``rc`` is the consistency variance the profiles are built with; with ``rc_auto`` (scenario
+    ``fusion.rc = "auto"``) it is the starting value and the run's end re-estimates it
+    (:mod:`sim.consistency`).
+    """
 
     rc: float
     rc_scaling: str
     observation: str
+    rc_auto: bool = False
 
 
 @dataclass(frozen=True)
@@ -342,7 +349,8 @@ def plan_run(scenario: Scenario) -> RunPlan:
         links=tuple(links),
         topology=topology,
         network_period_s=scenario.network.period_s,
-        fusion=FusionSettings(fz.rc, fz.rc_scaling, fz.observation),
+        fusion=FusionSettings(RC_AUTO_START if fz.rc == "auto" else fz.rc, fz.rc_scaling,
+                              fz.observation, rc_auto=fz.rc == "auto"),
         wind_enu=tuple(float(c) for c in env.wind.velocity_enu),  # type: ignore[arg-type]
         turbulence=env.turbulence,
         lighting=lighting,

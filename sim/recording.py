@@ -17,6 +17,7 @@ Layout::
       plots/views_VEHICLE.png    a mosaic of whole views along the run
       plots/closeups_VEHICLE.png close-ups of each profiled object along the run (Fig. 3b)
       plots/OBJECT_maps.png      fused / per-vehicle maps of mean, sigma, information (Fig. 5)
+      plots/rc_evidence.png      with fusion.rc = "auto": evidence against rc per object
 
 ``summary.json`` says ``"complete": false`` with a ``"status"`` reason until the run finishes
 and every file is written; an interrupted run keeps ``false`` and says why. Files are written
@@ -216,7 +217,7 @@ class RunDirectory(NullObserver):
         objects, ddf_diff = scores.objects, scores.ddf_max_rel_diff
         estimates = scores.estimates
         if self.plots:
-            self._plots(plan, estimates)
+            self._plots(plan, estimates, scores.rc_choices)
         fps = result.frames / result.wall_s if result.wall_s > 0 else None
         summary = {
             "complete": True,
@@ -241,11 +242,13 @@ class RunDirectory(NullObserver):
         write_atomic(self.out / "summary.json", _json(summary))
 
     # ------------------------------------------------------------------ pictures
-    def _plots(self, plan: RunPlan, estimates) -> None:
-        from fusion.plots import plot_sphere_maps
+    def _plots(self, plan: RunPlan, estimates, rc_choices=None) -> None:
+        from fusion.plots import plot_rc_evidence, plot_sphere_maps
 
         pdir = self.out / "plots"
         pdir.mkdir(parents=True, exist_ok=True)
+        if rc_choices:
+            plot_rc_evidence(rc_choices, pdir / "rc_evidence.png")
         self._trajectory(plan, pdir / "trajectory.png")
         for vehicle, thumbs in self._thumbs.items():
             self._mosaic(vehicle, thumbs, pdir / f"views_{vehicle}.png")

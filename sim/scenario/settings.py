@@ -21,6 +21,10 @@ from sim.scenario.base import (
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
 
+#: The consistency variance the nodes use during a run with ``fusion.rc = "auto"``, and the
+#: centre of the search (12 decades around it) at its end.
+RC_AUTO_START = 0.05
+
 
 def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, float, float]:
     """ENU air-mass velocity (m/s) of a wind of ``speed`` blowing FROM the compass direction
@@ -82,9 +86,11 @@ class Fusion(SpecModel):
     """Icosphere subdivision level (3: 642 nodes, 4: 2562)."""
     ring_nodes: int = Field(default=72, strict=True, ge=3)
     """Nodes of a ring mesh."""
-    rc: PosFloat = 0.05
+    rc: PosFloat | Literal["auto"] = 0.05
     """Consistency-model variance Rc (m^4): per edge, or per radian of edge length when
-    ``rc_scaling`` is ``edge_length``."""
+    ``rc_scaling`` is ``edge_length``. ``"auto"``: learnt from the data at the end of the run
+    (type-II maximum likelihood on each object's fused information, :func:`fusion.choose_rc`);
+    the nodes run with :data:`RC_AUTO_START` until then."""
     rc_scaling: Literal["none", "edge_length"] = "none"
     """Whether Rc scales with each edge's angular length."""
     objects: tuple[Id, ...] | None = None
