@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, ValidationError, ValidatorFunctionWrapHandler, field_validator
+from pydantic_core import PydanticCustomError
 
 from sim.scenario.base import (
     Bool,
@@ -97,6 +98,14 @@ class Fusion(SpecModel):
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"
     """How an observation is spread onto the mesh nodes."""
+
+    @field_validator("rc", mode="wrap")
+    @classmethod
+    def _rc(cls, value: object, handler: ValidatorFunctionWrapHandler) -> float | str:
+        try:
+            return handler(value)
+        except ValidationError:  # one message for the two alternatives
+            raise PydanticCustomError("rc", "expected a number > 0 or 'auto'") from None
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""

@@ -39,7 +39,8 @@ def test_auto_and_a_number_reach_the_plan():
 
 @pytest.mark.parametrize("bad", ["Auto", "learn", -1.0, 0.0])
 def test_bad_rc_is_refused_at_its_key(bad):
-    with pytest.raises(ScenarioValidationError, match=r"fusion\.rc"):
+    with pytest.raises(ScenarioValidationError,
+                       match=r"fusion\.rc = .*: expected a number > 0 or 'auto'"):
         _plan(bad)
 
 
