@@ -210,23 +210,15 @@ def _check_profile(profile: object) -> AngularProfile:
     return profile
 
 
-def _check_scale(scale: float, name: str = "scale") -> float:
-    try:
-        s = float(scale)
-    except (TypeError, ValueError):
-        raise FusionValueError(f"{name} must be a positive finite number; got {scale!r}") from None
-    if not (math.isfinite(s) and s > 0.0):
-        raise FusionValueError(f"{name} must be a positive finite number; got {scale!r}")
-    return s
-
-
-def _check_log_pdet(value: float) -> float:
+def _check_number(value: float, name: str, positive: bool = True) -> float:
+    """``value`` as a float; finite (and > 0 with ``positive``), else a named error."""
+    what = "a positive finite number" if positive else "a finite number"
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise FusionValueError(f"log_pdet must be a finite number; got {value!r}") from None
-    if not math.isfinite(v):
-        raise FusionValueError(f"log_pdet must be a finite number; got {value!r}")
+        raise FusionValueError(f"{name} must be {what}; got {value!r}") from None
+    if not math.isfinite(v) or (positive and v <= 0.0):
+        raise FusionValueError(f"{name} must be {what}; got {value!r}")
     return v
 
 
@@ -282,6 +274,14 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
     return ev, 0.5 * (-r + trace + qx)
 
 
+def _inputs(profile, scale, log_pdet) -> tuple[AngularProfile, float, float]:
+    p = _check_profile(profile)
+    s = _check_number(scale, "scale")
+    if log_pdet is None:
+        return p, s, log_pdet_prior(p)
+    return p, s, _check_number(log_pdet, "log_pdet", positive=False)
+
+
 def log_evidence(
     profile: AngularProfile, scale: float = 1.0, *, log_pdet: float | None = None
 ) -> Evidence:
@@ -308,10 +308,7 @@ def log_evidence(
     FusionValueError
         Bad profile or scale.
     """
-    p = _check_profile(profile)
-    s = _check_scale(scale)
-    lpd1 = log_pdet_prior(p) if log_pdet is None else _check_log_pdet(log_pdet)
-    return _evaluate(p, s, lpd1, grad=False)[0]
+    return _evaluate(*_inputs(profile, scale, log_pdet), grad=False)[0]
 
 
 def log_evidence_gradient(
@@ -327,10 +324,7 @@ def log_evidence_gradient(
     gradient : float
         ``d log p / d log s``.
     """
-    p = _check_profile(profile)
-    s = _check_scale(scale)
-    lpd1 = log_pdet_prior(p) if log_pdet is None else _check_log_pdet(log_pdet)
-    return _evaluate(p, s, lpd1, grad=True)
+    return _evaluate(*_inputs(profile, scale, log_pdet), grad=True)
 
 
 @dataclass(frozen=True)
@@ -426,8 +420,8 @@ def choose_rc(
         lo, hi = (float(b) for b in bounds)
     except (TypeError, ValueError):
         raise FusionValueError(f"bounds must be two numbers (low, high); got {bounds!r}") from None
-    _check_scale(lo, "bounds[0]")
-    _check_scale(hi, "bounds[1]")
+    _check_number(lo, "bounds[0]")
+    _check_number(hi, "bounds[1]")
     if not lo < hi:
         raise FusionValueError(f"bounds must satisfy low < high; got {bounds!r}")
     if isinstance(points_per_decade, bool) or not isinstance(points_per_decade, int | np.integer) \
@@ -435,8 +429,7 @@ def choose_rc(
         raise FusionValueError(
             f"points_per_decade must be an integer >= 1; got {points_per_decade!r}"
         )
-    if not (math.isfinite(xtol) and xtol > 0):
-        raise FusionValueError(f"xtol must be a positive finite number; got {xtol!r}")
+    xtol = _check_number(xtol, "xtol")
     st = p.obs_stats
     if st is not None and st.dims <= p.n:
         raise FusionValueError(
