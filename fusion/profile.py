@@ -35,6 +35,7 @@ from fusion.consistency import ConsistencyModel, RcScaling, as_model
 from fusion.errors import FusionValueError
 from fusion.mesh import Mesh, check_directions
 from fusion.observation import Method, as_values, noise_information, resolve_method
+from fusion.observation_statistics import ObservationStatistics
 from fusion.pattern import ProfilePattern, pattern_for
 from fusion.strict import after_update, check_profile
 
@@ -112,6 +113,7 @@ class AngularProfile:
         self.prior_data.setflags(write=False)
         self.data = self.prior_data.copy()
         self.y = np.zeros(self.size)
+        self.obs_stats = ObservationStatistics()
 
     # ---------------------------------------------------------------- structure
     @property
@@ -168,6 +170,7 @@ class AngularProfile:
         other.metadata = dict(self.metadata)
         other._pattern, other.prior_data = self._pattern, self.prior_data
         other.data, other.y = self.data.copy(), self.y.copy()
+        other._stats = self._stats
         return other
 
     # ---------------------------------------------------------------- observations
@@ -275,13 +278,48 @@ class AngularProfile:
         return as_values(z, m, self.n), noise_information(R, m, self.n)
 
     def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
+        before = self.obs_stats
         kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)
+        self._extend_stats(before, z, rinv)
 
     def _add_cells(self, cell: NDArray, w: NDArray, z: NDArray, rinv: NDArray) -> None:
+        before = self.obs_stats
         kernels.add_cells(
             self.data, self.y, self._pattern.cell_pos, self.mesh.cells, cell,
             np.ascontiguousarray(w), z, rinv,
         )
+        self._extend_stats(before, z, rinv)
+
+    # ---------------------------------------------------------------- evidence statistics
+    @property
+    def obs_stats(self) -> ObservationStatistics | None:
+        """``z^T R^-1 z``, ``log |R|`` and counts of the observations behind ``(Y, y)``.
+
+        Needed only for the absolute evidence (:mod:`fusion.evidence`). Kept through
+        ``observe*``, :meth:`fuse`, :meth:`subtract` and :meth:`copy`; None as soon as ``data``
+        or ``y`` changed by any other means (DDF messages, :meth:`add_information`, a file),
+        since the statistics no longer describe them. Assigning declares that the given
+        statistics describe the current ``(data, y)``.
+        """
+        rec = self._stats
+        if rec is None:
+            return None
+        stats, data, y = rec
+        if np.array_equal(self.data, data) and np.array_equal(self.y, y):
+            return stats
+        self._stats = None
+        return None
+
+    @obs_stats.setter
+    def obs_stats(self, stats: ObservationStatistics | None) -> None:
+        self._stats = None if stats is None else (stats, self.data.copy(), self.y.copy())
+
+    def _extend_stats(
+        self, before: ObservationStatistics | None, z: NDArray, rinv: NDArray
+    ) -> None:
+        if before is not None:
+            self.obs_stats = before + ObservationStatistics.of(z, rinv)
+
 
     # ---------------------------------------------------------------- information algebra
     def _check_compatible(self, other: AngularProfile) -> None:
@@ -300,15 +338,19 @@ class AngularProfile:
     def fuse(self, other: AngularProfile) -> None:
         """Add another independent profile's observation information (its prior is not added)."""
         self._check_compatible(other)
+        a, b = self.obs_stats, other.obs_stats
         self.data += other.obs_data
         self.y += other.y
+        self.obs_stats = None if a is None or b is None else a + b
         after_update(self)
 
     def subtract(self, other: AngularProfile) -> None:
         """Remove information held in common with ``other`` (its observation information)."""
         self._check_compatible(other)
+        a, b = self.obs_stats, other.obs_stats
         self.data -= other.obs_data
         self.y -= other.y
+        self.obs_stats = None if a is None or b is None else a - b
         after_update(self)
 
     def add_information(self, d_data: ArrayLike, d_y: ArrayLike, sign: float = 1.0) -> None:

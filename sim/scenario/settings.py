@@ -5,7 +5,14 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal
 
-from pydantic import Field, Strict
+from pydantic import (
+    Field,
+    Strict,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    field_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from sim.scenario.base import (
     Bool,
@@ -20,6 +27,10 @@ from sim.scenario.base import (
 )
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
+
+#: The consistency variance the nodes use during a run with ``fusion.rc = "auto"``, and the
+#: centre of the search (12 decades around it) at its end.
+RC_AUTO_START = 0.05
 
 
 def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, float, float]:
@@ -82,15 +93,25 @@ class Fusion(SpecModel):
     """Icosphere subdivision level (3: 642 nodes, 4: 2562)."""
     ring_nodes: int = Field(default=72, strict=True, ge=3)
     """Nodes of a ring mesh."""
-    rc: PosFloat = 0.05
+    rc: PosFloat | Literal["auto"] = 0.05
     """Consistency-model variance Rc (m^4): per edge, or per radian of edge length when
-    ``rc_scaling`` is ``edge_length``."""
+    ``rc_scaling`` is ``edge_length``. ``"auto"``: learnt from the data at the end of the run
+    (type-II maximum likelihood on each object's fused information, :func:`fusion.choose_rc`);
+    the nodes run with :data:`RC_AUTO_START` until then."""
     rc_scaling: Literal["none", "edge_length"] = "none"
     """Whether Rc scales with each edge's angular length."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"
     """How an observation is spread onto the mesh nodes."""
+
+    @field_validator("rc", mode="wrap")
+    @classmethod
+    def _rc(cls, value: object, handler: ValidatorFunctionWrapHandler) -> float | str:
+        try:
+            return handler(value)
+        except ValidationError:  # one message for the two alternatives
+            raise PydanticCustomError("rc", "expected a number > 0 or 'auto'") from None
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
