@@ -1,0 +1,164 @@
+"""One run of a batch, as a worker process executes it, and the per-worker thread budget.
+
+:func:`execute` is what a pool or Dask worker calls: it writes the run's resolved scenario as
+TOML into a scratch folder of the worker, runs it there (:func:`run_scenario_file`, the one call
+site of :func:`sim.run.run_scenario` for batch and golden), and returns the run directory's files
+as bytes with the figures the results database keeps. So workers need no shared filesystem: the
+results come back through the pool or Dask, and the caller writes them.
+
+Each worker process owns its own GL context (the renderer is created in the run, inside the
+process). A worker is given its share of the cores (:func:`configure_threads`): llvmpipe's
+rasteriser threads (``LP_NUM_THREADS``, read when the GL driver loads), numba's and OpenCV's.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+#: Environment variables set to a worker's thread count before any heavy import.
+THREAD_ENV = ("LP_NUM_THREADS", "NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+              "MKL_NUM_THREADS")
+#: Metrics kept per object (``summary.json`` names).
+METRICS = ("observations", "nodes_scored", "rmse_rel", "within_2sigma", "nees", "coverage")
+
+
+def thread_share(workers: int, cores: int | None = None) -> int:
+    """Threads for each of ``workers`` processes sharing ``cores`` (default: this machine's)."""
+    cores = cores or os.cpu_count() or 1
+    return max(1, cores // max(1, workers))
+
+
+def configure_threads(threads: int) -> int:
+    """Give this process ``threads`` renderer, numba and OpenCV threads; returns ``threads``.
+
+    Call it before the first run in the process (a pool's initializer, a Dask worker's first
+    task): ``LP_NUM_THREADS`` and ``NUMBA_NUM_THREADS`` only count before GL and numba start.
+    Where numba or OpenCV are already loaded their thread counts are set directly.
+    """
+    import sys
+
+    threads = max(1, int(threads))
+    for name in THREAD_ENV:
+        os.environ[name] = str(threads)
+    if "numba" in sys.modules:
+        import numba
+
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    import cv2
+
+    cv2.setNumThreads(threads)
+    return threads
+
+
+def run_scenario_file(path: str | os.PathLike, out: str | os.PathLike,
+                      save_frames: bool = False) -> dict[str, Any]:
+    """Run a scenario file into a run directory; returns its ``summary.json``.
+
+    The one place batch and golden call :func:`sim.run.run_scenario`.
+    """
+    from sim.run import run_scenario
+
+    summary, _ = run_scenario(path, out=out, save_frames=save_frames, progress=False)
+    return summary
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """What a worker needs for one run (picklable, no paths of the caller's machine)."""
+
+    key: str
+    name: str
+    toml: str
+    save_frames: bool = False
+    threads: int | None = None
+
+
+@dataclass
+class RunOutcome:
+    """What a worker sends back for one run.
+
+    Attributes
+    ----------
+    status : str
+        ``complete`` or ``failed``.
+    files : dict of str to bytes
+        The run directory, by path relative to it.
+    objects : dict
+        Object id -> the metrics of :data:`METRICS` (None where the run has none).
+    """
+
+    key: str
+    status: str
+    error: str | None = None
+    wall_s: float = 0.0
+    frames: int | None = None
+    sim_s: float | None = None
+    objects: dict[str, dict[str, Any]] = field(default_factory=dict)
+    files: dict[str, bytes] = field(default_factory=dict)
+    worker: str = ""
+
+
+def upper_coverage(profile_path: Path, nodes_scored: int | None) -> float | None:
+    """Fraction of the upper-hemisphere nodes (elevation >= 0) that are scored (sigma within
+    the threshold of ``sim.evaluate``), from the profile file's mesh."""
+    if nodes_scored is None or not profile_path.is_file():
+        return None
+    import numpy as np
+
+    from fusion.io import load_profile
+
+    profile, _ = load_profile(profile_path)
+    upper = int(np.count_nonzero(profile.mesh.elevation >= 0))
+    return nodes_scored / upper if upper else None
+
+
+def _metrics(run_dir: Path, summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    out = {}
+    for name, o in (summary.get("objects") or {}).items():
+        m = {k: o.get(k) for k in METRICS}
+        if m["coverage"] is None:
+            fused = next((p for p in sorted((run_dir / "profiles").glob(f"{name}_fused.*"))), None)
+            m["coverage"] = upper_coverage(fused, o.get("nodes_scored")) if fused else None
+        out[name] = m
+    return out
+
+
+def execute(task: RunTask) -> RunOutcome:
+    """Run one task in this process; never raises for a failing run (the outcome says why)."""
+    import socket
+
+    if task.threads is not None:
+        configure_threads(task.threads)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f"angprof-{task.key}-") as scratch:
+        path = Path(scratch) / f"{task.name}.toml"
+        path.write_text(task.toml, encoding="utf-8")
+        run_dir = Path(scratch) / "run"
+        try:
+            summary = run_scenario_file(path, run_dir, save_frames=task.save_frames)
+        except Exception as exc:  # a failed run is recorded, it does not stop the batch
+            tail = "".join(traceback.format_exception(exc)[-3:]).strip()
+            files = _files(run_dir)
+            return RunOutcome(key=task.key, status="failed", error=f"{exc!r}\n{tail}",
+                              wall_s=time.perf_counter() - t0, files=files, worker=worker)
+        wall = time.perf_counter() - t0
+        ok = bool(summary.get("complete"))
+        return RunOutcome(
+            key=task.key, status="complete" if ok else "failed",
+            error=None if ok else f"run incomplete: {summary.get('reason', 'no reason given')}",
+            wall_s=wall, frames=summary.get("frames"), sim_s=summary.get("sim_s"),
+            objects=_metrics(run_dir, summary), files=_files(run_dir), worker=worker)
+
+
+def _files(run_dir: Path) -> dict[str, bytes]:
+    if not run_dir.is_dir():
+        return {}
+    return {str(p.relative_to(run_dir)): p.read_bytes()
+            for p in sorted(run_dir.rglob("*")) if p.is_file()}
