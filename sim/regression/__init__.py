@@ -4,25 +4,6 @@
   units of the combined sigma, with information ratios and log det differences;
 * :mod:`sim.regression.golden`: rerun scenarios and check or update their stored references;
 * :mod:`sim.regression.pytest_plugin`: the ``profile_regression`` fixture.
+
+Nothing is imported here: the pytest plugin loads in every test session and must stay light.
 """
-
-from sim.regression.compare import (
-    ProfileComparison,
-    RunComparison,
-    Tolerance,
-    compare_paths,
-    compare_profiles,
-    compare_runs,
-)
-from sim.regression.errors import CompareError, GoldenError
-
-__all__ = [
-    "CompareError",
-    "GoldenError",
-    "ProfileComparison",
-    "RunComparison",
-    "Tolerance",
-    "compare_paths",
-    "compare_profiles",
-    "compare_runs",
-]

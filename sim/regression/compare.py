@@ -32,32 +32,10 @@ from fusion.errors import FusionError
 from fusion.io import load_profile
 from fusion.profile import Estimate
 from sim.regression.errors import CompareError
+from sim.regression.tolerance import Tolerance
 
 #: File suffixes of profile files.
 PROFILE_SUFFIXES = (".h5", ".hdf5", ".npz")
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """How far a profile may be from its reference.
-
-    Parameters
-    ----------
-    sigma : float
-        Largest allowed mean difference per node, in units of the combined sigma (>= 0).
-    rtol : float
-        Largest allowed relative change of the marginal information per node, and of the
-        geometric-mean information per state from the log det (>= 0).
-    """
-
-    sigma: float = 0.1
-    rtol: float = 1e-3
-
-    def __post_init__(self) -> None:
-        for name in ("sigma", "rtol"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                raise CompareError(f"tolerance {name}: expected a finite number >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
