@@ -1,5 +1,7 @@
 """The batch report: PNG plots of each metric against each swept parameter, and ``report.html``.
 
+A parameter with a single value among the complete runs gets no plot.
+
 For a swept parameter ``p`` and a metric ``m`` of object ``o``, the runs are grouped by the value
 of ``p`` and by the values of the other swept parameters (one line per such combination); each
 point is the mean over the group's seeds (replicates) with an error bar of one standard
@@ -138,8 +140,8 @@ def write_report(out: str | Path, keys: list[str] | None = None) -> Path:
     complete = [r for r in runs if r["status"] == "complete"]
     pngs = []
     for param in swept:
-        if param == "seed":
-            continue
+        if param == "seed" or len({_key(r["params"][param]) for r in complete}) < 2:
+            continue  # one value: nothing varies along it
         for metric in PLOTTED:
             safe = param.replace(".", "_").replace("/", "_")
             p = plot_metric(complete, objects, param, metric, swept,
