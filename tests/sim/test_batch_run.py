@@ -1,0 +1,171 @@
+"""Batches end to end: local pool, Dask LocalCluster, failures, resume, kill -9 (slow)."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sim.batch.execution import run_batch
+from sim.batch.store import ResultStore
+from sim.batch.sweep import expand
+from sim.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "scenarios" / "sweeps" / "tiny.toml"
+
+pytestmark = pytest.mark.slow
+
+
+def _small(tmp_path: Path, body: str = "", name: str = "small") -> Path:
+    """The tiny sweep cut to its first rc value (2 runs)."""
+    text = TINY.read_text().replace('base = "../quick.toml"',
+                                    f'base = "{(ROOT / "scenarios" / "quick.toml").as_posix()}"')
+    text = text.replace('"fusion.rc" = [0.05, 0.5]', '"fusion.rc" = [0.05]')
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text + body)
+    return p
+
+
+def _rows(out: Path) -> list[dict]:
+    with ResultStore(out / "results.sqlite") as st:
+        return st.runs()
+
+
+@pytest.fixture(scope="module")
+def pool_batch(tmp_path_factory) -> Path:
+    """The tiny sweep on a local pool of 2 workers, through the CLI."""
+    out = tmp_path_factory.mktemp("pool") / "b"
+    assert main(["batch", str(TINY), "--out", str(out), "--workers", "2", "--no-progress"]) == 0
+    return out
+
+
+def test_pool_batch_results(pool_batch):
+    rows = _rows(pool_batch)
+    plan = expand(TINY)
+    assert {r["key"] for r in rows} == {r.key for r in plan.runs}
+    assert all(r["status"] == "complete" and r["attempts"] == 1 for r in rows)
+    assert len({r["worker"] for r in rows}) == 2  # both workers ran
+    for r in rows:
+        d = pool_batch / r["run_dir"]
+        assert (d / "summary.json").is_file() and (d / "profiles" / "cylinder_1_fused.h5").is_file()
+        assert r["frames"] > 0 and r["wall_s"] > 0
+    db = sqlite3.connect(pool_batch / "results.sqlite")
+    n, rmse, cov = db.execute("SELECT COUNT(*), MIN(rmse_rel), MAX(coverage) FROM objects WHERE "
+                              "object = 'cylinder_1'").fetchone()
+    assert n == 4 and 0 < rmse < 1 and 0 < cov <= 1
+    assert (pool_batch / "results.csv").read_text().count("\n") == 5
+    if importlib.util.find_spec("pyarrow") is not None:
+        assert (pool_batch / "results.parquet").is_file()
+    html = (pool_batch / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 4
+
+
+def test_resume_skips_complete_runs(pool_batch):
+    before = {p: p.stat().st_mtime_ns for p in pool_batch.glob("runs/*/summary.json")}
+    summary = run_batch(expand(TINY), pool_batch, workers=2)
+    assert summary.skipped == 4 and summary.complete == 4 and summary.ok
+    assert {p: p.stat().st_mtime_ns for p in pool_batch.glob("runs/*/summary.json")} == before
+
+
+def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
+    """Runs on a Dask LocalCluster (2 worker processes, loopback), via --scheduler: a sweep that
+    shares two runs with the pool's gives them the same keys and byte-identical profiles,
+    whatever the worker or the order."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        out = tmp_path / "d"
+        rc = main(["batch", str(_small(tmp_path)), "--out", str(out), "--scheduler",
+                   cluster.scheduler_address, "--no-progress", "--no-report"])
+    assert rc == 0
+    rows = _rows(out)
+    assert len(rows) == 2 and all(r["status"] == "complete" for r in rows)
+    for r in rows:
+        for f in (pool_batch / "runs" / r["key"] / "profiles").iterdir():
+            assert (out / "runs" / r["key"] / "profiles" / f.name).read_bytes() == f.read_bytes()
+
+
+def test_failed_run_recorded_and_batch_goes_on(tmp_path):
+    """A run the runner refuses (control rates needing a 20 kHz clock) fails; the other runs."""
+    sweep = _small(tmp_path, '\n[[zip]]\n"vehicles.uav1.physics_hz" = [120, 1001]\n'
+                             '"vehicles.uav1.control_hz" = [40, 1001]\n')
+    sweep.write_text(sweep.read_text().replace("replicates = 2", "replicates = 1"))
+    out = tmp_path / "b"
+    assert main(["batch", str(sweep), "--out", str(out), "--workers", "2", "--no-report",
+                 "--no-progress"]) == 1
+    rows = {r["params"]["vehicles.uav1.control_hz"]: r for r in _rows(out)}
+    assert rows[40]["status"] == "complete"
+    assert rows[1001]["status"] == "failed" and "lock-step clock" in rows[1001]["error"]
+    # resume runs the failed one again (and it fails again), the complete one is skipped
+    s = run_batch(expand(sweep), out, workers=1)
+    assert s.skipped == 1 and s.failed == 1
+    assert _rows(out)[1]["attempts"] == 2
+
+
+def test_killed_worker_is_rerun(tmp_path):
+    """kill -9 of a pool worker while it runs: its run goes back to the queue and completes."""
+    psutil = pytest.importorskip("psutil")
+    sweep = _small(tmp_path)
+    out = tmp_path / "b"
+    killed = []
+
+    def killer():
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not killed:
+            kids = [c for c in psutil.Process().children(recursive=True)
+                    if "spawn_main" in " ".join(c.cmdline())]
+            if kids and all(time.time() - c.create_time() > 4.0 for c in kids):
+                os.kill(kids[0].pid, signal.SIGKILL)
+                killed.append(kids[0].pid)
+            time.sleep(0.5)
+
+    t = threading.Thread(target=killer, daemon=True)
+    t.start()
+    summary = run_batch(expand(sweep), out, workers=2)
+    t.join(timeout=1)
+    assert killed, "no worker was killed"
+    assert summary.ok and summary.complete == 2
+    assert max(r["attempts"] for r in _rows(out)) == 2  # the lost run(s) ran again
+
+
+def test_kill_9_of_the_batch_then_resume(tmp_path):
+    """kill -9 of the whole batch (process group) after its first run: nothing done is lost,
+    nothing unfinished is complete, and the resume runs only what is left."""
+    sweep = _small(tmp_path)
+    out = tmp_path / "b"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-m", "sim.cli", "batch", str(sweep), "--out",
+                             str(out), "--workers", "1", "--no-progress", "--no-report"],
+                            env=env, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            if (out / "results.sqlite").exists():
+                with ResultStore(out / "results.sqlite") as st:
+                    if st.counts()["complete"] >= 1:
+                        break
+            assert proc.poll() is None, "the batch ended before it could be killed"
+            time.sleep(0.3)
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    rows = _rows(out)
+    done = [r for r in rows if r["status"] == "complete"]
+    assert len(done) == 1
+    assert [r["status"] for r in rows if r["status"] != "complete"] in (["running"], ["pending"])
+    kept = {r["key"]: (out / r["run_dir"] / "summary.json").stat().st_mtime_ns for r in done}
+    summary = run_batch(expand(sweep), out, workers=1)
+    assert summary.skipped == 1 and summary.complete == 2 and summary.ok
+    for key, mtime in kept.items():
+        assert (out / "runs" / key / "summary.json").stat().st_mtime_ns == mtime
+    assert not list((out / "runs").glob(".partial-*"))
