@@ -18,16 +18,16 @@ import pytest
 
 from sim.cli import main
 from sim.errors import ScenarioError
+from sim.mission import pinhole_of
+from sim.plan import build_camera, check_scenario
 from sim.scenario import (
     Scenario,
     ScenarioValidationError,
-    check_orbits,
     load_scenario,
     scenario_json_schema,
     validate_scenario,
 )
-from sim.scenario_orbits import planner_orbit_checker
-from sim.scenario_vehicles import OrbitMission, Uav, Ugv
+from sim.scenario.vehicles import OrbitMission, Uav, Ugv
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
@@ -70,7 +70,8 @@ def test_the_shipped_set():
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_shipped_scenario_loads_round_trips_and_is_flyable(path):
-    scenario = load_scenario(path, orbit_checker=planner_orbit_checker)
+    scenario = load_scenario(path)
+    check_scenario(scenario)
     assert scenario.name == path.stem
     assert scenario.source == path
     data = scenario.to_dict()
@@ -93,7 +94,7 @@ def test_paper_field_is_the_papers_trial():
     s = load_scenario(ROOT / "scenarios" / "paper_field.toml")
     kinds = [o.kind for o in s.world.objects]
     squares = [o for o in s.world.objects if o.kind == "square"]
-    assert len(squares) >= 4 and all(o.surveyed and o.dims == {"side": 1.0} for o in squares)
+    assert len(squares) >= 4 and all(o.dims == {"side": 1.0} for o in squares)
     (cyl,) = [o for o in s.world.objects if o.kind == "cylinder"]
     assert cyl.dims == {"diameter": 1.5, "height": 2.5}
     assert "vehicle" in kinds
@@ -119,7 +120,8 @@ def test_paper_field_is_the_papers_trial():
     slant = math.hypot(m.radius, m.altitude)
     for oid in ("cylinder_1", "vehicle_1"):
         x, y, _ = s.object_positions()[oid]
-        assert math.atan2(math.hypot(x - cx, y - cy), slant) < 0.5 * uav.camera.vfov_rad
+        assert math.atan2(math.hypot(x - cx, y - cy), slant) < 0.5 * pinhole_of(
+            build_camera(uav.camera, s)).vfov
 
 
 def test_quick_is_short():
@@ -147,7 +149,8 @@ def test_five_line_file_gets_sensible_defaults(tmp_path):
 
 
 def test_the_default_orbit_is_matched_to_the_default_camera(tmp_path):
-    s = load_scenario(write(tmp_path, MINIMAL), orbit_checker=planner_orbit_checker)
+    s = load_scenario(write(tmp_path, MINIMAL))
+    check_scenario(s)
     m = s.vehicles[0].mission
     # coordinated turn + line of sight to the centre: atan(h / R) = bank + depression
     bank = math.atan(m.speed**2 / (9.80665 * m.radius))
@@ -234,7 +237,8 @@ def test_degrees_become_radians_in_enu():
     assert np.allclose(s.environment.sun.direction_enu, ref, atol=1e-12)
     assert uav.mount.depression_rad == pytest.approx(math.radians(uav.mount.depression_deg))
     cam = uav.camera
-    assert cam.hfov_rad == pytest.approx(2 * math.atan(1024 * 4.65e-3 / 2 / cam.focal_length_mm))
+    assert pinhole_of(build_camera(cam, s)).hfov == pytest.approx(
+        2 * math.atan(1024 * 4.65e-3 / 2 / cam.focal_length_mm))
 
 
 def test_epoch_offsets_are_converted_to_utc(tmp_path):
@@ -590,7 +594,7 @@ BAD = {
         + '[[network.links]]\nbetween = ["uav1", "b"]\n[[network.links]]\nbetween = ["b", "c"]\n'
         + '[[network.links]]\nbetween = ["c", "uav1"]\n',
         "network.links[2].between = ['c', 'uav1']: expected channel links forming a tree; this one "
-        "closes the cycle c - b - uav1 - c",
+        "closes the cycle uav1 - b - c - uav1",
     ),
     "link_loss_range": (
         UAV + UAV.replace("uav1", "b") + '[[network.links]]\nbetween = ["uav1", "b"]\nloss = 1.5\n',
@@ -696,28 +700,35 @@ def test_infeasible_orbits_are_refused_with_the_planners_reason():
         ScenarioValidationError,
         match=r"vehicles\[0\]\.mission = 'orbit': infeasible orbit: .*stall",
     ):
-        check_orbits(_with_mission(s, speed=24.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, speed=24.0))
     with pytest.raises(ScenarioValidationError, match=r"bank 6\d deg exceeds max 45 deg"):
-        check_orbits(_with_mission(s, radius=60.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, radius=60.0))
     with pytest.raises(
         ScenarioValidationError, match=r"matched altitude for radius 130 m at 30 m/s is 131 m"
     ):
-        check_orbits(_with_mission(s, altitude=60.0), planner_orbit_checker)
+        check_scenario(_with_mission(s, altitude=60.0))
 
 
-def test_orbit_checker_is_called_per_uav_and_may_raise(tmp_path):
+def test_every_infeasible_uav_is_named_at_its_key_path(tmp_path):
     path = write(
         tmp_path, UAV + '[[vehicles]]\ntype = "ugv"\nid = "g"\n' + UAV.replace("uav1", "u2")
     )
-    seen = []
-
-    def checker(scenario, uav):
-        seen.append(uav.id)
-        if uav.id == "u2":
-            raise ValueError("too windy")
-        return None
-
+    s = load_scenario(path)
+    vehicles = [v.model_dump(mode="json") for v in s.vehicles]
+    for i in (0, 2):
+        vehicles[i]["mission"]["speed"] = 24.0
     with pytest.raises(ScenarioValidationError) as info:
-        load_scenario(path, orbit_checker=checker)
-    assert seen == ["uav1", "u2"]
-    assert str(info.value) == f"{path}: vehicles[2].mission = 'orbit': infeasible orbit: too windy"
+        check_scenario(s.replaced(vehicles=vehicles))
+    paths = [p.path for p in info.value.problems]
+    assert paths == ["vehicles[0].mission", "vehicles[2].mission"]
+    assert all("stall" in p.expected for p in info.value.problems)
+
+
+def test_cross_field_checks_run_after_validation_and_list_every_level(tmp_path):
+    """A problem in the world no longer hides one at the top level: every table is checked."""
+    path = write(tmp_path, CYL + CYL + UAV + '[vehicles.mission]\ntarget = "cyl2"\n')
+    with pytest.raises(ScenarioValidationError) as info:
+        load_scenario(path)
+    paths = [p.path for p in info.value.problems]
+    assert paths == ["world.objects[1].id", "vehicles[0].mission.target"]
+    assert "did you mean 'cyl1'" in str(info.value)

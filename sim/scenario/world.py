@@ -10,10 +10,10 @@ from __future__ import annotations
 import math
 from typing import Literal, get_args
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from sim.scenario_base import (
-    Bool,
+from sensors.segment import default_rules
+from sim.scenario.base import (
     Float,
     Id,
     Issue,
@@ -22,18 +22,17 @@ from sim.scenario_base import (
     Point3,
     PosFloat,
     SpecModel,
-    Str,
     Vec2,
-    raise_issues,
 )
 
-ObjectKind = Literal[
+ObjectKindName = Literal[
     "square", "cylinder", "vehicle", "tree", "shed", "tank", "fence", "road", "dam"
 ]
 #: Every object kind, in documentation order.
-OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKind)
-#: Kinds profiled by default when ``fusion.objects`` is not given.
-PROFILED_KINDS: tuple[str, ...] = ("square", "cylinder", "vehicle")
+OBJECT_KINDS: tuple[str, ...] = get_args(ObjectKindName)
+#: Kinds profiled by default when ``fusion.objects`` is not given: the kinds the camera's
+#: segmentation detects (``sensors.segment.default_rules``).
+PROFILED_KINDS: tuple[str, ...] = tuple(r.kind for r in default_rules())
 #: Default dimensions (m) of each kind; ``size`` may override only the keys listed for its kind.
 DEFAULT_SIZES: dict[str, dict[str, float]] = {
     "square": {"side": 1.0},
@@ -45,18 +44,6 @@ DEFAULT_SIZES: dict[str, dict[str, float]] = {
     "fence": {"length": 100.0, "height": 1.2},
     "road": {"length": 200.0, "width": 6.0},
     "dam": {"length": 40.0, "width": 25.0},
-}
-#: Default texture name of each kind (resolved against ``assets/`` by the world builder).
-DEFAULT_TEXTURES: dict[str, str] = {
-    "square": "white_plastic",
-    "cylinder": "cylinder_pattern",
-    "vehicle": "vehicle_paint",
-    "tree": "foliage",
-    "shed": "corrugated_iron",
-    "tank": "galvanised_steel",
-    "fence": "fence_wire",
-    "road": "gravel",
-    "dam": "water",
 }
 #: Prefix of the ids the clutter generator gives its objects; refused for declared objects.
 CLUTTER_ID_PREFIX = "clutter_"
@@ -81,10 +68,10 @@ class Size(SpecModel):
         return {k: v for k, v in self.model_dump().items() if v is not None}
 
 
-class WorldObject(SpecModel):
+class ObjectSpec(SpecModel):
     """One declared object of the field."""
 
-    kind: ObjectKind
+    kind: ObjectKindName
     """Object kind."""
     id: Id
     """Unique identifier (shared namespace with vehicle ids)."""
@@ -97,13 +84,9 @@ class WorldObject(SpecModel):
     """Rotation of the object's x axis, counter-clockwise from east (deg)."""
     size: Size = Field(default_factory=Size)
     """Dimension overrides; defaults per kind in ``DEFAULT_SIZES``."""
-    texture: Str | None = None
-    """Texture name; None means the kind's default (``DEFAULT_TEXTURES``)."""
-    surveyed: Bool = False
-    """True for a surveyed marker (DGPS position known, e.g. the white squares)."""
 
-    @model_validator(mode="after")
-    def _check(self) -> WorldObject:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         allowed = DEFAULT_SIZES[self.kind]
         for key, value in self.size.given().items():
@@ -127,8 +110,7 @@ class WorldObject(SpecModel):
             issues.append(
                 Issue(("relative_to",), self.relative_to, "another object's id, not its own")
             )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def yaw_rad(self) -> float:
@@ -139,11 +121,6 @@ class WorldObject(SpecModel):
     def dims(self) -> dict[str, float]:
         """Every dimension of the object (m): the kind's defaults with the overrides applied."""
         return {**DEFAULT_SIZES[self.kind], **self.size.given()}
-
-    @property
-    def texture_name(self) -> str:
-        """The texture, or the kind's default."""
-        return self.texture or DEFAULT_TEXTURES[self.kind]
 
     @property
     def footprint_radius(self) -> float:
@@ -178,7 +155,7 @@ class ClutterCounts(SpecModel):
 class Clutter(SpecModel):
     """Random clutter: counts per kind, placed uniformly in an area with a minimum spacing.
 
-    The generator (``sim.build.build_field``) draws from
+    The generator (``sim.world.build_field``) draws from
     ``numpy.random.default_rng([scenario.seed, seed_offset])`` and names its objects
     ``clutter_<kind>_<n>``.
     """
@@ -198,15 +175,14 @@ class Clutter(SpecModel):
     seed_offset: NonNegInt = 1
     """Added to the scenario seed (as a second seed word) for the clutter generator."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Clutter:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         for key in ("x_range", "y_range"):
             rng = getattr(self, key)
             if rng is not None and not rng[0] < rng[1]:
                 issues.append(Issue((key,), list(rng), "[min, max] with min < max"))
-        raise_issues(issues)
-        return self
+        return issues
 
 
 class World(SpecModel):
@@ -214,9 +190,7 @@ class World(SpecModel):
 
     size: tuple[PosFloat, PosFloat] = (1000.0, 1000.0)
     """East and north extent (m) of the field, centred on the origin."""
-    ground_texture: Str = "pasture"
-    """Texture of the ground plane."""
-    objects: tuple[WorldObject, ...] = ()
+    objects: tuple[ObjectSpec, ...] = ()
     """Declared objects."""
     clutter: Clutter = Field(default_factory=Clutter)
     """Clutter generator (default: no clutter)."""
@@ -226,7 +200,7 @@ class World(SpecModel):
         """Half the east and north extents (m)."""
         return 0.5 * self.size[0], 0.5 * self.size[1]
 
-    def object(self, object_id: str) -> WorldObject:
+    def object(self, object_id: str) -> ObjectSpec:
         """The declared object with this id.
 
         Raises
@@ -274,8 +248,8 @@ class World(SpecModel):
             resolve(obj.id, ())
         return {o.id: out[o.id] for o in self.objects if o.id in out}
 
-    @model_validator(mode="after")
-    def _check(self) -> World:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues: list[Issue] = []
         seen: dict[str, int] = {}
         for i, obj in enumerate(self.objects):
@@ -337,5 +311,4 @@ class World(SpecModel):
                         f"a range inside the world, within [{-half:g}, {half:g}] m",
                     )
                 )
-        raise_issues(issues)
-        return self
+        return issues
