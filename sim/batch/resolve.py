@@ -127,14 +127,15 @@ def apply_overrides(scenario, overrides: Mapping[str, Any], *, source: str = "<s
 
 
 def check_flyable(scenario, *, source: str) -> None:
-    """Refuse a scenario whose UAV orbits the orbit planner cannot fly (before anything runs)."""
-    from sim.scenario import check_orbits
-    from sim.scenario_orbits import planner_orbit_checker
+    """Refuse a scenario the run could not be resolved from (:func:`sim.plan.check_scenario`:
+    missions the orbit planner cannot fly, a lock-step clock too fast ...), before anything runs.
+    """
+    from sim.plan import check_scenario
 
     try:
-        check_orbits(scenario, planner_orbit_checker, source=source)
+        check_scenario(scenario)
     except ScenarioError as exc:
-        raise SweepError(str(exc)) from None
+        raise SweepError(f"{source}: {exc}") from None
 
 
 def _strip_none(v: Any) -> Any:

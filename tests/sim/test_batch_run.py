@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import shutil
 import signal
 import sqlite3
 import subprocess
@@ -95,20 +96,29 @@ def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
 
 
 def test_failed_run_recorded_and_batch_goes_on(tmp_path):
-    """A run the runner refuses (control rates needing a 20 kHz clock) fails; the other runs."""
-    sweep = _small(tmp_path, '\n[[zip]]\n"vehicles.uav1.physics_hz" = [120, 1001]\n'
-                             '"vehicles.uav1.control_hz" = [40, 1001]\n')
+    """A run whose camera calibration file is gone when it runs (valid when the sweep was
+    expanded, as on a worker without the file) fails with its error; the other run completes;
+    the resume reruns only the failed one."""
+    cal = ROOT / "assets" / "calibration" / "xcd_x710cr_12mm.yaml"
+    a, b = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    shutil.copyfile(cal, a)
+    shutil.copyfile(cal, b)
+    sweep = _small(tmp_path, f'\n[[zip]]\n"vehicles.uav1.camera.calibration" = ["{a.as_posix()}", '
+                             f'"{b.as_posix()}"]\n')
     sweep.write_text(sweep.read_text().replace("replicates = 2", "replicates = 1"))
+    plan = expand(sweep)
+    b.unlink()
     out = tmp_path / "b"
-    assert main(["batch", str(sweep), "--out", str(out), "--workers", "2", "--no-report",
-                 "--no-progress"]) == 1
-    rows = {r["params"]["vehicles.uav1.control_hz"]: r for r in _rows(out)}
-    assert rows[40]["status"] == "complete"
-    assert rows[1001]["status"] == "failed" and "lock-step clock" in rows[1001]["error"]
-    # resume runs the failed one again (and it fails again), the complete one is skipped
+    s = run_batch(plan, out, workers=2)
+    assert s.complete == 1 and s.failed == 1 and not s.ok
+    rows = {Path(r["params"]["vehicles.uav1.camera.calibration"]).name: r for r in _rows(out)}
+    assert rows["a.yaml"]["status"] == "complete"
+    assert rows["b.yaml"]["status"] == "failed" and "b.yaml" in rows["b.yaml"]["error"]
+    shutil.copyfile(cal, b)
     s = run_batch(expand(sweep), out, workers=1)
-    assert s.skipped == 1 and s.failed == 1
-    assert _rows(out)[1]["attempts"] == 2
+    assert s.skipped == 1 and s.ok
+    rows = {Path(r["params"]["vehicles.uav1.camera.calibration"]).name: r for r in _rows(out)}
+    assert rows["b.yaml"]["attempts"] == 2 and rows["a.yaml"]["attempts"] == 1
 
 
 def test_killed_worker_is_rerun(tmp_path):

@@ -183,8 +183,8 @@ def test_plugin_workflow(pytester):
     r.assert_outcomes(failed=1)
     r.stdout.fnmatch_lines(["*profile differs from its reference*", "*az deg*el deg*"])
     pytester.runpytest(*args, "--profile-update").assert_outcomes(passed=1)
-    pytester.runpytest(*args).assert_outcomes(passed=1)
-    # a looser tolerance from the command line lets the old reference pass the bias
+    # the reference is now the biased profile: the original fails against it, unless a looser
+    # tolerance is given on the command line
     pytester.makepyfile(test_user=PLUGIN_TEST.replace("SCALE", "1.0"))
     pytester.runpytest(*args).assert_outcomes(failed=1)
     pytester.runpytest(*args, "--profile-sigma", "100").assert_outcomes(passed=1)
