@@ -63,8 +63,8 @@ def plot_metric(runs: list[dict], objects: dict[str, dict[str, dict]], param: st
     numeric = all(_number(x) is not None for x in xs_all)
     xs_sorted = sorted(xs_all, key=lambda x: _number(x)) if numeric else xs_all
     pos = {_key(x): (_number(x) if numeric else i) for i, x in enumerate(xs_sorted)}
-    fig, axes = plt.subplots(1, max(1, len(names)), figsize=(4.2 * max(1, len(names)), 3.4),
-                             squeeze=False)
+    fig, axes = plt.subplots(1, max(1, len(names)),
+                             figsize=(max(5.5, 4.2 * len(names)), 3.8), squeeze=False)
     drawn = False
     for ax, name in zip(axes[0], names, strict=False):
         groups: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
@@ -87,6 +87,9 @@ def plot_metric(runs: list[dict], objects: dict[str, dict[str, dict]], param: st
         nums = [_number(x) for x in xs_sorted]
         if numeric and min(nums) > 0 and max(nums) >= 10 * min(nums):
             ax.set_xscale("log")
+        if numeric and len(nums) <= 12:  # ticks at the swept values only
+            ax.set_xticks(nums, [f"{v:g}" for v in nums])
+            ax.minorticks_off()
         if not numeric:
             ax.set_xticks(range(len(xs_sorted)), [_key(x) for x in xs_sorted], rotation=20)
         if any(groups) and others:
@@ -95,7 +98,7 @@ def plot_metric(runs: list[dict], objects: dict[str, dict[str, dict]], param: st
     if not drawn:
         plt.close(fig)
         return None
-    fig.suptitle(f"{_LABELS.get(metric, metric)} vs {param} (mean ± 1 sd over seeds)",
+    fig.suptitle(f"{_LABELS.get(metric, metric)} vs {param}\n(mean ± 1 sd over seeds)",
                  fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)

@@ -87,6 +87,8 @@ class RunOutcome:
     ----------
     status : str
         ``complete`` or ``failed``.
+    threads : int or None
+        The renderer / numba / OpenCV thread count the worker ran with.
     files : dict of str to bytes
         The run directory, by path relative to it.
     objects : dict
@@ -102,6 +104,7 @@ class RunOutcome:
     objects: dict[str, dict[str, Any]] = field(default_factory=dict)
     files: dict[str, bytes] = field(default_factory=dict)
     worker: str = ""
+    threads: int | None = None
 
 
 def upper_coverage(profile_path: Path, nodes_scored: int | None) -> float | None:
@@ -136,6 +139,7 @@ def execute(task: RunTask) -> RunOutcome:
     if task.threads is not None:
         configure_threads(task.threads)
     worker = f"{socket.gethostname()}:{os.getpid()}"
+    threads = int(os.environ["LP_NUM_THREADS"]) if "LP_NUM_THREADS" in os.environ else None
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f"angprof-{task.key}-") as scratch:
         path = Path(scratch) / f"{task.name}.toml"
@@ -147,14 +151,16 @@ def execute(task: RunTask) -> RunOutcome:
             tail = "".join(traceback.format_exception(exc)[-3:]).strip()
             files = _files(run_dir)
             return RunOutcome(key=task.key, status="failed", error=f"{exc!r}\n{tail}",
-                              wall_s=time.perf_counter() - t0, files=files, worker=worker)
+                              wall_s=time.perf_counter() - t0, files=files, worker=worker,
+                              threads=threads)
         wall = time.perf_counter() - t0
         ok = bool(summary.get("complete"))
         return RunOutcome(
             key=task.key, status="complete" if ok else "failed",
             error=None if ok else f"run incomplete: {summary.get('reason', 'no reason given')}",
             wall_s=wall, frames=summary.get("frames"), sim_s=summary.get("sim_s"),
-            objects=_metrics(run_dir, summary), files=_files(run_dir), worker=worker)
+            objects=_metrics(run_dir, summary), files=_files(run_dir), worker=worker,
+            threads=threads)
 
 
 def _files(run_dir: Path) -> dict[str, bytes]:

@@ -7,7 +7,8 @@ Tables (read them with :mod:`sqlite3` or ``pandas.read_sql``):
     ``params`` (JSON of the swept values), one column per swept key path (named by it; a list
     value as JSON text), ``replicate``, ``seed``, ``status`` (``pending``, ``running``,
     ``complete``, ``failed``), ``error``, ``attempts``, ``frames``, ``sim_s``, ``wall_s``,
-    ``worker``, ``started``, ``finished`` (Unix time), ``version``, ``run_dir``.
+    ``worker``, ``threads`` (its renderer / numba / OpenCV threads), ``started``, ``finished``
+    (Unix time), ``version``, ``run_dir``.
 ``objects``, one row per run and profiled object
     ``key``, ``object``, ``observations``, ``nodes_scored``, ``rmse_rel``, ``within_2sigma``,
     ``nees``, ``coverage`` (fraction of the upper-hemisphere nodes that are scored).
@@ -33,7 +34,8 @@ from sim.batch.runone import METRICS, RunOutcome
 
 #: Columns of ``runs`` besides the swept parameters.
 RUN_COLUMNS = ("key", "idx", "params", "replicate", "seed", "status", "error", "attempts",
-               "frames", "sim_s", "wall_s", "worker", "started", "finished", "version", "run_dir")
+               "frames", "sim_s", "wall_s", "worker", "threads", "started", "finished", "version",
+               "run_dir")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
@@ -41,7 +43,7 @@ CREATE TABLE IF NOT EXISTS runs (
     key TEXT PRIMARY KEY, idx INTEGER, params TEXT NOT NULL, replicate INTEGER, seed INTEGER,
     status TEXT NOT NULL CHECK (status IN ('pending', 'running', 'complete', 'failed')),
     error TEXT, attempts INTEGER NOT NULL DEFAULT 0, frames INTEGER, sim_s REAL, wall_s REAL,
-    worker TEXT, started REAL, finished REAL, version TEXT, run_dir TEXT);
+    worker TEXT, threads INTEGER, started REAL, finished REAL, version TEXT, run_dir TEXT);
 CREATE TABLE IF NOT EXISTS objects (
     key TEXT NOT NULL REFERENCES runs(key), object TEXT NOT NULL, observations INTEGER,
     nodes_scored INTEGER, rmse_rel REAL, within_2sigma REAL, nees REAL, coverage REAL,
@@ -74,6 +76,11 @@ class ResultStore:
         except sqlite3.DatabaseError as exc:
             raise BatchError(f"{self.path}: not a usable results database: {exc}") from None
         self.db.row_factory = sqlite3.Row
+        have = {r["name"] for r in self.db.execute("PRAGMA table_info(runs)")}
+        with self.db:  # a database of an older version gets the columns added since
+            for col in RUN_COLUMNS:
+                if col not in have:
+                    self.db.execute(f"ALTER TABLE runs ADD COLUMN {_q(col)}")
 
     def close(self) -> None:
         """Close the database."""
@@ -140,9 +147,9 @@ class ResultStore:
         with self.db:
             self.db.execute(
                 "UPDATE runs SET status = ?, error = ?, frames = ?, sim_s = ?, wall_s = ?, "
-                "worker = ?, finished = ?, run_dir = ? WHERE key = ?",
+                "worker = ?, threads = ?, finished = ?, run_dir = ? WHERE key = ?",
                 (outcome.status, outcome.error, outcome.frames, outcome.sim_s, outcome.wall_s,
-                 outcome.worker, time.time(), run_dir, outcome.key))
+                 outcome.worker, outcome.threads, time.time(), run_dir, outcome.key))
             self.db.execute("DELETE FROM objects WHERE key = ?", (outcome.key,))
             self.db.executemany(
                 f"INSERT INTO objects (key, object, {', '.join(METRICS)}) VALUES "

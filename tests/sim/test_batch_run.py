@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from sim.batch.execution import run_batch
+from sim.batch.runone import thread_share
 from sim.batch.store import ResultStore
 from sim.batch.sweep import expand
 from sim.cli import main
@@ -55,6 +56,7 @@ def test_pool_batch_results(pool_batch):
     assert {r["key"] for r in rows} == {r.key for r in plan.runs}
     assert all(r["status"] == "complete" and r["attempts"] == 1 for r in rows)
     assert len({r["worker"] for r in rows}) == 2  # both workers ran
+    assert all(r["threads"] == thread_share(2) for r in rows)  # each its share of the cores
     for r in rows:
         d = pool_batch / r["run_dir"]
         assert (d / "summary.json").is_file() and (d / "profiles" / "cylinder_1_fused.h5").is_file()
@@ -90,6 +92,7 @@ def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
     assert rc == 0
     rows = _rows(out)
     assert len(rows) == 2 and all(r["status"] == "complete" for r in rows)
+    assert all(r["threads"] == thread_share(2) for r in rows)  # shared per host by the batch
     for r in rows:
         for f in (pool_batch / "runs" / r["key"] / "profiles").iterdir():
             assert (out / "runs" / r["key"] / "profiles" / f.name).read_bytes() == f.read_bytes()
@@ -174,8 +177,10 @@ def test_kill_9_of_the_batch_then_resume(tmp_path):
     assert len(done) == 1
     assert [r["status"] for r in rows if r["status"] != "complete"] in (["running"], ["pending"])
     kept = {r["key"]: (out / r["run_dir"] / "summary.json").stat().st_mtime_ns for r in done}
-    summary = run_batch(expand(sweep), out, workers=1)
+    summary = run_batch(expand(sweep), out, workers=1, threads=3)
     assert summary.skipped == 1 and summary.complete == 2 and summary.ok
+    assert [r["threads"] for r in _rows(out)] == [thread_share(1), 3] or \
+        [r["threads"] for r in _rows(out)] == [3, thread_share(1)]
     for key, mtime in kept.items():
         assert (out / "runs" / key / "summary.json").stat().st_mtime_ns == mtime
     assert not list((out / "runs").glob(".partial-*"))
