@@ -138,7 +138,14 @@ def _run_pool(todo: list[RunTask], workers: int, threads: int, finish: Callable,
                         progress.update(0)
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for fut in done:
-                        outcome = fut.result()  # BrokenProcessPool when a worker died
+                        task = running[fut]
+                        try:
+                            outcome = fut.result()
+                        except BrokenProcessPool:  # a worker died: handled below
+                            raise
+                        except Exception as exc:  # e.g. an outcome that cannot be sent back
+                            outcome = _lost(task.key, f"the worker could not return the run: "
+                                            f"{exc!r}")
                         del running[fut]
                         finish(outcome)
             except BrokenProcessPool:
