@@ -6,8 +6,8 @@ Figures (every one from commands run here, one after the other, on the same mach
 
 * ``speedup_2_workers``: wall time of ``angprof batch --workers 1`` over ``--workers 2`` on
   ``--runs`` runs of ``scenarios/quick.toml`` (target >= 1.7 on 2 cores);
-* ``batch_vs_loop``: a sequential loop of ``angprof run`` over the same resolved scenarios, with
-  default threading, over ``angprof batch --workers 2`` (target >= 1.15);
+* ``batch_vs_loop``: a sequential shell loop (bash ``for``) of ``angprof run`` over the same
+  resolved scenarios, with default threading, over ``angprof batch --workers 2`` (>= 1.15);
 * ``dask_overhead``: ``angprof batch --scheduler`` on a Dask ``LocalCluster`` of 2 worker
   processes (started beforehand) over the pool's time, minus 1 (target <= 0.10);
 * ``resume_skip_s``: ``angprof batch`` again on the finished folder (it only checks and skips).
@@ -73,14 +73,11 @@ def main() -> None:
         tr, _ = _timed([*batch, "--workers", "2", "--out", str(tmp / "w2")], env)
         loop_dir = tmp / "loop"
         loop_dir.mkdir()
-        t_loop = c_loop = 0.0
         for r in plan.runs:
-            path = loop_dir / f"{r.key}.toml"
-            path.write_text(scenario_toml(r.scenario))
-            w, c = _timed([*cli, "run", str(path), "--out", str(loop_dir / r.key),
-                           "--no-frames", "--no-progress"], env)
-            t_loop += w
-            c_loop += c
+            (loop_dir / f"{r.key}.toml").write_text(scenario_toml(r.scenario))
+        loop = ('for f in "$0"/*.toml; do "$1" -m sim.cli run "$f" --out "${f%.toml}" '
+                '--no-frames --no-progress > /dev/null || exit 1; done')
+        t_loop, c_loop = _timed(["bash", "-c", loop, str(loop_dir), py], env)
         fig.update(workers_1_s=round(t1, 2), workers_1_cpu_s=round(c1, 2),
                    workers_2_s=round(t2, 2), workers_2_cpu_s=round(c2, 2),
                    loop_s=round(t_loop, 2), loop_cpu_s=round(c_loop, 2),

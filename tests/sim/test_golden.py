@@ -198,3 +198,35 @@ def test_plugin_refuses_other_things(pytester):
     r = pytester.runpytest("-p", "sim.regression.pytest_plugin", "-q")
     r.assert_outcomes(failed=1)
     r.stdout.fnmatch_lines(["*expected an AngularProfile*"])
+
+
+RUN_TEST = """
+import numpy as np
+from pathlib import Path
+from fusion import AngularProfile, ring
+from fusion.io import save_profile
+
+def test_run(profile_regression, tmp_path):
+    for name, scale in (("cyl_fused", 1.0), ("sq_fused", SCALE)):
+        p = AngularProfile(ring(8), n=1, rc=0.5)
+        p.observe_nodes(np.arange(8), z=scale * np.linspace(1.0, 2.0, 8), R=0.01)
+        save_profile(tmp_path / "run" / "profiles" / f"{name}.npz", p)  # no h5py in-process
+    profile_regression.check_run(tmp_path / "run")
+"""
+
+
+@pytest.mark.slow
+def test_plugin_check_run(pytester):
+    """check_run: one reference per profile of a run directory; a changed one is named."""
+    args = ["-p", "sim.regression.pytest_plugin", "-q"]
+    pytester.makepyfile(test_user=RUN_TEST.replace("SCALE", "1.0"))
+    r = pytester.runpytest(*args)
+    r.assert_outcomes(failed=1)
+    refs = sorted(p.name for p in (pytester.path / "test_user").iterdir())
+    assert refs == ["test_run-cyl_fused.npz", "test_run-sq_fused.npz"]
+    pytester.runpytest(*args).assert_outcomes(passed=1)
+    pytester.makepyfile(test_user=RUN_TEST.replace("SCALE", "1.05"))
+    r = pytester.runpytest(*args)
+    r.assert_outcomes(failed=1)
+    r.stdout.fnmatch_lines(["*sq_fused: profile differs from its reference*"])
+    assert "cyl_fused: profile differs" not in r.stdout.str()
