@@ -38,9 +38,6 @@ from sim.batch.keys import canonical_json, package_version, run_key
 from sim.batch.resolve import apply_overrides, check_flyable, did_you_mean, load_base, split_path
 from sim.errors import ScenarioError
 
-#: Format version of sweep files.
-FORMAT_VERSION = 1
-
 
 class Sweep(BaseModel):
     """The validated contents of a sweep file."""

@@ -108,7 +108,9 @@ def test_failed_run_recorded_and_batch_goes_on(tmp_path):
     shutil.copyfile(cal, b)
     sweep = _small(tmp_path, f'\n[[zip]]\n"vehicles.uav1.camera.calibration" = ["{a.as_posix()}", '
                              f'"{b.as_posix()}"]\n')
-    sweep.write_text(sweep.read_text().replace("replicates = 2", "replicates = 1"))
+    text = sweep.read_text().replace("replicates = 2", "replicates = 1")
+    frames = 'save_frames = true\n[set]\n"outputs.frames_every" = 10\n'
+    sweep.write_text(text.replace("[set]\n", frames))
     plan = expand(sweep)
     b.unlink()
     out = tmp_path / "b"
@@ -116,6 +118,7 @@ def test_failed_run_recorded_and_batch_goes_on(tmp_path):
     assert s.complete == 1 and s.failed == 1 and not s.ok
     rows = {Path(r["params"]["vehicles.uav1.camera.calibration"]).name: r for r in _rows(out)}
     assert rows["a.yaml"]["status"] == "complete"
+    assert list((out / rows["a.yaml"]["run_dir"] / "frames").glob("*.png"))  # save_frames
     assert rows["b.yaml"]["status"] == "failed" and "b.yaml" in rows["b.yaml"]["error"]
     shutil.copyfile(cal, b)
     s = run_batch(expand(sweep), out, workers=1)
