@@ -1,0 +1,77 @@
+"""Candidate orbits: feasibility, cost, and predicted views against the planner's geometry."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vehicles.aircraft import AircraftLimits
+from vehicles.candidates import predict_lap, transit_time, uav_candidates, ugv_candidates
+from vehicles.errors import VehicleValueError
+from vehicles.mounts import CameraMount, Pinhole
+
+MOUNT = CameraMount.lateral("right", math.radians(10.0), (0.3, 0.0, 0.0))
+CAM = Pinhole.from_fov(math.radians(22.4))
+TARGETS = {"a": (0.0, 0.0), "b": (40.0, 10.0)}
+
+
+def test_uav_candidates_cover_targets_radii_and_reject_the_wrong_sense():
+    cands, rejected = uav_candidates(TARGETS, (-400.0, 0.0, 131.0), 30.0, MOUNT, CAM,
+                                     radii=[60.0, 130.0, 250.0, 500.0], wind=(2.0, 1.0))
+    # 60 m needs a bank above the 45 deg limit at 30 m/s: infeasible, as is every ccw orbit
+    assert {(c.target, round(c.radius)) for c in cands} == {
+        (t, r) for t in TARGETS for r in (130, 250, 500)}
+    assert all(c.direction == "cw" for c in cands)
+    assert sum("ccw" in r for r in rejected) == 2
+    assert sum("R60" in r and "bank" in r for r in rejected) == 2
+    # larger radius: lower bank, lower elevation (elevation ~ bank + depression)
+    els = [c.elevation for c in cands if c.target == "a"]
+    assert els == sorted(els, reverse=True)
+    for c in cands:
+        b = math.atan(30.0**2 / (9.80665 * c.radius))
+        assert c.elevation == pytest.approx(b + MOUNT.depression, abs=1e-6)
+        assert c.lap_s > 2 * math.pi * c.radius / 33.0  # at most ~ airspeed + wind
+        assert c.cost_s == pytest.approx(c.lap_s + c.transit_s)
+    a130 = next(c for c in cands if c.target == "a" and round(c.radius) == 130)
+    assert a130.transit_s == pytest.approx(max(270.0 / 30.0, 0.0), abs=1.0)
+
+
+def test_transit_time_climb_or_distance():
+    assert transit_time((0, 100, 100), (0, 0), 100.0, 100.0, 20.0, 2.0) == 0.0
+    assert transit_time((300, 0, 100), (0, 0), 100.0, 100.0, 20.0, 2.0) == pytest.approx(10.0)
+    assert transit_time((100, 0, 100), (0, 0), 100.0, 160.0, 20.0, 2.0) == pytest.approx(30.0)
+    with pytest.raises(VehicleValueError, match="climb_rate"):
+        transit_time((0, 0, 0), (0, 0), 1.0, 1.0, 1.0, 0.0)
+
+
+def test_predicted_views_follow_the_planner_in_view_fraction():
+    cands, _ = uav_candidates({"a": (0.0, 0.0)}, (0.0, 0.0, 100.0), 30.0, MOUNT, CAM,
+                              radii=[130.0], wind=(3.0, -1.0), limits=AircraftLimits())
+    c = cands[0]
+    lap = predict_lap(c, [[0.0, 0.0, 0.0], [500.0, 0.0, 0.0]], MOUNT, CAM, rate_hz=10.0,
+                      wind=(3.0, -1.0))
+    assert lap.t.size == math.ceil(c.lap_s * 10.0)
+    assert lap.visible[:, 0].mean() == pytest.approx(c.plan.fraction_in_view, abs=0.05)
+    assert not lap.visible[:, 1].any()  # far outside the field of view
+    # the camera flies the circle at the planned height (plus the lever arm)
+    rng = np.hypot(lap.camera_enu[:, 0], lap.camera_enu[:, 1])
+    np.testing.assert_allclose(rng, c.radius, atol=0.5)
+    np.testing.assert_allclose(lap.camera_enu[:, 2], c.height, atol=0.5)
+    el = np.arctan2(lap.camera_enu[:, 2], rng)
+    assert np.all(np.abs(el - c.elevation) < math.radians(0.5))
+    # sampled in the flown (clockwise) sense: the bearing increases
+    b = np.unwrap(np.arctan2(lap.camera_enu[:, 0], lap.camera_enu[:, 1]))
+    assert np.all(np.diff(b) > 0)
+
+
+def test_ugv_circle_views_at_camera_height():
+    mount = CameraMount.lateral("right", math.radians(2.0), (0.0, 0.0, -1.25))
+    cam = Pinhole.from_fov(math.radians(42.0))
+    cands, rejected = ugv_candidates({"a": (0.0, 0.0)}, (0.0, -15.0), 3.0, [2.0, 10.0, 20.0],
+                                     1.25, "cw", {"a": 1.25})
+    assert [c.radius for c in cands] == [10.0, 20.0] and len(rejected) == 1
+    assert cands[0].elevation == 0.0 and cands[0].transit_s == pytest.approx(5.0 / 3.0)
+    lap = predict_lap(cands[0], [[0.0, 0.0, 1.25]], mount, cam, rate_hz=5.0)
+    assert lap.visible.all()
+    np.testing.assert_allclose(lap.camera_enu[:, 2], 1.25)
+    assert lap.t.size == math.ceil(2 * math.pi * 10.0 / 3.0 * 5.0)

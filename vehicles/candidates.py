@@ -1,0 +1,390 @@
+"""Candidate orbits for information-driven planning, their cost and their predicted views.
+
+A UAV with a lateral camera can keep a ground point centred only on a *matched* orbit
+(:func:`vehicles.orbit.plan_orbit`): radius, height and bank are one family, so the radius
+sets the height and the viewing elevation.  The candidates of a decision are every orbit the
+planner deems feasible over
+
+* each profiled object as the centre,
+* a grid of radii (and so heights and elevation bands),
+* the orbit direction (a lateral camera sees its centre only turning towards its side:
+  the other sense is reported infeasible with the reason).
+
+A UGV's candidates are a circle around each object at each of a few radii.
+
+Cost.  One lap of the candidate, plus the transit to it from the current position:
+``max(distance / speed, |climb| / climb_rate)`` (climbing while flying there), ``distance``
+the ground distance to the nearest point of the new circle.
+
+Predicted views.  :func:`predict_lap` samples the lap at the camera's trigger rate, following
+the planner's wind model (ground speed, crab and bank vary around the circle), and projects
+every object's centre through the pinhole at each trigger: the samples inside the image are
+the predicted observations -- the same test as the planner's in-view fraction, for every
+object, not only the centre.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehicles.aircraft import AircraftLimits
+from vehicles.errors import InfeasibleOrbitError, VehicleValueError
+from vehicles.frames import body_to_enu_matrix
+from vehicles.mounts import CameraMount, Pinhole
+from vehicles.orbit import OrbitPlan, _lap, plan_orbit
+
+__all__ = [
+    "LapPrediction",
+    "OrbitCandidate",
+    "predict_lap",
+    "transit_time",
+    "uav_candidates",
+    "ugv_candidates",
+]
+
+#: Samples per lap of the fine lap model before resampling at the trigger rate.
+LAP_SAMPLES = 720
+
+
+@dataclass(frozen=True)
+class OrbitCandidate:
+    """One candidate orbit (SI units, angles rad).
+
+    Attributes
+    ----------
+    vehicle : {"uav", "ugv"}
+    target : str
+        Id of the object at the centre.
+    center : (float, float)
+        Ground centre (east, north), m.
+    radius : float
+        Ground radius (m).
+    height : float
+        Camera height above the local ground (UAV: planned height above the target).
+    direction : {"cw", "ccw"}
+    speed : float
+        Airspeed (UAV) or ground speed (UGV), m/s.
+    elevation : float
+        Planned viewing elevation of the centre.
+    lap_s : float
+        Duration of one lap (s).
+    transit_s : float
+        Time to reach the circle from the planning position (s).
+    plan : OrbitPlan or None
+        The planner's prediction (UAV).
+    """
+
+    vehicle: str
+    target: str
+    center: tuple[float, float]
+    radius: float
+    height: float
+    direction: str
+    speed: float
+    elevation: float
+    lap_s: float
+    transit_s: float
+    plan: OrbitPlan | None = None
+
+    @property
+    def cost_s(self) -> float:
+        """Flight time of one lap plus the transit (s)."""
+        return self.lap_s + self.transit_s
+
+    @property
+    def label(self) -> str:
+        """Short human-readable name."""
+        return (f"{self.target} R{self.radius:.0f} h{self.height:.0f} {self.direction} "
+                f"el{math.degrees(self.elevation):.0f}")
+
+    def to_dict(self) -> dict:
+        """Plain dict for files (angles in degrees)."""
+        return {
+            "vehicle": self.vehicle,
+            "target": self.target,
+            "center": [float(self.center[0]), float(self.center[1])],
+            "radius": float(self.radius),
+            "height": float(self.height),
+            "direction": self.direction,
+            "speed": float(self.speed),
+            "elevation_deg": math.degrees(self.elevation),
+            "lap_s": float(self.lap_s),
+            "transit_s": float(self.transit_s),
+            "cost_s": float(self.cost_s),
+        }
+
+
+@dataclass(frozen=True)
+class LapPrediction:
+    """Camera samples of one lap at the trigger rate.
+
+    Attributes
+    ----------
+    t : (m,) float
+        Time of each trigger from the start of the lap (s).
+    camera_enu : (m, 3) float
+        Camera centre (ENU, m).
+    visible : (m, k) bool
+        Whether each of the ``k`` given points is inside the image.
+    """
+
+    t: np.ndarray
+    camera_enu: np.ndarray
+    visible: np.ndarray
+
+
+def _check_position(position, name: str = "position") -> np.ndarray:
+    p = np.asarray(position, dtype=float).ravel()
+    if p.shape not in ((2,), (3,)) or not np.all(np.isfinite(p)):
+        raise VehicleValueError(
+            f"{name} must be a finite (2,) or (3,) ENU vector, got {position!r}"
+        )
+    return np.concatenate([p, [0.0]]) if p.size == 2 else p
+
+
+def transit_time(
+    position, center, radius: float, height: float, speed: float, climb_rate: float
+) -> float:
+    """Time (s) to reach a circle: ``max(ground distance / speed, |climb| / climb_rate)``.
+
+    Parameters
+    ----------
+    position : (3,) float
+        Current ENU position (m); the up component is compared with ``height``.
+    center : (2,) float
+    radius, height, speed, climb_rate : float
+    """
+    p = _check_position(position)
+    if not (speed > 0 and climb_rate > 0):
+        raise VehicleValueError(
+            f"speed and climb_rate must be > 0, got {speed!r} and {climb_rate!r}"
+        )
+    dist = abs(math.hypot(p[0] - center[0], p[1] - center[1]) - radius)
+    return max(dist / speed, abs(height - p[2]) / climb_rate)
+
+
+def _check_radii(radii: Sequence[float]) -> list[float]:
+    out = [float(r) for r in radii]
+    if not out:
+        raise VehicleValueError("radii: expected at least one radius, got none")
+    for i, r in enumerate(out):
+        if not (math.isfinite(r) and r > 0):
+            raise VehicleValueError(f"radii[{i}]: expected a radius > 0 m, got {r!r}")
+    return out
+
+
+def uav_candidates(
+    targets: Mapping[str, Sequence[float]],
+    position,
+    airspeed: float,
+    mount: CameraMount,
+    camera: Pinhole,
+    radii: Sequence[float],
+    limits: AircraftLimits | None = None,
+    wind=(0.0, 0.0),
+    directions: Sequence[str] = ("cw", "ccw"),
+    climb_rate: float = 3.0,
+    target_height: Mapping[str, float] | None = None,
+) -> tuple[list[OrbitCandidate], list[str]]:
+    """Every feasible matched orbit over the targets, radii and directions.
+
+    Parameters
+    ----------
+    targets : mapping id -> (east, north)
+        Possible orbit centres (the profiled objects).
+    position : (3,) float
+        Where the UAV is when it decides (ENU, m; up = height above the origin).
+    airspeed : float
+    mount, camera : CameraMount, Pinhole
+    radii : sequence of float
+        Ground radii to try (m); each gives the matched height and elevation.
+    limits : AircraftLimits, optional
+    wind : (2,) float
+        ENU wind (m/s).
+    directions : sequence of {"cw", "ccw"}
+        Orbit senses to try; the one the lateral camera cannot use is infeasible.
+    climb_rate : float
+        Sustained climb / descent rate for the transit (m/s).
+    target_height : mapping id -> float, optional
+        Ground height of each target above the origin (m); default 0.
+
+    Returns
+    -------
+    candidates : list of OrbitCandidate
+    rejected : list of str
+        One line per infeasible combination, with the planner's reason.
+    """
+    radii = _check_radii(radii)
+    pos = _check_position(position)
+    cands: list[OrbitCandidate] = []
+    rejected: list[str] = []
+    for d in directions:
+        if d not in ("cw", "ccw"):
+            raise VehicleValueError(f"directions: expected 'cw' or 'ccw', got {d!r}")
+    for tid, c in targets.items():
+        c2 = _check_position(c, f"targets[{tid!r}]")[:2]
+        zt = float((target_height or {}).get(tid, 0.0))
+        for d in directions:
+            if d != mount.orbit_direction:
+                rejected.append(
+                    f"{tid} {d}: a {mount.side}-looking camera keeps the centre in view only "
+                    f"turning {mount.orbit_direction}"
+                )
+                continue
+            for r in radii:
+                try:
+                    plan = plan_orbit(airspeed, mount, camera, limits, wind, radius=r,
+                                      n_samples=90)
+                except InfeasibleOrbitError as exc:
+                    rejected.append(f"{tid} {d} R{r:.0f}: {exc}")
+                    continue
+                if plan.fraction_in_view <= 0.0:
+                    rejected.append(f"{tid} {d} R{r:.0f}: centre never in view")
+                    continue
+                h = plan.height + zt
+                lap = _lap_time(airspeed, r, np.asarray(wind, float)[:2], 1.0 if d == "cw"
+                                else -1.0)
+                cands.append(OrbitCandidate(
+                    vehicle="uav", target=tid, center=(float(c2[0]), float(c2[1])),
+                    radius=plan.radius, height=h, direction=d, speed=float(airspeed),
+                    elevation=plan.elevation, lap_s=lap,
+                    transit_s=transit_time(pos, c2, r, h, airspeed, climb_rate), plan=plan,
+                ))
+    return cands, rejected
+
+
+def ugv_candidates(
+    targets: Mapping[str, Sequence[float]],
+    position,
+    speed: float,
+    radii: Sequence[float],
+    camera_height: float,
+    direction: str,
+    target_centre_height: Mapping[str, float] | None = None,
+    min_radius: float = 3.0,
+) -> tuple[list[OrbitCandidate], list[str]]:
+    """Circles of a ground vehicle around each target at each radius.
+
+    Parameters
+    ----------
+    targets : mapping id -> (east, north)
+    position : (2,) or (3,) float
+        Current ENU position.
+    speed : float
+        Ground speed (m/s).
+    radii : sequence of float
+    camera_height : float
+        Camera height above the ground (m).
+    direction : {"cw", "ccw"}
+        The sense its lateral camera needs.
+    target_centre_height : mapping id -> float, optional
+        Height of each object's centre above the ground (sets the elevation); default 0.
+    min_radius : float
+        Smallest circle the vehicle drives (m).
+
+    Returns
+    -------
+    candidates, rejected
+        As in :func:`uav_candidates`.
+    """
+    radii = _check_radii(radii)
+    pos = _check_position(position)
+    if not speed > 0:
+        raise VehicleValueError(f"speed must be > 0 m/s, got {speed!r}")
+    cands: list[OrbitCandidate] = []
+    rejected: list[str] = []
+    for tid, c in targets.items():
+        c2 = _check_position(c, f"targets[{tid!r}]")[:2]
+        zc = float((target_centre_height or {}).get(tid, 0.0))
+        for r in radii:
+            if r < min_radius:
+                rejected.append(f"{tid} R{r:.0f}: below the minimum radius {min_radius:.0f} m")
+                continue
+            dist = abs(math.hypot(pos[0] - c2[0], pos[1] - c2[1]) - r)
+            cands.append(OrbitCandidate(
+                vehicle="ugv", target=tid, center=(float(c2[0]), float(c2[1])), radius=r,
+                height=float(camera_height), direction=direction, speed=float(speed),
+                elevation=math.atan2(camera_height - zc, r), lap_s=2 * math.pi * r / speed,
+                transit_s=dist / speed,
+            ))
+    return cands, rejected
+
+
+def _lap_time(airspeed: float, radius: float, wind: np.ndarray, lam: float) -> float:
+    _b, _chi, _psi, vg, _bank = _lap(airspeed, radius, wind, lam, LAP_SAMPLES)
+    return float(np.sum(2 * math.pi * radius / LAP_SAMPLES / vg))
+
+
+def predict_lap(
+    candidate: OrbitCandidate,
+    points_enu,
+    mount: CameraMount,
+    camera: Pinhole,
+    rate_hz: float,
+    wind=(0.0, 0.0),
+    start_bearing: float = 0.0,
+    ground_height: float = 0.0,
+) -> LapPrediction:
+    """Camera positions at the trigger times of one lap and which points are in the image.
+
+    Parameters
+    ----------
+    candidate : OrbitCandidate
+    points_enu : (k, 3) float
+        Points to test (object centres, ENU).
+    mount, camera : CameraMount, Pinhole
+    rate_hz : float
+        Trigger rate.
+    wind : (2,) float
+        ENU wind (UAV).
+    start_bearing : float
+        Bearing (rad, clockwise from north, seen from the centre) where the lap starts.
+    ground_height : float
+        Height of the ground under a UGV (m above the origin).
+
+    Returns
+    -------
+    LapPrediction
+    """
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise VehicleValueError(f"rate_hz must be > 0, got {rate_hz!r}")
+    pts = np.atleast_2d(np.asarray(points_enu, dtype=float))
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        raise VehicleValueError(f"points_enu must be finite (k, 3), got shape {pts.shape}")
+    lam = 1.0 if candidate.direction == "cw" else -1.0
+    r = candidate.radius
+    if candidate.vehicle == "uav":
+        w = np.asarray(wind, dtype=float).ravel()[:2]
+        bearing, _chi, psi, vg, bank = _lap(candidate.speed, r, w, lam, LAP_SAMPLES)
+        pitch = candidate.plan.pitch if candidate.plan is not None else 0.0
+        z = candidate.height
+    else:
+        bearing = np.linspace(0.0, 2 * math.pi, LAP_SAMPLES, endpoint=False)
+        psi = bearing + lam * 0.5 * math.pi
+        vg = np.full(LAP_SAMPLES, candidate.speed)
+        bank = np.zeros(LAP_SAMPLES)
+        pitch = 0.0
+        z = ground_height
+    # the fine samples go round the lap in the flown sense from the start bearing
+    step = 2 * math.pi / LAP_SAMPLES
+    order = np.mod(np.round((start_bearing + lam * step * np.arange(LAP_SAMPLES)) / step),
+                   LAP_SAMPLES).astype(int)
+    dt = r * step / vg[order]
+    t_fine = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    lap_s = float(np.sum(dt))
+    t = np.arange(0.0, lap_s, 1.0 / rate_hz)
+    pick = order[np.minimum(np.searchsorted(t_fine, t, side="right") - 1, LAP_SAMPLES - 1)]
+    cam = np.empty((t.size, 3))
+    vis = np.zeros((t.size, len(pts)), dtype=bool)
+    cx, cy = candidate.center
+    for q, i in enumerate(pick):
+        b2e = body_to_enu_matrix(float(bank[i]), pitch, float(psi[i]))
+        p_body = np.array([cx + r * math.sin(bearing[i]), cy + r * math.cos(bearing[i]), z])
+        cam[q] = p_body + b2e @ mount.lever_arm_body
+        rot = b2e @ mount.cam_to_body
+        vis[q] = camera.project((pts - cam[q]) @ rot)[1]
+    return LapPrediction(t=t, camera_enu=cam, visible=vis)
