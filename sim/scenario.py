@@ -30,6 +30,7 @@ from typing import Any, get_args, get_origin
 from pydantic import BaseModel, Field, PrivateAttr, ValidationError, model_validator
 
 from sim.errors import ScenarioError
+from sim.scenario_adaptive import AdaptiveMission
 from sim.scenario_base import (
     ISSUES,
     MISSING,
@@ -285,11 +286,18 @@ def _target_refs(rel: tuple, mission: Any, object_ids: list[str]) -> list[Issue]
             for j, leg in enumerate(mission.legs)
             if isinstance(leg, ArcLeg)
         ]
-    return [
+    issues = [
         Issue((*r, "target"), m.target, _one_of(m.target, object_ids, "world object"))
         for r, m in items
         if getattr(m, "target", None) is not None and m.target not in object_ids
     ]
+    if isinstance(mission, AdaptiveMission):
+        issues += [
+            Issue((*rel, "targets", j), t, _one_of(t, object_ids, "world object"))
+            for j, t in enumerate(mission.targets or ())
+            if t not in object_ids
+        ]
+    return issues
 
 
 def _network_issues(net: Network, vehicle_ids: list[str]) -> list[Issue]:

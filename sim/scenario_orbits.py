@@ -17,6 +17,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING
 
+from sim.scenario_adaptive import SweepMission
 from sim.scenario_vehicles import ArcLeg, ArcsMission, OrbitMission, PlannedMission, Uav
 
 if TYPE_CHECKING:
@@ -65,7 +66,7 @@ def planner_orbit_checker(scenario: Scenario, uav: Uav) -> str | None:
     wind = scenario.environment.wind.velocity_enu[:2]
     ground = {k: v[2] for k, v in scenario.object_positions().items()}
 
-    def target_z(item: OrbitMission | PlannedMission | ArcLeg) -> float:
+    def target_z(item: OrbitMission | PlannedMission | ArcLeg | SweepMission) -> float:
         return ground.get(item.target, 0.0) if item.target is not None else 0.0
 
     def check(label: str, speed: float, radius: float | None, altitude: float | None,
@@ -103,6 +104,11 @@ def planner_orbit_checker(scenario: Scenario, uav: Uav) -> str | None:
             mission.bank_rad,
             target_z(mission),
         )
+    if isinstance(mission, SweepMission):
+        for j, r in enumerate(mission.radii):
+            reason = check(f"radii[{j}]: ", mission.speed, r, None, None, target_z(mission))
+            if reason:
+                return reason
     if isinstance(mission, ArcsMission):
         want = "cw" if uav.mount.side == "right" else "ccw"
         for j, leg in enumerate(mission.legs):

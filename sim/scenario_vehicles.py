@@ -18,6 +18,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
+from sim.scenario_adaptive import AdaptiveMission, SweepMission
 from sim.scenario_base import (
     MISSING,
     Direction,
@@ -206,7 +207,10 @@ class ArcsMission(SpecModel):
     """Times the leg list is flown; None: repeated until the scenario ends."""
 
 
-UavMission = Annotated[OrbitMission | ArcsMission | PlannedMission, Field(discriminator="kind")]
+UavMission = Annotated[
+    OrbitMission | ArcsMission | PlannedMission | AdaptiveMission | SweepMission,
+    Field(discriminator="kind"),
+]
 
 
 class CircleMission(SpecModel):
@@ -233,7 +237,7 @@ class CircleMission(SpecModel):
         return self
 
 
-UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
+UgvMission = Annotated[CircleMission | ArcsMission | AdaptiveMission, Field(discriminator="kind")]
 
 
 # ---------------------------------------------------------------------------- camera
@@ -436,7 +440,7 @@ def _rate_issues(physics_hz: int, control_hz: int) -> list[Issue]:
 
 def _side_issues(mission: Any, side: str) -> list[Issue]:
     """A lateral camera must look toward the centre of the turn."""
-    if isinstance(mission, OrbitMission | PlannedMission | CircleMission):
+    if isinstance(mission, OrbitMission | PlannedMission | CircleMission | SweepMission):
         want = "right" if mission.direction == "cw" else "left"
         if side != want:
             return [
@@ -462,7 +466,7 @@ class Uav(SpecModel):
     start: UavStart = Field(default_factory=UavStart)
     """Initial state."""
     mission: UavMission = Field(default_factory=OrbitMission)
-    """Mission: ``kind`` = ``orbit`` (default), ``arcs`` or ``planned``."""
+    """Mission: ``kind`` = ``orbit`` (default), ``arcs``, ``planned``, ``adaptive`` or ``sweep``."""
     physics_hz: PosInt = 120
     """Flight-dynamics rate (Hz)."""
     control_hz: PosInt = 40
@@ -496,7 +500,7 @@ class Ugv(SpecModel):
     start: UgvStart = Field(default_factory=UgvStart)
     """Initial state."""
     mission: UgvMission = Field(default_factory=CircleMission)
-    """Mission: ``kind`` = ``circle`` (default) or ``arcs``."""
+    """Mission: ``kind`` = ``circle`` (default), ``arcs`` or ``adaptive``."""
     max_speed: PosFloat = 8.0
     """Speed limit (m/s)."""
     physics_hz: PosInt = 40
@@ -532,7 +536,7 @@ class Ugv(SpecModel):
                     )
         speeds = [("mission", "speed")] if not isinstance(self.mission, ArcsMission) else []
         for rel in speeds:
-            if self.mission.speed > self.max_speed:
+            if self.mission.speed is not None and self.mission.speed > self.max_speed:
                 issues.append(
                     Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
                 )

@@ -33,13 +33,16 @@ import numpy as np
 
 from vehicles.aircraft import AircraftLimits
 from vehicles.errors import InfeasibleOrbitError, VehicleValueError
-from vehicles.frames import body_to_enu_matrix
+from vehicles.frames import NED_TO_ENU
 from vehicles.mounts import CameraMount, Pinhole
 from vehicles.orbit import OrbitPlan, _lap, plan_orbit
 
 __all__ = [
     "LapPrediction",
     "OrbitCandidate",
+    "body_to_enu_matrices",
+    "lap_time",
+    "orbit_candidate",
     "predict_lap",
     "transit_time",
     "uav_candidates",
@@ -245,15 +248,8 @@ def uav_candidates(
                 if plan.fraction_in_view <= 0.0:
                     rejected.append(f"{tid} {d} R{r:.0f}: centre never in view")
                     continue
-                h = plan.height + zt
-                lap = _lap_time(airspeed, r, np.asarray(wind, float)[:2], 1.0 if d == "cw"
-                                else -1.0)
-                cands.append(OrbitCandidate(
-                    vehicle="uav", target=tid, center=(float(c2[0]), float(c2[1])),
-                    radius=plan.radius, height=h, direction=d, speed=float(airspeed),
-                    elevation=plan.elevation, lap_s=lap,
-                    transit_s=transit_time(pos, c2, r, h, airspeed, climb_rate), plan=plan,
-                ))
+                cands.append(orbit_candidate(tid, c2, plan.radius, plan.height + zt, d, airspeed,
+                                             pos, wind, climb_rate, plan, zt))
     return cands, rejected
 
 
@@ -314,9 +310,73 @@ def ugv_candidates(
     return cands, rejected
 
 
-def _lap_time(airspeed: float, radius: float, wind: np.ndarray, lam: float) -> float:
-    _b, _chi, _psi, vg, _bank = _lap(airspeed, radius, wind, lam, LAP_SAMPLES)
+def lap_time(airspeed: float, radius: float, wind, direction: str) -> float:
+    """Duration (s) of one lap over the ground in the wind (the planner's wind model)."""
+    lam = 1.0 if direction == "cw" else -1.0
+    w = np.asarray(wind, dtype=float).ravel()[:2]
+    _b, _chi, _psi, vg, _bank = _lap(airspeed, radius, w, lam, LAP_SAMPLES)
     return float(np.sum(2 * math.pi * radius / LAP_SAMPLES / vg))
+
+
+def orbit_candidate(
+    target: str,
+    center,
+    radius: float,
+    height: float,
+    direction: str,
+    airspeed: float,
+    position,
+    wind=(0.0, 0.0),
+    climb_rate: float = 3.0,
+    plan: OrbitPlan | None = None,
+    ground_height: float = 0.0,
+) -> OrbitCandidate:
+    """A UAV orbit as a candidate (a fixed mission's orbit, or one the planner matched).
+
+    Parameters
+    ----------
+    target : str
+        Id of the centre object ("" for a bare point).
+    center : (2,) float
+    radius, height : float
+        Ground radius and altitude above the origin (m).
+    direction : {"cw", "ccw"}
+    airspeed : float
+    position : (3,) float
+        Where the UAV starts from (for the transit).
+    wind : (2,) float
+    climb_rate : float
+    plan : OrbitPlan, optional
+        The planner's prediction (its pitch is used for the camera geometry).
+    ground_height : float
+        Ground height under the centre (m above the origin), for the elevation.
+    """
+    if direction not in ("cw", "ccw"):
+        raise VehicleValueError(f"direction must be 'cw' or 'ccw', got {direction!r}")
+    c2 = _check_position(center, "center")[:2]
+    return OrbitCandidate(
+        vehicle="uav", target=target, center=(float(c2[0]), float(c2[1])), radius=float(radius),
+        height=float(height), direction=direction, speed=float(airspeed),
+        elevation=math.atan2(height - ground_height, radius),
+        lap_s=lap_time(airspeed, radius, wind, direction),
+        transit_s=transit_time(position, c2, radius, height, airspeed, climb_rate), plan=plan,
+    )
+
+
+def body_to_enu_matrices(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """(m, 3, 3) ``body_to_enu`` rotations of many aerospace Euler angles (rad, 3-2-1 from NED).
+
+    The batched form of :func:`vehicles.frames.body_to_enu_matrix`.
+    """
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    ned = np.stack([
+        np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], axis=-1),
+        np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], axis=-1),
+        np.stack([-sp, sr * cp, cr * cp], axis=-1),
+    ], axis=-2)
+    return NED_TO_ENU @ ned
 
 
 def predict_lap(
@@ -378,13 +438,12 @@ def predict_lap(
     lap_s = float(np.sum(dt))
     t = np.arange(0.0, lap_s, 1.0 / rate_hz)
     pick = order[np.minimum(np.searchsorted(t_fine, t, side="right") - 1, LAP_SAMPLES - 1)]
-    cam = np.empty((t.size, 3))
-    vis = np.zeros((t.size, len(pts)), dtype=bool)
+    b2e = body_to_enu_matrices(bank[pick], np.full(pick.size, pitch), psi[pick])
     cx, cy = candidate.center
-    for q, i in enumerate(pick):
-        b2e = body_to_enu_matrix(float(bank[i]), pitch, float(psi[i]))
-        p_body = np.array([cx + r * math.sin(bearing[i]), cy + r * math.cos(bearing[i]), z])
-        cam[q] = p_body + b2e @ mount.lever_arm_body
-        rot = b2e @ mount.cam_to_body
-        vis[q] = camera.project((pts - cam[q]) @ rot)[1]
+    p_body = np.column_stack([cx + r * np.sin(bearing[pick]), cy + r * np.cos(bearing[pick]),
+                              np.full(pick.size, z)])
+    cam = p_body + b2e @ mount.lever_arm_body
+    rot = b2e @ mount.cam_to_body  # (m, 3, 3) camera -> ENU
+    p_cam = np.einsum("mkj,mji->mki", pts[None, :, :] - cam[:, None, :], rot)
+    vis = camera.project(p_cam.reshape(-1, 3))[1].reshape(t.size, len(pts))
     return LapPrediction(t=t, camera_enu=cam, visible=vis)

@@ -75,3 +75,14 @@ def test_ugv_circle_views_at_camera_height():
     assert lap.visible.all()
     np.testing.assert_allclose(lap.camera_enu[:, 2], 1.25)
     assert lap.t.size == math.ceil(2 * math.pi * 10.0 / 3.0 * 5.0)
+
+
+def test_batched_rotations_match_the_scalar_ones():
+    from vehicles.candidates import body_to_enu_matrices
+    from vehicles.frames import body_to_enu_matrix
+
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-3, 3, (20, 3))
+    got = body_to_enu_matrices(a[:, 0], a[:, 1], a[:, 2])
+    for k in range(20):
+        np.testing.assert_allclose(got[k], body_to_enu_matrix(*a[k]), atol=1e-14)

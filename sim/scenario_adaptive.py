@@ -1,0 +1,86 @@
+"""Scenario models of the information-driven missions: ``adaptive`` and ``sweep``.
+
+``adaptive`` (UAV or UGV): at each decision point (the end of the chosen lap, or every
+``decide_every_s``) the vehicle chooses its next orbit among the candidates of
+:mod:`vehicles.candidates` -- every profiled object (or ``targets``) as the centre, every radius
+of ``radii`` (and so the matched height and elevation band), both senses -- by the expected
+information gain per second of its own node's fused profiles (:mod:`fusion.planning`).  With
+``coordinate`` it broadcasts its choice over the network model and counts the announced
+choices of the others as pseudo-information.
+
+``sweep`` (UAV): the pre-planned baseline -- matched orbits about one centre at stepped radii
+(so stepped altitudes and elevations), ``laps_each`` laps each, in order, repeated.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from sim.scenario_base import Bool, Id, Issue, PosFloat, SpecModel, Vec2, raise_issues
+
+
+def _distinct(values, key: str) -> list[Issue]:
+    issues = []
+    seen = set()
+    for i, v in enumerate(values or ()):
+        if v in seen:
+            issues.append(Issue((key, i), v, "each value listed once"))
+        seen.add(v)
+    return issues
+
+
+class AdaptiveMission(SpecModel):
+    """Choose the next orbit at each decision point by expected information gain per second."""
+
+    kind: Literal["adaptive"]
+    """Mission kind."""
+    targets: tuple[Id, ...] | None = None
+    """Candidate orbit centres (object ids); None: every profiled object."""
+    radii: tuple[PosFloat, ...] | None = Field(default=None, min_length=1)
+    """Candidate ground radii (m); None: 12 radii from the smallest matched orbit to 4x it
+    (UAV), or 8 ... 30 m (UGV)."""
+    speed: PosFloat | None = None
+    """Airspeed (UAV) or ground speed (UGV), m/s; None: 30 (UAV), 3 (UGV)."""
+    decide_every_s: PosFloat | None = None
+    """Re-plan every this many seconds; None: at the end of each chosen lap."""
+    coordinate: Bool = True
+    """Broadcast the chosen orbit and count the others' announced orbits as pseudo-information."""
+    prior_sigma_rel: PosFloat = 1.0
+    """Weak planning prior sigma per node, relative to the object's nominal mean area."""
+    climb_rate: PosFloat = 3.0
+    """Climb / descent rate assumed for the transit cost (m/s)."""
+
+    @model_validator(mode="after")
+    def _check(self) -> AdaptiveMission:
+        raise_issues(_distinct(self.targets, "targets") + _distinct(self.radii, "radii"))
+        return self
+
+
+class SweepMission(SpecModel):
+    """Pre-planned matched orbits about one centre at stepped radii (and altitudes)."""
+
+    kind: Literal["sweep"]
+    """Mission kind."""
+    target: Id | None = None
+    """Id of the world object at the centre; or give ``center``."""
+    center: Vec2 | None = None
+    """ENU centre ``[x, y]`` (m); with neither: the origin."""
+    radii: tuple[PosFloat, ...] = Field(min_length=1)
+    """Ground radii (m) flown in order; the planner matches each one's altitude."""
+    laps_each: PosFloat = 1.0
+    """Laps flown on each radius."""
+    speed: PosFloat = 30.0
+    """Airspeed (m/s)."""
+    direction: Literal["cw", "ccw"] = "cw"
+    """Turn direction seen from above."""
+
+    @model_validator(mode="after")
+    def _check(self) -> SweepMission:
+        issues = _distinct(self.radii, "radii")
+        if self.target is not None and self.center is not None:
+            issues.append(Issue(("center",), list(self.center),
+                                "either 'target' or 'center', not both"))
+        raise_issues(issues)
+        return self
