@@ -256,24 +256,26 @@ class GainEvaluator:
             )
         self.last_union = 0
 
-    def _local(self, views: PredictedViews) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Touched nodes U (sorted) and the node-level information block dY_UU / (I_n)."""
+    def _locate(self, directions: NDArray) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Cell nodes (m, k) and weights (m, k) of directions (one batched mesh query)."""
         mesh = self.profile.mesh
         if self.method == "nearest":
-            nodes = mesh.nearest(views.directions)[:, None]
-            w = np.ones((len(views), 1))
-        else:
-            nodes, w = mesh.barycentric(views.directions)
+            return mesh.nearest(directions)[:, None], np.ones((len(directions), 1))
+        return mesh.barycentric(directions)
+
+    @staticmethod
+    def _local(nodes: NDArray, w: NDArray, variance: NDArray
+               ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Touched nodes U (sorted) and the node-level information block dY_UU / (I_n)."""
         U, inv = np.unique(nodes, return_inverse=True)
         inv = inv.reshape(nodes.shape)
         k = nodes.shape[1]
-        wr = w / np.sqrt(views.variance)[:, None]
-        D = np.zeros((U.size, U.size))
+        wr = w / np.sqrt(variance)[:, None]
         rows = np.repeat(inv, k, axis=1).ravel()
         cols = np.tile(inv, (1, k)).ravel()
         vals = (wr[:, :, None] * wr[:, None, :]).ravel()
-        np.add.at(D, (rows, cols), vals)
-        return U, D
+        D = np.bincount(rows * U.size + cols, weights=vals, minlength=U.size * U.size)
+        return U, D.reshape(U.size, U.size)
 
     def _covariance(self, W: NDArray[np.int64]) -> NDArray[np.float64]:
         """``(Y^-1)[S][:, S]`` for the states S of nodes W, by chunked sparse solves."""
@@ -301,16 +303,24 @@ class GainEvaluator:
             Gains in nats (0 for a candidate without a view).
         """
         n = self.factor.n
-        local: list[tuple[NDArray, NDArray] | None] = []
+        used_i = []
         for i, c in enumerate(candidates):
             if c is None or len(c) == 0:
-                local.append(None)
                 continue
             if not isinstance(c, PredictedViews):
                 raise FusionValueError(
                     f"candidates[{i}]: expected PredictedViews or None, got {type(c).__name__}"
                 )
-            local.append(self._local(c))
+            used_i.append(i)
+        local: list[tuple[NDArray, NDArray] | None] = [None] * len(candidates)
+        if used_i:
+            nodes, w = self._locate(np.concatenate([candidates[i].directions for i in used_i]))
+            start = 0
+            for i in used_i:
+                c = candidates[i]
+                sl = slice(start, start + len(c))
+                local[i] = self._local(nodes[sl], w[sl], c.variance)
+                start += len(c)
         out = np.zeros(len(local))
         used = [u for u in local if u is not None]
         if not used:

@@ -34,11 +34,10 @@ import numpy as np
 from fusion import AngularProfile
 from fusion.planning import PredictedViews, planning_factor, with_views
 from sim.errors import SimError
+from sim.plan import RunPlan, VehiclePlan
 from sim.planner import Decision, PlanningModel, PlanVehicle
-from sim.scenario import Scenario
-from sim.scenario_adaptive import AdaptiveMission, SweepMission
-from sim.scenario_vehicles import CircleMission, OrbitMission, PlannedMission
 from vehicles.candidates import OrbitCandidate
+from vehicles.paths import ArcLeg
 
 __all__ = [
     "MissionPrediction",
@@ -181,25 +180,18 @@ class _Adaptive:
         return c, min(span, remaining), d
 
 
-def _schedule(model: PlanningModel, spec, pv: PlanVehicle):
-    m = spec.mission
-    sc = model.scenario
-    if isinstance(m, AdaptiveMission):
+def _schedule(model: PlanningModel, vp: VehiclePlan, pv: PlanVehicle):
+    m = vp.mission
+    if m.adaptive is not None:
         return _Adaptive(model, pv)
-    if isinstance(m, SweepMission):
-        c = sc.center_of(m)
-        return _Fixed(model, pv, [(c, r, None, m.target or "") for r in m.radii], m.laps_each)
-    if isinstance(m, OrbitMission):
-        return _Fixed(model, pv, [(sc.center_of(m), m.radius, m.altitude, m.target or "")], 1.0)
-    if isinstance(m, PlannedMission):
-        if m.radius is None:
-            raise SimError(f"vehicle {spec.id!r}: plan-coverage predicts planned missions with a "
-                           "pinned radius only")
-        return _Fixed(model, pv, [(sc.center_of(m), m.radius, None, m.target or "")], 1.0)
-    if isinstance(m, CircleMission):
-        return _Fixed(model, pv, [(sc.center_of(m), m.radius, None, m.target or "")], 1.0)
-    raise SimError(f"vehicle {spec.id!r}: plan-coverage cannot predict a {m.kind!r} mission "
-                   "(orbit, planned, circle, sweep and adaptive missions are predicted)")
+    if m.sweep:
+        return _Fixed(model, pv, [(leg.center, leg.radius, alt, "") for leg, alt, _ in m.sweep],
+                      m.sweep[0][2])
+    leg = m.legs[0]
+    if len(m.legs) != 1 or not isinstance(leg, ArcLeg) or math.isfinite(leg.sweep):
+        raise SimError(f"vehicle {vp.name!r}: plan-coverage cannot predict a {m.kind!r} mission "
+                       "(orbit, planned, circle, sweep and adaptive missions are predicted)")
+    return _Fixed(model, pv, [(leg.center, leg.radius, m.altitude, "")], 1.0)
 
 
 def _end_position(seg: Segment, flown: float) -> np.ndarray:
@@ -213,14 +205,15 @@ def _end_position(seg: Segment, flown: float) -> np.ndarray:
                      z])
 
 
-def predict_missions(scenario: Scenario, duration: float | None = None,
+def predict_missions(plan: RunPlan, duration: float | None = None,
                      model: PlanningModel | None = None,
                      entropy_every_s: float = 10.0) -> MissionPrediction:
-    """Predict coverage and entropy of the scenario's missions before flight.
+    """Predict coverage and entropy of a run's missions before flight.
 
     Parameters
     ----------
-    scenario : Scenario
+    plan : RunPlan
+        The resolved run (``sim.plan.plan_run(scenario)``).
     duration : float, optional
         Flight time (default the scenario's).
     model : PlanningModel, optional
@@ -232,15 +225,11 @@ def predict_missions(scenario: Scenario, duration: float | None = None,
     -------
     MissionPrediction
     """
-    duration = float(scenario.duration if duration is None else duration)
-    model = model or PlanningModel(scenario)
+    duration = float(plan.duration if duration is None else duration)
+    model = model or PlanningModel(plan)
     shared = model.new_profiles()
-    specs = {s.id: s for s in scenario.vehicles}
-    sched = {n: _schedule(model, specs[n], pv) for n, pv in model.vehicles.items()}
-    pos = {}
-    for n, s in specs.items():
-        p = np.asarray(s.start.position, dtype=float)
-        pos[n] = np.concatenate([p, [0.0]])[:3] if p.size == 2 else p
+    sched = {vp.name: _schedule(model, vp, model.vehicles[vp.name]) for vp in plan.vehicles}
+    pos = {vp.name: np.asarray(vp.start_enu, dtype=float) for vp in plan.vehicles}
     queue = [(0.0, i, n) for i, n in enumerate(sched)]
     heapq.heapify(queue)
     active: dict[str, Segment] = {}

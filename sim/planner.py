@@ -17,7 +17,6 @@ object kind's nominal silhouette area at that direction and range, and a boundar
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -25,16 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fusion import AngularProfile, Mesh, icosphere, ring
+from fusion import AngularProfile
 from fusion.planning import GainEvaluator, PredictedViews, best_rate, entropy, with_views
 from sensors.observe import area_variance_px
-from sim.build import build_camera, build_field, build_mount, pinhole_of
 from sim.errors import SimError
 from sim.evaluate import DEFAULT_SIGMA_REL_MAX
-from sim.scenario import Scenario
-from sim.scenario_adaptive import AdaptiveMission
-from sim.scenario_vehicles import Uav
-from sim.world import WorldObject
+from sim.mission import pinhole_of
+from sim.plan import RunPlan, VehiclePlan
+from sim.world import PlacedObject
 from vehicles.aircraft import AircraftLimits, config_for
 from vehicles.candidates import (
     OrbitCandidate,
@@ -49,6 +46,8 @@ from vehicles.orbit import plan_orbit
 
 #: Boundary length of a predicted blob, in units of the square root of its pixel area.
 PERIMETER_SHAPE = 4.0
+#: Azimuth x elevation cells of the nominal-area lookup table (2 degrees).
+AREA_TABLE_AZ, AREA_TABLE_EL = 180, 90
 #: Default candidate radii of a UGV (m).
 UGV_RADII = (8.0, 12.0, 16.0, 20.0, 25.0, 30.0)
 #: Default number of UAV candidate radii, from the smallest matched orbit to ``UAV_SPAN`` x it.
@@ -131,45 +130,65 @@ class Decision:
         return float(self.gains[self.best])
 
 
-def profile_mesh(scenario: Scenario) -> Mesh:
-    """The scenario's profile mesh."""
-    fz = scenario.fusion
-    return icosphere(fz.level) if fz.mesh == "icosphere" else ring(fz.ring_nodes)
-
-
 class PlanningModel:
-    """A scenario's field, objects and vehicles as the planner sees them.
+    """A run's field, objects and vehicles as the onboard planners see them.
 
     Parameters
     ----------
-    scenario : Scenario
-    mesh : Mesh, optional
-        Profile mesh (default: the scenario's).
+    plan : RunPlan
+        The resolved run (field, mesh, fusion settings, vehicles and their missions).
     """
 
-    def __init__(self, scenario: Scenario, mesh: Mesh | None = None) -> None:
-        self.scenario = scenario
-        self.field, self.ids = build_field(scenario)
-        self.mesh = mesh if mesh is not None else profile_mesh(scenario)
-        self.objects: dict[str, WorldObject] = {
-            name: self.field.by_id(self.ids.objects[name])
-            for name in scenario.profiled_object_ids()
+    def __init__(self, plan: RunPlan) -> None:
+        if not isinstance(plan, RunPlan):
+            raise SimError(f"PlanningModel: expected a sim.plan.RunPlan, got {type(plan).__name__}")
+        self.plan = plan
+        self.mesh = plan.mesh
+        self.objects: dict[str, PlacedObject] = {
+            name: plan.field.by_id(oid) for oid, name in plan.profiled.items()
         }
+        self.object_ids = {name: oid for oid, name in plan.profiled.items()}
         upper = self.mesh.elevation >= 0
+        #: nominal silhouette area of each object at the mesh nodes (m^2), interpolated
+        #: barycentrically for the predicted variances
+        self.node_area = {n: np.abs(np.asarray(o.shape.true_area(self.mesh.nodes), float))
+                          for n, o in self.objects.items()}
         #: mean true area over the upper hemisphere (the coverage and prior scale), m^2
-        self.scale = {
-            n: float(np.mean(np.abs(o.kind.true_area(self.mesh.nodes[upper]))))
-            for n, o in self.objects.items()
-        }
-        self._centres = np.array([o.centre_enu for o in self.objects.values()])
-        self.vehicles = {spec.id: self._vehicle(spec) for spec in scenario.vehicles}
+        self.scale = {n: float(np.mean(a[upper])) for n, a in self.node_area.items()}
+        self._area_table: dict[str, np.ndarray] | None = None
+        self._centres = np.array([o.centre_enu for o in self.objects.values()]).reshape(-1, 3)
+        self.vehicles = {vp.name: self._vehicle(vp) for vp in plan.vehicles}
 
     # ------------------------------------------------------------------ model
     def new_profiles(self) -> dict[str, AngularProfile]:
         """Empty profiles (consistency prior only) of every profiled object."""
-        fz = self.scenario.fusion
+        fz = self.plan.fusion
         return {n: AngularProfile(self.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling,
                                   metadata={"object": n}) for n in self.objects}
+
+    def nominal_area(self, name: str, directions: np.ndarray) -> np.ndarray:
+        """Nominal silhouette area (m^2) of an object from directions (m, 3), object frame.
+
+        Looked up on a 2-degree azimuth x elevation table of the node areas interpolated over
+        the mesh (built once), nearest cell.
+        """
+        if self._area_table is None:
+            from fusion.plots import grid_directions
+
+            _, _, g = grid_directions(AREA_TABLE_AZ, AREA_TABLE_EL)
+            flat = g.reshape(-1, 3)
+            if self.mesh.faces is None and self.mesh.kind != "ring":
+                tab = {n: a[self.mesh.nearest(flat)] for n, a in self.node_area.items()}
+            else:
+                idx, w = self.mesh.barycentric(flat)
+                tab = {n: (a[idx] * w).sum(axis=1) for n, a in self.node_area.items()}
+            self._area_table = {n: t.reshape(g.shape[:2]) for n, t in tab.items()}
+        d = np.asarray(directions, dtype=float)
+        az = np.mod(np.arctan2(d[:, 1], d[:, 0]), 2 * np.pi)
+        el = np.arcsin(np.clip(d[:, 2], -1.0, 1.0))
+        i = np.clip(((el + np.pi / 2) / np.pi * AREA_TABLE_EL).astype(int), 0, AREA_TABLE_EL - 1)
+        j = np.clip((az / (2 * np.pi) * AREA_TABLE_AZ).astype(int), 0, AREA_TABLE_AZ - 1)
+        return self._area_table[name][i, j]
 
     def prior_var(self, name: str, rel: float = 1.0) -> float:
         """Planning prior variance of an object's node states (m^4)."""
@@ -179,48 +198,41 @@ class PlanningModel:
         """Sigma (m^2) at or below which a node counts as covered."""
         return DEFAULT_SIGMA_REL_MAX * self.scale[name]
 
-    def _vehicle(self, spec) -> PlanVehicle:
-        sc = self.scenario
-        is_uav = isinstance(spec, Uav)
-        cam = pinhole_of(build_camera(spec.camera, sc))
-        mount = build_mount(spec.mount, ground=not is_uav,
-                            camera_height=0.0 if is_uav else spec.camera_height)
-        m = spec.mission
-        adaptive = isinstance(m, AdaptiveMission)
-        wind = tuple(float(x) for x in sc.environment.wind.velocity_enu[:2])
-        speed = getattr(m, "speed", None) or (30.0 if is_uav else 3.0)
-        limits = config_for(spec.aircraft).limits if is_uav else None
-        radii: tuple[float, ...] = ()
-        if adaptive and m.radii is not None:
-            radii = tuple(float(r) for r in m.radii)
+    def _vehicle(self, vp: VehiclePlan) -> PlanVehicle:
+        is_uav = vp.kind == "uav"
+        cam = pinhole_of(vp.camera)
+        m = vp.mission
+        a = dict(m.adaptive) if m.adaptive is not None else {}
+        wind = (float(self.plan.wind_enu[0]), float(self.plan.wind_enu[1]))
+        limits = config_for(vp.aircraft).limits if is_uav else None
+        if a.get("radii"):
+            radii = tuple(float(r) for r in a["radii"])
         elif is_uav:
             try:
-                r0 = plan_orbit(speed, mount, cam, limits, wind).radius
+                r0 = plan_orbit(m.speed, vp.mount, cam, limits, wind).radius
             except InfeasibleOrbitError as exc:
-                raise SimError(f"vehicle {spec.id!r}: no matched orbit to plan from: {exc}") \
+                raise SimError(f"vehicle {vp.name!r}: no matched orbit to plan from: {exc}") \
                     from exc
             radii = tuple(float(r) for r in np.geomspace(r0, UAV_SPAN * r0, UAV_RADII_N))
         else:
             radii = UGV_RADII
-        targets = tuple(m.targets) if adaptive and m.targets else tuple(self.objects)
+        height = 0.0 if is_uav else -float(vp.mount.lever_arm_body[2])
         return PlanVehicle(
-            name=spec.id, kind="uav" if is_uav else "ugv", mount=mount, camera=cam,
-            rate_hz=float(spec.camera.trigger.rate_hz), speed=float(speed), wind=wind,
-            limits=limits, radii=radii, targets=targets, direction=mount.orbit_direction,
-            climb_rate=float(m.climb_rate) if adaptive else 3.0,
-            camera_height=0.0 if is_uav else float(spec.camera_height),
-            decide_every_s=m.decide_every_s if adaptive else None,
-            coordinate=bool(m.coordinate) if adaptive else False,
-            prior_sigma_rel=float(m.prior_sigma_rel) if adaptive else 1.0,
+            name=vp.name, kind=vp.kind, mount=vp.mount, camera=cam,
+            rate_hz=float(vp.trigger.rate_hz), speed=float(m.speed), wind=wind,
+            limits=limits, radii=radii,
+            targets=tuple(a.get("targets") or self.objects), direction=vp.mount.orbit_direction,
+            climb_rate=float(a.get("climb_rate", 3.0)), camera_height=height,
+            decide_every_s=a.get("decide_every_s"), coordinate=bool(a.get("coordinate", False)),
+            prior_sigma_rel=float(a.get("prior_sigma_rel", 1.0)),
         )
 
     # ------------------------------------------------------------------ candidates and views
     def candidates(self, pv: PlanVehicle, position) -> tuple[list[OrbitCandidate], list[str]]:
         """Every feasible candidate orbit of a vehicle from ``position`` (ENU)."""
-        centres = {t: tuple(self.objects[t].centre_enu[:2]) if t in self.objects
-                   else self.scenario.object_positions()[t][:2] for t in pv.targets}
+        centres = {t: self._position(t)[:2] for t in pv.targets}
         if pv.kind == "uav":
-            ground = {t: float(self.scenario.object_positions()[t][2]) for t in pv.targets}
+            ground = {t: float(self._position(t)[2]) for t in pv.targets}
             return uav_candidates(centres, position, pv.speed, pv.mount, pv.camera, pv.radii,
                                   pv.limits, pv.wind, climb_rate=pv.climb_rate,
                                   target_height=ground)
@@ -254,9 +266,15 @@ class PlanningModel:
         return orbit_candidate(target, center, radius, height, pv.direction, pv.speed, pos,
                                pv.wind, pv.climb_rate, plan, zt)
 
+    def _position(self, target: str) -> tuple[float, float, float]:
+        """Footprint position (ENU) of a declared object."""
+        oid = self.plan.ids.objects.get(target)
+        if oid is None:
+            raise SimError(f"no object {target!r}; the field has {sorted(self.plan.ids.objects)}")
+        return tuple(float(x) for x in self.plan.field.by_id(oid).position_enu)
+
     def _ground_z(self, target: str) -> float:
-        pos = self.scenario.object_positions()
-        return float(pos[target][2]) if target in pos else 0.0
+        return self._position(target)[2] if target else 0.0
 
     def _centre_z(self, target: str) -> float:
         return float(self.objects[target].centre_enu[2]) if target in self.objects else 0.0
@@ -276,7 +294,7 @@ class PlanningModel:
             cams = lap.camera_enu[sel]
             d = obj.view_direction(cams)
             rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
-            var = predicted_variance(obj.kind.true_area(d), rng, pv.camera.fx)
+            var = predicted_variance(self.nominal_area(name, d), rng, pv.camera.fx)
             out[name] = PredictedViews(d, var)
         return out
 
@@ -336,8 +354,3 @@ class PlanningModel:
 def _bearing(center, p: np.ndarray) -> float:
     """Bearing (clockwise from north) of a point seen from a centre."""
     return math.atan2(p[0] - center[0], p[1] - center[1])
-
-
-def replace_vehicle(pv: PlanVehicle, **changes) -> PlanVehicle:
-    """A copy of a vehicle model with some fields changed."""
-    return dataclasses.replace(pv, **changes)

@@ -228,6 +228,13 @@ def uav_candidates(
     for d in directions:
         if d not in ("cw", "ccw"):
             raise VehicleValueError(f"directions: expected 'cw' or 'ccw', got {d!r}")
+    # the matched orbit of a radius does not depend on the centre: plan each radius once
+    plans: dict[float, OrbitPlan | str] = {}
+    for r in radii:
+        try:
+            plans[r] = plan_orbit(airspeed, mount, camera, limits, wind, radius=r, n_samples=90)
+        except InfeasibleOrbitError as exc:
+            plans[r] = str(exc)
     for tid, c in targets.items():
         c2 = _check_position(c, f"targets[{tid!r}]")[:2]
         zt = float((target_height or {}).get(tid, 0.0))
@@ -239,11 +246,9 @@ def uav_candidates(
                 )
                 continue
             for r in radii:
-                try:
-                    plan = plan_orbit(airspeed, mount, camera, limits, wind, radius=r,
-                                      n_samples=90)
-                except InfeasibleOrbitError as exc:
-                    rejected.append(f"{tid} {d} R{r:.0f}: {exc}")
+                plan = plans[r]
+                if isinstance(plan, str):
+                    rejected.append(f"{tid} {d} R{r:.0f}: {plan}")
                     continue
                 if plan.fraction_in_view <= 0.0:
                     rejected.append(f"{tid} {d} R{r:.0f}: centre never in view")

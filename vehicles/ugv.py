@@ -102,6 +102,12 @@ class UGV:
         """Simulation time (s)."""
         return self._k * self.physics_dt
 
+    def set_path(self, path: LegPath) -> None:
+        """Follow ``path`` from now on (a re-planned mission)."""
+        if not isinstance(path, LegPath):
+            raise VehicleValueError(f"path must be a LegPath, got {type(path).__name__}")
+        self.path = path
+
     def _control(self) -> None:
         s, _xt, _crs, _leg = self.path.update(self.x, self.y)
         tx, ty = self.path.lookahead(s, self.lookahead)

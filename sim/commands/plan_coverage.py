@@ -31,14 +31,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from sim.coverage import plot_entropy, plot_sigma_maps, predict_missions
+    from sim.plan import check_scenario
     from sim.planner import PlanningModel
     from sim.scenario import load_scenario
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise SimError(f"--duration: expected a positive number of seconds, got {args.duration}")
     sc = load_scenario(args.scenario)
-    model = PlanningModel(sc)
-    pred = predict_missions(sc, args.duration, model)
+    plan = check_scenario(sc)
+    model = PlanningModel(plan)
+    pred = predict_missions(plan, args.duration, model)
     out = pred.to_dict()
     out["scenario"] = sc.name
     if args.out:

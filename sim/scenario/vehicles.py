@@ -16,10 +16,11 @@ import math
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator
 
-from sim.scenario_adaptive import AdaptiveMission, SweepMission
-from sim.scenario_base import (
+from sensors.camera import GAIN_RANGE_DB, SHUTTER_RANGE_S
+from sim.scenario.adaptive import AdaptiveMission, SweepMission
+from sim.scenario.base import (
     MISSING,
     Direction,
     Float,
@@ -35,15 +36,13 @@ from sim.scenario_base import (
     Vec2,
     Vec3,
     compass_to_enu_yaw,
-    raise_issues,
 )
 
 #: Name of the project's small UAV model (``assets/aircraft/<name>/<name>.xml``).
 DEFAULT_AIRCRAFT = "delta_pusher"
-#: Shutter limits of the XCD-X710CR (s).
-SHUTTER_RANGE = (10e-6, 17.5)
-#: Gain limits of the XCD-X710CR (dB).
-GAIN_RANGE = (0.0, 18.0)
+#: Shutter (s) and gain (dB) limits of the camera, as the sensors package has them.
+SHUTTER_RANGE = SHUTTER_RANGE_S
+GAIN_RANGE = GAIN_RANGE_DB
 
 
 def _target_issues(model: Any) -> list[Issue]:
@@ -82,10 +81,9 @@ class OrbitMission(SpecModel):
     laps: PosFloat | None = None
     """Laps to fly after capture; None: until the scenario ends."""
 
-    @model_validator(mode="after")
-    def _check(self) -> OrbitMission:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
 
 class PlannedMission(SpecModel):
@@ -116,8 +114,8 @@ class PlannedMission(SpecModel):
     max_altitude: PosFloat | None = None
     """Highest altitude (m) the planner may choose; None: the aircraft's."""
 
-    @model_validator(mode="after")
-    def _check(self) -> PlannedMission:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = _target_issues(self)
         pins = [k for k in ("radius", "altitude", "bank_deg") if getattr(self, k) is not None]
         for key in pins[1:]:
@@ -131,8 +129,7 @@ class PlannedMission(SpecModel):
         lo, hi = self.min_altitude, self.max_altitude
         if lo is not None and hi is not None and not lo < hi:
             issues.append(Issue(("max_altitude",), hi, f"a value above min_altitude = {lo:g}"))
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def bank_rad(self) -> float | None:
@@ -165,10 +162,9 @@ class ArcLeg(SpecModel):
     speed: PosFloat | None = None
     """Speed (m/s) on this leg; None: the mission's."""
 
-    @model_validator(mode="after")
-    def _check(self) -> ArcLeg:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
     @property
     def sweep_rad(self) -> float:
@@ -231,10 +227,9 @@ class CircleMission(SpecModel):
     laps: PosFloat | None = None
     """Laps after capture; None: until the scenario ends."""
 
-    @model_validator(mode="after")
-    def _check(self) -> CircleMission:
-        raise_issues(_target_issues(self))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _target_issues(self)
 
 
 UgvMission = Annotated[CircleMission | ArcsMission | AdaptiveMission, Field(discriminator="kind")]
@@ -259,8 +254,8 @@ class Trigger(SpecModel):
     phase_s: NonNegFloat = 0.0
     """Time of the first trigger after the scenario start (s)."""
 
-    @model_validator(mode="after")
-    def _check(self) -> Trigger:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = []
         if self.mode == 1 and self.pulse_width_s is None:
             issues.append(Issue(("pulse_width_s",), MISSING, "a pulse width (s) in trigger mode 1"))
@@ -282,8 +277,7 @@ class Trigger(SpecModel):
                         f"a pulse shorter than the trigger period {1.0 / self.rate_hz:g} s",
                     )
                 )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def period_s(self) -> float:
@@ -323,20 +317,14 @@ class Camera(SpecModel):
     trigger: Trigger = Field(default_factory=Trigger)
     """Trigger settings."""
 
-    @property
-    def focal_length_px(self) -> float:
-        """Focal length in pixels."""
-        return self.focal_length_mm * 1000.0 / self.pixel_size_um
-
-    @property
-    def hfov_rad(self) -> float:
-        """Horizontal field of view (rad), pinhole."""
-        return 2.0 * math.atan(0.5 * self.width / self.focal_length_px)
-
-    @property
-    def vfov_rad(self) -> float:
-        """Vertical field of view (rad), pinhole."""
-        return 2.0 * math.atan(0.5 * self.height / self.focal_length_px)
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        trig = self.trigger
+        if trig.mode == 0 and self.shutter_s >= trig.period_s:
+            return [Issue(("shutter_s",), self.shutter_s,
+                          f"a shutter shorter than the trigger period {trig.period_s:g} s "
+                          "(in trigger mode 0 the exposure is the shutter)")]
+        return []
 
 
 class UgvCamera(Camera):
@@ -353,7 +341,7 @@ class Mount(SpecModel):
 
     side: Side = "right"
     """Which side the camera looks out of."""
-    depression_deg: float = Field(default=10.0, strict=True, ge=-90.0, le=90.0)
+    depression_deg: float = Field(default=10.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the body's x-y plane (deg)."""
     lever_arm: Vec3 = (0.3, 0.0, 0.0)
     """Camera position in the body frame (x forward, y right, z down), m."""
@@ -367,7 +355,7 @@ class Mount(SpecModel):
 class UgvMount(Mount):
     """The UGV's lateral mount; its lever arm is added to ``camera_height`` above the ground."""
 
-    depression_deg: float = Field(default=3.0, strict=True, ge=-90.0, le=90.0)
+    depression_deg: float = Field(default=3.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the horizontal (deg)."""
     lever_arm: Vec3 = (0.0, 0.0, 0.0)
     """Horizontal offset in the body frame (x forward, y right, z down) of the camera from the
@@ -418,11 +406,11 @@ class UgvStart(SpecModel):
         """Heading as an ENU yaw (rad, counter-clockwise from east)."""
         return compass_to_enu_yaw(self.heading_deg)
 
-    @model_validator(mode="after")
-    def _check(self) -> UgvStart:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         if self.position[2] != 0.0:
-            raise_issues([Issue(("position",), list(self.position), "z = 0 (the ground is flat)")])
-        return self
+            return [Issue(("position",), list(self.position), "z = 0 (the ground is flat)")]
+        return []
 
 
 def _rate_issues(physics_hz: int, control_hz: int) -> list[Issue]:
@@ -467,8 +455,8 @@ class Uav(SpecModel):
     """Initial state."""
     mission: UavMission = Field(default_factory=OrbitMission)
     """Mission: ``kind`` = ``orbit`` (default), ``arcs``, ``planned``, ``adaptive`` or ``sweep``."""
-    physics_hz: PosInt = 120
-    """Flight-dynamics rate (Hz)."""
+    physics_hz: int = Field(default=120, strict=True, ge=120)
+    """Flight-dynamics rate (Hz); JSBSim's models need at least 120 Hz."""
     control_hz: PosInt = 40
     """Autopilot / guidance rate (Hz); must divide physics_hz."""
     mount: Mount = Field(default_factory=Mount)
@@ -481,13 +469,10 @@ class Uav(SpecModel):
     def _mission_kind(cls, value: Any) -> Any:
         return _default_kind(value, "orbit")
 
-    @model_validator(mode="after")
-    def _check(self) -> Uav:
-        raise_issues(
-            _rate_issues(self.physics_hz, self.control_hz)
-            + _side_issues(self.mission, self.mount.side)
-        )
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _rate_issues(self.physics_hz, self.control_hz) + _side_issues(self.mission,
+                                                                             self.mount.side)
 
 
 class Ugv(SpecModel):
@@ -519,8 +504,8 @@ class Ugv(SpecModel):
     def _mission_kind(cls, value: Any) -> Any:
         return _default_kind(value, "circle")
 
-    @model_validator(mode="after")
-    def _check(self) -> Ugv:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = _rate_issues(self.physics_hz, self.control_hz) + _side_issues(
             self.mission, self.mount.side
         )
@@ -540,8 +525,7 @@ class Ugv(SpecModel):
                 issues.append(
                     Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
                 )
-        raise_issues(issues)
-        return self
+        return issues
 
     @property
     def camera_position_body(self) -> tuple[float, float, float]:

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
-from sim.scenario_base import Bool, Id, Issue, PosFloat, SpecModel, Vec2, raise_issues
+from sim.scenario.base import Bool, Id, Issue, PosFloat, SpecModel, Vec2
 
 
 def _distinct(values, key: str) -> list[Issue]:
@@ -52,10 +52,9 @@ class AdaptiveMission(SpecModel):
     climb_rate: PosFloat = 3.0
     """Climb / descent rate assumed for the transit cost (m/s)."""
 
-    @model_validator(mode="after")
-    def _check(self) -> AdaptiveMission:
-        raise_issues(_distinct(self.targets, "targets") + _distinct(self.radii, "radii"))
-        return self
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        return _distinct(self.targets, "targets") + _distinct(self.radii, "radii")
 
 
 class SweepMission(SpecModel):
@@ -76,11 +75,10 @@ class SweepMission(SpecModel):
     direction: Literal["cw", "ccw"] = "cw"
     """Turn direction seen from above."""
 
-    @model_validator(mode="after")
-    def _check(self) -> SweepMission:
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
         issues = _distinct(self.radii, "radii")
         if self.target is not None and self.center is not None:
             issues.append(Issue(("center",), list(self.center),
                                 "either 'target' or 'center', not both"))
-        raise_issues(issues)
-        return self
+        return issues
