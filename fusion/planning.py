@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits
 
 from fusion.errors import FusionValueError
 from fusion.mesh import check_directions
@@ -330,6 +331,14 @@ class GainEvaluator:
         self.last_union = int(W.size)
         P = self._covariance(W)
         eye_n = np.eye(n)
+        # many small dense determinants: one BLAS thread each is much faster than a pool
+        with threadpool_limits(limits=1, user_api="blas"):
+            self._determinants(local, W, P, eye_n, out)
+        return out
+
+    @staticmethod
+    def _determinants(local, W, P, eye_n, out) -> None:
+        n = eye_n.shape[0]
         for i, u in enumerate(local):
             if u is None:
                 continue
@@ -342,7 +351,6 @@ class GainEvaluator:
             if sign <= 0:  # pragma: no cover - I + P D has a positive spectrum (P, D PSD)
                 raise FusionValueError(f"candidates[{i}]: non-positive determinant {sign}")
             out[i] = 0.5 * ld
-        return out
 
 
 def best_rate(gains: ArrayLike, costs: ArrayLike) -> tuple[int, NDArray[np.float64]]:
