@@ -261,14 +261,7 @@ def predict_missions(plan: RunPlan, duration: float | None = None,
         flight = max(span - cand.transit_s, 0.0)
         views: dict[str, PredictedViews] = {}
         if flight > 0:
-            laps = math.floor(flight / cand.lap_s)
-            lap_views = model.views(pv, cand, start_b) if laps else {}
-            part = model.views(pv, cand, start_b, duration=flight - laps * cand.lap_s)
-            for obj in set(lap_views) | set(part):
-                parts = [lap_views[obj]] * laps if obj in lap_views else []
-                if obj in part:
-                    parts.append(part[obj])
-                views[obj] = PredictedViews.concat(parts)
+            views = model.views(pv, cand, start_b, duration=flight)
         seg = Segment(name, t, t + span, cand, views, dec, start_b)
         segments.append(seg)
         pending.append(seg)

@@ -281,14 +281,13 @@ class PlanningModel:
 
     def views(self, pv: PlanVehicle, cand: OrbitCandidate, start_bearing: float = 0.0,
               duration: float | None = None) -> dict[str, PredictedViews]:
-        """Predicted observations of every profiled object on one lap (or its first
-        ``duration`` s) of a candidate."""
+        """Predicted observations of every profiled object on one lap (or ``duration`` s of
+        laps) of a candidate."""
         lap = predict_lap(cand, self._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind,
-                          start_bearing=start_bearing)
-        keep = np.ones(lap.t.size, bool) if duration is None else lap.t < duration
+                          start_bearing=start_bearing, duration=duration)
         out = {}
         for j, (name, obj) in enumerate(self.objects.items()):
-            sel = lap.visible[:, j] & keep
+            sel = lap.visible[:, j]
             if not sel.any():
                 continue
             cams = lap.camera_enu[sel]

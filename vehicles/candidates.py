@@ -393,8 +393,10 @@ def predict_lap(
     wind=(0.0, 0.0),
     start_bearing: float = 0.0,
     ground_height: float = 0.0,
+    duration: float | None = None,
 ) -> LapPrediction:
-    """Camera positions at the trigger times of one lap and which points are in the image.
+    """Camera positions at the trigger times of one lap (or ``duration`` s of laps) and which
+    points are in the image.
 
     Parameters
     ----------
@@ -410,6 +412,9 @@ def predict_lap(
         Bearing (rad, clockwise from north, seen from the centre) where the lap starts.
     ground_height : float
         Height of the ground under a UGV (m above the origin).
+    duration : float, optional
+        Seconds to predict (default one lap); later laps keep the trigger clock running, so
+        their triggers fall between those of the first.
 
     Returns
     -------
@@ -441,8 +446,10 @@ def predict_lap(
     dt = r * step / vg[order]
     t_fine = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
     lap_s = float(np.sum(dt))
-    t = np.arange(0.0, lap_s, 1.0 / rate_hz)
-    pick = order[np.minimum(np.searchsorted(t_fine, t, side="right") - 1, LAP_SAMPLES - 1)]
+    span = lap_s if duration is None else float(duration)
+    t = np.arange(0.0, span, 1.0 / rate_hz)
+    t_lap = np.mod(t, lap_s)  # laps after the first continue the trigger clock
+    pick = order[np.minimum(np.searchsorted(t_fine, t_lap, side="right") - 1, LAP_SAMPLES - 1)]
     b2e = body_to_enu_matrices(bank[pick], np.full(pick.size, pitch), psi[pick])
     cx, cy = candidate.center
     p_body = np.column_stack([cx + r * np.sin(bearing[pick]), cy + r * np.cos(bearing[pick]),

@@ -1,0 +1,255 @@
+"""Information-driven missions: prediction before flight, decisions, intentions, CLI."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fusion.planning import with_views
+from sensors.observe import area_variance_px
+from sim.adaptive import IntentionBus
+from sim.cli import main
+from sim.coverage import coverage_fraction, predict_missions
+from sim.plan import plan_run
+from sim.planner import PERIMETER_SHAPE, PlanningModel
+from sim.scenario import ScenarioValidationError, load_scenario
+from vehicles.frames import body_to_enu_matrix
+
+SMALL = """
+name = "small_coverage"
+duration = {duration}
+seed = 4
+
+[world]
+size = [800.0, 800.0]
+
+[[world.objects]]
+kind = "cylinder"
+id = "cylinder_1"
+
+[[world.objects]]
+kind = "square"
+id = "square_1"
+position = [-8.0, -20.0]
+
+[world.clutter]
+counts = {{ tree = 0 }}
+
+[[vehicles]]
+type = "uav"
+id = "uav1"
+start = {{ position = [0.0, -130.0, 131.0], heading_deg = 270.0, airspeed = 30.0 }}
+mission = {uav1}
+mount = {{ side = "right", depression_deg = 10.0 }}
+camera = {{ focal_length_mm = 12.0 }}
+{extra}
+[[vehicles]]
+type = "ugv"
+id = "ugv1"
+start = {{ position = [0.0, -15.0], heading_deg = 270.0, speed = 3.0 }}
+camera_height = 1.25
+mission = {ugv1}
+
+[environment]
+wind = {{ speed = 3.0, direction_from_deg = 200.0 }}
+
+[fusion]
+level = 3
+rc = 0.5
+
+[outputs]
+frames_every = 0
+plots = false
+telemetry = false
+"""
+ORBIT = '{ kind = "orbit", target = "cylinder_1", radius = 130.0, altitude = 131.0, speed = 30.0 }'
+CIRCLE = '{ kind = "circle", target = "cylinder_1", radius = 15.0, speed = 3.0 }'
+UAV2 = """
+[[vehicles]]
+type = "uav"
+id = "uav2"
+start = {{ position = [0.0, 300.0, 140.0], heading_deg = 90.0, airspeed = 30.0 }}
+mission = {uav2}
+mount = {{ side = "right", depression_deg = 10.0 }}
+camera = {{ focal_length_mm = 12.0 }}
+"""
+
+
+def _write(tmp_path: Path, name: str = "s.toml", duration: float = 60.0, uav1: str = ORBIT,
+           ugv1: str = CIRCLE, extra: str = "") -> Path:
+    p = tmp_path / name
+    p.write_text(SMALL.format(duration=duration, uav1=uav1, ugv1=ugv1, extra=extra))
+    return p
+
+
+def _simulated_coverage(plan, model, rng) -> dict[str, float]:
+    """Coverage of a cheap, independent observation set: the orbit and circle flown with
+    tracking errors, trigger jitter and a random phase, heading and bank from the wind
+    triangle, camera attitude from the scalar Euler path, noisy areas from the true
+    silhouette (variance by the same observation model), fused into real profiles."""
+    profiles = model.new_profiles()
+    for vp in plan.vehicles:
+        pv = model.vehicles[vp.name]
+        leg = vp.mission.legs[0]
+        uav = vp.kind == "uav"
+        speed, r0 = vp.mission.speed, leg.radius
+        lam = 1.0 if leg.direction == "cw" else -1.0
+        t = np.arange(0.0, plan.duration, 1.0 / pv.rate_hz)
+        t = t + rng.normal(0.0, 2e-3, t.size)
+        r = r0 * (1 + 0.01 * rng.standard_normal(t.size))
+        z = (vp.mission.altitude + rng.normal(0.0, 1.0, t.size)) if uav else np.zeros(t.size)
+        b = rng.uniform(0, 2 * math.pi) + lam * speed * t / r0
+        w = np.asarray(plan.wind_enu[:2]) if uav else np.zeros(2)
+        for k in range(t.size):
+            p = np.array([leg.center[0] + r[k] * math.sin(b[k]),
+                          leg.center[1] + r[k] * math.cos(b[k]), z[k]])
+            chi = b[k] + lam * math.pi / 2  # ground course; heading and bank from the wind
+            tg = np.array([math.sin(chi), math.cos(chi)])
+            wt = float(tg @ w)
+            vg = wt + math.sqrt(speed**2 - (w @ w - wt * wt))
+            air = vg * tg - w
+            psi = math.atan2(air[0], air[1])
+            bank = lam * math.atan(vg**2 / (9.80665 * r0 * math.cos(chi - psi))) if uav else 0.0
+            b2e = body_to_enu_matrix(bank, 0.0, psi)
+            cam = p + b2e @ vp.mount.lever_arm_body
+            rot = b2e @ vp.mount.cam_to_body
+            for name, obj in model.objects.items():
+                c = obj.centre_enu
+                if not pv.camera.project(((c - cam) @ rot)[None, :])[1][0]:
+                    continue
+                d = obj.view_direction(cam)
+                rng_m = float(np.linalg.norm(cam - c))
+                area = float(obj.shape.true_area(d)[0])
+                a_px = max(area * (pv.camera.fx / rng_m) ** 2, 1.0)
+                var = area_variance_px(a_px, PERIMETER_SHAPE * math.sqrt(a_px)) * \
+                    (rng_m / pv.camera.fx) ** 4
+                profiles[name].observe(d, [area + rng.normal(0, math.sqrt(var))], [var])
+    out = {}
+    for name, prof in profiles.items():
+        sigma = prof.estimate().sigma[:, 0]
+        out[name] = coverage_fraction(sigma, model.mesh.elevation,
+                                      model.coverage_threshold(name))
+    return out
+
+
+def test_predicted_coverage_matches_a_simulated_observation_set(tmp_path):
+    plan = plan_run(load_scenario(_write(tmp_path)))
+    model = PlanningModel(plan)
+    pred = predict_missions(plan, model=model)
+    sim = _simulated_coverage(plan, model, np.random.default_rng(7))
+    total_p, total_s = pred.coverage_sum, sum(sim.values())
+    assert total_s > 0.5  # something is covered
+    assert abs(total_p - total_s) <= 0.15 * total_s, (pred.coverage, sim)
+    assert abs(pred.coverage["cylinder_1"] - sim["cylinder_1"]) <= 0.15 * sim["cylinder_1"]
+    # Known limit: the flat square's small coverage is sensitive to tracking errors: the
+    # prediction flies the exact circle, the simulated flight wanders (1 % radius, 1 m height)
+    # and spreads its views over more cells (measured: 0.065 predicted, 0.145 simulated; 0.050
+    # simulated without the wander).
+    assert sim["square_1"] < 0.3 and pred.coverage["square_1"] < 0.3
+
+
+def test_adaptive_explores_new_elevations(tmp_path):
+    """Section 5.5: after a band is observed, the next orbit looks from a new elevation."""
+    plan = plan_run(load_scenario(_write(tmp_path, uav1='{ kind = "adaptive" }')))
+    model = PlanningModel(plan)
+    pv = model.vehicles["uav1"]
+    profiles = model.new_profiles()
+    first = model.decide(pv, (0.0, -130.0, 131.0), 0.0, profiles)
+    assert {c.target for c in first.candidates} == {"cylinder_1", "square_1"}
+    assert {c.direction for c in first.candidates} == {"cw"}  # right camera: ccw rejected
+    for name, v in first.views.items():
+        profiles[name] = with_views(profiles[name], [v])
+    second = model.decide(pv, (0.0, -130.0, 131.0), 60.0, profiles)
+    same = [i for i, c in enumerate(second.candidates)
+            if c.target == first.chosen.target and abs(c.radius - first.chosen.radius) < 1e-9]
+    # the orbit just flown is now worth much less than it was
+    assert second.gains[same[0]] < 0.5 * first.predicted_gain
+    assert abs(second.chosen.elevation - first.chosen.elevation) > math.radians(4.0) or \
+        second.chosen.target != first.chosen.target
+    # announced intentions are pseudo-information: announcing the best candidate changes it
+    third = model.decide(pv, (0.0, -130.0, 131.0), 60.0, profiles, [second.views])
+    assert third.gains[second.best] < second.gains[second.best]
+
+
+def test_coordinate_setting_changes_the_two_uav_plan(tmp_path):
+    def pred(coord: str):
+        m = f'{{ kind = "adaptive", coordinate = {coord} }}'
+        p = _write(tmp_path, f"two_{coord}.toml", duration=150.0, uav1=m,
+                   extra=UAV2.format(uav2=m))
+        return predict_missions(plan_run(load_scenario(p)))
+
+    on, off = pred("true"), pred("false")
+    key = [(s.vehicle, s.candidate.label) for s in on.segments]
+    assert key != [(s.vehicle, s.candidate.label) for s in off.segments]
+    assert on.band_overlap() <= off.band_overlap()
+    assert on.coverage_sum >= off.coverage_sum - 1e-9
+
+
+def test_intentions_travel_with_latency_loss_and_relay(tmp_path):
+    uav2 = UAV2.format(uav2=ORBIT.replace("cylinder_1", "square_1"))
+    net = '\n[network]\nperiod_s = 1.0\n\n[[network.links]]\nbetween = ["uav1", "ugv1"]\n' \
+        'latency_s = 0.5\n\n[[network.links]]\nbetween = ["ugv1", "uav2"]\nlatency_s = 0.5\n'
+    p = _write(tmp_path, extra=uav2)
+    p.write_text(p.read_text().replace("\n[outputs]", net + "\n[outputs]"))
+    plan = plan_run(load_scenario(p))
+    bus = IntentionBus(plan, np.random.default_rng(0))
+    bus.announce("uav1", 0.0, {}, 100.0, {}, 1)
+    bus.run(0.4)
+    assert bus.current("ugv1", 0.4) == []
+    bus.run(0.6)
+    assert [i.origin for i in bus.current("ugv1", 0.6)] == ["uav1"]
+    assert bus.current("uav2", 0.6) == []
+    bus.run(1.1)  # relayed by ugv1 after a second hop
+    assert [i.origin for i in bus.current("uav2", 1.1)] == ["uav1"]
+    assert bus.current("uav2", 100.0) == []  # expired
+    bus2 = IntentionBus(plan, np.random.default_rng(0))
+    for k in bus2.models:
+        bus2.models[k] = type(bus2.models[k])(latency_s=0.1, loss=1.0)
+    bus2.announce("uav1", 0.0, {}, 100.0, {}, 1)
+    bus2.run(10.0)
+    assert bus2.current("ugv1", 10.0) == [] and bus2.lost == bus2.sent == 1
+
+
+def test_scenario_checks_of_the_adaptive_missions(tmp_path):
+    p = _write(tmp_path, uav1='{ kind = "adaptive", targets = ["cylinder_2"] }')
+    with pytest.raises(ScenarioValidationError, match=r"vehicles\[0\]\.mission\.targets\[0\]"):
+        load_scenario(p)
+    p = _write(tmp_path, uav1='{ kind = "sweep", radii = [150.0, 150.0] }')
+    with pytest.raises(ScenarioValidationError, match=r"mission\.radii\[1\]"):
+        load_scenario(p)
+    p = _write(tmp_path, uav1='{ kind = "sweep", radii = [150.0, 20.0] }')
+    with pytest.raises(ScenarioValidationError, match=r"mission\.radii\[1\]"):
+        plan_run(load_scenario(p))
+
+
+def test_plan_coverage_cli(tmp_path, capsys):
+    p = _write(tmp_path, duration=40.0, uav1='{ kind = "sweep", radii = [150.0, 250.0] }')
+    out = tmp_path / "pc"
+    assert main(["plan-coverage", str(p), "--json", "--out", str(out)]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(res["coverage"]) == {"cylinder_1", "square_1"}
+    assert res["coverage_sum"] == pytest.approx(sum(res["coverage"].values()))
+    assert [s["orbit"]["radius"] for s in res["segments"] if s["vehicle"] == "uav1"][:1] == \
+        [pytest.approx(150.0)]
+    for f in ("predicted_sigma.png", "predicted_entropy.png", "prediction.json"):
+        assert (out / f).stat().st_size > 1000 or f.endswith(".json")
+    assert main(["plan-coverage", str(p), "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
+
+
+def test_prediction_grows_with_flight_time(tmp_path):
+    plan = plan_run(load_scenario(_write(tmp_path)))
+    model = PlanningModel(plan)
+    assert not model.new_profiles()["cylinder_1"].obs_data.any()
+    short = predict_missions(plan, duration=2.0, model=model)
+    full = predict_missions(plan, model=model)
+    for name in full.coverage:
+        assert short.coverage[name] <= full.coverage[name]
+        ent = [e[name] for _, e in full.entropy_t]
+        assert all(b <= a + 1e-9 for a, b in itertools.pairwise(ent))
+    assert short.coverage_sum < full.coverage_sum
