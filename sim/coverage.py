@@ -153,7 +153,8 @@ def _bands_overlap(a: OrbitCandidate, b: OrbitCandidate) -> bool:
 
 
 class _Fixed:
-    """A pre-planned schedule of orbits (each with a number of laps), repeated."""
+    """A pre-planned schedule of orbits (each with a number of laps), repeated; one orbit:
+    lap after lap."""
 
     def __init__(self, model: PlanningModel, pv: PlanVehicle, orbits: list[tuple[tuple, float,
                  float | None, str]], laps_each: float) -> None:
@@ -164,8 +165,7 @@ class _Fixed:
         center, radius, height, target = self.orbits[self.i % len(self.orbits)]
         self.i += 1
         cand = self.model.orbit(self.pv, center, radius, height, target, position)
-        flight = self.laps_each * cand.lap_s if len(self.orbits) > 1 else remaining
-        return cand, min(cand.transit_s + flight, remaining), None
+        return cand, min(cand.transit_s + self.laps_each * cand.lap_s, remaining), None
 
 
 class _Adaptive:
