@@ -253,3 +253,61 @@ def test_prediction_grows_with_flight_time(tmp_path):
         ent = [e[name] for _, e in full.entropy_t]
         assert all(b <= a + 1e-9 for a, b in itertools.pairwise(ent))
     assert short.coverage_sum < full.coverage_sum
+
+
+class _FakeVehicle:
+    """A vehicle that records the paths it is given and stays where it is."""
+
+    def __init__(self, p):
+        from types import SimpleNamespace
+
+        self.state = SimpleNamespace(p_enu=np.asarray(p, float))
+        self.paths = []
+
+    def set_path(self, path):
+        self.paths.append(path)
+
+
+def test_controllers_switch_paths_and_log_decisions(tmp_path):
+    from fusion.ddf import FusionNode
+    from sim.adaptive import MissionController
+
+    p = _write(tmp_path, uav1='{ kind = "sweep", radii = [150.0, 250.0], laps_each = 1.0 }',
+               ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
+    plan = plan_run(load_scenario(p))
+    model = PlanningModel(plan)
+    bus = IntentionBus(plan, np.random.default_rng(1))
+    ctl = {}
+    for vp in plan.vehicles:
+        node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=0.5,
+                                        objects=list(plan.profiled))
+        ctl[vp.name] = MissionController(model, vp, _FakeVehicle(vp.start_enu), node, bus)
+    for t in np.arange(0.0, 200.0, 1.0):
+        bus.run(t)
+        for c in ctl.values():
+            c.update(float(t))
+    for c in ctl.values():
+        c.finish(200.0)
+    radii = [pth.legs[0].radius for pth in ctl["uav1"].sim.paths]
+    assert radii[:3] == [pytest.approx(150.0), pytest.approx(250.0), pytest.approx(150.0)]
+    ugv = ctl["ugv1"].log.decisions
+    assert len(ugv) >= 2 and all(d["candidates"] == 4 for d in ugv)  # 2 targets x 2 radii
+    assert ugv[0]["predicted_gain"] > 0 and ugv[0]["t_end"] == ugv[1]["t"]
+    assert ugv[0]["realised_gain"] == pytest.approx(0.0, abs=1e-9)  # nothing was observed
+    assert len(ctl["ugv1"].log.entropy) == 20
+    assert bus.sent >= 1  # the adaptive UGV announced its orbits
+
+
+@pytest.mark.slow
+def test_adaptive_run_writes_the_decision_log(tmp_path):
+    from sim.run import run_scenario
+
+    p = _write(tmp_path, duration=6.0, uav1='{ kind = "adaptive" }',
+               ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
+    summary, out = run_scenario(p, tmp_path / "run", save_frames=False)
+    rows = (out / "plans.csv").read_text().splitlines()
+    assert rows[0].startswith("t,vehicle,kind,candidates")
+    assert len(rows) >= 3 and {r.split(",")[1] for r in rows[1:]} == {"uav1", "ugv1"}
+    assert summary["decisions"][0]["realised_gain"] is not None
+    assert set(summary["coverage"]) == {"cylinder_1", "square_1"}
+    assert summary["network"]["intentions"]["sent"] >= 2
