@@ -42,6 +42,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
@@ -266,8 +267,8 @@ class GainEvaluator:
 
     @staticmethod
     def _local(nodes: NDArray, w: NDArray, variance: NDArray
-               ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Touched nodes U (sorted) and the node-level information block dY_UU / (I_n)."""
+               ) -> tuple[NDArray[np.int64], sp.csr_matrix]:
+        """Touched nodes U (sorted) and the node-level information block dY_UU (sparse)."""
         U, inv = np.unique(nodes, return_inverse=True)
         inv = inv.reshape(nodes.shape)
         k = nodes.shape[1]
@@ -276,7 +277,8 @@ class GainEvaluator:
         cols = np.tile(inv, (1, k)).ravel()
         vals = (wr[:, :, None] * wr[:, None, :]).ravel()
         D = np.bincount(rows * U.size + cols, weights=vals, minlength=U.size * U.size)
-        return U, D.reshape(U.size, U.size)
+        # sparse: each observation couples only the k nodes of its cell
+        return U, sp.csr_matrix(D.reshape(U.size, U.size))
 
     def _covariance(self, W: NDArray[np.int64]) -> NDArray[np.float64]:
         """``(Y^-1)[S][:, S]`` for the states S of nodes W, by chunked sparse solves."""
@@ -346,8 +348,11 @@ class GainEvaluator:
             loc = np.searchsorted(W, U)
             st = (loc[:, None] * n + np.arange(n)[None, :]).ravel()
             Pu = P[np.ix_(st, st)]
-            Du = np.kron(D, eye_n) if n > 1 else D
-            sign, ld = np.linalg.slogdet(np.eye(st.size) + Pu @ Du)
+            Du = sp.kron(D, sp.csr_matrix(eye_n), format="csr") if n > 1 else D
+            # I + P D, with D P (sparse x dense) = (P D)^T as both are symmetric
+            M = (Du @ Pu).T
+            M[np.diag_indices_from(M)] += 1.0
+            sign, ld = np.linalg.slogdet(M)
             if sign <= 0:  # pragma: no cover - I + P D has a positive spectrum (P, D PSD)
                 raise FusionValueError(f"candidates[{i}]: non-positive determinant {sign}")
             out[i] = 0.5 * ld

@@ -36,6 +36,7 @@ from vehicles.aircraft import AircraftLimits, config_for
 from vehicles.candidates import (
     OrbitCandidate,
     orbit_candidate,
+    plan_radii,
     predict_lap,
     uav_candidates,
     ugv_candidates,
@@ -156,6 +157,7 @@ class PlanningModel:
         #: mean true area over the upper hemisphere (the coverage and prior scale), m^2
         self.scale = {n: float(np.mean(a[upper])) for n, a in self.node_area.items()}
         self._area_table: dict[str, np.ndarray] | None = None
+        self._plans: dict[tuple, dict] = {}  # matched orbits per vehicle settings
         self._centres = np.array([o.centre_enu for o in self.objects.values()]).reshape(-1, 3)
         self.vehicles = {vp.name: self._vehicle(vp) for vp in plan.vehicles}
 
@@ -233,9 +235,13 @@ class PlanningModel:
         centres = {t: self._position(t)[:2] for t in pv.targets}
         if pv.kind == "uav":
             ground = {t: float(self._position(t)[2]) for t in pv.targets}
+            key = (pv.name, pv.radii, pv.speed, pv.wind)
+            if key not in self._plans:
+                self._plans[key] = plan_radii(pv.radii, pv.speed, pv.mount, pv.camera,
+                                              pv.limits, pv.wind)
             return uav_candidates(centres, position, pv.speed, pv.mount, pv.camera, pv.radii,
                                   pv.limits, pv.wind, climb_rate=pv.climb_rate,
-                                  target_height=ground)
+                                  target_height=ground, plans=self._plans[key])
         zc = {t: float(self.objects[t].centre_enu[2]) if t in self.objects else 0.0
               for t in pv.targets}
         return ugv_candidates(centres, position, pv.speed, pv.radii, pv.camera_height,

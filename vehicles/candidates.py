@@ -43,6 +43,7 @@ __all__ = [
     "body_to_enu_matrices",
     "lap_time",
     "orbit_candidate",
+    "plan_radii",
     "predict_lap",
     "transit_time",
     "uav_candidates",
@@ -192,6 +193,7 @@ def uav_candidates(
     directions: Sequence[str] = ("cw", "ccw"),
     climb_rate: float = 3.0,
     target_height: Mapping[str, float] | None = None,
+    plans: Mapping[float, OrbitPlan | str] | None = None,
 ) -> tuple[list[OrbitCandidate], list[str]]:
     """Every feasible matched orbit over the targets, radii and directions.
 
@@ -214,6 +216,9 @@ def uav_candidates(
         Sustained climb / descent rate for the transit (m/s).
     target_height : mapping id -> float, optional
         Ground height of each target above the origin (m); default 0.
+    plans : mapping radius -> OrbitPlan or str, optional
+        Matched orbits already planned for these settings (or the reason a radius is
+        infeasible), e.g. from :func:`plan_radii`; the others are planned here.
 
     Returns
     -------
@@ -229,12 +234,10 @@ def uav_candidates(
         if d not in ("cw", "ccw"):
             raise VehicleValueError(f"directions: expected 'cw' or 'ccw', got {d!r}")
     # the matched orbit of a radius does not depend on the centre: plan each radius once
-    plans: dict[float, OrbitPlan | str] = {}
-    for r in radii:
-        try:
-            plans[r] = plan_orbit(airspeed, mount, camera, limits, wind, radius=r, n_samples=90)
-        except InfeasibleOrbitError as exc:
-            plans[r] = str(exc)
+    plans = dict(plans) if plans is not None else {}
+    missing = [r for r in radii if r not in plans]
+    if missing:
+        plans.update(plan_radii(missing, airspeed, mount, camera, limits, wind))
     for tid, c in targets.items():
         c2 = _check_position(c, f"targets[{tid!r}]")[:2]
         zt = float((target_height or {}).get(tid, 0.0))
@@ -256,6 +259,24 @@ def uav_candidates(
                 cands.append(orbit_candidate(tid, c2, plan.radius, plan.height + zt, d, airspeed,
                                              pos, wind, climb_rate, plan, zt))
     return cands, rejected
+
+
+def plan_radii(
+    radii: Sequence[float],
+    airspeed: float,
+    mount: CameraMount,
+    camera: Pinhole,
+    limits: AircraftLimits | None = None,
+    wind=(0.0, 0.0),
+) -> dict[float, OrbitPlan | str]:
+    """The matched orbit of each radius, or the planner's reason it is infeasible."""
+    out: dict[float, OrbitPlan | str] = {}
+    for r in _check_radii(radii):
+        try:
+            out[r] = plan_orbit(airspeed, mount, camera, limits, wind, radius=r, n_samples=90)
+        except InfeasibleOrbitError as exc:
+            out[r] = str(exc)
+    return out
 
 
 def ugv_candidates(
