@@ -342,6 +342,36 @@ class AreaModel:
         g = 1.0 + p.perspective_m2 / x.range_m**2
         return (s * g) ** 2 * self.variance_px(p, x)
 
+    def predicted_variance(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
+                           perimeter_shape: float = 4.0, exposure: float = 1.0) -> np.ndarray:
+        """Variance (m^4) of observations of true areas ``area_m2`` seen at ``range_m`` on the
+        optical axis (planning: no blob exists yet).
+
+        The blob's pixel area is the true area over the pixel footprint ``(range / f)^2``, its
+        boundary ``perimeter_shape * sqrt(pixel area)`` (4: a square; a disc gives 3.5), no blur
+        and no perspective; otherwise exactly :meth:`covariance`.
+
+        Parameters
+        ----------
+        kind : str
+        area_m2, range_m : (m,) float
+        perimeter_shape : float
+        exposure : float
+            Relative exposure (:func:`relative_exposure`).
+
+        Returns
+        -------
+        (m,) float
+        """
+        p = self.params(kind)
+        r = np.asarray(range_m, dtype=np.float64)
+        s = (r / self.camera.focal_length_px) ** 2 * (1.0 + p.perspective_m2 / r**2)
+        a_px = np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
+        P = perimeter_shape * np.sqrt(a_px)
+        per_edge = p.var_edge_px2 + p.var_noise_px2 / exposure
+        var_px = P * per_edge + (p.shift_px * P) ** 2 + (p.rel * a_px) ** 2
+        return s**2 * var_px
+
     @staticmethod
     def variance_px(p: KindParams, x: AreaInputs) -> float:
         """Variance in ideal pixels squared (the bracket of the module notes)."""

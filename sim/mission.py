@@ -22,6 +22,14 @@ How each mission kind resolves:
     The legs in order, looping; arcs in the turn sense of the camera are checked like orbits.
 ``circle`` (UGV)
     A circle on the ground at the mission's speed.
+``sweep`` (UAV)
+    The planner's matched orbit at each radius in turn (``sweep``: leg, altitude and laps of
+    each); the first one is the path at the start, the runner's mission controller
+    (:mod:`sim.adaptive`) switches to the next after its laps.
+``adaptive`` (UAV, UGV)
+    The settings of the onboard planner (``adaptive``); the path at the start is the smallest
+    matched orbit (a UGV: the smallest candidate circle) about the first candidate target,
+    replaced by the first decision at t = 0.
 
 The aim point of a mission with a ``target`` is the target object's centre (``aim_z`` gives its
 ENU height); with a ``center`` or neither, the ground (z = 0).
@@ -37,6 +45,7 @@ from typing import Any
 
 from sensors.camera import CameraModel
 from sim.errors import ScenarioError
+from sim.scenario.adaptive import AdaptiveMission, SweepMission
 from sim.scenario.model import Scenario
 from sim.scenario.vehicles import (
     ArcLeg as ArcLegSpec,
@@ -98,6 +107,11 @@ class ResolvedMission:
     plan : OrbitPlan or None
         The planner's matched orbit of a ``planned`` mission (its ``height`` is above
         ``aim_z``); None otherwise.
+    sweep : tuple of (ArcLeg, float, float)
+        A ``sweep`` mission's orbits in order: leg, altitude (m above the origin), laps.
+    adaptive : mapping or None
+        An ``adaptive`` mission's planner settings (the scenario table's values, ``speed``
+        filled in).
     """
 
     vehicle: str
@@ -108,6 +122,8 @@ class ResolvedMission:
     speed: float
     aim_z: float = 0.0
     plan: OrbitPlan | None = None
+    sweep: tuple[tuple[ArcLeg, float, float], ...] = ()
+    adaptive: Mapping[str, Any] | None = None
 
     def path(self) -> LegPath:
         """A fresh :class:`~vehicles.paths.LegPath` (it holds progress: one per vehicle)."""
@@ -143,6 +159,9 @@ class ResolvedMission:
             "speed": self.speed,
             "aim_z": self.aim_z,
             "plan": None if self.plan is None else self.plan.to_dict(),
+            "sweep": [{"center": list(leg.center), "radius": leg.radius, "altitude": alt,
+                       "laps": laps} for leg, alt, laps in self.sweep],
+            "adaptive": None if self.adaptive is None else dict(self.adaptive),
         }
 
 
@@ -197,6 +216,8 @@ def resolve_mission(
     def z_of(item: Any) -> float:
         return float(aim_z[item.target]) if item.target is not None else 0.0
 
+    if isinstance(mission, AdaptiveMission):
+        return _adaptive(scenario, vehicle, camera, mount, aim_z)
     if isinstance(vehicle, Ugv):
         if isinstance(mission, CircleMission):
             leg = ArcLeg(scenario.center_of(mission), mission.radius, mission.direction)
@@ -260,6 +281,19 @@ def resolve_mission(
         leg = ArcLeg(scenario.center_of(mission), plan.radius, mission.direction)
         return ResolvedMission(vehicle.id, mission.kind, (leg,), True, plan.height + z,
                                mission.speed, z, plan)
+    if isinstance(mission, SweepMission):
+        z = z_of(mission)
+        c = scenario.center_of(mission)
+        orbits = []
+        for j, r in enumerate(mission.radii):
+            try:
+                p = plan_orbit(mission.speed, mount, pinhole, limits, wind, radius=r)
+            except VehicleValueError as exc:
+                raise MissionError(f"mission.radii[{j}]", str(exc)) from None
+            orbits.append((ArcLeg(c, p.radius, mission.direction), p.height + z,
+                           mission.laps_each))
+        return ResolvedMission(vehicle.id, mission.kind, (orbits[0][0],), True, orbits[0][1],
+                               mission.speed, z, None, tuple(orbits))
     assert isinstance(mission, ArcsMission)
     want = mount.orbit_direction
     for j, leg in enumerate(mission.legs):
@@ -269,6 +303,35 @@ def resolve_mission(
             check(f"mission.legs[{j}]", speed, leg.radius, altitude, z_of(leg))
     return ResolvedMission(vehicle.id, mission.kind, _legs(scenario, mission), True,
                            mission.altitude, mission.speed)
+
+
+def _adaptive(scenario: Scenario, vehicle: Uav | Ugv, camera: CameraModel, mount: CameraMount,
+              aim_z: Mapping[str, float]) -> ResolvedMission:
+    """An adaptive mission: its planner settings and a start path (see the module notes)."""
+    m = vehicle.mission
+    is_uav = isinstance(vehicle, Uav)
+    speed = m.speed if m.speed is not None else (30.0 if is_uav else 3.0)
+    settings = {"targets": None if m.targets is None else list(m.targets),
+                "radii": None if m.radii is None else list(m.radii), "speed": speed,
+                "decide_every_s": m.decide_every_s, "coordinate": m.coordinate,
+                "prior_sigma_rel": m.prior_sigma_rel, "climb_rate": m.climb_rate}
+    first = m.targets[0] if m.targets else next(iter(scenario.profiled_object_ids()), None)
+    c = (0.0, 0.0) if first is None else tuple(scenario.object_positions()[first][:2])
+    z = float(aim_z[first]) if first is not None else 0.0
+    direction = mount.orbit_direction
+    if not is_uav:
+        r = min(m.radii) if m.radii else 8.0
+        return ResolvedMission(vehicle.id, m.kind, (ArcLeg(c, r, direction),), True, None, speed,
+                               z, adaptive=settings)
+    wind = scenario.environment.wind.velocity_enu[:2]
+    pins = {"radius": min(m.radii)} if m.radii else {}
+    try:
+        plan = plan_orbit(speed, mount, pinhole_of(camera), aircraft_limits(vehicle), wind,
+                          **pins)
+    except VehicleValueError as exc:
+        raise MissionError("mission", f"no matched orbit to start from: {exc}") from None
+    return ResolvedMission(vehicle.id, m.kind, (ArcLeg(c, plan.radius, direction),), True,
+                           plan.height + z, speed, z, plan, adaptive=settings)
 
 
 def _legs(scenario: Scenario, mission: ArcsMission) -> tuple[StraightLeg | ArcLeg, ...]:

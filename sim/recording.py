@@ -250,8 +250,23 @@ class RunDirectory(NullObserver):
                 "stage_s": result.stage_s,
             },
             "plans": plan.missions(),
+            # per object (also in ``objects``): upper-hemisphere nodes with sigma <= 10 % of the
+            # mean truth, the same scored set as the scores (sim.evaluate)
+            "coverage": {name: o["coverage"] for name, o in objects.items()
+                         if o.get("coverage") is not None},
         }
         summary.update({key: get() for key, get in self.sections.items()})
+        if result.decisions:
+            summary["decisions"] = list(result.decisions)
+            write_atomic(self.out / "plans.csv", _plans_csv(result.decisions))
+            if self.plots:
+                from sim.coverage import plot_entropy
+
+                pdir = self.out / "plots"
+                pdir.mkdir(parents=True, exist_ok=True)
+                plot_entropy({v: list(e) for v, e in result.entropy.items()},
+                             pdir / "entropy.png", title=f"{plan.name}: entropy of each node's "
+                             "fused profiles")
         write_atomic(self.out / "summary.json", _json(summary))
 
     # ------------------------------------------------------------------ pictures
@@ -356,3 +371,21 @@ class RunDirectory(NullObserver):
         rows = [np.hstack(tiles[r * cols:(r + 1) * cols]) for r in range(len(tiles) // cols)]
         _, buf = cv2.imencode(".png", cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
         write_atomic(path, buf.tobytes())
+
+
+PLANS_COLUMNS = ("t", "vehicle", "kind", "candidates", "rejected", "intentions", "label",
+                 "target", "radius", "height", "elevation_deg", "cost_s", "predicted_gain",
+                 "predicted_rate", "realised_gain", "t_end", "decision_cpu_s")
+
+
+def _plans_csv(decisions) -> str:
+    """``plans.csv``: one row per decision (orbit fields flattened)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(PLANS_COLUMNS)
+    for d in decisions:
+        o = d["orbit"]
+        row = {**d, "target": o["target"], "radius": o["radius"], "height": o["height"],
+               "elevation_deg": o["elevation_deg"], "cost_s": o["cost_s"]}
+        w.writerow(["" if row[k] is None else row[k] for k in PLANS_COLUMNS])
+    return buf.getvalue()

@@ -55,6 +55,7 @@ from fusion.ddf import FusionNode, Network
 from fusion.errors import FusionValueError
 from sensors.render import Scene
 from sensors.trigger import HardwareTrigger
+from sim.adaptive import controllers_for
 from sim.chain import (
     ALL_SENSING_MODES,
     STAGES,
@@ -67,7 +68,7 @@ from sim.chain import (
 )
 from sim.errors import ScenarioError, SimError
 from sim.plan import RunPlan, VehiclePlan
-from sim.poses import PoseSource, dynamics_poses
+from sim.poses import DynamicsPoses, PoseSource, dynamics_poses
 from vehicles.errors import VehicleError
 from vehicles.frames import quaternion_to_matrix
 from vehicles.mounts import CameraMount
@@ -112,6 +113,10 @@ class RunResult:
         Wall seconds per stage.
     network : Mapping
         Message statistics and ``not_quiet`` (the reason, or None).
+    decisions : tuple of Mapping
+        The decision log of the re-planning missions (:mod:`sim.adaptive`), in time order.
+    entropy : Mapping of str -> tuple of (t, Mapping of object -> nats)
+        Per re-planning vehicle, the entropy of its node's profiles against time.
     """
 
     sim_s: float
@@ -124,6 +129,9 @@ class RunResult:
     quiet_at_s: float | None
     stage_s: Mapping[str, float] = field(default_factory=dict)
     network: Mapping[str, Any] = field(default_factory=dict)
+    decisions: tuple[Mapping[str, Any], ...] = ()
+    entropy: Mapping[str, tuple[tuple[float, Mapping[str, float]], ...]] = field(
+        default_factory=dict)
 
 
 class RunObserver(Protocol):
@@ -332,6 +340,10 @@ class Runner:
         self.network = Network({v.plan.node_id: v.node for v in self.vehicles}, plan.topology,
                                rng_network, link_models=link_models,
                                tick_s=plan.network_period_s)
+        sims = {v.name: v.poses.vehicle for v in self.vehicles
+                if isinstance(v.poses, DynamicsPoses)}
+        self.controllers, self.bus = controllers_for(
+            plan, sims, {v.name: v.node for v in self.vehicles}, np.random.default_rng(seeds[3]))
         self.t = 0.0
         # load the fusion kernels (numba's cache) now, not inside the timed loop
         AngularProfile(plan.mesh, 1).observe(np.array([[1.0, 0.0, 0.0]]), np.ones(1),
@@ -385,9 +397,11 @@ class Runner:
         for v in self.vehicles:  # the initial states (what the first frames may be posed on)
             self._emit("on_state", v.name, v.poses.state)
         try:
+            self._replan(0.0, loop)
             for k in range(1, n_ticks + 1):
                 t = k * self.tick
                 self._step_vehicles(k, t, loop)
+                self._replan(t, loop)
                 self._trigger_and_render(t, loop)
                 self._fuse_due(t, loop)
                 self._run_network(t, loop)
@@ -427,6 +441,16 @@ class Runner:
             if k % v.every == 0:
                 self._emit("on_state", v.name, v.poses.step(t))
         loop.loop_s["dynamics"] += time.perf_counter() - c0
+
+    def _replan(self, t: float, loop: _Loop) -> None:
+        """Step 1b: the re-planning missions decide when due; intentions travel."""
+        if not self.controllers:
+            return
+        c0 = time.perf_counter()
+        self.bus.run(t)
+        for c in self.controllers:
+            c.update(t)
+        loop.loop_s["planning"] = loop.loop_s.get("planning", 0.0) + time.perf_counter() - c0
 
     def _trigger_and_render(self, t: float, loop: _Loop) -> None:
         """Step 2: advance every trigger to ``t``; render and develop each delivered frame."""
@@ -521,6 +545,16 @@ class Runner:
             for s, x in v.chain.stage_s.items():
                 stage[s] += x
         st = self.network.stats
+        for c in self.controllers:
+            c.finish(self.t)
+        decisions = tuple(sorted((d for c in self.controllers for d in c.log.decisions),
+                                 key=lambda d: (d["t"], d["vehicle"])))
+        entropy = {c.vp.name: tuple(c.log.entropy) for c in self.controllers}
+        net = {"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
+               "bytes_sent": st.bytes_sent, "not_quiet": not_quiet}
+        if self.bus is not None:
+            net["intentions"] = {"sent": self.bus.sent, "delivered": self.bus.delivered,
+                                 "lost": self.bus.lost}
         return RunResult(
             sim_s=self.t,
             wall_s=wall_s,
@@ -531,8 +565,9 @@ class Runner:
             fused=profiles[self.vehicles[0].name],
             quiet_at_s=quiet_at,
             stage_s=stage,
-            network={"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
-                     "bytes_sent": st.bytes_sent, "not_quiet": not_quiet},
+            network=net,
+            decisions=decisions,
+            entropy=entropy,
         )
 
     def close(self) -> None:

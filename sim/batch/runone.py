@@ -107,28 +107,10 @@ class RunOutcome:
     threads: int | None = None
 
 
-def upper_coverage(profile_path: Path, nodes_scored: int | None) -> float | None:
-    """Fraction of the upper-hemisphere nodes (elevation >= 0) that are scored (sigma within
-    the threshold of ``sim.evaluate``), from the profile file's mesh."""
-    if nodes_scored is None or not profile_path.is_file():
-        return None
-    import numpy as np
-
-    from fusion.io import load_profile
-
-    profile, _ = load_profile(profile_path)
-    upper = int(np.count_nonzero(profile.mesh.elevation >= 0))
-    return nodes_scored / upper if upper else None
-
-
 def _metrics(run_dir: Path, summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
     out = {}
     for name, o in (summary.get("objects") or {}).items():
-        m = {k: o.get(k) for k in METRICS}
-        if m["coverage"] is None:
-            fused = next((p for p in sorted((run_dir / "profiles").glob(f"{name}_fused.*"))), None)
-            m["coverage"] = upper_coverage(fused, o.get("nodes_scored")) if fused else None
-        out[name] = m
+        out[name] = {k: o.get(k) for k in METRICS}  # coverage: sim.evaluate's, per object
     return out
 
 

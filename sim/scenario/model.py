@@ -12,6 +12,7 @@ from pydantic import Field, PrivateAttr
 
 from fusion.ddf import Topology
 from fusion.ddf.errors import TopologyError
+from sim.scenario.adaptive import AdaptiveMission
 from sim.scenario.base import (
     Epoch,
     Issue,
@@ -269,11 +270,18 @@ def _target_refs(rel: tuple, mission: Any, object_ids: list[str]) -> list[Issue]
             for j, leg in enumerate(mission.legs)
             if isinstance(leg, ArcLeg)
         ]
-    return [
+    issues = [
         Issue((*r, "target"), m.target, _one_of(m.target, object_ids, "world object"))
         for r, m in items
         if getattr(m, "target", None) is not None and m.target not in object_ids
     ]
+    if isinstance(mission, AdaptiveMission):
+        issues += [
+            Issue((*rel, "targets", j), t, _one_of(t, object_ids, "world object"))
+            for j, t in enumerate(mission.targets or ())
+            if t not in object_ids
+        ]
+    return issues
 
 
 def _network_issues(net: Network, vehicle_ids: list[str]) -> list[Issue]:

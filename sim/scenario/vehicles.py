@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, field_validator
 
 from sensors.camera import GAIN_RANGE_DB, SHUTTER_RANGE_S
+from sim.scenario.adaptive import AdaptiveMission, SweepMission
 from sim.scenario.base import (
     MISSING,
     Direction,
@@ -207,7 +208,10 @@ class ArcsMission(SpecModel):
     """Times the leg list is flown; None: repeated until the scenario ends."""
 
 
-UavMission = Annotated[OrbitMission | ArcsMission | PlannedMission, Field(discriminator="kind")]
+UavMission = Annotated[
+    OrbitMission | ArcsMission | PlannedMission | AdaptiveMission | SweepMission,
+    Field(discriminator="kind"),
+]
 
 
 class CircleMission(_Circling):
@@ -221,7 +225,7 @@ class CircleMission(_Circling):
     """Speed (m/s)."""
 
 
-UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
+UgvMission = Annotated[CircleMission | ArcsMission | AdaptiveMission, Field(discriminator="kind")]
 
 
 # ---------------------------------------------------------------------------- camera
@@ -417,7 +421,7 @@ def _rate_issues(physics_hz: int, control_hz: int) -> list[Issue]:
 
 def _side_issues(mission: Any, side: str) -> list[Issue]:
     """A lateral camera must look toward the centre of the turn."""
-    if isinstance(mission, OrbitMission | PlannedMission | CircleMission):
+    if isinstance(mission, OrbitMission | PlannedMission | CircleMission | SweepMission):
         want = "right" if mission.direction == "cw" else "left"
         if side != want:
             return [
@@ -443,7 +447,7 @@ class Uav(SpecModel):
     start: UavStart = Field(default_factory=UavStart)
     """Initial state."""
     mission: UavMission = Field(default_factory=OrbitMission)
-    """Mission: ``kind`` = ``orbit`` (default), ``arcs`` or ``planned``."""
+    """Mission: ``kind`` = ``orbit`` (default), ``arcs``, ``planned``, ``adaptive`` or ``sweep``."""
     physics_hz: int = Field(default=120, strict=True, ge=120)
     """Flight-dynamics rate (Hz); JSBSim's models need at least 120 Hz."""
     control_hz: PosInt = 40
@@ -474,7 +478,7 @@ class Ugv(SpecModel):
     start: UgvStart = Field(default_factory=UgvStart)
     """Initial state."""
     mission: UgvMission = Field(default_factory=CircleMission)
-    """Mission: ``kind`` = ``circle`` (default) or ``arcs``."""
+    """Mission: ``kind`` = ``circle`` (default), ``arcs`` or ``adaptive``."""
     max_speed: PosFloat = 8.0
     """Speed limit (m/s)."""
     physics_hz: PosInt = 40
@@ -510,7 +514,7 @@ class Ugv(SpecModel):
                     )
         speeds = [("mission", "speed")] if not isinstance(self.mission, ArcsMission) else []
         for rel in speeds:
-            if self.mission.speed > self.max_speed:
+            if self.mission.speed is not None and self.mission.speed > self.max_speed:
                 issues.append(
                     Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
                 )

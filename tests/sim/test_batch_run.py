@@ -131,6 +131,8 @@ def test_killed_worker_is_rerun(tmp_path):
     """kill -9 of a pool worker while it runs: its run goes back to the queue and completes."""
     psutil = pytest.importorskip("psutil")
     sweep = _small(tmp_path)
+    # runs long enough (wall seconds) that a worker is still busy when the killer strikes
+    sweep.write_text(sweep.read_text().replace("duration = 2.0", "duration = 20.0"))
     out = tmp_path / "b"
     killed = []
 
