@@ -47,6 +47,7 @@ with a message saying so: re-save them with the version that wrote them.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -192,6 +193,30 @@ def write_atomic(
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+#: Names of :func:`write_atomic`'s temporaries: ``NAME.<12 hex digits>.tmp`` beside ``NAME``.
+TEMPORARY_NAME = re.compile(r"^.+\.[0-9a-f]{12}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries :func:`write_atomic` left in ``folder`` and below it (a process
+    killed between writing and renaming leaves one); other files are never touched.
+
+    Returns
+    -------
+    list of Path
+        The files removed (none when ``folder`` does not exist).
+    """
+    removed = []
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            if TEMPORARY_NAME.match(name):
+                path = Path(root) / name
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path)
+    return removed
 
 
 def _stored(v: Any) -> np.ndarray:

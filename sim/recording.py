@@ -37,7 +37,8 @@ from typing import Any
 
 import numpy as np
 
-from fusion.io import save_profile, write_atomic
+from fusion.errors import FusionError
+from fusion.io import remove_stale_temporaries, save_profile, write_atomic
 from sim.chain import CameraFrame
 from sim.evaluate import score_run
 from sim.plan import RunPlan
@@ -112,13 +113,21 @@ class RunDirectory(NullObserver):
         self._thumbs: dict[str, list[tuple[float, np.ndarray]]] = {}
         self._crops: dict[tuple[str, str], list[tuple[float, float, float, np.ndarray]]] = {}
         self._count: dict[str, int] = {}
+        #: Why ``summary.json`` could not be marked incomplete after an abort (None: it was).
+        self.summary_error: Exception | None = None
 
     # ------------------------------------------------------------------ observer
     def on_start(self, plan: RunPlan) -> None:
-        self.out.mkdir(parents=True, exist_ok=True)
         self._plan = plan
-        write_atomic(self.out / "summary.json",
-                     _json({"complete": False, "status": "running", "scenario": plan.name}))
+        self.out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(self.out)
+        try:
+            write_atomic(self.out / "summary.json",
+                         _json({"complete": False, "status": "running", "scenario": plan.name}))
+        except FusionError:
+            # a previous run's summary must not stand for this one
+            (self.out / "summary.json").unlink(missing_ok=True)
+            raise
         write_atomic(self.out / "scenario.resolved.json", _json(dict(plan.scenario)))
         self._names = {v: k for k, v in plan.ids.objects.items()}
         self._cameras = {v.name: v.camera for v in plan.vehicles}
@@ -199,12 +208,26 @@ class RunDirectory(NullObserver):
         self._fw.writerow(row)
 
     def on_abort(self, reason: str, sim_s: float) -> None:
-        write_atomic(self.out / "frames.csv", self._frames.getvalue())
-        write_atomic(self.out / "observations.csv", self._obs.getvalue())
-        write_atomic(self.out / "summary.json", _json({
-            "complete": False, "status": "incomplete", "reason": reason,
-            "scenario": self._plan.name, "sim_s": sim_s,
-        }))
+        """Write what was recorded and mark the summary incomplete with ``reason``.
+
+        Never raises: a file that cannot be written (a full disk) is listed in the summary's
+        ``unwritten``; when the summary itself cannot be written, :attr:`summary_error` holds
+        the error (the run's caller reports it: the summary may still say ``"running"``).
+        """
+        unwritten = []
+        for name, text in (("frames.csv", self._frames), ("observations.csv", self._obs)):
+            try:
+                write_atomic(self.out / name, text.getvalue())
+            except FusionError as exc:
+                unwritten.append(f"{name}: {exc}")
+        summary = {"complete": False, "status": "incomplete", "reason": reason,
+                   "scenario": self._plan.name, "sim_s": sim_s}
+        if unwritten:
+            summary["unwritten"] = unwritten
+        try:
+            write_atomic(self.out / "summary.json", _json(summary))
+        except FusionError as exc:
+            self.summary_error = exc
 
     def on_finish(self, result: RunResult) -> None:
         plan = self._plan

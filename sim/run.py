@@ -8,6 +8,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from sim.errors import USER_ERRORS, RunWriteError
 from sim.plan import RunPlan, check_scenario
 from sim.poses import PoseSource
 from sim.recording import RunDirectory
@@ -74,8 +75,7 @@ def run_plan(
 
     Returns ``(summary, out)`` as :func:`run_scenario`.
     """
-    default = Path("runs") / f"{plan.name}-seed{plan.seed}"
-    out_dir = Path(out) if out is not None else default
+    out_dir = run_directory(plan, out)
     if frames_every is None:
         frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
@@ -85,6 +85,47 @@ def run_plan(
                     keep_images=bool(frames_every) or plan.plots, progress=progress, poses=poses)
     try:
         runner.run()
+    except USER_ERRORS as exc:
+        if recorder.summary_error is None:
+            raise
+        raise RunWriteError(
+            f"{exc}; and {recorder.summary_error}, so {out_dir / 'summary.json'} may still say "
+            '"running": the run is incomplete', exit_status=3) from exc
+    except KeyboardInterrupt:
+        if recorder.summary_error is not None:
+            raise RunWriteError(
+                f"interrupted, and {recorder.summary_error}, so {out_dir / 'summary.json'} may "
+                'still say "running": the run is incomplete', exit_status=3) from None
+        raise
     finally:
         runner.close()
     return json.loads((out_dir / "summary.json").read_text()), out_dir
+
+
+def run_directory(plan: RunPlan, out: str | os.PathLike | None = None) -> Path:
+    """The run directory of ``plan``: ``out``, or ``runs/NAME-seedSEED`` (checked to stay in
+    ``runs/``), created if needed.
+
+    Raises
+    ------
+    RunWriteError
+        ``out`` exists and is not a directory, the default escapes ``runs/``, or the directory
+        cannot be created (the message names it).
+    """
+    if out is None:
+        runs = Path("runs").resolve()
+        out_dir = Path("runs") / f"{plan.name}-seed{plan.seed}"
+        if runs not in out_dir.resolve().parents:
+            raise RunWriteError(f"run name {plan.name!r}: the run directory {out_dir} would lie "
+                                "outside runs/; give --out")
+    else:
+        out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise RunWriteError(f"{out_dir}: exists and is not a directory (expected a run "
+                            "directory, new or from an earlier run)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunWriteError(f"{out_dir}: cannot create the run directory: "
+                            f"{exc.strerror or exc}") from None
+    return out_dir

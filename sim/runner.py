@@ -56,7 +56,7 @@ from fusion.errors import FusionValueError
 from sensors.render import Scene
 from sensors.trigger import HardwareTrigger
 from sim.chain import STAGES, CameraChain, CameraFrame, fusable_batches
-from sim.errors import ScenarioError, SimError
+from sim.errors import Interrupted, ScenarioError, SimError
 from sim.plan import RunPlan, VehiclePlan
 from sim.poses import PoseSource, dynamics_poses
 from vehicles.errors import VehicleError
@@ -347,9 +347,9 @@ class Runner:
                                     refresh=False)
                     bar.update(hz)
             quiet_at, not_quiet = self._flush(loop)
-        except KeyboardInterrupt:
-            self._emit("on_abort", f"interrupted at t = {self.t:.2f} s (KeyboardInterrupt)",
-                       self.t)
+        except KeyboardInterrupt as exc:
+            why = exc.signame if isinstance(exc, Interrupted) else "KeyboardInterrupt"
+            self._emit("on_abort", f"interrupted at t = {self.t:.2f} s ({why})", self.t)
             raise
         except BaseException as exc:
             self._emit("on_abort", f"error at t = {self.t:.2f} s: {type(exc).__name__}: {exc}",
@@ -363,6 +363,10 @@ class Runner:
         result = self._result(loop, quiet_at, not_quiet, time.perf_counter() - wall0)
         try:
             self._emit("on_finish", result)
+        except KeyboardInterrupt as exc:
+            why = exc.signame if isinstance(exc, Interrupted) else "KeyboardInterrupt"
+            self._emit("on_abort", f"interrupted while writing the results ({why})", self.t)
+            raise
         except BaseException as exc:
             self._emit("on_abort", f"error while writing the results: {type(exc).__name__}: "
                        f"{exc}", self.t)

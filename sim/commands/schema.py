@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from sim.errors import ScenarioError
+from sim.errors import ScenarioError, error_lines
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -59,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
                             if isinstance(exc, ScenarioValidationError) else [str(exc)])
                 report[str(path)] = {"ok": False, "problems": problems}
                 if not args.json:
-                    print(f"invalid: {exc}", file=sys.stderr)
+                    for line in error_lines(exc):
+                        print(f"angprof schema: error: {line}", file=sys.stderr)
             else:
                 report[str(path)] = {"ok": True, "name": plan.name, "missions": plan.missions()}
                 if not args.json:

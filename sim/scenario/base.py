@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -104,7 +105,22 @@ Int = Annotated[int, Strict()]
 PosInt = Annotated[int, Strict(), Field(gt=0)]
 NonNegInt = Annotated[int, Strict(), Field(ge=0)]
 Bool = Annotated[bool, Strict()]
-Str = Annotated[str, Strict(), StringConstraints(min_length=1)]
+Str = Annotated[str, Strict(), StringConstraints(min_length=1, max_length=4096)]
+#: Longest run name (a file-name component).
+MAX_NAME = 64
+#: A run name: it names the run directory, so a file-name slug (letters, digits, ``_ . -``,
+#: starting with a letter or digit: no ``/``, no ``..``, no hidden names).
+Slug = Annotated[
+    str, Strict(), StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$", max_length=MAX_NAME)
+]
+
+
+def slugify(text: str) -> str:
+    """A :data:`Slug` made of ``text`` (a file stem): other characters become ``-``."""
+    slug = re.sub(r"[^A-Za-z0-9_.\-]+", "-", text).lstrip("-_.")[:MAX_NAME]
+    return slug or "scenario"
+
+
 #: Object / vehicle identifier: a letter, then letters, digits, ``_ . -``.
 Id = Annotated[
     str, Strict(), StringConstraints(pattern=r"^[A-Za-z][A-Za-z0-9_.\-]*$", max_length=64)
@@ -112,8 +128,23 @@ Id = Annotated[
 Direction = Literal["cw", "ccw"]
 Side = Literal["left", "right"]
 
-Vec2 = tuple[Float, Float]
-Vec3 = tuple[Float, Float, Float]
+#: Largest east / north / up distance (m) from the origin of anything in a scenario.
+MAX_COORD_M = 50_000.0
+#: Largest distance (m) of a camera from its vehicle's reference point.
+MAX_LEVER_ARM_M = 10.0
+
+#: ENU coordinate (m), within +-MAX_COORD_M of the origin.
+Coord = Annotated[float, Strict(), Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
+#: An angle in degrees (headings, yaws, azimuths), within one turn either way.
+AngleDeg = Annotated[float, Strict(), Field(ge=-360.0, le=360.0)]
+#: A lever-arm component (m).
+LeverComponent = Annotated[float, Strict(), Field(ge=-MAX_LEVER_ARM_M, le=MAX_LEVER_ARM_M)]
+#: A seed word: 0 to 2^32 - 1.
+Seed = Annotated[int, Strict(), Field(ge=0, le=2**32 - 1)]
+
+Vec2 = tuple[Coord, Coord]
+Vec3 = tuple[Coord, Coord, Coord]
+LeverArm = tuple[LeverComponent, LeverComponent, LeverComponent]
 
 
 def _pad_z(value: Any) -> Any:
@@ -130,7 +161,7 @@ Point3 = Annotated[
     WithJsonSchema(
         {
             "type": "array",
-            "items": {"type": "number"},
+            "items": {"type": "number", "minimum": -MAX_COORD_M, "maximum": MAX_COORD_M},
             "minItems": 2,
             "maxItems": 3,
             "description": "ENU point [x, y, z] in m; [x, y] means z = 0",

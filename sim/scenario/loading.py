@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
+import os
 import re
+import stat
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from sim.scenario.base import slugify
 from sim.scenario.checks import cross_field_problems
 from sim.scenario.model import FORMAT_VERSION, Scenario
 from sim.scenario.problems import Problem, ScenarioValidationError, problems_from_pydantic
 
 _MISSING = Problem.MISSING
+#: Largest scenario file read (bytes).
+MAX_SCENARIO_BYTES = 1 << 20
+#: Deepest nesting of tables and arrays in a scenario file (the schema needs 7).
+MAX_DEPTH = 16
 
 
 def validate_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
@@ -69,24 +76,66 @@ def load_scenario(
     """
     path = Path(path)
     source = str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ScenarioValidationError(
-            source, [Problem("", _MISSING, f"cannot read the file ({exc.strerror or exc})")]
-        ) from None
+
+    def refuse(text: str) -> ScenarioValidationError:
+        return ScenarioValidationError(source, [Problem("", _MISSING, text)])
+
+    raw = read_regular_file(path, MAX_SCENARIO_BYTES, refuse)
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError as exc:
-        raise ScenarioValidationError(
-            source, [Problem("", _MISSING, f"not UTF-8 text (byte {exc.start})")]
-        ) from None
+        raise refuse(f"not UTF-8 text (byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioValidationError(source, [Problem("", _MISSING, _toml_message(exc))]) from None
-    data.setdefault("name", path.stem)
+        raise refuse(_toml_message(exc)) from None
+    except RecursionError:
+        raise refuse(f"tables or arrays nested deeper than {MAX_DEPTH} levels") from None
+    if _depth(data) > MAX_DEPTH:
+        raise refuse(f"tables or arrays nested deeper than {MAX_DEPTH} levels")
+    data.setdefault("name", slugify(path.stem))
     scenario = validate_scenario(data, source=source)
     scenario._source = path
     return scenario
+
+
+def read_regular_file(path: Path, limit: int, refuse: Callable[[str], Exception]) -> bytes:
+    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes.
+
+    The file is opened without blocking (a FIFO or a device given as the file is refused, never
+    waited on) and checked on the open descriptor; ``refuse(reason)`` makes the exception
+    raised otherwise.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise refuse(f"cannot read the file ({exc.strerror or exc})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            what = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
+            raise refuse(f"cannot read the file: {what} (expected a regular file)")
+        if st.st_size > limit:
+            raise refuse(f"file of {st.st_size} bytes; expected at most {limit}")
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            raw = fh.read(limit + 1)
+    except OSError as exc:
+        raise refuse(f"cannot read the file ({exc.strerror or exc})") from None
+    finally:
+        os.close(fd)
+    if len(raw) > limit:
+        raise refuse(f"file larger than {limit} bytes")
+    return raw
+
+
+def _depth(data: Any, level: int = 0) -> int:
+    """Nesting depth of parsed TOML data (stops counting past MAX_DEPTH)."""
+    if level > MAX_DEPTH:
+        return level
+    if isinstance(data, Mapping):
+        return max((_depth(v, level + 1) for v in data.values()), default=level + 1)
+    if isinstance(data, list):
+        return max((_depth(v, level + 1) for v in data), default=level + 1)
+    return level
 
 
 def _toml_message(exc: tomllib.TOMLDecodeError) -> str:

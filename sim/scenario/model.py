@@ -15,10 +15,9 @@ from fusion.ddf.errors import TopologyError
 from sim.scenario.base import (
     Epoch,
     Issue,
-    NonNegInt,
-    PosFloat,
+    Seed,
+    Slug,
     SpecModel,
-    Str,
     suggest,
 )
 from sim.scenario.settings import Environment, Fusion, Network, Outputs, ResolvedLink
@@ -27,6 +26,8 @@ from sim.scenario.world import CLUTTER_ID_PREFIX, PROFILED_KINDS, ObjectSpec, Wo
 
 #: Version of the scenario format described by this module.
 FORMAT_VERSION = 1
+#: Longest simulated duration (s).
+MAX_DURATION_S = 86_400.0
 #: The paper's field trial, run by ``angprof run`` with no argument.
 DEFAULT_SCENARIO = "scenarios/paper_field.toml"
 
@@ -55,17 +56,18 @@ class Origin(SpecModel):
 class Scenario(SpecModel):
     """One simulation run: where, when, what is in the field, who flies, how they fuse."""
 
-    name: Str = "scenario"
-    """Name of the scenario (the loader uses the file's stem when it is left out)."""
-    description: str = Field(default="", strict=True)
+    name: Slug = "scenario"
+    """Name of the scenario and of its default run directory: letters, digits, ``_ . -``, at
+    most 64 (the loader uses the file's stem, made a slug, when it is left out)."""
+    description: str = Field(default="", strict=True, max_length=65536)
     """Free text."""
     origin: Origin = Field(default_factory=Origin)
     """Geodetic origin of the ENU frame."""
     epoch: Epoch = datetime(2006, 3, 15, 1, 0, 0, tzinfo=UTC)
     """UTC date-time of simulation time 0 (ISO 8601 with an offset, or a TOML date-time)."""
-    duration: PosFloat = 60.0
-    """Simulated duration (s)."""
-    seed: NonNegInt = 0
+    duration: float = Field(default=60.0, strict=True, gt=0.0, le=MAX_DURATION_S)
+    """Simulated duration (s), at most a day."""
+    seed: Seed = 0
     """Seed of every random generator of the run."""
     world: World = Field(default_factory=World)
     """The field and its objects."""

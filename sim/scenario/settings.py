@@ -3,21 +3,28 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, Strict
 
 from sim.scenario.base import (
+    AngleDeg,
     Bool,
-    Float,
     Fraction,
     Id,
     Issue,
-    NonNegFloat,
-    NonNegInt,
-    PosFloat,
     SpecModel,
+    Str,
 )
+
+#: Shortest interval (s) between a node's sends on a link.
+MIN_PERIOD_S = 0.05
+#: Latency (s): at most a minute.
+Latency = Annotated[float, Strict(), Field(ge=0.0, le=60.0)]
+#: Standard deviation of a latency (s).
+Jitter = Annotated[float, Strict(), Field(ge=0.0, le=10.0)]
+#: Interval between sends (s).
+Period = Annotated[float, Strict(), Field(ge=MIN_PERIOD_S, le=3600.0)]
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
 
@@ -32,9 +39,9 @@ def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, f
 class Wind(SpecModel):
     """Steady wind."""
 
-    speed: NonNegFloat = 0.0
-    """Wind speed (m/s)."""
-    direction_from_deg: Float = 0.0
+    speed: float = Field(default=0.0, strict=True, ge=0.0, le=20.0)
+    """Wind speed (m/s), at most 20 (a gale: no small UAV flies in more)."""
+    direction_from_deg: AngleDeg = 0.0
     """Compass direction the wind blows from (deg, clockwise from north)."""
 
     @property
@@ -46,11 +53,11 @@ class Wind(SpecModel):
 class Sun(SpecModel):
     """Directional sunlight."""
 
-    azimuth_deg: Float = 0.0
+    azimuth_deg: AngleDeg = 0.0
     """Compass azimuth of the sun (deg, clockwise from north; noon sun north in the south)."""
     elevation_deg: float = Field(default=50.0, strict=True, gt=0.0, le=90.0)
     """Elevation of the sun above the horizon (deg)."""
-    intensity: NonNegFloat = 1.0
+    intensity: float = Field(default=1.0, strict=True, ge=0.0, le=10.0)
     """Relative intensity of the direct light."""
 
     @property
@@ -80,9 +87,9 @@ class Fusion(SpecModel):
     """Mesh over viewing directions: ``icosphere`` (2D profile) or ``ring`` (azimuth only)."""
     level: int = Field(default=3, strict=True, ge=0, le=7)
     """Icosphere subdivision level (3: 642 nodes, 4: 2562)."""
-    ring_nodes: int = Field(default=72, strict=True, ge=3)
+    ring_nodes: int = Field(default=72, strict=True, ge=3, le=3600)
     """Nodes of a ring mesh."""
-    rc: PosFloat = 0.05
+    rc: float = Field(default=0.05, strict=True, gt=0.0, le=1e6)
     """Consistency-model variance Rc (m^4): per edge, or per radian of edge length when
     ``rc_scaling`` is ``edge_length``."""
     rc_scaling: Literal["none", "edge_length"] = "none"
@@ -113,9 +120,9 @@ class Link(SpecModel):
     kind: Literal["channel", "ci"] = "channel"
     """``channel``: exact channel filter (links of this kind must form a tree); ``ci``:
     covariance intersection (may close a loop)."""
-    latency_s: NonNegFloat | None = None
+    latency_s: Latency | None = None
     """Mean one-way latency (s)."""
-    jitter_s: NonNegFloat | None = None
+    jitter_s: Jitter | None = None
     """Standard deviation of the latency (s)."""
     loss: Fraction | None = None
     """Probability that a message is lost."""
@@ -127,10 +134,10 @@ class ResolvedLink(SpecModel):
     a: Id
     b: Id
     kind: Literal["channel", "ci"]
-    latency_s: NonNegFloat
-    jitter_s: NonNegFloat
+    latency_s: Latency
+    jitter_s: Jitter
     loss: Fraction
-    period_s: PosFloat
+    period_s: Period
 
 
 class Network(SpecModel):
@@ -138,20 +145,24 @@ class Network(SpecModel):
 
     links: tuple[Link, ...] | None = None
     """Links; None: a chain through the vehicles in file order (a tree)."""
-    latency_s: NonNegFloat = 0.05
+    latency_s: Latency = 0.05
     """Default one-way latency (s)."""
-    jitter_s: NonNegFloat = 0.01
+    jitter_s: Jitter = 0.01
     """Default latency standard deviation (s)."""
     loss: Fraction = 0.0
     """Default loss probability."""
-    period_s: PosFloat = 1.0
-    """Interval (s) between a node's sends on each link."""
+    period_s: Period = 1.0
+    """Interval (s) between a node's sends on each link (at least MIN_PERIOD_S: a node
+    sends at most 20 times a second)."""
+    key_file: Str | None = None
+    """HMAC-SHA256 key of the DDF links (a file of at least 16 bytes, relative to the scenario
+    file): every message is authenticated and a message without the key is refused."""
 
 
 class Outputs(SpecModel):
     """What the run directory gets."""
 
-    frames_every: NonNegInt = 0
+    frames_every: int = Field(default=0, strict=True, ge=0, le=1_000_000)
     """Save every k-th frame per camera as PNG (raw Bayer and RGB); 0: none."""
     plots: Bool = True
     """Write the plots (trajectory, mosaic, profile maps)."""

@@ -16,29 +16,54 @@ import math
 from collections.abc import Mapping
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, Strict, field_validator
 
 from sensors.camera import GAIN_RANGE_DB, SHUTTER_RANGE_S
 from sim.scenario.base import (
     MISSING,
+    AngleDeg,
     Direction,
-    Float,
     Id,
     Issue,
-    NonNegFloat,
+    LeverArm,
     Point3,
     PosFloat,
-    PosInt,
     Side,
     SpecModel,
     Str,
     Vec2,
-    Vec3,
     compass_to_enu_yaw,
 )
 
 #: Name of the project's small UAV model (``assets/aircraft/<name>/<name>.xml``).
 DEFAULT_AIRCRAFT = "delta_pusher"
+#: Physical bounds of the vehicles' quantities (in the JSON Schema too).
+MAX_RADIUS_M = 20_000.0
+MAX_ALTITUDE_M = 10_000.0
+MAX_AIRSPEED = 150.0
+MAX_GROUND_SPEED = 40.0
+MAX_LAPS = 10_000
+MAX_RATE_HZ = 1000
+#: Trigger limits: the camera runs at most at 100 Hz; jitter at most 10 ms.
+MAX_TRIGGER_HZ = 100.0
+MAX_TRIGGER_JITTER_S = 0.01
+#: Largest image side (px).
+MAX_IMAGE_PX = 4096
+
+Radius = Annotated[float, Strict(), Field(gt=0.0, le=MAX_RADIUS_M)]
+Altitude = Annotated[float, Strict(), Field(gt=0.0, le=MAX_ALTITUDE_M)]
+Airspeed = Annotated[float, Strict(), Field(gt=0.0, le=MAX_AIRSPEED)]
+GroundSpeed = Annotated[float, Strict(), Field(gt=0.0, le=MAX_GROUND_SPEED)]
+Laps = Annotated[float, Strict(), Field(gt=0.0, le=MAX_LAPS)]
+Laps_int = Annotated[int, Strict(), Field(ge=1, le=MAX_LAPS)]
+Rate = Annotated[int, Strict(), Field(ge=1, le=MAX_RATE_HZ)]
+TriggerRate = Annotated[float, Strict(), Field(gt=0.0, le=MAX_TRIGGER_HZ)]
+#: Lens focal length (mm): 1 mm fisheye to 1 m telephoto.
+FocalLength = Annotated[float, Strict(), Field(ge=1.0, le=1000.0)]
+ImageSide = Annotated[int, Strict(), Field(ge=16, le=MAX_IMAGE_PX)]
+#: A distortion coefficient.
+Coeff = Annotated[float, Strict(), Field(ge=-10.0, le=10.0)]
+
 #: Shutter (s) and gain (dB) limits of the camera, as the sensors package has them.
 SHUTTER_RANGE = SHUTTER_RANGE_S
 GAIN_RANGE = GAIN_RANGE_DB
@@ -69,15 +94,15 @@ class OrbitMission(SpecModel):
     """Id of the world object to orbit (its resolved position); or give ``center``."""
     center: Vec2 | None = None
     """ENU point ``[x, y]`` (m) to orbit; with neither ``target`` nor ``center``: the origin."""
-    radius: PosFloat = 130.0
+    radius: Radius = 130.0
     """Ground-track radius (m)."""
-    altitude: PosFloat = 131.0
+    altitude: Altitude = 131.0
     """Altitude above the origin (m)."""
-    speed: PosFloat = 30.0
+    speed: Airspeed = 30.0
     """Commanded airspeed (m/s)."""
     direction: Direction = "cw"
     """Turn direction seen from above."""
-    laps: PosFloat | None = None
+    laps: Laps | None = None
     """Laps to fly after capture; None: until the scenario ends."""
 
     def issues(self) -> list[Issue]:
@@ -94,23 +119,23 @@ class PlannedMission(SpecModel):
     """Id of the world object to orbit; or give ``center``."""
     center: Vec2 | None = None
     """ENU point ``[x, y]`` (m) to orbit; with neither: the origin."""
-    speed: PosFloat = 30.0
+    speed: Airspeed = 30.0
     """Commanded airspeed (m/s)."""
     direction: Direction = "cw"
     """Turn direction seen from above."""
-    laps: PosFloat | None = None
+    laps: Laps | None = None
     """Laps to fly after capture; None: until the scenario ends."""
-    radius: PosFloat | None = None
+    radius: Radius | None = None
     """Pin the ground radius (m) and let the planner match the altitude; at most one pin."""
-    altitude: PosFloat | None = None
+    altitude: Altitude | None = None
     """Pin the altitude above the origin (m) and let the planner match the radius."""
     bank_deg: PosFloat | None = Field(default=None, lt=90.0)
     """Pin the calm-air bank (deg) and let the planner match radius and altitude."""
     max_bank_deg: PosFloat | None = Field(default=None, lt=90.0)
     """Bank limit (deg) for the planner; None: the aircraft's."""
-    min_altitude: PosFloat | None = None
+    min_altitude: Altitude | None = None
     """Lowest altitude (m) the planner may choose; None: the aircraft's."""
-    max_altitude: PosFloat | None = None
+    max_altitude: Altitude | None = None
     """Highest altitude (m) the planner may choose; None: the aircraft's."""
 
     def issues(self) -> list[Issue]:
@@ -150,15 +175,15 @@ class ArcLeg(SpecModel):
     """Id of the world object at the arc's centre; or give ``center``."""
     center: Vec2 | None = None
     """ENU centre ``[x, y]`` (m); with neither: the origin."""
-    radius: PosFloat
+    radius: Radius
     """Ground-track radius (m)."""
     sweep_deg: PosFloat = Field(le=3600.0)
     """Angle swept around the centre (deg)."""
     direction: Direction = "cw"
     """Turn direction seen from above."""
-    altitude: PosFloat | None = None
+    altitude: Altitude | None = None
     """Altitude (m) on this leg; None: the mission's. UAV only."""
-    speed: PosFloat | None = None
+    speed: Airspeed | None = None
     """Speed (m/s) on this leg; None: the mission's."""
 
     def issues(self) -> list[Issue]:
@@ -178,9 +203,9 @@ class StraightLeg(SpecModel):
     """Leg kind."""
     to: Vec2
     """ENU end point ``[x, y]`` (m)."""
-    altitude: PosFloat | None = None
+    altitude: Altitude | None = None
     """Altitude (m) on this leg; None: the mission's. UAV only."""
-    speed: PosFloat | None = None
+    speed: Airspeed | None = None
     """Speed (m/s) on this leg; None: the mission's."""
 
 
@@ -194,11 +219,11 @@ class ArcsMission(SpecModel):
     """Mission kind."""
     legs: tuple[Leg, ...] = Field(min_length=1)
     """The legs, flown in order from the vehicle's start."""
-    altitude: PosFloat = 131.0
+    altitude: Altitude = 131.0
     """Altitude (m) of legs that give none (UAV; ignored for a UGV)."""
-    speed: PosFloat = 30.0
+    speed: Airspeed = 30.0
     """Speed (m/s) of legs that give none."""
-    cycles: PosInt | None = None
+    cycles: Laps_int | None = None
     """Times the leg list is flown; None: repeated until the scenario ends."""
 
 
@@ -214,13 +239,13 @@ class CircleMission(SpecModel):
     """Id of the world object to circle; or give ``center``."""
     center: Vec2 | None = None
     """ENU point ``[x, y]`` (m) to circle; with neither: the origin."""
-    radius: PosFloat = 15.0
+    radius: Radius = 15.0
     """Radius (m)."""
-    speed: PosFloat = 3.0
+    speed: GroundSpeed = 3.0
     """Speed (m/s)."""
     direction: Direction = "cw"
     """Direction seen from above."""
-    laps: PosFloat | None = None
+    laps: Laps | None = None
     """Laps after capture; None: until the scenario ends."""
 
     def issues(self) -> list[Issue]:
@@ -237,17 +262,17 @@ UgvMission = Annotated[CircleMission | ArcsMission, Field(discriminator="kind")]
 class Trigger(SpecModel):
     """Hardware trigger of a camera, on the simulation clock."""
 
-    rate_hz: PosFloat = 10.0
+    rate_hz: TriggerRate = 10.0
     """Trigger rate (Hz); a rate above the camera's limit drops frames (counted)."""
     mode: Literal[0, 1] = 0
     """Trigger mode: 0, exposure = shutter; 1, exposure = pulse width."""
-    pulse_width_s: PosFloat | None = None
+    pulse_width_s: float | None = Field(default=None, strict=True, gt=0.0, le=1.0)
     """Pulse width (s); required in mode 1."""
-    jitter_s: NonNegFloat = 20e-6
-    """Standard deviation of the timestamp jitter (s)."""
-    latency_s: NonNegFloat = 10e-6
+    jitter_s: float = Field(default=20e-6, strict=True, ge=0.0, le=MAX_TRIGGER_JITTER_S)
+    """Standard deviation of the timestamp jitter (s), at most 10 ms."""
+    latency_s: float = Field(default=10e-6, strict=True, ge=0.0, le=1.0)
     """Trigger-to-exposure latency (s)."""
-    phase_s: NonNegFloat = 0.0
+    phase_s: float = Field(default=0.0, strict=True, ge=0.0, le=3600.0)
     """Time of the first trigger after the scenario start (s)."""
 
     def issues(self) -> list[Issue]:
@@ -284,7 +309,7 @@ class Trigger(SpecModel):
 class UgvTrigger(Trigger):
     """The UGV camera's trigger (default 5 Hz)."""
 
-    rate_hz: PosFloat = 5.0
+    rate_hz: TriggerRate = 5.0
     """Trigger rate (Hz)."""
 
 
@@ -293,15 +318,15 @@ class Camera(SpecModel):
 
     model: Str = "XCD-X710CR"
     """Camera model name (informative)."""
-    focal_length_mm: PosFloat = 12.0
+    focal_length_mm: FocalLength = 12.0
     """Lens focal length (mm)."""
-    width: PosInt = 1024
+    width: ImageSide = 1024
     """Image width (px)."""
-    height: PosInt = 768
+    height: ImageSide = 768
     """Image height (px)."""
-    pixel_size_um: PosFloat = 4.65
+    pixel_size_um: float = Field(default=4.65, strict=True, ge=0.5, le=50.0)
     """Square pixel pitch (um)."""
-    distortion: tuple[Float, Float, Float, Float, Float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    distortion: tuple[Coeff, Coeff, Coeff, Coeff, Coeff] = (0.0, 0.0, 0.0, 0.0, 0.0)
     """Brown-Conrady coefficients ``[k1, k2, p1, p2, k3]``."""
     calibration: Str | None = None
     """OpenCV/ROS calibration YAML, relative to the scenario file; replaces the intrinsics
@@ -326,7 +351,7 @@ class Camera(SpecModel):
 class UgvCamera(Camera):
     """The UGV's camera: the same camera, a shorter lens and a 5 Hz trigger by default."""
 
-    focal_length_mm: PosFloat = 6.0
+    focal_length_mm: FocalLength = 6.0
     """Lens focal length (mm)."""
     trigger: UgvTrigger = Field(default_factory=UgvTrigger)
     """Trigger settings (default 5 Hz)."""
@@ -339,7 +364,7 @@ class Mount(SpecModel):
     """Which side the camera looks out of."""
     depression_deg: float = Field(default=10.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the body's x-y plane (deg)."""
-    lever_arm: Vec3 = (0.3, 0.0, 0.0)
+    lever_arm: LeverArm = (0.3, 0.0, 0.0)
     """Camera position in the body frame (x forward, y right, z down), m."""
 
     @property
@@ -353,7 +378,7 @@ class UgvMount(Mount):
 
     depression_deg: float = Field(default=3.0, strict=True, gt=-90.0, lt=90.0)
     """Tilt of the optical axis below the horizontal (deg)."""
-    lever_arm: Vec3 = (0.0, 0.0, 0.0)
+    lever_arm: LeverArm = (0.0, 0.0, 0.0)
     """Horizontal offset in the body frame (x forward, y right, z down) of the camera from the
     vehicle reference point, m; z adds to ``-camera_height``."""
 
@@ -366,9 +391,9 @@ class UavStart(SpecModel):
 
     position: Point3 = (-400.0, 0.0, 131.0)
     """ENU position (m); z is the altitude above the origin."""
-    heading_deg: Float = 90.0
+    heading_deg: AngleDeg = 90.0
     """Compass heading (deg, clockwise from north)."""
-    airspeed: PosFloat = 30.0
+    airspeed: Airspeed = 30.0
     """Initial airspeed (m/s)."""
 
     @property
@@ -381,15 +406,24 @@ class UavStart(SpecModel):
         """Heading as an ENU yaw (rad, counter-clockwise from east)."""
         return compass_to_enu_yaw(self.heading_deg)
 
+    def issues(self) -> list[Issue]:
+        """Cross-field problems of this table (key paths relative to it)."""
+        z = self.position[2]
+        if not 0.0 < z <= MAX_ALTITUDE_M:
+            return [Issue(("position",), list(self.position),
+                          f"a start above the ground: 0 < z <= {MAX_ALTITUDE_M:g} m (z is the "
+                          "altitude above the flat ground at the origin)")]
+        return []
+
 
 class UgvStart(SpecModel):
     """Initial state of a UGV (on the ground, z = 0)."""
 
     position: Point3 = (0.0, -15.0, 0.0)
     """ENU position (m), ``[x, y]`` or ``[x, y, 0]``."""
-    heading_deg: Float = 270.0
+    heading_deg: AngleDeg = 270.0
     """Compass heading (deg, clockwise from north)."""
-    speed: NonNegFloat = 0.0
+    speed: float = Field(default=0.0, strict=True, ge=0.0, le=MAX_GROUND_SPEED)
     """Initial speed (m/s)."""
 
     @property
@@ -451,9 +485,9 @@ class Uav(SpecModel):
     """Initial state."""
     mission: UavMission = Field(default_factory=OrbitMission)
     """Mission: ``kind`` = ``orbit`` (default), ``arcs`` or ``planned``."""
-    physics_hz: int = Field(default=120, strict=True, ge=120)
+    physics_hz: int = Field(default=120, strict=True, ge=120, le=MAX_RATE_HZ)
     """Flight-dynamics rate (Hz); JSBSim's models need at least 120 Hz."""
-    control_hz: PosInt = 40
+    control_hz: Rate = 40
     """Autopilot / guidance rate (Hz); must divide physics_hz."""
     mount: Mount = Field(default_factory=Mount)
     """Camera mount."""
@@ -482,13 +516,13 @@ class Ugv(SpecModel):
     """Initial state."""
     mission: UgvMission = Field(default_factory=CircleMission)
     """Mission: ``kind`` = ``circle`` (default) or ``arcs``."""
-    max_speed: PosFloat = 8.0
+    max_speed: GroundSpeed = 8.0
     """Speed limit (m/s)."""
-    physics_hz: PosInt = 40
+    physics_hz: Rate = 40
     """Vehicle model rate (Hz)."""
-    control_hz: PosInt = 20
+    control_hz: Rate = 20
     """Path-following rate (Hz); must divide physics_hz."""
-    camera_height: PosFloat = 1.5
+    camera_height: float = Field(default=1.5, strict=True, gt=0.0, le=20.0)
     """Height of the camera above the ground (m)."""
     mount: UgvMount = Field(default_factory=UgvMount)
     """Camera mount."""

@@ -8,19 +8,18 @@ frame rotated by ``yaw_rad`` and moved to the object's position.
 from __future__ import annotations
 
 import math
-from typing import Literal, get_args
+from typing import Annotated, Literal, get_args
 
-from pydantic import Field
+from pydantic import Field, Strict
 
 from sensors.segment import default_rules
 from sim.scenario.base import (
-    Float,
+    MAX_COORD_M,
+    AngleDeg,
     Id,
     Issue,
-    NonNegFloat,
-    NonNegInt,
     Point3,
-    PosFloat,
+    Seed,
     SpecModel,
     Vec2,
 )
@@ -47,20 +46,28 @@ DEFAULT_SIZES: dict[str, dict[str, float]] = {
 }
 #: Prefix of the ids the clutter generator gives its objects; refused for declared objects.
 CLUTTER_ID_PREFIX = "clutter_"
+#: Largest horizontal dimension and height of an object (m), most clutter objects of one kind.
+MAX_DIMENSION_M = 2000.0
+MAX_HEIGHT_M = 100.0
+MAX_CLUTTER_COUNT = 500
+Dimension = Annotated[float, Strict(), Field(gt=0.0, le=MAX_DIMENSION_M)]
+Height = Annotated[float, Strict(), Field(gt=0.0, le=MAX_HEIGHT_M)]
+Count = Annotated[int, Strict(), Field(ge=0, le=MAX_CLUTTER_COUNT)]
+Extent = Annotated[float, Strict(), Field(gt=0.0, le=2 * MAX_COORD_M)]
 
 
 class Size(SpecModel):
     """Dimension overrides (m); which keys apply depends on the object's kind."""
 
-    side: PosFloat | None = None
+    side: Dimension | None = None
     """Side of a square."""
-    length: PosFloat | None = None
+    length: Dimension | None = None
     """Length along the object's x axis (vehicle, shed, fence, road, dam)."""
-    width: PosFloat | None = None
+    width: Dimension | None = None
     """Width along the object's y axis (vehicle, shed, road, dam)."""
-    height: PosFloat | None = None
+    height: Height | None = None
     """Height (cylinder, vehicle, tree, shed, tank, fence)."""
-    diameter: PosFloat | None = None
+    diameter: Dimension | None = None
     """Diameter (cylinder, tree crown, tank)."""
 
     def given(self) -> dict[str, float]:
@@ -80,7 +87,7 @@ class ObjectSpec(SpecModel):
     ``relative_to`` it is an offset from that object's position."""
     relative_to: Id | None = None
     """Id of another object whose position ``position`` is an offset from."""
-    yaw_deg: Float = 0.0
+    yaw_deg: AngleDeg = 0.0
     """Rotation of the object's x axis, counter-clockwise from east (deg)."""
     size: Size = Field(default_factory=Size)
     """Dimension overrides; defaults per kind in ``DEFAULT_SIZES``."""
@@ -136,15 +143,15 @@ class ObjectSpec(SpecModel):
 class ClutterCounts(SpecModel):
     """How many objects of each kind the clutter generator places."""
 
-    square: NonNegInt = 0
-    cylinder: NonNegInt = 0
-    vehicle: NonNegInt = 0
-    tree: NonNegInt = 0
-    shed: NonNegInt = 0
-    tank: NonNegInt = 0
-    fence: NonNegInt = 0
-    road: NonNegInt = 0
-    dam: NonNegInt = 0
+    square: Count = 0
+    cylinder: Count = 0
+    vehicle: Count = 0
+    tree: Count = 0
+    shed: Count = 0
+    tank: Count = 0
+    fence: Count = 0
+    road: Count = 0
+    dam: Count = 0
 
     @property
     def total(self) -> int:
@@ -166,13 +173,13 @@ class Clutter(SpecModel):
     """East extent ``[min, max]`` (m) of the area; None: the whole world."""
     y_range: Vec2 | None = None
     """North extent ``[min, max]`` (m) of the area; None: the whole world."""
-    min_spacing: NonNegFloat = 15.0
+    min_spacing: float = Field(default=15.0, strict=True, ge=0.0, le=1000.0)
     """Minimum gap (m) between the footprint circles of a clutter object and any other."""
-    keep_clear: NonNegFloat = 40.0
+    keep_clear: float = Field(default=40.0, strict=True, ge=0.0, le=MAX_COORD_M)
     """No clutter centre within this distance (m) of a declared square, cylinder or vehicle."""
-    size_jitter: Float = Field(default=0.2, ge=0.0, lt=1.0)
+    size_jitter: float = Field(default=0.2, strict=True, ge=0.0, lt=1.0)
     """Relative random variation of each clutter object's dimensions."""
-    seed_offset: NonNegInt = 1
+    seed_offset: Seed = 1
     """Added to the scenario seed (as a second seed word) for the clutter generator."""
 
     def issues(self) -> list[Issue]:
@@ -188,8 +195,8 @@ class Clutter(SpecModel):
 class World(SpecModel):
     """The field: a flat square area centred on the origin, its objects and clutter."""
 
-    size: tuple[PosFloat, PosFloat] = (1000.0, 1000.0)
-    """East and north extent (m) of the field, centred on the origin."""
+    size: tuple[Extent, Extent] = (1000.0, 1000.0)
+    """East and north extent (m) of the field, centred on the origin (at most 2 MAX_COORD_M)."""
     objects: tuple[ObjectSpec, ...] = ()
     """Declared objects."""
     clutter: Clutter = Field(default_factory=Clutter)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.errors import ScenarioError
-from sim.scenario import Scenario
+from sim.scenario import Problem, Scenario, ScenarioValidationError
 from sim.scenario.world import DEFAULT_SIZES, PROFILED_KINDS, ObjectSpec
 from sim.world.field import Field, PlacedObject
 from sim.world.shapes import (
@@ -100,26 +100,33 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
     hx, hy = world.half_extent
     xr = cl.x_range or (-hx, hx)
     yr = cl.y_range or (-hy, hy)
-    placed = [(np.asarray(positions[s.id][:2]), s.footprint_radius) for s in world.objects]
-    keep = [np.asarray(positions[s.id][:2]) for s in world.objects if s.kind in PROFILED_KINDS]
+    placed_p = [positions[s.id][:2] for s in world.objects]
+    placed_r = [s.footprint_radius for s in world.objects]
+    keep = np.array([positions[s.id][:2] for s in world.objects if s.kind in PROFILED_KINDS],
+                    dtype=float).reshape(-1, 2)
     next_id = FIRST_CLUTTER_ID
     for kind_name, count in cl.counts.model_dump().items():
         for j in range(count):
             dims = {k: v * (1 + cl.size_jitter * rng.uniform(-1, 1))
                     for k, v in DEFAULT_SIZES[kind_name].items()}
             radius = ObjectSpec(kind=kind_name, id="x", size=dims).footprint_radius
+            pp = np.array(placed_p, dtype=float).reshape(-1, 2)
+            gap = cl.min_spacing + np.array(placed_r, dtype=float) + radius
             for _attempt in range(200):
                 p = np.array([rng.uniform(*xr), rng.uniform(*yr)])
-                ok = all(np.linalg.norm(p - q) >= cl.min_spacing + r + radius for q, r in placed)
-                ok = ok and all(np.linalg.norm(p - q) >= cl.keep_clear for q in keep)
+                ok = bool(np.all(np.hypot(*(pp - p).T) >= gap))
+                ok = ok and bool(np.all(np.hypot(*(keep - p).T) >= cl.keep_clear))
                 if ok:
                     break
             else:
-                raise ScenarioError(
-                    f"world.clutter.counts.{kind_name}: could not place object {j + 1} of "
-                    f"{count} with min_spacing {cl.min_spacing} m and keep_clear "
-                    f"{cl.keep_clear} m in x {list(xr)}, y {list(yr)}; lower the count or spacing"
-                )
+                raise ScenarioValidationError(
+                    str(scenario.source or "<scenario>"),
+                    [Problem(f"world.clutter.counts.{kind_name}", count,
+                             f"could not place object {j + 1} of {count} with min_spacing "
+                             f"{cl.min_spacing} m and keep_clear {cl.keep_clear} m in x "
+                             f"{list(xr)}, y {list(yr)}; lower the count or spacing")])
+            placed_p.append((float(p[0]), float(p[1])))
+            placed_r.append(radius)
             name = f"clutter_{kind_name}_{j}"
             yaw = float(rng.uniform(0, 2 * math.pi))
             seed = next_id
@@ -128,7 +135,6 @@ def build_field(scenario: Scenario) -> tuple[Field, IdMap]:
             shape = _shape(kind_name, dims, seed=seed, where=f"world.clutter ({name})")
             objs.append(PlacedObject(next_id, shape, (float(p[0]), float(p[1]), 0.0), yaw, name))
             ids[name] = next_id
-            placed.append((p, radius))
             next_id += 1
     vehicle_ids = {vid: i + 1 for i, vid in enumerate(scenario.vehicle_ids)}
     ground = Ground(extent=2.0 * max(hx, hy) + 2000.0)
