@@ -644,11 +644,14 @@ def load_calibration(
 
     p = Path(path)
     if not p.is_file():
-        raise SensorValueError(f"calibration file {str(p)!r} does not exist")
+        what = "is not a regular file" if p.exists() else "does not exist"
+        raise SensorValueError(f"calibration file {str(p)!r} {what}")
     try:
         fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ)
     except cv2.error as exc:
         raise SensorValueError(f"{p}: not a readable YAML calibration file ({exc})") from None
+    except SystemError:  # what OpenCV's parser raises on some text that is not YAML
+        raise SensorValueError(f"{p}: not a readable YAML calibration file") from None
     try:
         if not fs.isOpened():
             raise SensorValueError(f"{p}: could not be opened as a YAML calibration file")

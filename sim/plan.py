@@ -24,25 +24,30 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 from fusion import icosphere, ring
-from fusion.ddf import LinkModel, Topology
+from fusion.ddf import LinkModel, Topology, load_key
 from fusion.errors import FusionError
 from fusion.mesh import Mesh
 from sensors.camera import CameraModel, CameraSettings, load_calibration
-from sensors.errors import SensorError
+from sensors.errors import SensorError, SensorValueError
 from sensors.observe import KnownObject
 from sensors.render import Lighting
 from sensors.trigger import TriggerConfig
 from sim.errors import ScenarioError
 from sim.mission import MissionError, ResolvedMission, resolve_mission
 from sim.scenario import Problem, Scenario, ScenarioValidationError
+from sim.scenario.base import suggest
+from sim.scenario.loading import read_regular_file
 from sim.scenario.vehicles import Uav
 from sim.world import Field, IdMap, build_field
+from vehicles.aircraft import project_aircraft, shipped_aircraft
 from vehicles.errors import VehicleError
 from vehicles.frames import LocalFrame
 from vehicles.mounts import CameraMount
 
 #: Largest lock-step rate the runner accepts (Hz).
 MAX_TICK_HZ = 2000
+#: Largest camera calibration file read (bytes).
+MAX_CALIBRATION_BYTES = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -152,6 +157,8 @@ class RunPlan:
         The DDF topology of the links.
     network_period_s : float
         Interval between a node's sends on each link.
+    network_key : bytes or None
+        HMAC-SHA256 key of the DDF links (``network.key_file``); None: unauthenticated.
     fusion : FusionSettings
     wind_enu : (3,) tuple of float
         Air-mass velocity, ENU m/s.
@@ -190,6 +197,7 @@ class RunPlan:
     frames_every: int
     plots: bool
     telemetry: bool
+    network_key: bytes | None = None
 
     def vehicle(self, name: str) -> VehiclePlan:
         """The vehicle with this scenario id (KeyError if none)."""
@@ -207,6 +215,8 @@ def build_camera(spec, scenario: Scenario) -> CameraModel:
     """The camera model of a vehicle's camera spec (a calibration file replaces intrinsics)."""
     if spec.calibration is not None:
         path = scenario.resolve_path(spec.calibration)
+        read_regular_file(path, MAX_CALIBRATION_BYTES,
+                          lambda why: SensorValueError(f"calibration file {str(path)!r}: {why}"))
         return load_calibration(path, expected_size=(spec.width, spec.height),
                                 pixel_size_m=spec.pixel_size_um * 1e-6)
     return CameraModel.from_physical(
@@ -246,8 +256,9 @@ def _vehicle(scenario: Scenario, spec, node_id: int, aim_z: Mapping[str, float])
     try:
         camera = build_camera(spec.camera, scenario)
     except (SensorError, OSError) as exc:
-        raise _RefusedValue("camera", spec.camera.calibration or spec.camera.model,
-                            str(exc)) from None
+        if spec.camera.calibration is not None:
+            raise _RefusedValue("camera.calibration", spec.camera.calibration, str(exc)) from None
+        raise _RefusedValue("camera", spec.camera.model, str(exc)) from None
     try:
         mount = build_mount(spec.mount, camera_height=0.0 if is_uav else spec.camera_height)
     except VehicleError as exc:
@@ -291,6 +302,16 @@ def plan_run(scenario: Scenario) -> RunPlan:
             "vehicles", [f"control_hz = {r}" for r in rates],
             f"control rates whose least common multiple (the lock-step clock, {tick_hz} Hz) is "
             f"at most {MAX_TICK_HZ} Hz"))
+    if scenario.network.key_file is not None:
+        try:
+            network_key = load_key(scenario.resolve_path(scenario.network.key_file))
+        except FusionError as exc:
+            problems.append(Problem("network.key_file", scenario.network.key_file, str(exc)))
+    else:
+        network_key = None
+    for i, spec in enumerate(scenario.vehicles):
+        if isinstance(spec, Uav):
+            problems += _aircraft_problems(i, spec.aircraft)
     field, ids = build_field(scenario)
     aim_z = {name: float(field.by_id(oid).centre_enu[2]) for name, oid in ids.objects.items()}
     vehicles = []
@@ -350,7 +371,21 @@ def plan_run(scenario: Scenario) -> RunPlan:
         frames_every=out.frames_every,
         plots=out.plots,
         telemetry=out.telemetry,
+        network_key=network_key,
     )
+
+
+def _aircraft_problems(i: int, name: str) -> list[Problem]:
+    """An aircraft name must be the project's or one jsbsim ships (with a "did you mean")."""
+    known = [*project_aircraft(), *shipped_aircraft()]
+    if name in known:
+        return []
+    hint = suggest(name, known)
+    text = "the name of an aircraft: the project's " + ", ".join(project_aircraft()) + \
+        f" or one of the {len(known) - len(project_aircraft())} jsbsim ships (e.g. c172p)"
+    if hint:
+        text += f"; did you mean '{hint}'?"
+    return [Problem(f"vehicles[{i}].aircraft", name, f"expected {text}")]
 
 
 def _enu_frame(scenario: Scenario) -> LocalFrame:

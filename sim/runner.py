@@ -288,7 +288,7 @@ class Runner:
             link_models[(ln.a, ln.b)] = link_models[(ln.b, ln.a)] = ln.model
         self.network = Network({v.plan.node_id: v.node for v in self.vehicles}, plan.topology,
                                rng_network, link_models=link_models,
-                               tick_s=plan.network_period_s)
+                               tick_s=plan.network_period_s, key=plan.network_key)
         self.t = 0.0
 
     # ------------------------------------------------------------------ construction
@@ -465,7 +465,9 @@ class Runner:
             quiet_at_s=quiet_at,
             stage_s=stage,
             network={"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
-                     "bytes_sent": st.bytes_sent, "not_quiet": not_quiet},
+                     "bytes_sent": st.bytes_sent, "not_quiet": not_quiet,
+                     "authenticated": self.plan.network_key is not None,
+                     "auth_refused": st.auth_refused, "refused": st.refused},
         )
 
     def close(self) -> None:

@@ -296,6 +296,9 @@ def _expected(kind: str, ctx: Mapping[str, Any], err: Mapping[str, Any]) -> str:
     if kind == "too_long":
         return f"expected at most {ctx.get('max_length')} item(s), got {ctx.get('actual_length')}"
     if kind == "string_pattern_mismatch":
+        if str(ctx.get("pattern", "")).startswith("^[A-Za-z0-9]"):
+            return ("expected a name that can name a folder: a letter or digit, then letters, "
+                    "digits, '_', '.' or '-'")
         return "expected an id: a letter, then letters, digits, '_', '.' or '-'"
     if kind == "string_too_long":
         return f"expected at most {ctx.get('max_length')} characters"

@@ -155,8 +155,10 @@ class Network(SpecModel):
     """Interval (s) between a node's sends on each link (at least MIN_PERIOD_S: a node
     sends at most 20 times a second)."""
     key_file: Str | None = None
-    """HMAC-SHA256 key of the DDF links (a file of at least 16 bytes, relative to the scenario
-    file): every message is authenticated and a message without the key is refused."""
+    """HMAC-SHA256 key file of the DDF links (``fusion.ddf.load_key``: hexadecimal text, at least
+    32 bytes; relative to the scenario file). Every message carries a tag made with the key, and
+    a message without the right tag is refused before decoding (counted in ``summary.json``
+    ``network.auth_refused``); None: no authentication."""
 
 
 class Outputs(SpecModel):

@@ -74,6 +74,9 @@ PLACES: dict[str, tuple[tuple, dict]] = {
     "Link": (("network", "links", 0), {"links": [{"between": ["uav1", "ugv1"]}]}),
     "Outputs": (("outputs",), {}),
 }
+#: Tables whose values the orbit of a mission is matched to (the wind, the size of the target):
+#: a value no orbit can fly is refused at the mission that cannot be flown.
+MISSION_INPUTS = {"Wind", "Size"}
 #: Keys whose value only matters in relation to another (set in the same table).
 SIZE_KEYS = {"side": "square", "length": "shed", "width": "shed", "height": "cylinder",
              "diameter": "cylinder"}
@@ -185,9 +188,10 @@ def test_a_bound_runs_or_is_refused_at_its_key_path(name, key, value):
         # vehicle / table that the value conflicts with
         owner = _fmt(PLACES[name][0][:2]) if PLACES[name][0][:1] == ("vehicles",) else table
         vague = ("", "vehicles[0]", "vehicles[1]")
+        missions = ("vehicles[0].mission", "vehicles[1].mission") if name in MISSION_INPUTS else ()
         ok = [p for p in paths if p not in vague
               and (where == p or where.startswith((p + ".", p + "["))
-                   or (owner and p.startswith(owner)))]
+                   or (owner and p.startswith(owner)) or p in missions)]
         assert ok, f"{where} = {value!r} refused, but at {paths}: {exc}"
         return
     assert math.isfinite(float(value))
@@ -220,3 +224,50 @@ def test_control_rates_whose_lock_step_clock_is_too_fast_are_refused():
         check_scenario(validate_scenario(data))
     data["vehicles"][1].update(physics_hz=98, control_hz=49)  # 1960 Hz: runs
     assert check_scenario(validate_scenario(data)).tick_hz == 1960
+
+
+def _numbers(schema: dict, where: str):
+    """Every numeric sub-schema of a property (through anyOf, items and prefixItems)."""
+    if schema.get("type") in ("number", "integer") and "enum" not in schema \
+            and "const" not in schema:
+        yield where, schema
+    for sub in schema.get("anyOf", []):
+        yield from _numbers(sub, where)
+    if isinstance(schema.get("items"), dict):
+        yield from _numbers(schema["items"], f"{where}[]")
+    for i, sub in enumerate(schema.get("prefixItems", [])):
+        yield from _numbers(sub, f"{where}[{i}]")
+
+
+def test_every_numeric_key_has_physical_bounds_in_the_schema():
+    unbounded = []
+    for name, d in sorted(DEFS.items()):
+        for key, prop in d.get("properties", {}).items():
+            for where, sub in _numbers(prop, f"{name}.{key}"):
+                lo = "minimum" in sub or "exclusiveMinimum" in sub
+                hi = "maximum" in sub or "exclusiveMaximum" in sub
+                if not (lo and hi):
+                    unbounded.append(where)
+    assert not unbounded, f"numeric keys without both bounds: {unbounded}"
+
+
+@pytest.mark.parametrize(("key", "value"), [
+    ("duration", 1e308), ("duration", -1e308), ("seed", 2**63 - 1),
+    ("vehicles[0].mission.speed", 1e308), ("vehicles[0].camera.focal_length_mm", 1e-9),
+    ("vehicles[0].camera.width", 100_000), ("vehicles[0].camera.height", 100_000),
+    ("vehicles[0].camera.trigger.rate_hz", 1e6), ("vehicles[0].camera.trigger.jitter_s", 10.0),
+    ("network.period_s", 1e-9), ("world.size", [1e308, 1e308]),
+    ("vehicles[0].start.position", [0.0, -130.0, -50.0]),
+])
+def test_issue_values_are_refused_at_their_scenario_key(key, value):
+    data = copy.deepcopy(BASE)
+    parts = [int(p) if p.isdigit() else p
+             for p in key.replace("[", ".").replace("]", "").split(".")]
+    table = data
+    for part in parts[:-1]:
+        table = table[part] if isinstance(part, int) else table.setdefault(part, {})
+    table[parts[-1]] = value
+    with pytest.raises(ScenarioValidationError) as info:
+        check_scenario(validate_scenario(data))
+    assert any(p.path.startswith(key) for p in info.value.problems), str(info.value)
+    assert "Config" not in str(info.value)
