@@ -309,13 +309,17 @@ def plan_run(scenario: Scenario) -> RunPlan:
             problems.append(Problem("network.key_file", scenario.network.key_file, str(exc)))
     else:
         network_key = None
+    unknown_aircraft = set()
     for i, spec in enumerate(scenario.vehicles):
-        if isinstance(spec, Uav):
-            problems += _aircraft_problems(i, spec.aircraft)
+        if isinstance(spec, Uav) and (bad := _aircraft_problems(i, spec.aircraft)):
+            problems += bad
+            unknown_aircraft.add(i)  # its mission cannot be resolved without its limits
     field, ids = build_field(scenario)
     aim_z = {name: float(field.by_id(oid).centre_enu[2]) for name, oid in ids.objects.items()}
     vehicles = []
     for i, spec in enumerate(scenario.vehicles):
+        if i in unknown_aircraft:
+            continue
         try:
             vehicles.append(_vehicle(scenario, spec, ids.vehicles[spec.id], aim_z))
         except MissionError as exc:
