@@ -70,13 +70,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``angprof`` console script; returns the exit status."""
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
     except SystemExit as exc:  # argparse: --help (0) or one error line (2)
         return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
     prog = f"angprof {args.command}"
+    if extra:
+        words = " ".join(" ".join(extra).split())
+        print(f"{prog}: error: unrecognized arguments: {words} (see {prog} -h)", file=sys.stderr)
+        return 2
     try:
         with _stop_on_signals():
             return int(args.func(args) or 0)

@@ -7,9 +7,39 @@ import json
 import math
 
 from sim.scenario.settings import wind_velocity_enu
+from sim.scenario.vehicles import MAX_AIRSPEED, MAX_ALTITUDE_M, MAX_IMAGE_PX, MAX_RADIUS_M
 from vehicles.aircraft import AircraftLimits
 from vehicles.mounts import CameraMount, Pinhole
 from vehicles.orbit import plan_orbit
+
+
+def number(
+    lo: float, hi: float, *, integer: bool = False, open_lo: bool = False, open_hi: bool = False
+):
+    """An argparse ``type`` for a number within physical bounds (nan and inf refused): the
+    parser then reports a value out of range as its one-line error, naming the option."""
+    lb, hb = ("(" if open_lo else "["), (")" if open_hi else "]")
+
+    def parse(text: str) -> float:
+        try:
+            value = int(text) if integer else float(text)
+        except ValueError:
+            what = "an integer" if integer else "a number"
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text[:40]!r}") from None
+        ok = (
+            math.isfinite(value)
+            and (lo < value if open_lo else lo <= value)
+            and (value < hi if open_hi else value <= hi)
+        )
+        if not ok:
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if integer else 'a number'} in {lb}{lo:g}, {hi:g}{hb}, "
+                f"got {text[:40]!r}"
+            )
+        return value
+
+    parse.__name__ = "integer" if integer else "number"
+    return parse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,17 +53,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "object's size in pixels and the fraction of each lap in view. Give at most one of "
         "--radius, --height, --bank; with none the smallest feasible radius is chosen.",
     )
-    p.add_argument("--airspeed", type=float, default=35.0, help="true airspeed, m/s (35)")
-    p.add_argument("--wind-speed", type=float, default=0.0, help="wind speed, m/s (0)")
+    p.add_argument(
+        "--airspeed",
+        type=number(0, MAX_AIRSPEED, open_lo=True),
+        default=35.0,
+        help="true airspeed, m/s (35)",
+    )
+    p.add_argument(
+        "--wind-speed", type=number(0, MAX_AIRSPEED), default=0.0, help="wind speed, m/s (0)"
+    )
     p.add_argument(
         "--wind-from",
-        type=float,
+        type=number(-360, 360),
         default=270.0,
         help="direction the wind blows FROM, deg clockwise from north (270 = west)",
     )
     p.add_argument(
         "--depression",
-        type=float,
+        type=number(-90, 90, open_lo=True, open_hi=True),
         default=15.0,
         help="camera depression below the wing axis, deg (15)",
     )
@@ -43,26 +80,69 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="right",
         help="wing the camera looks out of (right -> clockwise orbit)",
     )
-    p.add_argument("--hfov", type=float, default=50.0, help="horizontal field of view, deg (50)")
-    p.add_argument("--width", type=int, default=1024, help="image width, px (1024)")
-    p.add_argument("--image-height", type=int, default=768, help="image height, px (768)")
+    p.add_argument(
+        "--hfov",
+        type=number(0, 180, open_lo=True, open_hi=True),
+        default=50.0,
+        help="horizontal field of view, deg (50)",
+    )
+    p.add_argument(
+        "--width",
+        type=number(16, MAX_IMAGE_PX, integer=True),
+        default=1024,
+        help="image width, px (1024)",
+    )
+    p.add_argument(
+        "--image-height",
+        type=number(16, MAX_IMAGE_PX, integer=True),
+        default=768,
+        help="image height, px (768)",
+    )
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--radius", type=float, help="ground radius, m")
-    g.add_argument("--height", type=float, help="height above the target, m")
-    g.add_argument("--bank", type=float, help="calm-air bank, deg")
-    p.add_argument("--max-bank", type=float, default=45.0, help="max bank, deg (45)")
-    p.add_argument("--stall-speed", type=float, default=20.0, help="1-g stall speed, m/s (20)")
+    g.add_argument("--radius", type=number(0, MAX_RADIUS_M, open_lo=True), help="ground radius, m")
+    g.add_argument(
+        "--height", type=number(0, MAX_ALTITUDE_M, open_lo=True), help="height above the target, m"
+    )
+    g.add_argument(
+        "--bank", type=number(0, 90, open_lo=True, open_hi=True), help="calm-air bank, deg"
+    )
+    p.add_argument(
+        "--max-bank",
+        type=number(0, 90, open_lo=True, open_hi=True),
+        default=45.0,
+        help="max bank, deg (45)",
+    )
+    p.add_argument(
+        "--stall-speed",
+        type=number(0, MAX_AIRSPEED, open_lo=True),
+        default=20.0,
+        help="1-g stall speed, m/s (20)",
+    )
     p.add_argument(
         "--stall-margin",
-        type=float,
+        type=number(1, 10),
         default=1.3,
         help="airspeed / stall speed at the load factor, >= (1.3)",
     )
-    p.add_argument("--max-load", type=float, default=2.0, help="max load factor, g (2)")
-    p.add_argument("--min-alt", type=float, default=40.0, help="min height, m (40)")
-    p.add_argument("--max-alt", type=float, default=600.0, help="max height, m (600)")
-    p.add_argument("--pitch", type=float, default=0.0, help="pitch attitude in the turn, deg (0)")
-    p.add_argument("--object-size", type=float, default=1.0, help="object size, m (1)")
+    p.add_argument("--max-load", type=number(1, 20), default=2.0, help="max load factor, g (2)")
+    p.add_argument(
+        "--min-alt", type=number(0, MAX_ALTITUDE_M), default=40.0, help="min height, m (40)"
+    )
+    p.add_argument(
+        "--max-alt",
+        type=number(0, MAX_ALTITUDE_M, open_lo=True),
+        default=600.0,
+        help="max height, m (600)",
+    )
+    p.add_argument(
+        "--pitch",
+        type=number(-90, 90, open_lo=True, open_hi=True),
+        default=0.0,
+        help="pitch attitude in the turn, deg (0)",
+    )
+    p.add_argument(
+        "--object-size", type=number(0, 2000, open_lo=True), default=1.0, help="object size, m (1)"
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 

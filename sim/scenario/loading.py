@@ -44,6 +44,10 @@ def validate_scenario(data: Mapping[str, Any], *, source: str = "<scenario>") ->
         raise ScenarioValidationError(
             source, [Problem("", data, "expected a table of scenario keys")]
         )
+    if _depth(data) > MAX_DEPTH:
+        raise ScenarioValidationError(
+            source, [Problem("", _MISSING, f"tables or arrays nested deeper than {MAX_DEPTH} "
+                             "levels")])
     try:
         scenario = Scenario.model_validate(dict(data))
     except ValidationError as exc:
@@ -89,8 +93,6 @@ def load_scenario(
         raise refuse(_toml_message(exc)) from None
     except RecursionError:
         raise refuse(f"tables or arrays nested deeper than {MAX_DEPTH} levels") from None
-    if _depth(data) > MAX_DEPTH:
-        raise refuse(f"tables or arrays nested deeper than {MAX_DEPTH} levels")
     data.setdefault("name", slugify(path.stem))
     scenario = validate_scenario(data, source=source)
     scenario._source = path
@@ -133,7 +135,7 @@ def _depth(data: Any, level: int = 0) -> int:
         return level
     if isinstance(data, Mapping):
         return max((_depth(v, level + 1) for v in data.values()), default=level + 1)
-    if isinstance(data, list):
+    if isinstance(data, list | tuple):
         return max((_depth(v, level + 1) for v in data), default=level + 1)
     return level
 

@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import stat
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -276,3 +281,66 @@ def test_a_keyed_run_authenticates_every_message(tmp_path):
     assert k["sent"] == p["sent"] > 0 and k["auth_refused"] == 0
     assert k["bytes_sent"] == p["bytes_sent"] + 32 * k["sent"]  # one HMAC-SHA256 tag each
     assert keyed["objects"] == plain["objects"]
+
+
+# ------------------------------------------------------------------ full disk, signals, modes
+
+
+def _angprof(args, cwd: Path, limit_blocks: int | None = None, umask: int = 0o022):
+    """Start ``angprof`` in a subprocess (a real process: file size limits, signals)."""
+    import resource
+
+    def prepare():
+        os.umask(umask)
+        if limit_blocks is not None:  # RLIMIT_FSIZE in bytes; ulimit -f counts 512-byte blocks
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit_blocks * 512, limit_blocks * 512))
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen([sys.executable, "-m", "sim.cli", *map(str, args)], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=prepare)
+
+
+def _leftovers(out: Path) -> list[Path]:
+    return [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+@pytest.mark.slow
+def test_a_full_disk_stops_the_run_with_one_line_naming_the_file(tmp_path):
+    """``ulimit -f 150``: the profiles cannot be written (EFBIG): no crash, no temporary."""
+    out = tmp_path / "df"
+    proc = _angprof(["run", QUICK, "--out", out, "--no-frames", "--no-progress", "--duration",
+                     "2"], tmp_path, limit_blocks=150)
+    _, err = proc.communicate(timeout=300)
+    lines = err.splitlines()
+    assert proc.returncode == 2, err
+    _one_line_errors(lines)
+    assert len(lines) == 1 and "File too large" in lines[0] and ".h5" in lines[0], err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["status"] == "incomplete"
+    assert "File too large" in summary["reason"]
+    assert _leftovers(out) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_the_run_with_one_line_and_an_incomplete_summary(tmp_path, sig):
+    out = tmp_path / "sig"
+    proc = _angprof(["run", QUICK, "--out", out, "--no-frames", "--no-progress", "--duration",
+                     "600"], tmp_path, umask=0o027)
+    summary = out / "summary.json"
+    deadline = time.monotonic() + 240
+    while not summary.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    assert summary.exists(), proc.stderr.read() if proc.poll() is not None else "no summary"
+    time.sleep(1.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    name = signal.Signals(sig).name
+    assert proc.returncode == 128 + sig
+    assert err.strip() == f"angprof run: interrupted by {name}", err
+    s = json.loads(summary.read_text())
+    assert s["complete"] is False and s["status"] == "incomplete" and name in s["reason"]
+    assert _leftovers(out) == []
+    for p in (summary, out / "frames.csv", out / "scenario.resolved.json"):
+        assert stat.S_IMODE(p.stat().st_mode) == 0o640, p  # the umask (027), not 0600
