@@ -209,6 +209,15 @@ def test_stale_temporaries_are_removed_by_the_next_run_and_nothing_else(tmp_path
     assert json.loads((out / "summary.json").read_text())["status"] == "running"
 
 
+def test_profile_show_refuses_a_temporary(tmp_path, capsys):
+    tmp = tmp_path / "cyl_fused.h5.0123456789ab.tmp"
+    tmp.write_bytes(b"\x89HDF\r\n\x1a\n")
+    code, lines, _ = _cli(["profile", "show", tmp], capsys)
+    assert code == 2
+    _one_line_errors(lines, "profile")
+    assert "unknown profile file suffix '.tmp'" in lines[0]
+
+
 def test_a_run_that_cannot_mark_its_summary_says_so_with_status_3(tmp_path, capsys,
                                                                    monkeypatch):
     """When even summary.json cannot be written the message and the exit status say so."""
