@@ -20,6 +20,22 @@ from fusion.profile import AngularProfile, Estimate
 MAX_DENSE_COVARIANCE = 2048
 
 
+
+def save_figure(fig, path: str | Path, dpi: int = 100) -> Path:
+    """Write a matplotlib figure as PNG with :func:`fusion.io.write_atomic` (whole or not at
+    all, umask mode; a full disk is one ``ProfileFileError`` naming the file) and close it."""
+    import io
+
+    from fusion.io import write_atomic
+
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, format="png", dpi=dpi)
+    finally:
+        _plt().close(fig)
+    return write_atomic(path, buf.getvalue(), "plot")
+
+
 def _plt():
     import matplotlib
 
@@ -107,10 +123,7 @@ def plot_ring(
         axes[0, 1].set_ylabel("azimuth [deg]")
         fig.colorbar(im, ax=axes[0, 1])
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def plot_sphere_maps(
@@ -170,10 +183,7 @@ def plot_sphere_maps(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)
 
 
 def plot_profile(

@@ -293,7 +293,7 @@ class RunDirectory(NullObserver):
                                  title=f"{name}: projected area (m²)")
 
     def _trajectory(self, plan: RunPlan, path: Path) -> None:
-        from fusion.plots import _plt
+        from fusion.plots import _plt, save_figure
 
         plt = _plt()
         fig, ax = plt.subplots(figsize=(7, 7))
@@ -314,8 +314,7 @@ class RunDirectory(NullObserver):
         ax.legend(fontsize=8, loc="upper right")
         ax.set_title(f"{plan.name}: trajectories and observation positions")
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        save_figure(fig, path, dpi=110)
 
     def _closeups(self, vehicle: str, path: Path, n: int = 10) -> None:
         """Paper Fig. 3b: one row per object, crops along the run labelled with the view."""
