@@ -263,6 +263,11 @@ def _vehicle(scenario: Scenario, spec, node_id: int, aim_z: Mapping[str, float])
         mount = build_mount(spec.mount, camera_height=0.0 if is_uav else spec.camera_height)
     except VehicleError as exc:
         raise _RefusedValue("mount", spec.mount.depression_deg, str(exc)) from None
+    try:
+        settings = CameraSettings(shutter_s=spec.camera.shutter_s, gain_db=spec.camera.gain_db)
+        trigger = _trigger(spec.camera)
+    except SensorError as exc:
+        raise _RefusedValue("camera.trigger", spec.camera.trigger.rate_hz, str(exc)) from None
     mission = resolve_mission(scenario, spec, camera, mount, aim_z)
     start = tuple(float(c) for c in spec.start.position)
     return VehiclePlan(
@@ -279,8 +284,8 @@ def _vehicle(scenario: Scenario, spec, node_id: int, aim_z: Mapping[str, float])
         mission=mission,
         mount=mount,
         camera=camera,
-        settings=CameraSettings(shutter_s=spec.camera.shutter_s, gain_db=spec.camera.gain_db),
-        trigger=_trigger(spec.camera),
+        settings=settings,
+        trigger=trigger,
     )
 
 
@@ -328,8 +333,8 @@ def plan_run(scenario: Scenario) -> RunPlan:
                                     f"infeasible orbit: {exc.reason}"))
         except _RefusedValue as exc:
             problems.append(Problem(f"vehicles[{i}].{exc.path}", exc.value, exc.reason))
-        except (VehicleError, SensorError) as exc:
-            problems.append(Problem(f"vehicles[{i}]", spec.id, str(exc)))
+        except (VehicleError, SensorError) as exc:  # camera and mount are wrapped: the mission
+            problems.append(Problem(f"vehicles[{i}].mission", spec.mission.kind, str(exc)))
     if problems:
         raise ScenarioValidationError(source, problems)
     fz = scenario.fusion

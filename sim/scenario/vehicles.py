@@ -271,6 +271,10 @@ class Trigger(SpecModel):
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
         issues = []
+        if 6.0 * self.jitter_s >= self.period_s:
+            issues.append(Issue(("jitter_s",), self.jitter_s,
+                                f"a jitter below a sixth of the trigger period "
+                                f"{self.period_s:g} s (so timestamps stay in order)"))
         if self.mode == 1 and self.pulse_width_s is None:
             issues.append(Issue(("pulse_width_s",), MISSING, "a pulse width (s) in trigger mode 1"))
         if self.pulse_width_s is not None:

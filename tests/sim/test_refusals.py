@@ -118,6 +118,7 @@ def test_hostile_values_are_refused_naming_the_key(tmp_path, capsys, extra, key)
     ("focal_length_mm = 1e-9", "focal_length_mm", ">= 1.0"),
     ("trigger = { rate_hz = 1e6 }", "trigger.rate_hz", "<= 100"),
     ("trigger = { jitter_s = 10.0 }", "trigger.jitter_s", "<= 0.01"),
+    ("trigger = { rate_hz = 100.0, jitter_s = 0.005 }", "trigger.jitter_s", "a sixth"),
 ])
 def test_camera_values_are_refused_in_the_check_at_the_scenario_key(tmp_path, capsys, camera,
                                                                      key, expect):
