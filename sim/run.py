@@ -14,7 +14,7 @@ from sim.poses import PoseSource
 from sim.recording import RunDirectory
 from sim.reference import CentralFusion
 from sim.runner import Runner
-from sim.scenario import load_scenario
+from sim.scenario import Problem, ScenarioValidationError, load_scenario
 
 
 def run_scenario(
@@ -56,7 +56,12 @@ def run_scenario(
     if duration is not None:
         updates["duration"] = duration
     if updates:
-        scenario = scenario.replaced(**updates)
+        try:
+            scenario = scenario.replaced(**updates)
+        except ScenarioValidationError as exc:  # name the options, not the file's keys
+            raise ScenarioValidationError(str(path), [
+                Problem(f"--{p.path}" if p.path in updates else p.path, p.value, p.expected)
+                for p in exc.problems]) from None
     return run_plan(check_scenario(scenario), out=out, save_frames=save_frames,
                     progress=progress, frames_every=frames_every)
 

@@ -174,6 +174,14 @@ def test_a_file_stem_that_is_no_slug_becomes_one():
 # ------------------------------------------------------------------ run directories
 
 
+def test_overrides_are_refused_naming_the_option(capsys):
+    code, lines, _ = _cli(["run", QUICK, "--duration", "1e5", "--seed", str(2**70),
+                           "--no-progress"], capsys)
+    assert code == 2
+    _one_line_errors(lines)
+    assert [ln.split(": ")[3] for ln in lines] == ["--duration = 100000.0", f"--seed = {2**70}"]
+
+
 def test_out_naming_an_existing_file_is_one_line(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
