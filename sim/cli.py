@@ -5,7 +5,8 @@ Subcommands live in :mod:`sim.commands`; each module there exposes
 The handler receives the parsed :class:`argparse.Namespace` and returns an exit code.
 
 Errors: every problem is one line on stderr, ``angprof CMD: error: ...`` (a scenario's
-problems one line each, problems of the whole file first), and the exit status is 2; a
+problems one line each, problems of the whole file first), and the exit status is 2 (3 when a
+run could not even mark its ``summary.json`` incomplete: :class:`sim.errors.RunWriteError`); a
 command stopped by SIGINT or SIGTERM prints one line ``angprof CMD: interrupted by SIGNAL``
 and exits with 128 + the signal's number (130, 143).
 """
