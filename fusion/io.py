@@ -173,12 +173,18 @@ def write_atomic(
     Raises
     ------
     ProfileFileError
-        The file cannot be written (full disk, file size limit, permissions), naming the file.
+        The file cannot be written (full disk, file size limit, permissions), or ``path``
+        exists and is not a regular file (a device, FIFO, directory or symbolic link, which the
+        rename would replace), naming the file.
     """
     path = Path(path)
     payload = data.encode("utf-8") if isinstance(data, str) else data
     tmp = None
     try:
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            # the rename would replace a device, a FIFO, a directory or a link itself
+            raise ProfileFileError(f"{path}: cannot write {what}: it exists and is not a "
+                                   "regular file")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = str(path.parent / f"{path.name}.{secrets.token_hex(6)}.tmp")
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

@@ -246,6 +246,8 @@ def test_command_lines_end_in_exit_0_or_one_line_errors(tmp_path, monkeypatch):
             argv.append(str(rng.choice(words["opt"])))
             if rng.random() < 0.85:
                 pool = words["val"] if rng.random() < 0.5 else words["plausible"]
+                if argv[-1] == "--out":  # never a system file as a target: the suite may run
+                    pool = [w for w in pool if not w.startswith("/")]  # as root
                 argv.append(str(rng.choice(pool)))
         if argv[0] == "run" and "--out" not in argv and rng.random() < 0.8:
             argv += ["--out", "runs/case"]  # mostly explicit; sometimes the default runs/NAME

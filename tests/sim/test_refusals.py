@@ -174,6 +174,25 @@ def test_a_file_stem_that_is_no_slug_becomes_one():
 # ------------------------------------------------------------------ run directories
 
 
+@pytest.mark.parametrize("kind", ["fifo", "symlink", "directory"])
+def test_an_output_that_is_not_a_regular_file_is_never_replaced(tmp_path, capsys, kind):
+    target = tmp_path / "out.json"
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "symlink":
+        (tmp_path / "elsewhere").write_text("keep")
+        target.symlink_to(tmp_path / "elsewhere")
+    else:
+        target.mkdir()
+    code, lines, _ = _cli(["schema", "--out", target], capsys)
+    assert code == 2
+    _one_line_errors(lines, "schema")
+    assert "exists and is not a regular file" in lines[0]
+    assert {"fifo": stat.S_ISFIFO, "symlink": stat.S_ISLNK,
+            "directory": stat.S_ISDIR}[kind](target.lstat().st_mode)
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
 def test_overrides_are_refused_naming_the_option(capsys):
     code, lines, _ = _cli(["run", QUICK, "--duration", "1e5", "--seed", str(2**70),
                            "--no-progress"], capsys)
