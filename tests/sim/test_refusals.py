@@ -246,6 +246,27 @@ def test_profile_show_refuses_a_temporary(tmp_path, capsys):
     assert "unknown profile file suffix '.tmp'" in lines[0]
 
 
+def test_an_abort_lists_what_it_could_not_write(tmp_path, monkeypatch):
+    import sim.recording
+    from fusion.errors import ProfileFileError
+
+    out = tmp_path / "run"
+    rec = RunDirectory(out, CentralFusion())
+    rec.on_start(plan_run(load_scenario(QUICK)))
+
+    def no_csv(path, data, what="file"):
+        if str(path).endswith(".csv"):
+            raise ProfileFileError(f"{path}: cannot write {what}: No space left on device")
+        return write_atomic(path, data, what)
+
+    monkeypatch.setattr(sim.recording, "write_atomic", no_csv)
+    rec.on_abort("error at t = 1.00 s: disk full", 1.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "incomplete" and summary["reason"].endswith("disk full")
+    assert [u.split(":")[0] for u in summary["unwritten"]] == ["frames.csv", "observations.csv"]
+    assert rec.summary_error is None
+
+
 def test_a_run_that_cannot_mark_its_summary_says_so_with_status_3(tmp_path, capsys,
                                                                    monkeypatch):
     """When even summary.json cannot be written the message and the exit status say so."""
