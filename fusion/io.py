@@ -47,6 +47,7 @@ with a message saying so: re-save them with the version that wrote them.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
@@ -172,12 +173,18 @@ def write_atomic(
     Raises
     ------
     ProfileFileError
-        The file cannot be written (full disk, file size limit, permissions), naming the file.
+        The file cannot be written (full disk, file size limit, permissions), or ``path``
+        exists and is not a regular file (a device, FIFO, directory or symbolic link, which the
+        rename would replace), naming the file.
     """
     path = Path(path)
     payload = data.encode("utf-8") if isinstance(data, str) else data
     tmp = None
     try:
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            # the rename would replace a device, a FIFO, a directory or a link itself
+            raise ProfileFileError(f"{path}: cannot write {what}: it exists and is not a "
+                                   "regular file")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = str(path.parent / f"{path.name}.{secrets.token_hex(6)}.tmp")
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
@@ -192,6 +199,30 @@ def write_atomic(
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+#: Names of :func:`write_atomic`'s temporaries: ``NAME.<12 hex digits>.tmp`` beside ``NAME``.
+TEMPORARY_NAME = re.compile(r"^.+\.[0-9a-f]{12}\.tmp$")
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries :func:`write_atomic` left in ``folder`` and below it (a process
+    killed between writing and renaming leaves one); other files are never touched.
+
+    Returns
+    -------
+    list of Path
+        The files removed (none when ``folder`` does not exist).
+    """
+    removed = []
+    for root, _dirs, files in os.walk(folder):
+        for name in files:
+            if TEMPORARY_NAME.match(name):
+                path = Path(root) / name
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path)
+    return removed
 
 
 def _stored(v: Any) -> np.ndarray:

@@ -8,12 +8,13 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from sim.errors import USER_ERRORS, RunWriteError
 from sim.plan import RunPlan, check_scenario
 from sim.poses import PoseSource
 from sim.recording import RunDirectory
 from sim.reference import CentralFusion
 from sim.runner import Runner
-from sim.scenario import load_scenario
+from sim.scenario import Problem, ScenarioValidationError, load_scenario
 from sim.telemetry.encode import TelemetryRates
 from sim.telemetry.live import LiveSender
 from sim.telemetry.recorder import TLOG_NAME, TelemetryRecorder
@@ -82,19 +83,19 @@ def run_scenario(
     if sensing is not None:
         updates["sensing"] = sensing
     if updates:
-        scenario = scenario.replaced(**updates)
+        try:
+            scenario = scenario.replaced(**updates)
+        except ScenarioValidationError as exc:  # name the options, not the file's keys
+            raise ScenarioValidationError(str(path), [
+                Problem(f"--{p.path}" if p.path in updates else p.path, p.value, p.expected)
+                for p in exc.problems]) from None
     plan = check_scenario(scenario)
-    out_dir = Path(out) if out is not None else default_out(plan)
+    out_dir = run_directory(plan, out)
     telemetry = telemetry_observer(scenario, out_dir, mavlink, realtime)
     return run_plan(plan, out=out_dir, save_frames=save_frames, progress=progress,
                     frames_every=frames_every,
                     observers=[telemetry] if telemetry is not None else None,
                     sections={"telemetry": telemetry.summary} if telemetry is not None else None)
-
-
-def default_out(plan: RunPlan) -> Path:
-    """The default run directory ``runs/NAME-seedSEED``."""
-    return Path("runs") / f"{plan.name}-seed{plan.seed}"
 
 
 def run_plan(
@@ -115,7 +116,7 @@ def run_plan(
 
     Returns ``(summary, out)`` as :func:`run_scenario`.
     """
-    out_dir = Path(out) if out is not None else default_out(plan)
+    out_dir = run_directory(plan, out)
     if frames_every is None:
         frames_every = plan.frames_every
     frames_every = frames_every if save_frames else 0
@@ -127,6 +128,47 @@ def run_plan(
                     triggers=triggers, frames_every=frames_every)
     try:
         runner.run()
+    except USER_ERRORS as exc:
+        if recorder.summary_error is None:
+            raise
+        raise RunWriteError(
+            f"{exc}; and {recorder.summary_error}, so {out_dir / 'summary.json'} may still say "
+            '"running": the run is incomplete', exit_status=3) from exc
+    except KeyboardInterrupt:
+        if recorder.summary_error is not None:
+            raise RunWriteError(
+                f"interrupted, and {recorder.summary_error}, so {out_dir / 'summary.json'} may "
+                'still say "running": the run is incomplete', exit_status=3) from None
+        raise
     finally:
         runner.close()
     return json.loads((out_dir / "summary.json").read_text()), out_dir
+
+
+def run_directory(plan: RunPlan, out: str | os.PathLike | None = None) -> Path:
+    """The run directory of ``plan``: ``out``, or ``runs/NAME-seedSEED`` (checked to stay in
+    ``runs/``), created if needed.
+
+    Raises
+    ------
+    RunWriteError
+        ``out`` exists and is not a directory, the default escapes ``runs/``, or the directory
+        cannot be created (the message names it).
+    """
+    if out is None:
+        runs = Path("runs").resolve()
+        out_dir = Path("runs") / f"{plan.name}-seed{plan.seed}"
+        if runs not in out_dir.resolve().parents:
+            raise RunWriteError(f"run name {plan.name!r}: the run directory {out_dir} would lie "
+                                "outside runs/; give --out")
+    else:
+        out_dir = Path(out)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise RunWriteError(f"{out_dir}: exists and is not a directory (expected a run "
+                            "directory, new or from an earlier run)")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunWriteError(f"{out_dir}: cannot create the run directory: "
+                            f"{exc.strerror or exc}") from None
+    return out_dir

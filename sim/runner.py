@@ -66,7 +66,7 @@ from sim.chain import (
     init_develop_worker,
     make_chain,
 )
-from sim.errors import ScenarioError, SimError
+from sim.errors import Interrupted, ScenarioError, SimError
 from sim.plan import RunPlan, VehiclePlan
 from sim.poses import DynamicsPoses, PoseSource, dynamics_poses
 from vehicles.errors import VehicleError
@@ -339,7 +339,7 @@ class Runner:
             link_models[(ln.a, ln.b)] = link_models[(ln.b, ln.a)] = ln.model
         self.network = Network({v.plan.node_id: v.node for v in self.vehicles}, plan.topology,
                                rng_network, link_models=link_models,
-                               tick_s=plan.network_period_s)
+                               tick_s=plan.network_period_s, key=plan.network_key)
         sims = {v.name: v.poses.vehicle for v in self.vehicles
                 if isinstance(v.poses, DynamicsPoses)}
         self.controllers, self.bus = controllers_for(
@@ -412,9 +412,9 @@ class Runner:
                                     refresh=False)
                     bar.update(hz)
             quiet_at, not_quiet = self._flush(loop)
-        except KeyboardInterrupt:
-            self._emit("on_abort", f"interrupted at t = {self.t:.2f} s (KeyboardInterrupt)",
-                       self.t)
+        except KeyboardInterrupt as exc:
+            why = exc.signame if isinstance(exc, Interrupted) else "KeyboardInterrupt"
+            self._emit("on_abort", f"interrupted at t = {self.t:.2f} s ({why})", self.t)
             raise
         except BaseException as exc:
             self._emit("on_abort", f"error at t = {self.t:.2f} s: {type(exc).__name__}: {exc}",
@@ -428,6 +428,10 @@ class Runner:
         result = self._result(loop, quiet_at, not_quiet, time.perf_counter() - wall0)
         try:
             self._emit("on_finish", result)
+        except KeyboardInterrupt as exc:
+            why = exc.signame if isinstance(exc, Interrupted) else "KeyboardInterrupt"
+            self._emit("on_abort", f"interrupted while writing the results ({why})", self.t)
+            raise
         except BaseException as exc:
             self._emit("on_abort", f"error while writing the results: {type(exc).__name__}: "
                        f"{exc}", self.t)
@@ -551,7 +555,9 @@ class Runner:
                                  key=lambda d: (d["t"], d["vehicle"])))
         entropy = {c.vp.name: tuple(c.log.entropy) for c in self.controllers}
         net = {"sent": st.sent, "delivered": st.delivered, "lost": st.lost,
-               "bytes_sent": st.bytes_sent, "not_quiet": not_quiet}
+               "bytes_sent": st.bytes_sent, "not_quiet": not_quiet,
+               "authenticated": self.plan.network_key is not None,
+               "auth_refused": st.auth_refused, "refused": st.refused}
         if self.bus is not None:
             net["intentions"] = {"sent": self.bus.sent, "delivered": self.bus.delivered,
                                  "lost": self.bus.lost}

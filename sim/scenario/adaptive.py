@@ -14,11 +14,18 @@ choices of the others as pseudo-information.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, Strict
 
-from sim.scenario.base import Bool, Id, Issue, PosFloat, SpecModel, Vec2
+from sim.scenario.base import Airspeed, Bool, Id, Issue, Laps, Radius, SpecModel, Vec2
+
+#: Re-planning interval (s): at most an hour.
+DecideEvery = Annotated[float, Strict(), Field(gt=0.0, le=3600.0)]
+#: Planning prior sigma, relative to the nominal area.
+PriorSigmaRel = Annotated[float, Strict(), Field(gt=0.0, le=100.0)]
+#: Climb / descent rate (m/s).
+ClimbRate = Annotated[float, Strict(), Field(gt=0.0, le=50.0)]
 
 
 def _distinct(values, key: str) -> list[Issue]:
@@ -38,18 +45,18 @@ class AdaptiveMission(SpecModel):
     """Mission kind."""
     targets: tuple[Id, ...] | None = None
     """Candidate orbit centres (object ids); None: every profiled object."""
-    radii: tuple[PosFloat, ...] | None = Field(default=None, min_length=1)
+    radii: tuple[Radius, ...] | None = Field(default=None, min_length=1)
     """Candidate ground radii (m); None: 12 radii from the smallest matched orbit to 4x it
     (UAV), or 8 ... 30 m (UGV)."""
-    speed: PosFloat | None = None
+    speed: Airspeed | None = None
     """Airspeed (UAV) or ground speed (UGV), m/s; None: 30 (UAV), 3 (UGV)."""
-    decide_every_s: PosFloat | None = None
+    decide_every_s: DecideEvery | None = None
     """Re-plan every this many seconds; None: at the end of each chosen lap."""
     coordinate: Bool = True
     """Broadcast the chosen orbit and count the others' announced orbits as pseudo-information."""
-    prior_sigma_rel: PosFloat = 1.0
+    prior_sigma_rel: PriorSigmaRel = 1.0
     """Weak planning prior sigma per node, relative to the object's nominal mean area."""
-    climb_rate: PosFloat = 3.0
+    climb_rate: ClimbRate = 3.0
     """Climb / descent rate assumed for the transit cost (m/s)."""
 
     def issues(self) -> list[Issue]:
@@ -66,11 +73,11 @@ class SweepMission(SpecModel):
     """Id of the world object at the centre; or give ``center``."""
     center: Vec2 | None = None
     """ENU centre ``[x, y]`` (m); with neither: the origin."""
-    radii: tuple[PosFloat, ...] = Field(min_length=1)
+    radii: tuple[Radius, ...] = Field(min_length=1)
     """Ground radii (m) flown in order; the planner matches each one's altitude."""
-    laps_each: PosFloat = 1.0
+    laps_each: Laps = 1.0
     """Laps flown on each radius."""
-    speed: PosFloat = 30.0
+    speed: Airspeed = 30.0
     """Airspeed (m/s)."""
     direction: Literal["cw", "ccw"] = "cw"
     """Turn direction seen from above."""

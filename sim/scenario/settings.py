@@ -15,16 +15,23 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from sim.scenario.base import (
+    AngleDeg,
     Bool,
-    Float,
     Fraction,
     Id,
     Issue,
-    NonNegFloat,
-    NonNegInt,
-    PosFloat,
     SpecModel,
+    Str,
 )
+
+#: Shortest interval (s) between a node's sends on a link.
+MIN_PERIOD_S = 0.05
+#: Latency (s): at most a minute.
+Latency = Annotated[float, Strict(), Field(ge=0.0, le=60.0)]
+#: Standard deviation of a latency (s).
+Jitter = Annotated[float, Strict(), Field(ge=0.0, le=10.0)]
+#: Interval between sends (s).
+Period = Annotated[float, Strict(), Field(ge=MIN_PERIOD_S, le=3600.0)]
 
 Turbulence = Literal["none", "light", "moderate", "severe"]
 
@@ -43,9 +50,9 @@ def wind_velocity_enu(speed: float, direction_from_deg: float) -> tuple[float, f
 class Wind(SpecModel):
     """Steady wind."""
 
-    speed: NonNegFloat = 0.0
-    """Wind speed (m/s)."""
-    direction_from_deg: Float = 0.0
+    speed: float = Field(default=0.0, strict=True, ge=0.0, le=20.0)
+    """Wind speed (m/s), at most 20 (a gale: no small UAV flies in more)."""
+    direction_from_deg: AngleDeg = 0.0
     """Compass direction the wind blows from (deg, clockwise from north)."""
 
     @property
@@ -57,11 +64,11 @@ class Wind(SpecModel):
 class Sun(SpecModel):
     """Directional sunlight."""
 
-    azimuth_deg: Float = 0.0
+    azimuth_deg: AngleDeg = 0.0
     """Compass azimuth of the sun (deg, clockwise from north; noon sun north in the south)."""
     elevation_deg: float = Field(default=50.0, strict=True, gt=0.0, le=90.0)
     """Elevation of the sun above the horizon (deg)."""
-    intensity: NonNegFloat = 1.0
+    intensity: float = Field(default=1.0, strict=True, ge=0.0, le=10.0)
     """Relative intensity of the direct light."""
 
     @property
@@ -91,9 +98,9 @@ class Fusion(SpecModel):
     """Mesh over viewing directions: ``icosphere`` (2D profile) or ``ring`` (azimuth only)."""
     level: int = Field(default=3, strict=True, ge=0, le=7)
     """Icosphere subdivision level (3: 642 nodes, 4: 2562)."""
-    ring_nodes: int = Field(default=72, strict=True, ge=3)
+    ring_nodes: int = Field(default=72, strict=True, ge=3, le=3600)
     """Nodes of a ring mesh."""
-    rc: PosFloat | Literal["auto"] = 0.05
+    rc: Annotated[float, Strict(), Field(gt=0.0, le=1e6)] | Literal["auto"] = 0.05
     """Consistency-model variance Rc (m^4): per edge, or per radian of edge length when
     ``rc_scaling`` is ``edge_length``. ``"auto"``: learnt from the data at the end of the run
     (type-II maximum likelihood on each object's fused information, :func:`fusion.choose_rc`);
@@ -134,9 +141,9 @@ class Link(SpecModel):
     kind: Literal["channel", "ci"] = "channel"
     """``channel``: exact channel filter (links of this kind must form a tree); ``ci``:
     covariance intersection (may close a loop)."""
-    latency_s: NonNegFloat | None = None
+    latency_s: Latency | None = None
     """Mean one-way latency (s)."""
-    jitter_s: NonNegFloat | None = None
+    jitter_s: Jitter | None = None
     """Standard deviation of the latency (s)."""
     loss: Fraction | None = None
     """Probability that a message is lost."""
@@ -148,10 +155,10 @@ class ResolvedLink(SpecModel):
     a: Id
     b: Id
     kind: Literal["channel", "ci"]
-    latency_s: NonNegFloat
-    jitter_s: NonNegFloat
+    latency_s: Latency
+    jitter_s: Jitter
     loss: Fraction
-    period_s: PosFloat
+    period_s: Period
 
 
 class Network(SpecModel):
@@ -159,14 +166,20 @@ class Network(SpecModel):
 
     links: tuple[Link, ...] | None = None
     """Links; None: a chain through the vehicles in file order (a tree)."""
-    latency_s: NonNegFloat = 0.05
+    latency_s: Latency = 0.05
     """Default one-way latency (s)."""
-    jitter_s: NonNegFloat = 0.01
+    jitter_s: Jitter = 0.01
     """Default latency standard deviation (s)."""
     loss: Fraction = 0.0
     """Default loss probability."""
-    period_s: PosFloat = 1.0
-    """Interval (s) between a node's sends on each link."""
+    period_s: Period = 1.0
+    """Interval (s) between a node's sends on each link (at least MIN_PERIOD_S: a node
+    sends at most 20 times a second)."""
+    key_file: Str | None = None
+    """HMAC-SHA256 key file of the DDF links (``fusion.ddf.load_key``: hexadecimal text, at least
+    32 bytes; relative to the scenario file). Every message carries a tag made with the key, and
+    a message without the right tag is refused before decoding (counted in ``summary.json``
+    ``network.auth_refused``); None: no authentication."""
 
 
 #: A telemetry message rate (Hz).
@@ -190,7 +203,7 @@ class TelemetryRates(SpecModel):
 class Outputs(SpecModel):
     """What the run directory gets."""
 
-    frames_every: NonNegInt = 0
+    frames_every: int = Field(default=0, strict=True, ge=0, le=1_000_000)
     """Save every k-th frame per camera as PNG (raw Bayer and RGB); 0: none."""
     plots: Bool = True
     """Write the plots (trajectory, mosaic, profile maps)."""
