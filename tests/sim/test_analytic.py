@@ -173,6 +173,8 @@ def test_cli_selects_the_sensing_mode(tmp_path, capsys):
     assert len(shared) >= 0.8 * len(key)
     a = {(r["vehicle"], r["frame_seq"], r["object"]): r["area_m2"] for r in rows["analytic"]}
     assert all(a[k] != areas[k] for k in shared)
-    with pytest.raises(SystemExit) as exc:  # argparse: one usage line and status 2
-        main(["run", str(QUICK), "--sensing", "pixels", "--out", str(tmp_path / "x")])
-    assert exc.value.code == 2 and "pixels" in capsys.readouterr().err
+    capsys.readouterr()
+    # a bad choice: one error line naming the option and the value, status 2
+    assert main(["run", str(QUICK), "--sensing", "pixels", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--sensing" in err and "pixels" in err and err.startswith("angprof run: error:")
