@@ -385,15 +385,10 @@ class UgvMount(Mount):
 # ---------------------------------------------------------------------------- vehicles
 
 
-class UavStart(SpecModel):
-    """Initial state of a UAV."""
+class _Heading:
+    """The heading conversions of a start table (its ``heading_deg`` field)."""
 
-    position: Point3 = (-400.0, 0.0, 131.0)
-    """ENU position (m); z is the altitude above the origin."""
-    heading_deg: AngleDeg = 90.0
-    """Compass heading (deg, clockwise from north)."""
-    airspeed: Airspeed = 30.0
-    """Initial airspeed (m/s)."""
+    heading_deg: float
 
     @property
     def heading_rad(self) -> float:
@@ -404,6 +399,17 @@ class UavStart(SpecModel):
     def yaw_enu_rad(self) -> float:
         """Heading as an ENU yaw (rad, counter-clockwise from east)."""
         return compass_to_enu_yaw(self.heading_deg)
+
+
+class UavStart(_Heading, SpecModel):
+    """Initial state of a UAV."""
+
+    position: Point3 = (-400.0, 0.0, 131.0)
+    """ENU position (m); z is the altitude above the origin."""
+    heading_deg: AngleDeg = 90.0
+    """Compass heading (deg, clockwise from north)."""
+    airspeed: Airspeed = 30.0
+    """Initial airspeed (m/s)."""
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
@@ -415,7 +421,7 @@ class UavStart(SpecModel):
         return []
 
 
-class UgvStart(SpecModel):
+class UgvStart(_Heading, SpecModel):
     """Initial state of a UGV (on the ground, z = 0)."""
 
     position: Point3 = (0.0, -15.0, 0.0)
@@ -424,16 +430,6 @@ class UgvStart(SpecModel):
     """Compass heading (deg, clockwise from north)."""
     speed: float = Field(default=0.0, strict=True, ge=0.0, le=MAX_GROUND_SPEED)
     """Initial speed (m/s)."""
-
-    @property
-    def heading_rad(self) -> float:
-        """Compass heading in radians (clockwise from north, as ``vehicles`` takes it)."""
-        return math.radians(self.heading_deg)
-
-    @property
-    def yaw_enu_rad(self) -> float:
-        """Heading as an ENU yaw (rad, counter-clockwise from east)."""
-        return compass_to_enu_yaw(self.heading_deg)
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
