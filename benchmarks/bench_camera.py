@@ -17,6 +17,12 @@ median), ``window_fraction`` (mean share of the frame's pixels in windows), ``wi
 ``height``, ``device`` (GL renderer string), ``triangles``, ``msaa``, ``frames``,
 ``observations_per_frame``, ``load_average_1min`` (the machine's load while measuring) and
 ``render_ids_ms`` (median render time with the id / depth pass, which the chain skips).
+
+``fps_pipelined`` / ``fps_full_frame_pipelined`` (and ``cpu_ms_per_frame_pipelined*``) time the
+same frames as the runner processes them (``Runner(pipeline=True)``, its default): each frame is
+rendered on the main thread while the previous one is developed (exposure, demosaic,
+segmentation, observations) on one worker thread with one numba thread
+(:func:`sim.chain.init_develop_worker`); the observations are those of the sequential chain.
 """
 
 from __future__ import annotations
@@ -90,6 +96,35 @@ def _time_mode(scene: Scene, field, cam: CameraModel, poses, mode: str) -> dict:
             "window_fraction": round(float(np.mean(frac)), 4)}
 
 
+def _time_pipelined(scene: Scene, field, cam: CameraModel, poses, mode: str) -> dict:
+    """The frames rendered on this thread, developed on a worker as the runner does."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from sim.chain import init_develop_worker
+
+    settings = CameraSettings()
+    trig = HardwareTrigger(TriggerConfig(rate_hz=15.0), settings, np.random.default_rng(1))
+    chain = CameraChain("bench", cam, settings, trig, scene, field.known_objects(),
+                        np.random.default_rng(0), sensing=mode)
+    events = trig.advance(len(poses) / 15.0 - 1e-6)
+    with ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker) as pool:
+        warm = chain.render(poses[0], events[0])  # warm-up: GL on this thread, numba there
+        pool.submit(chain.develop, events[0], poses[0], warm, False).result()
+        n_obs = []
+        c0, t0 = time.process_time(), time.perf_counter()
+        job = None
+        for ev, pose in zip(events, poses, strict=True):
+            radiance = chain.render(pose, ev)
+            if job is not None:
+                n_obs.append(len(job.result().observations.observations))
+            job = pool.submit(chain.develop, ev, pose, radiance, False)
+        n_obs.append(len(job.result().observations.observations))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {"fps": round(len(poses) / wall, 2),
+            "cpu_ms_per_frame": round(1e3 * cpu / len(poses), 2),
+            "observations_per_frame": round(float(np.mean(n_obs)), 2)}
+
+
 def run(frames: int, msaa: int) -> dict:
     field, _ = paper_field()
     scene = Scene(field.render_items(), msaa=msaa)
@@ -97,6 +132,7 @@ def run(frames: int, msaa: int) -> dict:
     poses = field_view_poses(frames)
     tri = sum(len(p.faces) for it in field.render_items() for p in it.parts)
     res = {m: _time_mode(scene, field, cam, poses, m) for m in MODES}
+    piped = {m: _time_pipelined(scene, field, cam, poses, m) for m in MODES}
     with_ids = []
     for pose in poses[: max(1, frames // 3)]:
         tm: dict[str, float] = {}
@@ -114,6 +150,10 @@ def run(frames: int, msaa: int) -> dict:
         "frame_ms_full_frame": f["frame_ms"],
         "cpu_ms_per_frame": w["cpu_ms_per_frame"],
         "cpu_ms_per_frame_full_frame": f["cpu_ms_per_frame"],
+        "fps_pipelined": piped["windows"]["fps"],
+        "fps_full_frame_pipelined": piped["full_frame"]["fps"],
+        "cpu_ms_per_frame_pipelined": piped["windows"]["cpu_ms_per_frame"],
+        "cpu_ms_per_frame_full_frame_pipelined": piped["full_frame"]["cpu_ms_per_frame"],
         "window_fraction": w["window_fraction"],
         "observations_per_frame": w["observations_per_frame"],
         "observations_per_frame_full_frame": f["observations_per_frame"],
@@ -221,6 +261,8 @@ def main(argv=None) -> int:
             print(f"  {'frame':16s} {res['frame_ms' + suffix]:8.2f} ms  -> "
                   f"{res['fps' + suffix]:.1f} fps (CPU {res['cpu_ms_per_frame' + suffix]:.1f} "
                   "ms/frame)")
+        print(f"pipelined as in a run (render || develop): windows {res['fps_pipelined']:.1f} "
+              f"fps, full frame {res['fps_full_frame_pipelined']:.1f} fps")
     return 0
 
 

@@ -10,6 +10,13 @@ fusion batched at the network's rate: ``analytic_rt_factor``, ``analytic_cpu_ms_
 ``analytic_sim_s_per_cpu_s``, ``analytic_stage_ms_per_frame``); ``--full-frame`` adds the run
 in ``"full_frame"`` mode (``rt_factor_full_frame``...).
 
+``--recorded`` adds, per scenario, what ``angprof run SCENARIO --no-frames`` does (a run
+directory in a temporary folder with its observers: the central reference, the recorder with
+its CSVs and plots' thumbnails, the telemetry log): ``recorded_rt_factor`` and
+``recorded_stage_ms_per_frame`` from its ``summary.json`` (the frame loop), and
+``recorded_command_s`` / ``recorded_cpu_s`` for the whole call (planning, the loop, the scores,
+profiles and plots written at the end).
+
 Usage::
 
     python benchmarks/bench_run.py [--json] [--duration S] [--only NAME] [--full-frame]
@@ -68,6 +75,30 @@ def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     }
 
 
+def bench_recorded(name: str, duration: float | None) -> dict:
+    """``angprof run`` of one shipped scenario with its run directory, frames not saved."""
+    import tempfile
+
+    from sim.run import run_scenario
+
+    with tempfile.TemporaryDirectory(prefix=f"bench-run-{name}-") as tmp:
+        c0, t0 = time.process_time(), time.perf_counter()
+        summary, _ = run_scenario(ROOT / "scenarios" / f"{name}.toml", out=Path(tmp) / "run",
+                                  duration=duration, save_frames=False)
+        command_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+    timing = summary["timing"]
+    frames = max(int(summary["frames"]), 1)
+    return {
+        "recorded_rt_factor": timing["rt_factor"],
+        "recorded_fps": timing["fps"],
+        "recorded_wall_s": timing["wall_s"],
+        "recorded_command_s": command_s,
+        "recorded_cpu_s": cpu_s,
+        "recorded_stage_ms_per_frame": {k: 1e3 * v / frames
+                                        for k, v in timing["stage_s"].items()},
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
@@ -76,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", choices=("quick", "paper_field"), default=None)
     ap.add_argument("--full-frame", action="store_true",
                     help="also run each scenario in full-frame sensing mode")
+    ap.add_argument("--recorded", action="store_true",
+                    help="also run each scenario as `angprof run --no-frames` does")
     args = ap.parse_args(argv)
     out = {}
     load = os.getloadavg()[0]
@@ -98,6 +131,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s  CPU "
                   f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)
             for k, v in r["stage_ms_per_frame"].items():
+                print(f"    {k:10s} {v:8.2f} ms/frame")
+        if args.recorded:
+            r = bench_recorded(name, args.duration)
+            out[name].update(r)
+            print(f"{name:12s} recorded   rt {r['recorded_rt_factor']:6.2f}x  loop "
+                  f"{r['recorded_wall_s']:7.1f} s  whole command {r['recorded_command_s']:7.1f} s "
+                  f"(CPU {r['recorded_cpu_s']:7.1f} s)", flush=True)
+            for k, v in r["recorded_stage_ms_per_frame"].items():
                 print(f"    {k:10s} {v:8.2f} ms/frame")
     out["load_avg_1min"] = [load, os.getloadavg()[0]]
     if args.json:

@@ -546,6 +546,9 @@ class Scene:
             False: {k: self._prog_i[k] for k in ("mvp", "mv", "obj_id")},
         }
         self._targets: dict[CameraModel, _Target] = {}
+        #: Items' bounding spheres in ENU, draw order: ((n, 3) centres, (n,) radii); None
+        #: until first needed and after :meth:`set_pose`.
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ resources
     def _make_texture(self, img: np.ndarray, repeat: bool):
@@ -591,6 +594,7 @@ class Scene:
             )
         T = check_pose("object_to_enu", object_to_enu)
         self._items[instance_id]["pose"] = T.copy()
+        self._bounds = None
 
     def release(self) -> None:
         """Free GL resources (the scene cannot be used afterwards)."""
@@ -690,13 +694,16 @@ class Scene:
         planes = np.array([[1.0, 0.0, -tx0], [-1.0, 0.0, tx1], [0.0, 1.0, -ty0],
                            [0.0, -1.0, ty1]])
         planes /= np.linalg.norm(planes, axis=1, keepdims=True)
-        out = []
-        for item in self._items.values():
-            c_obj, r = item["bound"]
-            c = world_to_cam[:3, :3] @ (item["pose"][:3, :3] @ c_obj + item["pose"][:3, 3]) \
-                + world_to_cam[:3, 3]
-            out.append(bool(c[2] + r > _NEAR and np.all(planes @ c >= -r)))
-        return out
+        if self._bounds is None:
+            items = list(self._items.values())
+            self._bounds = (
+                np.array([it["pose"][:3, :3] @ it["bound"][0] + it["pose"][:3, 3]
+                          for it in items]).reshape(-1, 3),
+                np.array([it["bound"][1] for it in items], dtype=np.float64))
+        centres, r = self._bounds
+        c = centres @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]  # (n, 3) camera frame
+        ok = (c[:, 2] + r > _NEAR) & np.all(c @ planes.T >= -r[:, None], axis=1)
+        return ok.tolist()
 
     def _draw(self, tgt: _Target, world_to_cam: np.ndarray, colour: bool,
               keep: list[bool] | None = None) -> None:

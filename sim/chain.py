@@ -55,8 +55,9 @@ ALL_SENSING_MODES = (*SENSING_MODES, "analytic")
 #: Association gate of the chain (``sensors.observe.associate``), also sizing the windows.
 GATE_MIN_PX = 6.0
 GATE_SCALE = 1.0
-#: In ``"windows"`` mode with images kept, a full frame at least this often (s) for thumbnails.
-IMAGE_EVERY_S = 1.0
+#: In ``"windows"`` mode with images kept, a full frame at least this often (s) for thumbnails
+#: (the run directory keeps one thumbnail and one close-up per object at most this often).
+IMAGE_EVERY_S = 2.0
 
 
 def init_develop_worker() -> None:

@@ -40,7 +40,7 @@ import numpy as np
 
 from fusion.errors import FusionError
 from fusion.io import remove_stale_temporaries, save_profile, write_atomic
-from sim.chain import CameraFrame
+from sim.chain import IMAGE_EVERY_S, CameraFrame
 from sim.evaluate import score_run
 from sim.plan import RunPlan
 from sim.reference import CentralFusion
@@ -52,8 +52,8 @@ FRAME_FIELDS = ("vehicle", "seq", "pulse_index", "t_trigger", "t_stamp", "t_expo
                 "exposure_s", "cam_x", "cam_y", "cam_z", "qw", "qx", "qy", "qz", "dropped",
                 "n_observations", "n_unassociated", "n_ambiguous")
 #: Minimum time between two thumbnails of the views mosaic, and between two close-ups of one
-#: object from one vehicle (s).
-THUMB_EVERY_S = 2.0
+#: object from one vehicle (s): the period of the whole frames the chains render for them.
+THUMB_EVERY_S = IMAGE_EVERY_S
 #: Side of a close-up tile (px).
 CLOSEUP_PX = 96
 OBS_FIELDS = ("vehicle", "frame_seq", "t_trigger", "object", "kind", "area_m2", "variance_m4",
@@ -110,11 +110,12 @@ class RunDirectory(NullObserver):
         self.frames_every = int(frames_every)
         self.plots = plots
         self._frames = io.StringIO()
-        self._obs = io.StringIO()
         self._fw = csv.writer(self._frames, lineterminator="\n")
-        self._ow = csv.writer(self._obs, lineterminator="\n")
         self._fw.writerow(FRAME_FIELDS)
-        self._ow.writerow(OBS_FIELDS)
+        #: observations.csv rows but the last field, and each row's (object id, direction):
+        #: the true areas are computed in one batch per object when the file is written.
+        self._obs_rows: list[list] = []
+        self._obs_dirs: list[tuple[int, np.ndarray]] = []
         self._tracks: dict[str, list[tuple[float, float, float, float]]] = {}
         self._obs_points: dict[str, list[tuple[float, float, float]]] = {}
         self._thumbs: dict[str, list[tuple[float, np.ndarray]]] = {}
@@ -145,10 +146,23 @@ class RunDirectory(NullObserver):
         self._tracks.setdefault(vehicle, []).append((state.t, float(p[0]), float(p[1]),
                                                      float(p[2])))
 
-    def _true_area(self, o) -> float:
-        """Analytic projected area of the observed object at the observed direction, m^2."""
-        shape = self._plan.field.by_id(o.object_id).shape
-        return float(shape.true_area(np.asarray(o.direction)[None])[0])
+    def _observations_csv(self) -> str:
+        """``observations.csv``: the rows recorded, each with the analytic projected area of
+        its object at its direction (m^2; one ``true_area`` call per object, off the frame
+        path: a meshed kind's area is rasterised per direction)."""
+        truth = np.zeros(len(self._obs_rows))
+        by_object: dict[int, list[int]] = {}
+        for i, (oid, _) in enumerate(self._obs_dirs):
+            by_object.setdefault(oid, []).append(i)
+        for oid, rows in by_object.items():
+            shape = self._plan.field.by_id(oid).shape
+            truth[rows] = shape.true_area(np.array([self._obs_dirs[i][1] for i in rows]))
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(OBS_FIELDS)
+        for row, a in zip(self._obs_rows, truth, strict=True):
+            w.writerow([*row, repr(float(a))])
+        return buf.getvalue()
 
     def on_frame(self, frame: CameraFrame) -> None:
         ev = frame.event
@@ -162,14 +176,15 @@ class RunDirectory(NullObserver):
         profiled = self._plan.profiled
         for o in fo.observations:
             az, el = o.azimuth_elevation
-            self._ow.writerow([frame.vehicle, o.frame_seq, repr(o.t_trigger),
+            self._obs_rows.append([frame.vehicle, o.frame_seq, repr(o.t_trigger),
                                self._names.get(o.object_id, o.object_id), o.kind,
                                repr(o.area_m2), repr(o.variance_m4), repr(o.range_m),
                                repr(o.pixel_area), repr(math.degrees(az)), repr(math.degrees(el)),
                                *(repr(float(x)) for x in o.direction), int(o.cut_by_border),
                                int(o.occluded), int(o.ambiguous),
                                int(o.fusable and o.object_id in profiled),
-                               int(o.outside_model), repr(self._true_area(o))])
+                               int(o.outside_model)])
+            self._obs_dirs.append((o.object_id, np.asarray(o.direction, dtype=np.float64)))
             if o.fusable:
                 self._obs_points.setdefault(frame.vehicle, []).append(tuple(T[:3, 3]))
         k = self._count.get(frame.vehicle, 0)
@@ -196,7 +211,8 @@ class RunDirectory(NullObserver):
 
         key = (frame.vehicle, self._names.get(o.object_id, str(o.object_id)))
         crops = self._crops.setdefault(key, [])
-        if crops and o.t_trigger - crops[-1][0] < THUMB_EVERY_S:
+        t = frame.event.t_stamp  # the chain's clock of whole frames (sim.chain.IMAGE_EVERY_S)
+        if crops and t - crops[-1][0] < THUMB_EVERY_S:
             return
         camera = self._cameras[frame.vehicle]
         known = self._known[o.object_id]
@@ -212,7 +228,7 @@ class RunDirectory(NullObserver):
                           interpolation=cv2.INTER_AREA if half * 2 > CLOSEUP_PX
                           else cv2.INTER_NEAREST)
         az, el = o.azimuth_elevation
-        crops.append((o.t_trigger, math.degrees(az), math.degrees(el), tile))
+        crops.append((t, math.degrees(az), math.degrees(el), tile))
 
     def on_dropped(self, vehicle: str, pulse_index: int, t_trigger: float) -> None:
         row = [""] * len(FRAME_FIELDS)
@@ -228,9 +244,10 @@ class RunDirectory(NullObserver):
         the error (the run's caller reports it: the summary may still say ``"running"``).
         """
         unwritten = []
-        for name, text in (("frames.csv", self._frames), ("observations.csv", self._obs)):
+        for name, text in (("frames.csv", self._frames.getvalue),
+                           ("observations.csv", self._observations_csv)):
             try:
-                write_atomic(self.out / name, text.getvalue())
+                write_atomic(self.out / name, text())
             except FusionError as exc:
                 unwritten.append(f"{name}: {exc}")
         summary = {"complete": False, "status": "incomplete", "reason": reason,
@@ -243,9 +260,12 @@ class RunDirectory(NullObserver):
             self.summary_error = exc
 
     def on_finish(self, result: RunResult) -> None:
+        import time
+
         plan = self._plan
+        t0 = time.perf_counter()
         write_atomic(self.out / "frames.csv", self._frames.getvalue())
-        write_atomic(self.out / "observations.csv", self._obs.getvalue())
+        write_atomic(self.out / "observations.csv", self._observations_csv())
         scores = score_run(plan, result, self.central)
         for (name, label), (prof, est) in scores.profiles.items():
             save_profile(self.out / "profiles" / f"{name}_{label}.h5", prof, est)
@@ -271,6 +291,9 @@ class RunDirectory(NullObserver):
                 "rt_factor": result.sim_s / result.wall_s if result.wall_s > 0 else None,
                 "fps": fps,
                 "stage_s": result.stage_s,
+                # after the frame loop: the central reference's fusion, the true areas of
+                # observations.csv, the scores, profiles and plots (wall s, to here)
+                "finish_s": time.perf_counter() - t0,
             },
             "plans": plan.missions(),
             # per object (also in ``objects``): upper-hemisphere nodes with sigma <= 10 % of the
@@ -309,7 +332,7 @@ class RunDirectory(NullObserver):
             if not per:
                 continue
             oid = plan.ids.objects[name]
-            truth = plan.field.by_id(oid).shape.true_area
+            truth = _memo(plan.field.by_id(oid).shape.true_area)
             if plan.mesh.kind == "ring":
                 from fusion.plots import plot_ring
 
@@ -393,6 +416,22 @@ class RunDirectory(NullObserver):
         rows = [np.hstack(tiles[r * cols:(r + 1) * cols]) for r in range(len(tiles) // cols)]
         _, buf = cv2.imencode(".png", cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
         write_atomic(path, buf.tobytes())
+
+
+def _memo(true_area):
+    """``true_area`` remembering its result per array of directions: the maps evaluate the
+    truth at the same mesh nodes for every profile of an object (a meshed kind's area is
+    rasterised per direction)."""
+    cache: dict[tuple, np.ndarray] = {}
+
+    def f(directions):
+        d = np.ascontiguousarray(directions, dtype=np.float64)
+        key = (d.shape, d.tobytes())
+        if key not in cache:
+            cache[key] = np.asarray(true_area(d), dtype=float)
+        return cache[key].copy()
+
+    return f
 
 
 PLANS_COLUMNS = ("t", "vehicle", "kind", "candidates", "rejected", "intentions", "label",

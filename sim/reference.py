@@ -4,9 +4,16 @@
 fuse, one profile per object with every vehicle's observations (what a central fusion centre
 would hold: the DDF nodes must agree with it on a tree network) and each vehicle's own
 contribution (what its node observed itself).
+
+The observations are collected frame by frame and fused in one batch per profile when the
+profiles are first read (:attr:`CentralFusion.central` / :attr:`CentralFusion.own`): the
+information filter is additive, so the result is that of fusing frame by frame within rounding,
+and the run's frame loop does not pay for a second and third fusion of every observation.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from fusion import AngularProfile
 from sim.chain import CameraFrame, fusable_batches
@@ -26,11 +33,14 @@ class CentralFusion(NullObserver):
     """
 
     def __init__(self) -> None:
-        self.central: dict[int, AngularProfile] = {}
-        self.own: dict[tuple[str, int], AngularProfile] = {}
+        self._central: dict[int, AngularProfile] = {}
+        self._own: dict[tuple[str, int], AngularProfile] = {}
         self._method = "barycentric"
         self._template: AngularProfile | None = None
         self._profiled: set[int] = set()
+        #: (vehicle, object id) -> the (directions, z, R) batches not yet fused, frame order.
+        self._pending: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        self._order: list[tuple[str, int]] = []
 
     def on_start(self, plan: RunPlan) -> None:
         fz = plan.fusion
@@ -39,8 +49,37 @@ class CentralFusion(NullObserver):
         self._profiled = set(plan.profiled)
 
     def on_frame(self, frame: CameraFrame) -> None:
-        for oid, (d, z, r) in fusable_batches(frame.observations, self._profiled).items():
-            for key, store in ((oid, self.central), ((frame.vehicle, oid), self.own)):
-                if key not in store:
-                    store[key] = self._template.copy()
-                store[key].observe(d, z, r, method=self._method)
+        for oid, batch in fusable_batches(frame.observations, self._profiled).items():
+            key = (frame.vehicle, oid)
+            if key not in self._pending:
+                self._pending[key] = []
+                if key not in self._own:
+                    self._order.append(key)
+            self._pending[key].append(batch)
+
+    def _fuse_pending(self) -> None:
+        """Fuse the collected observations: per object in the order its profiles first got
+        one, each vehicle's batch into the central and the vehicle's own profile."""
+        if not self._pending:
+            return
+        for key in self._order:
+            parts = self._pending.pop(key, None)
+            if not parts:
+                continue
+            d, z, r = (np.concatenate([p[i] for p in parts]) for i in range(3))
+            for k, store in ((key[1], self._central), (key, self._own)):
+                if k not in store:
+                    store[k] = self._template.copy()
+                store[k].observe(d, z, r, method=self._method)
+
+    @property
+    def central(self) -> dict[int, AngularProfile]:
+        """Object id -> profile of every observation (fused on first read)."""
+        self._fuse_pending()
+        return self._central
+
+    @property
+    def own(self) -> dict[tuple[str, int], AngularProfile]:
+        """(vehicle id, object id) -> profile of that vehicle's observations."""
+        self._fuse_pending()
+        return self._own
