@@ -10,9 +10,13 @@ With exposure ``t`` (s), signal rate ``S`` (electrons/s at radiance 1), full wel
 * colour-filter mosaic (RGGB: R at even rows/even columns, B at odd/odd; :data:`BAYER_CODE`);
 * electrons ``e = rgb / 255 * S * t * qe[c] + dark * t``;
 * shot plus read noise ``e + sqrt(e + read^2) * n`` (Gaussian approximation of Poisson plus
-  Gaussian read noise), then clipped at the full well ``Q``; ``n ~ N(0, 1)`` is drawn from the
-  passed Generator as 16-bit uniforms mapped through the normal inverse CDF (65536 equiprobable
-  quantile midpoints, tails at +-4.3 sigma);
+  Gaussian read noise), then clipped at the full well ``Q``; ``n ~ N(0, 1)`` is a 16-bit
+  uniform mapped through the normal inverse CDF (65536 equiprobable quantile midpoints, tails
+  at +-4.3 sigma). The uniforms are counter based: one 64-bit key per frame is drawn from the
+  passed Generator and pixel ``(i, j)`` of a ``w``-wide frame takes 16 bits of the SplitMix64
+  output for the counter ``i * w + j`` under that key (:func:`_pixel_bits`), so any window of
+  the frame is exposed with its own pixels' noise without drawing the rest
+  (:func:`expose_windows` equals :func:`expose` bit for bit);
 * ADC: ``DN = round(e * g * 255 / E_fs)`` with ``g = 10 ** (gain_db / 20)`` and the ADC full
   scale ``E_fs`` (default 95% of the full well, so a saturated pixel reads 255), clipped 0..255;
 * demosaic: ``cv2.cvtColor(raw, cv2.COLOR_BayerBG2RGB)`` (bilinear) or the edge-aware variant.
@@ -251,9 +255,14 @@ def expose(
     params = _exposure_params(settings, rng, exposure_s, response)
     if motion_blur_px is not None:
         rgb = motion_blur(rgb, motion_blur_px)
-    h, w = rgb.shape[:2]
-    bits = np.frombuffer(rng.bytes(2 * h * w), dtype=np.uint16).reshape(h, w)
-    return _expose_kernel(np.ascontiguousarray(rgb), bits, _normal_table(), *params)
+    key = _frame_key(rng)
+    return _expose_kernel(np.ascontiguousarray(rgb), key, 0, 0, rgb.shape[1], _normal_table(),
+                          *params)
+
+
+def _frame_key(rng: np.random.Generator) -> np.uint64:
+    """The frame's noise key: one 64-bit draw from ``rng`` (what a frame advances it by)."""
+    return np.frombuffer(rng.bytes(8), dtype=np.uint64)[0]
 
 
 def _exposure_params(settings: CameraSettings, rng: np.random.Generator,
@@ -282,10 +291,10 @@ def expose_windows(
 ) -> list[np.ndarray]:
     """Form the raw Bayer frame in windows of it only.
 
-    The noise of the whole frame is drawn from ``rng`` exactly as :func:`expose` draws it, and
-    each window is exposed with its own pixels' draws: every returned window equals the same
-    window of ``expose(full_rgb, settings, rng)`` bit for bit, and ``rng`` advances the same way
-    (drawing costs ~1 ms a megapixel; the exposure is what the windows save).
+    The frame's noise key is drawn from ``rng`` exactly as :func:`expose` draws it and each
+    window's pixels get their own counter-based noise (module notes): every returned window
+    equals the same window of ``expose(full_rgb, settings, rng)`` bit for bit, ``rng`` advances
+    the same way, and no noise is computed outside the windows.
 
     Parameters
     ----------
@@ -307,7 +316,7 @@ def expose_windows(
     h, w = (int(v) for v in frame_shape)
     if len(patches) != len(windows):
         raise SensorValueError(f"expose_windows: {len(patches)} patches for {len(windows)} windows")
-    bits = np.frombuffer(rng.bytes(2 * h * w), dtype=np.uint16).reshape(h, w)
+    key = _frame_key(rng)
     out = []
     for i, (p, win) in enumerate(zip(patches, windows, strict=True)):
         x0, y0, x1, y1 = (int(v) for v in win)
@@ -322,25 +331,39 @@ def expose_windows(
                 f"expose_windows: patch {i} has shape {a.shape}, expected "
                 f"({y1 - y0}, {x1 - x0}, 3) for window {tuple(win)}"
             )
-        out.append(_expose_kernel_serial(np.ascontiguousarray(a),
-                                  np.ascontiguousarray(bits[y0:y1, x0:x1]), _normal_table(),
-                                  *params))
+        out.append(_expose_kernel_serial(np.ascontiguousarray(a), key, y0, x0, w,
+                                         _normal_table(), *params))
     return out
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i,
+def _pixel_bits(key, k):  # pragma: no cover
+    """16 noise bits of pixel counter ``k`` under the frame ``key``: the top bits of the
+    SplitMix64 output ``mix(key + (k + 1) * 0x9E3779B97F4A7C15)`` (uint64 arithmetic modulo
+    2**64)."""
+    z = key + (np.uint64(k) + np.uint64(1)) * np.uint64(0x9E3779B97F4A7C15)
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return z >> np.uint64(48)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _expose_row(rgb, key, y0, x0, width, table, qe, scale, dark, read2, full_well, to_dn, i,
                 out):  # pragma: no cover
-    """Fused RGGB sampling, photon + read noise, full-well clip and 8-bit quantisation of row i.
+    """Fused RGGB sampling, photon + read noise, full-well clip and 8-bit quantisation of row i
+    of a region whose top-left pixel is ``(y0, x0)`` in a ``width``-wide frame.
 
     Per pixel, with ``x`` the rendered value of the pixel's filter colour and ``n`` the normal
-    sample ``table[bits]``: ``e = x * qe * scale + dark``; ``e += sqrt(e + read2) * n``;
-    ``e = min(e, full_well)``; ``dn = clip(e * to_dn + 0.5, 0, 255.5)`` truncated to uint8.
+    sample ``table[_pixel_bits(key, frame row * width + frame column)]``:
+    ``e = x * qe * scale + dark``; ``e += sqrt(e + read2) * n``; ``e = min(e, full_well)``;
+    ``dn = clip(e * to_dn + 0.5, 0, 255.5)`` truncated to uint8.
     """
-    for j in range(bits.shape[1]):
-        c = (i & 1) + (j & 1)  # 0 = R, 1 = G, 2 = B on RGGB
+    base = (y0 + i) * width + x0
+    for j in range(out.shape[1]):
+        c = (i & 1) + (j & 1)  # 0 = R, 1 = G, 2 = B on RGGB (the region's origin is even)
         e = np.float32(rgb[i, j, c]) * (qe[c] * scale) + dark
-        e += np.sqrt(e + read2) * table[bits[i, j]]
+        e += np.sqrt(e + read2) * table[_pixel_bits(key, base + j)]
         e = min(e, full_well)
         v = e * to_dn + np.float32(0.5)
         v = min(max(v, np.float32(0.0)), np.float32(255.5))
@@ -348,21 +371,24 @@ def _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i,
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _expose_kernel(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn):  # pragma: no cover
-    """The exposure of a whole frame, rows on numba's threads (:func:`_expose_row`)."""
-    out = np.empty(bits.shape, np.uint8)
-    for i in numba.prange(bits.shape[0]):
-        _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i, out)
+def _expose_kernel(rgb, key, y0, x0, width, table, qe, scale, dark, read2, full_well,
+                   to_dn):  # pragma: no cover
+    """The exposure of a region, rows on numba's threads (:func:`_expose_row`)."""
+    out = np.empty(rgb.shape[:2], np.uint8)
+    for i in numba.prange(rgb.shape[0]):
+        _expose_row(rgb, key, y0, x0, width, table, qe, scale, dark, read2, full_well, to_dn, i,
+                    out)
     return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _expose_kernel_serial(rgb, bits, table, qe, scale, dark, read2, full_well,
+def _expose_kernel_serial(rgb, key, y0, x0, width, table, qe, scale, dark, read2, full_well,
                           to_dn):  # pragma: no cover
     """The same on the calling thread only (windows: too small to pay for the threads)."""
-    out = np.empty(bits.shape, np.uint8)
-    for i in range(bits.shape[0]):
-        _expose_row(rgb, bits, table, qe, scale, dark, read2, full_well, to_dn, i, out)
+    out = np.empty(rgb.shape[:2], np.uint8)
+    for i in range(rgb.shape[0]):
+        _expose_row(rgb, key, y0, x0, width, table, qe, scale, dark, read2, full_well, to_dn, i,
+                    out)
     return out
 
 

@@ -120,3 +120,31 @@ def test_bad_inputs():
     with pytest.raises(SensorValueError, match="full_well_e"):
         SensorResponse(full_well_e=0)
     assert cv2 is not None
+
+
+def test_counter_based_noise_is_white_and_new_each_frame():
+    """The per-pixel noise (SplitMix64 of the pixel counter under a key drawn per frame) has the
+    model's variance, no correlation between neighbouring pixels nor between two frames, and
+    a window's noise is that of the same pixels of the whole frame."""
+    from sensors.isp import expose_windows
+
+    flat = np.full((384, 512, 3), 120, np.uint8)
+    rng = np.random.default_rng(12)
+    a = expose(flat, CameraSettings(), rng).astype(float)
+    b = expose(flat, CameraSettings(), rng).astype(float)
+    da, db = a - a.mean(), b - b.mean()
+    var = da.var()
+    resp = SensorResponse()
+    e = 120 / 255 * resp.signal_e_per_s * 1e-3 + resp.dark_e_per_s * 1e-3
+    k = 255 / (0.95 * resp.full_well_e)
+    assert var == pytest.approx((e + resp.read_noise_e**2) * k * k + 1 / 12, rel=0.03)
+    n = da.size
+    for c in ((da[:, 1:] * da[:, :-1]).mean(), (da[1:] * da[:-1]).mean(),
+              (da[:, 2:] * da[:, :-2]).mean(), (da * db).mean()):
+        assert abs(c / var) < 4.5 / np.sqrt(n)  # 4.5 sigma of a zero correlation
+    win = [(64, 32, 200, 130)]
+    r1, r2 = np.random.default_rng(5), np.random.default_rng(5)
+    full = expose(flat, CameraSettings(), r1)
+    (part,) = expose_windows([flat[32:130, 64:200]], win, flat.shape[:2], CameraSettings(), r2)
+    np.testing.assert_array_equal(part, full[32:130, 64:200])
+    assert r1.bytes(8) == r2.bytes(8)

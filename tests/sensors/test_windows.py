@@ -72,7 +72,7 @@ def test_expose_windows_equal_the_whole_frame_and_advance_the_generator_alike():
     for (x0, y0, x1, y1), r in zip(wins, raws, strict=True):
         np.testing.assert_array_equal(r, full[y0:y1, x0:x1])
     ref = np.random.default_rng(9)
-    ref.bytes(2 * 60 * 80)
+    expose(rgb, CameraSettings(), ref, exposure_s=1.2e-3)  # the generator advances alike
     assert rng.integers(0, 2**62) == ref.integers(0, 2**62)
     with pytest.raises(SensorValueError, match="even origin"):
         expose_windows([rgb[1:5, 0:4]], [(0, 1, 4, 5)], (60, 80), CameraSettings(), rng)
