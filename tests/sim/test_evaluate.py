@@ -86,3 +86,5 @@ def test_run_records_the_truth_and_the_coverage(tmp_path, capsys):
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     for o in summary["objects"].values():
         assert "coverage" in o and "nees_observed" in o
+    # the seconds after the frame loop (reference, true areas, scores, plots) are timed too
+    assert 0.0 < summary["timing"]["finish_s"] < 600.0
