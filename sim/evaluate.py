@@ -68,6 +68,22 @@ class ProfileScore:
         return out
 
 
+def memo_true_area(true_area: Callable[[NDArray], NDArray]) -> Callable[[NDArray], NDArray]:
+    """``true_area`` remembering its result per array of directions: the scores and the maps
+    evaluate an object's truth at the same mesh nodes for each of its profiles, and a meshed
+    kind's area is rasterised per direction."""
+    cache: dict[tuple, np.ndarray] = {}
+
+    def f(directions):
+        d = np.ascontiguousarray(directions, dtype=np.float64)
+        key = (d.shape, d.tobytes())
+        if key not in cache:
+            cache[key] = np.asarray(true_area(d), dtype=float)
+        return cache[key].copy()
+
+    return f
+
+
 def score_profile(
     profile: AngularProfile,
     estimate: Estimate,
@@ -199,6 +215,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
+        truth = memo_true_area(shape.true_area)
         central = central_of.get(oid)
         fused = fused_of.get(name)
         choice = None if learnt is None else learnt.choices.get(name)
@@ -225,7 +242,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
             if est is None:
                 continue
             per[label] = (prof, est)
-            score = score_profile(prof, est, shape.true_area)
+            score = score_profile(prof, est, truth)
             if label == "fused":
                 entry.update(score.to_dict())
             else:

@@ -41,7 +41,7 @@ import numpy as np
 from fusion.errors import FusionError
 from fusion.io import remove_stale_temporaries, save_profile, write_atomic
 from sim.chain import IMAGE_EVERY_S, CameraFrame
-from sim.evaluate import score_run
+from sim.evaluate import memo_true_area, score_run
 from sim.plan import RunPlan
 from sim.reference import CentralFusion
 from sim.runner import NullObserver, RunResult
@@ -332,7 +332,7 @@ class RunDirectory(NullObserver):
             if not per:
                 continue
             oid = plan.ids.objects[name]
-            truth = _memo(plan.field.by_id(oid).shape.true_area)
+            truth = memo_true_area(plan.field.by_id(oid).shape.true_area)
             if plan.mesh.kind == "ring":
                 from fusion.plots import plot_ring
 
@@ -416,22 +416,6 @@ class RunDirectory(NullObserver):
         rows = [np.hstack(tiles[r * cols:(r + 1) * cols]) for r in range(len(tiles) // cols)]
         _, buf = cv2.imencode(".png", cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
         write_atomic(path, buf.tobytes())
-
-
-def _memo(true_area):
-    """``true_area`` remembering its result per array of directions: the maps evaluate the
-    truth at the same mesh nodes for every profile of an object (a meshed kind's area is
-    rasterised per direction)."""
-    cache: dict[tuple, np.ndarray] = {}
-
-    def f(directions):
-        d = np.ascontiguousarray(directions, dtype=np.float64)
-        key = (d.shape, d.tobytes())
-        if key not in cache:
-            cache[key] = np.asarray(true_area(d), dtype=float)
-        return cache[key].copy()
-
-    return f
 
 
 PLANS_COLUMNS = ("t", "vehicle", "kind", "candidates", "rejected", "intentions", "label",

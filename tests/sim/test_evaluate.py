@@ -88,3 +88,21 @@ def test_run_records_the_truth_and_the_coverage(tmp_path, capsys):
         assert "coverage" in o and "nees_observed" in o
     # the seconds after the frame loop (reference, true areas, scores, plots) are timed too
     assert 0.0 < summary["timing"]["finish_s"] < 600.0
+
+
+def test_memo_true_area_evaluates_each_set_of_directions_once():
+    from sim.evaluate import memo_true_area
+
+    calls = []
+
+    def area(d):
+        calls.append(len(d))
+        return np.abs(d[:, 2]) + 1.0
+
+    f = memo_true_area(area)
+    d = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    a = f(d)
+    a[0] = -5.0  # the caller's copy, not the cache
+    np.testing.assert_array_equal(f(d.copy()), [2.0, 1.0])
+    np.testing.assert_array_equal(f(d[:1]), [2.0])
+    assert calls == [2, 1]
