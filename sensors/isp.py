@@ -238,7 +238,7 @@ def expose(
     settings : CameraSettings
         Shutter and gain.
     rng : numpy.random.Generator
-        Source of the noise.
+        Source of the noise: the frame's 64-bit noise key is drawn from it (module notes).
     exposure_s : float, optional
         Actual exposure (trigger mode 1 uses the pulse width); defaults to ``settings.shutter_s``.
     response : SensorResponse, optional
