@@ -11,11 +11,11 @@ Sensing modes (:data:`SENSING_MODES`)
     segmented (:func:`sensors.windows.object_windows`: the association gate, the object's extent
     and a margin for the segmentation's neighbourhood). Each window's rendered pixels and raw
     values equal those of the whole frame (same MSAA samples, same remap, the same per-pixel
-    noise draws), so the known objects' observations are those of ``"full_frame"``
-    (``tests/sim/test_chain_windows.py``). Full frames are still rendered for the frames whose
-    images are kept (saved every ``frames_every`` frames, and one every ``image_every_s`` for
-    the thumbnails), and are then segmented in the same windows, so keeping images does not
-    change the observations.
+    counter-based noise of :mod:`sensors.isp`), so the known objects' observations are those
+    of ``"full_frame"`` (``tests/sim/test_chain_windows.py``). Full frames are still rendered
+    for the frames whose images are kept (saved every ``frames_every`` frames, and one every
+    ``image_every_s`` for the thumbnails), and are then segmented in the same windows, so
+    keeping images does not change the observations.
 ``"analytic"``
     No pixels (:class:`AnalyticChain`, :mod:`sensors.analytic`): the same trigger, mounts and
     frames, each observation drawn from the observation model around the object's true
@@ -253,8 +253,8 @@ class CameraChain:
         """Expose, demosaic, segment and observe a rendered frame.
 
         May run on a worker thread (it touches only this chain's generator and segmenter);
-        frames of one chain must be developed in trigger order. The noise of the whole frame is
-        drawn in every mode, so the generator advances the same way whatever is rendered.
+        frames of one chain must be developed in trigger order. Each frame draws its noise key
+        from the generator in every mode, so it advances the same way whatever is rendered.
         """
         t0 = time.perf_counter()
         shape = (self.camera.height, self.camera.width)
