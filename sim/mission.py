@@ -9,7 +9,9 @@ the orbit that is checked is the orbit that is flown.
 How each mission kind resolves:
 
 ``orbit``
-    A circle of the given radius about the target (or ``center``) at the given altitude. The
+    A circle of the given radius about the target (or ``center``) at the given altitude
+    (with ``laps``: that many laps from where the aircraft joins the circle, then the loiter
+    below). The
     planner checks the orbit is flyable (bank, load factor, stall margin, wind) at that radius
     within the aircraft's limits, and that the altitude keeps the line of sight to the aim
     point within ``VIEW_TOLERANCE`` of half the vertical field of view.
@@ -19,9 +21,20 @@ How each mission kind resolves:
     wind and the mission's pin (``radius``, ``altitude`` or ``bank_deg``, at most one). The
     altitude flown is the plan's height above the aim point plus the aim point's height.
 ``arcs``
-    The legs in order, looping; arcs in the turn sense of the camera are checked like orbits.
+    The legs in order, each at its altitude and speed (the mission's where it gives none),
+    ``cycles`` times (None: for ever), then the loiter below; arcs in the turn sense of the
+    camera are checked like orbits. Every arc starts where the vehicle joins its circle and
+    every straight where the vehicle begins it (where the previous leg ended).
 ``circle`` (UGV)
-    A circle on the ground at the mission's speed.
+    A circle on the ground at the mission's speed (with ``laps``: that many laps from where
+    the vehicle joins it, then it stops).
+
+When a UAV's mission is complete (its ``laps`` or ``cycles`` flown) the aircraft returns to
+its start point and loiters there (like a return-to-launch): an endless circle about the
+start's ``[x, y]`` in the camera's turn sense, at the altitude and speed of the last leg, of
+the last arc's radius (the orbit's) when that is flyable there, else the planner's smallest
+matched radius. A UGV whose mission is complete stops. Without ``laps`` / ``cycles`` the
+mission goes on until the scenario ends.
 ``sweep`` (UAV)
     The planner's matched orbit at each radius in turn (``sweep``: leg, altitude and laps of
     each); the first one is the path at the start, the runner's mission controller
@@ -112,6 +125,10 @@ class ResolvedMission:
     adaptive : mapping or None
         An ``adaptive`` mission's planner settings (the scenario table's values, ``speed``
         filled in).
+    cycles : int or None
+        Passes through ``legs`` (``laps`` / ``cycles``); None: for ever.
+    final : ArcLeg or None
+        What follows the last pass: a UAV's loiter circle; None: a UGV stops.
     """
 
     vehicle: str
@@ -124,10 +141,12 @@ class ResolvedMission:
     plan: OrbitPlan | None = None
     sweep: tuple[tuple[ArcLeg, float, float], ...] = ()
     adaptive: Mapping[str, Any] | None = None
+    cycles: int | None = None
+    final: ArcLeg | None = None
 
     def path(self) -> LegPath:
         """A fresh :class:`~vehicles.paths.LegPath` (it holds progress: one per vehicle)."""
-        return LegPath(self.legs, loop=self.loop)
+        return LegPath(self.legs, loop=self.loop, cycles=self.cycles, final=self.final)
 
     @property
     def radius(self) -> float | None:
@@ -138,22 +157,13 @@ class ResolvedMission:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-able data (angles of the plan in degrees, see ``OrbitPlan.to_dict``)."""
-        legs = []
-        for leg in self.legs:
-            d = dataclasses.asdict(leg)
-            d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
-            if isinstance(leg, ArcLeg):
-                d["start_bearing_deg"] = math.degrees(d.pop("start_bearing"))
-                d["sweep_deg"] = math.degrees(d.pop("sweep"))
-                d = {"kind": "arc", **d}
-            else:
-                d = {"kind": "straight", **d}
-            legs.append(d)
         return {
             "vehicle": self.vehicle,
             "kind": self.kind,
-            "legs": legs,
+            "legs": [_leg_dict(leg) for leg in self.legs],
             "loop": self.loop,
+            "cycles": self.cycles,
+            "final": None if self.final is None else _leg_dict(self.final),
             "radius": self.radius,
             "altitude": self.altitude,
             "speed": self.speed,
@@ -163,6 +173,18 @@ class ResolvedMission:
                        "laps": laps} for leg, alt, laps in self.sweep],
             "adaptive": None if self.adaptive is None else dict(self.adaptive),
         }
+
+
+def _leg_dict(leg: StraightLeg | ArcLeg) -> dict[str, Any]:
+    """A leg as plain data (angles in degrees; an open start is None)."""
+    d = dataclasses.asdict(leg)
+    d = {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+    if isinstance(leg, ArcLeg):
+        b = d.pop("start_bearing")
+        d["start_bearing_deg"] = None if b is None else math.degrees(b)
+        d["sweep_deg"] = math.degrees(d.pop("sweep"))
+        return {"kind": "arc", **d}
+    return {"kind": "straight", **d}
 
 
 def pinhole_of(camera: CameraModel) -> Pinhole:
@@ -220,11 +242,13 @@ def resolve_mission(
         return _adaptive(scenario, vehicle, camera, mount, aim_z)
     if isinstance(vehicle, Ugv):
         if isinstance(mission, CircleMission):
-            leg = ArcLeg(scenario.center_of(mission), mission.radius, mission.direction)
+            leg = _circling(scenario.center_of(mission), mission.radius, mission.direction,
+                            mission.laps)
             return ResolvedMission(vehicle.id, mission.kind, (leg,), True, None, mission.speed,
-                                   z_of(mission))
-        legs = _legs(scenario, mission)
-        return ResolvedMission(vehicle.id, mission.kind, legs, True, None, mission.speed)
+                                   z_of(mission), cycles=None if mission.laps is None else 1)
+        legs = _legs(scenario, mission, uav=False)
+        return ResolvedMission(vehicle.id, mission.kind, legs, True, None, mission.speed,
+                               cycles=mission.cycles)
 
     pinhole = pinhole_of(camera)
     try:
@@ -256,12 +280,38 @@ def resolve_mission(
                 f"off the orbit centre (at most {math.degrees(allowed):.1f} deg); the matched "
                 f"altitude for radius {radius:g} m at {speed:g} m/s is {plan.height + z:.0f} m")
 
+    def loiter(radius: float | None, altitude: float, speed: float) -> ArcLeg:
+        """The loiter circle about the start point after the mission (module notes)."""
+        plan = None
+        if radius is not None:
+            try:
+                plan = plan_orbit(speed, mount, pinhole, limits, wind, radius=radius)
+            except VehicleValueError:
+                plan = None
+        if plan is None:
+            try:
+                plan = plan_orbit(speed, mount, pinhole, limits, wind)
+            except VehicleValueError as exc:
+                raise MissionError("mission", f"no loiter circle to end the mission on at "
+                                              f"{speed:g} m/s: {exc}") from None
+        x, y = vehicle.start.position[:2]
+        return ArcLeg((float(x), float(y)), plan.radius, mount.orbit_direction,
+                      altitude=altitude, speed=speed)
+
+    def circling(kind: str, leg: ArcLeg, altitude: float, z: float, plan=None):
+        laps = mission.laps
+        if laps is None:
+            return ResolvedMission(vehicle.id, kind, (leg,), True, altitude, mission.speed, z,
+                                   plan)
+        leg = _circling(leg.center, leg.radius, leg.direction, laps)
+        return ResolvedMission(vehicle.id, kind, (leg,), True, altitude, mission.speed, z, plan,
+                               cycles=1, final=loiter(leg.radius, altitude, mission.speed))
+
     if isinstance(mission, OrbitMission):
         z = z_of(mission)
         check("mission", mission.speed, mission.radius, mission.altitude, z)
         leg = ArcLeg(scenario.center_of(mission), mission.radius, mission.direction)
-        return ResolvedMission(vehicle.id, mission.kind, (leg,), True, mission.altitude,
-                               mission.speed, z)
+        return circling(mission.kind, leg, mission.altitude, z)
     if isinstance(mission, PlannedMission):
         z = z_of(mission)
         pins: dict[str, float] = {}
@@ -279,8 +329,7 @@ def resolve_mission(
         except VehicleValueError as exc:
             raise MissionError("mission", str(exc)) from None
         leg = ArcLeg(scenario.center_of(mission), plan.radius, mission.direction)
-        return ResolvedMission(vehicle.id, mission.kind, (leg,), True, plan.height + z,
-                               mission.speed, z, plan)
+        return circling(mission.kind, leg, plan.height + z, z, plan)
     if isinstance(mission, SweepMission):
         z = z_of(mission)
         c = scenario.center_of(mission)
@@ -301,8 +350,13 @@ def resolve_mission(
             speed = leg.speed if leg.speed is not None else mission.speed
             altitude = leg.altitude if leg.altitude is not None else mission.altitude
             check(f"mission.legs[{j}]", speed, leg.radius, altitude, z_of(leg))
-    return ResolvedMission(vehicle.id, mission.kind, _legs(scenario, mission), True,
-                           mission.altitude, mission.speed)
+    legs = _legs(scenario, mission, uav=True)
+    final = None
+    if mission.cycles is not None:
+        arcs = [leg for leg in legs if isinstance(leg, ArcLeg)]
+        final = loiter(arcs[-1].radius if arcs else None, legs[-1].altitude, legs[-1].speed)
+    return ResolvedMission(vehicle.id, mission.kind, legs, True, mission.altitude,
+                           mission.speed, cycles=mission.cycles, final=final)
 
 
 def _adaptive(scenario: Scenario, vehicle: Uav | Ugv, camera: CameraModel, mount: CameraMount,
@@ -334,20 +388,28 @@ def _adaptive(scenario: Scenario, vehicle: Uav | Ugv, camera: CameraModel, mount
                            plan.height + z, speed, z, plan, adaptive=settings)
 
 
-def _legs(scenario: Scenario, mission: ArcsMission) -> tuple[StraightLeg | ArcLeg, ...]:
-    """The legs of an ``arcs`` mission; each arc starts where the previous leg ended."""
+def _circling(center: tuple[float, float], radius: float, direction: str,
+              laps: float | None) -> ArcLeg:
+    """The circle of a circling mission: endless, or ``laps`` laps from where it is joined."""
+    if laps is None:
+        return ArcLeg(center, radius, direction)
+    return ArcLeg(center, radius, direction, start_bearing=None, sweep=2.0 * math.pi * laps)
+
+
+def _legs(scenario: Scenario, mission: ArcsMission,
+          uav: bool) -> tuple[StraightLeg | ArcLeg, ...]:
+    """The legs of an ``arcs`` mission with their altitude (a UAV's; None for a UGV) and speed
+    filled in; each arc starts where the vehicle joins its circle, each straight where the
+    vehicle begins it."""
     legs: list[StraightLeg | ArcLeg] = []
-    pos: tuple[float, float] | None = None
     for leg in mission.legs:
+        speed = mission.speed if leg.speed is None else leg.speed
+        altitude = (mission.altitude if leg.altitude is None else leg.altitude) if uav else None
         if isinstance(leg, ArcLegSpec):
-            c = scenario.center_of(leg)
-            start_angle = 0.0 if pos is None else math.atan2(pos[0] - c[0], pos[1] - c[1])
-            arc = ArcLeg(center=c, radius=leg.radius, direction=leg.direction,
-                         start_bearing=start_angle, sweep=leg.sweep_rad)
-            legs.append(arc)
-            pos = arc.end_point()
+            legs.append(ArcLeg(center=scenario.center_of(leg), radius=leg.radius,
+                               direction=leg.direction, start_bearing=None,
+                               sweep=leg.sweep_rad, altitude=altitude, speed=speed))
         elif isinstance(leg, StraightLegSpec):
-            start = pos if pos is not None else (0.0, 0.0)
-            legs.append(StraightLeg(start=tuple(start), end=tuple(leg.to)))
-            pos = tuple(leg.to)
+            legs.append(StraightLeg(start=None, end=tuple(leg.to), altitude=altitude,
+                                    speed=speed))
     return tuple(legs)

@@ -64,9 +64,13 @@ class Autopilot:
         climb_rate: float,
         airspeed: float,
         beta: float,
+        climb_cmd: float = 0.0,
     ) -> tuple[float, float, float, float]:
         """One control step; returns ``(aileron, elevator, rudder, throttle)`` in the *model's*
-        normalised command conventions (signs applied)."""
+        normalised command conventions (signs applied). ``climb_cmd`` (m/s) is the rate at
+        which ``alt_cmd`` moves (a climb or descent between legs): the climb-rate damping acts
+        on the climb-rate error and the flight-path angle ``climb_cmd / V`` is fed forward to
+        the pitch command, so the integrator does not wind up on a ramp."""
         g = self.gains
         v = max(airspeed, 1.0)
         lim = self.max_bank
@@ -81,7 +85,11 @@ class Autopilot:
         r_turn = psi_dot * math.cos(phi) * math.cos(theta)
         # altitude -> pitch (the integrators supply the extra alpha of a turn); envelope
         # protection: no nose-up command below the protection speed
-        theta_c = self.alt.update(alt_cmd - alt, dt, rate=-climb_rate)
+        if climb_cmd:
+            theta_c = self.alt.update(alt_cmd - alt, dt, rate=climb_cmd - climb_rate,
+                                      feedforward=math.asin(max(-0.5, min(0.5, climb_cmd / v))))
+        else:
+            theta_c = self.alt.update(alt_cmd - alt, dt, rate=-climb_rate)
         if v < vp:
             theta_c = min(theta_c, -0.05 * (vp - v))
         elev = self.pitch.update(theta_c - theta, dt, rate=-(q - q_turn))

@@ -7,7 +7,7 @@ All coordinates are local ENU metres (east, north). Courses are measured from no
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from vehicles.errors import VehicleValueError
 
@@ -22,15 +22,30 @@ def _check_dir(direction: str) -> float:
     raise VehicleValueError(f"direction must be 'cw' or 'ccw', got {direction!r}")
 
 
+def _check_profile(kind: str, altitude: float | None, speed: float | None) -> None:
+    if altitude is not None and not math.isfinite(altitude):
+        raise VehicleValueError(f"{kind} altitude must be finite (m) or None, got {altitude!r}")
+    if speed is not None and not (math.isfinite(speed) and speed >= 0):
+        raise VehicleValueError(f"{kind} speed must be >= 0 m/s or None, got {speed!r}")
+
+
 @dataclass(frozen=True)
 class StraightLeg:
-    """Straight leg from ``start`` to ``end`` (ENU east, north; m)."""
+    """Straight leg from ``start`` to ``end`` (ENU east, north; m).
 
-    start: tuple[float, float]
+    ``start = None`` starts the leg where the vehicle is when it begins it (where the previous
+    leg ended); :class:`LegPath` fills it in then. ``altitude`` (ENU z, m) and ``speed`` (m/s)
+    are the values to fly on this leg; None: the guidance's defaults.
+    """
+
+    start: tuple[float, float] | None
     end: tuple[float, float]
+    altitude: float | None = None
+    speed: float | None = None
 
     def __post_init__(self) -> None:
-        if math.dist(self.start, self.end) < 1e-6:
+        _check_profile("StraightLeg", self.altitude, self.speed)
+        if self.start is not None and math.dist(self.start, self.end) < 1e-6:
             raise VehicleValueError(f"StraightLeg start and end coincide: {self.start}")
 
     @property
@@ -65,18 +80,23 @@ class ArcLeg:
     """Arc about ``center`` (ENU east, north; m) of ``radius`` (m).
 
     ``start_bearing`` is the bearing (rad from north, clockwise) of the arc's first point seen
-    from the centre; ``sweep`` (rad, > 0) the angle flown; ``direction`` ``"cw"`` or ``"ccw"``.
-    ``sweep = inf`` makes a full, endless circle.
+    from the centre, or None: the arc starts where the vehicle joins the circle (see
+    :class:`LegPath`); ``sweep`` (rad, > 0) the angle flown; ``direction`` ``"cw"`` or
+    ``"ccw"``. ``sweep = inf`` makes a full, endless circle. ``altitude`` (ENU z, m) and
+    ``speed`` (m/s) are the values to fly on this leg; None: the guidance's defaults.
     """
 
     center: tuple[float, float]
     radius: float
     direction: str = "cw"
-    start_bearing: float = 0.0
+    start_bearing: float | None = 0.0
     sweep: float = math.inf
+    altitude: float | None = None
+    speed: float | None = None
 
     def __post_init__(self) -> None:
         _check_dir(self.direction)
+        _check_profile("ArcLeg", self.altitude, self.speed)
         if not (math.isfinite(self.radius) and self.radius > 0):
             raise VehicleValueError(f"ArcLeg radius must be > 0 m, got {self.radius!r}")
         if not self.sweep > 0:
@@ -117,20 +137,44 @@ class ArcLeg:
         return self.point_at(self.length)
 
 
+#: A vehicle has joined an arc whose start is "where it joins" (``start_bearing = None``) once it
+#: is within ``JOIN_FRACTION`` of the radius of the circle (at least ``JOIN_MIN_M``) with its
+#: course within ``JOIN_COURSE`` of the circle's.
+JOIN_FRACTION = 0.1
+JOIN_MIN_M = 1.0
+JOIN_COURSE = math.radians(45.0)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
 class LegPath:
-    """A chain of legs flown in order, looping back to the first after the last.
+    """A chain of legs flown in order, then again (``cycles`` times, or for ever).
 
     A ``LegPath`` holds the progress along it (``index`` of the current leg, ``passes``
-    completed), so each vehicle needs its own instance.
+    completed, ``done``), so each vehicle needs its own instance. A leg whose start is left
+    open is completed when the vehicle begins it: a :class:`StraightLeg` with ``start = None``
+    starts where the vehicle is (where the previous leg ended); an :class:`ArcLeg` with
+    ``start_bearing = None`` starts where the vehicle joins its circle (within
+    ``JOIN_FRACTION`` of the radius, course within ``JOIN_COURSE`` of the circle's), so its
+    whole ``sweep`` is flown on the circle; before that its progress is 0.
 
     Parameters
     ----------
     legs : sequence of StraightLeg or ArcLeg
     loop : bool
-        Start again at the first leg after the last (otherwise hold the last leg).
+        Start again at the first leg after the last (otherwise one pass).
+    cycles : int, optional
+        Number of passes through the legs (``loop`` must be True); None: for ever when
+        ``loop``, else one.
+    final : StraightLeg or ArcLeg, optional
+        Flown after the last pass (e.g. a loiter circle); None: hold the last leg (keep
+        following it).
     """
 
-    def __init__(self, legs, loop: bool = True) -> None:
+    def __init__(self, legs, loop: bool = True, cycles: int | None = None,
+                 final: StraightLeg | ArcLeg | None = None) -> None:
         legs = list(legs)
         if not legs:
             raise VehicleValueError("LegPath needs at least one leg, got none")
@@ -139,37 +183,139 @@ class LegPath:
                 raise VehicleValueError(
                     f"LegPath legs[{i}] must be a StraightLeg or ArcLeg, got {type(leg).__name__}"
                 )
+        if cycles is not None and not (isinstance(cycles, int) and not isinstance(cycles, bool)
+                                       and cycles >= 1 and loop):
+            raise VehicleValueError(f"LegPath cycles must be an int >= 1 (with loop = True) or "
+                                    f"None, got {cycles!r} (loop = {loop!r})")
+        if final is not None and not isinstance(final, StraightLeg | ArcLeg):
+            raise VehicleValueError(
+                f"LegPath final must be a StraightLeg, an ArcLeg or None, got "
+                f"{type(final).__name__}")
         self.legs = tuple(legs)
         self.loop = bool(loop)
+        self.cycles = cycles if loop else 1
+        self.final = final
         self.index = 0
         self.passes = 0
+        self.done = False
+        self._leg: StraightLeg | ArcLeg | None = None  # the current leg as flown
+        self._last: StraightLeg | ArcLeg | None = None  # the leg of the last update
+        self._arc_s: float | None = None  # progress (m) on the current arc, unwrapped
 
-    def update(self, e: float, n: float) -> tuple[float, float, float, object]:
-        """Move to the next leg once the current one is completed (at most one leg per call,
-        since a vehicle moves continuously); return ``(s, cross_track, course, leg)``."""
-        leg = self.legs[self.index]
-        s, xt, crs, _k = leg.project(e, n)
-        if s >= leg.length and (self.loop or self.index + 1 < len(self.legs)):
-            if self.index + 1 < len(self.legs):
-                self.index += 1
-            else:
+    def _template(self) -> StraightLeg | ArcLeg:
+        """The current leg as written (``final`` once done)."""
+        if self.done and self.final is not None:
+            return self.final
+        return self.legs[self.index]
+
+    @staticmethod
+    def _begin(leg: StraightLeg | ArcLeg, e: float, n: float) -> StraightLeg | ArcLeg:
+        """``leg`` with an open start filled in from the point ``(e, n)``."""
+        if isinstance(leg, StraightLeg):
+            if leg.start is not None:
+                return leg
+            if math.dist((e, n), leg.end) < 1e-6:  # already there: a 1 mm leg, done at once
+                return replace(leg, start=(leg.end[0], leg.end[1] - 1e-3))
+            return replace(leg, start=(e, n))
+        if leg.start_bearing is not None:
+            return leg
+        return replace(leg, start_bearing=math.atan2(e - leg.center[0], n - leg.center[1]))
+
+    def _current(self, e: float, n: float, course: float | None) -> StraightLeg | ArcLeg:
+        if self._leg is not None:
+            return self._leg
+        tmpl = self._template()
+        leg = self._begin(tmpl, e, n)
+        if isinstance(tmpl, ArcLeg) and tmpl.start_bearing is None:
+            d = math.hypot(e - tmpl.center[0], n - tmpl.center[1])
+            near = abs(d - tmpl.radius) <= max(JOIN_FRACTION * tmpl.radius, JOIN_MIN_M)
+            if not near or (course is not None and abs(_wrap(
+                    course - leg.start_bearing - tmpl.sign * 0.5 * math.pi)) > JOIN_COURSE):
+                return leg  # not joined yet: progress 0 from where it is
+        self._leg = leg
+        return leg
+
+    def _advance(self) -> None:
+        if self.index + 1 < len(self.legs):
+            self.index += 1
+        else:
+            self.passes += 1
+            if self.loop and (self.cycles is None or self.passes < self.cycles):
                 self.index = 0
-                self.passes += 1
-            leg = self.legs[self.index]
+            else:
+                self.done = True
+                if self.final is None:
+                    return  # hold the last leg as flown
+        self._leg = None
+        self._arc_s = None
+
+    def update(self, e: float, n: float,
+               course: float | None = None) -> tuple[float, float, float, object]:
+        """Move to the next leg once the current one is completed (at most one leg per call,
+        since a vehicle moves continuously); return ``(s, cross_track, course, leg)`` with the
+        leg as flown (its open start filled in). ``course`` (rad from north, the vehicle's
+        course over the ground), when given, is required to agree with a circle for the
+        vehicle to join it."""
+        leg = self._current(e, n, course)
+        s, xt, crs, _k = leg.project(e, n)
+        s = self._unwrap(leg, s)
+        if s >= leg.length and not self.done:
+            self._advance()
+            leg = self._current(e, n, course)
             s, xt, crs, _k = leg.project(e, n)
+            s = self._unwrap(leg, s)
+        self._last = leg
         return s, xt, crs, leg
 
+    def _unwrap(self, leg: StraightLeg | ArcLeg, s: float) -> float:
+        """Progress on a finite arc counted continuously from the first projection (an arc
+        may sweep more than one turn); anything else as projected."""
+        if not isinstance(leg, ArcLeg) or not math.isfinite(leg.sweep) or self._leg is None:
+            return s
+        if self._arc_s is None:
+            self._arc_s = s
+        else:
+            self._arc_s += _wrap((s - self._arc_s) / leg.radius) * leg.radius
+        return self._arc_s
+
+    def upcoming(self):
+        """The legs (as written) after the current one, in the order they will be flown; ends
+        with ``final`` (an endless path ends never: the iterator is infinite)."""
+        if self.done:
+            return
+        i, passes = self.index, self.passes
+        while True:
+            if i + 1 < len(self.legs):
+                i += 1
+            else:
+                passes += 1
+                if self.loop and (self.cycles is None or passes < self.cycles):
+                    i = 0
+                else:
+                    if self.final is not None:
+                        yield self.final
+                    return
+            yield self.legs[i]
+
+    def next_leg(self) -> StraightLeg | ArcLeg | None:
+        """The leg (as written) flown after the current one; None when there is none."""
+        return next(self.upcoming(), None)
+
     def lookahead(self, s: float, distance: float) -> tuple[float, float]:
-        """Point ``distance`` m further along the path from progress ``s`` on the current leg."""
-        i = self.index
+        """Point ``distance`` m further along the path from progress ``s`` on the current leg
+        (after ``update``); open starts of later legs are taken from the end of the leg before."""
+        leg = self._last if self._last is not None else self._begin(self._template(), 0.0, 0.0)
         s2 = s + distance
-        for _ in range(len(self.legs) + 1):
-            leg = self.legs[i]
-            if s2 <= leg.length or (not self.loop and i == len(self.legs) - 1):
-                return leg.point_at(max(s2, 0.0))
+        later = self.upcoming()
+        for _ in range(len(self.legs) + 2):
+            if s2 <= leg.length:
+                break
+            nxt = next(later, None)
+            if nxt is None:
+                break  # hold the last leg: extend it
             s2 -= leg.length
-            i = (i + 1) % len(self.legs)
-        return self.legs[i].point_at(s2)
+            leg = self._begin(nxt, *leg.point_at(leg.length))
+        return leg.point_at(max(s2, 0.0))
 
 
 def circle(center: tuple[float, float], radius: float, direction: str = "cw") -> LegPath:

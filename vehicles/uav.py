@@ -388,10 +388,12 @@ class UAV:
         ve *= FT
         if bank_override is None:
             _e, _n, u = self.frame.geodetic_to_enu_scalar(lat, lon, alt)
-            bank = self.guidance.bank_command(_e, _n, vn, ve, psi)
+            bank, alt_cmd, speed_cmd, climb = self.guidance.commands(
+                _e, _n, vn, ve, psi, self.control_dt, u, vt * FT)
         else:
             u = alt - self.frame.h0
             bank = bank_override
+            climb = 0.0
         ail, elev, rud, thr = self.autopilot.update(
             self.control_dt,
             bank,
@@ -406,6 +408,7 @@ class UAV:
             -vd * FT,
             vt * FT,
             beta,
+            climb,
         )
         w = self._w
         w[0].set_double_value(ail)

@@ -38,7 +38,8 @@ class UGV:
     heading : float
         Start heading (rad from north, clockwise).
     speed : float
-        Commanded speed (m/s).
+        Commanded speed (m/s) on legs that give none (``leg.speed``). Once the path is done
+        (its cycles flown) and it has no ``final`` leg, the vehicle stops.
     wheelbase : float
         Axle distance (m).
     max_speed, max_accel, max_steer, max_steer_rate : float
@@ -79,7 +80,8 @@ class UGV:
         self.max_steer = _pos("max_steer", max_steer)
         self.max_steer_rate = _pos("max_steer_rate", max_steer_rate)
         self.lookahead = _pos("lookahead", lookahead)
-        self.speed_cmd = min(_pos("speed", speed), self.max_speed)
+        self.speed = _pos("speed", speed)
+        self.speed_cmd = min(self.speed, self.max_speed)
         ratio = _pos("physics_hz", physics_hz) / _pos("control_hz", control_hz)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
             raise VehicleValueError(
@@ -109,7 +111,12 @@ class UGV:
         self.path = path
 
     def _control(self) -> None:
-        s, _xt, _crs, _leg = self.path.update(self.x, self.y)
+        path = self.path
+        s, _xt, _crs, leg = path.update(self.x, self.y, self.yaw)
+        if path.done and path.final is None:
+            self.speed_cmd = 0.0  # the mission is over: stop
+        else:
+            self.speed_cmd = min(self.speed if leg.speed is None else leg.speed, self.max_speed)
         tx, ty = self.path.lookahead(s, self.lookahead)
         dx, dy = tx - self.x, ty - self.y
         ld = max(math.hypot(dx, dy), 1e-6)

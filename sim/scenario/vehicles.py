@@ -94,7 +94,8 @@ class _Circling(SpecModel):
     direction: Direction = "cw"
     """Turn direction seen from above."""
     laps: Laps | None = None
-    """Laps after capture; None: until the scenario ends."""
+    """Laps from where the vehicle joins the circle; then a UAV returns to its start point and
+    loiters there, a UGV stops. None: until the scenario ends."""
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
@@ -128,7 +129,8 @@ class PlannedMission(SpecModel):
     direction: Direction = "cw"
     """Turn direction seen from above."""
     laps: Laps | None = None
-    """Laps to fly after capture; None: until the scenario ends."""
+    """Laps from where the aircraft joins the circle; then it returns to its start point and
+    loiters there. None: until the scenario ends."""
     radius: Radius | None = None
     """Pin the ground radius (m) and let the planner match the altitude; at most one pin."""
     altitude: Altitude | None = None
@@ -222,13 +224,15 @@ class ArcsMission(SpecModel):
     kind: Literal["arcs"]
     """Mission kind."""
     legs: tuple[Leg, ...] = Field(min_length=1)
-    """The legs, flown in order from the vehicle's start."""
+    """The legs, flown in order from the vehicle's start; an arc starts where the vehicle joins
+    its circle, a straight where the vehicle begins it."""
     altitude: Altitude = 131.0
     """Altitude (m) of legs that give none (UAV; ignored for a UGV)."""
     speed: Airspeed = 30.0
     """Speed (m/s) of legs that give none."""
     cycles: Laps_int | None = None
-    """Times the leg list is flown; None: repeated until the scenario ends."""
+    """Times the leg list is flown; then a UAV returns to its start point and loiters there, a
+    UGV stops. None: repeated until the scenario ends."""
 
 
 UavMission = Annotated[
@@ -544,11 +548,14 @@ class Ugv(SpecModel):
                             "no altitude (a UGV leg is on the ground)",
                         )
                     )
-        speeds = [("mission", "speed")] if not isinstance(self.mission, ArcsMission) else []
-        for rel in speeds:
-            if self.mission.speed is not None and self.mission.speed > self.max_speed:
+        speeds = [(("mission", "speed"), self.mission.speed)]
+        if isinstance(self.mission, ArcsMission):
+            speeds += [(("mission", "legs", i, "speed"), leg.speed)
+                       for i, leg in enumerate(self.mission.legs)]
+        for rel, speed in speeds:
+            if speed is not None and speed > self.max_speed:
                 issues.append(
-                    Issue(rel, self.mission.speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
+                    Issue(rel, speed, f"a speed <= max_speed = {self.max_speed:g} m/s")
                 )
         return issues
 
