@@ -54,7 +54,6 @@ import json
 import os
 import re
 import secrets
-import stat
 import struct
 import zipfile
 from collections.abc import Mapping
@@ -64,6 +63,7 @@ from typing import Any
 import numpy as np
 
 from fusion.errors import FusionError, ProfileFileError
+from fusion.files import stat_regular_file
 from fusion.mesh import Mesh
 from fusion.profile import AngularProfile, Estimate
 
@@ -390,14 +390,8 @@ class _H5:
 
 
 def _open(path: Path):
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ProfileFileError(f"{path}: no such profile file") from None
-    except OSError as exc:
-        raise ProfileFileError(f"{path}: cannot stat the profile file: {_one_line(exc)}") from exc
-    if not stat.S_ISREG(st.st_mode):
-        raise ProfileFileError(f"{path}: not a regular file")
+    stat_regular_file(path, lambda why: ProfileFileError(f"{path}: {why}"),
+                      what="the profile file")
     suffix = path.suffix.lower()
     if suffix not in (".h5", ".hdf5", ".npz"):
         raise ProfileFileError(f"{path}: unknown profile file suffix {path.suffix!r}")

@@ -22,10 +22,10 @@ from __future__ import annotations
 import hashlib
 import hmac
 import os
-import stat
 from pathlib import Path
 
 from fusion.ddf.errors import AuthenticationError, KeyFileError
+from fusion.files import read_regular_file
 
 TAG_SIZE = 32
 """Bytes of the HMAC-SHA256 tag appended to every authenticated datagram."""
@@ -71,19 +71,10 @@ def load_key(path: str | os.PathLike) -> bytes:
         the file).
     """
     p = Path(path)
+    raw = read_regular_file(p, MAX_KEY_FILE_BYTES, lambda why: KeyFileError(f"{p}: {why}"),
+                            what="DDF key file")
     try:
-        st = os.stat(p)
-    except OSError as exc:
-        raise KeyFileError(f"{p}: cannot read DDF key file: {exc.strerror or exc}") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise KeyFileError(f"{p}: DDF key file is not a regular file")
-    if st.st_size > MAX_KEY_FILE_BYTES:
-        raise KeyFileError(
-            f"{p}: DDF key file is {st.st_size} bytes; a key file holds at most "
-            f"{MAX_KEY_FILE_BYTES} bytes of hexadecimal text"
-        )
-    try:
-        text = p.read_bytes()[:MAX_KEY_FILE_BYTES].decode("ascii")
+        text = raw.decode("ascii")
         key = bytes.fromhex("".join(text.split()))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise KeyFileError(

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import os
 import re
-import stat
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from fusion.files import read_regular_file
 from sim.scenario.base import slugify
 from sim.scenario.checks import cross_field_problems
 from sim.scenario.model import FORMAT_VERSION, Scenario
@@ -97,36 +96,6 @@ def load_scenario(
     scenario = validate_scenario(data, source=source)
     scenario._source = path
     return scenario
-
-
-def read_regular_file(path: Path, limit: int, refuse: Callable[[str], Exception]) -> bytes:
-    """The bytes of ``path`` if it is a regular file of at most ``limit`` bytes.
-
-    The file is opened without blocking (a FIFO or a device given as the file is refused, never
-    waited on) and checked on the open descriptor; ``refuse(reason)`` makes the exception
-    raised otherwise.
-    """
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except OSError as exc:
-        raise refuse(f"cannot read the file ({exc.strerror or exc})") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            what = "a directory" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-            raise refuse(f"cannot read the file: {what} (expected a regular file)")
-        if st.st_size > limit:
-            raise refuse(f"file of {st.st_size} bytes; expected at most {limit}")
-        os.set_blocking(fd, True)
-        with os.fdopen(fd, "rb", closefd=False) as fh:
-            raw = fh.read(limit + 1)
-    except OSError as exc:
-        raise refuse(f"cannot read the file ({exc.strerror or exc})") from None
-    finally:
-        os.close(fd)
-    if len(raw) > limit:
-        raise refuse(f"file larger than {limit} bytes")
-    return raw
 
 
 def _depth(data: Any, level: int = 0) -> int:

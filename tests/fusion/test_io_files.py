@@ -169,7 +169,8 @@ def test_corrupt_containers_and_special_files_give_one_line(tmp_path):
         load_profile(junk)
     fifo = tmp_path / "pipe.h5"
     os.mkfifo(fifo)
-    with pytest.raises(ProfileFileError, match="pipe.h5: not a regular file"):
+    with pytest.raises(ProfileFileError,
+                       match="pipe.h5: cannot read the profile file: a FIFO, not a regular file"):
         load_profile(fifo)  # would block forever if opened
     with pytest.raises(ProfileFileError, match="not a regular file"):
         load_profile(tmp_path)

@@ -62,7 +62,7 @@ def test_bad_files_give_clear_errors(tmp_path):
     cut.write_bytes(h5.read_bytes()[:1000])
     with pytest.raises(ProfileFileError, match="cut.h5"):
         load_profile(cut)
-    with pytest.raises(ProfileFileError, match="no such profile file"):
+    with pytest.raises(ProfileFileError, match=r"cannot read the profile file \(No such file"):
         load_profile(tmp_path / "absent.h5")
     with pytest.raises(ProfileFileError, match="suffix"):
         save_profile(tmp_path / "p.txt", p)
