@@ -289,7 +289,7 @@ def plot_sigma_maps(model: PlanningModel, sigma: Mapping[str, np.ndarray], path:
     The colour scale of each panel runs to 3x the coverage threshold; the white contour is the
     threshold (inside it: covered).
     """
-    from fusion.plots import _plt, grid_directions, interpolate
+    from fusion.plots import _plt, grid_directions, interpolate, save_figure
 
     plt = _plt()
     names = list(sigma)
@@ -316,16 +316,13 @@ def plot_sigma_maps(model: PlanningModel, sigma: Mapping[str, np.ndarray], path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def plot_entropy(series: Mapping[str, list[tuple[float, dict[str, float]]]], path: str | Path,
                  title: str = "") -> Path:
     """PNG of entropy against time per object, one line style per series (e.g. mission)."""
-    from fusion.plots import _plt
+    from fusion.plots import _plt, save_figure
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
@@ -345,7 +342,4 @@ def plot_entropy(series: Mapping[str, list[tuple[float, dict[str, float]]]], pat
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)

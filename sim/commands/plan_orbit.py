@@ -54,96 +54,41 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "object's size in pixels and the fraction of each lap in view. Give at most one of "
         "--radius, --height, --bank; with none the smallest feasible radius is chosen.",
     )
-    p.add_argument(
-        "--airspeed",
-        type=number(0, MAX_AIRSPEED, open_lo=True),
-        default=35.0,
-        help="true airspeed, m/s (35)",
-    )
-    p.add_argument(
-        "--wind-speed", type=number(0, MAX_AIRSPEED), default=0.0, help="wind speed, m/s (0)"
-    )
-    p.add_argument(
-        "--wind-from",
-        type=number(-360, 360),
-        default=270.0,
-        help="direction the wind blows FROM, deg clockwise from north (270 = west)",
-    )
-    p.add_argument(
-        "--depression",
-        type=number(-90, 90, open_lo=True, open_hi=True),
-        default=15.0,
-        help="camera depression below the wing axis, deg (15)",
-    )
-    p.add_argument(
-        "--side",
-        choices=["right", "left"],
-        default="right",
-        help="wing the camera looks out of (right -> clockwise orbit)",
-    )
-    p.add_argument(
-        "--hfov",
-        type=number(0, 180, open_lo=True, open_hi=True),
-        default=50.0,
-        help="horizontal field of view, deg (50)",
-    )
-    p.add_argument(
-        "--width",
-        type=number(16, MAX_IMAGE_PX, integer=True),
-        default=1024,
-        help="image width, px (1024)",
-    )
-    p.add_argument(
-        "--image-height",
-        type=number(16, MAX_IMAGE_PX, integer=True),
-        default=768,
-        help="image height, px (768)",
-    )
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--radius", type=number(0, MAX_RADIUS_M, open_lo=True), help="ground radius, m")
-    g.add_argument(
-        "--height", type=number(0, MAX_ALTITUDE_M, open_lo=True), help="height above the target, m"
-    )
-    g.add_argument(
-        "--bank", type=number(0, 90, open_lo=True, open_hi=True), help="calm-air bank, deg"
-    )
-    p.add_argument(
-        "--max-bank",
-        type=number(0, 90, open_lo=True, open_hi=True),
-        default=45.0,
-        help="max bank, deg (45)",
-    )
-    p.add_argument(
-        "--stall-speed",
-        type=number(0, MAX_AIRSPEED, open_lo=True),
-        default=20.0,
-        help="1-g stall speed, m/s (20)",
-    )
-    p.add_argument(
-        "--stall-margin",
-        type=number(1, 10),
-        default=1.3,
-        help="airspeed / stall speed at the load factor, >= (1.3)",
-    )
-    p.add_argument("--max-load", type=number(1, 20), default=2.0, help="max load factor, g (2)")
-    p.add_argument(
-        "--min-alt", type=number(0, MAX_ALTITUDE_M), default=40.0, help="min height, m (40)"
-    )
-    p.add_argument(
-        "--max-alt",
-        type=number(0, MAX_ALTITUDE_M, open_lo=True),
-        default=600.0,
-        help="max height, m (600)",
-    )
-    p.add_argument(
-        "--pitch",
-        type=number(-90, 90, open_lo=True, open_hi=True),
-        default=0.0,
-        help="pitch attitude in the turn, deg (0)",
-    )
-    p.add_argument(
-        "--object-size", type=number(0, 2000, open_lo=True), default=1.0, help="object size, m (1)"
-    )
+    ranged = {  # option: (lo, hi, open_lo, open_hi), default, help
+        "--airspeed": ((0, MAX_AIRSPEED, True, False), 35.0, "true airspeed, m/s (35)"),
+        "--wind-speed": ((0, MAX_AIRSPEED, False, False), 0.0, "wind speed, m/s (0)"),
+        "--wind-from": ((-360, 360, False, False), 270.0,
+                        "direction the wind blows FROM, deg clockwise from north (270 = west)"),
+        "--depression": ((-90, 90, True, True), 15.0,
+                         "camera depression below the wing axis, deg (15)"),
+        "--side": (None, "right", "wing the camera looks out of (right -> clockwise orbit)"),
+        "--hfov": ((0, 180, True, True), 50.0, "horizontal field of view, deg (50)"),
+        "--width": ((16, MAX_IMAGE_PX, False, False, True), 1024, "image width, px (1024)"),
+        "--image-height": ((16, MAX_IMAGE_PX, False, False, True), 768,
+                           "image height, px (768)"),
+        "--radius": ((0, MAX_RADIUS_M, True, False), None, "ground radius, m"),
+        "--height": ((0, MAX_ALTITUDE_M, True, False), None, "height above the target, m"),
+        "--bank": ((0, 90, True, True), None, "calm-air bank, deg"),
+        "--max-bank": ((0, 90, True, True), 45.0, "max bank, deg (45)"),
+        "--stall-speed": ((0, MAX_AIRSPEED, True, False), 20.0, "1-g stall speed, m/s (20)"),
+        "--stall-margin": ((1, 10, False, False), 1.3,
+                           "airspeed / stall speed at the load factor, >= (1.3)"),
+        "--max-load": ((1, 20, False, False), 2.0, "max load factor, g (2)"),
+        "--min-alt": ((0, MAX_ALTITUDE_M, False, False), 40.0, "min height, m (40)"),
+        "--max-alt": ((0, MAX_ALTITUDE_M, True, False), 600.0, "max height, m (600)"),
+        "--pitch": ((-90, 90, True, True), 0.0, "pitch attitude in the turn, deg (0)"),
+        "--object-size": ((0, 2000, True, False), 1.0, "object size, m (1)"),
+    }
+    pins = p.add_mutually_exclusive_group()  # at most one of --radius, --height, --bank
+    for flag, (bounds, default, text) in ranged.items():
+        where = pins if flag in ("--radius", "--height", "--bank") else p
+        if bounds is None:
+            where.add_argument(flag, choices=["right", "left"], default=default, help=text)
+            continue
+        lo, hi, open_lo, open_hi, *integer = bounds
+        kind = number(lo, hi, integer=bool(integer), open_lo=open_lo, open_hi=open_hi)
+        kwargs = {} if default is None else {"default": default}
+        where.add_argument(flag, type=kind, help=text, **kwargs)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 

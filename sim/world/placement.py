@@ -75,13 +75,15 @@ def _shape(spec_kind: str, dims: dict[str, float], seed: int, where: str) -> Obj
     raise ScenarioError(f"{where}.kind: unknown object kind {spec_kind!r}")
 
 
-#: Random spots tried for a clutter object before its spot is drawn from the free area.
+#: Random spots tried for a clutter object before the layout draws from the free area.
 CLUTTER_TRIES = 200
-#: Grid step (m) on which the free area is found when the random tries all miss.
+#: Finest grid step (m) of the free-area raster.
 FREE_AREA_STEP = 1.0
+#: Most cells of the free-area raster (the step grows with the area beyond it).
+FREE_AREA_CELLS = 250_000
 #: Whole new layouts (generators ``default_rng([*clutter_seed, k])``, k = 1, 2, ...) tried when
 #: an object finds no free spot at all (the ones placed before it left no room).
-CLUTTER_RESTARTS = 8
+CLUTTER_RESTARTS = 4
 
 
 class _NoRoom(Exception):
@@ -92,25 +94,47 @@ class _NoRoom(Exception):
         self.kind, self.j = kind, j
 
 
-def _free_spot(rng: np.random.Generator, xr, yr, pp: np.ndarray, gap: np.ndarray,
-               keep: np.ndarray, keep_clear: float) -> np.ndarray | None:
-    """A spot drawn uniformly from the free area (every ``gap`` to the placed centres ``pp``
-    and ``keep_clear`` to ``keep`` respected), found on a ``FREE_AREA_STEP`` grid; None if the
-    grid has no free point."""
-    step = FREE_AREA_STEP
-    xs = np.arange(xr[0], xr[1] + 0.5 * step, step)
-    ys = np.arange(yr[0], yr[1] + 0.5 * step, step)
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    pts = np.column_stack([gx.ravel(), gy.ravel()])
-    free = np.ones(len(pts), dtype=bool)
-    for c, g in zip(pp, gap, strict=True):
-        free &= np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) >= g
-    for c in keep:
-        free &= np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) >= keep_clear
-    idx = np.flatnonzero(free)
-    if len(idx) == 0:
-        return None
-    return pts[idx[int(rng.integers(len(idx)))]]
+class _FreeArea:
+    """The free area of a layout on a raster of the clutter ranges: each cell centre's
+    clearance ``min_i (|p - c_i| - r_i)`` to the footprint circles placed so far, ``-inf``
+    within ``keep_clear`` of a profiled object. A new object of radius ``r`` may stand on a
+    cell whose clearance is at least ``min_spacing + r`` (exact at the cell centre).
+
+    ``reach`` (m) bounds ``min_spacing + r`` of every object to come: a placed circle only
+    changes the cells within ``r_i + reach`` of its centre.
+    """
+
+    def __init__(self, xr, yr, keep: np.ndarray, keep_clear: float, reach: float) -> None:
+        w, h = xr[1] - xr[0], yr[1] - yr[0]
+        step = max(FREE_AREA_STEP, math.sqrt(max(w, 0.0) * max(h, 0.0) / FREE_AREA_CELLS))
+        self.x0, self.y0, self.step, self.reach = xr[0], yr[0], step, reach
+        self.xs = xr[0] + step * np.arange(int(w / step + 1e-9) + 1)
+        self.ys = yr[0] + step * np.arange(int(h / step + 1e-9) + 1)
+        self.clear = np.full((len(self.xs), len(self.ys)), np.inf)
+        for c in keep:
+            near = np.hypot(self.xs[:, None] - c[0], self.ys[None, :] - c[1]) < keep_clear
+            self.clear[near] = -np.inf
+
+    def add(self, c, r: float) -> None:
+        """Account for a footprint circle of radius ``r`` (m) at ``c`` (2,)."""
+        span = r + self.reach
+        i0 = max(math.floor((c[0] - span - self.x0) / self.step), 0)
+        i1 = min(math.ceil((c[0] + span - self.x0) / self.step) + 1, len(self.xs))
+        j0 = max(math.floor((c[1] - span - self.y0) / self.step), 0)
+        j1 = min(math.ceil((c[1] + span - self.y0) / self.step) + 1, len(self.ys))
+        if i0 >= i1 or j0 >= j1:
+            return
+        d = np.hypot(self.xs[i0:i1, None] - c[0], self.ys[None, j0:j1] - c[1]) - r
+        sub = self.clear[i0:i1, j0:j1]
+        np.minimum(sub, d, out=sub)
+
+    def spot(self, rng: np.random.Generator, need: float) -> np.ndarray | None:
+        """A cell centre drawn uniformly from those with clearance >= ``need``, or None."""
+        idx = np.flatnonzero(self.clear >= need)
+        if len(idx) == 0:
+            return None
+        i, j = divmod(int(idx[int(rng.integers(len(idx)))]), len(self.ys))
+        return np.array([self.xs[i], self.ys[j]])
 
 
 @dataclass(frozen=True)
@@ -126,6 +150,19 @@ class ClutterItem:
     yaw: float
 
 
+def _radius_bounds(kind: str, jitter: float) -> tuple[float, float]:
+    """Smallest and largest footprint radius (m) of a clutter object of ``kind``."""
+    lo, hi = ({k: v * f for k, v in DEFAULT_SIZES[kind].items()} for f in (1 - jitter, 1 + jitter))
+    return (ObjectSpec(kind=kind, id="x", size=lo).footprint_radius,
+            ObjectSpec(kind=kind, id="x", size=hi).footprint_radius)
+
+
+def _ranges(scenario: Scenario) -> tuple[tuple[float, float], tuple[float, float]]:
+    world = scenario.world
+    hx, hy = world.half_extent
+    return (tuple(world.clutter.x_range or (-hx, hx)), tuple(world.clutter.y_range or (-hy, hy)))
+
+
 def place_clutter(scenario: Scenario, rng: np.random.Generator, placed_p: list,
                   placed_r: list, keep: np.ndarray) -> list[ClutterItem]:
     """One clutter layout, in the counts' order, around the declared objects (footprint
@@ -133,42 +170,77 @@ def place_clutter(scenario: Scenario, rng: np.random.Generator, placed_p: list,
 
     Each object takes the first of ``CLUTTER_TRIES`` uniform spots in the clutter ranges that is
     ``min_spacing`` clear of every object's footprint circle and ``keep_clear`` from each
-    profiled object; when all miss, a spot drawn uniformly from the free area that is left.
+    profiled object. Once an object's tries all miss, it and every later object of the layout
+    take a spot drawn uniformly from the free area that is left (:class:`_FreeArea`).
 
     Raises
     ------
     _NoRoom
         No free spot is left for an object.
     """
-    world = scenario.world
-    cl = world.clutter
-    hx, hy = world.half_extent
-    xr = cl.x_range or (-hx, hx)
-    yr = cl.y_range or (-hy, hy)
+    cl = scenario.world.clutter
+    xr, yr = _ranges(scenario)
+    counts = {k: v for k, v in cl.counts.model_dump().items() if v}
+    reach = cl.min_spacing + max((_radius_bounds(k, cl.size_jitter)[1] for k in counts),
+                                 default=0.0)
     placed_p, placed_r = list(placed_p), list(placed_r)
+    free: _FreeArea | None = None
     out = []
-    for kind_name, count in cl.counts.model_dump().items():
+    for kind_name, count in counts.items():
         for j in range(count):
             dims = {k: v * (1 + cl.size_jitter * rng.uniform(-1, 1))
                     for k, v in DEFAULT_SIZES[kind_name].items()}
             radius = ObjectSpec(kind=kind_name, id="x", size=dims).footprint_radius
-            pp = np.array(placed_p, dtype=float).reshape(-1, 2)
-            gap = cl.min_spacing + np.array(placed_r, dtype=float) + radius
-            for _attempt in range(CLUTTER_TRIES):
-                p = np.array([rng.uniform(*xr), rng.uniform(*yr)])
-                ok = bool(np.all(np.hypot(*(pp - p).T) >= gap))
-                ok = ok and bool(np.all(np.hypot(*(keep - p).T) >= cl.keep_clear))
-                if ok:
-                    break
-            else:
-                p = _free_spot(rng, xr, yr, pp, gap, keep, cl.keep_clear)
+            p = None
+            if free is None:
+                pp = np.array(placed_p, dtype=float).reshape(-1, 2)
+                gap = cl.min_spacing + np.array(placed_r, dtype=float) + radius
+                for _attempt in range(CLUTTER_TRIES):
+                    q = np.array([rng.uniform(*xr), rng.uniform(*yr)])
+                    if (np.all(np.hypot(*(pp - q).T) >= gap)
+                            and np.all(np.hypot(*(keep - q).T) >= cl.keep_clear)):
+                        p = q
+                        break
+                else:
+                    free = _FreeArea(xr, yr, keep, cl.keep_clear, reach)
+                    for c, r in zip(placed_p, placed_r, strict=True):
+                        free.add(c, r)
+            if p is None:
+                p = free.spot(rng, cl.min_spacing + radius)
                 if p is None:
                     raise _NoRoom(kind_name, j)
             placed_p.append((float(p[0]), float(p[1])))
             placed_r.append(radius)
+            if free is not None:
+                free.add(placed_p[-1], radius)
             yaw = float(rng.uniform(0, 2 * math.pi))
             out.append(ClutterItem(kind_name, j, (float(p[0]), float(p[1])), dims, radius, yaw))
     return out
+
+
+def _crowding(scenario: Scenario) -> Problem | None:
+    """A clutter table no layout can hold, by area: the circles of radius ``r + min_spacing /
+    2`` about the clutter footprints (radius ``r`` at its smallest) must not overlap and lie
+    within the ranges grown by the largest of them; the first count that overflows that area
+    is named."""
+    cl = scenario.world.clutter
+    xr, yr = _ranges(scenario)
+    counts = {k: v for k, v in cl.counts.model_dump().items() if v}
+    if not counts:
+        return None
+    half = 0.5 * cl.min_spacing
+    grow = half + max(_radius_bounds(k, cl.size_jitter)[1] for k in counts)
+    room = (xr[1] - xr[0] + 2 * grow) * (yr[1] - yr[0] + 2 * grow)
+    need = 0.0
+    for kind, count in counts.items():
+        need += count * math.pi * (_radius_bounds(kind, cl.size_jitter)[0] + half) ** 2
+        if need > room:
+            return Problem(f"world.clutter.counts.{kind}", count,
+                           f"more clutter than the area holds: the footprints with half the "
+                           f"min_spacing {cl.min_spacing:g} m around them cover at least "
+                           f"{need:.0f} m^2, the clutter area x {list(xr)}, y {list(yr)} "
+                           f"(grown by {grow:.1f} m) {room:.0f} m^2; lower the count or spacing")
+    return None
 
 
 def clutter_layout(scenario: Scenario) -> list[ClutterItem]:
@@ -176,6 +248,7 @@ def clutter_layout(scenario: Scenario) -> list[ClutterItem]:
     ``default_rng(clutter_seed)``; if some object finds no free spot left, the whole layout is
     drawn again with the derived generators ``default_rng([*clutter_seed, k])``, k = 1 ..
     ``CLUTTER_RESTARTS``, and the first complete one is kept. A function of the scenario alone.
+    A table whose footprints cannot fit the area at all is refused before any layout.
 
     Raises
     ------
@@ -183,6 +256,10 @@ def clutter_layout(scenario: Scenario) -> list[ClutterItem]:
         No layout places every clutter object (``world.clutter.counts.<kind>`` named).
     """
     world = scenario.world
+    source = str(scenario.source or "<scenario>")
+    crowded = _crowding(scenario)
+    if crowded is not None:
+        raise ScenarioValidationError(source, [crowded])
     positions = scenario.object_positions()
     cl = world.clutter
     placed_p = [positions[s.id][:2] for s in world.objects]
@@ -196,12 +273,10 @@ def clutter_layout(scenario: Scenario) -> list[ClutterItem]:
             return place_clutter(scenario, rng, placed_p, placed_r, keep)
         except _NoRoom as exc:
             failed = exc
-    hx, hy = world.half_extent
-    xr = cl.x_range or (-hx, hx)
-    yr = cl.y_range or (-hy, hy)
+    xr, yr = _ranges(scenario)
     count = getattr(cl.counts, failed.kind)
     raise ScenarioValidationError(
-        str(scenario.source or "<scenario>"),
+        source,
         [Problem(f"world.clutter.counts.{failed.kind}", count,
                  f"could not place object {failed.j + 1} of {count} with min_spacing "
                  f"{cl.min_spacing} m and keep_clear {cl.keep_clear} m in x {list(xr)}, "

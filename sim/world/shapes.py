@@ -106,16 +106,31 @@ class ObjectShape:
 
     def solid_mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """All parts as one (vertices, faces) mesh."""
-        vs, fs, base = [], [], 0
-        for p in self.parts():
-            vs.append(np.asarray(p.vertices, float))
-            fs.append(np.asarray(p.faces) + base)
-            base += len(p.vertices)
-        return np.concatenate(vs), np.concatenate(fs)
+        return _merge((p.vertices, p.faces) for p in self.parts())
+
+
+def _merge(meshes) -> tuple[np.ndarray, np.ndarray]:
+    """Meshes ``(vertices (n_i, 3), faces (m_i, 3))`` as one: vertices stacked, faces
+    re-indexed."""
+    vs, fs, base = [], [], 0
+    for v, f in meshes:
+        vs.append(np.asarray(v, float))
+        fs.append(np.asarray(f) + base)
+        base += len(v)
+    return np.concatenate(vs), np.concatenate(fs)
+
+
+class _Flat:
+    """A flat horizontal shape of area ``flat_area`` (m^2): seen along ``d`` its projected
+    area is ``flat_area * max(d_z, 0)`` (from below, nothing)."""
+
+    def true_area(self, directions: np.ndarray) -> np.ndarray:
+        d = _check_dirs(directions)
+        return self.flat_area * np.clip(d[:, 2], 0.0, None)
 
 
 @dataclass(frozen=True)
-class WhiteSquare(ObjectShape):
+class WhiteSquare(_Flat, ObjectShape):
     """Flat white plastic square lying on the ground, ``size`` x ``size`` metres."""
 
     size: float = 1.0
@@ -140,10 +155,11 @@ class WhiteSquare(ObjectShape):
     def radius_m(self) -> float:
         return self.size / math.sqrt(2)
 
-    def true_area(self, directions: np.ndarray) -> np.ndarray:
-        """``size^2 * sin(e)``, zero for ``e <= 0``."""
-        d = _check_dirs(directions)
-        return self.size**2 * np.clip(d[:, 2], 0.0, None)
+    @property
+    def flat_area(self) -> float:
+        """``size^2``: seen from elevation ``e`` the area is ``size^2 * sin(e)``, zero for
+        ``e <= 0``."""
+        return self.size**2
 
 
 @dataclass(frozen=True)
@@ -324,13 +340,8 @@ class FenceLine(ObjectShape):
         boxes = [_box(x - 0.05, x + 0.05, -0.05, 0.05, 0.0, self.post_height) for x in xs]
         for z in (0.4, 0.75, 1.1):
             boxes.append(_box(-self.length / 2, self.length / 2, -0.01, 0.01, z - 0.01, z + 0.01))
-        vs, fs, base = [], [], 0
-        for v, f in boxes:
-            vs.append(v)
-            fs.append(f + base)
-            base += len(v)
-        return (MeshPart(np.concatenate(vs), np.concatenate(fs),
-                         Material((0.45, 0.42, 0.38), name="fence")),)
+        v, f = _merge(boxes)
+        return (MeshPart(v, f, Material((0.45, 0.42, 0.38), name="fence")),)
 
     @property
     def centre(self) -> np.ndarray:
@@ -338,7 +349,7 @@ class FenceLine(ObjectShape):
 
 
 @dataclass(frozen=True)
-class Road(ObjectShape):
+class Road(_Flat, ObjectShape):
     """Straight gravel road along the object's x axis, flat on the ground (ground layer)."""
 
     length: float = 400.0
@@ -350,13 +361,13 @@ class Road(ObjectShape):
         v, f, uv = _quad(-self.length / 2, self.length / 2, -self.width / 2, self.width / 2, 0.0)
         return (MeshPart(v, f, Material((0.52, 0.48, 0.42), name="gravel"), uv=uv),)
 
-    def true_area(self, directions: np.ndarray) -> np.ndarray:
-        d = _check_dirs(directions)
-        return self.length * self.width * np.clip(d[:, 2], 0.0, None)
+    @property
+    def flat_area(self) -> float:
+        return self.length * self.width
 
 
 @dataclass(frozen=True)
-class Dam(ObjectShape):
+class Dam(_Flat, ObjectShape):
     """Farm dam: a disc of muddy water on the ground (ground layer)."""
 
     radius: float = 15.0
@@ -371,13 +382,13 @@ class Dam(ObjectShape):
         f = np.array([[0, 1 + i, 1 + (i + 1) % n] for i in range(n)])
         return (MeshPart(v, f, Material((0.36, 0.32, 0.24), name="muddy water")),)
 
-    def true_area(self, directions: np.ndarray) -> np.ndarray:
-        d = _check_dirs(directions)
-        return np.pi * self.radius**2 * np.clip(d[:, 2], 0.0, None)
+    @property
+    def flat_area(self) -> float:
+        return np.pi * self.radius**2
 
 
 @dataclass(frozen=True)
-class Ground(ObjectShape):
+class Ground(_Flat, ObjectShape):
     """The field's ground plane, ``extent`` x ``extent`` metres, tiled grass texture."""
 
     extent: float = 4000.0
@@ -391,6 +402,6 @@ class Ground(ObjectShape):
         return (MeshPart(v, f, Material((1.0, 1.0, 1.0), read_texture("ground_grass.png"),
                                         name="grass"), uv=uv),)
 
-    def true_area(self, directions: np.ndarray) -> np.ndarray:
-        d = _check_dirs(directions)
-        return self.extent**2 * np.clip(d[:, 2], 0.0, None)
+    @property
+    def flat_area(self) -> float:
+        return self.extent**2

@@ -15,7 +15,7 @@ from sensors.calibration import (
     zscore_table,
 )
 from sensors.camera import CameraModel, look_at
-from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.errors import SensorValueError
 from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams
 
 CAM = CameraModel.from_physical(12e-3)
@@ -75,16 +75,6 @@ def test_domain_limits_leave_rows_out():
     assert p.min_pixel_area == 3000.0
     with pytest.raises(SensorValueError, match="need >= 20"):
         fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, min_pixel_area=1e9)
-
-
-@pytest.fixture(scope="module")
-def ctx():
-    from sensors.render import create_context
-
-    try:
-        return create_context()
-    except DependencyNotInstalled as exc:  # pragma: no cover
-        pytest.skip(str(exc))
 
 
 def test_crops_are_exact_windows_of_the_full_frame(ctx):

@@ -8,14 +8,6 @@ from sensors.errors import DependencyNotInstalled, SensorValueError
 from sensors.render import Lighting, Material, MeshPart, RenderItem, Scene, create_context
 
 
-@pytest.fixture(scope="module")
-def ctx():
-    try:
-        return create_context()
-    except DependencyNotInstalled as exc:  # pragma: no cover - machines without EGL
-        pytest.skip(str(exc))
-
-
 def _quad(size):
     s = size / 2
     v = np.array([[-s, -s, 0], [s, -s, 0], [s, s, 0], [-s, s, 0]], float)

@@ -9,23 +9,15 @@ import numpy as np
 import pytest
 
 from sensors.camera import CameraModel, CameraSettings, look_at
-from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.errors import SensorValueError
 from sensors.isp import demosaic, expose
 from sensors.observe import KnownObject, associate
-from sensors.render import Scene, create_context
+from sensors.render import Scene
 from sensors.segment import KindRule, Segmenter, default_rules
 from sim.calibrate import area_model_for
 
 #: The 12 mm XCD-X710CR's calibrated area model (assets/calibration/).
 AM = area_model_for(CameraModel.xcd_x710cr())
-
-
-@pytest.fixture(scope="module")
-def ctx():
-    try:
-        return create_context()
-    except DependencyNotInstalled as exc:  # pragma: no cover
-        pytest.skip(str(exc))
 
 
 def _known(field):

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sensors.camera import CameraModel, CameraSettings, look_at
-from sensors.errors import DependencyNotInstalled, SensorValueError
+from sensors.errors import SensorValueError
 from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import associate
 from sensors.render import Scene, create_context
@@ -25,11 +25,7 @@ VIEWS = [(-120.0, -60.0, 90.0), (110.0, 40.0, 70.0), (-30.0, 95.0, 45.0), (20.0,
 
 
 @pytest.fixture(scope="module")
-def paper():
-    try:
-        ctx = create_context()
-    except DependencyNotInstalled as exc:  # pragma: no cover
-        pytest.skip(str(exc))
+def paper(ctx):
     from sim.scenario import load_scenario
     from sim.world import build_field
 

@@ -66,13 +66,13 @@ def test_a_crowded_field_is_placed_from_the_free_area(monkeypatch):
         "min_spacing": 30.0, "keep_clear": 0.0, "size_jitter": 0.0}},
         "vehicles": [{"type": "uav", "id": "uav1"}]}
     calls = []
-    free_spot = placement._free_spot
+    spot = placement._FreeArea.spot
 
-    def spy(*args):
-        calls.append(p := free_spot(*args))
+    def spy(self, *args):
+        calls.append(p := spot(self, *args))
         return p
 
-    monkeypatch.setattr(placement, "_free_spot", spy)
+    monkeypatch.setattr(placement._FreeArea, "spot", spy)
     s = validate_scenario(data)
     items = clutter_layout(s)
     _check_layout(s, items)
@@ -100,15 +100,25 @@ def test_a_dead_end_layout_is_drawn_again_from_a_derived_seed(monkeypatch):
 
 
 def test_an_impossible_density_is_refused_naming_the_key_and_value():
+    # 120 sheds 20 m apart cannot fit 200 m x 200 m by area alone: refused before any layout
     data = {"name": "dense", "world": {"size": [400.0, 400.0], "clutter": {
-        "counts": {"tree": 3, "shed": 60}, "x_range": [-100.0, 100.0],
+        "counts": {"tree": 3, "shed": 120}, "x_range": [-100.0, 100.0],
         "y_range": [-100.0, 100.0], "min_spacing": 20.0}},
         "vehicles": [{"type": "uav", "id": "uav1"}]}
     with pytest.raises(ScenarioValidationError) as err:
         build_field(validate_scenario(data))
     msg = str(err.value)
-    assert "world.clutter.counts.shed = 60" in msg
-    assert "no free spot left" in msg and "lower the count or spacing" in msg
+    assert "world.clutter.counts.shed = 120" in msg
+    assert "more clutter than the area holds" in msg and "lower the count or spacing" in msg
+    # 32 tanks 34 m apart fit by area but no layout holds them (random packing jams first)
+    data["world"]["clutter"] = {"counts": {"tank": 32}, "x_range": [-100.0, 100.0],
+                                "y_range": [-100.0, 100.0], "min_spacing": 30.0,
+                                "keep_clear": 0.0, "size_jitter": 0.0}
+    with pytest.raises(ScenarioValidationError) as err:
+        build_field(validate_scenario(data))
+    msg = str(err.value)
+    assert "world.clutter.counts.tank = 32" in msg
+    assert f"no free spot left in {placement.CLUTTER_RESTARTS + 1} layouts" in msg
 
 
 def test_layout_uses_the_clutter_seed():
