@@ -189,8 +189,10 @@ def _schedule(model: PlanningModel, vp: VehiclePlan, pv: PlanVehicle):
                       m.sweep[0][2])
     leg = m.legs[0]
     if len(m.legs) != 1 or not isinstance(leg, ArcLeg) or math.isfinite(leg.sweep):
-        raise SimError(f"vehicle {vp.name!r}: plan-coverage cannot predict a {m.kind!r} mission "
-                       "(orbit, planned, circle, sweep and adaptive missions are predicted)")
+        what = f"{m.kind!r} mission" + (" with laps" if m.cycles is not None else "")
+        raise SimError(f"vehicle {vp.name!r}: plan-coverage cannot predict a {what} (orbit, "
+                       "planned and circle missions without laps, sweep and adaptive missions "
+                       "are predicted)")
     return _Fixed(model, pv, [(leg.center, leg.radius, m.altitude, "")], 1.0)
 
 
