@@ -143,6 +143,16 @@ def test_commands_are_rate_limited_and_constant_without_leg_values():
 # ------------------------------------------------------------------------- flight
 
 
+def _record(vehicle, path: LegPath, steps: int) -> np.ndarray:
+    """(steps, 8): t, leg index, passes, done, ENU position (3), airspeed, each control step."""
+    rows = []
+    for _ in range(steps):
+        vehicle.step()
+        s = vehicle.state
+        rows.append((s.t, path.index, path.passes, path.done, *s.p_enu, s.airspeed))
+    return np.array(rows, dtype=float)
+
+
 @pytest.fixture(scope="module")
 def racetrack_flight():
     """Two cycles of banked passes: the viewing arc low and slow, the far side high and fast,
@@ -157,12 +167,7 @@ def racetrack_flight():
     x0, y0 = legs[0].point_at(0.0)
     uav = UAV(FRAME, start=(x0 - 1.0, y0, 120.0), heading=math.pi / 2, guidance=g,
               airspeed=28.0)
-    rows = []
-    for _ in range(300 * 40):
-        uav.step()
-        s = uav.state
-        rows.append((s.t, path.index, path.passes, path.done, *s.p_enu, s.airspeed))
-    return np.array(rows, dtype=float), values, loiter
+    return _record(uav, path, 300 * 40), values, loiter
 
 
 def _segments(a):
@@ -216,12 +221,7 @@ def test_ugv_drives_each_leg_at_its_speed_and_stops_after_its_cycles():
     path = LegPath(legs, cycles=2)
     ugv = UGV(FRAME, path, start=(0.0, 0.0), heading=0.0, speed=4.0, physics_hz=100,
               control_hz=20)
-    rows = []
-    for _ in range(200 * 20):
-        ugv.step()
-        s = ugv.state
-        rows.append((s.t, path.index, path.passes, path.done, *s.p_enu, s.airspeed))
-    a = np.array(rows)
+    a = _record(ugv, path, 200 * 20)
     segs = _segments(a)
     assert [(int(r[0, 1]), int(r[0, 2])) for r in segs if not r[0, 3]] == [
         (i, p) for p in range(2) for i in range(4)]
