@@ -165,6 +165,7 @@ def dynamics_poses(plan: RunPlan, vehicle: VehiclePlan,
             max_speed=vehicle.max_speed,
             physics_hz=vehicle.physics_hz,
             control_hz=vehicle.control_hz,
+            start_speed=vehicle.start_speed,
         )
     if not math.isclose(sim.control_dt * vehicle.control_hz, 1.0, rel_tol=1e-9):
         raise SimError(f"vehicle {vehicle.name!r}: control step {sim.control_dt!r} s is not "

@@ -47,6 +47,8 @@ class UGV:
     lookahead : float
         Pure-pursuit lookahead distance (m).
     physics_hz, control_hz : float
+    start_speed : float
+        Speed (m/s) at the start, along ``heading``; at most ``max_speed``.
     """
 
     def __init__(
@@ -64,6 +66,7 @@ class UGV:
         lookahead: float = 6.0,
         physics_hz: float = 100.0,
         control_hz: float = 20.0,
+        start_speed: float = 0.0,
     ) -> None:
         if not isinstance(frame, LocalFrame):
             raise VehicleValueError(f"frame must be a LocalFrame, got {type(frame).__name__}")
@@ -93,7 +96,11 @@ class UGV:
         self.control_dt = self.substeps * self.physics_dt
         self.x, self.y = float(st[0]), float(st[1])
         self.yaw = float(heading)  # from north, clockwise
-        self.v = 0.0
+        v0 = float(start_speed) if isinstance(start_speed, int | float) else math.nan
+        if not (math.isfinite(v0) and 0.0 <= v0 <= self.max_speed):
+            raise VehicleValueError(f"start_speed must be in [0, max_speed = {self.max_speed:g}] "
+                                    f"m/s, got {start_speed!r}")
+        self.v = v0
         self.steer = 0.0
         self.steer_cmd = 0.0
         self._k = 0  # physics steps taken

@@ -548,7 +548,8 @@ class Ugv(SpecModel):
                             "no altitude (a UGV leg is on the ground)",
                         )
                     )
-        speeds = [(("mission", "speed"), self.mission.speed)]
+        speeds = [(("mission", "speed"), self.mission.speed),
+                  (("start", "speed"), self.start.speed)]
         if isinstance(self.mission, ArcsMission):
             speeds += [(("mission", "legs", i, "speed"), leg.speed)
                        for i, leg in enumerate(self.mission.legs)]

@@ -113,3 +113,14 @@ def test_ugv_leg_speed_above_max_speed_is_refused():
         "kind": "arcs", "legs": [{"kind": "straight", "to": [0.0, 40.0], "speed": 6.0}]}}
     with pytest.raises(Exception, match=r"vehicles\[0\]\.mission\.legs\[0\]\.speed = 6"):
         validate_scenario(_scenario(ugv))
+
+
+def test_ugv_start_speed_is_flown_and_bounded_by_max_speed():
+    ugv = {"type": "ugv", "id": "ugv1", "start": {"position": [0.0, -15.0], "speed": 3.0},
+           "mission": {"kind": "circle", "radius": 15.0, "speed": 3.0}}
+    plan = check_scenario(validate_scenario(_scenario(ugv)))
+    src = dynamics_poses(plan, plan.vehicles[0], np.random.default_rng(0))
+    assert src.state.airspeed == 3.0
+    ugv["start"]["speed"], ugv["max_speed"] = 6.0, 5.0
+    with pytest.raises(Exception, match=r"vehicles\[0\]\.start\.speed = 6"):
+        validate_scenario(_scenario(ugv))

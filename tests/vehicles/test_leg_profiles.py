@@ -241,3 +241,17 @@ def test_an_arc_may_sweep_more_than_one_turn():
         s, *_ = lp.update(100.0 * math.sin(b), 100.0 * math.cos(b))
         assert lp.done == (k >= 5 * 36) or s == pytest.approx(100.0 * b)
     assert lp.done
+
+
+def test_ugv_start_speed():
+    path = LegPath([StraightLeg(None, (0.0, 500.0))])
+    moving = UGV(FRAME, path, start=(0.0, 0.0), heading=0.0, speed=3.0, start_speed=3.0)
+    assert moving.state.airspeed == 3.0 and moving.state.v_enu[1] == pytest.approx(3.0)
+    moving.step(1.0)
+    assert moving.state.p_enu[1] == pytest.approx(3.0, abs=1e-9)  # 1 s at 3 m/s
+    still = UGV(FRAME, LegPath([StraightLeg(None, (0.0, 500.0))]), start=(0.0, 0.0), speed=3.0)
+    still.step(1.0)
+    # from rest at 1.5 m/s^2, speed updated before each 0.01 s step: 1.5 dt^2 n (n + 1) / 2
+    assert still.state.p_enu[1] == pytest.approx(1.5 * 0.01**2 * 100 * 101 / 2)
+    with pytest.raises(VehicleValueError, match="start_speed"):
+        UGV(FRAME, path, speed=3.0, max_speed=5.0, start_speed=6.0)
