@@ -227,7 +227,7 @@ class ArcsMission(SpecModel):
     """The legs, flown in order from the vehicle's start; an arc starts where the vehicle joins
     its circle, a straight where the vehicle begins it."""
     altitude: Altitude = 131.0
-    """Altitude (m) of legs that give none (UAV; ignored for a UGV)."""
+    """Altitude (m) of legs that give none (UAV; refused for a UGV)."""
     speed: Airspeed = 30.0
     """Speed (m/s) of legs that give none."""
     cycles: Laps_int | None = None
@@ -539,6 +539,9 @@ class Ugv(SpecModel):
             self.mission, self.mount.side
         )
         if isinstance(self.mission, ArcsMission):
+            if "altitude" in self.mission.model_fields_set:
+                issues.append(Issue(("mission", "altitude"), self.mission.altitude,
+                                    "no altitude (a UGV drives on the ground)"))
             for i, leg in enumerate(self.mission.legs):
                 if leg.altitude is not None:
                     issues.append(

@@ -124,3 +124,10 @@ def test_ugv_start_speed_is_flown_and_bounded_by_max_speed():
     ugv["start"]["speed"], ugv["max_speed"] = 6.0, 5.0
     with pytest.raises(Exception, match=r"vehicles\[0\]\.start\.speed = 6"):
         validate_scenario(_scenario(ugv))
+
+
+def test_ugv_arcs_mission_altitude_is_refused():
+    ugv = {"type": "ugv", "id": "ugv1", "mission": {
+        "kind": "arcs", "altitude": 50.0, "legs": [{"kind": "straight", "to": [0.0, 40.0]}]}}
+    with pytest.raises(Exception, match=r"vehicles\[0\]\.mission\.altitude = 50\.0: .*ground"):
+        validate_scenario(_scenario(ugv))
