@@ -38,7 +38,8 @@ class UGV:
     heading : float
         Start heading (rad from north, clockwise).
     speed : float
-        Commanded speed (m/s).
+        Commanded speed (m/s) on legs that give none (``leg.speed``). Once the path is done
+        (its cycles flown) and it has no ``final`` leg, the vehicle stops.
     wheelbase : float
         Axle distance (m).
     max_speed, max_accel, max_steer, max_steer_rate : float
@@ -46,6 +47,8 @@ class UGV:
     lookahead : float
         Pure-pursuit lookahead distance (m).
     physics_hz, control_hz : float
+    start_speed : float
+        Speed (m/s) at the start, along ``heading``; at most ``max_speed``.
     """
 
     def __init__(
@@ -63,6 +66,7 @@ class UGV:
         lookahead: float = 6.0,
         physics_hz: float = 100.0,
         control_hz: float = 20.0,
+        start_speed: float = 0.0,
     ) -> None:
         if not isinstance(frame, LocalFrame):
             raise VehicleValueError(f"frame must be a LocalFrame, got {type(frame).__name__}")
@@ -79,7 +83,8 @@ class UGV:
         self.max_steer = _pos("max_steer", max_steer)
         self.max_steer_rate = _pos("max_steer_rate", max_steer_rate)
         self.lookahead = _pos("lookahead", lookahead)
-        self.speed_cmd = min(_pos("speed", speed), self.max_speed)
+        self.speed = _pos("speed", speed)
+        self.speed_cmd = min(self.speed, self.max_speed)
         ratio = _pos("physics_hz", physics_hz) / _pos("control_hz", control_hz)
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
             raise VehicleValueError(
@@ -91,7 +96,11 @@ class UGV:
         self.control_dt = self.substeps * self.physics_dt
         self.x, self.y = float(st[0]), float(st[1])
         self.yaw = float(heading)  # from north, clockwise
-        self.v = 0.0
+        v0 = float(start_speed) if isinstance(start_speed, int | float) else math.nan
+        if not (math.isfinite(v0) and 0.0 <= v0 <= self.max_speed):
+            raise VehicleValueError(f"start_speed must be in [0, max_speed = {self.max_speed:g}] "
+                                    f"m/s, got {start_speed!r}")
+        self.v = v0
         self.steer = 0.0
         self.steer_cmd = 0.0
         self._k = 0  # physics steps taken
@@ -109,7 +118,12 @@ class UGV:
         self.path = path
 
     def _control(self) -> None:
-        s, _xt, _crs, _leg = self.path.update(self.x, self.y)
+        path = self.path
+        s, _xt, _crs, leg = path.update(self.x, self.y, self.yaw)
+        if path.done and path.final is None:
+            self.speed_cmd = 0.0  # the mission is over: stop
+        else:
+            self.speed_cmd = min(self.speed if leg.speed is None else leg.speed, self.max_speed)
         tx, ty = self.path.lookahead(s, self.lookahead)
         dx, dy = tx - self.x, ty - self.y
         ld = max(math.hypot(dx, dy), 1e-6)
