@@ -12,9 +12,21 @@ Figures (every one from commands run here, one after the other, on the same mach
   processes (started beforehand) over the pool's time, minus 1 (target <= 0.10);
 * ``resume_skip_s``: ``angprof batch`` again on the finished folder (it only checks and skips).
 
-Each time includes the command's start-up (interpreter, imports, sweep expansion). The CPU time of
-the child processes is reported beside each wall time. On a machine shared with other work the
+Each time includes the command's start-up (interpreter, imports, sweep expansion) and, for the
+pool, the start of its worker processes; the Dask cluster is started before its timed command
+(a cluster is a service that outlives a batch; ``dask_cluster_start_s`` gives its start-up).
+The CPU time of the child processes is reported beside each wall time (for Dask: the command's
+and the cluster's: its scheduler in this process, its nannies and workers through psutil;
+``dask_cpu_overhead`` compares it with the pool's). On a machine shared with other work the
 wall-clock ratios say little: run it on an idle machine for the real figures.
+
+To explain the ratios, each batch's results database gives a timeline (``timeline``): per
+configuration, the time from the command's start to its first run's start (``lead_s``:
+interpreter, imports, sweep expansion, worker start), from the last run's end to the command's
+end (``tail_s``), the runs' CPU time (``run_cpu_s``: all threads of the worker process), the
+extra CPU of each worker's first run over the later runs' mean (``warmup_cpu_s``: imports, GL
+and numba start in that process) and, per worker, the span from its first run's start to its
+last run's end (``worker_spans_s``).
 """
 
 from __future__ import annotations
@@ -45,6 +57,48 @@ def _timed(cmd: list[str], env: dict[str, str]) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def _cluster_cpu() -> float:
+    """CPU s (user + system) of this process (the scheduler of a ``LocalCluster`` runs in it)
+    and of its live descendants (the cluster's nannies and workers)."""
+    import psutil
+
+    total = time.process_time()
+    for p in psutil.Process().children(recursive=True):
+        try:
+            t = p.cpu_times()
+        except psutil.Error:
+            continue
+        total += t.user + t.system
+    return total
+
+
+def _timeline(out: Path, t_start: float, t_end: float) -> dict[str, object]:
+    """Where a batch's wall time went, from its results database (see the module notes)."""
+    import sqlite3
+
+    with sqlite3.connect(out / "results.sqlite") as db:
+        rows = db.execute("SELECT worker, wall_s, cpu_s, finished FROM runs "
+                          "WHERE status = 'complete' ORDER BY finished").fetchall()
+    if not rows:
+        return {}
+    per: dict[str, list[tuple[float, float, float]]] = {}
+    for worker, wall, cpu, fin in rows:
+        per.setdefault(worker, []).append((fin - wall, fin, cpu))
+    firsts = [min(r)[2] for r in per.values()]
+    later = [x[2] for r in per.values() for x in sorted(r)[1:]]
+    mean_later = sum(later) / len(later) if later else float("nan")
+    return {
+        "lead_s": round(min(b for r in per.values() for b, _, _ in r) - t_start, 2),
+        "tail_s": round(t_end - max(f for _, _, _, f in rows), 2),
+        "run_cpu_s": round(sum(r[2] for r in rows), 2),
+        "later_run_cpu_s": round(mean_later, 3),
+        "warmup_cpu_s": [round(f - mean_later, 2) for f in firsts],
+        "worker_spans_s": [round(max(f for _, f, _ in r) - min(b for b, _, _ in r), 2)
+                           for r in per.values()],
+        "runs_per_worker": [len(r) for r in per.values()],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=8, help="runs in the sweep (8)")
@@ -68,8 +122,16 @@ def main() -> None:
                          f"replicates = {args.runs}\n[set]\nduration = {args.duration}\n")
         plan = expand(sweep)
         batch = [*cli, "batch", str(sweep), "--no-progress", "--no-report"]
-        t1, c1 = _timed([*batch, "--workers", "1", "--out", str(tmp / "w1")], env)
-        t2, c2 = _timed([*batch, "--workers", "2", "--out", str(tmp / "w2")], env)
+        timeline: dict[str, object] = {}
+
+        def timed_batch(name: str, *extra: str) -> tuple[float, float]:
+            t_start = time.time()
+            wall, cpu = _timed([*batch, *extra, "--out", str(tmp / name)], env)
+            timeline[name] = _timeline(tmp / name, t_start, time.time())
+            return wall, cpu
+
+        t1, c1 = timed_batch("w1", "--workers", "1")
+        t2, c2 = timed_batch("w2", "--workers", "2")
         tr, _ = _timed([*batch, "--workers", "2", "--out", str(tmp / "w2")], env)
         loop_dir = tmp / "loop"
         loop_dir.mkdir()
@@ -88,11 +150,17 @@ def main() -> None:
         except ImportError:
             fig["dask_overhead"] = None
         else:
+            t0 = time.perf_counter()
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                               host="127.0.0.1", dashboard_address=None) as cluster:
-                td, _ = _timed([*batch, "--scheduler", cluster.scheduler_address, "--out",
-                                str(tmp / "dask")], env)
-            fig.update(dask_s=round(td, 2), dask_overhead=round(td / t2 - 1, 3))
+                fig["dask_cluster_start_s"] = round(time.perf_counter() - t0, 2)
+                before = _cluster_cpu()
+                td, cd = timed_batch("dask", "--scheduler", cluster.scheduler_address)
+                cd += _cluster_cpu() - before
+            fig.update(dask_s=round(td, 2), dask_cpu_s=round(cd, 2),
+                       dask_overhead=round(td / t2 - 1, 3),
+                       dask_cpu_overhead=round(cd / c2 - 1, 3))
+        fig["timeline"] = timeline
     fig["note"] = ("wall-clock figures on a shared, loaded machine are not the real ones; rerun "
                    "on an idle machine") if fig["load_avg_1min"] > 0.5 * (os.cpu_count() or 1) \
         else "idle machine"

@@ -31,7 +31,7 @@ from typing import Any
 
 from sim.batch.errors import BatchError
 from sim.batch.resolve import scenario_toml
-from sim.batch.runone import RunOutcome, RunTask, configure_threads, execute, thread_share
+from sim.batch.runone import RunOutcome, RunTask, configure_worker, execute, thread_share
 from sim.batch.store import ResultStore
 from sim.batch.sweep import RunSpec, SweepPlan
 
@@ -61,11 +61,11 @@ class BatchSummary:
 class Progress:
     """A tqdm bar over runs: done (complete + failed), with failed and running counts; ETA."""
 
-    def __init__(self, total: int, initial: int, enabled: bool) -> None:
+    def __init__(self, total: int, initial: int, enabled: bool, file: Any = None) -> None:
         from tqdm import tqdm
 
         self.bar = tqdm(total=total, initial=initial, unit="run", disable=not enabled,
-                        dynamic_ncols=True, desc="batch")
+                        dynamic_ncols=True, desc="batch", file=file)
         self.failed = 0
         self.running = 0
         self.update(0)
@@ -124,7 +124,7 @@ def _run_pool(todo: list[RunTask], workers: int, threads: int, finish: Callable,
     ctx = multiprocessing.get_context("spawn")  # a fresh interpreter: no inherited GL or threads
     while queue:
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                 initializer=configure_threads, initargs=(threads,)) as pool:
+                                 initializer=configure_worker, initargs=(threads,)) as pool:
             running: dict[Any, RunTask] = {}
             try:
                 while queue or running:
@@ -178,8 +178,9 @@ def _run_dask(todo: list[RunTask], scheduler: Any, threads: int | None, finish: 
         raise BatchError(f"--scheduler {scheduler}: cannot reach the Dask scheduler: {exc}"
                          ) from None
     try:
-        if threads is None:
-            _share_cores(client)
+        from sim.batch.cluster import setup_workers
+
+        setup_workers(client, threads)
         futures = {}
         for task in todo:
             store.mark_running(task.key)
@@ -196,18 +197,6 @@ def _run_dask(todo: list[RunTask], scheduler: Any, threads: int | None, finish: 
     finally:
         if own:
             client.close()
-
-
-def _share_cores(client: Any) -> None:
-    """Give each Dask worker process its share of its machine's cores (once, before runs)."""
-    info = client.scheduler_info()["workers"]
-    cores = client.run(os.cpu_count)
-    per_host: dict[str, list[str]] = {}
-    for addr, w in info.items():
-        per_host.setdefault(w.get("host", addr), []).append(addr)
-    for addrs in per_host.values():
-        share = thread_share(len(addrs), cores.get(addrs[0]))
-        client.run(configure_threads, share, workers=addrs)
 
 
 def _is_done(store: ResultStore, out: Path, key: str) -> bool:

@@ -7,8 +7,9 @@ Tables (read them with :mod:`sqlite3` or ``pandas.read_sql``):
     ``params`` (JSON of the swept values), one column per swept key path (named by it; a list
     value as JSON text), ``replicate``, ``seed``, ``status`` (``pending``, ``running``,
     ``complete``, ``failed``), ``error``, ``attempts``, ``frames``, ``sim_s``, ``wall_s``,
-    ``worker``, ``threads`` (its renderer / numba / OpenCV threads), ``started``, ``finished``
-    (Unix time), ``version``, ``run_dir``.
+    ``cpu_s`` (CPU time of the worker process during the run, all its threads), ``worker``,
+    ``threads`` (its renderer / numba / OpenCV threads), ``started``, ``finished`` (Unix time),
+    ``version``, ``run_dir``.
 ``objects``, one row per run and profiled object
     ``key``, ``object``, ``observations``, ``nodes_scored``, ``rmse_rel``, ``within_2sigma``,
     ``nees``, ``coverage`` (fraction of the upper-hemisphere nodes that are scored).
@@ -34,8 +35,8 @@ from sim.batch.runone import METRICS, RunOutcome
 
 #: Columns of ``runs`` besides the swept parameters.
 RUN_COLUMNS = ("key", "idx", "params", "replicate", "seed", "status", "error", "attempts",
-               "frames", "sim_s", "wall_s", "worker", "threads", "started", "finished", "version",
-               "run_dir")
+               "frames", "sim_s", "wall_s", "cpu_s", "worker", "threads", "started", "finished",
+               "version", "run_dir")
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (name TEXT PRIMARY KEY, value TEXT);
@@ -43,7 +44,8 @@ CREATE TABLE IF NOT EXISTS runs (
     key TEXT PRIMARY KEY, idx INTEGER, params TEXT NOT NULL, replicate INTEGER, seed INTEGER,
     status TEXT NOT NULL CHECK (status IN ('pending', 'running', 'complete', 'failed')),
     error TEXT, attempts INTEGER NOT NULL DEFAULT 0, frames INTEGER, sim_s REAL, wall_s REAL,
-    worker TEXT, threads INTEGER, started REAL, finished REAL, version TEXT, run_dir TEXT);
+    cpu_s REAL, worker TEXT, threads INTEGER, started REAL, finished REAL, version TEXT,
+    run_dir TEXT);
 CREATE TABLE IF NOT EXISTS objects (
     key TEXT NOT NULL REFERENCES runs(key), object TEXT NOT NULL, observations INTEGER,
     nodes_scored INTEGER, rmse_rel REAL, within_2sigma REAL, nees REAL, coverage REAL,
@@ -147,9 +149,9 @@ class ResultStore:
         with self.db:
             self.db.execute(
                 "UPDATE runs SET status = ?, error = ?, frames = ?, sim_s = ?, wall_s = ?, "
-                "worker = ?, threads = ?, finished = ?, run_dir = ? WHERE key = ?",
+                "cpu_s = ?, worker = ?, threads = ?, finished = ?, run_dir = ? WHERE key = ?",
                 (outcome.status, outcome.error, outcome.frames, outcome.sim_s, outcome.wall_s,
-                 outcome.worker, outcome.threads, time.time(), run_dir, outcome.key))
+                 outcome.cpu_s, outcome.worker, outcome.threads, time.time(), run_dir, outcome.key))
             self.db.execute("DELETE FROM objects WHERE key = ?", (outcome.key,))
             self.db.executemany(
                 f"INSERT INTO objects (key, object, {', '.join(METRICS)}) VALUES "

@@ -98,6 +98,50 @@ def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
             assert (out / "runs" / r["key"] / "profiles" / f.name).read_bytes() == f.read_bytes()
 
 
+def _lp_threads() -> str | None:
+    """LP_NUM_THREADS of the process this runs in (a module function: client.run sends it by
+    reference, whereas ``os.environ.get`` would carry the caller's environment along)."""
+    return os.environ.get("LP_NUM_THREADS")
+
+
+def _page_faults_of_1mib_arrays() -> int:
+    """Minor page faults of allocating (and freeing) 200 written 1 MiB arrays here."""
+    import resource
+
+    import numpy as np
+
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(200):
+        a = np.ones(2**17)
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+
+def test_dask_worker_plugin_sets_up_workers_now_and_after_restart():
+    """The batch's worker plugin gives every Dask worker its thread share and the allocator
+    setting, also a worker process started later (here: restarted by its nanny), which a
+    one-off client.run would miss. Without it, Dask's MALLOC_TRIM_THRESHOLD_ makes each
+    1 MiB array a fresh mapping (256 page faults)."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    from sim.batch.cluster import setup_workers
+
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.LP_NUM_THREADS": "7"}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        assert set(client.run(_lp_threads).values()) == {"7"}
+        assert min(client.run(_page_faults_of_1mib_arrays).values()) > 200 * 256 * 0.8
+        setup_workers(client)
+        share = str(thread_share(2))
+        assert set(client.run(_lp_threads).values()) == {share}
+        assert max(client.run(_page_faults_of_1mib_arrays).values()) < 200 * 256 * 0.1
+        client.restart()  # new worker processes, started with the cluster's environment
+        assert set(client.run(_lp_threads).values()) == {share}
+        assert max(client.run(_page_faults_of_1mib_arrays).values()) < 200 * 256 * 0.1
+
+
 def test_failed_run_recorded_and_batch_goes_on(tmp_path):
     """A run whose camera calibration file is gone when it runs (valid when the sweep was
     expanded, as on a worker without the file) fails with its error; the other run completes;

@@ -5,7 +5,10 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -171,6 +174,58 @@ def test_thread_budget_is_applied():
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+_ALLOC = """
+import resource, sys
+import numpy as np
+if sys.argv[1] == "1":
+    from sim.batch.runone import configure_allocator
+    assert configure_allocator()
+a = np.ones(1)
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(200):
+    a = np.ones(2**17)  # 1 MiB, written: 256 pages
+    del a
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's mallopt")
+def test_allocator_reuses_blocks_under_dask_environment():
+    """With Dask's worker environment (MALLOC_TRIM_THRESHOLD_=65536) every 1 MiB array is
+    page-faulted in anew; configure_allocator makes freed blocks reused again."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MALLOC_TRIM_THRESHOLD_": "65536"}
+
+    def faults(fix: str) -> int:
+        done = subprocess.run([sys.executable, "-c", _ALLOC, fix], env=env, capture_output=True,
+                              text=True, check=True)
+        return int(done.stdout.split()[-1])
+
+    assert faults("0") > 200 * 256 * 0.8  # the environment's cost: each array mapped anew
+    assert faults("1") < 200 * 256 * 0.1  # reused: a few pages only
+
+
+def test_progress_bar_shows_done_failed_running_and_eta():
+    import io
+
+    from sim.batch.execution import Progress
+
+    buf = io.StringIO()
+    bar = Progress(total=4, initial=1, enabled=True, file=buf)  # one skipped (already done)
+    bar.bar.mininterval = 0.0
+    bar.running = 2
+    bar.update(0)
+    bar.running, bar.failed = 1, 1
+    bar.update(1)  # one more done (it failed)
+    bar.close()
+    last = buf.getvalue().replace("\r", "\n").strip().splitlines()[-1]
+    assert "2/4" in last  # done: complete + failed, of all runs
+    assert "failed=1" in last and "running=1" in last
+    assert "<" in last  # the ETA (elapsed<remaining)
+    quiet = io.StringIO()
+    Progress(total=4, initial=0, enabled=False, file=quiet).close()
+    assert quiet.getvalue() == ""
 
 
 def _outcome(key, status="complete", rmse=0.1):
