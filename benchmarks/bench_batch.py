@@ -26,7 +26,8 @@ interpreter, imports, sweep expansion, worker start), from the last run's end to
 end (``tail_s``), the runs' CPU time (``run_cpu_s``: all threads of the worker process), the
 extra CPU of each worker's first run over the later runs' mean (``warmup_cpu_s``: imports, GL
 and numba start in that process) and, per worker, the span from its first run's start to its
-last run's end (``worker_spans_s``).
+last run's end (``worker_spans_s``) and the part of it between its runs (``worker_gaps_s``:
+the run's return, the next run's hand-out).
 """
 
 from __future__ import annotations
@@ -95,6 +96,8 @@ def _timeline(out: Path, t_start: float, t_end: float) -> dict[str, object]:
         "warmup_cpu_s": [round(f - mean_later, 2) for f in firsts],
         "worker_spans_s": [round(max(f for _, f, _ in r) - min(b for b, _, _ in r), 2)
                            for r in per.values()],
+        "worker_gaps_s": [round(max(f for _, f, _ in r) - min(b for b, _, _ in r)
+                                - sum(f - b for b, f, _ in r), 2) for r in per.values()],
         "runs_per_worker": [len(r) for r in per.values()],
     }
 

@@ -9,7 +9,6 @@ brought back by its nanny), which a one-off ``client.run`` would miss. Imported 
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 from distributed import WorkerPlugin
@@ -27,41 +26,27 @@ class WorkerSetup(WorkerPlugin):
     Parameters
     ----------
     threads : int, optional
-        Threads per run on every worker; default each worker's share of its host's cores.
-    shares : dict of str to int
-        Host -> threads per worker process, counted when the batch started; a worker on a host
-        not in it asks the scheduler how many workers its host has.
+        Threads per run on every worker; default each worker's share of its machine's cores:
+        the cores over the worker processes the scheduler knows on that host when the worker
+        is set up.
     """
 
     idempotent = False
 
-    def __init__(self, threads: int | None = None, shares: dict[str, int] | None = None) -> None:
+    def __init__(self, threads: int | None = None) -> None:
         self.threads = threads
-        self.shares = dict(shares or {})
 
     async def setup(self, worker: Any) -> None:
         """Called by the worker when the plugin is added, or when the worker starts."""
         share = self.threads
         if share is None:
             host = get_address_host(worker.address)
-            share = self.shares.get(host)
-            if share is None:
-                ident = await worker.scheduler.identity()
-                n = sum(get_address_host(a) == host for a in ident.get("workers", {}))
-                share = thread_share(max(1, n))
+            ident = await worker.scheduler.identity()
+            n = sum(get_address_host(a) == host for a in ident.get("workers", {}))
+            share = thread_share(max(1, n))
         configure_worker(share)
-
-
-def host_shares(client: Any) -> dict[str, int]:
-    """Host -> threads per worker process: the host's cores over its worker processes."""
-    info = client.scheduler_info()["workers"]
-    cores = client.run(os.cpu_count)
-    per_host: dict[str, list[str]] = {}
-    for addr in info:
-        per_host.setdefault(get_address_host(addr), []).append(addr)
-    return {h: thread_share(len(a), cores.get(a[0])) for h, a in per_host.items()}
 
 
 def setup_workers(client: Any, threads: int | None = None) -> None:
     """Register :class:`WorkerSetup` on the cluster (it runs on every worker, now and later)."""
-    client.register_plugin(WorkerSetup(threads, host_shares(client)), name=PLUGIN_NAME)
+    client.register_plugin(WorkerSetup(threads), name=PLUGIN_NAME)

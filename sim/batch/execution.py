@@ -117,6 +117,19 @@ def _lost(key: str, why: str) -> RunOutcome:
     return RunOutcome(key=key, status="failed", error=why)
 
 
+def _top_up(pool: ProcessPoolExecutor, queue: deque, running: dict[Any, RunTask], workers: int,
+            store: ResultStore, progress: Progress) -> None:
+    """Hand out runs until each worker holds one."""
+    while queue and len(running) < workers:
+        task = queue[0]
+        fut = pool.submit(execute, task)
+        queue.popleft()
+        running[fut] = task
+        store.mark_running(task.key)
+        progress.running += 1
+        progress.update(0)
+
+
 def _run_pool(todo: list[RunTask], workers: int, threads: int, finish: Callable,
               store: ResultStore, progress: Progress) -> None:
     queue = deque(todo)
@@ -126,16 +139,10 @@ def _run_pool(todo: list[RunTask], workers: int, threads: int, finish: Callable,
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                  initializer=configure_worker, initargs=(threads,)) as pool:
             running: dict[Any, RunTask] = {}
+            back: list[RunOutcome] = []  # returned, not yet written
             try:
                 while queue or running:
-                    while queue and len(running) < workers:  # no more than the workers hold
-                        task = queue[0]
-                        fut = pool.submit(execute, task)
-                        queue.popleft()
-                        running[fut] = task
-                        store.mark_running(task.key)
-                        progress.running += 1
-                        progress.update(0)
+                    _top_up(pool, queue, running, workers, store, progress)
                     done, _ = wait(running, return_when=FIRST_COMPLETED)
                     for fut in done:
                         task = running[fut]
@@ -147,8 +154,14 @@ def _run_pool(todo: list[RunTask], workers: int, threads: int, finish: Callable,
                             outcome = _lost(task.key, f"the worker could not return the run: "
                                             f"{exc!r}")
                         del running[fut]
-                        finish(outcome)
+                        back.append(outcome)
+                    # the freed worker gets its next run before the files are written
+                    _top_up(pool, queue, running, workers, store, progress)
+                    while back:
+                        finish(back.pop(0))
             except BrokenProcessPool:
+                while back:
+                    finish(back.pop(0))
                 for fut, task in running.items():
                     if fut.done() and not fut.cancelled() and fut.exception() is None:
                         finish(fut.result())  # finished before the pool broke
@@ -197,6 +210,12 @@ def _run_dask(todo: list[RunTask], scheduler: Any, threads: int | None, finish: 
     finally:
         if own:
             client.close()
+
+
+def longest_first(specs: list[RunSpec]) -> list[RunSpec]:
+    """The runs in the order they are handed out: the longest first (simulated duration, then
+    vehicles), ties in sweep order, so that no long run is left to finish alone at the end."""
+    return sorted(specs, key=lambda r: (-r.scenario.duration, -len(r.scenario.vehicles)))
 
 
 def _is_done(store: ResultStore, out: Path, key: str) -> bool:
@@ -256,7 +275,8 @@ def run_batch(
             if todo_specs:
                 share = threads if threads is not None else (
                     None if scheduler is not None else thread_share(workers))
-                todo = [_task(r, plan.sweep.save_frames, share) for r in todo_specs]
+                todo = [_task(r, plan.sweep.save_frames, share)
+                        for r in longest_first(todo_specs)]
 
                 def finish(outcome: RunOutcome) -> None:
                     _finish(out, store, outcome, bar)

@@ -117,10 +117,10 @@ def _page_faults_of_1mib_arrays() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
 
 
-def test_dask_worker_plugin_sets_up_workers_now_and_after_restart():
+def test_dask_worker_plugin_sets_up_workers_now_and_later():
     """The batch's worker plugin gives every Dask worker its thread share and the allocator
-    setting, also a worker process started later (here: restarted by its nanny), which a
-    one-off client.run would miss. Without it, Dask's MALLOC_TRIM_THRESHOLD_ makes each
+    setting, also a worker process started later (here: one that joins), which a one-off
+    client.run would miss. Without it, Dask's MALLOC_TRIM_THRESHOLD_ makes each
     1 MiB array a fresh mapping (256 page faults)."""
     distributed = pytest.importorskip("distributed")
     import dask
@@ -137,8 +137,13 @@ def test_dask_worker_plugin_sets_up_workers_now_and_after_restart():
         share = str(thread_share(2))
         assert set(client.run(_lp_threads).values()) == {share}
         assert max(client.run(_page_faults_of_1mib_arrays).values()) < 200 * 256 * 0.1
-        client.restart()  # new worker processes, started with the cluster's environment
-        assert set(client.run(_lp_threads).values()) == {share}
+        first = set(client.run(_lp_threads))
+        cluster.scale(3)  # a worker process that joins later, with the cluster's environment
+        client.wait_for_workers(3, timeout=120)
+        now = client.run(_lp_threads)
+        assert len(now) == 3
+        assert {now[a] for a in first} == {share}  # set up once: unchanged
+        assert {v for a, v in now.items() if a not in first} == {str(thread_share(3))}
         assert max(client.run(_page_faults_of_1mib_arrays).values()) < 200 * 256 * 0.1
 
 

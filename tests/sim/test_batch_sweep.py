@@ -71,6 +71,21 @@ duration = 4.0
     assert len({x.seed for x in plan.runs}) == len(plan.runs)
 
 
+def test_runs_handed_out_longest_first(tmp_path):
+    from sim.batch.execution import longest_first
+
+    plan = expand(_sweep(tmp_path, """
+replicates = 2
+[grid]
+duration = [2.0, 5.0, 3.0]
+"""))
+    order = longest_first(list(plan.runs))
+    assert [r.scenario.duration for r in order] == [5.0, 5.0, 3.0, 3.0, 2.0, 2.0]
+    assert [r.replicate for r in order] == [0, 1, 0, 1, 0, 1]  # ties: sweep order
+    same = [r for r in plan.runs if r.scenario.duration == 2.0]
+    assert longest_first(same) == same
+
+
 def test_seeds_depend_on_values_not_order(tmp_path):
     a = expand(_sweep(tmp_path, 'seed = 9\n[grid]\n"fusion.rc" = [0.05, 0.1]\n', "a"))
     b = expand(_sweep(tmp_path, 'seed = 9\n[grid]\n"fusion.rc" = [0.1, 0.07, 0.05]\n', "b"))
