@@ -14,6 +14,7 @@ from typing import Any
 from distributed import WorkerPlugin
 from distributed.comm import get_address_host
 
+from sim.batch.errors import BatchError
 from sim.batch.runone import configure_worker, thread_share
 
 #: Name of the plugin on the cluster (registering again replaces it).
@@ -48,5 +49,15 @@ class WorkerSetup(WorkerPlugin):
 
 
 def setup_workers(client: Any, threads: int | None = None) -> None:
-    """Register :class:`WorkerSetup` on the cluster (it runs on every worker, now and later)."""
-    client.register_plugin(WorkerSetup(threads), name=PLUGIN_NAME)
+    """Register :class:`WorkerSetup` on the cluster (it runs on every worker, now and later).
+
+    Raises
+    ------
+    BatchError
+        A worker could not be set up (typically: angprof is not installed there).
+    """
+    try:
+        client.register_plugin(WorkerSetup(threads), name=PLUGIN_NAME)
+    except Exception as exc:  # raised from a worker: its own error, whatever it is
+        raise BatchError(f"--scheduler: a Dask worker could not be set up for runs (is angprof "
+                         f"installed on every worker?): {type(exc).__name__}: {exc}") from None

@@ -243,6 +243,19 @@ def test_progress_bar_shows_done_failed_running_and_eta():
     assert quiet.getvalue() == ""
 
 
+def test_dask_worker_set_up_failure_is_one_clear_error():
+    pytest.importorskip("distributed")
+    from sim.batch.cluster import setup_workers
+    from sim.batch.errors import BatchError
+
+    class Client:  # a cluster whose worker lacks the package
+        def register_plugin(self, plugin, name):
+            raise ModuleNotFoundError("No module named 'sim'")
+
+    with pytest.raises(BatchError, match=r"installed on every worker.*ModuleNotFoundError"):
+        setup_workers(Client())
+
+
 def _outcome(key, status="complete", rmse=0.1):
     return RunOutcome(key=key, status=status, error=None if status == "complete" else "boom",
                       wall_s=1.5, frames=10, sim_s=2.0,
