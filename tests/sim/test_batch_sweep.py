@@ -5,7 +5,10 @@ from __future__ import annotations
 import csv
 import json
 import os
+import platform
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -66,6 +69,21 @@ duration = 4.0
     assert r.replicate == 1
     # the replicates of a combination have different seeds; all seeds differ here
     assert len({x.seed for x in plan.runs}) == len(plan.runs)
+
+
+def test_runs_handed_out_longest_first(tmp_path):
+    from sim.batch.execution import longest_first
+
+    plan = expand(_sweep(tmp_path, """
+replicates = 2
+[grid]
+duration = [2.0, 5.0, 3.0]
+"""))
+    order = longest_first(list(plan.runs))
+    assert [r.scenario.duration for r in order] == [5.0, 5.0, 3.0, 3.0, 2.0, 2.0]
+    assert [r.replicate for r in order] == [0, 1, 0, 1, 0, 1]  # ties: sweep order
+    same = [r for r in plan.runs if r.scenario.duration == 2.0]
+    assert longest_first(same) == same
 
 
 def test_seeds_depend_on_values_not_order(tmp_path):
@@ -171,6 +189,71 @@ def test_thread_budget_is_applied():
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+_ALLOC = """
+import resource, sys
+import numpy as np
+if sys.argv[1] == "1":
+    from sim.batch.runone import configure_allocator
+    assert configure_allocator()
+a = np.ones(1)
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(200):
+    a = np.ones(2**17)  # 1 MiB, written: 256 pages
+    del a
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)
+"""
+
+
+@pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="glibc's mallopt")
+def test_allocator_reuses_blocks_under_dask_environment():
+    """With Dask's worker environment (MALLOC_TRIM_THRESHOLD_=65536) every 1 MiB array is
+    page-faulted in anew; configure_allocator makes freed blocks reused again."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "MALLOC_TRIM_THRESHOLD_": "65536"}
+
+    def faults(fix: str) -> int:
+        done = subprocess.run([sys.executable, "-c", _ALLOC, fix], env=env, capture_output=True,
+                              text=True, check=True)
+        return int(done.stdout.split()[-1])
+
+    assert faults("0") > 200 * 256 * 0.8  # the environment's cost: each array mapped anew
+    assert faults("1") < 200 * 256 * 0.1  # reused: a few pages only
+
+
+def test_progress_bar_shows_done_failed_running_and_eta():
+    import io
+
+    from sim.batch.execution import Progress
+
+    buf = io.StringIO()
+    bar = Progress(total=4, initial=1, enabled=True, file=buf)  # one skipped (already done)
+    bar.bar.mininterval = 0.0
+    bar.running = 2
+    bar.update(0)
+    bar.running, bar.failed = 1, 1
+    bar.update(1)  # one more done (it failed)
+    bar.close()
+    last = buf.getvalue().replace("\r", "\n").strip().splitlines()[-1]
+    assert "2/4" in last  # done: complete + failed, of all runs
+    assert "failed=1" in last and "running=1" in last
+    assert "<" in last  # the ETA (elapsed<remaining)
+    quiet = io.StringIO()
+    Progress(total=4, initial=0, enabled=False, file=quiet).close()
+    assert quiet.getvalue() == ""
+
+
+def test_dask_worker_set_up_failure_is_one_clear_error():
+    pytest.importorskip("distributed")
+    from sim.batch.cluster import setup_workers
+    from sim.batch.errors import BatchError
+
+    class Client:  # a cluster whose worker lacks the package
+        def register_plugin(self, plugin, name):
+            raise ModuleNotFoundError("No module named 'sim'")
+
+    with pytest.raises(BatchError, match=r"installed on every worker.*ModuleNotFoundError"):
+        setup_workers(Client())
 
 
 def _outcome(key, status="complete", rmse=0.1):
