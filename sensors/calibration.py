@@ -39,7 +39,7 @@ from sensors.isp import demosaic, expose, motion_blur
 from sensors.observe import KnownObject, associate
 from sensors.obsmodel import AreaInputs, AreaModel, KindParams, relative_exposure
 from sensors.render import Lighting, RenderItem, Scene
-from sensors.segment import Segmenter
+from sensors.segment import Segmenter, rules_for_exposure
 
 __all__ = [
     "CalibrationSet",
@@ -241,7 +241,6 @@ def render_views(
         raise SensorValueError(f"n_views={n_views!r}, expected >= 0")
     crops = crop_cameras(camera)
     sizes = sorted({k[0] for k in crops})
-    segs = {k: Segmenter(c) for k, c in crops.items()}
     model = AreaModel.identity(camera, (target.kind,))
     ko = target.known
     centre = np.asarray(ko.centre_enu)
@@ -282,7 +281,8 @@ def render_views(
                 ang = rng.uniform(0, 2 * math.pi)
                 radiance = motion_blur(radiance, (blur * math.cos(ang), blur * math.sin(ang)))
             rgb = demosaic(expose(radiance, settings, rng))
-            fo = associate(segs[key].segment(rgb), [ko], pose, cam, t_trigger=0.0,
+            seg = Segmenter(cam, rules_for_exposure(relative_exposure(settings)))
+            fo = associate(seg.segment(rgb), [ko], pose, cam, t_trigger=0.0,
                            area_model=model, blur_px=blur, exposure=relative_exposure(settings))
             for ob in fo.observations:
                 if not ob.fusable or ob.inputs is None:

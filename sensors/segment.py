@@ -22,6 +22,9 @@ pixel's contribution is weighted by the distortion's pixel-area map
 The default rules (:func:`default_rules`) match the field's materials at the default exposure
 (``CameraSettings()``: a sunlit white square at ~186 DN); for other exposures pass
 ``white_level_dn`` (e.g. from :func:`sensors.isp.expected_dn`) and the value thresholds scale.
+:func:`rules_for_exposure` gives the rules of a relative exposure (shutter x linear gain / 1 ms,
+:func:`sensors.obsmodel.relative_exposure`): the DN of every surface, hence every value
+threshold, is proportional to it (the camera chain and the calibration segment with these).
 """
 
 from __future__ import annotations
@@ -33,7 +36,11 @@ import numpy as np
 from sensors.camera import CameraModel
 from sensors.errors import SensorValueError
 
-__all__ = ["Blob", "KindRule", "Segmenter", "default_rules"]
+__all__ = ["WHITE_LEVEL_DN", "Blob", "KindRule", "Segmenter", "default_rules",
+           "rules_for_exposure"]
+
+#: DN of a sunlit white square at relative exposure 1 (1 ms at 0 dB, ``CameraSettings()``).
+WHITE_LEVEL_DN = 186.0
 
 
 @dataclass(frozen=True)
@@ -110,7 +117,7 @@ class KindRule:
             )
 
 
-def default_rules(white_level_dn: float = 186.0) -> tuple[KindRule, ...]:
+def default_rules(white_level_dn: float = WHITE_LEVEL_DN) -> tuple[KindRule, ...]:
     """Rules for the field's white squares, patterned cylinders and red utility vehicle.
 
     Parameters
@@ -118,7 +125,7 @@ def default_rules(white_level_dn: float = 186.0) -> tuple[KindRule, ...]:
     white_level_dn : float
         Expected DN of a sunlit white square (value thresholds scale with it).
     """
-    k = float(white_level_dn) / 186.0
+    k = float(white_level_dn) / WHITE_LEVEL_DN
     if not k > 0:
         raise SensorValueError(f"white_level_dn={white_level_dn!r}, expected > 0")
 
@@ -139,6 +146,20 @@ def default_rules(white_level_dn: float = 186.0) -> tuple[KindRule, ...]:
                  dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15),
     )
 
+
+
+def rules_for_exposure(exposure: float) -> tuple[KindRule, ...]:
+    """:func:`default_rules` at relative exposure ``exposure`` (> 0; 1 = 1 ms at 0 dB).
+
+    The value thresholds follow the exposure (``white_level_dn = WHITE_LEVEL_DN * exposure``),
+    so that a 0.5 ms shutter still detects a white square at ~93 DN and the vehicle's dark parts
+    are told from shaded grass at half the DN.
+    """
+    e = float(exposure)
+    if not (np.isfinite(e) and e > 0):
+        raise SensorValueError(f"rules_for_exposure: exposure={exposure!r}, expected a finite "
+                               "relative exposure > 0")
+    return default_rules(white_level_dn=WHITE_LEVEL_DN * e)
 
 @dataclass(frozen=True, eq=False)
 class Blob:

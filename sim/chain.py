@@ -41,7 +41,7 @@ from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import FrameObservations, KnownObject, associate
 from sensors.obsmodel import AreaModel, relative_exposure
 from sensors.render import Scene
-from sensors.segment import Segmenter
+from sensors.segment import Segmenter, rules_for_exposure
 from sensors.trigger import HardwareTrigger, TriggerEvent
 from sensors.windows import object_windows
 from sim.calibrate import area_model_for
@@ -204,7 +204,9 @@ class CameraChain:
         self.scene = scene
         self.known = list(known)
         self.rng = rng
-        self.segmenter = Segmenter(camera)
+        # value thresholds follow the frames' exposure (shutter or pulse width, and gain)
+        self.segmenter = Segmenter(
+            camera, rules_for_exposure(relative_exposure(settings, trigger.exposure_s)))
         self.area_model = area_model if area_model is not None else area_model_for(camera)
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self.frames = 0
