@@ -37,7 +37,13 @@ from sensors.camera import CameraModel, CameraSettings, look_at
 from sensors.errors import SensorValueError
 from sensors.isp import demosaic, expose, motion_blur
 from sensors.observe import KnownObject, associate
-from sensors.obsmodel import AreaInputs, AreaModel, KindParams, relative_exposure
+from sensors.obsmodel import (
+    AreaInputs,
+    AreaModel,
+    KindParams,
+    predict_arrays,
+    relative_exposure,
+)
 from sensors.render import Lighting, RenderItem, Scene
 from sensors.segment import Segmenter, rules_for_exposure
 
@@ -51,7 +57,7 @@ __all__ = [
 ]
 
 COLUMNS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
-           "near_m", "true_area_m2", "elevation_rad", "seed")
+           "near_m", "top_sin", "true_area_m2", "elevation_rad", "seed")
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,10 @@ class ViewSampling:
         Blur length of those, uniform, in a uniform random direction.
     sun_elevation_deg : (lo, hi)
     ambient : (lo, hi)
+    camera_height_m : (lo, hi) or None
+        If given, the camera's height above the ground is drawn uniform in it and the elevation
+        follows from it and the range (a ground vehicle's mast); ``elevation_deg`` is then not
+        used.
     """
 
     elevation_deg: tuple[float, float] = (0.0, 75.0)
@@ -111,10 +121,13 @@ class ViewSampling:
     blur_px: tuple[float, float] = (0.5, 4.0)
     sun_elevation_deg: tuple[float, float] = (30.0, 70.0)
     ambient: tuple[float, float] = (0.2, 0.4)
+    camera_height_m: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for key in ("elevation_deg", "size_px", "range_m", "shutter_s", "blur_px",
-                    "sun_elevation_deg", "ambient"):
+                    "sun_elevation_deg", "ambient", "camera_height_m"):
+            if getattr(self, key) is None:
+                continue
             lo, hi = getattr(self, key)
             if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
                 raise SensorValueError(f"ViewSampling.{key}=({lo!r}, {hi!r}), expected lo <= hi")
@@ -140,7 +153,7 @@ class CalibrationSet:
     def inputs(self, i: int) -> AreaInputs:
         """The model inputs of row ``i``."""
         c = self.columns
-        return AreaInputs(*(float(c[k][i]) for k in COLUMNS[:7]))
+        return AreaInputs(*(float(c[k][i]) for k in COLUMNS[:8]))
 
     def subset(self, sel: np.ndarray) -> CalibrationSet:
         """Rows where ``sel`` (bool or index array)."""
@@ -253,6 +266,9 @@ def render_views(
             az = rng.uniform(0, 2 * math.pi)
             size = _uniform(rng, sp.size_px, log=True)
             rng_m = min(max(camera.f_px * ko.radius_m / size, sp.range_m[0]), sp.range_m[1])
+            if sp.camera_height_m is not None:
+                dz = _uniform(rng, sp.camera_height_m) - float(centre[2])
+                el = math.asin(min(max(dz / rng_m, -0.95), 0.95))
             size = camera.f_px * ko.radius_m / rng_m
             fit = [s for s in sizes if s >= 2.5 * size + 24] or sizes[-1:]
             key = (fit[0], int(rng.integers(CROP_GRID)), int(rng.integers(CROP_GRID)))
@@ -288,7 +304,7 @@ def render_views(
                 if not ob.fusable or ob.inputs is None:
                     continue
                 x = ob.inputs
-                for k in COLUMNS[:7]:
+                for k in COLUMNS[:8]:
                     rows[k].append(getattr(x, k))
                 rows["true_area_m2"].append(float(target.true_area(ob.direction[None])[0]))
                 rows["elevation_rad"].append(ob.azimuth_elevation[1])
@@ -300,47 +316,47 @@ def render_views(
 
 
 # ---------------------------------------------------------------------------- fit
-_VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_blur_px2", "shift_px", "rel")
+_VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_blur_px2", "var_area_px2", "shift_px",
+              "rel")
+#: Quantiles of the fit set's log pixel area where the area and variance corrections have knots.
+KNOT_QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98)
+#: Ridge (prior standard deviations) on the knot corrections: relative area, log variance.
+KNOT_PRIOR_SD = (0.03, 0.7)
 
 
-def _arrays(model: AreaModel, cs: CalibrationSet) -> dict[str, np.ndarray]:
-    c = cs.columns
-    base = np.array([model.scale(cs.inputs(i).replace(near_m=0.0))[0] for i in range(len(cs))])
-    return {"A": c["pixel_area"], "P": c["perimeter_px"], "b": c["blur_px"],
-            "e": c["exposure"], "base": base, "truth": c["true_area_m2"],
-            "nr": c["near_m"] / c["range_m"], "ir2": 1.0 / c["range_m"] ** 2}
-
-
-def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict) -> KindParams:
+def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
+               knots: tuple[float, ...], validate: bool = True) -> KindParams:
     vals = dict(zip(free, theta, strict=True))
     out = {k: float(vals.get(k, 0.0))
-           for k in ("edge_loss_px", "edge_loss_per_blur_px", "perspective_m2")}
+           for k in ("edge_loss_px", "edge_loss_per_blur_px", "perspective_m2",
+                     "hidden_top_m2")}
     out["near_fraction"] = float(vals.get("near_fraction", 1.0))
     for k in _VAR_TERMS:
         out[k] = float(math.exp(vals[k])) if k in vals else 0.0
     out["rel"] = min(out["rel"], 1.0)
+    if knots:
+        out["knots_log_px"] = knots
+        out["area_corr"] = tuple(float(vals[f"area_corr_{i}"]) for i in range(len(knots)))
+        out["log_var_corr"] = tuple(float(vals[f"log_var_corr_{i}"]) for i in range(len(knots)))
+    if not validate:  # inside the optimiser: the bounds keep every value valid
+        return KindParams.model_construct(**out, **domain)
     return KindParams(**out, **domain)
 
 
-def _res_var(p: KindParams, a: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Residuals and variances in true pixels (``truth / s``)."""
-    t = a["truth"] / (a["base"] * np.maximum(1.0 - p.near_fraction * a["nr"], 0.5))
-    beta = p.edge_loss_px + p.edge_loss_per_blur_px * a["b"]
-    corr = np.maximum(a["A"] + beta * a["P"], 0.0)
-    var = (a["P"] * (p.var_edge_px2 + p.var_noise_px2 / a["e"] + p.var_blur_px2 * a["b"])
-           + (p.shift_px * a["P"]) ** 2 + (p.rel * corr) ** 2)
-    g = 1.0 + p.perspective_m2 * a["ir2"]
-    return t - g * corr, np.maximum(g * g * var, 1e-12)
+def _columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
+    return {k: cs.columns[k] for k in COLUMNS[:8]}
 
 
 def in_domain(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
     """(n,) bool: the rows inside the model's domain for the set's kind."""
-    return np.array([model.in_domain(cs.kind, cs.inputs(i)) for i in range(len(cs))], bool)
+    p = model.params(cs.kind)
+    A, P = cs.columns["pixel_area"], cs.columns["perimeter_px"]
+    return (A >= p.min_pixel_area) & (2.0 * A >= p.min_width_px * P)
 
 
 def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
-             min_pixel_area: float = 0.0, min_width_px: float = 0.0
-             ) -> tuple[KindParams, dict]:
+             min_pixel_area: float = 0.0, min_width_px: float = 0.0,
+             knots: bool = True) -> tuple[KindParams, dict]:
     """Maximum-likelihood parameters of one kind (module notes).
 
     Parameters
@@ -353,6 +369,10 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         Rows beyond this many sigma after the first fit are left out of the second.
     min_pixel_area, min_width_px : float
         The model's domain (rows outside it are not fitted; stored in the parameters).
+    knots : bool
+        Fit the piecewise-linear area and log-variance corrections in log pixel area (knots at
+        :data:`KNOT_QUANTILES` of the fit set, with the ridge :data:`KNOT_PRIOR_SD`); False:
+        the physical terms only.
 
     Returns
     -------
@@ -371,53 +391,85 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         raise SensorValueError(
             f"calibration of {cs.kind!r}: {len(cs)} usable observations in the domain, need >= 20"
         )
-    a = _arrays(model, cs)
-    free = ["edge_loss_px", "perspective_m2", "var_edge_px2", "shift_px", "rel"]
-    if np.count_nonzero(a["b"] > 0) >= 10:
+    cols = _columns(cs)
+    truth = cs.columns["true_area_m2"]
+    f_px = model.camera.focal_length_px
+    A, P, b, e = cols["pixel_area"], cols["perimeter_px"], cols["blur_px"], cols["exposure"]
+    free = ["edge_loss_px", "perspective_m2", "var_edge_px2", "var_area_px2", "shift_px", "rel"]
+    if np.count_nonzero(b > 0) >= 10:
         free[1:1] = ["edge_loss_per_blur_px"]
         free.append("var_blur_px2")
-    if np.ptp(np.log(a["e"])) > 0.2:
+    if np.ptp(np.log(e)) > 0.2:
         free.append("var_noise_px2")
-    t0 = a["truth"] / (a["base"] * np.maximum(1.0 - a["nr"], 0.5))
-    edge = (t0 - a["A"]) / np.maximum(a["P"], 1.0)
+    if np.count_nonzero(cols["top_sin"] > 0.005) >= 10:
+        free.append("hidden_top_m2")
+    knot_x: tuple[float, ...] = ()
+    if knots:
+        q = np.quantile(np.log(A), KNOT_QUANTILES)
+        if np.all(np.diff(q) > 1e-3):
+            knot_x = tuple(float(v) for v in q)
+            free += [f"area_corr_{i}" for i in range(len(knot_x))]
+            free += [f"log_var_corr_{i}" for i in range(len(knot_x))]
+    # start: the band width from the median residual, the variance from its spread
+    p0 = KindParams(edge_loss_px=0.0, var_edge_px2=1.0)
+    pred0, _ = predict_arrays(p0, f_px, cols)
+    s_px = pred0 / np.maximum(A, 1e-9)
+    t0 = (truth - 0.0) / s_px
+    edge = (t0 - A) / np.maximum(P, 1.0)
     beta0 = float(np.median(edge))
-    res0 = t0 - a["A"] - beta0 * a["P"]
-    mad2 = float(np.median(res0**2 / np.maximum(a["P"], 1.0)))
+    res0 = t0 - A - beta0 * P
+    mad2 = float(np.median(res0**2 / np.maximum(P, 1.0)))
     start = {"edge_loss_px": beta0, "edge_loss_per_blur_px": 0.0, "perspective_m2": 0.0,
-             "near_fraction": 1.0,
+             "hidden_top_m2": 1.0, "near_fraction": 1.0,
              "var_edge_px2": math.log(max(0.5 * mad2, 1e-4)),
              "var_noise_px2": math.log(max(0.2 * mad2, 1e-4)),
-             "var_blur_px2": math.log(max(0.1 * mad2, 1e-4)), "shift_px": math.log(0.01),
+             "var_blur_px2": math.log(max(0.1 * mad2, 1e-4)),
+             "var_area_px2": math.log(1e-4), "shift_px": math.log(0.01),
              "rel": math.log(0.005)}
-    theta0 = np.array([start[k] for k in free])
+    theta0 = np.array([start.get(k, 0.0) for k in free])
     special = {"perspective_m2": (-100.0, 100.0), "near_fraction": (0.0, 2.0),
-               "rel": (-30.0, 0.0)}
-    bounds = [(-5.0, 5.0) if k.startswith("edge") else special.get(k, (-30.0, 3.0))
-              for k in free]
+               "rel": (-30.0, 0.0), "hidden_top_m2": (0.0, 100.0)}
+
+    def bound(k: str) -> tuple[float, float]:
+        if k.startswith("edge"):
+            return (-5.0, 5.0)
+        if k.startswith("area_corr"):
+            return (-0.5, 0.5)
+        if k.startswith("log_var_corr"):
+            return (-5.0, 5.0)
+        return special.get(k, (-30.0, 3.0))
+
+    bounds = [bound(k) for k in free]
+    ridge = np.array([1.0 / KNOT_PRIOR_SD[0] ** 2 if k.startswith("area_corr") else
+                      1.0 / KNOT_PRIOR_SD[1] ** 2 if k.startswith("log_var_corr") else 0.0
+                      for k in free])
 
     def nll(theta: np.ndarray, sel: np.ndarray) -> float:
-        p = _params_of(theta, free, domain)
-        res, var = _res_var(p, {k: v[sel] for k, v in a.items()})
-        return 0.5 * float(np.sum(res * res / var + np.log(var)))
+        p = _params_of(theta, free, domain, knot_x, validate=False)
+        pred, var = predict_arrays(p, f_px, {k: v[sel] for k, v in cols.items()})
+        var = np.maximum(var, 1e-300)
+        res = pred - truth[sel]
+        return 0.5 * float(np.sum(res * res / var + np.log(var))) \
+            + 0.5 * float(np.sum(ridge * theta * theta))
 
     keep = np.ones(len(cs), bool)
     theta = theta0
     n_clip = 0
     for _ in range(3):
         best = None
-        for method in ("L-BFGS-B", "Powell"):
+        for method in ("L-BFGS-B", "Powell") if len(free) <= 12 else ("L-BFGS-B",):
             r = minimize(nll, theta, args=(keep,), method=method, bounds=bounds)
             if best is None or r.fun < best.fun:
                 best = r
         theta = best.x
-        res, var = _res_var(_params_of(theta, free, domain), a)
-        z = res / np.sqrt(var)
+        pred, var = predict_arrays(_params_of(theta, free, domain, knot_x), f_px, cols)
+        z = (pred - truth) / np.sqrt(var)
         new_keep = np.abs(z) <= clip_sigma
         n_clip = int(np.count_nonzero(~new_keep))
         if np.array_equal(new_keep, keep):
             break
         keep = new_keep
-    p = _params_of(theta, free, domain)
+    p = _params_of(theta, free, domain, knot_x)
     return p, {"n": len(cs), "n_outside_domain": n_all - len(cs), "n_clipped": n_clip,
                "free": free,
                "neg_log_likelihood": float(nll(theta, keep))}
@@ -425,12 +477,8 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
 
 def zscores(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
     """(n,) ``(predicted area - truth) / sigma`` of every row under ``model``."""
-    z = np.empty(len(cs))
-    for i in range(len(cs)):
-        x = cs.inputs(i)
-        a, _ = model.evaluate(cs.kind, x)
-        z[i] = (a - cs.columns["true_area_m2"][i]) / math.sqrt(model.covariance(cs.kind, x))
-    return z
+    pred, var = model.predict(cs.kind, _columns(cs))
+    return (pred - cs.columns["true_area_m2"]) / np.sqrt(var)
 
 
 def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
@@ -457,7 +505,7 @@ def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
         rows.append({"pixel_area": [float(edges[k]), float(edges[k + 1])], "n": int(zk.size),
                      "mean": m, "sd": s,
                      "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol)})
-    pred = np.array([model.evaluate(cs.kind, cs.inputs(i))[0] for i in range(len(cs))])
+    pred, _ = model.predict(cs.kind, _columns(cs))
     t = cs.columns["true_area_m2"]
     return {"n": len(cs), "n_outside_domain": n_all - len(cs),
             "sd": float(np.std(z, ddof=1)), "mean": float(np.mean(z)),

@@ -24,7 +24,9 @@ Observations (:class:`AreaObservation`)
   20 m and +1.2 % at 30 m; ``near_side_m = 0`` for flat objects). Seen from above its top
   (``KnownObject.top_m``) the top edge is the far rim, whose reduction cancels the near bottom
   rim's magnification to first order, and ``near = 0`` (the calibration measured a bias of
-  ``-near / range`` at 40 deg elevation with the side-on correction applied there).
+  ``-near / range`` at 40 deg elevation with the side-on correction applied there). Seen from
+  below its top at elevation ``e > 0`` a standing object's top face is hidden while the
+  orthographic truth counts it: ``top_sin = sin(e)`` tells the model (its ``hidden_top_m2``).
 * ``direction``: unit vector from the object's centre to the camera in the object's frame.
 * flags: ``cut_by_border`` (blob touches the image edge), ``occluded`` (blob adjacent to another
   kind's blob, solidity below the kind's convex limit, or fragmented into several blobs),
@@ -298,16 +300,18 @@ def associate(
         # near-field: seen from below its top, the silhouette's horizontal edges lie
         # near_side * cos(e) nearer than the centre, so one image dimension is magnified by
         # range / (range - that); from above its top, the top edge is the far rim (cancels)
-        near = 0.0
+        near = top_sin = 0.0
         if float(d_obj[2]) * rng_m <= o.top_m:
             near = min(o.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1])),
                        0.99 * rng_m)
+            if o.near_side_m > 0:  # a standing object's top face, hidden from below its top
+                top_sin = min(max(float(d_obj[2]), 0.0), 1.0)
         d_obj.setflags(write=False)
         occluded = (b.touches_other or len(hits) > 1
                     or (b.solidity < sol.get(b.kind, 0.0)))
         x = AreaInputs(pixel_area=max(b.soft_area_px, 0.0), perimeter_px=max(b.perimeter_px, 0.0),
                        range_m=rng_m, incidence_rad=math.acos(cos_off), blur_px=float(blur_px),
-                       exposure=float(exposure), near_m=near)
+                       exposure=float(exposure), near_m=near, top_sin=top_sin)
         area, _ = area_model.evaluate(b.kind, x)
         obs.append(AreaObservation(
             object_id=o.object_id, t_trigger=float(t_trigger), direction=d_obj,

@@ -16,11 +16,20 @@ the object's centre, the incidence ``theta`` of the ray off the optical axis, th
   finite size (``perspective_m2 / r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``:
   the band is a fixed width in *pixels*, hence a larger fraction of the area the fewer pixels the
   object covers;
-* variance: ``var = s^2 [P (var_edge + var_noise / e + var_blur b) + (shift P)^2 + (rel (A +
-  beta P))^2]``: independent coverage errors along the boundary (quantisation, demosaic; image
-  noise, which falls as ``1 / e``; blur), a common shift of the whole outline, and a relative
+* variance: ``var = s^2 [P (var_edge + var_noise / e + var_blur b) + var_area a + (shift P)^2 +
+  (rel a)^2] exp(v(ln A))`` with ``a = (A + beta P) (1 + c(ln A))``: independent coverage
+  errors along the boundary (quantisation, demosaic; image noise, which falls as ``1 / e``;
+  blur), coverage errors inside it, a common shift of the whole outline, and a relative
   model error (3-D perspective, self-shadowing, parts missed by the colour rules), with the
   bracket times ``(1 + perspective_m2 / r^2)^2``;
+* hidden top: seen from below its top (``near_m > 0``) at elevation ``e > 0`` a standing object
+  hides its top face, which the orthographic truth counts as ``top_area sin(e)``; the model adds
+  ``hidden_top_m2 * top_sin`` (``top_sin = sin(e)`` for such views, else 0), a calibrated area
+  (about ``pi r^2`` for the cylinder's lid);
+* flexible shape in pixel area: the corrected pixel area is multiplied by ``1 + c(ln A)`` and the
+  variance by ``exp(v(ln A))``, ``c`` and ``v`` piecewise linear between ``knots_log_px`` (flat
+  outside; empty: no correction), and the variance has an area term ``var_area_px2 A`` (coverage
+  errors inside the blob: holes, parts of the vehicle);
 * domain: the calibration holds for blobs of at least ``min_pixel_area`` pixels and a mean width
   ``2 A / P`` of at least ``min_width_px`` (:meth:`AreaModel.in_domain`); smaller or thinner blobs
   (an object a few pixels across, a flat square seen edge-on) lose parts to the morphological
@@ -33,13 +42,21 @@ README and validated on load (:meth:`AreaModel.load`).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from sensors.camera import CameraModel, CameraSettings
 from sensors.errors import SensorValueError
@@ -51,6 +68,7 @@ __all__ = [
     "AreaInputs",
     "AreaModel",
     "KindParams",
+    "predict_arrays",
     "relative_exposure",
 ]
 
@@ -89,6 +107,9 @@ class AreaInputs:
     near_m : float
         Near-side distance of the silhouette's edges along the view (geometry, not
         differentiated), m, in [0, range_m).
+    top_sin : float
+        ``sin(elevation)`` of a view from below the object's top at elevation above 0 (its top
+        face hidden), else 0 (geometry, not differentiated), in [0, 1].
     """
 
     pixel_area: float
@@ -98,6 +119,7 @@ class AreaInputs:
     blur_px: float = 0.0
     exposure: float = 1.0
     near_m: float = 0.0
+    top_sin: float = 0.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -106,6 +128,7 @@ class AreaInputs:
             ("incidence_rad", 0 <= self.incidence_rad < math.pi / 2),
             ("blur_px", self.blur_px >= 0), ("exposure", self.exposure > 0),
             ("near_m", 0 <= self.near_m < self.range_m),
+            ("top_sin", 0 <= self.top_sin <= 1),
         )
         for key, ok in checks:
             v = getattr(self, key)
@@ -118,7 +141,7 @@ class AreaInputs:
 
     def replace(self, **values: float) -> AreaInputs:
         """A copy with some inputs changed."""
-        d = {k: getattr(self, k) for k in (*INPUTS, "near_m")}
+        d = {k: getattr(self, k) for k in (*INPUTS, "near_m", "top_sin")}
         d.update(values)
         return AreaInputs(**d)
 
@@ -146,6 +169,16 @@ class KindParams(BaseModel):
     """Share of the first-order near-field correction ``1 - near / range`` applied."""
     perspective_m2: float = Field(default=0.0, ge=-100.0, le=100.0)
     """Second-order perspective: the area is multiplied by ``1 + perspective_m2 / range^2``."""
+    hidden_top_m2: float = Field(default=0.0, ge=0.0, le=100.0)
+    """Top-face area hidden from a camera below the object's top (added as ``* top_sin``)."""
+    var_area_px2: float = Field(default=0.0, ge=0.0)
+    """Variance per pixel of (corrected) area, px^2 per px^2."""
+    knots_log_px: tuple[float, ...] = ()
+    """Knots of the pixel-area corrections, ``ln`` of the pixel area, strictly ascending."""
+    area_corr: tuple[float, ...] = ()
+    """Relative area correction ``c`` at the knots (each in -0.5 .. 0.5)."""
+    log_var_corr: tuple[float, ...] = ()
+    """Log-variance correction ``v`` at the knots (each in -5 .. 5)."""
     min_pixel_area: float = Field(default=0.0, ge=0.0)
     """Smallest blob (pixels) the calibration holds for."""
     min_width_px: float = Field(default=0.0, ge=0.0)
@@ -153,10 +186,43 @@ class KindParams(BaseModel):
 
     @field_validator("*")
     @classmethod
-    def _finite(cls, v: float) -> float:
-        if not math.isfinite(v):
-            raise ValueError(f"value {v!r} is not finite")
+    def _finite(cls, v):
+        vals = v if isinstance(v, tuple) else (v,)
+        for x in vals:
+            if not math.isfinite(x):
+                raise ValueError(f"value {x!r} is not finite")
         return v
+
+    @model_validator(mode="after")
+    def _knots(self) -> KindParams:
+        k = self.knots_log_px
+        if any(b <= a for a, b in itertools.pairwise(k)):
+            raise ValueError(f"knots_log_px {list(k)} are not strictly ascending")
+        for name, lim in (("area_corr", 0.5), ("log_var_corr", 5.0)):
+            v = getattr(self, name)
+            if v and len(v) != len(k):
+                raise ValueError(f"{name} has {len(v)} values for {len(k)} knots_log_px")
+            if any(abs(x) > lim for x in v):
+                raise ValueError(f"{name} {list(v)}: each value expected within +-{lim}")
+        return self
+
+    def corrections(self, log_a: np.ndarray, derivative: bool = True
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``c(ln A)``, ``dc / d ln A`` (zeros unless ``derivative``) and ``v(ln A)``
+        (piecewise linear, flat outside)."""
+        x = np.asarray(log_a, dtype=np.float64)
+        k = np.asarray(self.knots_log_px, dtype=np.float64)
+        zero = np.zeros_like(x)
+        if k.size == 0:
+            return zero, zero, zero
+        c = np.interp(x, k, self.area_corr) if self.area_corr else zero
+        v = np.interp(x, k, self.log_var_corr) if self.log_var_corr else zero
+        dc = zero
+        if derivative and self.area_corr and k.size > 1:
+            slopes = np.diff(self.area_corr) / np.diff(k)
+            i = np.clip(np.searchsorted(k, x, side="right") - 1, 0, k.size - 2)
+            dc = np.where((x > k[0]) & (x < k[-1]), slopes[i], 0.0)
+        return c, dc, v
 
 
 class CameraRecord(BaseModel):
@@ -326,14 +392,20 @@ class AreaModel:
         dg_dr = -2.0 * p.perspective_m2 / r**3
         beta = p.edge_loss_px + p.edge_loss_per_blur_px * x.blur_px
         raw = x.pixel_area + beta * x.perimeter_px
-        a_px = max(raw, 0.0)
+        la = math.log(max(x.pixel_area, 1e-9))
+        c, dc, _ = (float(v[0]) for v in p.corrections(np.array([la])))
+        hidden = p.hidden_top_m2 * x.top_sin
         if raw > 0:
-            jac = np.array([s * g, s * g * beta, (ds_dr * g + s * dg_dr) * a_px,
-                            ds_dth * g * a_px, s * g * p.edge_loss_per_blur_px * x.perimeter_px,
+            a_px = raw * (1.0 + c)
+            da_dA = (1.0 + c) + raw * dc / max(x.pixel_area, 1e-9)
+            sg = s * g * (1.0 + c)
+            jac = np.array([s * g * da_dA, sg * beta, (ds_dr * g + s * dg_dr) * a_px,
+                            ds_dth * g * a_px, sg * p.edge_loss_per_blur_px * x.perimeter_px,
                             0.0])
         else:
+            a_px = 0.0
             jac = np.zeros(6)
-        return s * g * a_px, jac
+        return s * g * a_px + hidden, jac
 
     def covariance(self, kind: str, x: AreaInputs) -> float:
         """Variance of one observation's metric area, m^4."""
@@ -341,6 +413,22 @@ class AreaModel:
         s, _, _ = self.scale(x, p.near_fraction)
         g = 1.0 + p.perspective_m2 / x.range_m**2
         return (s * g) ** 2 * self.variance_px(p, x)
+
+    def predict(self, kind: str, columns: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Areas and variances of many observations at once (no derivatives).
+
+        Parameters
+        ----------
+        kind : str
+        columns : dict of str -> (m,) float
+            The :class:`AreaInputs` fields by name (``top_sin`` may be missing: 0).
+
+        Returns
+        -------
+        area_m2, variance_m4 : (m,) float
+            As :meth:`evaluate` and :meth:`covariance` give them one by one.
+        """
+        return predict_arrays(self.params(kind), self.camera.focal_length_px, columns)
 
     def predicted_variance(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
                            perimeter_shape: float = 4.0, exposure: float = 1.0) -> np.ndarray:
@@ -368,18 +456,61 @@ class AreaModel:
         s = (r / self.camera.focal_length_px) ** 2 * (1.0 + p.perspective_m2 / r**2)
         a_px = np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
         P = perimeter_shape * np.sqrt(a_px)
-        per_edge = p.var_edge_px2 + p.var_noise_px2 / exposure
-        var_px = P * per_edge + (p.shift_px * P) ** 2 + (p.rel * a_px) ** 2
-        return s**2 * var_px
+        return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure))
 
     @staticmethod
     def variance_px(p: KindParams, x: AreaInputs) -> float:
         """Variance in ideal pixels squared (the bracket of the module notes)."""
-        P = x.perimeter_px
-        beta = p.edge_loss_px + p.edge_loss_per_blur_px * x.blur_px
-        a_px = max(x.pixel_area + beta * P, 0.0)
-        per_edge = p.var_edge_px2 + p.var_noise_px2 / x.exposure + p.var_blur_px2 * x.blur_px
-        return P * per_edge + (p.shift_px * P) ** 2 + (p.rel * a_px) ** 2
+        one = np.ones(1)
+        return float(_variance_px(p, x.pixel_area * one, x.perimeter_px * one,
+                                  x.blur_px * one, x.exposure * one)[0])
+
+
+def _variance_px(p: KindParams, A: np.ndarray, P: np.ndarray, b: np.ndarray,
+                 e: np.ndarray, cv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    """(m,) variance in ideal pixels squared of blobs of pixel area ``A``, perimeter ``P``
+    (``cv``: the corrections ``c, v`` at ``ln A`` if already computed)."""
+    beta = p.edge_loss_px + p.edge_loss_per_blur_px * b
+    if cv is None:
+        c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
+    else:
+        c, v = cv
+    a = np.maximum(A + beta * P, 0.0) * (1.0 + c)
+    per_edge = p.var_edge_px2 + p.var_noise_px2 / e + p.var_blur_px2 * b
+    return (P * per_edge + p.var_area_px2 * a + (p.shift_px * P) ** 2 + (p.rel * a) ** 2) \
+        * np.exp(v)
+
+
+def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.ndarray]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Vectorised :meth:`AreaModel.evaluate` (area only) and :meth:`AreaModel.covariance`.
+
+    Parameters
+    ----------
+    p : KindParams
+    focal_length_px : float
+    columns : dict of str -> (m,) float
+        ``pixel_area``, ``perimeter_px``, ``range_m``, ``incidence_rad``, ``blur_px``,
+        ``exposure``, ``near_m`` and optionally ``top_sin``.
+
+    Returns
+    -------
+    area_m2, variance_m4 : (m,) float
+    """
+    A = np.asarray(columns["pixel_area"], dtype=np.float64)
+    P = np.asarray(columns["perimeter_px"], dtype=np.float64)
+    r = np.asarray(columns["range_m"], dtype=np.float64)
+    b = np.asarray(columns["blur_px"], dtype=np.float64)
+    e = np.asarray(columns["exposure"], dtype=np.float64)
+    near = np.asarray(columns["near_m"], dtype=np.float64)
+    top = np.asarray(columns.get("top_sin", np.zeros_like(A)), dtype=np.float64)
+    base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
+    s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
+    sg = s * (1.0 + p.perspective_m2 / r**2)
+    beta = p.edge_loss_px + p.edge_loss_per_blur_px * b
+    c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
+    a_px = np.maximum(A + beta * P, 0.0) * (1.0 + c)
+    return sg * a_px + p.hidden_top_m2 * top, sg**2 * _variance_px(p, A, P, b, e, (c, v))
 
 
 def find_model(directory: str | Path, camera: CameraModel) -> AreaModel:

@@ -51,11 +51,15 @@ CALIBRATION_SITE = (731.0, -587.0)
 #: loses its tyres and pillars: up to 30 % of its area) and a flat square seen edge-on is a
 #: sliver without interior; such blobs are not fused.
 DOMAIN = {"square": (60.0, 4.0), "cylinder": (100.0, 4.0), "vehicle": (350.0, 4.0)}
-#: Views of a UAV camera: from above (10..75 deg elevation), 0.8..1.25 ms shutter.
-AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=(0.8e-3, 1.25e-3))
-#: Views of a UGV camera: near the horizontal (0..12 deg), closer, 0.8..1.25 ms shutter.
-GROUND = ViewSampling(elevation_deg=(0.0, 12.0), size_px=(10.0, 200.0), range_m=(6.0, 250.0),
-                      shutter_s=(0.8e-3, 1.25e-3))
+#: Shutter range of every camera's calibration: the shipped scenarios use 0.5 and 1 ms.
+SHUTTER_S = (0.45e-3, 1.3e-3)
+#: Views of a UAV camera: from above (10..75 deg elevation).
+AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=SHUTTER_S)
+#: Views of a UGV camera: from a mast 1.0..2.0 m above the ground (the scenarios' UGV cameras
+#: stand 1.25 and 1.5 m high), so below the cylinder's lid and mostly above the vehicle's
+#: centre, as in a run; closer.
+GROUND = ViewSampling(size_px=(10.0, 200.0), range_m=(6.0, 250.0), shutter_s=SHUTTER_S,
+                      camera_height_m=(1.0, 2.0))
 
 
 def area_model_for(camera: CameraModel, directory: Path | None = None) -> AreaModel:

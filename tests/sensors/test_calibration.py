@@ -21,7 +21,11 @@ from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams
 CAM = CameraModel.from_physical(12e-3)
 TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, var_edge_px2=0.5,
                   var_noise_px2=0.3, var_blur_px2=0.2, shift_px=0.02, rel=0.01,
-                  perspective_m2=1.5)
+                  perspective_m2=1.5, hidden_top_m2=1.7)
+#: The same with a shape in pixel area the physical terms cannot follow (knots in ln A).
+SHAPED = TRUE.model_copy(update={
+    "knots_log_px": (6.0, 7.5, 9.0, 10.3), "area_corr": (-0.04, 0.0, 0.01, 0.0),
+    "log_var_corr": (1.2, -0.6, 0.5, 0.0)})
 
 
 def _synthetic(params, n, rng):
@@ -33,11 +37,12 @@ def _synthetic(params, n, rng):
         a = float(np.exp(rng.uniform(np.log(300), np.log(3e4))))
         blur = float(rng.uniform(0, 3)) if rng.uniform() < 0.4 else 0.0
         near = float(rng.uniform(0, 0.9)) if rng.uniform() < 0.3 else 0.0
+        top = float(rng.uniform(0, 0.2)) if near > 0 else 0.0
         x = AreaInputs(a, 4.5 * math.sqrt(a), r, float(rng.uniform(0, 0.2)), blur,
-                       float(rng.uniform(0.6, 1.5)), near)
+                       float(rng.uniform(0.6, 1.5)), near, top)
         pred, _ = m.evaluate("vehicle", x)
         truth = pred - math.sqrt(m.covariance("vehicle", x)) * rng.normal()
-        for k in COLUMNS[:7]:
+        for k in COLUMNS[:8]:
             cols[k].append(getattr(x, k))
         cols["true_area_m2"].append(truth)
         cols["elevation_rad"].append(0.5)
@@ -47,15 +52,34 @@ def _synthetic(params, n, rng):
 
 def test_fit_recovers_known_parameters():
     cs, _ = _synthetic(TRUE, 3000, np.random.default_rng(11))
-    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs)
+    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, knots=False)
     assert rep["n_clipped"] <= 3
     assert p.edge_loss_px == pytest.approx(0.3, abs=0.05)
+    assert p.hidden_top_m2 == pytest.approx(1.7, rel=0.1)
     assert p.near_fraction == 1.0  # held at the first-order side-on value
     assert p.rel == pytest.approx(0.01, rel=0.2)
     assert p.perspective_m2 == pytest.approx(1.5, abs=1.5)
     # the variance terms trade off against each other; their sum at typical inputs must match
     x = AreaInputs(3000.0, 250.0, 100.0, blur_px=1.0, exposure=1.0)
     assert AreaModel.variance_px(p, x) == pytest.approx(AreaModel.variance_px(TRUE, x), rel=0.2)
+
+
+@pytest.mark.slow
+def test_knots_follow_a_shape_in_pixel_area_the_physical_terms_miss():
+    rng = np.random.default_rng(14)
+    cs, m = _synthetic(SHAPED, 1200, rng)
+    held, _ = _synthetic(SHAPED, 1500, rng)
+    ident = AreaModel.identity(CAM, ("vehicle",))
+    p, _ = fit_kind(ident, cs)
+    plain, _ = fit_kind(ident, cs, knots=False)
+
+    def worst(params):
+        tab = zscore_table(AreaModel(m.camera, {"vehicle": params}), held, bins=5)
+        return max(max(abs(b["mean"]), abs(math.log(b["sd"]))) for b in tab["bins"])
+
+    # 300 rows a bin: an honest model is within ~0.15 in mean and log sd
+    assert worst(p) < 0.2 < worst(plain)
+    assert len(p.knots_log_px) == 5 and not plain.knots_log_px
 
 
 def test_zscores_of_the_true_model_are_standard_in_every_decile():
@@ -70,7 +94,8 @@ def test_zscores_of_the_true_model_are_standard_in_every_decile():
 
 def test_domain_limits_leave_rows_out():
     cs, _ = _synthetic(TRUE, 300, np.random.default_rng(13))
-    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, min_pixel_area=3000.0)
+    p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, min_pixel_area=3000.0,
+                      knots=False)
     assert rep["n_outside_domain"] == np.count_nonzero(cs.columns["pixel_area"] < 3000.0) > 0
     assert p.min_pixel_area == 3000.0
     with pytest.raises(SensorValueError, match="need >= 20"):

@@ -17,6 +17,11 @@ PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, var_edge_px2=
                     var_noise_px2=0.2, var_blur_px2=0.05, shift_px=0.03, rel=0.01,
                     near_fraction=0.8, perspective_m2=2.0)
 
+#: With the hidden top and the piecewise-linear corrections in log pixel area.
+SHAPED = PARAMS.model_copy(update={
+    "hidden_top_m2": 1.7, "var_area_px2": 0.02, "knots_log_px": (5.0, 7.0, 9.0),
+    "area_corr": (-0.05, 0.01, 0.02), "log_var_corr": (0.8, -0.3, 0.1)})
+
 
 def _model(**kinds):
     return AreaModel(CameraRecord.of(CAM), kinds or {"vehicle": PARAMS})
@@ -25,9 +30,10 @@ def _model(**kinds):
 @settings(max_examples=60, deadline=None)
 @given(a=st.floats(50, 5e4), p=st.floats(20, 900), r=st.floats(5, 400),
        th=st.floats(0, 0.35), b=st.floats(0, 4), e=st.floats(0.3, 3), near=st.floats(0, 0.95))
-def test_jacobian_matches_central_differences(a, p, r, th, b, e, near):
-    m = _model()
-    x = AreaInputs(a, p, r, th, b, e, near)
+@pytest.mark.parametrize("params", [PARAMS, SHAPED], ids=["physical", "shaped"])
+def test_jacobian_matches_central_differences(params, a, p, r, th, b, e, near):
+    m = _model(vehicle=params)
+    x = AreaInputs(a, p, r, th, b, e, near, top_sin=0.1 if near > 0 else 0.0)
     _, jac = m.evaluate("vehicle", x)
     for k, name in enumerate(INPUTS):
         v = getattr(x, name)
@@ -63,6 +69,35 @@ def test_covariance_terms():
     assert m.covariance("vehicle", x.replace(blur_px=4.0)) > m.covariance("vehicle", x)
 
 
+def test_hidden_top_and_corrections():
+    m = _model(vehicle=SHAPED)
+    plain = _model(vehicle=SHAPED.model_copy(update={
+        "hidden_top_m2": 0.0, "knots_log_px": (), "area_corr": (), "log_var_corr": ()}))
+    x = AreaInputs(math.exp(7.0), 130.0, 100.0, near_m=0.5, top_sin=0.2)
+    x0 = x.replace(top_sin=0.0)
+    # the hidden top adds hidden_top_m2 * top_sin; at a knot, c and v are the knot's values
+    assert m.evaluate("vehicle", x)[0] - m.evaluate("vehicle", x0)[0] == pytest.approx(0.34)
+    assert m.evaluate("vehicle", x0)[0] == pytest.approx(plain.evaluate("vehicle", x0)[0] * 1.01)
+    no_v = _model(vehicle=SHAPED.model_copy(update={"log_var_corr": ()}))
+    assert m.covariance("vehicle", x0) == pytest.approx(
+        no_v.covariance("vehicle", x0) * math.exp(-0.3))
+    # flat outside the knots
+    lo, lo2 = x0.replace(pixel_area=50.0), x0.replace(pixel_area=80.0)
+    r1 = m.evaluate("vehicle", lo)[0] / plain.evaluate("vehicle", lo)[0]
+    r2 = m.evaluate("vehicle", lo2)[0] / plain.evaluate("vehicle", lo2)[0]
+    assert r1 == pytest.approx(0.95) and r2 == pytest.approx(0.95)
+    # the batch form equals the one-by-one form
+    rng = np.random.default_rng(3)
+    xs = [AreaInputs(float(rng.uniform(50, 3e4)), float(rng.uniform(30, 600)),
+                     float(rng.uniform(10, 300)), float(rng.uniform(0, 0.3)),
+                     float(rng.uniform(0, 3)), float(rng.uniform(0.4, 2)),
+                     0.5, float(rng.uniform(0, 0.2))) for _ in range(30)]
+    cols = {k: np.array([getattr(x, k) for x in xs]) for k in (*INPUTS, "near_m", "top_sin")}
+    area, var = m.predict("vehicle", cols)
+    assert area == pytest.approx([m.evaluate("vehicle", x)[0] for x in xs], rel=1e-12)
+    assert var == pytest.approx([m.covariance("vehicle", x) for x in xs], rel=1e-12)
+
+
 def test_inputs_are_validated():
     with pytest.raises(SensorValueError, match="range_m"):
         AreaInputs(10.0, 5.0, 0.0)
@@ -96,6 +131,11 @@ def test_file_round_trip_and_lookup(tmp_path):
     (lambda d: d["kinds"]["vehicle"].update(rel=float("nan")), r"kinds.vehicle.rel"),
     (lambda d: d["kinds"]["vehicle"].update(colour=3), r"kinds.vehicle.colour: Extra inputs"),
     (lambda d: d["camera"].update(focal_length_px=0), r"camera.focal_length_px"),
+    (lambda d: d["kinds"]["vehicle"].update(knots_log_px=[5.0, 4.0]), r"not strictly ascending"),
+    (lambda d: d["kinds"]["vehicle"].update(knots_log_px=[5.0, 6.0], area_corr=[0.1]),
+     r"area_corr has 1 values for 2 knots"),
+    (lambda d: d["kinds"]["vehicle"].update(knots_log_px=[5.0, 6.0], log_var_corr=[0.1, 9.0]),
+     r"log_var_corr .* within \+-5"),
     (lambda d: d.update(kinds={}), r"kinds: .*at least 1"),
 ])
 def test_bad_files_name_the_key(tmp_path, edit, match):
