@@ -10,13 +10,14 @@ noise draws). Each fusable observation becomes one row of a :class:`CalibrationS
 inputs and the true area at the observed direction.
 
 :func:`fit_kind` fits one kind's :class:`~sensors.obsmodel.KindParams` by maximum likelihood:
-with the true pixel area ``t = truth / s`` (``s`` the pixel's metric area,
-:meth:`AreaModel.scale`), the residual ``t - (A + beta P)`` is Gaussian with the model's
-variance, and ``-log L = 1/2 sum(res^2 / var + log var)`` is minimised (scipy L-BFGS-B; the
-variance terms as logarithms). Terms the data cannot identify (blur terms without blurred views,
-the noise term at a single exposure) are held at 0; ``near_fraction`` is held at 1, the
-first-order side-on value (fitted freely it absorbs the lid that the orthographic truth counts
-but a camera below the cylinder's top cannot see, and then biases the side-on views).
+the residual ``predicted area - truth`` (:func:`sensors.obsmodel.predict_arrays`) is Gaussian
+with the model's variance, and ``-log L = 1/2 sum(res^2 / var + log var)`` plus a ridge on the
+knot corrections (:data:`KNOT_PRIOR_SD`) is minimised (scipy L-BFGS-B, and Powell as well when
+few terms are free; the variance terms as logarithms). Terms the data cannot identify (blur
+terms without blurred views, the noise term at a single exposure, the hidden top without views
+from below a standing object's top) are held at 0; ``near_fraction`` is held at 1, the
+first-order side-on value (the lid that the orthographic truth counts but a camera below the
+cylinder's top cannot see is the ``hidden_top_m2`` term's).
 Observations beyond 6 sigma after a first fit (segmentation failures) are left out of the second
 fit and counted.
 
