@@ -18,6 +18,12 @@ With ``--json`` the last printed line is one JSON object with the keys ``recover
 CPU time of the same recovery: less sensitive to other load on the machine) and
 ``load_avg_1min`` (before, after).
 
+``ingest_node_cpu_per_s`` / ``ingest_bary_cpu_per_s``: the same ingestion rates in process CPU
+time; ``observe_small_cpu_us``: process CPU microseconds per :meth:`AngularProfile.observe` call
+of ``--small`` (default 4) barycentric observations at N = 2562, the size of one frame's batch
+(median over 2000 calls), where the per-call overhead (validation, the observation statistics)
+dominates.
+
 ``rc_auto_s`` (keyed by N, icosphere levels ``--rc-levels``, default 3 and 4, with ``--rc-obs``
 barycentric observations, default 3000): median seconds of :func:`fusion.choose_rc` (type-II
 maximum likelihood of the consistency scale over 12 decades: grid, then root of the derivative),
@@ -72,6 +78,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--levels", type=int, nargs="+", default=[3, 4, 5, 6])
     ap.add_argument("--n-obs", type=int, default=5000)
     ap.add_argument("--ingest", type=int, default=1_000_000, help="observations per ingestion")
+    ap.add_argument("--small", type=int, default=4,
+                    help="observations per call of the small-batch figure")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rc-levels", type=int, nargs="*", default=[3, 4])
     ap.add_argument("--rc-obs", type=int, default=3000, help="observations per rc_auto profile")
@@ -173,12 +181,23 @@ def main(argv: list[str] | None = None) -> int:
             p.observe(d, z, 1.0, method=method)
 
         t_i, _ = _median_time(ingest, args.runs)
+        rates[method + "_cpu"] = m / _median_time(ingest, args.runs, time.process_time)[0]
         t_b, _ = _median_time(both, args.runs)
         rates[method] = m / t_i
         rates[method + "_locate"] = m / t_l
         rates[method + "_with_locate"] = m / t_b
         print(f"ingest {method:12s} {m / t_i:12.3e} obs/s  ({t_i:.3f} s for {m}); locate "
               f"{m / t_l:.3e} dirs/s; observe(directions) {m / t_b:.3e} obs/s", flush=True)
+    ps = AngularProfile(mesh4, n=1, rc=0.05)
+    ds, zs = d[:args.small], z[:args.small]
+    ps.observe(ds, zs, 1.0)
+    calls = 2000
+    c0 = time.process_time()
+    for _ in range(calls):
+        ps.observe(ds, zs, 1.0)
+    small_us = 1e6 * (time.process_time() - c0) / calls
+    print(f"observe() of {args.small} barycentric observations at N = {mesh4.N}: "
+          f"{small_us:.1f} us CPU a call", flush=True)
     rc_res: dict[str, dict[str, float]] = {
         k: {} for k in ("rc_auto_s", "rc_auto_cpu_s", "rc_auto_evaluations",
                         "rc_auto_over_recover", "rc_auto_rc")
@@ -206,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
         **rc_res,
         "ingest_node_per_s": rates["nearest"],
         "ingest_bary_per_s": rates["barycentric"],
+        "ingest_node_cpu_per_s": rates["nearest_cpu"],
+        "ingest_bary_cpu_per_s": rates["barycentric_cpu"],
+        "observe_small_cpu_us": small_us,
         "locate_nearest_per_s": rates["nearest_locate"],
         "locate_bary_per_s": rates["barycentric_locate"],
         "observe_dirs_node_per_s": rates["nearest_with_locate"],

@@ -640,6 +640,7 @@ def _build(path: Path, a: Mapping[str, Any]) -> tuple[AngularProfile, Estimate |
         raise ProfileFileError(f"{path}: key 'prior/data' disagrees with consistency/rc and F")
     profile.data[:] = a["Y/data"]
     profile.y[:] = a["y"]
+    profile.mark_modified()  # the file's information: its observation statistics are unknown
     estimate = None
     if "estimate/mean" in a:
         estimate = Estimate(

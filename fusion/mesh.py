@@ -319,7 +319,7 @@ class Mesh:
             cell, w = self._locate_ring(d)
             pick = np.where(w[:, 0] >= w[:, 1], 0, 1)
             return self.cells[cell, pick]
-        return self._tree.query(d, workers=-1)[1].astype(np.int64)
+        return self._tree.query(d, workers=_workers(len(d)))[1].astype(np.int64)
 
     def locate(self, directions: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Containing cell and barycentric weights of each direction.
@@ -420,12 +420,12 @@ class Mesh:
         lam = np.empty((m, 3))
         if m == 0:
             return cell, lam
-        node = self._tree.query(d, workers=-1)[1]
+        node = self._tree.query(d, workers=_workers(m))[1]
         score = _pick_around_node(d, node, self._node_faces, self._face_inverse, cell, lam)
         bad = np.flatnonzero(score < -BARY_TOL)
         if bad.size:  # nearest node is not a corner of the containing triangle: widen the search
             k = min(8, self.N)
-            nbrs = self._tree.query(d[bad], k=k, workers=-1)[1]
+            nbrs = self._tree.query(d[bad], k=k, workers=_workers(bad.size))[1]
             cand = self._node_faces[nbrs].reshape(len(bad), -1)
             c, lm, score = self._pick(d[bad], cand)
             cell[bad], lam[bad] = c, lm
@@ -443,6 +443,16 @@ class Mesh:
         lam = np.clip(lam, 0.0, None)
         lam /= lam.sum(axis=1, keepdims=True)
         return cell, lam
+
+
+#: Fewest queries for which the k-d tree searches on every core: a parallel query starts one
+#: thread per core each call (~0.25 ms of CPU on two cores), far more than a small batch costs.
+PARALLEL_QUERY_MIN = 4096
+
+
+def _workers(m: int) -> int:
+    """``workers`` of a k-d tree query of ``m`` directions (same result either way)."""
+    return -1 if m >= PARALLEL_QUERY_MIN else 1
 
 
 @numba.njit(cache=True, nogil=True)

@@ -111,9 +111,47 @@ class AngularProfile:
         self._pattern: ProfilePattern = pattern_for(mesh, self.n)
         self.prior_data = self._prior()
         self.prior_data.setflags(write=False)
-        self.data = self.prior_data.copy()
-        self.y = np.zeros(self.size)
+        self._version = 0
+        self._data = self.prior_data.copy()
+        self._y = np.zeros(self.size)
         self.obs_stats = ObservationStatistics()
+
+    # ---------------------------------------------------------------- the information
+    @property
+    def data(self) -> NDArray[np.float64]:
+        """(nnz,) values of ``Y`` on the fixed pattern (aligned with :attr:`indices`).
+
+        Writing it in place (``p.data[k] = ...``, a kernel's output) must be followed by
+        :meth:`mark_modified`; assigning it (``p.data = ...``, ``p.data += ...``) counts as a
+        change by itself.
+        """
+        return self._data
+
+    @data.setter
+    def data(self, value: NDArray[np.float64]) -> None:
+        self._data = value
+        self._version += 1
+
+    @property
+    def y(self) -> NDArray[np.float64]:
+        """(N n,) information vector (in-place writes: see :attr:`data`)."""
+        return self._y
+
+    @y.setter
+    def y(self, value: NDArray[np.float64]) -> None:
+        self._y = value
+        self._version += 1
+
+    @property
+    def version(self) -> int:
+        """Change counter of ``(data, y)``: every change through this class, an assignment of
+        :attr:`data` / :attr:`y` or a :meth:`mark_modified` increments it."""
+        return self._version
+
+    def mark_modified(self) -> None:
+        """Declare that ``data`` or ``y`` were written in place by other means than this class's
+        methods (a DDF kernel, a file): :attr:`obs_stats` no longer describes them."""
+        self._version += 1
 
     # ---------------------------------------------------------------- structure
     @property
@@ -169,8 +207,8 @@ class AngularProfile:
         other.mesh, other.n, other.model = self.mesh, self.n, self.model
         other.metadata = dict(self.metadata)
         other._pattern, other.prior_data = self._pattern, self.prior_data
-        other.data, other.y = self.data.copy(), self.y.copy()
-        other._stats = self._stats
+        other._data, other._y = self._data.copy(), self._y.copy()
+        other._version, other._stats = self._version, self._stats
         return other
 
     # ---------------------------------------------------------------- observations
@@ -279,15 +317,17 @@ class AngularProfile:
 
     def _add_nodes(self, nodes: NDArray, z: NDArray, rinv: NDArray) -> None:
         before = self.obs_stats
-        kernels.add_nodes(self.data, self.y, self._pattern.diag_pos, nodes, z, rinv)
+        kernels.add_nodes(self._data, self._y, self._pattern.diag_pos, nodes, z, rinv)
+        self._version += 1
         self._extend_stats(before, z, rinv)
 
     def _add_cells(self, cell: NDArray, w: NDArray, z: NDArray, rinv: NDArray) -> None:
         before = self.obs_stats
         kernels.add_cells(
-            self.data, self.y, self._pattern.cell_pos, self.mesh.cells, cell,
+            self._data, self._y, self._pattern.cell_pos, self.mesh.cells, cell,
             np.ascontiguousarray(w), z, rinv,
         )
+        self._version += 1
         self._extend_stats(before, z, rinv)
 
     # ---------------------------------------------------------------- evidence statistics
@@ -297,22 +337,24 @@ class AngularProfile:
 
         Needed only for the absolute evidence (:mod:`fusion.evidence`). Kept through
         ``observe*``, :meth:`fuse`, :meth:`subtract` and :meth:`copy`; None as soon as ``data``
-        or ``y`` changed by any other means (DDF messages, :meth:`add_information`, a file),
-        since the statistics no longer describe them. Assigning declares that the given
+        or ``y`` changed by any other means (DDF messages, :meth:`add_information`,
+        :meth:`add_sparse`, a file, an assignment, any write followed by
+        :meth:`mark_modified`), since the statistics no longer describe them. They are tied
+        to :attr:`version`, so checking them costs nothing. Assigning declares that the given
         statistics describe the current ``(data, y)``.
         """
         rec = self._stats
         if rec is None:
             return None
-        stats, data, y = rec
-        if np.array_equal(self.data, data) and np.array_equal(self.y, y):
+        stats, version = rec
+        if version == self._version:
             return stats
         self._stats = None
         return None
 
     @obs_stats.setter
     def obs_stats(self, stats: ObservationStatistics | None) -> None:
-        self._stats = None if stats is None else (stats, self.data.copy(), self.y.copy())
+        self._stats = None if stats is None else (stats, self._version)
 
     def _extend_stats(
         self, before: ObservationStatistics | None, z: NDArray, rinv: NDArray
@@ -339,8 +381,9 @@ class AngularProfile:
         """Add another independent profile's observation information (its prior is not added)."""
         self._check_compatible(other)
         a, b = self.obs_stats, other.obs_stats
-        self.data += other.obs_data
-        self.y += other.y
+        self._data += other.obs_data
+        self._y += other._y
+        self._version += 1
         self.obs_stats = None if a is None or b is None else a + b
         after_update(self)
 
@@ -348,8 +391,9 @@ class AngularProfile:
         """Remove information held in common with ``other`` (its observation information)."""
         self._check_compatible(other)
         a, b = self.obs_stats, other.obs_stats
-        self.data -= other.obs_data
-        self.y -= other.y
+        self._data -= other.obs_data
+        self._y -= other._y
+        self._version += 1
         self.obs_stats = None if a is None or b is None else a - b
         after_update(self)
 
@@ -377,8 +421,9 @@ class AngularProfile:
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
                 raise FusionValueError(f"{name}[{i}] is not finite: {a[i]}")
-        self.data += sign * dd
-        self.y += sign * dy
+        self._data += sign * dd
+        self._y += sign * dy
+        self._version += 1
         after_update(self)
 
     def subtract_information(self, d_data: ArrayLike, d_y: ArrayLike) -> None:
@@ -423,8 +468,10 @@ class AngularProfile:
             if bad.any():
                 i = int(np.flatnonzero(bad)[0])
                 raise FusionValueError(f"{name} value [{i}] is not finite: {val[i]}")
-        np.add.at(self.data, di, dv)
-        np.add.at(self.y, yi, yv)
+        # an empty index list (e.g. ``[]``) is float: nothing to add there
+        np.add.at(self._data, di.astype(np.int64, copy=False), dv)
+        np.add.at(self._y, yi.astype(np.int64, copy=False), yv)
+        self._version += 1
         after_update(self)
 
     # ---------------------------------------------------------------- recovery

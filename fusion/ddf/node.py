@@ -550,6 +550,7 @@ class FusionNode:
                 di, m.data_val, yi, m.y_val, st.recv_data, st.recv_y,
                 obj.t_data, obj.t_y, obj.profile.data, obj.profile.y,
             )  # fmt: skip
+            obj.profile.mark_modified()  # written in place: its observation statistics go
             for peer, other in obj.streams.items():
                 if peer != m.sender:
                     other.mark_dirty(di, yi)

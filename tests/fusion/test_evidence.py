@@ -390,12 +390,13 @@ def test_statistics_are_dropped_when_the_information_changes_otherwise():
     p, *_ = _observed(icosphere(1), 1, 0.3, rng, 20)
     assert p.obs_stats is not None
     q = p.copy()
-    q.data[0] += 1.0  # a direct write (as DDF kernels and file loading do)
+    q.data[0] += 1.0  # a direct write (as DDF kernels and file loading do) ...
+    q.mark_modified()  # ... is declared (tests/fusion/test_obs_stats_version.py: every path)
     assert q.obs_stats is None and p.obs_stats is not None
     q.observe([[0.0, 0.0, 1.0]], [1.0], [0.1])
     assert q.obs_stats is None  # stays unknown: later observations cannot repair it
     r = p.copy()
-    r.y[3] -= 0.5
+    r.y = r.y - np.eye(r.size)[3] * 0.5  # an assignment counts as a change by itself
     assert r.obs_stats is None
     r.fuse(p)
     assert r.obs_stats is None
