@@ -46,7 +46,7 @@ def _observed(seed: int = 0, m: int = 12):
 
 
 def test_observe_paths_keep_the_statistics():
-    p, d, z, r = _observed()
+    p, _d, z, r = _observed()
     _check(p.obs_stats, z, r)
     rng = np.random.default_rng(1)
     z2, r2 = rng.standard_normal(5), rng.uniform(0.1, 1.0, 5)
@@ -81,7 +81,7 @@ def test_fuse_subtract_and_copy_keep_the_statistics():
 @pytest.mark.parametrize("path", ["add_information", "subtract_information", "add_sparse",
                                   "assign_data", "iadd_y", "mark_modified"])
 def test_other_writes_invalidate_the_statistics(path):
-    p, _, z, r = _observed()
+    p, *_ = _observed()
     v0 = p.version
     if path == "add_information":
         p.add_information(np.zeros(p.nnz), np.ones(p.size))
