@@ -91,6 +91,19 @@ class AreaTable:
                 + (1 - fa) * fe * t[i, j + 1] + fa * fe * t[i + 1, j + 1])
 
 
+def _area_key(fn: Callable) -> object:
+    """Grouping key of a true-area function: ``(function, owner)`` for a bound method of a
+    hashable owner (equal owners share it), else the function itself."""
+    owner, func = getattr(fn, "__self__", None), getattr(fn, "__func__", None)
+    if owner is None or func is None:
+        return fn
+    try:
+        hash(owner)
+    except TypeError:
+        return fn
+    return (func, owner)
+
+
 @dataclass(frozen=True)
 class AnalyticObject:
     """What the analytic sensor knows of one known object.
@@ -166,6 +179,24 @@ class AnalyticSensor:
                 p = p[np.linspace(0, len(p) - 1, max_points).round().astype(int)]
             T = np.asarray(o.known.object_to_enu)
             self._points.append(p @ T[:3, :3].T + T[:3, 3])
+        # fixed per sensor, so built once rather than every frame
+        #: the centres then every object's silhouette points, projected together each frame
+        self._allp = np.concatenate([self._centres, *self._points]).reshape(-1, 3)
+        self._bounds = np.cumsum([len(self.objects)] + [len(p) for p in self._points])
+        self._radius = np.array([o.known.radius_m for o in self.objects], dtype=np.float64)
+        self._enu_to_obj = [np.asarray(o.known.object_to_enu)[:3, :3].T for o in self.objects]
+        #: per object, the other objects of its kind (the ambiguity test)
+        self._same_kind = [[i for i, b in enumerate(self.objects)
+                            if i != j and b.known.kind == a.known.kind]
+                           for j, a in enumerate(self.objects)]
+        #: per object, a key shared by the objects whose true-area functions are equal (bound
+        #: methods of equal shapes, e.g. squares of one size), so that each is called once a frame
+        self._area_key = [_area_key(o.true_area) for o in self.objects]
+        #: the ray targets of each object: its silhouette points and its centre
+        self._targets = [np.vstack([p, c[None]]) for p, c in zip(self._points, self._centres,
+                                                                  strict=True)]
+        self._target_owner = [np.full(len(t), o.known.object_id)
+                              for t, o in zip(self._targets, self.objects, strict=True)]
         self._rays = None
         occluders = list(occluders)
         if occluders:
@@ -189,24 +220,21 @@ class AnalyticSensor:
         the point) another object's? One ray query (embree) for the frame."""
         if self._rays is None or not idx:
             return dict.fromkeys(idx, False)
-        targets = [np.vstack([self._points[j], self._centres[j][None]]) for j in idx]
-        p = np.concatenate(targets)
+        targets = [self._targets[j] for j in idx]
+        p = np.concatenate(targets) if len(targets) > 1 else targets[0]
         d = p - cam_pos
         dist = np.linalg.norm(d, axis=1)
         d /= dist[:, None]
-        res = self._rays.run(np.repeat(cam_pos[None], len(p), axis=0).astype(np.float32),
-                             d.astype(np.float32), output=1)
+        origins = np.empty((len(p), 3), dtype=np.float32)
+        origins[:] = cam_pos
+        res = self._rays.run(origins, d.astype(np.float32), output=1)
         tri, hit = res["primID"], res["tfar"]
-        owner = np.repeat([self.objects[j].known.object_id for j in idx],
-                          [len(t) for t in targets])
+        owner = np.concatenate([self._target_owner[j] for j in idx])
         # float32 scene: 1 cm of slack on the distance to the point
         blocked = (tri >= 0) & (hit < dist - 0.01)
         blocked[blocked] = self._tri_owner[tri[blocked]] != owner[blocked]
-        out, k = {}, 0
-        for j, t in zip(idx, targets, strict=True):
-            out[j] = bool(blocked[k:k + len(t)].any())
-            k += len(t)
-        return out
+        starts = np.cumsum([0] + [len(t) for t in targets[:-1]])
+        return dict(zip(idx, np.logical_or.reduceat(blocked, starts).tolist(), strict=True))
 
     def observe(self, cam_to_enu: np.ndarray, t_trigger: float, frame_seq: int = 0
                 ) -> FrameObservations:
@@ -215,53 +243,66 @@ class AnalyticSensor:
         if not self.objects:
             check_pose("cam_to_enu", cam_to_enu)
             return FrameObservations(())
-        allp = np.concatenate([self._centres, *self._points])
-        uv_all, z_all = cam.world_to_pixels(allp, cam_to_enu)  # validates the pose
-        T = np.asarray(cam_to_enu, dtype=np.float64)
+        uv_all, z_all = cam.world_to_pixels(self._allp, cam_to_enu)  # validates the pose
+        cam_pos = np.asarray(cam_to_enu, dtype=np.float64)[:3, 3]
         f = cam.f_px
-        cam_pos = T[:3, 3]
         n = len(self.objects)
         uv, z = uv_all[:n], z_all[:n]
-        bounds = np.cumsum([n] + [len(p) for p in self._points])
+        bounds = self._bounds
         w, h = cam.width, cam.height
-        cand, expected, gates = [], [], {}
-        for j, o in enumerate(self.objects):
-            if not z[j] > 0:
-                continue
-            gate = self.gate_min_px + self.gate_scale * f * o.known.radius_m / z[j]
-            u, v = uv[j]
-            if not (-gate <= u <= w - 1 + gate and -gate <= v <= h - 1 + gate):
-                continue
-            if 0 <= u <= w - 1 and 0 <= v <= h - 1:
-                expected.append(o.known.object_id)
-            gates[j] = gate
-            cand.append(j)
-        obs, observed, seen = [], set(), []
+        # frustum and association gate of every object at once (NaN pixels fail every test)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            gate = self.gate_min_px + self.gate_scale * f * self._radius / z
+        u, v = uv[:, 0], uv[:, 1]
+        in_gate = (z > 0) & (-gate <= u) & (u <= w - 1 + gate) & (-gate <= v) & (v <= h - 1 + gate)
+        cand = np.flatnonzero(in_gate).tolist()
+        if not cand:
+            return FrameObservations(observations=())
+        in_image = (0 <= u) & (u <= w - 1) & (0 <= v) & (v <= h - 1)
+        expected = [self.objects[j].known.object_id for j in cand if in_image[j]]
+        gates = gate.tolist()
+        # a silhouette point inside the image's border (NaN behind the camera: outside)
+        inside = ((z_all > 0) & (uv_all[:, 0] >= 1) & (uv_all[:, 1] >= 1)
+                  & (uv_all[:, 0] <= w - 2) & (uv_all[:, 1] <= h - 2))
+        geo = []
         for j in cand:
+            k = self.objects[j].known
+            to_cam = cam_pos - k.centre_enu
+            rng_m = math.sqrt(to_cam.dot(to_cam))  # = np.linalg.norm, bit for bit
+            d_obj = self._enu_to_obj[j] @ to_cam
+            geo.append((j, rng_m, d_obj / math.sqrt(d_obj.dot(d_obj))))
+        # true areas: one call per area function (objects of one kind and size share theirs)
+        groups: dict = {}
+        for g in geo:
+            groups.setdefault(self._area_key[g[0]], []).append(g)
+        a_true_of = {}
+        for gs in groups.values():
+            vals = self.objects[gs[0][0]].true_area(np.array([g[2] for g in gs]))
+            a_true_of.update(zip([g[0] for g in gs], np.asarray(vals).tolist(), strict=True))
+        cand_set = set(cand)
+        obs, observed, seen = [], set(), []
+        for j, rng_m, d_obj in geo:
             o = self.objects[j]
             k = o.known
-            rng_m = float(np.linalg.norm(k.centre_enu - cam_pos))
-            cos_off = min(1.0, float(z[j]) / rng_m)
-            d_obj = np.asarray(k.object_to_enu)[:3, :3].T @ (cam_pos - k.centre_enu)
-            d_obj = d_obj / np.linalg.norm(d_obj)
+            zj = float(z[j])
+            cos_off = min(1.0, zj / rng_m)
             near = k.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1]))
             scale = (rng_m / f) ** 2 * cos_off**3 * max(1.0 - near / rng_m, 0.5)
-            a_true = float(o.true_area(d_obj[None])[0])
+            a_true = a_true_of[j]
             a_px = a_true / scale
             if a_px < o.min_area_px:
                 continue  # too small to segment: missed
-            puv, pz = uv_all[bounds[j]:bounds[j + 1]], z_all[bounds[j]:bounds[j + 1]]
-            cut = not (pz.min() > 0 and puv.min() >= 1 and puv[:, 0].max() <= w - 2
-                       and puv[:, 1].max() <= h - 2)
-            amb = any(self.objects[i].known.kind == k.kind
-                      and math.hypot(*(uv[i] - uv[j])) <= gates[j] for i in cand if i != j)
-            seen.append((j, a_true, a_px, scale, rng_m, d_obj, cut, amb))
+            cut = not inside[bounds[j]:bounds[j + 1]].all()
+            gj, uj = gates[j], uv[j]
+            amb = any(math.hypot(*(uv[i] - uj)) <= gj for i in self._same_kind[j]
+                      if i in cand_set)
+            seen.append((j, a_true, a_px, rng_m, zj, d_obj, cut, amb))
         occl = self._occluded(cam_pos, [x[0] for x in seen])
-        for j, a_true, a_px, _scale, rng_m, d_obj, cut, amb in seen:
+        for j, a_true, a_px, rng_m, zj, d_obj, cut, amb in seen:
             k = self.objects[j].known
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
             x = AreaInputs(pixel_area=a_px, perimeter_px=perim, range_m=rng_m,
-                           incidence_rad=math.acos(min(1.0, float(z[j]) / rng_m)),
+                           incidence_rad=math.acos(min(1.0, zj / rng_m)),
                            exposure=self.exposure)
             var_m4 = self.area_model.covariance(k.kind, x)
             area = a_true + math.sqrt(var_m4) * float(self.rng.standard_normal())

@@ -565,6 +565,8 @@ class CameraModel:
 
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 _LAST_ROW.setflags(write=False)
+_EYE3 = np.eye(3)
+_EYE3.setflags(write=False)
 
 
 def check_pose(name: str, T: np.ndarray) -> np.ndarray:
@@ -585,8 +587,13 @@ def check_pose(name: str, T: np.ndarray) -> np.ndarray:
     if not (np.abs(a[3] - _LAST_ROW) <= 1e-9 + 1e-5 * _LAST_ROW).all():
         raise SensorValueError(f"{name} last row is {a[3].tolist()}, expected [0, 0, 0, 1]")
     R = a[:3, :3]
-    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
-    if err > 1e-6 or np.linalg.det(R) < 0:
+    err = float(np.abs(R.T @ R - _EYE3).max())
+    # with |R^T R - I| <= 1e-6 the determinant is +-1 to 1e-5: its sign by the triple product
+    # (called every frame; np.linalg.det costs ten times more)
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    det = r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20) \
+        + r02 * (r10 * r21 - r11 * r20)
+    if err > 1e-6 or det < 0:
         raise SensorValueError(
             f"{name} rotation block is not a proper rotation (|R^T R - I|max = {err:.3g}, "
             f"det = {np.linalg.det(R):.6g}); expected orthonormal with det +1"
