@@ -73,6 +73,8 @@ class DynamicsPoses:
         self.vehicle = vehicle
         self._hz = int(control_hz)
         self._steps = 0
+        self._state: VehicleState | None = None
+        self._state_t = 0.0
 
     @property
     def control_hz(self) -> int:
@@ -80,7 +82,12 @@ class DynamicsPoses:
 
     @property
     def state(self) -> VehicleState:
-        return self.vehicle.state
+        """The vehicle's current state, built once per vehicle time (a VehicleState is
+        immutable, and the runner asks for it at every step and every frame)."""
+        t = self.vehicle.t
+        if self._state is None or self._state_t != t:
+            self._state, self._state_t = self.vehicle.state, t
+        return self._state
 
     def step(self, t: float) -> VehicleState:
         target = round(t * self._hz)
@@ -91,7 +98,7 @@ class DynamicsPoses:
         while self._steps < target:
             self.vehicle.step(dt)
             self._steps += 1
-        return self.vehicle.state
+        return self.state
 
 
 class ScriptedPoses:

@@ -166,18 +166,19 @@ class UGV:
         lat, lon, h = self.frame.enu_to_geodetic(np.array([self.x, self.y, 0.0]))
         r = body_to_enu_matrix(0.0, 0.0, self.yaw)
         _a, w = self._last
-        return VehicleState(
-            t=self.t,
-            lat=float(lat),
-            lon=float(lon),
-            alt=float(h),
-            p_enu=(self.x, self.y, 0.0),
-            v_enu=(self.v * math.sin(self.yaw), self.v * math.cos(self.yaw), 0.0),
-            q_body_to_enu=matrix_to_quaternion(r),
-            euler=(0.0, 0.0, (self.yaw + math.pi) % (2 * math.pi) - math.pi),
-            omega_body=(0.0, 0.0, w),
-            airspeed=self.v,
-            bank=0.0,
-            load_factor=1.0,
-            alpha=0.0,
+        # the unchecked constructor (every field is built here with its shape)
+        return VehicleState._fast(
+            self.t,
+            float(lat),
+            float(lon),
+            float(h),
+            (self.x, self.y, 0.0),
+            (self.v * math.sin(self.yaw), self.v * math.cos(self.yaw), 0.0),
+            matrix_to_quaternion(r),
+            (0.0, 0.0, (self.yaw + math.pi) % (2 * math.pi) - math.pi),
+            (0.0, 0.0, w),
+            self.v,
+            0.0,
+            1.0,
+            0.0,
         )
