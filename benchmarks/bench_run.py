@@ -10,9 +10,23 @@ fusion batched at the network's rate: ``analytic_rt_factor``, ``analytic_cpu_ms_
 ``analytic_sim_s_per_cpu_s``, ``analytic_stage_ms_per_frame``); ``--full-frame`` adds the run
 in ``"full_frame"`` mode (``rt_factor_full_frame``...).
 
+What ``rt_factor`` (and ``analytic_rt_factor``) counts: :meth:`sim.runner.Runner.run`, i.e. the
+lock-step loop (dynamics, trigger, sensing, fusion, the DDF network) and the network's flush at
+the end, with no observer. Not counted: building the runner (``build_s``: JSBSim, the renderer
+or the ray scene, and in ``analytic`` mode the vehicle's area table, built once per process),
+nor what ``angprof run`` adds around the loop: the central reference and the recorder
+(``observations.csv``, ``frames.csv``, the telemetry log) as observers, and at the end the
+evaluation against the truth and the plots. ``--end-to-end`` measures that too, for the
+analytic mode: ``sim.run.run_scenario`` of the scenario (frames not saved) into a scratch
+directory, once with the scenario's outputs and once with ``outputs.plots = false`` and
+``outputs.telemetry = false`` (what a sweep would set), as ``analytic_end_to_end`` (``wall_s``,
+``cpu_s``, ``rt_factor``, ``sim_s_per_cpu_s``, and ``loop_wall_s``: the loop's own wall time from
+``summary.json``) and ``analytic_end_to_end_sweep`` (the same keys).
+
 Usage::
 
     python benchmarks/bench_run.py [--json] [--duration S] [--only NAME] [--full-frame]
+                                   [--end-to-end]
 
 With ``--json`` the last line printed is one JSON object: ``{"quick": {...}, "paper_field":
 {...}}``, each with ``rt_factor``, ``fps``, ``wall_s``, ``sim_s``, ``frames``, ``stage_s``,
@@ -68,6 +82,29 @@ def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     }
 
 
+def end_to_end(name: str, duration: float | None, sweep: bool) -> dict:
+    """``run_scenario`` of a shipped scenario in analytic mode into a scratch directory."""
+    import tempfile
+
+    from sim.batch.resolve import scenario_toml
+    from sim.run import run_scenario
+
+    path = ROOT / "scenarios" / f"{name}.toml"
+    with tempfile.TemporaryDirectory(prefix="bench_run-") as tmp:
+        if sweep:
+            sc = load_scenario(path).replaced(**{"outputs": {"plots": False, "telemetry": False}})
+            path = Path(tmp) / f"{name}.toml"
+            path.write_text(scenario_toml(sc))  # as a batch writes a run's scenario
+        w0, c0 = time.perf_counter(), time.process_time()
+        summary, _ = run_scenario(path, out=Path(tmp) / "run", duration=duration,
+                                  save_frames=False, sensing="analytic")
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    sim_s = float(summary["sim_s"])
+    return {"wall_s": wall, "cpu_s": cpu, "rt_factor": sim_s / wall, "sim_s_per_cpu_s": sim_s / cpu,
+            "loop_wall_s": float(summary["timing"]["wall_s"]), "sim_s": sim_s,
+            "plots": not sweep, "telemetry": not sweep}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
@@ -76,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", choices=("quick", "paper_field"), default=None)
     ap.add_argument("--full-frame", action="store_true",
                     help="also run each scenario in full-frame sensing mode")
+    ap.add_argument("--end-to-end", action="store_true",
+                    help="also time `angprof run`'s whole work in analytic mode (recording, "
+                         "evaluation, plots)")
     args = ap.parse_args(argv)
     out = {}
     load = os.getloadavg()[0]
@@ -99,6 +139,13 @@ def main(argv: list[str] | None = None) -> int:
                   f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)
             for k, v in r["stage_ms_per_frame"].items():
                 print(f"    {k:10s} {v:8.2f} ms/frame")
+        if args.end_to_end:
+            for key, sweep in (("analytic_end_to_end", False), ("analytic_end_to_end_sweep", True)):
+                e = end_to_end(name, args.duration, sweep)
+                out[name][key] = e
+                print(f"{name:12s} {key:26s} wall {e['wall_s']:7.1f} s (loop "
+                      f"{e['loop_wall_s']:.1f} s)  CPU {e['cpu_s']:7.1f} s  rt "
+                      f"{e['rt_factor']:6.2f}x", flush=True)
     out["load_avg_1min"] = [load, os.getloadavg()[0]]
     if args.json:
         print(json.dumps(out))
