@@ -178,3 +178,36 @@ def test_cli_selects_the_sensing_mode(tmp_path, capsys):
     assert main(["run", str(QUICK), "--sensing", "pixels", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert "--sensing" in err and "pixels" in err and err.startswith("angprof run: error:")
+
+
+def test_a_sweep_chooses_the_sensing_mode(tmp_path):
+    """A batch sweep sets ``sensing`` like any scenario key; each run's worker honours it."""
+    import csv
+    import io
+    import json
+
+    from sim.batch.resolve import scenario_toml
+    from sim.batch.runone import RunTask, execute
+    from sim.batch.sweep import expand
+
+    sweep = tmp_path / "modes.toml"
+    sweep.write_text(f'base = "{QUICK.as_posix()}"\nseed = 4\n[set]\nduration = 1.5\n'
+                     '"fusion.level" = 1\n"outputs.plots" = false\n"outputs.telemetry" = false\n'
+                     '[grid]\nsensing = ["windows", "analytic"]\n')
+    plan = expand(sweep)
+    assert [r.scenario.sensing for r in plan.runs] == ["windows", "analytic"]
+    out = {}
+    for r in plan.runs:
+        res = execute(RunTask(key=r.key, name="quick", toml=scenario_toml(r.scenario)))
+        assert res.status == "complete", res.error
+        summary = json.loads(res.files["summary.json"])
+        rows = list(csv.DictReader(io.StringIO(res.files["observations.csv"].decode())))
+        out[r.scenario.sensing] = (summary["timing"]["stage_s"], rows)
+    (win, win_rows), (ana, ana_rows) = out["windows"], out["analytic"]
+    assert win["render"] > 0 and win["segment"] > 0  # pixels were rendered and segmented
+    assert ana["render"] == ana["segment"] == 0 and ana["observe"] > 0  # none: analytic
+    assert win_rows and ana_rows
+    areas = {(r["vehicle"], r["frame_seq"], r["object"]): r["area_m2"] for r in win_rows}
+    shared = [r for r in ana_rows if (r["vehicle"], r["frame_seq"], r["object"]) in areas]
+    assert shared and all(r["area_m2"] != areas[(r["vehicle"], r["frame_seq"], r["object"])]
+                          for r in shared)
