@@ -175,6 +175,9 @@ class AnalyticSensor:
         self._points = []
         for o in self.objects:
             p = np.asarray(o.points_obj, dtype=np.float64).reshape(-1, 3)
+            if not len(p):
+                raise SensorValueError(f"AnalyticSensor: object {o.known.object_id} has no "
+                                       "silhouette points (points_obj is empty), expected >= 1")
             if len(p) > max_points:
                 p = p[np.linspace(0, len(p) - 1, max_points).round().astype(int)]
             T = np.asarray(o.known.object_to_enu)
@@ -280,22 +283,26 @@ class AnalyticSensor:
             vals = self.objects[gs[0][0]].true_area(np.array([g[2] for g in gs]))
             a_true_of.update(zip([g[0] for g in gs], np.asarray(vals).tolist(), strict=True))
         cand_set = set(cand)
+        # plain floats from here (the same IEEE operations as on numpy scalars, without them)
+        zl, uvl = z.tolist(), uv.tolist()
+        all_inside = np.logical_and.reduceat(inside[n:], bounds[:-1] - n).tolist()
         obs, observed, seen = [], set(), []
         for j, rng_m, d_obj in geo:
             o = self.objects[j]
             k = o.known
-            zj = float(z[j])
+            zj = zl[j]
             cos_off = min(1.0, zj / rng_m)
-            near = k.near_side_m * math.hypot(float(d_obj[0]), float(d_obj[1]))
+            dx, dy, _ = d_obj.tolist()
+            near = k.near_side_m * math.hypot(dx, dy)
             scale = (rng_m / f) ** 2 * cos_off**3 * max(1.0 - near / rng_m, 0.5)
             a_true = a_true_of[j]
             a_px = a_true / scale
             if a_px < o.min_area_px:
                 continue  # too small to segment: missed
-            cut = not inside[bounds[j]:bounds[j + 1]].all()
-            gj, uj = gates[j], uv[j]
-            amb = any(math.hypot(*(uv[i] - uj)) <= gj for i in self._same_kind[j]
-                      if i in cand_set)
+            cut = not all_inside[j]  # a silhouette point outside the border
+            gj, (uj, vj) = gates[j], uvl[j]
+            amb = any(math.hypot(uvl[i][0] - uj, uvl[i][1] - vj) <= gj
+                      for i in self._same_kind[j] if i in cand_set)
             seen.append((j, a_true, a_px, rng_m, zj, d_obj, cut, amb))
         occl = self._occluded(cam_pos, [x[0] for x in seen])
         for j, a_true, a_px, rng_m, zj, d_obj, cut, amb in seen:

@@ -211,3 +211,10 @@ def test_a_sweep_chooses_the_sensing_mode(tmp_path):
     shared = [r for r in ana_rows if (r["vehicle"], r["frame_seq"], r["object"]) in areas]
     assert shared and all(r["area_m2"] != areas[(r["vehicle"], r["frame_seq"], r["object"])]
                           for r in shared)
+
+
+def test_an_object_without_silhouette_points_is_refused():
+    _, objs, _ = _field_objects()
+    bad = AnalyticObject(objs[CYL].known, objs[CYL].true_area, np.empty((0, 3)), 6.0)
+    with pytest.raises(SensorValueError, match=f"object {CYL} has no silhouette points"):
+        _sensor([bad], [])
