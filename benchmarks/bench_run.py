@@ -17,9 +17,23 @@ its CSVs and plots' thumbnails, the telemetry log): ``recorded_rt_factor`` and
 ``recorded_command_s`` / ``recorded_cpu_s`` for the whole call (planning, the loop, the scores,
 profiles and plots written at the end).
 
+What ``rt_factor`` (and ``analytic_rt_factor``) counts: :meth:`sim.runner.Runner.run`, i.e. the
+lock-step loop (dynamics, trigger, sensing, fusion, the DDF network) and the network's flush at
+the end, with no observer. Not counted: building the runner (``build_s``: JSBSim, the renderer
+or the ray scene, and in ``analytic`` mode the vehicle's area table, built once per process),
+nor what ``angprof run`` adds around the loop: the central reference and the recorder
+(``observations.csv``, ``frames.csv``, the telemetry log) as observers, and at the end the
+evaluation against the truth and the plots. ``--end-to-end`` measures that too, for the
+analytic mode: ``sim.run.run_scenario`` of the scenario (frames not saved) into a scratch
+directory, once with the scenario's outputs and once with ``outputs.plots = false`` and
+``outputs.telemetry = false`` (what a sweep would set), as ``analytic_end_to_end`` (``wall_s``,
+``cpu_s``, ``rt_factor``, ``sim_s_per_cpu_s``, and ``loop_wall_s``: the loop's own wall time from
+``summary.json``) and ``analytic_end_to_end_sweep`` (the same keys).
+
 Usage::
 
     python benchmarks/bench_run.py [--json] [--duration S] [--only NAME] [--full-frame]
+                                   [--recorded] [--end-to-end]
 
 With ``--json`` the last line printed is one JSON object: ``{"quick": {...}, "paper_field":
 {...}}``, each with ``rt_factor``, ``fps``, ``wall_s``, ``sim_s``, ``frames``, ``stage_s``,
@@ -75,28 +89,37 @@ def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     }
 
 
-def bench_recorded(name: str, duration: float | None) -> dict:
-    """``angprof run`` of one shipped scenario with its run directory, frames not saved."""
+def run_command(name: str, duration: float | None, sensing: str = "windows",
+                sweep: bool = False) -> dict:
+    """``sim.run.run_scenario`` of a shipped scenario into a scratch run directory.
+
+    What ``angprof run SCENARIO --no-frames [--sensing MODE]`` does: the observers (central
+    reference, recorder, telemetry), the scores, profiles and plots at the end. ``sweep`` turns
+    off ``outputs.plots`` and ``outputs.telemetry``, as a batch sweep would.
+    """
     import tempfile
 
+    from sim.batch.resolve import scenario_toml
     from sim.run import run_scenario
 
+    path = ROOT / "scenarios" / f"{name}.toml"
     with tempfile.TemporaryDirectory(prefix=f"bench-run-{name}-") as tmp:
-        c0, t0 = time.process_time(), time.perf_counter()
-        summary, _ = run_scenario(ROOT / "scenarios" / f"{name}.toml", out=Path(tmp) / "run",
-                                  duration=duration, save_frames=False)
-        command_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        if sweep:
+            sc = load_scenario(path).replaced(**{"outputs": {"plots": False, "telemetry": False}})
+            path = Path(tmp) / f"{name}.toml"
+            path.write_text(scenario_toml(sc))  # as a batch writes a run's scenario
+        w0, c0 = time.perf_counter(), time.process_time()
+        summary, _ = run_scenario(path, out=Path(tmp) / "run", duration=duration,
+                                  save_frames=False, sensing=sensing)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     timing = summary["timing"]
     frames = max(int(summary["frames"]), 1)
-    return {
-        "recorded_rt_factor": timing["rt_factor"],
-        "recorded_fps": timing["fps"],
-        "recorded_wall_s": timing["wall_s"],
-        "recorded_command_s": command_s,
-        "recorded_cpu_s": cpu_s,
-        "recorded_stage_ms_per_frame": {k: 1e3 * v / frames
-                                        for k, v in timing["stage_s"].items()},
-    }
+    sim_s = float(summary["sim_s"])
+    return {"wall_s": wall, "cpu_s": cpu, "rt_factor": sim_s / wall, "sim_s_per_cpu_s": sim_s / cpu,
+            "loop_wall_s": float(timing["wall_s"]), "loop_rt_factor": float(timing["rt_factor"]),
+            "loop_fps": float(timing["fps"]), "sim_s": sim_s,
+            "loop_stage_ms_per_frame": {k: 1e3 * v / frames for k, v in timing["stage_s"].items()},
+            "plots": not sweep, "telemetry": not sweep}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -109,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also run each scenario in full-frame sensing mode")
     ap.add_argument("--recorded", action="store_true",
                     help="also run each scenario as `angprof run --no-frames` does")
+    ap.add_argument("--end-to-end", action="store_true",
+                    help="also time `angprof run`'s whole work in analytic mode (recording, "
+                         "evaluation, plots)")
     args = ap.parse_args(argv)
     out = {}
     load = os.getloadavg()[0]
@@ -133,13 +159,24 @@ def main(argv: list[str] | None = None) -> int:
             for k, v in r["stage_ms_per_frame"].items():
                 print(f"    {k:10s} {v:8.2f} ms/frame")
         if args.recorded:
-            r = bench_recorded(name, args.duration)
-            out[name].update(r)
-            print(f"{name:12s} recorded   rt {r['recorded_rt_factor']:6.2f}x  loop "
-                  f"{r['recorded_wall_s']:7.1f} s  whole command {r['recorded_command_s']:7.1f} s "
-                  f"(CPU {r['recorded_cpu_s']:7.1f} s)", flush=True)
-            for k, v in r["recorded_stage_ms_per_frame"].items():
+            r = run_command(name, args.duration)
+            out[name].update({
+                "recorded_rt_factor": r["loop_rt_factor"], "recorded_fps": r["loop_fps"],
+                "recorded_wall_s": r["loop_wall_s"], "recorded_command_s": r["wall_s"],
+                "recorded_cpu_s": r["cpu_s"],
+                "recorded_stage_ms_per_frame": r["loop_stage_ms_per_frame"]})
+            print(f"{name:12s} recorded   rt {r['loop_rt_factor']:6.2f}x  loop "
+                  f"{r['loop_wall_s']:7.1f} s  whole command {r['wall_s']:7.1f} s "
+                  f"(CPU {r['cpu_s']:7.1f} s)", flush=True)
+            for k, v in r["loop_stage_ms_per_frame"].items():
                 print(f"    {k:10s} {v:8.2f} ms/frame")
+        if args.end_to_end:
+            for key, sweep in (("analytic_end_to_end", False), ("analytic_end_to_end_sweep", True)):
+                e = run_command(name, args.duration, "analytic", sweep)
+                out[name][key] = e
+                print(f"{name:12s} {key:26s} wall {e['wall_s']:7.1f} s (loop "
+                      f"{e['loop_wall_s']:.1f} s)  CPU {e['cpu_s']:7.1f} s  rt "
+                      f"{e['rt_factor']:6.2f}x", flush=True)
     out["load_avg_1min"] = [load, os.getloadavg()[0]]
     if args.json:
         print(json.dumps(out))
