@@ -18,6 +18,17 @@ Usage::
 
     python benchmarks/bench_fidelity.py [--json] [--quick] [--seeds 1 2 3] [--duration S]
                                         [--scenarios NAME ...] [--out DIR]
+                                        [--from DIR] [--rc auto|scenario|NUMBER]
+
+``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
+``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
+``--rc``: the consistency noise the fused profiles are scored with: ``scenario`` (default: the
+scenario's ``fusion.rc``, as a run would), ``auto`` (learnt on each fused profile by
+:func:`fusion.choose_rc` from the run's starting rc, exactly as ``sim.consistency.learn_rc``
+does) or a number. The observation information of a run does not depend on rc (the nodes add
+the prior once and exchange observation information only; see ``fusion.evidence``), so one set
+of runs scores every rc exactly: each fused profile's prior is swapped
+(:func:`fusion.replace_prior`) and it is scored again (:func:`sim.evaluate.score_profile`).
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object
@@ -37,8 +48,13 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from fusion import choose_rc, replace_prior
+from fusion.io import load_profile
+from sim.evaluate import score_profile
+from sim.plan import check_scenario
 from sim.run import run_scenario
 from sim.scenario import load_scenario
+from sim.scenario.settings import RC_AUTO_START
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("paper_field", "two_uavs_ugv", "strong_wind", "banked_passes")
@@ -84,6 +100,60 @@ def _pool(objs: list[dict]) -> dict:
             "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n)}
 
 
+def _rc_arg(text: str) -> str | float:
+    if text in ("auto", "scenario"):
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 'auto', 'scenario' or a number > 0; got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0; got {text!r}")
+    return v
+
+
+def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
+    """Score a kept run directory's fused profiles with the consistency noise ``rc``.
+
+    Parameters
+    ----------
+    path : Path
+        The scenario file (its seed is replaced by ``seed``: the truth and the scenario's rc).
+    run_dir : Path
+        ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
+    rc : "auto", "scenario" or float
+
+    Returns
+    -------
+    dict
+        Object id -> the :data:`SCORE_KEYS` scores, ``observations`` and the ``rc`` used.
+    """
+    sc = load_scenario(path).replaced(seed=seed)
+    plan = check_scenario(sc)
+    setting = sc.fusion.rc if rc == "scenario" else rc
+    summary = json.loads((run_dir / "summary.json").read_text())
+    per = {}
+    for oid, name in plan.profiled.items():
+        f = run_dir / "profiles" / f"{name}_fused.h5"
+        if not f.exists():
+            continue
+        prof, _ = load_profile(f)
+        if setting == "auto":
+            start = replace_prior(prof, RC_AUTO_START)
+            use = choose_rc(start).rc
+            prof = replace_prior(start, use)
+        else:
+            use = float(setting)
+            prof = replace_prior(prof, use)
+        score = score_profile(prof, prof.estimate(), plan.field.by_id(oid).shape.true_area)
+        rec = {k: v for k, v in score.to_dict().items() if k in SCORE_KEYS}
+        rec["observations"] = summary["objects"].get(name, {}).get("observations")
+        rec["rc"] = use
+        per[name] = rec
+    return per
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true")
@@ -92,10 +162,15 @@ def main(argv=None) -> dict:
     ap.add_argument("--duration", type=float, default=None, help="override the durations (s)")
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
     ap.add_argument("--out", type=Path, default=None, help="keep the run directories here")
+    ap.add_argument("--from", dest="source", type=Path, default=None,
+                    help="score the run directories kept in DIR instead of running")
+    ap.add_argument("--rc", type=_rc_arg, default="scenario",
+                    help="auto, scenario (default) or a number: the rc to score with")
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
-    base = args.out or Path(tempfile.mkdtemp(prefix="bench_fidelity-"))
+    base = args.source or args.out or Path(tempfile.mkdtemp(prefix="bench_fidelity-"))
+    missing = []
     runs: dict = {}
     pooled: dict = {}
     z_all: dict[tuple[str, str], list[float]] = defaultdict(list)
@@ -104,20 +179,19 @@ def main(argv=None) -> dict:
     for name in args.scenarios:
         path = ROOT / "scenarios" / f"{name}.toml"
         cams = _cameras(path)
-        fusion_rc = load_scenario(path).fusion.rc
         objs_all = []
         z_sc: dict[tuple[str, str], list[float]] = defaultdict(list)
         for seed in seeds:
             out = base / f"{name}-seed{seed}"
-            summary, out = run_scenario(path, out=out, seed=seed, duration=duration,
-                                        save_frames=False)
-            per = {}
-            for obj, o in summary["objects"].items():
-                rec = {k: o.get(k) for k in SCORE_KEYS}
-                rec["observations"] = o.get("observations")
-                rec["rc"] = o.get("rc", fusion_rc)
-                per[obj] = rec
-                objs_all.append(rec)
+            if args.source is not None:
+                done = out / "summary.json"
+                if not (done.is_file() and json.loads(done.read_text()).get("complete")):
+                    missing.append(out.name)
+                    continue
+            else:
+                run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False)
+            per = rescore(path, seed, out, args.rc)
+            objs_all.extend(per.values())
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(out / "observations.csv", cams).items():
                 z_sc[key].extend(z)
@@ -136,7 +210,8 @@ def main(argv=None) -> dict:
         "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
         "zscores_by_scenario": z_by,
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
-                   "wall_s": time.perf_counter() - t0, "run_dirs": str(base)},
+                   "rc": args.rc, "wall_s": time.perf_counter() - t0, "run_dirs": str(base),
+                   "from": args.source is not None, "missing": missing},
     }
     if not args.json:
         for name, p in pooled.items():
