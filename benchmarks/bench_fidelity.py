@@ -48,7 +48,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from fusion import choose_rc, replace_prior
+from fusion import FusionError, choose_rc, replace_prior
 from fusion.io import load_profile
 from sim.evaluate import score_profile
 from sim.plan import check_scenario
@@ -139,16 +139,20 @@ def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
         if not f.exists():
             continue
         prof, _ = load_profile(f)
-        if setting == "auto":
-            start = replace_prior(prof, RC_AUTO_START)
-            use = choose_rc(start).rc
-            prof = replace_prior(start, use)
-        else:
-            use = float(setting)
-            prof = replace_prior(prof, use)
-        score = score_profile(prof, prof.estimate(), plan.field.by_id(oid).shape.true_area)
-        rec = {k: v for k, v in score.to_dict().items() if k in SCORE_KEYS}
-        rec["observations"] = summary["objects"].get(name, {}).get("observations")
+        rec: dict = {"observations": summary["objects"].get(name, {}).get("observations")}
+        use = float(RC_AUTO_START) if setting == "auto" else float(setting)
+        prof = replace_prior(prof, use)
+        try:
+            if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
+                use = float(choose_rc(prof).rc)
+                prof = replace_prior(prof, use)
+            est = prof.estimate()
+        except FusionError as exc:
+            rec.update(rc=use, error=str(exc))
+            per[name] = rec
+            continue
+        score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
+        rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         per[name] = rec
     return per

@@ -1,0 +1,103 @@
+"""The honesty table's short version (issue 12, "What it must show"): benchmarks/bench_fidelity.py.
+
+One short camera run of ``scenarios/quick.toml`` through the benchmark (``--json``), then the
+table is checked against independent recomputations from the run directory it kept:
+
+* each object's scores equal the run's own ``summary.json`` (same rc: the benchmark's prior swap
+  and rescoring reproduce the run);
+* the pooled figures are the node-weighted means of the per-object ones;
+* ``zscore_sd`` equals the sample standard deviation of ``(area - true) / sqrt(variance)`` over
+  the fused rows of ``observations.csv``, per kind and camera;
+* ``--from`` with ``--rc auto`` rescores the kept runs with the learnt rc (it acts: rc and
+  scores change) and ``--rc`` with the scenario's number gives the run's figures back.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+BENCH = ROOT / "benchmarks" / "bench_fidelity.py"
+
+
+def _bench(*args: str) -> dict:
+    proc = subprocess.run([sys.executable, str(BENCH), "--json", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def table(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fidelity")
+    return out, _bench("--scenarios", "quick", "--seeds", "1", "--duration", "6", "--out",
+                       str(out))
+
+
+@pytest.mark.slow
+def test_scores_are_the_runs_own(table):
+    out, res = table
+    per = res["runs"]["quick"]["1"]
+    summary = json.loads((out / "quick-seed1" / "summary.json").read_text())["objects"]
+    assert set(per) == set(summary) and per
+    for name, rec in per.items():
+        assert rec["rc"] == summary[name]["rc"]
+        for key in ("rmse_rel", "within_2sigma", "nees", "coverage", "nees_observed"):
+            assert rec[key] == pytest.approx(summary[name][key], rel=1e-6, abs=1e-12), key
+        assert rec["nodes_scored"] == summary[name]["nodes_scored"]
+
+
+@pytest.mark.slow
+def test_pooled_figures_are_node_weighted(table):
+    _, res = table
+    objs = [o for o in res["runs"]["quick"]["1"].values() if o["nodes_scored"]]
+    w = np.array([o["nodes_scored"] for o in objs], dtype=float)
+    pooled = res["pooled"]["quick"]
+    assert pooled["nodes"] == int(w.sum())
+    assert pooled["nees"] == pytest.approx(np.average([o["nees"] for o in objs], weights=w))
+    assert pooled["within_2sigma"] == pytest.approx(
+        np.average([o["within_2sigma"] for o in objs], weights=w))
+    assert pooled["rmse_rel"] == pytest.approx(
+        math.sqrt(np.average([o["rmse_rel"] ** 2 for o in objs], weights=w)))
+
+
+@pytest.mark.slow
+def test_zscores_from_the_observations(table):
+    out, res = table
+    focal = {v["id"]: v["camera"]["focal_length_mm"] for v in json.loads(
+        (out / "quick-seed1" / "scenario.resolved.json").read_text())["vehicles"]}
+    groups: dict[str, list[float]] = {}
+    with (out / "quick-seed1" / "observations.csv").open() as fh:
+        for row in csv.DictReader(fh):
+            if row["fused"] == "1":
+                key = f"{row['kind']}/xcd_x710cr_{focal[row['vehicle']]:g}mm"
+                groups.setdefault(key, []).append(
+                    (float(row["area_m2"]) - float(row["true_area_m2"]))
+                    / math.sqrt(float(row["variance_m4"])))
+    assert groups and set(res["zscore_sd"]) == set(groups)
+    for key, z in groups.items():
+        assert res["zscore_sd"][key] == pytest.approx(np.std(z, ddof=1), rel=1e-9)
+        assert res["zscores"][key]["n"] == len(z)
+
+
+@pytest.mark.slow
+def test_rescoring_kept_runs_with_another_rc(table):
+    out, res = table
+    again = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1", "--rc", "0.05")
+    assert again["runs"] == res["runs"]  # quick.toml's rc is 0.05: the run's figures back
+    auto = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1", "2",
+                  "--rc", "auto")
+    assert auto["config"]["missing"] == ["quick-seed2"]
+    for name, rec in auto["runs"]["quick"]["1"].items():
+        assert rec["rc"] != pytest.approx(0.05, rel=1e-3)  # the setting acts
+        assert rec["nees"] != pytest.approx(res["runs"]["quick"]["1"][name]["nees"])
