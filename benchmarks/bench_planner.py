@@ -63,16 +63,16 @@ def _decision(repeat: int) -> dict:
     union = 0
     from fusion import planning
 
-    orig = planning.GainEvaluator.gains
+    orig = planning.GainEvaluator.gains_packed
 
-    def timed(self, cands):
+    def timed(self, *args):
         c0 = time.process_time()
-        out = orig(self, cands)
+        out = orig(self, *args)
         timed.total += time.process_time() - c0
         timed.union = max(timed.union, self.last_union)
         return out
 
-    planning.GainEvaluator.gains = timed
+    planning.GainEvaluator.gains_packed = timed
     try:
         for _ in range(repeat):
             timed.total, timed.union = 0.0, 0
@@ -83,7 +83,7 @@ def _decision(repeat: int) -> dict:
             n = len(d.candidates)
             union = timed.union
     finally:
-        planning.GainEvaluator.gains = orig
+        planning.GainEvaluator.gains_packed = orig
     k = int(np.argsort(times)[len(times) // 2])
     return {"decision_s": times[k], "decision_s_all": times, "gains_s": gains_s[k],
             "views_s": times[k] - gains_s[k], "n_candidates": n, "mesh_nodes": model.mesh.N,

@@ -257,6 +257,65 @@ def solve_lower_transpose(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, b: np.
 
 
 @nb.njit(cache=True, nogil=True)
+def inverse_block(Lp: np.ndarray, Li: np.ndarray, Lx: np.ndarray, parent: np.ndarray,
+                  pos: np.ndarray) -> np.ndarray:
+    """``X = (L L^T)^{-1}[pos][:, pos]`` by triangular solves of unit vectors, restricted.
+
+    ``pos`` (m,) are permuted (elimination-order) indices, strictly increasing.  The solves
+    visit only the elimination-tree ancestors of ``pos`` (the rows of ``L^{-1} e_p`` and all
+    that ``L^{-T}`` needs to reach the rows ``pos``), and in the forward solve a column is
+    touched only from its own row on.
+
+    Returns
+    -------
+    (m, m) float64
+    """
+    n = Lp.size - 1
+    m = pos.size
+    slot = np.full(n, -1, dtype=np.int64)
+    for c in range(m):  # mark the ancestor closure of pos
+        j = pos[c]
+        while j >= 0 and slot[j] < 0:
+            slot[j] = 0
+            j = parent[j]
+    rows = np.flatnonzero(slot >= 0)
+    for t in range(rows.size):
+        slot[rows[t]] = t
+    X = np.zeros((rows.size, m))
+    for c in range(m):
+        X[slot[pos[c]], c] = 1.0
+    a = 0
+    for t in range(rows.size):  # forward: X <- L^{-1} X, columns c with pos[c] <= j only
+        j = rows[t]
+        while a < m and pos[a] <= j:
+            a += 1
+        xj = X[t]
+        inv = 1.0 / Lx[Lp[j]]
+        for c in range(a):
+            xj[c] *= inv
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            xr = X[slot[Li[q]]]
+            v = Lx[q]
+            for c in range(a):
+                xr[c] -= v * xj[c]
+    for t in range(rows.size - 1, -1, -1):  # backward: X <- L^{-T} X
+        j = rows[t]
+        xj = X[t]
+        for q in range(Lp[j] + 1, Lp[j + 1]):
+            xr = X[slot[Li[q]]]
+            v = Lx[q]
+            for c in range(m):
+                xj[c] -= v * xr[c]
+        inv = 1.0 / Lx[Lp[j]]
+        for c in range(m):
+            xj[c] *= inv
+    out = np.empty((m, m))
+    for c in range(m):
+        out[c] = X[slot[pos[c]]]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
 def supernodal_symbolic(Lp: np.ndarray, Li: np.ndarray, sn: np.ndarray):
     """Dense-block layout and update lists of a supernodal factorisation.
 

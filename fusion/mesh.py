@@ -346,6 +346,60 @@ class Mesh:
             self.cells  # raises the explanatory error  # noqa: B018
         return self._locate_sphere(d)
 
+    def locate_path(self, directions: ArrayLike
+                    ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """:meth:`locate` for directions that follow one another closely (a sampled path).
+
+        Each direction's triangle is found by walking across edges from the previous one's
+        (numba), which costs a few steps for a densely sampled path instead of a tree query;
+        a walk that does not settle within a bound falls back to :meth:`locate`.  The result
+        is :meth:`locate`'s: the containing triangle (on a shared edge either one, with the
+        same non-zero weights) and its clipped, normalised barycentric weights.
+
+        Parameters
+        ----------
+        directions : (m, 3) array_like
+            As in :meth:`locate`.
+
+        Returns
+        -------
+        cell : (m,) int64
+        weights : (m, k) float64
+        """
+        d = check_directions(directions)
+        if self.kind == "ring" or self.faces is None or len(d) == 0:
+            return self.locate(d)
+        cell = np.empty(len(d), dtype=np.int64)
+        lam = np.empty((len(d), 3))
+        start = int(self._tree.query(d[0])[1])
+        start = int(self._node_faces[start, 0])
+        max_steps = 8 + 4 * int(np.sqrt(len(self.faces)))
+        ok = _walk(d, start, self._face_neighbours, self._face_inverse, BARY_TOL, max_steps,
+                   cell, lam)
+        if not ok.all():
+            bad = np.flatnonzero(~ok)
+            cell[bad], lam[bad] = self._locate_sphere(d[bad])
+        return cell, lam
+
+    @cached_property
+    def _face_neighbours(self) -> NDArray[np.int64]:
+        """(F, 3) the face across the edge opposite each corner (-1: none)."""
+        f = self.faces
+        F = len(f)
+        # edge opposite corner i joins corners (i+1) % 3 and (i+2) % 3
+        a = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+        b = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])
+        key = np.minimum(a, b) * self.N + np.maximum(a, b)
+        owner = np.tile(np.arange(F), 3)
+        corner = np.repeat(np.arange(3), F)
+        order = np.argsort(key, kind="stable")
+        k, o, c = key[order], owner[order], corner[order]
+        out = np.full((F, 3), -1, dtype=np.int64)
+        pair = np.flatnonzero(k[1:] == k[:-1])
+        out[o[pair], c[pair]] = o[pair + 1]
+        out[o[pair + 1], c[pair + 1]] = o[pair]
+        return _readonly(out)
+
     def barycentric(
         self, directions: ArrayLike
     ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
@@ -470,6 +524,47 @@ def _pick_around_node(d, node, node_faces, face_inv, cell_out, lam_out):  # prag
                 lam_out[q, 2] = l2
         score[q] = best
     return score
+
+
+@numba.njit(cache=True, nogil=True)
+def _walk(d, start, nbr, face_inv, tol, max_steps, cell_out, lam_out):  # pragma: no cover
+    """Walk from face to face towards each direction in turn (see :meth:`Mesh.locate_path`).
+
+    Returns a (m,) bool array: True where the walk settled (all coordinates >= -tol); the
+    weights written there are clipped at 0 and normalised, as in ``_locate_sphere``.
+    """
+    m = d.shape[0]
+    ok = np.zeros(m, dtype=np.bool_)
+    f = start
+    for q in range(m):
+        x, y, z = d[q, 0], d[q, 1], d[q, 2]
+        for _ in range(max_steps):
+            a = face_inv[f]
+            l0 = a[0, 0] * x + a[0, 1] * y + a[0, 2] * z
+            l1 = a[1, 0] * x + a[1, 1] * y + a[1, 2] * z
+            l2 = a[2, 0] * x + a[2, 1] * y + a[2, 2] * z
+            i = 0
+            lo = l0
+            if l1 < lo:
+                i, lo = 1, l1
+            if l2 < lo:
+                i, lo = 2, l2
+            if lo >= -tol and l0 + l1 + l2 > 0.0:
+                l0, l1, l2 = max(l0, 0.0), max(l1, 0.0), max(l2, 0.0)
+                tot = l0 + l1 + l2
+                cell_out[q] = f
+                lam_out[q, 0] = l0 / tot
+                lam_out[q, 1] = l1 / tot
+                lam_out[q, 2] = l2 / tot
+                ok[q] = True
+                break
+            g = nbr[f, i]
+            if g < 0:
+                break
+            f = g
+        if not ok[q]:
+            f = start if q == 0 else cell_out[q - 1] if ok[q - 1] else start
+    return ok
 
 
 def _index_array(a: ArrayLike, cols: int, name: str, n: int) -> NDArray[np.int64]:

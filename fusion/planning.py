@@ -41,8 +41,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-import scipy.sparse as sp
 from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
@@ -63,8 +63,6 @@ __all__ = [
 ]
 
 _LOG_2PIE = float(np.log(2.0 * np.pi * np.e))
-#: Columns of ``Y^-1`` per block of right-hand sides in the covariance solves.
-SOLVE_CHUNK = 512
 
 
 @dataclass(frozen=True)
@@ -255,38 +253,21 @@ class GainEvaluator:
         self.last_union = 0
 
     def _locate(self, directions: NDArray) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Cell nodes (m, k) and weights (m, k) of directions (one batched mesh query)."""
+        """Cell nodes (m, k) and weights (m, k) of directions (one batched mesh query).
+
+        Predicted views run along laps, so the barycentric cells are found by walking from
+        one view's cell to the next (:meth:`fusion.mesh.Mesh.locate_path`).
+        """
         mesh = self.profile.mesh
         if self.method == "nearest":
             return mesh.nearest(directions)[:, None], np.ones((len(directions), 1))
-        return mesh.barycentric(directions)
-
-    @staticmethod
-    def _local(nodes: NDArray, w: NDArray, variance: NDArray
-               ) -> tuple[NDArray[np.int64], sp.csr_matrix]:
-        """Touched nodes U (sorted) and the node-level information block dY_UU (sparse)."""
-        U, inv = np.unique(nodes, return_inverse=True)
-        inv = inv.reshape(nodes.shape)
-        k = nodes.shape[1]
-        wr = w / np.sqrt(variance)[:, None]
-        rows = np.repeat(inv, k, axis=1).ravel()
-        cols = np.tile(inv, (1, k)).ravel()
-        vals = (wr[:, :, None] * wr[:, None, :]).ravel()
-        D = np.bincount(rows * U.size + cols, weights=vals, minlength=U.size * U.size)
-        # sparse: each observation couples only the k nodes of its cell
-        return U, sp.csr_matrix(D.reshape(U.size, U.size))
+        cell, w = mesh.locate_path(directions)
+        return mesh.cells[cell], w
 
     def _covariance(self, W: NDArray[np.int64]) -> NDArray[np.float64]:
-        """``(Y^-1)[S][:, S]`` for the states S of nodes W, by chunked sparse solves."""
+        """``(Y^-1)[S][:, S]`` for the states S of nodes W, by restricted sparse solves."""
         n = self.factor.n
-        S = (W[:, None] * n + np.arange(n)[None, :]).ravel()
-        out = np.empty((S.size, S.size))
-        for s in range(0, S.size, SOLVE_CHUNK):
-            cols = S[s : s + SOLVE_CHUNK]
-            e = np.zeros((self.factor.size, cols.size))
-            e[cols, np.arange(cols.size)] = 1.0
-            out[:, s : s + cols.size] = self.factor.solve(e)[S]
-        return out
+        return self.factor.inverse_block((W[:, None] * n + np.arange(n)[None, :]).ravel())
 
     def gains(self, candidates: Sequence[PredictedViews | None]) -> NDArray[np.float64]:
         """Expected gain ``1/2 log(|Y + dY_c| / |Y|)`` of each candidate (nats).
@@ -301,57 +282,172 @@ class GainEvaluator:
         (m,) float64
             Gains in nats (0 for a candidate without a view).
         """
-        n = self.factor.n
-        used_i = []
         for i, c in enumerate(candidates):
-            if c is None or len(c) == 0:
-                continue
-            if not isinstance(c, PredictedViews):
+            if c is not None and not isinstance(c, PredictedViews):
                 raise FusionValueError(
                     f"candidates[{i}]: expected PredictedViews or None, got {type(c).__name__}"
                 )
-            used_i.append(i)
-        local: list[tuple[NDArray, NDArray] | None] = [None] * len(candidates)
-        if used_i:
-            nodes, w = self._locate(np.concatenate([candidates[i].directions for i in used_i]))
-            start = 0
-            for i in used_i:
-                c = candidates[i]
-                sl = slice(start, start + len(c))
-                local[i] = self._local(nodes[sl], w[sl], c.variance)
-                start += len(c)
-        out = np.zeros(len(local))
-        used = [u for u in local if u is not None]
-        if not used:
+        views = [c for c in candidates if c is not None and len(c)]
+        counts = np.array([0 if c is None else len(c) for c in candidates], dtype=np.int64)
+        if not views:
+            self.last_union = 0
+            return np.zeros(len(candidates))
+        return self.gains_packed(np.concatenate([c.directions for c in views]),
+                                 np.concatenate([c.variance for c in views]), counts)
+
+    def gains_packed(self, directions: ArrayLike, variance: ArrayLike, counts: ArrayLike
+                     ) -> NDArray[np.float64]:
+        """Expected gains of many candidates whose predicted views are packed end to end.
+
+        The same gains as :meth:`gains`, without one object per candidate: candidate ``c``
+        owns rows ``offsets[c] : offsets[c] + counts[c]`` of ``directions`` and ``variance``
+        (``offsets`` the running sum of ``counts``).
+
+        Parameters
+        ----------
+        directions : (M, 3) float
+            Unit viewing directions (object frame) of every candidate, end to end.
+        variance : (M,) float
+            Predicted observation variance of each, finite and > 0.
+        counts : (m,) int
+            Views of each candidate (0: no view, gain 0); ``sum(counts) == M``.
+
+        Returns
+        -------
+        (m,) float64
+            Gains in nats.
+
+        Notes
+        -----
+        All directions are located in one mesh query; each candidate's touched nodes ``U`` get
+        local indices in one pass (numba); the covariance block of the union ``W`` is solved
+        once; each capacitance matrix ``I + P_UU dY_UU`` is formed from the sparse cell-coupling
+        block and factored in one compiled loop over the candidates (numba, LAPACK LU).
+        """
+        counts = np.asarray(counts)
+        if counts.ndim != 1 or not (counts.size == 0 or np.issubdtype(counts.dtype, np.integer)):
+            raise FusionValueError(
+                f"counts: expected a 1-D integer array, got shape {counts.shape} "
+                f"dtype {counts.dtype}"
+            )
+        counts = counts.astype(np.int64)
+        if (counts < 0).any():
+            i = int(np.flatnonzero(counts < 0)[0])
+            raise FusionValueError(f"counts[{i}]: expected >= 0 views, got {counts[i]}")
+        total = int(counts.sum())
+        d = np.asarray(directions, dtype=np.float64)
+        d = d.reshape(0, 3) if d.size == 0 else check_directions(d)
+        v = np.asarray(variance, dtype=np.float64).ravel()
+        if len(d) != total or v.shape != (total,):
+            raise FusionValueError(
+                f"directions, variance: expected {total} rows (the sum of counts), got "
+                f"{len(d)} directions and {v.size} variances"
+            )
+        bad = ~(np.isfinite(v) & (v > 0))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise FusionValueError(f"variance[{i}]: expected a finite value > 0, got {v[i]!r}")
+        out = np.zeros(counts.size)
+        if total == 0:
             self.last_union = 0
             return out
-        W = np.unique(np.concatenate([u[0] for u in used]))
+        nodes, w = self._locate(d)
+        wr = np.ascontiguousarray(w / np.sqrt(v)[:, None])
+        obs_ptr = np.zeros(counts.size + 1, dtype=np.int64)
+        np.cumsum(counts, out=obs_ptr[1:])
+        lnode, unode, loc_ptr = _local_nodes(np.ascontiguousarray(nodes, dtype=np.int64),
+                                             obs_ptr, self.profile.mesh.N)
+        W = np.unique(unode)
         self.last_union = int(W.size)
         P = self._covariance(W)
-        eye_n = np.eye(n)
-        # many small dense determinants: one BLAS thread each is much faster than a pool
+        loc = np.searchsorted(W, unode).astype(np.int64)
+        ld = np.empty(counts.size)
+        # many small LU factorisations: one BLAS thread each is much faster than a pool
         with threadpool_limits(limits=1, user_api="blas"):
-            self._determinants(local, W, P, eye_n, out)
+            _lemma_logdets(P, self.factor.n, obs_ptr, lnode, wr, loc_ptr, loc, ld)
+        if not np.isfinite(ld).all():  # pragma: no cover - I + P dY has a positive spectrum
+            i = int(np.flatnonzero(~np.isfinite(ld))[0])
+            raise FusionValueError(f"candidates[{i}]: non-positive determinant of I + P dY")
+        out = 0.5 * ld
         return out
 
-    @staticmethod
-    def _determinants(local, W, P, eye_n, out) -> None:
-        n = eye_n.shape[0]
-        for i, u in enumerate(local):
-            if u is None:
-                continue
-            U, D = u
-            loc = np.searchsorted(W, U)
-            st = (loc[:, None] * n + np.arange(n)[None, :]).ravel()
-            Pu = P[np.ix_(st, st)]
-            Du = sp.kron(D, sp.csr_matrix(eye_n), format="csr") if n > 1 else D
-            # I + P D, with D P (sparse x dense) = (P D)^T as both are symmetric
-            M = (Du @ Pu).T
-            M[np.diag_indices_from(M)] += 1.0
-            sign, ld = np.linalg.slogdet(M)
-            if sign <= 0:  # pragma: no cover - I + P D has a positive spectrum (P, D PSD)
-                raise FusionValueError(f"candidates[{i}]: non-positive determinant {sign}")
-            out[i] = 0.5 * ld
+
+@numba.njit(cache=True, nogil=True)
+def _local_nodes(nodes, obs_ptr, n_nodes):  # pragma: no cover - numba
+    """Local indices of each candidate's touched nodes (first-seen order).
+
+    Returns ``lnode`` (M, k) local index of each observation's cell nodes within its
+    candidate, ``unode`` the touched nodes of every candidate end to end, and ``loc_ptr``
+    (m+1,) their offsets.
+    """
+    m = obs_ptr.size - 1
+    k = nodes.shape[1]
+    stamp = np.full(n_nodes, -1, dtype=np.int64)
+    lid = np.empty(n_nodes, dtype=np.int64)
+    lnode = np.empty_like(nodes)
+    unode = np.empty(nodes.size, dtype=np.int64)
+    loc_ptr = np.zeros(m + 1, dtype=np.int64)
+    t = 0
+    for c in range(m):
+        base = t
+        for q in range(obs_ptr[c], obs_ptr[c + 1]):
+            for a in range(k):
+                x = nodes[q, a]
+                if stamp[x] != c:
+                    stamp[x] = c
+                    lid[x] = t - base
+                    unode[t] = x
+                    t += 1
+                lnode[q, a] = lid[x]
+        loc_ptr[c + 1] = t
+    return lnode, unode[:t], loc_ptr
+
+
+@numba.njit(cache=True, nogil=True)
+def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no cover - numba
+    """``out[c] = log det(I + P_UU (dY_UU kron I_n))`` of every candidate with a view.
+
+    ``dY_UU = sum_q wr_q wr_q^T`` over the candidate's observations (cell-local, a handful of
+    non-zero couplings per node).  The transpose of the capacitance matrix is formed row by
+    row, ``e_(j,s) + sum_i dY[i, j] P[(i, s), U]`` (P symmetric), visiting only the non-zero
+    couplings, and factored by LAPACK (LU); each matrix stays in cache.
+    """
+    kc = lnode.shape[1]
+    for c in range(obs_ptr.size - 1):
+        l0 = loc_ptr[c]
+        k = loc_ptr[c + 1] - l0
+        if k == 0:
+            out[c] = 0.0
+            continue
+        K = k * n
+        D = np.zeros((k, k))
+        for q in range(obs_ptr[c], obs_ptr[c + 1]):
+            for a in range(kc):
+                for b in range(kc):
+                    D[lnode[q, a], lnode[q, b]] += wr[q, a] * wr[q, b]
+        st = np.empty(K, dtype=np.int64)
+        for a in range(k):
+            for s in range(n):
+                st[a * n + s] = loc[l0 + a] * n + s
+        Pu = np.empty((K, K))
+        for a in range(K):
+            for b in range(K):
+                Pu[a, b] = P[st[a], st[b]]
+        M = np.zeros((K, K))
+        for i in range(K):
+            M[i, i] = 1.0
+        for i in range(k):
+            for j in range(k):
+                v = D[i, j]  # symmetric: row i holds the couplings of column i
+                if v == 0.0:
+                    continue
+                for s in range(n):
+                    Mr = M[j * n + s]
+                    Pr = Pu[i * n + s]
+                    for a in range(K):
+                        Mr[a] += v * Pr[a]
+        sign, ld = np.linalg.slogdet(M)
+        out[c] = ld if sign > 0 else np.nan
 
 
 def best_rate(gains: ArrayLike, costs: ArrayLike) -> tuple[int, NDArray[np.float64]]:

@@ -36,6 +36,7 @@ import scipy.sparse as sp
 
 from fusion.cholesky import (
     etree,
+    inverse_block,
     locate,
     numeric_cholesky,
     solve_lower,
@@ -379,6 +380,38 @@ class Factor:
         out = np.empty_like(x)
         out[r.perm] = x
         return out.reshape(b.shape)
+
+    def inverse_block(self, states: np.ndarray) -> np.ndarray:
+        """``(Y^{-1})[states][:, states]``, a dense covariance block, without the inverse.
+
+        Triangular solves of the unit vectors of ``states``, restricted to the elimination-tree
+        ancestors of those states (:func:`fusion.cholesky.inverse_block`).
+
+        Parameters
+        ----------
+        states : (m,) int
+            Distinct state indices in ``[0, size)``.
+
+        Returns
+        -------
+        (m, m) float64
+        """
+        s = np.asarray(states)
+        if s.ndim != 1 or not (s.size == 0 or np.issubdtype(s.dtype, np.integer)):
+            raise FusionValueError(f"states: expected a 1-D integer array, got shape {s.shape}")
+        s = s.astype(np.int64)
+        if s.size and (s.min() < 0 or s.max() >= self.size):
+            i = int(np.flatnonzero((s < 0) | (s >= self.size))[0])
+            raise FusionValueError(f"states[{i}]: {s[i]} outside [0, {self.size})")
+        r = self.recovery
+        pos = r.pinv[s]
+        order = np.argsort(pos)
+        if np.any(np.diff(pos[order]) == 0):
+            raise FusionValueError("states: expected distinct state indices")
+        block = inverse_block(r._Lp, r._Li, self.Lx, r.parent, np.ascontiguousarray(pos[order]))
+        back = np.empty_like(order)
+        back[order] = np.arange(order.size)
+        return block[np.ix_(back, back)]
 
     def logdet(self) -> float:
         """``log det Y`` (natural logarithm)."""

@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from fusion import AngularProfile
 from fusion.planning import GainEvaluator, PredictedViews, best_rate, entropy, with_views
@@ -292,16 +293,42 @@ class PlanningModel:
         lap = predict_lap(cand, self._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind,
                           start_bearing=start_bearing, duration=duration)
         out = {}
-        for j, (name, obj) in enumerate(self.objects.items()):
+        for j, name in enumerate(self.objects):
             sel = lap.visible[:, j]
-            if not sel.any():
-                continue
-            cams = lap.camera_enu[sel]
-            d = obj.view_direction(cams)
-            rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
-            var = predicted_variance(pv.area_model, obj.shape.kind, self.nominal_area(name, d),
+            if sel.any():
+                out[name] = PredictedViews(*self._object_views(pv, name, lap.camera_enu[sel]))
+        return out
+
+    def _object_views(self, pv: PlanVehicle, name: str, cams: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Directions (m, 3) and predicted variances (m,) of one object from camera positions."""
+        obj = self.objects[name]
+        d = obj.view_direction(cams)
+        rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
+        return d, predicted_variance(pv.area_model, obj.shape.kind, self.nominal_area(name, d),
                                      rng)
-            out[name] = PredictedViews(d, var)
+
+    def packed_views(self, pv: PlanVehicle, cands: Sequence[OrbitCandidate],
+                     bearings: Sequence[float]) -> dict[str, tuple[np.ndarray, ...]]:
+        """One lap of predicted views of many candidates, packed per object.
+
+        Returns
+        -------
+        dict
+            Object -> ``(directions (M, 3), variance (M,), counts (m,))``: candidate ``c``'s
+            views of the object are the next ``counts[c]`` rows (see
+            :meth:`fusion.planning.GainEvaluator.gains_packed`).
+        """
+        laps = [predict_lap(c, self._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind,
+                            start_bearing=b) for c, b in zip(cands, bearings, strict=True)]
+        cams = np.concatenate([lap.camera_enu for lap in laps])
+        vis = np.concatenate([lap.visible for lap in laps])
+        owner = np.repeat(np.arange(len(laps)), [len(lap.t) for lap in laps])
+        out = {}
+        for j, name in enumerate(self.objects):
+            sel = vis[:, j]
+            d, var = self._object_views(pv, name, cams[sel])
+            out[name] = (d, var, np.bincount(owner[sel], minlength=len(laps)))
         return out
 
     # ------------------------------------------------------------------ decisions
@@ -331,13 +358,19 @@ class PlanningModel:
         -------
         Decision
         """
+        # small arrays throughout: one BLAS thread (a pool's spinning threads cost more CPU
+        # than they save here, and the run's other work goes on beside the decision)
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._decide(pv, position, t, profiles, intentions)
+
+    def _decide(self, pv, position, t, profiles, intentions) -> Decision:
         c0 = time.process_time()
         cands, rejected = self.candidates(pv, position)
         if not cands:
             raise SimError(f"vehicle {pv.name!r}: no feasible candidate orbit at t = {t:.1f} s "
                            f"({len(rejected)} rejected; first: {rejected[:1]})")
         p = np.asarray(position, dtype=float)
-        views = [self.views(pv, c, _bearing(c.center, p)) for c in cands]
+        packed = self.packed_views(pv, cands, [_bearing(c.center, p) for c in cands])
         total = np.zeros(len(cands))
         for name, prof in profiles.items():
             if name not in self.objects:
@@ -345,9 +378,15 @@ class PlanningModel:
             extra = [it[name] for it in intentions if name in it]
             base = with_views(prof, extra) if extra else prof
             ev = GainEvaluator(base, prior_var=self.prior_var(name, pv.prior_sigma_rel))
-            total += ev.gains([v.get(name) for v in views])
+            total += ev.gains_packed(*packed[name])
         best, rates = best_rate(total, [c.cost_s for c in cands])
-        return Decision(t, pv.name, tuple(cands), total, rates, best, views[best],
+        chosen = {}
+        for name, (d, var, counts) in packed.items():
+            if counts[best]:
+                s0 = int(counts[:best].sum())
+                chosen[name] = PredictedViews(d[s0 : s0 + counts[best]],
+                                              var[s0 : s0 + counts[best]])
+        return Decision(t, pv.name, tuple(cands), total, rates, best, chosen,
                         len(rejected), time.process_time() - c0)
 
     def entropies(self, profiles: Mapping[str, AngularProfile], rel: float = 1.0

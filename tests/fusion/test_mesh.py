@@ -102,6 +102,40 @@ def test_locate_reconstructs_direction_and_contains_it():
     np.testing.assert_allclose(p, d, atol=1e-12)
 
 
+def _node_weights(m, cell, w):
+    """(len, N) interpolation weights of located directions (independent of edge ties)."""
+    import scipy.sparse as sp
+
+    rows = np.repeat(np.arange(len(cell)), w.shape[1])
+    return sp.csr_matrix((w.ravel(), (rows, m.cells[cell].ravel())), shape=(len(cell), m.N))
+
+
+@pytest.mark.parametrize("level", [1, 3])
+def test_locate_path_matches_locate(level):
+    m = icosphere(level)
+    rng = np.random.default_rng(40 + level)
+    t = np.linspace(0.0, 12 * np.pi, 4000)
+    el = 0.5 + 0.4 * np.sin(0.7 * t)
+    path = np.column_stack([np.cos(el) * np.cos(t), np.cos(el) * np.sin(t), np.sin(el)])
+    # a path, random jumps, the nodes themselves (on edges and corners) and a pole
+    d = np.concatenate([path, _unit(rng, 300), m.nodes, [[0.0, 0.0, 1.0]], path[::-7]])
+    c0, w0 = m.locate(d)
+    c1, w1 = m.locate_path(d)
+    assert (w1 >= 0).all()
+    np.testing.assert_allclose(w1.sum(axis=1), 1, atol=1e-12)
+    diff = _node_weights(m, c0, w0) - _node_weights(m, c1, w1)
+    assert abs(diff).max() <= 1e-9
+    p = np.einsum("mk,mkj->mj", w1, m.nodes[m.faces[c1]])
+    np.testing.assert_allclose(p / np.linalg.norm(p, axis=1, keepdims=True), d, atol=1e-12)
+
+
+def test_locate_path_on_a_ring_is_locate():
+    m = ring(12)
+    d = _unit(np.random.default_rng(5), 50)
+    for a, b in zip(m.locate(d), m.locate_path(d), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_locate_at_nodes_gives_unit_weight():
     m = icosphere(2)
     idx, w = m.barycentric(m.nodes)

@@ -128,3 +128,45 @@ def test_best_rate_and_errors():
         PredictedViews(np.eye(3), [1.0, 1.0])
     with pytest.raises(FusionValueError, match="prior_var"):
         planning_factor(AngularProfile(ring(8)), prior_var=0.0)
+
+
+def _lap_views(rng, m, el, wobble=0.05):
+    """Views along one lap (a closed path at about one elevation), as a planner predicts."""
+    az = np.linspace(0.0, 2 * np.pi, m, endpoint=False) + rng.uniform(0, 2 * np.pi)
+    e = el + wobble * np.sin(3 * az)
+    return np.column_stack([np.cos(e) * np.cos(az), np.cos(e) * np.sin(az), np.sin(e)])
+
+
+def test_packed_gains_on_laps_match_dense_determinants():
+    """Many candidates packed end to end, at level 3 (642 nodes): the same gains as dense
+    determinants of Y and Y + dY, including a candidate without a view between the others."""
+    rng = np.random.default_rng(6)
+    p = AngularProfile(icosphere(3), n=1, rc=0.5)
+    first = _lap_views(rng, 300, 0.4)
+    p.observe(first, rng.normal(2.0, 0.1, 300), 0.05)
+    views = [PredictedViews(_lap_views(rng, m, el), rng.uniform(0.02, 0.2, m))
+             for m, el in ((400, 0.2), (250, 0.7), (600, 1.1), (120, 0.4))]
+    cands = [views[0], None, *views[1:]]
+    ev = GainEvaluator(p)
+    counts = [0 if c is None else len(c) for c in cands]
+    got = ev.gains_packed(np.concatenate([v.directions for v in views]),
+                          np.concatenate([v.variance for v in views]), counts)
+    assert got[1] == 0.0
+    want = [_dense_gain(p, v, 0.0) for v in views]
+    np.testing.assert_allclose(got[[0, 2, 3, 4]], want, rtol=1e-8)
+    np.testing.assert_allclose(ev.gains(cands), got, rtol=1e-12)
+    assert ev.last_union > 100
+
+
+def test_packed_gains_errors(observed):
+    ev = GainEvaluator(observed)
+    d = np.eye(3)
+    with pytest.raises(FusionValueError, match=r"counts\[1\]"):
+        ev.gains_packed(d, np.ones(3), [4, -1])
+    with pytest.raises(FusionValueError, match="sum of counts"):
+        ev.gains_packed(d, np.ones(3), [1, 1])
+    with pytest.raises(FusionValueError, match=r"variance\[2\]"):
+        ev.gains_packed(d, [1.0, 1.0, np.inf], [3])
+    with pytest.raises(FusionValueError, match="counts: expected a 1-D integer"):
+        ev.gains_packed(d, np.ones(3), [1.5, 1.5])
+    assert ev.gains_packed(np.zeros((0, 3)), np.zeros(0), [0, 0]).tolist() == [0.0, 0.0]

@@ -304,3 +304,21 @@ def test_sequential_kalman_updates_give_the_same_posterior(n: int) -> None:
     est = p.estimate()
     np.testing.assert_allclose(est.mean.ravel(), x, rtol=1e-9, atol=1e-9 * np.abs(x).max())
     np.testing.assert_allclose(est.var.ravel(), np.diag(P), rtol=1e-9)
+
+
+def test_inverse_block_matches_the_dense_inverse():
+    from fusion import AngularProfile, icosphere
+
+    rng = np.random.default_rng(11)
+    p = AngularProfile(icosphere(2), n=2, rc=[[0.4, 0.1], [0.1, 0.3]])
+    d = rng.normal(size=(60, 3))
+    p.observe(d / np.linalg.norm(d, axis=1, keepdims=True), rng.normal(size=(60, 2)), 0.1)
+    f = p.pattern.recovery.factor(p.data)
+    dense = np.linalg.inv(p.Y.toarray())
+    s = rng.choice(p.size, 37, replace=False)  # unsorted, both components mixed
+    np.testing.assert_allclose(f.inverse_block(s), dense[np.ix_(s, s)], rtol=1e-9, atol=1e-12)
+    assert f.inverse_block(np.array([], dtype=int)).shape == (0, 0)
+    with pytest.raises(FusionValueError, match="distinct"):
+        f.inverse_block(np.array([3, 3]))
+    with pytest.raises(FusionValueError, match=r"states\[1\]"):
+        f.inverse_block(np.array([0, p.size]))
