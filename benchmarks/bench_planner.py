@@ -9,17 +9,21 @@ Figures:
   evaluation (factor, covariance solves, determinant lemma), ``views_s`` the rest (candidates,
   predicted views and variances). Target: <= 0.5 s.
 - ``union_nodes``: nodes of the covariance block solved per object (max over objects).
-- ``coverage_*``: coverage summed over the profiled objects, predicted by ``plan-coverage``
-  for ``fixed_coverage``, ``sweep_coverage``, ``adaptive_coverage``, ``sweep_two_uavs`` and
-  ``adaptive_two_uavs``; ``coverage_ratio_fixed`` = adaptive / fixed,
-  ``coverage_ratio_sweep`` = adaptive / sweep, ``coverage_ratio_two_uncoordinated`` =
-  adaptive_two_uavs / sweep_two_uavs; ``band_overlap`` = fraction of the two adaptive UAVs'
-  common orbit time in overlapping elevation bands about the same centre. These are
-  predictions (the same machinery as the runs); ``--runs DIR`` reads ``DIR/NAME/summary.json``
-  of runs that exist and adds the realised ``run_coverage_*`` and ratios.
+- ``coverage_NAME``: coverage summed over the profiled objects, from ``summary.json`` of a
+  complete 300 s ``angprof run NAME --no-frames`` of ``fixed_coverage``, ``sweep_coverage``,
+  ``adaptive_coverage``, ``sweep_two_uavs`` and ``adaptive_two_uavs``;
+  ``coverage_ratio_fixed`` = adaptive / fixed, ``coverage_ratio_sweep`` = adaptive / sweep,
+  ``coverage_ratio_two_uncoordinated`` = adaptive_two_uavs / sweep_two_uavs; ``band_overlap``
+  = fraction of the two adaptive UAVs' common orbit time (from the run's decision log) spent
+  about the same centre in overlapping elevation bands.  A figure whose runs are missing is
+  left out (``missing_runs`` names them); it is never filled from a prediction.
+- ``predicted_*``: the same figures predicted by ``plan-coverage`` before flight, and
+  ``prediction_error_NAME`` = predicted / realised - 1.
 
-Usage: ``python benchmarks/bench_planner.py [--json] [--quick] [--runs DIR]``. ``--quick``
-skips the scenario predictions. The machine may be loaded: CPU time is reported.
+Usage: ``python benchmarks/bench_planner.py [--json] [--quick] [--runs DIR [--reuse-only]]
+[--sensing S]``.  ``--quick``: the decision timing only.  ``--runs DIR``: run directories
+``DIR/NAME``; complete runs there are reused, missing ones are run into it (``--reuse-only``:
+none is started).  The machine may be loaded: CPU time is reported for the decision.
 """
 
 from __future__ import annotations
@@ -27,12 +31,15 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from sim.coverage import predict_missions
+from sim.coverage import predict_missions, run_band_overlap
 from sim.plan import plan_run
 from sim.planner import PlanningModel
 from sim.scenario import load_scenario
@@ -40,6 +47,9 @@ from sim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("fixed_coverage", "sweep_coverage", "adaptive_coverage", "sweep_two_uavs",
              "adaptive_two_uavs")
+RATIOS = {"fixed": ("adaptive_coverage", "fixed_coverage"),
+          "sweep": ("adaptive_coverage", "sweep_coverage"),
+          "two_uncoordinated": ("adaptive_two_uavs", "sweep_two_uavs")}
 
 
 def _decision(repeat: int) -> dict:
@@ -90,7 +100,33 @@ def _decision(repeat: int) -> dict:
             "objects": len(model.objects), "union_nodes": union, "chosen": d.chosen.label}
 
 
-def _coverage(runs: Path | None) -> dict:
+def _run(name: str, out: Path, sensing: str | None) -> None:
+    """``angprof run SCENARIO --no-frames`` into ``out`` (a subprocess, as a user runs it)."""
+    cmd = [sys.executable, "-m", "sim.cli", "run", str(ROOT / "scenarios" / f"{name}.toml"),
+           "--out", str(out), "--no-frames", "--no-progress"]
+    if sensing:
+        cmd += ["--sensing", sensing]
+    subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def _summary(d: Path, name: str) -> dict | None:
+    """The summary of a complete run of scenario ``name`` in ``d`` (None: none there)."""
+    f = d / "summary.json"
+    if not f.exists():
+        return None
+    s = json.loads(f.read_text())
+    if s.get("scenario") != name:
+        raise SystemExit(f"bench_planner: {f}: a run of {s.get('scenario')!r}, not {name!r}")
+    return s if s.get("complete") and s.get("coverage") else None
+
+
+def _sensing(d: Path) -> str | None:
+    f = d / "scenario.resolved.json"
+    return json.loads(f.read_text()).get("sensing") if f.exists() else None
+
+
+def _coverage(runs: Path, reuse_only: bool, sensing: str | None) -> dict:
+    """Realised coverage of the five scenarios' runs (run where missing), and predictions."""
     out: dict = {}
     pred = {}
     for name in SCENARIOS:
@@ -98,30 +134,37 @@ def _coverage(runs: Path | None) -> dict:
         c0 = time.process_time()
         p = predict_missions(plan)
         pred[name] = p
-        out[f"coverage_{name}"] = p.coverage_sum
+        out[f"predicted_coverage_{name}"] = p.coverage_sum
         out[f"predict_s_{name}"] = time.process_time() - c0
-    out["coverage_ratio_fixed"] = pred["adaptive_coverage"].coverage_sum / \
-        pred["fixed_coverage"].coverage_sum
-    out["coverage_ratio_sweep"] = pred["adaptive_coverage"].coverage_sum / \
-        pred["sweep_coverage"].coverage_sum
-    out["coverage_ratio_two_uncoordinated"] = pred["adaptive_two_uavs"].coverage_sum / \
-        pred["sweep_two_uavs"].coverage_sum
-    out["band_overlap"] = pred["adaptive_two_uavs"].band_overlap()
-    out["coverage_source"] = "predicted (plan-coverage)"
-    if runs is not None:
-        real = {}
-        for name in SCENARIOS:
-            f = runs / name / "summary.json"
-            if f.exists():
-                cov = json.loads(f.read_text()).get("coverage") or {}
-                real[name] = float(sum(cov.values()))
-                out[f"run_coverage_{name}"] = real[name]
-        for key, (a, b) in {"fixed": ("adaptive_coverage", "fixed_coverage"),
-                            "sweep": ("adaptive_coverage", "sweep_coverage"),
-                            "two_uncoordinated": ("adaptive_two_uavs", "sweep_two_uavs")
-                            }.items():
-            if a in real and b in real and real[b] > 0:
-                out[f"run_coverage_ratio_{key}"] = real[a] / real[b]
+    for key, (a, b) in RATIOS.items():
+        out[f"predicted_coverage_ratio_{key}"] = pred[a].coverage_sum / pred[b].coverage_sum
+    out["predicted_band_overlap"] = pred["adaptive_two_uavs"].band_overlap()
+    real, sources = {}, {}
+    for name in SCENARIOS:
+        d = runs / name
+        s = _summary(d, name)
+        if s is None and not reuse_only:
+            w0 = time.perf_counter()
+            _run(name, d, sensing)
+            out[f"run_wall_s_{name}"] = time.perf_counter() - w0
+            s = _summary(d, name)
+        if s is None:
+            continue
+        real[name] = s
+        sources[name] = {"dir": d.name, "sensing": _sensing(d), "sim_s": s.get("sim_s")}
+        out[f"coverage_{name}"] = float(sum(s["coverage"].values()))
+        out[f"prediction_error_{name}"] = pred[name].coverage_sum / out[f"coverage_{name}"] - 1
+    for key, (a, b) in RATIOS.items():
+        if a in real and b in real and out[f"coverage_{b}"] > 0:
+            out[f"coverage_ratio_{key}"] = out[f"coverage_{a}"] / out[f"coverage_{b}"]
+    if "adaptive_two_uavs" in real:
+        model = PlanningModel(plan_run(load_scenario(ROOT / "scenarios" /
+                                                     "adaptive_two_uavs.toml")))
+        s = real["adaptive_two_uavs"]
+        out["band_overlap"] = run_band_overlap(model, s.get("decisions") or [])
+        out["intentions"] = (s.get("network") or {}).get("intentions")
+    out["runs"] = sources
+    out["missing_runs"] = [n for n in SCENARIOS if n not in real]
     return out
 
 
@@ -130,11 +173,23 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
     ap.add_argument("--quick", action="store_true", help="decision timing only")
     ap.add_argument("--repeat", type=int, default=3, help="decisions timed (3)")
-    ap.add_argument("--runs", type=Path, help="directory of run directories named by scenario")
+    ap.add_argument("--runs", type=Path,
+                    help="directory of run directories named by scenario: complete runs there "
+                         "are reused, missing ones are run into it (default: a temporary one)")
+    ap.add_argument("--reuse-only", action="store_true",
+                    help="never start a run: report the complete runs found under --runs")
+    ap.add_argument("--sensing", choices=("windows", "full_frame", "analytic"),
+                    help="sensing of the runs started (default: the scenarios')")
     args = ap.parse_args()
+    if args.reuse_only and args.runs is None:
+        ap.error("--reuse-only needs --runs DIR")
     res = _decision(max(1, args.repeat))
     if not args.quick:
-        res.update(_coverage(args.runs))
+        if args.runs is not None:
+            res.update(_coverage(args.runs, args.reuse_only, args.sensing))
+        else:
+            with tempfile.TemporaryDirectory(prefix="bench_planner-") as tmp:
+                res.update(_coverage(Path(tmp), False, args.sensing))
     for k, v in res.items():
         if not args.json:
             print(f"{k:36s} {v}")

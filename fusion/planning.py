@@ -413,6 +413,12 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no c
     couplings, and factored by LAPACK (LU); each matrix stays in cache.
     """
     kc = lnode.shape[1]
+    kmax = 0
+    for c in range(obs_ptr.size - 1):
+        kmax = max(kmax, loc_ptr[c + 1] - loc_ptr[c])
+    Dbuf = np.zeros((kmax, kmax))  # kept zero between candidates
+    Pbuf = np.empty((kmax * n, kmax * n))
+    st = np.empty(kmax * n, dtype=np.int64)
     for c in range(obs_ptr.size - 1):
         l0 = loc_ptr[c]
         k = loc_ptr[c + 1] - l0
@@ -420,27 +426,29 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no c
             out[c] = 0.0
             continue
         K = k * n
-        D = np.zeros((k, k))
+        D = Dbuf[:k, :k]
         for q in range(obs_ptr[c], obs_ptr[c + 1]):
             for a in range(kc):
                 for b in range(kc):
                     D[lnode[q, a], lnode[q, b]] += wr[q, a] * wr[q, b]
-        st = np.empty(K, dtype=np.int64)
         for a in range(k):
             for s in range(n):
                 st[a * n + s] = loc[l0 + a] * n + s
-        Pu = np.empty((K, K))
+        Pu = Pbuf[:K, :K]
         for a in range(K):
+            Pr = P[st[a]]
             for b in range(K):
-                Pu[a, b] = P[st[a], st[b]]
+                Pu[a, b] = Pr[st[b]]
         M = np.zeros((K, K))
         for i in range(K):
             M[i, i] = 1.0
         for i in range(k):
+            Di = D[i]
             for j in range(k):
-                v = D[i, j]  # symmetric: row i holds the couplings of column i
+                v = Di[j]  # symmetric: row i holds the couplings of column i
                 if v == 0.0:
                     continue
+                Di[j] = 0.0
                 for s in range(n):
                     Mr = M[j * n + s]
                     Pr = Pu[i * n + s]

@@ -41,9 +41,11 @@ from vehicles.paths import ArcLeg
 
 __all__ = [
     "MissionPrediction",
+    "band_overlap",
     "coverage_fraction",
     "plot_sigma_maps",
     "predict_missions",
+    "run_band_overlap",
 ]
 
 
@@ -104,21 +106,8 @@ class MissionPrediction:
         None with fewer than two UAVs.  Bands are the planner's predicted elevation bands of the
         orbits flown (the transit excluded); the time is the time both are on an orbit.
         """
-        uavs = sorted({s.vehicle for s in self.segments if s.candidate.vehicle == "uav"})
-        if len(uavs) < 2:
-            return None
-        a, b = ([s for s in self.segments if s.vehicle == u] for u in uavs[:2])
-        both = over = 0.0
-        for sa in a:
-            for sb in b:
-                lo = max(sa.t_start + sa.candidate.transit_s, sb.t_start + sb.candidate.transit_s)
-                hi = min(sa.t_end, sb.t_end)
-                if hi <= lo:
-                    continue
-                both += hi - lo
-                if _bands_overlap(sa.candidate, sb.candidate):
-                    over += hi - lo
-        return over / both if both > 0 else 0.0
+        return band_overlap([(s.vehicle, s.t_start + s.candidate.transit_s, s.t_end,
+                              s.candidate) for s in self.segments])
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
@@ -136,6 +125,60 @@ class MissionPrediction:
                 for s in self.segments
             ],
         }
+
+
+def band_overlap(orbits: list[tuple[str, float, float, OrbitCandidate]]) -> float | None:
+    """Fraction of the time two UAVs both fly an orbit that they spend in overlapping bands.
+
+    Parameters
+    ----------
+    orbits : list of (vehicle, t_on, t_end, candidate)
+        Each orbit flown, from the end of its transit (``t_on``) to the next decision.
+
+    Returns
+    -------
+    float or None
+        Time both UAVs are on orbits about the same centre object with overlapping elevation
+        bands, over the time both are on an orbit; None with fewer than two UAVs.
+    """
+    uavs = sorted({o[0] for o in orbits if o[3].vehicle == "uav"})
+    if len(uavs) < 2:
+        return None
+    a, b = ([o for o in orbits if o[0] == u] for u in uavs[:2])
+    both = over = 0.0
+    for _, lo_a, hi_a, ca in a:
+        for _, lo_b, hi_b, cb in b:
+            lo, hi = max(lo_a, lo_b), min(hi_a, hi_b)
+            if hi <= lo:
+                continue
+            both += hi - lo
+            if _bands_overlap(ca, cb):
+                over += hi - lo
+    return over / both if both > 0 else 0.0
+
+
+def run_band_overlap(model: PlanningModel, decisions: list[Mapping]) -> float | None:
+    """:func:`band_overlap` of a run's decision log (``summary.json`` ``decisions``).
+
+    Each logged UAV orbit is rebuilt with the planner (:meth:`PlanningModel.orbit`, matched
+    to its radius, so with the planner's elevation band; the logged height when the matched
+    one differs by more than 1 m) and counted from the end of its transit to its ``t_end``.
+    """
+    orbits = []
+    for i, row in enumerate(decisions):
+        o = row.get("orbit") or {}
+        name = row.get("vehicle")
+        if o.get("vehicle") != "uav" or name not in model.vehicles:
+            continue
+        if row.get("t_end") is None:
+            raise SimError(f"decisions[{i}]: no t_end (an unfinished run?)")
+        pv = model.vehicles[name]
+        cand = model.orbit(pv, o["center"], o["radius"], None, o.get("target", ""))
+        if abs(cand.height - o["height"]) > 1.0:
+            cand = model.orbit(pv, o["center"], o["radius"], o["height"], o.get("target", ""))
+        t_on = float(row["t"]) + float(o.get("transit_s", 0.0))
+        orbits.append((name, t_on, float(row["t_end"]), cand))
+    return band_overlap(orbits)
 
 
 def _band(c: OrbitCandidate) -> tuple[float, float]:

@@ -309,3 +309,20 @@ def test_adaptive_run_writes_the_decision_log(tmp_path):
     assert summary["decisions"][0]["realised_gain"] is not None
     assert set(summary["coverage"]) == {"cylinder_1", "square_1"}
     assert summary["network"]["intentions"]["sent"] >= 2
+
+
+@pytest.mark.slow
+def test_predicted_coverage_matches_the_run(tmp_path):
+    """plan-coverage before flight against the coverage a real run achieves (``angprof run``:
+    JSBSim flight, the UGV, the camera chain with analytic sensing, DDF), summed over the
+    profiled objects, on the 60 s orbit + circle."""
+    from sim.run import run_scenario
+
+    p = _write(tmp_path, duration=60.0)
+    pred = predict_missions(plan_run(load_scenario(p)))
+    summary, _ = run_scenario(p, tmp_path / "run", save_frames=False, sensing="analytic",
+                              progress=False)
+    achieved = sum(summary["coverage"].values())
+    assert achieved > 0.5  # something is covered
+    assert abs(pred.coverage_sum - achieved) <= 0.15 * achieved, (pred.coverage,
+                                                                  summary["coverage"])
