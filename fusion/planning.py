@@ -335,10 +335,11 @@ class GainEvaluator:
             i = int(np.flatnonzero(counts < 0)[0])
             raise FusionValueError(f"counts[{i}]: expected >= 0 views, got {counts[i]}")
         total = int(counts.sum())
-        d = np.asarray(directions, dtype=np.float64)
-        d = d.reshape(0, 3) if d.size == 0 else check_directions(d)
+        d = np.asarray(directions, dtype=np.float64)  # checked by the mesh query below
+        if d.size == 0:
+            d = d.reshape(0, 3)
         v = np.asarray(variance, dtype=np.float64).ravel()
-        if len(d) != total or v.shape != (total,):
+        if d.ndim != 2 or len(d) != total or v.shape != (total,):
             raise FusionValueError(
                 f"directions, variance: expected {total} rows (the sum of counts), got "
                 f"{len(d)} directions and {v.size} variances"

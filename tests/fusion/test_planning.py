@@ -169,4 +169,6 @@ def test_packed_gains_errors(observed):
         ev.gains_packed(d, [1.0, 1.0, np.inf], [3])
     with pytest.raises(FusionValueError, match="counts: expected a 1-D integer"):
         ev.gains_packed(d, np.ones(3), [1.5, 1.5])
+    with pytest.raises(FusionValueError, match="directions"):
+        ev.gains_packed(5.0 * d, np.ones(3), [3])  # not unit vectors
     assert ev.gains_packed(np.zeros((0, 3)), np.zeros(0), [0, 0]).tolist() == [0.0, 0.0]
