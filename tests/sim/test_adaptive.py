@@ -14,6 +14,7 @@ from fusion.planning import with_views
 from sim.adaptive import IntentionBus
 from sim.cli import main
 from sim.coverage import coverage_fraction, predict_missions
+from sim.errors import SimError
 from sim.plan import plan_run
 from sim.planner import PERIMETER_SHAPE, PlanningModel
 from sim.scenario import ScenarioValidationError, load_scenario
@@ -326,3 +327,31 @@ def test_predicted_coverage_matches_the_run(tmp_path):
     assert achieved > 0.5  # something is covered
     assert abs(pred.coverage_sum - achieved) <= 0.15 * achieved, (pred.coverage,
                                                                   summary["coverage"])
+
+
+def test_band_overlap_of_a_run_decision_log(tmp_path):
+    """The run's band overlap: time both UAVs orbit the same centre in overlapping bands,
+    over the time both are on an orbit (transits excluded), from summary.json rows."""
+    from sim.coverage import run_band_overlap
+
+    p = _write(tmp_path, extra=UAV2.format(uav2=ORBIT))
+    model = PlanningModel(plan_run(load_scenario(p)))
+    pv1, pv2 = model.vehicles["uav1"], model.vehicles["uav2"]
+    same1 = model.orbit(pv1, (0.0, 0.0), 150.0, None, "cylinder_1").to_dict()
+    same2 = model.orbit(pv2, (0.0, 0.0), 150.0, None, "cylinder_1").to_dict()
+    other = model.orbit(pv2, (-8.0, -20.0), 150.0, None, "square_1").to_dict()
+    for o in (same1, same2, other):
+        o["transit_s"] = 10.0
+
+    def row(v, t, t_end, orbit):
+        return {"vehicle": v, "t": t, "t_end": t_end, "orbit": orbit}
+
+    # uav1 on its orbit 10-100 s; uav2 on the same band 60-100 s, then about another centre
+    rows = [row("uav1", 0.0, 100.0, same1), row("uav2", 50.0, 100.0, same2),
+            row("uav2", 100.0, 200.0, other), row("ugv1", 0.0, 60.0, {"vehicle": "ugv"})]
+    assert run_band_overlap(model, rows) == pytest.approx(1.0)
+    rows[0]["t_end"] = 200.0  # uav1 stays: 40 s together in the band, 90 s on another centre
+    assert run_band_overlap(model, rows) == pytest.approx(40.0 / 130.0)
+    assert run_band_overlap(model, rows[:1]) is None  # one UAV
+    with pytest.raises(SimError, match=r"decisions\[1\]: no t_end"):
+        run_band_overlap(model, [rows[0], {**rows[1], "t_end": None}])
