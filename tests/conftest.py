@@ -17,3 +17,19 @@ def fusion_strict():
 
     with strict_mode() as stats:
         yield stats
+
+
+@pytest.fixture(scope="module")
+def ctx():
+    """One off-screen OpenGL context (EGL) per test module, released after it (the sensor
+    tests' and the camera-chain tests'); the module's tests are skipped where EGL is missing
+    (:class:`sensors.errors.DependencyNotInstalled` says what to install)."""
+    from sensors.errors import DependencyNotInstalled
+    from sensors.render import create_context
+
+    try:
+        context = create_context()
+    except DependencyNotInstalled as exc:  # pragma: no cover - machines without EGL
+        pytest.skip(str(exc))
+    yield context
+    context.release()

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from sim.batch.execution import run_batch
-from sim.batch.runone import thread_share
+from sim.batch.runone import THREAD_ENV, thread_share
 from sim.batch.store import ResultStore
 from sim.batch.sweep import expand
 from sim.cli import main
@@ -35,6 +35,22 @@ def _small(tmp_path: Path, body: str = "", name: str = "small") -> Path:
     p = tmp_path / f"{name}.toml"
     p.write_text(text + body)
     return p
+
+
+def _stored_values(path: Path) -> dict[str, bytes]:
+    """Every dataset of a profile file as (dtype, shape, raw bytes): equal means bit for bit."""
+    import h5py
+
+    out: dict[str, bytes] = {}
+
+    def keep(name: str, obj) -> None:
+        if isinstance(obj, h5py.Dataset):
+            out[name] = (obj.dtype.str, obj.shape, obj[()].tobytes())
+
+    with h5py.File(path, "r") as h:
+        h.visititems(keep)
+    assert out
+    return out
 
 
 def _rows(out: Path) -> list[dict]:
@@ -81,8 +97,10 @@ def test_resume_skips_complete_runs(pool_batch):
 
 def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
     """Runs on a Dask LocalCluster (2 worker processes, loopback), via --scheduler: a sweep that
-    shares two runs with the pool's gives them the same keys and byte-identical profiles,
-    whatever the worker or the order."""
+    shares two runs with the pool's gives them the same keys and identical profiles (every
+    stored value bit for bit, hence the same content digest), whatever the worker or the order.
+    The HDF5 container's byte layout is not compared: libhdf5 places the same datasets at
+    different file offsets from one process to another (seen once in a few runs)."""
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   host="127.0.0.1", dashboard_address=None) as cluster:
@@ -95,7 +113,8 @@ def test_dask_cluster_gives_the_same_runs(pool_batch, tmp_path):
     assert all(r["threads"] == thread_share(2) for r in rows)  # shared per host by the batch
     for r in rows:
         for f in (pool_batch / "runs" / r["key"] / "profiles").iterdir():
-            assert (out / "runs" / r["key"] / "profiles" / f.name).read_bytes() == f.read_bytes()
+            assert _stored_values(out / "runs" / r["key"] / "profiles" / f.name) \
+                == _stored_values(f)
 
 
 def _lp_threads() -> str | None:
@@ -117,13 +136,18 @@ def _page_faults_of_1mib_arrays() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
 
 
-def test_dask_worker_plugin_sets_up_workers_now_and_later():
+def test_dask_worker_plugin_sets_up_workers_now_and_later(monkeypatch):
     """The batch's worker plugin gives every Dask worker its thread share and the allocator
     setting, also a worker process started later (here: one that joins), which a one-off
     client.run would miss. Without it, Dask's MALLOC_TRIM_THRESHOLD_ makes each
     1 MiB array a fresh mapping (256 page faults)."""
     distributed = pytest.importorskip("distributed")
     import dask
+
+    # the workers inherit this process's environment, which an earlier test in the same
+    # process may have given a thread setting (a renderer's context, a pool initializer)
+    for name in THREAD_ENV:
+        monkeypatch.delenv(name, raising=False)
 
     from sim.batch.cluster import setup_workers
 
