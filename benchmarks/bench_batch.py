@@ -1,6 +1,6 @@
 """Benchmark of ``angprof batch``: pool speed-up, against a shell loop, Dask overhead, resume.
 
-    python benchmarks/bench_batch.py [--runs 8] [--duration 10] [--json]
+    python benchmarks/bench_batch.py [--runs 8] [--duration 10] [--repeat 3] [--json]
 
 Figures (every one from commands run here, one after the other, on the same machine):
 
@@ -11,6 +11,12 @@ Figures (every one from commands run here, one after the other, on the same mach
 * ``dask_overhead``: ``angprof batch --scheduler`` on a Dask ``LocalCluster`` of 2 worker
   processes (started beforehand) over the pool's time, minus 1 (target <= 0.10);
 * ``resume_skip_s``: ``angprof batch`` again on the finished folder (it only checks and skips).
+
+One round measures 1 worker, 2 workers and a fresh Dask cluster one after the other; with
+``--repeat N`` (3) the ratios are the medians of the N rounds' ratios (``*_rounds`` lists each
+round's), the times the medians of the rounds' times. On this 2-core machine, idle, one round's
+``speedup_2_workers`` ranged 1.49-1.99 and its ``dask_overhead`` -0.15-+0.17 over four rounds,
+more than the targets' margins, hence the rounds.
 
 Each time includes the command's start-up (interpreter, imports, sweep expansion) and, for the
 pool, the start of its worker processes; the Dask cluster is started before its timed command
@@ -102,13 +108,40 @@ def _timeline(out: Path, t_start: float, t_end: float) -> dict[str, object]:
     }
 
 
+def _median(values: list[float]) -> float:
+    import statistics
+
+    return float(statistics.median(values))
+
+
+def _dask_round(timed_batch, name: str) -> dict[str, float]:
+    """The sweep on a fresh 2-worker ``LocalCluster`` (its start not timed); {} without Dask."""
+    try:
+        from distributed import LocalCluster
+    except ImportError:
+        return {}
+    t0 = time.perf_counter()
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      host="127.0.0.1", dashboard_address=None) as cluster:
+        start = time.perf_counter() - t0
+        before = _cluster_cpu()
+        td, cd = timed_batch(name, "--scheduler", cluster.scheduler_address)
+        cd += _cluster_cpu() - before
+    return {"dask_s": td, "dask_cpu_s": cd, "dask_cluster_start_s": start}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=8, help="runs in the sweep (8)")
     ap.add_argument("--duration", type=float, default=10.0,
                     help="simulated seconds per run (10: the quick scenario as it is)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="rounds of (1 worker, 2 workers, Dask); the ratios are the median of "
+                         "the rounds' (3: one round's ratio varies by +-15 %% on this machine)")
     ap.add_argument("--json", action="store_true", help="last line: one JSON object")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1; got {args.repeat}")
 
     from sim.batch.resolve import scenario_toml
     from sim.batch.sweep import expand
@@ -133,8 +166,19 @@ def main() -> None:
             timeline[name] = _timeline(tmp / name, t_start, time.time())
             return wall, cpu
 
-        t1, c1 = timed_batch("w1", "--workers", "1")
-        t2, c2 = timed_batch("w2", "--workers", "2")
+        rounds: list[dict[str, float]] = []
+        for i in range(args.repeat):
+            # each round: the pool with 1 and 2 workers, then a fresh Dask cluster, one after
+            # the other, so that the ratios compare configurations measured minutes apart
+            suffix = "" if i == 0 else f"-{i}"
+            t1, c1 = timed_batch(f"w1{suffix}", "--workers", "1")
+            t2, c2 = timed_batch(f"w2{suffix}", "--workers", "2")
+            rnd = {"workers_1_s": t1, "workers_1_cpu_s": c1, "workers_2_s": t2,
+                   "workers_2_cpu_s": c2}
+            rnd.update(_dask_round(timed_batch, f"dask{suffix}"))
+            rounds.append(rnd)
+        t1, c1, t2, c2 = (_median([r[k] for r in rounds]) for k in
+                          ("workers_1_s", "workers_1_cpu_s", "workers_2_s", "workers_2_cpu_s"))
         tr, _ = _timed([*batch, "--workers", "2", "--out", str(tmp / "w2")], env)
         loop_dir = tmp / "loop"
         loop_dir.mkdir()
@@ -146,23 +190,25 @@ def main() -> None:
         fig.update(workers_1_s=round(t1, 2), workers_1_cpu_s=round(c1, 2),
                    workers_2_s=round(t2, 2), workers_2_cpu_s=round(c2, 2),
                    loop_s=round(t_loop, 2), loop_cpu_s=round(c_loop, 2),
-                   speedup_2_workers=round(t1 / t2, 3), batch_vs_loop=round(t_loop / t2, 3),
-                   resume_skip_s=round(tr, 2))
-        try:
-            from distributed import LocalCluster
-        except ImportError:
-            fig["dask_overhead"] = None
+                   speedup_2_workers=round(_median([r["workers_1_s"] / r["workers_2_s"]
+                                                    for r in rounds]), 3),
+                   batch_vs_loop=round(t_loop / t2, 3), resume_skip_s=round(tr, 2),
+                   repeat=args.repeat,
+                   speedup_2_workers_rounds=[round(r["workers_1_s"] / r["workers_2_s"], 3)
+                                             for r in rounds])
+        if "dask_s" in rounds[0]:
+            td, cd = (_median([r[k] for r in rounds]) for k in ("dask_s", "dask_cpu_s"))
+            fig.update(dask_cluster_start_s=round(_median([r["dask_cluster_start_s"]
+                                                           for r in rounds]), 2),
+                       dask_s=round(td, 2), dask_cpu_s=round(cd, 2),
+                       dask_overhead=round(_median([r["dask_s"] / r["workers_2_s"] - 1
+                                                    for r in rounds]), 3),
+                       dask_cpu_overhead=round(_median([r["dask_cpu_s"] / r["workers_2_cpu_s"] - 1
+                                                        for r in rounds]), 3),
+                       dask_overhead_rounds=[round(r["dask_s"] / r["workers_2_s"] - 1, 3)
+                                             for r in rounds])
         else:
-            t0 = time.perf_counter()
-            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                              host="127.0.0.1", dashboard_address=None) as cluster:
-                fig["dask_cluster_start_s"] = round(time.perf_counter() - t0, 2)
-                before = _cluster_cpu()
-                td, cd = timed_batch("dask", "--scheduler", cluster.scheduler_address)
-                cd += _cluster_cpu() - before
-            fig.update(dask_s=round(td, 2), dask_cpu_s=round(cd, 2),
-                       dask_overhead=round(td / t2 - 1, 3),
-                       dask_cpu_overhead=round(cd / c2 - 1, 3))
+            fig["dask_overhead"] = None
         fig["timeline"] = timeline
     fig["note"] = ("wall-clock figures on a shared, loaded machine are not the real ones; rerun "
                    "on an idle machine") if fig["load_avg_1min"] > 0.5 * (os.cpu_count() or 1) \
