@@ -67,12 +67,17 @@ def paper_field():
     return build_field(load_scenario(ROOT / "scenarios" / "paper_field.toml"))
 
 
-def _time_mode(scene: Scene, field, cam: CameraModel, poses, mode: str) -> dict:
+def _chain(scene: Scene, field, cam: CameraModel, poses, mode: str):
+    """A camera chain at 15 Hz over the field in ``mode`` and one trigger event per pose."""
     settings = CameraSettings()
     trig = HardwareTrigger(TriggerConfig(rate_hz=15.0), settings, np.random.default_rng(1))
     chain = CameraChain("bench", cam, settings, trig, scene, field.known_objects(),
                         np.random.default_rng(0), sensing=mode)
-    events = trig.advance(len(poses) / 15.0 - 1e-6)
+    return chain, trig.advance(len(poses) / 15.0 - 1e-6)
+
+
+def _time_mode(scene: Scene, field, cam: CameraModel, poses, mode: str) -> dict:
+    chain, events = _chain(scene, field, cam, poses, mode)
     chain.process(events[0], poses[0], keep_images=False)  # warm-up: shaders, FBOs, numba
     rows, cpu, n_obs, frac = [], [], [], []
     for ev, pose in zip(events, poses, strict=True):
@@ -102,11 +107,7 @@ def _time_pipelined(scene: Scene, field, cam: CameraModel, poses, mode: str) -> 
 
     from sim.chain import init_develop_worker
 
-    settings = CameraSettings()
-    trig = HardwareTrigger(TriggerConfig(rate_hz=15.0), settings, np.random.default_rng(1))
-    chain = CameraChain("bench", cam, settings, trig, scene, field.known_objects(),
-                        np.random.default_rng(0), sensing=mode)
-    events = trig.advance(len(poses) / 15.0 - 1e-6)
+    chain, events = _chain(scene, field, cam, poses, mode)
     with ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker) as pool:
         warm = chain.render(poses[0], events[0])  # warm-up: GL on this thread, numba there
         pool.submit(chain.develop, events[0], poses[0], warm, False).result()

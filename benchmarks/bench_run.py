@@ -122,6 +122,11 @@ def run_command(name: str, duration: float | None, sensing: str = "windows",
             "plots": not sweep, "telemetry": not sweep}
 
 
+def _print_stages(ms_per_frame: dict[str, float]) -> None:
+    for k, v in ms_per_frame.items():
+        print(f"    {k:10s} {v:8.2f} ms/frame")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object last")
@@ -156,8 +161,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:12s} {mode:10s} sim {r['sim_s']:7.1f} s  wall {r['wall_s']:7.1f} s  "
                   f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s  CPU "
                   f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)
-            for k, v in r["stage_ms_per_frame"].items():
-                print(f"    {k:10s} {v:8.2f} ms/frame")
+            _print_stages(r["stage_ms_per_frame"])
         if args.recorded:
             r = run_command(name, args.duration)
             out[name].update({
@@ -168,8 +172,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:12s} recorded   rt {r['loop_rt_factor']:6.2f}x  loop "
                   f"{r['loop_wall_s']:7.1f} s  whole command {r['wall_s']:7.1f} s "
                   f"(CPU {r['cpu_s']:7.1f} s)", flush=True)
-            for k, v in r["loop_stage_ms_per_frame"].items():
-                print(f"    {k:10s} {v:8.2f} ms/frame")
+            _print_stages(r["loop_stage_ms_per_frame"])
         if args.end_to_end:
             for key, sweep in (("analytic_end_to_end", False), ("analytic_end_to_end_sweep", True)):
                 e = run_command(name, args.duration, "analytic", sweep)

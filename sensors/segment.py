@@ -161,6 +161,7 @@ def rules_for_exposure(exposure: float) -> tuple[KindRule, ...]:
                                "relative exposure > 0")
     return default_rules(white_level_dn=WHITE_LEVEL_DN * e)
 
+
 @dataclass(frozen=True, eq=False)
 class Blob:
     """One connected component of one kind.

@@ -26,6 +26,7 @@ from typing import Any, Literal
 from fusion import icosphere, ring
 from fusion.ddf import LinkModel, Topology, load_key
 from fusion.errors import FusionError
+from fusion.files import read_regular_file
 from fusion.mesh import Mesh
 from sensors.camera import CameraModel, CameraSettings, load_calibration
 from sensors.errors import SensorError, SensorValueError
@@ -36,7 +37,6 @@ from sim.errors import ScenarioError
 from sim.mission import MissionError, ResolvedMission, resolve_mission
 from sim.scenario import Problem, Scenario, ScenarioValidationError
 from sim.scenario.base import suggest
-from sim.scenario.loading import read_regular_file
 from sim.scenario.settings import RC_AUTO_START
 from sim.scenario.vehicles import Uav
 from sim.world import Field, IdMap, build_field
