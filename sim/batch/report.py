@@ -19,6 +19,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from fusion.plots import save_figure
 from sim.batch.runone import METRICS
 from sim.batch.store import ResultStore
 
@@ -101,9 +102,7 @@ def plot_metric(runs: list[dict], objects: dict[str, dict[str, dict]], param: st
     fig.suptitle(f"{_LABELS.get(metric, metric)} vs {param}\n(mean ± 1 sd over seeds)",
                  fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def _fmt(v: Any) -> str:
