@@ -406,7 +406,7 @@ class RunDirectory(NullObserver):
         for i in pick:
             t, img = thumbs[i]
             img = np.ascontiguousarray(img)
-            cv2.putText(img, f"t={t:.1f}s", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+            cv2.putText(img, f"t={round(t, 1) + 0.0:.1f}s", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                         (255, 255, 0), 1, cv2.LINE_AA)
             tiles.append(img)
         cols = 4
