@@ -29,8 +29,10 @@ from fusion.mesh import Mesh, icosphere, ring
 from fusion.observation_statistics import ObservationStatistics
 from fusion.profile import AngularProfile, Estimate
 from fusion.recovery import Factor, SparseRecovery
+from fusion.trend import TREND_KINDS, Trend, TrendPosterior
 
 __all__ = [
+    "TREND_KINDS",
     "AngularProfile",
     "ConsistencyModel",
     "Estimate",
@@ -44,6 +46,8 @@ __all__ = [
     "ProfileFileError",
     "RcChoice",
     "SparseRecovery",
+    "Trend",
+    "TrendPosterior",
     "choose_rc",
     "entropic_information",
     "icosphere",

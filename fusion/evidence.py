@@ -78,6 +78,29 @@ model); as ``s -> oo`` it tends to ``-oo`` once the observation information has 
 ``bounds``, then the derivative's root is bracketed next to the best grid point and found by
 ``scipy.optimize.brentq``. A best point at an end of the grid is reported as ``at_bound``.
 
+With a trend (``AngularProfile(..., trend="elevation")``, :mod:`fusion.trend`)
+-----------------------------------------------------------------------------
+The prior is ``x = X beta + u``, ``beta`` flat (``k`` columns), ``u`` the intrinsic GMRF above.
+The joint exponent over ``(x, beta)`` has the information ``[[A, -B], [-B^T, C]]`` with
+``A = Q + H^T R^-1 H`` (the profile's ``Y``), ``B = Q X``, ``C = X^T Q X``, and the information
+vector ``(y, 0)``; integrating ``x`` and ``beta`` over ``R^(N n + k)`` (the determinant of the
+joint information is ``|A| |S|``, ``S = C - B^T A^-1 B``) gives
+
+    log p(z | s) = -1/2 (M - n - k) log 2 pi - 1/2 sum_k log|R_k| - 1/2 c
+                   + 1/2 y^T xhat + 1/2 log pdet Q(s) - 1/2 log|A(s)| - 1/2 log|S(s)|   (ET)
+
+``xhat`` the posterior mean with ``beta`` integrated out. This is the REML likelihood with the
+fixed effects ``H [V, X]`` (the tests check it against the dense formula); it is unchanged when a
+profile ``1 c + X beta`` is added to the data. ``log|A|`` is the estimator's factor, ``S`` comes
+from ``k`` extra solves (:class:`~fusion.trend.TrendPosterior`). With ``a = A^-1 y``,
+``H_X = A^-1 H^T R^-1 H X`` and ``b = S^-1 (X - H_X)^T y`` (the mean of
+``beta``), the derivative is
+
+    d log p / dt = 1/2 [ -r + tr(A^-1 Q) + tr(S^-1 H_X^T Q H_X) + u^T Q u ],   u = a - H_X b,
+
+``u`` the GMRF part of the posterior mean (``xhat = X b + u``). The noise ratio divides by
+``M - n - k``.
+
 Decentralised fusion (all nodes must agree on the prior)
 --------------------------------------------------------
 The consistency prior is common knowledge: every node adds it once, channel filters carry
@@ -111,6 +134,7 @@ from scipy.optimize import brentq
 from fusion.errors import FusionValueError, NotObservableError
 from fusion.observation_statistics import ObservationStatistics
 from fusion.profile import AngularProfile
+from fusion.trend import TrendPosterior
 
 __all__ = [
     "Evidence",
@@ -251,6 +275,12 @@ def _rank(p: AngularProfile) -> int:
     return p.n * (p.mesh.N - 1)
 
 
+def _null_dim(p: AngularProfile) -> int:
+    """Fixed effects integrated out: the constant per component, plus the trend's ``k``."""
+    t = p.trend_design
+    return p.n + (0 if t is None else t.k)
+
+
 def _factor(p: AngularProfile, s: float):
     return p.pattern.recovery.factor(p.prior_data / s + p.obs_data)
 
@@ -262,15 +292,28 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
     lpd = -r * math.log(s) + lpd1
     ld = f.logdet()
     quad = float(np.dot(p.y, xhat))
+    u = xhat  # the GMRF part of the posterior mean (all of it without a trend)
+    post = None
+    if p.trend_design is not None:
+        post = TrendPosterior(f, p.prior / s, p.pattern.csc(p.obs_data), p.trend_design)
+        g = post.G.T @ p.y
+        beta = post.s_solve(g)
+        quad += float(g @ beta)
+        ld += post.logdet_S()  # log|A| + log|S| = log|Y_post| + log|C|
+        u = xhat - post.H @ beta
+        xhat = u + post.X @ beta
     ev = Evidence(
         scale=s, relative=0.5 * (quad + lpd - ld), log_pdet_prior=lpd, logdet_posterior=ld,
-        quadratic=quad, rank=r, null_dim=p.n, stats=p.obs_stats,
+        quadratic=quad, rank=r, null_dim=_null_dim(p), stats=p.obs_stats,
     )
     if not grad:
         return ev, math.nan
     q1 = p.prior_data
     trace = float(np.dot(f.selected_inverse(), q1)) / s
-    qx = float(xhat @ (p.prior @ xhat)) / s
+    qx = float(u @ (p.prior @ u)) / s
+    if post is not None:
+        qh = post.H.T @ np.asarray(p.prior @ post.H) / s
+        trace += float(np.trace(post.s_solve(qh)))
     return ev, 0.5 * (-r + trace + qx)
 
 
@@ -431,10 +474,12 @@ def choose_rc(
         )
     xtol = _check_number(xtol, "xtol")
     st = p.obs_stats
-    if st is not None and st.dims <= p.n:
+    nd = _null_dim(p)
+    if st is not None and st.dims <= nd:
+        extra = "" if nd == p.n else f" plus {nd - p.n} trend coefficients"
         raise FusionValueError(
-            f"choosing rc needs more than n = {p.n} scalar observations (one per component "
-            f"fixes only the constant profile); the profile holds {st.dims}"
+            f"choosing rc needs more than n = {p.n}{extra} scalar observations (one per "
+            f"component fixes only the constant profile); the profile holds {st.dims}"
         )
     lpd1 = log_pdet_prior(p)
     evals = 1
@@ -442,16 +487,18 @@ def choose_rc(
     k = max(2, math.ceil((t_hi - t_lo) / math.log(10.0) * points_per_decade) + 1)
     grid = np.linspace(t_lo, t_hi, k)
     vals = np.full(k, -np.inf)
+    why = ""
     for i, t in enumerate(grid):
         evals += 1
         try:
             vals[i] = _evaluate(p, math.exp(t), lpd1, grad=False)[0].relative
-        except NotObservableError:
+        except NotObservableError as exc:
+            why = str(exc)
             continue
     if not np.isfinite(vals).any():
         raise NotObservableError(
             f"the profile is not observable at any rc scale in [{lo:g}, {hi:g}]: add genuine "
-            "observations of every component before choosing rc"
+            f"observations of every component before choosing rc ({why})"
         )
     ibest = int(np.argmax(vals))
 
@@ -499,7 +546,8 @@ def choose_rc(
 
 
 def replace_prior(
-    profile: AngularProfile, rc: ArrayLike | float, rc_scaling: str | None = None
+    profile: AngularProfile, rc: ArrayLike | float, rc_scaling: str | None = None,
+    trend: str | None = None,
 ) -> AngularProfile:
     """The profile with its consistency prior replaced: ``Y - Q_old + Q_new``, same ``y``.
 
@@ -514,6 +562,9 @@ def replace_prior(
         e.g. :attr:`RcChoice.rc`).
     rc_scaling : {"none", "edge_length"}, optional
         Default: the profile's own.
+    trend : {"none", "elevation"}, optional
+        The prior's trend (:mod:`fusion.trend`); default: the profile's own. The trend does not
+        enter ``(Y, y)``, so swapping it is exact too.
 
     Returns
     -------
@@ -527,6 +578,7 @@ def replace_prior(
         profile.mesh, n=profile.n, rc=rc, F=m.F,
         rc_scaling=m.rc_scaling if rc_scaling is None else rc_scaling,  # type: ignore[arg-type]
         metadata=profile.metadata,
+        trend=profile.trend if trend is None else trend,  # type: ignore[arg-type]
     )
     new.add_information(profile.data - profile.prior_data, profile.y)
     new.obs_stats = profile.obs_stats

@@ -23,6 +23,7 @@ key                        shape, type  meaning
 ``consistency/rc``         f8           ``Rc``: scalar, (E,), (n, n) or (E, n, n)
 ``consistency/F``          (n, n) f8    optional: consistency transition (identity if absent)
 ``consistency/rc_scaling`` bytes        ``none`` / ``edge_length``
+``consistency/trend``      bytes        optional: ``elevation`` (absent: no trend, ``none``)
 ``metadata``               bytes        UTF-8 JSON object (object id, observable, units ...)
 ``estimate/mean``          (N, n) f8    optional: recovered mean ``Y^-1 y``
 ``estimate/var``           (N, n) f8    optional: marginal variances ``diag(Y^-1)``, >= 0
@@ -72,6 +73,7 @@ FORMAT_VERSION = 2
 SUPPORTED_VERSIONS = (2,)
 MESH_KINDS = ("ring", "icosphere", "custom")
 RC_SCALINGS = ("none", "edge_length")
+TRENDS = ("none", "elevation")
 
 #: Bounds checked on declared sizes before anything is allocated.
 MAX_NODES = 1 << 21
@@ -80,7 +82,8 @@ MAX_STATE_DIM = 1024
 MAX_ENTRIES = 1 << 27
 MAX_TEXT_BYTES = 1 << 20
 
-_TEXT = ("format", "digest", "mesh/kind", "consistency/rc_scaling", "metadata")
+_TEXT = ("format", "digest", "mesh/kind", "consistency/rc_scaling", "consistency/trend",
+         "metadata")
 _INT_SCALARS = ("format_version", "mesh/level", "n")
 _REQUIRED = (
     "format", "format_version", "digest", "mesh/kind", "mesh/level", "mesh/nodes", "mesh/edges",
@@ -88,7 +91,7 @@ _REQUIRED = (
     "consistency/rc_scaling", "metadata",
 )
 _ESTIMATE = ("estimate/mean", "estimate/var", "estimate/logdet")
-_OPTIONAL = ("consistency/F", *_ESTIMATE)
+_OPTIONAL = ("consistency/F", "consistency/trend", *_ESTIMATE)
 _KNOWN = frozenset(_REQUIRED + _OPTIONAL)
 _INT_ARRAYS = ("mesh/edges", "mesh/faces", "Y/indptr", "Y/indices")
 
@@ -153,6 +156,8 @@ def _values(profile: AngularProfile, estimate: Estimate | None) -> dict[str, Any
     }
     if profile.model.F is not None:
         out["consistency/F"] = np.asarray(profile.model.F, dtype=np.float64)
+    if profile.trend != "none":  # absent means none: files without a trend read as before
+        out["consistency/trend"] = profile.trend
     if estimate is not None:
         out["estimate/mean"] = np.asarray(estimate.mean, dtype=np.float64)
         out["estimate/var"] = np.asarray(estimate.var, dtype=np.float64)
@@ -518,8 +523,9 @@ def _read_checked(path: Path, c) -> dict[str, Any]:
                     f"{path}: key {k!r} holds a non-finite value {float(v.ravel()[i])}{where}"
                 )
         values[k] = v
-    for key, allowed in (("mesh/kind", MESH_KINDS), ("consistency/rc_scaling", RC_SCALINGS)):
-        if values[key] not in allowed:
+    for key, allowed in (("mesh/kind", MESH_KINDS), ("consistency/rc_scaling", RC_SCALINGS),
+                         ("consistency/trend", TRENDS)):
+        if key in values and values[key] not in allowed:
             raise ProfileFileError(
                 f"{path}: key {key!r} is {values[key]!r}; expected one of {list(allowed)}"
             )
@@ -622,6 +628,7 @@ def _build(path: Path, a: Mapping[str, Any]) -> tuple[AngularProfile, Estimate |
             F=a.get("consistency/F"),
             rc_scaling=a["consistency/rc_scaling"],
             metadata=metadata,
+            trend=a.get("consistency/trend", "none"),
         )
     except ProfileFileError:
         raise

@@ -38,6 +38,7 @@ from fusion.observation import Method, as_values, noise_information, resolve_met
 from fusion.observation_statistics import ObservationStatistics
 from fusion.pattern import ProfilePattern, pattern_for
 from fusion.strict import after_update, check_profile
+from fusion.trend import Trend, TrendKind, TrendPosterior, check_trend, make_trend
 
 
 @dataclass(frozen=True)
@@ -51,12 +52,17 @@ class Estimate:
     var : (N, n) float64
         Marginal variances ``diag(Y^-1)``.
     logdet : float
-        ``log |Y|``.
+        ``log |Y|`` (with a trend: of the posterior information with the trend integrated out).
+    trend_coef : (k,) float64 or None
+        With a trend (:mod:`fusion.trend`): the posterior mean of its coefficients ``beta``
+        (``[|sin e|, cos e]`` per component, ``beta[2 j + c]`` for column ``j``, component
+        ``c``); None without.
     """
 
     mean: NDArray[np.float64]
     var: NDArray[np.float64]
     logdet: float
+    trend_coef: NDArray[np.float64] | None = None
 
     @property
     def sigma(self) -> NDArray[np.float64]:
@@ -81,6 +87,10 @@ class AngularProfile:
         Scale ``Rc`` with each edge's angular length.
     metadata : mapping, optional
         JSON-serialisable facts about the profile (object id, observable, units ...).
+    trend : {"none", "elevation"}
+        Fixed effects of the prior, integrated out with a flat prior (:mod:`fusion.trend`):
+        ``"elevation"`` adds ``[|sin e|, cos e]`` per component. It changes what the information
+        means (:meth:`estimate`, the evidence), not ``(Y, y)`` themselves.
 
     Examples
     --------
@@ -99,6 +109,7 @@ class AngularProfile:
         F: ArrayLike | None = None,
         rc_scaling: RcScaling = "none",
         metadata: Mapping[str, Any] | None = None,
+        trend: TrendKind = "none",
     ) -> None:
         if not isinstance(mesh, Mesh):
             raise FusionValueError(f"mesh must be a fusion.Mesh; got {type(mesh).__name__}")
@@ -108,6 +119,8 @@ class AngularProfile:
         self.n = int(n)
         self.model: ConsistencyModel = as_model(rc, F, rc_scaling)
         self.metadata: dict[str, Any] = dict(metadata or {})
+        self.trend: str = check_trend(trend)
+        self._trend: Trend | None = make_trend(self.trend, mesh, self.n)
         self._pattern: ProfilePattern = pattern_for(mesh, self.n)
         self.prior_data = self._prior()
         self.prior_data.setflags(write=False)
@@ -206,6 +219,7 @@ class AngularProfile:
         other = object.__new__(AngularProfile)
         other.mesh, other.n, other.model = self.mesh, self.n, self.model
         other.metadata = dict(self.metadata)
+        other.trend, other._trend = self.trend, self._trend
         other._pattern, other.prior_data = self._pattern, self.prior_data
         other._data, other._y = self._data.copy(), self._y.copy()
         other._version, other._stats = self._version, self._stats
@@ -376,6 +390,10 @@ class AngularProfile:
             raise FusionValueError(f"state dimensions differ: n = {other.n} vs {self.n}")
         if not np.array_equal(other.prior_data, self.prior_data):
             raise FusionValueError("profiles have different consistency models (Rc, F)")
+        if other.trend != self.trend:
+            raise FusionValueError(
+                f"profiles have different prior trends: {other.trend!r} vs {self.trend!r}"
+            )
 
     def fuse(self, other: AngularProfile) -> None:
         """Add another independent profile's observation information (its prior is not added)."""
@@ -485,8 +503,30 @@ class AngularProfile:
         """
         return self._pattern.recovery.factor(self.data)
 
+    @property
+    def trend_design(self) -> Trend | None:
+        """The trend's design (:class:`fusion.trend.Trend`), None without a trend."""
+        return self._trend
+
+    def posterior(self) -> TrendPosterior | None:
+        """With a trend: its :class:`~fusion.trend.TrendPosterior` (Woodbury on the factor of
+        ``Y``); None without one.
+
+        Raises
+        ------
+        NotObservableError
+            ``Y`` is singular, or the observations do not identify the trend.
+        """
+        if self._trend is None:
+            return None
+        return TrendPosterior(self.factor(), self.prior, self._pattern.csc(self.obs_data),
+                              self._trend)
+
     def estimate(self) -> Estimate:
         """Recover the mean ``Y^-1 y`` and the marginal variances ``diag(Y^-1)``.
+
+        With a trend, of the posterior with the trend's coefficients integrated out
+        (:mod:`fusion.trend`): ``Y_post = Y - B C^-1 B^T``, by Woodbury on ``Y``'s factor.
 
         Returns
         -------
@@ -495,11 +535,17 @@ class AngularProfile:
         Raises
         ------
         NotObservableError
-            The profile is not yet observable.
+            The profile is not yet observable (or its data do not identify the trend).
         """
+        shape = (self.mesh.N, self.n)
+        post = self.posterior()
+        if post is not None:
+            return Estimate(mean=post.solve(self.y).reshape(shape),
+                            var=post.marginal_variances().reshape(shape),
+                            logdet=post.logdet(), trend_coef=post.coefficients(self.y))
         f = self.factor()
-        mean = f.solve(self.y).reshape(self.mesh.N, self.n)
-        var = f.marginal_variances().reshape(self.mesh.N, self.n)
+        mean = f.solve(self.y).reshape(shape)
+        var = f.marginal_variances().reshape(shape)
         return Estimate(mean=mean, var=var, logdet=float(f.logdet()))
 
     def check_invariants(self, tol: float = 1e-9) -> None:

@@ -104,9 +104,11 @@ class FusionNode:
         The network's agreed viewing-direction mesh.
     n : int
         State components per mesh node.
-    rc, F, rc_scaling
-        Consistency model, passed to :class:`~fusion.profile.AngularProfile`; all nodes of a
-        network must agree (checked on every message through a model fingerprint).
+    rc, F, rc_scaling, trend
+        Consistency model (and the prior's trend, :mod:`fusion.trend`), passed to
+        :class:`~fusion.profile.AngularProfile`; all nodes of a network must agree (checked on
+        every message through a model fingerprint). Messages carry observation information
+        only, so the trend changes nothing on the wire but the fingerprint.
     neighbours : mapping of int to str, or iterable of int
         Peers and link kinds (``"channel"`` or ``"ci"``); a plain iterable means channel links.
     objects : iterable of int, optional
@@ -137,6 +139,7 @@ class FusionNode:
         rc: ArrayLike | float = 1.0,
         F: ArrayLike | None = None,
         rc_scaling: str = "none",
+        trend: str = "none",
         neighbours: Mapping[int, str] | Iterable[int] = (),
         objects: Iterable[int] | None = None,
         retransmit_s: float = 0.0,
@@ -155,7 +158,8 @@ class FusionNode:
             raise FusionValueError(f"retransmit_s={retransmit_s} must be finite and >= 0")
         self.node_id = node_id
         self.mesh = mesh
-        self._template = AngularProfile(mesh, n=n, rc=rc, F=F, rc_scaling=rc_scaling)
+        self._template = AngularProfile(mesh, n=n, rc=rc, F=F, rc_scaling=rc_scaling,
+                                        trend=trend)  # type: ignore[arg-type]
         t = self._template
         self.n = int(n)
         self.size = int(t.size)
@@ -167,6 +171,8 @@ class FusionNode:
         h.update(np.ascontiguousarray(t.indptr, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(t.indices, dtype=np.int64).tobytes())
         h.update(np.ascontiguousarray(t.prior_data, dtype=np.float64).tobytes())
+        if t.trend != "none":  # without a trend the fingerprint is the one it always was
+            h.update(f"trend={t.trend}".encode())
         self._model_fp = h.digest()
         self._tpos, self._is_diag = t.pattern.transpose_map
         self._objects_allowed = None if objects is None else frozenset(int(o) for o in objects)
@@ -505,7 +511,7 @@ class FusionNode:
         if m.model_fp != self._model_fp:
             raise MeshMismatchError(
                 f"message from {m.sender} uses consistency model {m.model_fp.hex()}; node "
-                f"{self.node_id} uses {self._model_fp.hex()} (rc, F, rc_scaling must agree)"
+                f"{self.node_id} uses {self._model_fp.hex()} (rc, F, rc_scaling, trend must agree)"
             )
         oid = self._check_object_id(m.object_id)
         self._check_entries(m, oid)

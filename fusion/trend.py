@@ -1,0 +1,207 @@
+r"""A trend in elevation as fixed effects of the consistency prior (integrated out, exactly).
+
+Why
+---
+The first-order consistency prior is a random walk on the mesh: away from the data its mean
+stays flat. A body with vertical sides and a horizontal top and bottom has the projected area
+``A(a) cos e + B |sin e|`` from azimuth ``a`` and elevation ``e`` (a cylinder
+``2 r h cos e + pi r^2 |sin e|``, a flat square ``A |sin e|``): a trend in elevation the flat
+extrapolation gets wrong across the elevations nobody observed.
+
+Model
+-----
+``x = X beta + u`` with, per mesh node, ``X_i = [|sin e_i|, cos e_i]`` (object-frame elevation of
+the node; for ``n`` components ``X (x) I_n``, one pair of coefficients per component, ``k = 2 n``
+columns), a flat prior on ``beta`` and ``u`` the intrinsic GMRF of precision ``Q`` (the profile's
+consistency prior, null space the constant profiles). Integrating ``beta`` out of
+``exp(-1/2 (x - X beta)^T Q (x - X beta))`` leaves the improper Gaussian prior of precision
+
+    Q_eff = Q - B C^-1 B^T,      B = Q X (N n x k),   C = X^T Q X (k x k),
+
+whose null space is ``span(1 (x) I_n, X)`` (``C`` is positive definite exactly when no
+combination of the columns of ``X`` is a constant profile, checked on the mesh). With the
+observation information ``O = H^T R^-1 H`` and ``A = Q + O`` (the profile's sparse ``Y``, whose
+factor the estimator already computes) the posterior information is
+
+    Y_post = Q_eff + O = A - B C^-1 B^T.
+
+Never formed: with ``W = O X``, ``H = A^-1 W`` (``k`` solves on the sparse factor),
+``G = A^-1 B = X - H`` (because ``Q = A - O``) and
+
+    S = C - B^T A^-1 B = X^T W - W^T H        (the posterior information of beta),
+
+Woodbury and the determinant lemma give
+
+    Y_post^-1 b = A^-1 b + G S^-1 G^T b,
+    diag(Y_post^-1) = diag(A^-1) + rowsum((G S^-1) o G),
+    log|Y_post| = log|A| + log|S| - log|C|,
+
+and the posterior mean of ``beta`` is ``S^-1 G^T y``. ``S`` is computed from the observation
+information only (no difference of two large prior terms), so it stays accurate when the prior
+dominates. ``S`` must be positive definite: otherwise the data do not identify the trend (for
+example every observation from one elevation) and :class:`~fusion.errors.NotObservableError`
+says so.
+
+Decentralised fusion: the trend is part of the prior, common knowledge like ``Rc``; DDF exchanges
+observation information only, so fused ``(Y, y)`` and everything built on it are unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from fusion.errors import FusionValueError, NotObservableError
+from fusion.mesh import Mesh
+
+__all__ = ["TREND_KINDS", "Trend", "TrendKind", "TrendPosterior", "check_trend", "make_trend"]
+
+TrendKind = Literal["none", "elevation"]
+TREND_KINDS: tuple[str, ...] = ("none", "elevation")
+
+#: Relative eigenvalue of the (diagonally scaled) trend information below which the data are
+#: said not to identify the trend.
+IDENTIFY_TOL = 1e-9
+
+
+def check_trend(kind: object) -> str:
+    """``kind`` if it is one of :data:`TREND_KINDS`, else a :class:`FusionValueError`."""
+    if not isinstance(kind, str) or kind not in TREND_KINDS:
+        raise FusionValueError(f"trend must be one of {list(TREND_KINDS)}; got {kind!r}")
+    return kind
+
+
+def elevation_design(mesh: Mesh) -> NDArray[np.float64]:
+    """(N, 2) ``[|sin e|, cos e]`` of each mesh node (object-frame elevation ``e``)."""
+    d = np.asarray(mesh.nodes, dtype=np.float64)
+    return np.column_stack([np.abs(d[:, 2]), np.hypot(d[:, 0], d[:, 1])])
+
+
+@dataclass(frozen=True, eq=False)
+class Trend:
+    """The fixed-effect design of a trend on a mesh.
+
+    Attributes
+    ----------
+    kind : str
+        ``"elevation"``.
+    X : (N n, k) float64
+        Design in state order (``node * n + component``), ``k = 2 n``; read-only.
+    """
+
+    kind: str
+    X: NDArray[np.float64]
+
+    @property
+    def k(self) -> int:
+        """Number of fixed effects."""
+        return int(self.X.shape[1])
+
+
+def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
+    """The :class:`Trend` of ``kind`` on ``mesh`` (None for ``"none"``).
+
+    Raises
+    ------
+    FusionValueError
+        Unknown kind, or a mesh whose nodes do not span elevations (a ring: ``|sin e|`` and
+        ``cos e`` are constant there, the trend is a constant and the prior already has it).
+    """
+    if check_trend(kind) == "none":
+        return None
+    x1 = elevation_design(mesh)
+    full = np.column_stack([np.ones(mesh.N), x1])
+    sv = np.linalg.svd(full / np.linalg.norm(full, axis=0).clip(1e-300), compute_uv=False)
+    if sv[-1] <= 1e-8 * sv[0]:
+        raise FusionValueError(
+            "trend 'elevation' needs a mesh whose nodes span several elevations: on this mesh "
+            f"(N = {mesh.N}) the constant, |sin e| and cos e are linearly dependent (smallest "
+            f"relative singular value {sv[-1] / sv[0]:.2e}); use trend 'none'"
+        )
+    X = np.kron(x1, np.eye(n))
+    X.setflags(write=False)
+    return Trend(kind=kind, X=X)
+
+
+class TrendPosterior:
+    """The posterior with the trend integrated out, from the sparse factor of ``A = Q + O``.
+
+    Parameters
+    ----------
+    factor : fusion.recovery.Factor
+        Factor of the profile's ``Y = A`` (prior plus observation information).
+    prior : scipy.sparse matrix, (N n, N n)
+        ``Q``.
+    obs : scipy.sparse matrix, (N n, N n)
+        ``O = A - Q``.
+    trend : Trend
+
+    Raises
+    ------
+    NotObservableError
+        The data do not identify the trend (``S`` not positive definite).
+    """
+
+    def __init__(self, factor, prior: sp.spmatrix, obs: sp.spmatrix, trend: Trend) -> None:
+        X = trend.X
+        self.factor = factor
+        self.X = X
+        W = np.asarray(obs @ X)
+        H = factor.solve(W)
+        S = X.T @ W - W.T @ H
+        S = 0.5 * (S + S.T)
+        d = np.diag(S).copy()
+        if not (d > 0).all():
+            raise NotObservableError(self._unidentified(d, None))
+        scale = 1.0 / np.sqrt(d)
+        ev = np.linalg.eigvalsh(S * np.outer(scale, scale))
+        if ev[0] <= IDENTIFY_TOL * ev[-1]:
+            raise NotObservableError(self._unidentified(d, ev[0] / ev[-1]))
+        self.H = H
+        self.G = X - H
+        self.S = S
+        self._S_cho = sla.cho_factor(S, lower=True)
+        self._prior = prior
+
+    @staticmethod
+    def _unidentified(d: NDArray, rel: float | None) -> str:
+        what = (f"its information has a zero or negative diagonal {d.tolist()}" if rel is None
+                else f"smallest relative eigenvalue of its information {rel:.2e}")
+        return ("the observations do not identify the elevation trend (" + what + "): they "
+                "must come from more than one elevation; use trend 'none'")
+
+    def s_solve(self, v: NDArray) -> NDArray:
+        """``S^-1 v``."""
+        return sla.cho_solve(self._S_cho, v)
+
+    def solve(self, b: NDArray) -> NDArray:
+        """``Y_post^-1 b`` for (N n,) or (N n, m) ``b``."""
+        a = self.factor.solve(b)
+        return a + self.G @ self.s_solve(self.G.T @ b)
+
+    def coefficients(self, y: NDArray) -> NDArray:
+        """(k,) posterior mean of ``beta`` for the information vector ``y``."""
+        return self.s_solve(self.G.T @ y)
+
+    def marginal_variances(self) -> NDArray:
+        """(N n,) ``diag(Y_post^-1)``."""
+        GS = self.s_solve(self.G.T).T
+        return self.factor.marginal_variances() + np.einsum("ik,ik->i", GS, self.G)
+
+    def logdet_S(self) -> float:
+        """``log|S|``."""
+        return 2.0 * float(np.sum(np.log(np.diag(self._S_cho[0]))))
+
+    def logdet(self) -> float:
+        """``log|Y_post| = log|A| + log|S| - log|C|``."""
+        C = self.X.T @ np.asarray(self._prior @ self.X)
+        sign, ldc = np.linalg.slogdet(0.5 * (C + C.T))
+        if sign <= 0 or not math.isfinite(ldc):
+            raise FusionValueError("X^T Q X of the trend is not positive definite")
+        return float(self.factor.logdet()) + self.logdet_S() - float(ldc)
