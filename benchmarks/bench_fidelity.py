@@ -19,6 +19,7 @@ Usage::
     python benchmarks/bench_fidelity.py [--json] [--quick] [--seeds 1 2 3] [--duration S]
                                         [--scenarios NAME ...] [--out DIR]
                                         [--from DIR] [--rc auto|scenario|NUMBER]
+                                        [--trend scenario|none|elevation]
 
 ``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
 ``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
@@ -29,6 +30,9 @@ does) or a number. The observation information of a run does not depend on rc (t
 the prior once and exchange observation information only; see ``fusion.evidence``), so one set
 of runs scores every rc exactly: each fused profile's prior is swapped
 (:func:`fusion.replace_prior`) and it is scored again (:func:`sim.evaluate.score_profile`).
+``--trend``: the prior's trend (:mod:`fusion.trend`): ``scenario`` (default: the scenario's
+``fusion.trend``), ``none`` or ``elevation``; it is part of the prior, so swapping it (and
+re-choosing rc with it) is exact as well.
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object
@@ -113,7 +117,7 @@ def _rc_arg(text: str) -> str | float:
     return v
 
 
-def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
+def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
@@ -123,15 +127,18 @@ def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
     run_dir : Path
         ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
     rc : "auto", "scenario" or float
+    trend : "scenario", "none" or "elevation"
 
     Returns
     -------
     dict
-        Object id -> the :data:`SCORE_KEYS` scores, ``observations`` and the ``rc`` used.
+        Object id -> the :data:`SCORE_KEYS` scores, ``observations``, the ``rc`` and ``trend``
+        used (with ``trend_coef``, the trend's coefficients, where there is one).
     """
     sc = load_scenario(path).replaced(seed=seed)
     plan = check_scenario(sc)
     setting = sc.fusion.rc if rc == "scenario" else rc
+    trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
     per = {}
     for oid, name in plan.profiled.items():
@@ -139,9 +146,10 @@ def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
         if not f.exists():
             continue
         prof, _ = load_profile(f)
-        rec: dict = {"observations": summary["objects"].get(name, {}).get("observations")}
+        rec: dict = {"observations": summary["objects"].get(name, {}).get("observations"),
+                     "trend": trend}
         use = float(RC_AUTO_START) if setting == "auto" else float(setting)
-        prof = replace_prior(prof, use)
+        prof = replace_prior(prof, use, trend=trend)
         try:
             if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
                 use = float(choose_rc(prof).rc)
@@ -154,6 +162,8 @@ def rescore(path: Path, seed: int, run_dir: Path, rc) -> dict:
         score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
+        if est.trend_coef is not None:
+            rec["trend_coef"] = [float(v) for v in est.trend_coef]
         per[name] = rec
     return per
 
@@ -170,6 +180,8 @@ def main(argv=None) -> dict:
                     help="score the run directories kept in DIR instead of running")
     ap.add_argument("--rc", type=_rc_arg, default="scenario",
                     help="auto, scenario (default) or a number: the rc to score with")
+    ap.add_argument("--trend", choices=("scenario", "none", "elevation"), default="scenario",
+                    help="the prior's trend to score with: scenario (default), none, elevation")
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
@@ -194,7 +206,7 @@ def main(argv=None) -> dict:
                     continue
             else:
                 run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False)
-            per = rescore(path, seed, out, args.rc)
+            per = rescore(path, seed, out, args.rc, args.trend)
             objs_all.extend(per.values())
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(out / "observations.csv", cams).items():
@@ -214,7 +226,8 @@ def main(argv=None) -> dict:
         "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
         "zscores_by_scenario": z_by,
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
-                   "rc": args.rc, "wall_s": time.perf_counter() - t0, "run_dirs": str(base),
+                   "rc": args.rc, "trend": args.trend, "wall_s": time.perf_counter() - t0,
+                   "run_dirs": str(base),
                    "from": args.source is not None, "missing": missing},
     }
     if not args.json:

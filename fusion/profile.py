@@ -55,7 +55,7 @@ class Estimate:
         ``log |Y|`` (with a trend: of the posterior information with the trend integrated out).
     trend_coef : (k,) float64 or None
         With a trend (:mod:`fusion.trend`): the posterior mean of its coefficients ``beta``
-        (``[|sin e|, cos e]`` per component, ``beta[2 j + c]`` for column ``j``, component
+        (``[sin e, cos e]`` per component, ``beta[2 j + c]`` for column ``j``, component
         ``c``); None without.
     """
 
@@ -89,7 +89,7 @@ class AngularProfile:
         JSON-serialisable facts about the profile (object id, observable, units ...).
     trend : {"none", "elevation"}
         Fixed effects of the prior, integrated out with a flat prior (:mod:`fusion.trend`):
-        ``"elevation"`` adds ``[|sin e|, cos e]`` per component. It changes what the information
+        ``"elevation"`` adds ``[sin e, cos e]`` per component. It changes what the information
         means (:meth:`estimate`, the evidence), not ``(Y, y)`` themselves.
 
     Examples

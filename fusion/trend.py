@@ -3,17 +3,29 @@ r"""A trend in elevation as fixed effects of the consistency prior (integrated o
 Why
 ---
 The first-order consistency prior is a random walk on the mesh: away from the data its mean
-stays flat. A body with vertical sides and a horizontal top and bottom has the projected area
-``A(a) cos e + B |sin e|`` from azimuth ``a`` and elevation ``e`` (a cylinder
-``2 r h cos e + pi r^2 |sin e|``, a flat square ``A |sin e|``): a trend in elevation the flat
+stays flat. A body with vertical sides and a horizontal top has the projected area
+``A(a) cos e + B sin e`` from azimuth ``a`` and elevation ``e >= 0`` (a cylinder
+``2 r h cos e + pi r^2 sin e``, a flat square ``A sin e``): a trend in elevation the flat
 extrapolation gets wrong across the elevations nobody observed.
 
 Model
 -----
-``x = X beta + u`` with, per mesh node, ``X_i = [|sin e_i|, cos e_i]`` (object-frame elevation of
+``x = X beta + u`` with, per mesh node, ``X_i = [sin e_i, cos e_i]`` (object-frame elevation of
 the node; for ``n`` components ``X (x) I_n``, one pair of coefficients per component, ``k = 2 n``
 columns), a flat prior on ``beta`` and ``u`` the intrinsic GMRF of precision ``Q`` (the profile's
-consistency prior, null space the constant profiles). Integrating ``beta`` out of
+consistency prior, null space the constant profiles).
+
+Why ``sin e`` and not ``|sin e|`` or ``max(sin e, 0)``: the three agree on the upper hemisphere,
+where objects are observed and scored; below the horizon an object standing on the ground shows no
+top (``max``) and a free body its bottom (``|.|``), both with a kink at ``e = 0``. Ground vehicles
+observe at ``e ~ 0``, and the barycentric observation of a node-wise trend interpolates linearly
+across the horizon: with a kink there, precise horizon observations contradict the trend at the
+neighbouring nodes (its chord error at level 3 is ~2 % of a cylinder's side area against
+observation sigmas of ~0.1 %), and the evidence then drives the trend's coefficients away from the
+physics. The smooth ``sin e`` has no kink (measured on kept runs, cylinder NEES with rc learnt:
+paper_field seed 1 115 (``|sin e|``), 41 (``max``), 6.2 (``sin e``); strong_wind seed 1 317, 113,
+17). The lower hemisphere's trend then decreases, which only matters for unobserved directions
+below the horizon. Integrating ``beta`` out of
 ``exp(-1/2 (x - X beta)^T Q (x - X beta))`` leaves the improper Gaussian prior of precision
 
     Q_eff = Q - B C^-1 B^T,      B = Q X (N n x k),   C = X^T Q X (k x k),
@@ -78,9 +90,9 @@ def check_trend(kind: object) -> str:
 
 
 def elevation_design(mesh: Mesh) -> NDArray[np.float64]:
-    """(N, 2) ``[|sin e|, cos e]`` of each mesh node (object-frame elevation ``e``)."""
+    """(N, 2) ``[sin e, cos e]`` of each mesh node (object-frame elevation ``e``)."""
     d = np.asarray(mesh.nodes, dtype=np.float64)
-    return np.column_stack([np.abs(d[:, 2]), np.hypot(d[:, 0], d[:, 1])])
+    return np.column_stack([d[:, 2], np.hypot(d[:, 0], d[:, 1])])
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,7 +122,7 @@ def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
     Raises
     ------
     FusionValueError
-        Unknown kind, or a mesh whose nodes do not span elevations (a ring: ``|sin e|`` and
+        Unknown kind, or a mesh whose nodes do not span elevations (a ring: ``sin e`` and
         ``cos e`` are constant there, the trend is a constant and the prior already has it).
     """
     if check_trend(kind) == "none":
@@ -121,7 +133,7 @@ def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
     if sv[-1] <= 1e-8 * sv[0]:
         raise FusionValueError(
             "trend 'elevation' needs a mesh whose nodes span several elevations: on this mesh "
-            f"(N = {mesh.N}) the constant, |sin e| and cos e are linearly dependent (smallest "
+            f"(N = {mesh.N}) the constant, sin e and cos e are linearly dependent (smallest "
             f"relative singular value {sv[-1] / sv[0]:.2e}); use trend 'none'"
         )
     X = np.kron(x1, np.eye(n))

@@ -220,6 +220,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         fused = fused_of.get(name)
         choice = None if learnt is None else learnt.choices.get(name)
         entry["rc"] = plan.fusion.rc if choice is None else choice.rc
+        entry["trend"] = plan.fusion.trend
         if learnt is not None and name in learnt.reports:
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
@@ -245,6 +246,8 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
             score = score_profile(prof, est, truth)
             if label == "fused":
                 entry.update(score.to_dict())
+                if est.trend_coef is not None:  # [|sin e|, cos e] coefficients, m^2
+                    entry["trend_coef"] = [float(v) for v in est.trend_coef]
             else:
                 entry.setdefault("contributions", {})[label] = {
                     **score.to_dict(),

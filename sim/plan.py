@@ -119,13 +119,15 @@ class FusionSettings:
 
     ``rc`` is the consistency variance the profiles are built with; with ``rc_auto`` (scenario
     ``fusion.rc = "auto"``) it is the starting value and the run's end re-estimates it
-    (:mod:`sim.consistency`).
+    (:mod:`sim.consistency`). ``trend`` is the prior's trend (:mod:`fusion.trend`), given to
+    every profile of the run (each node's, the central reference's, each vehicle's own).
     """
 
     rc: float
     rc_scaling: str
     observation: str
     rc_auto: bool = False
+    trend: str = "none"
 
 
 @dataclass(frozen=True)
@@ -383,7 +385,7 @@ def plan_run(scenario: Scenario) -> RunPlan:
         topology=topology,
         network_period_s=scenario.network.period_s,
         fusion=FusionSettings(RC_AUTO_START if fz.rc == "auto" else fz.rc, fz.rc_scaling,
-                              fz.observation, rc_auto=fz.rc == "auto"),
+                              fz.observation, rc_auto=fz.rc == "auto", trend=fz.trend),
         wind_enu=tuple(float(c) for c in env.wind.velocity_enu),  # type: ignore[arg-type]
         turbulence=env.turbulence,
         lighting=lighting,

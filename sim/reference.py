@@ -44,7 +44,8 @@ class CentralFusion(NullObserver):
 
     def on_start(self, plan: RunPlan) -> None:
         fz = plan.fusion
-        self._template = AngularProfile(plan.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling)
+        self._template = AngularProfile(plan.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling,
+                                        trend=fz.trend)  # type: ignore[arg-type]
         self._method = fz.observation
         self._profiled = set(plan.profiled)
 

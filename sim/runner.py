@@ -371,7 +371,8 @@ class Runner:
                            keep_images=self.keep_images, frames_every=self.frames_every)
         fz = plan.fusion
         node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=fz.rc,
-                                        rc_scaling=fz.rc_scaling, objects=list(plan.profiled))
+                                        rc_scaling=fz.rc_scaling, trend=fz.trend,
+                                        objects=list(plan.profiled))
         return VehicleRun(vp, poses, chain, node, plan.tick_hz // vp.control_hz)
 
     # ------------------------------------------------------------------ the loop

@@ -107,6 +107,11 @@ class Fusion(SpecModel):
     the nodes run with :data:`RC_AUTO_START` until then."""
     rc_scaling: Literal["none", "edge_length"] = "none"
     """Whether Rc scales with each edge's angular length."""
+    trend: Literal["none", "elevation"] = "none"
+    """Fixed effects of the consistency prior, integrated out (:mod:`fusion.trend`):
+    ``elevation`` models the profile as ``beta_1 sin e + beta_2 cos e`` plus the consistency
+    random walk (the area of a body with vertical sides and a flat top), so it extrapolates that
+    trend, not a constant, across unobserved elevations. Needs the icosphere mesh."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"
@@ -122,15 +127,18 @@ class Fusion(SpecModel):
 
     def issues(self) -> list[Issue]:
         """Cross-field problems of this table (key paths relative to it)."""
+        issues = []
+        if self.trend != "none" and self.mesh != "icosphere":
+            issues.append(Issue(("trend",), self.trend,
+                                "'none' with mesh = 'ring' (a ring has one elevation; the "
+                                "elevation trend needs mesh = 'icosphere')"))
         if self.objects is not None:
             seen: set[str] = set()
-            issues = []
             for i, oid in enumerate(self.objects):
                 if oid in seen:
                     issues.append(Issue(("objects", i), oid, "each object listed once"))
                 seen.add(oid)
-            return issues
-        return []
+        return issues
 
 
 class Link(SpecModel):

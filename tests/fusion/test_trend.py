@@ -28,9 +28,9 @@ from tests.fusion.test_evidence import _block_diag, _dense_h, _directions, _rand
 
 # ---------------------------------------------------------------- dense references
 def _design(p: AngularProfile) -> np.ndarray:
-    """(N n, 2 n) ``[|sin e|, cos e] (x) I_n`` straight from the node coordinates."""
+    """(N n, 2 n) ``[sin e, cos e] (x) I_n`` straight from the node coordinates."""
     d = p.mesh.nodes
-    x1 = np.c_[np.abs(d[:, 2]), np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)]
+    x1 = np.c_[d[:, 2], np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)]
     return np.kron(x1, np.eye(p.n))
 
 
@@ -80,7 +80,7 @@ def test_q_eff_is_the_prior_with_beta_minimised_out_and_its_null_space():
                        args=(x,), method="BFGS", options={"gtol": 1e-10})
         assert x @ Qe @ x == pytest.approx(res.fun, rel=1e-7)
     w = np.linalg.eigvalsh(Qe)
-    assert np.sum(np.abs(w) < 1e-9 * w[-1]) == 3 * p.n  # constant, |sin e|, cos e per component
+    assert np.sum(np.abs(w) < 1e-9 * w[-1]) == 3 * p.n  # constant, sin e, cos e per component
     ones = np.kron(np.ones((p.mesh.N, 1)), np.eye(p.n))
     assert np.abs(Qe @ np.hstack([ones, X])).max() < 1e-10 * w[-1]
 
@@ -126,14 +126,14 @@ def test_the_trend_changes_the_estimate_not_the_information():
 
 
 def test_a_known_trend_is_recovered_away_from_the_data():
-    """A flat square's area A |sin e|: observed in one elevation band only, the trend carries
+    """A flat square's area A sin e: observed in one elevation band only, the trend carries
     the profile to the top; the flat random walk does not."""
     mesh = icosphere(3)
     rng = np.random.default_rng(7)
     d = _directions(rng, mesh, 3000)
     el = np.arcsin(d[:, 2])
     d = d[(el > np.radians(20)) & (el < np.radians(50))]
-    z = 4.0 * np.abs(d[:, 2]) + 0.02 * rng.standard_normal(len(d))
+    z = 4.0 * d[:, 2] + 0.02 * rng.standard_normal(len(d))
     top = np.argmax(mesh.nodes[:, 2])
     out = {}
     for trend in ("none", "elevation"):
@@ -183,24 +183,21 @@ def test_evidence_gradient_matches_finite_difference():
 
 
 def test_adding_a_trend_to_the_data_leaves_the_evidence_unchanged():
+    """``z -> z + H (1 c + X beta)`` is absorbed by the fixed effects: same REML evidence."""
     rng = np.random.default_rng(8)
     mesh = icosphere(2)
-    d = _directions(rng, mesh, 300)
+    nodes = mesh.nearest(_directions(rng, mesh, 300))
     z = rng.standard_normal(300)
-    trendz = 5.0 + 2.0 * np.abs(d[:, 2]) - 3.0 * np.hypot(d[:, 0], d[:, 1])
-    vals = []
-    for zz in (z, z + trendz):
+    shift = 5.0 + elevation_design(mesh)[nodes] @ np.array([2.0, -3.0])
+    ev = []
+    for zz in (z, z + shift):
         p = AngularProfile(mesh, rc=0.2, trend="elevation")
-        p.observe(d, zz, 0.1, method="nearest")  # nearest: H X beta is X beta at the node
-        vals.append(log_evidence(p, 1.0).value)
-    # the observation sees the trend at the node, not at d: use the node's values
-    p0 = AngularProfile(mesh, rc=0.2, trend="elevation")
-    nodes = mesh.nearest(d)
-    x1 = elevation_design(mesh)[nodes]
-    p0.observe_nodes(nodes, z, 0.1)
-    p1 = AngularProfile(mesh, rc=0.2, trend="elevation")
-    p1.observe_nodes(nodes, z + 5.0 + x1 @ np.array([2.0, -3.0]), 0.1)
-    assert log_evidence(p1, 1.0).value == pytest.approx(log_evidence(p0, 1.0).value, abs=1e-8)
+        p.observe_nodes(nodes, zz, 0.1)
+        ev.append(log_evidence(p, 1.0).value)
+    assert ev[1] == pytest.approx(ev[0], abs=1e-8)
+    q = AngularProfile(mesh, rc=0.2)  # without the trend the shift is not absorbed
+    q.observe_nodes(nodes, z + shift, 0.1)
+    assert abs(log_evidence(q, 1.0).value - ev[0]) > 1.0
 
 
 def _sample(p: AngularProfile, scale: float, rng, root) -> np.ndarray:
@@ -261,7 +258,7 @@ def test_ddf_fused_mean_with_the_trend_equals_the_central_one():
     rng = np.random.default_rng(10)
     for node in (a, b):
         d = _directions(rng, mesh, 150)
-        z = 2.0 * np.abs(d[:, 2]) + 0.1 * rng.standard_normal(150)
+        z = 2.0 * np.clip(d[:, 2], 0, None) + 0.1 * rng.standard_normal(150)
         node.observe(7, d, z, 0.01)
         central.observe(d, z, 0.01)
     for _ in range(3):

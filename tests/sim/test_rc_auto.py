@@ -6,8 +6,10 @@ import copy
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from fusion import replace_prior
 from fusion.io import load_profile
 from sim.plan import check_scenario
 from sim.run import run_scenario
@@ -65,3 +67,51 @@ def test_a_run_learns_one_shared_rc_per_object_and_every_profile_uses_it(tmp_pat
             prof, _ = load_profile(f)
             assert float(prof.model.rc) == pytest.approx(e["rc"], rel=1e-12)
     assert json.loads((out / "summary.json").read_text())["objects"] == objects
+
+
+# ---------------------------------------------------------------- fusion.trend
+def _plan_trend(**fz):
+    data = copy.deepcopy(BASE)
+    data["fusion"] = fz
+    return check_scenario(validate_scenario(data))
+
+
+def test_trend_reaches_the_plan_and_every_profile_the_run_builds():
+    from sim.reference import CentralFusion
+    from sim.runner import Runner
+
+    assert _plan_trend().fusion.trend == "none"
+    plan = _plan_trend(trend="elevation")
+    assert plan.fusion.trend == "elevation"
+    ref = CentralFusion()
+    ref.on_start(plan)
+    assert ref._template.trend == "elevation"
+    runner = Runner(plan, sensing="analytic")
+    for v in runner.vehicles:
+        assert v.node._template.trend == "elevation"
+
+
+@pytest.mark.parametrize(("fz", "match"), [
+    ({"trend": "slope"}, r"fusion\.trend = 'slope': expected 'none' or 'elevation'"),
+    ({"trend": "elevation", "mesh": "ring"},
+     r"fusion\.trend = 'elevation': expected 'none' with mesh = 'ring'"),
+])
+def test_bad_trend_is_refused_at_its_key(fz, match):
+    with pytest.raises(ScenarioValidationError, match=match):
+        _plan_trend(**fz)
+
+
+@pytest.mark.slow
+def test_a_run_with_the_trend_scores_and_saves_with_it(tmp_path):
+    scen = tmp_path / "quick_trend.toml"
+    scen.write_text(QUICK.read_text() + '\n[fusion]\nrc = "auto"\ntrend = "elevation"\n')
+    summary, out = run_scenario(scen, out=tmp_path / "run", duration=4.0, save_frames=False)
+    cyl = summary["objects"]["cylinder_1"]
+    assert cyl["trend"] == "elevation" and len(cyl["trend_coef"]) == 2
+    assert cyl["ddf_rel_diff"] < 1e-9
+    prof, est = load_profile(out / "profiles" / "cylinder_1_fused.h5")
+    assert prof.trend == "elevation"
+    again = prof.estimate()  # the stored estimate is the trend's, not the flat walk's
+    np.testing.assert_allclose(again.mean, est.mean, rtol=1e-10, atol=1e-12)
+    flat = replace_prior(prof, prof.model.rc, trend="none").estimate()
+    assert np.abs(flat.mean - est.mean).max() > 1e-6
