@@ -179,6 +179,10 @@ class TrendPosterior:
         self.G = X - H
         self.S = S
         self._S_cho = sla.cho_factor(S, lower=True)
+        # k is small (2 n): one explicit inverse, then products (LAPACK on k x k per call costs
+        # more in overhead than the product)
+        S_inv = sla.cho_solve(self._S_cho, np.eye(len(S)))
+        self.S_inv = 0.5 * (S_inv + S_inv.T)
         self._prior = prior
 
     @staticmethod
@@ -189,8 +193,8 @@ class TrendPosterior:
                 "must come from more than one elevation; use trend 'none'")
 
     def s_solve(self, v: NDArray) -> NDArray:
-        """``S^-1 v``."""
-        return sla.cho_solve(self._S_cho, v)
+        """``S^-1 v`` for (k,) or (k, m) ``v``."""
+        return self.S_inv @ v
 
     def solve(self, b: NDArray) -> NDArray:
         """``Y_post^-1 b`` for (N n,) or (N n, m) ``b``."""
@@ -203,7 +207,7 @@ class TrendPosterior:
 
     def marginal_variances(self) -> NDArray:
         """(N n,) ``diag(Y_post^-1)``."""
-        GS = self.s_solve(self.G.T).T
+        GS = self.G @ self.S_inv
         return self.factor.marginal_variances() + np.einsum("ik,ik->i", GS, self.G)
 
     def logdet_S(self) -> float:
