@@ -101,3 +101,31 @@ def test_rescoring_kept_runs_with_another_rc(table):
     for name, rec in auto["runs"]["quick"]["1"].items():
         assert rec["rc"] != pytest.approx(0.05, rel=1e-3)  # the setting acts
         assert rec["nees"] != pytest.approx(res["runs"]["quick"]["1"][name]["nees"])
+
+
+@pytest.mark.slow
+def test_rescoring_with_the_elevation_trend(table):
+    from fusion import replace_prior
+    from fusion.io import load_profile
+    from sim.evaluate import score_profile
+    from sim.plan import check_scenario
+    from sim.scenario import load_scenario
+
+    out, res = table
+    tr = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1", "--rc", "0.05",
+                "--trend", "elevation")
+    assert tr["config"]["trend"] == "elevation"
+    plan = check_scenario(load_scenario(ROOT / "scenarios" / "quick.toml").replaced(seed=1))
+    checked = 0
+    for oid, name in plan.profiled.items():
+        rec = tr["runs"]["quick"]["1"].get(name)
+        if rec is None or "error" in rec:
+            continue
+        assert rec["trend"] == "elevation" and len(rec["trend_coef"]) == 2
+        prof, _ = load_profile(out / "quick-seed1" / "profiles" / f"{name}_fused.h5")
+        prof = replace_prior(prof, 0.05, trend="elevation")
+        score = score_profile(prof, prof.estimate(), plan.field.by_id(oid).shape.true_area)
+        assert rec["nees"] == pytest.approx(score.nees, rel=1e-9)
+        assert rec["nees"] != pytest.approx(res["runs"]["quick"]["1"][name]["nees"])  # it acts
+        checked += 1
+    assert checked
