@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import minimize
 
 from fusion import (
@@ -280,3 +282,25 @@ def test_ddf_fused_mean_with_the_trend_equals_the_central_one():
     (m,) = a2.outbox()
     with pytest.raises(MeshMismatchError, match="trend must agree"):
         c.receive(m.to_bytes())
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([1, 2]),
+       log_rc=st.floats(-4.0, 3.0), m=st.integers(20, 120))
+def test_estimate_matches_dense_property(seed, n, log_rc, m):
+    rng = np.random.default_rng(seed)
+    mesh = icosphere(1)
+    p, *_ = _observed(mesh, n, 10.0**log_rc, rng, m)
+    try:
+        est = p.estimate()
+    except NotObservableError:  # rank-deficient draws: the dense matrix must be singular too
+        Yp = _dense_q_eff(p) + p.Y.toarray() - p.prior.toarray()
+        w = np.linalg.eigvalsh(Yp)
+        assert w[0] < 1e-7 * w[-1]
+        return
+    Yp = _dense_q_eff(p) + p.Y.toarray() - p.prior.toarray()
+    cov = np.linalg.inv(Yp)
+    scale = np.abs(cov @ p.y).max()
+    assert np.abs(est.mean.ravel() - cov @ p.y).max() <= 1e-7 * max(scale, 1.0)
+    np.testing.assert_allclose(est.var.ravel(), np.diag(cov), rtol=1e-7)
+    assert est.logdet == pytest.approx(np.linalg.slogdet(Yp)[1], rel=1e-9, abs=1e-8)
