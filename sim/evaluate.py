@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import AngularProfile, Estimate
+from fusion import AngularProfile, Estimate, FusionError
 from sim.consistency import learn_rc
 
 if TYPE_CHECKING:
@@ -236,23 +236,25 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                                   "observable": "area_m2"})
             try:
                 est = prof.estimate()
-            except Exception as exc:  # not observable: file without estimate
+            except FusionError as exc:  # not observable: file without estimate
                 entry.setdefault("errors", {})[label] = str(exc)
                 est = None
             profiles[(name, label)] = (prof, est)
+            if label != "fused":  # the band needs no estimate: a lone UGV's own profile
+                # observes one elevation band, where the trend is not identifiable
+                entry.setdefault("contributions", {})[label] = {
+                    "observed_elevation_band_deg": list(observed_elevation_band(prof)),
+                }
             if est is None:
                 continue
             per[label] = (prof, est)
             score = score_profile(prof, est, truth)
             if label == "fused":
                 entry.update(score.to_dict())
-                if est.trend_coef is not None:  # [|sin e|, cos e] coefficients, m^2
+                if est.trend_coef is not None:  # [sin e, cos e] coefficients, m^2
                     entry["trend_coef"] = [float(v) for v in est.trend_coef]
             else:
-                entry.setdefault("contributions", {})[label] = {
-                    **score.to_dict(),
-                    "observed_elevation_band_deg": list(observed_elevation_band(prof)),
-                }
+                entry["contributions"][label].update(score.to_dict())
         objects[name] = entry
     return RunScores(objects, ddf_diff, profiles, estimates,
                      {} if learnt is None else dict(learnt.choices))
