@@ -452,11 +452,32 @@ class AreaModel:
         (m,) float
         """
         p = self.params(kind)
-        r = np.asarray(range_m, dtype=np.float64)
-        s = (r / self.camera.focal_length_px) ** 2 * (1.0 + p.perspective_m2 / r**2)
-        a_px = np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
+        s, a_px = self._predicted_pixels(p, area_m2, range_m)
         P = perimeter_shape * np.sqrt(a_px)
         return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure))
+
+    def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
+                            perimeter_shape: float = 4.0) -> np.ndarray:
+        """Whether observations of true areas ``area_m2`` seen at ``range_m`` would be inside
+        the calibration's domain (:meth:`in_domain`, hence fused), with the blob of
+        :meth:`predicted_variance` (pixel area ``area / (range / f)^2``, boundary
+        ``perimeter_shape * sqrt(pixel area)``).
+
+        Returns
+        -------
+        (m,) bool
+        """
+        p = self.params(kind)
+        _, a_px = self._predicted_pixels(p, area_m2, range_m)
+        P = perimeter_shape * np.sqrt(a_px)
+        return (a_px >= p.min_pixel_area) & (2.0 * a_px >= p.min_width_px * P)
+
+    def _predicted_pixels(self, p: KindParams, area_m2: np.ndarray, range_m: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel footprint ``s`` (m^2 per pixel) and pixel area (>= 1) of predicted blobs."""
+        r = np.asarray(range_m, dtype=np.float64)
+        s = (r / self.camera.focal_length_px) ** 2 * (1.0 + p.perspective_m2 / r**2)
+        return s, np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
 
     @staticmethod
     def variance_px(p: KindParams, x: AreaInputs) -> float:

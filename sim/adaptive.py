@@ -15,6 +15,25 @@ Intentions (:class:`IntentionBus`) travel over the run's links with each link's 
 jitter, loss and outages (the same :class:`fusion.ddf.LinkModel` as the DDF messages), relayed
 hop by hop along the topology; an intention expires at the end of the announced orbit.
 
+Simultaneous decisions (announce and revise, priority by node id).  Two vehicles that decide
+before either has heard the other (at t = 0, or within a link's latency, or when an intention
+was lost) would both choose the best orbit for the same profiles.  Each intention therefore
+carries the sequence numbers of the intentions its decision counted (``known``).  When a
+vehicle receives an intention that
+
+* comes from a vehicle of higher priority (lower node id), and
+* was decided without the receiver's current intention (``known`` lacks its sequence number),
+  and
+* is not among those its own current decision counted,
+
+it decides again at once from where it is, with that intention as pseudo-information.  If the
+choice is another orbit it flies there and announces it (a ``revise`` decision in the log);
+otherwise it keeps its orbit.  A vehicle never revises for a lower-priority one, so the
+revisions end (the highest-priority vehicle never revises; each other revises at most once per
+intention of each vehicle above it).  Only received intentions trigger a revision: when the
+link drops the higher-priority intention, both keep their (possibly equal) choices until their
+next decision.  There is no central planner: the rule uses only what reached the vehicle.
+
 Each decision is logged (time, candidates, chosen orbit, predicted gain, and at the next
 decision the realised gain: ``1/2 log(|Y_next| / |Y_now|)`` of the node's fused profiles with
 the planner's weak prior, which counts everything the node learnt meanwhile, its own
@@ -57,6 +76,7 @@ class _Intention:
     expires: float
     views: dict[str, PredictedViews]
     orbit: dict[str, Any]
+    known: dict[str, int] = field(default_factory=dict)
 
 
 class IntentionBus:
@@ -100,9 +120,13 @@ class IntentionBus:
         heapq.heappush(self._queue, (arrive, self._n, src, dst, it))
 
     def announce(self, vehicle: str, t: float, views: dict[str, PredictedViews],
-                 expires: float, orbit: dict[str, Any], seq: int) -> None:
-        """Broadcast a vehicle's chosen orbit to its neighbours (relayed onwards on arrival)."""
-        it = _Intention(vehicle, seq, t, expires, views, orbit)
+                 expires: float, orbit: dict[str, Any], seq: int,
+                 known: Mapping[str, int] | None = None) -> None:
+        """Broadcast a vehicle's chosen orbit to its neighbours (relayed onwards on arrival).
+
+        ``known``: origin -> sequence number of the others' intentions the decision counted.
+        """
+        it = _Intention(vehicle, seq, t, expires, views, orbit, dict(known or {}))
         src = self.id_of[vehicle]
         for dst in self._neighbours(src):
             self._send(src, dst, t, it)
@@ -165,6 +189,9 @@ class MissionController:
         self.log = _Log()
         self._last: dict[str, Any] | None = None
         self._last_logdet: dict[str, float] | None = None
+        self._counted: dict[str, int] = {}  # origin -> seq counted by the current decision
+        self._current: dict[str, Any] | None = None  # the orbit flown (to_dict)
+        self.revisions = 0
 
     # ------------------------------------------------------------------ profiles
     def profiles(self) -> dict[str, AngularProfile]:
@@ -193,6 +220,8 @@ class MissionController:
             self.log.entropy.append((t, ent))
             self.next_entropy += ENTROPY_EVERY_S
         if t + 1e-9 < self.next_t:
+            if self._must_revise(t):
+                self._decide(t, revise=True)
             return
         state = self.sim.state
         pos = np.asarray(state.p_enu, dtype=float)
@@ -204,18 +233,42 @@ class MissionController:
             self.next_t = t + cand.transit_s + laps * cand.lap_s
             self._record(t, None, cand, 0)
             return
+        self._decide(t)
+
+    def _must_revise(self, t: float) -> bool:
+        """A received intention of a higher-priority vehicle that was decided without this
+        vehicle's current intention and that its current decision did not count (module
+        notes)."""
+        if self.kind != "adaptive" or not self.pv.coordinate or self._current is None:
+            return False
+        me, my_id = self.vp.name, self.vp.node_id
+        for it in self.bus.current(me, t):
+            if (self.bus.id_of[it.origin] < my_id and it.known.get(me) != self.seq
+                    and self._counted.get(it.origin) != it.seq):
+                return True
+        return False
+
+    def _decide(self, t: float, revise: bool = False) -> None:
+        """One adaptive decision (``revise``: between scheduled ones; keeps an unchanged
+        orbit and its schedule)."""
+        pos = np.asarray(self.sim.state.p_enu, dtype=float)
         profiles = self.profiles()
-        intentions = [it.views for it in self.bus.current(self.vp.name, t)] \
-            if self.pv.coordinate else []
-        dec = self.model.decide(self.pv, pos, t, profiles, intentions)
+        current = self.bus.current(self.vp.name, t) if self.pv.coordinate else []
+        dec = self.model.decide(self.pv, pos, t, profiles, [it.views for it in current])
+        self._counted = {it.origin: it.seq for it in current}
         c = dec.chosen
+        if revise and _same_orbit(c.to_dict(), self._current):
+            return
         span = c.cost_s if self.pv.decide_every_s is None else self.pv.decide_every_s
         self._fly(c.center, c.radius, c.height if self.pv.kind == "uav" else None)
+        self._current = c.to_dict()
         self.next_t = t + span
+        self.revisions += revise
         if self.pv.coordinate:
             self.seq += 1
-            self.bus.announce(self.vp.name, t, dec.views, t + c.cost_s, c.to_dict(), self.seq)
-        self._record(t, dec, c, len(intentions), profiles)
+            self.bus.announce(self.vp.name, t, dec.views, t + c.cost_s, c.to_dict(), self.seq,
+                              self._counted)
+        self._record(t, dec, c, len(current), profiles, "revise" if revise else "scheduled")
 
     def _fly(self, center, radius: float, altitude: float | None) -> None:
         path = circle(tuple(center), radius, self.pv.direction)
@@ -225,7 +278,8 @@ class MissionController:
             self.sim.set_path(path)
 
     def _record(self, t: float, dec: Decision | None, cand, n_int: int,
-                profiles: Mapping[str, AngularProfile] | None = None) -> None:
+                profiles: Mapping[str, AngularProfile] | None = None,
+                reason: str = "scheduled") -> None:
         ld = self._logdets(profiles if profiles is not None else self.profiles())
         if self._last is not None and self._last_logdet is not None:
             self._last["realised_gain"] = float(sum(
@@ -235,7 +289,7 @@ class MissionController:
             "t": t, "vehicle": self.vp.name, "kind": self.kind,
             "candidates": 0 if dec is None else len(dec.candidates),
             "rejected": 0 if dec is None else dec.rejected,
-            "intentions": n_int,
+            "intentions": n_int, "reason": reason,
             "orbit": cand.to_dict(), "label": cand.label,
             "predicted_gain": None if dec is None else dec.predicted_gain,
             "predicted_rate": None if dec is None else float(dec.rates[dec.best]),
@@ -252,6 +306,16 @@ class MissionController:
             self._last["realised_gain"] = float(sum(
                 0.5 * (ld[n] - self._last_logdet[n]) for n in ld))
             self._last["t_end"] = t
+
+
+def _same_orbit(a: Mapping[str, Any], b: Mapping[str, Any] | None) -> bool:
+    """Same centre object, centre, radius, height and sense (planner candidates' dicts)."""
+    if b is None:
+        return False
+    return (a.get("target") == b.get("target") and a.get("direction") == b.get("direction")
+            and all(abs(float(x) - float(y)) <= 1e-6 for x, y in
+                    zip([*a["center"], a["radius"], a["height"]],
+                        [*b["center"], b["radius"], b["height"]], strict=True)))
 
 
 def controllers_for(plan: RunPlan, sims: Mapping[str, UAV | UGV],

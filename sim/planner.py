@@ -12,7 +12,10 @@ Predicted observation variance
 Each predicted view gets the variance of the camera's calibrated area model
 (:meth:`sensors.obsmodel.AreaModel.predicted_variance`), with the pixel area of the object
 kind's nominal silhouette area at that direction and range, and a boundary length
-``P_px = 4 sqrt(A_px)`` (a square blob; a circle gives 3.5, an elongated blob more).
+``P_px = 4 sqrt(A_px)`` (a square blob; a circle gives 3.5, an elongated blob more).  A view
+whose predicted blob falls outside the calibration's domain
+(:meth:`sensors.obsmodel.AreaModel.predicted_in_domain`: too few pixels or too thin, as a far
+flat square) is dropped: the run flags such an observation ``outside_model`` and never fuses it.
 """
 
 from __future__ import annotations
@@ -62,6 +65,12 @@ def predicted_variance(area_model: AreaModel, kind: str, area_m2: np.ndarray,
                        range_m: np.ndarray) -> np.ndarray:
     """Observation-model variance (m^4) of ``kind``'s areas seen at ranges (module notes)."""
     return area_model.predicted_variance(kind, area_m2, range_m, PERIMETER_SHAPE)
+
+
+def predicted_in_domain(area_model: AreaModel, kind: str, area_m2: np.ndarray,
+                        range_m: np.ndarray) -> np.ndarray:
+    """(m,) bool: the predicted blobs the calibration's domain accepts (module notes)."""
+    return area_model.predicted_in_domain(kind, area_m2, range_m, PERIMETER_SHAPE)
 
 
 @dataclass(frozen=True)
@@ -295,18 +304,24 @@ class PlanningModel:
         out = {}
         for j, name in enumerate(self.objects):
             sel = lap.visible[:, j]
-            if sel.any():
-                out[name] = PredictedViews(*self._object_views(pv, name, lap.camera_enu[sel]))
+            if not sel.any():
+                continue
+            d, var, keep = self._object_views(pv, name, lap.camera_enu[sel])
+            if keep.any():
+                out[name] = PredictedViews(d[keep], var[keep])
         return out
 
     def _object_views(self, pv: PlanVehicle, name: str, cams: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """Directions (m, 3) and predicted variances (m,) of one object from camera positions."""
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Directions (m, 3), predicted variances (m,) and in-domain flags (m,) of one object
+        from camera positions (m, 3)."""
         obj = self.objects[name]
         d = obj.view_direction(cams)
         rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
-        return d, predicted_variance(pv.area_model, obj.shape.kind, self.nominal_area(name, d),
-                                     rng)
+        area = self.nominal_area(name, d)
+        kind = obj.shape.kind
+        return (d, predicted_variance(pv.area_model, kind, area, rng),
+                predicted_in_domain(pv.area_model, kind, area, rng))
 
     def packed_views(self, pv: PlanVehicle, cands: Sequence[OrbitCandidate],
                      bearings: Sequence[float]) -> dict[str, tuple[np.ndarray, ...]]:
@@ -327,8 +342,8 @@ class PlanningModel:
         out = {}
         for j, name in enumerate(self.objects):
             sel = vis[:, j]
-            d, var = self._object_views(pv, name, cams[sel])
-            out[name] = (d, var, np.bincount(owner[sel], minlength=len(laps)))
+            d, var, keep = self._object_views(pv, name, cams[sel])
+            out[name] = (d[keep], var[keep], np.bincount(owner[sel][keep], minlength=len(laps)))
         return out
 
     # ------------------------------------------------------------------ decisions

@@ -418,9 +418,9 @@ class RunDirectory(NullObserver):
         write_atomic(path, buf.tobytes())
 
 
-PLANS_COLUMNS = ("t", "vehicle", "kind", "candidates", "rejected", "intentions", "label",
-                 "target", "radius", "height", "elevation_deg", "cost_s", "predicted_gain",
-                 "predicted_rate", "realised_gain", "t_end", "decision_cpu_s")
+PLANS_COLUMNS = ("t", "vehicle", "kind", "reason", "candidates", "rejected", "intentions",
+                 "label", "target", "radius", "height", "elevation_deg", "cost_s",
+                 "predicted_gain", "predicted_rate", "realised_gain", "t_end", "decision_cpu_s")
 
 
 def _plans_csv(decisions) -> str:

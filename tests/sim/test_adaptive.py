@@ -305,7 +305,7 @@ def test_adaptive_run_writes_the_decision_log(tmp_path):
                ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
     summary, out = run_scenario(p, tmp_path / "run", save_frames=False)
     rows = (out / "plans.csv").read_text().splitlines()
-    assert rows[0].startswith("t,vehicle,kind,candidates")
+    assert rows[0].startswith("t,vehicle,kind,reason,candidates")
     assert len(rows) >= 3 and {r.split(",")[1] for r in rows[1:]} == {"uav1", "ugv1"}
     assert summary["decisions"][0]["realised_gain"] is not None
     assert set(summary["coverage"]) == {"cylinder_1", "square_1"}
@@ -355,3 +355,96 @@ def test_band_overlap_of_a_run_decision_log(tmp_path):
     assert run_band_overlap(model, rows[:1]) is None  # one UAV
     with pytest.raises(SimError, match=r"decisions\[1\]: no t_end"):
         run_band_overlap(model, [rows[0], {**rows[1], "t_end": None}])
+
+
+def _two_adaptive_uavs(tmp_path: Path, loss: float):
+    """Two adaptive UAVs that hear each other only through the UGV (0.5 s a hop), both
+    deciding at t = 0; controllers on fake vehicles, stepped at 10 Hz for 3 s."""
+    from fusion.ddf import FusionNode
+    from sim.adaptive import MissionController
+
+    m = '{ kind = "adaptive" }'
+    net = (f'\n[network]\nperiod_s = 1.0\n\n[[network.links]]\nbetween = ["uav1", "ugv1"]\n'
+           f'latency_s = 0.5\nloss = {loss}\n\n[[network.links]]\nbetween = ["ugv1", "uav2"]\n'
+           f'latency_s = 0.5\nloss = {loss}\n')
+    p = _write(tmp_path, f"simultaneous_{loss}.toml", uav1=m, extra=UAV2.format(uav2=m))
+    p.write_text(p.read_text().replace("\n[outputs]", net + "\n[outputs]"))
+    plan = plan_run(load_scenario(p))
+    model = PlanningModel(plan)
+    bus = IntentionBus(plan, np.random.default_rng(1))
+    ctl = {}
+    for vp in plan.vehicles:
+        if vp.mission.adaptive is not None:
+            node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=0.5,
+                                            objects=list(plan.profiled))
+            ctl[vp.name] = MissionController(model, vp, _FakeVehicle(vp.start_enu), node, bus)
+    for t in np.arange(0.0, 3.0, 0.1):
+        bus.run(float(t))
+        for c in ctl.values():
+            c.update(float(t))
+    return ctl, bus
+
+
+def test_simultaneous_decisions_are_revised_by_priority(tmp_path):
+    """At t = 0 neither UAV has heard the other and both choose the same orbit; when uav1's
+    intention reaches uav2 (node id 2, lower priority; two 0.5 s hops), uav2 decides again
+    with it and flies another orbit.  uav1 never revises for uav2, and uav2 revises once."""
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=0.0)
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert d1[0]["t"] == d2[0]["t"] == 0.0 and d1[0]["intentions"] == d2[0]["intentions"] == 0
+    assert d1[0]["label"] == d2[0]["label"]  # the problem: the same best orbit for both
+    assert [d["reason"] for d in d1] == ["scheduled"]
+    assert [d["reason"] for d in d2] == ["scheduled", "revise"]
+    rev = d2[1]
+    assert 1.0 <= rev["t"] <= 1.15  # as soon as the relayed intention arrived
+    assert rev["intentions"] == 1 and rev["label"] != d1[0]["label"]
+    assert d2[0]["t_end"] == rev["t"]  # the first orbit ends at the revision
+    assert ctl["uav2"].sim.paths[-1].legs[0].radius == pytest.approx(rev["orbit"]["radius"])
+    # uav2's revised intention says it counted uav1's: uav1 (higher priority) keeps its orbit
+    it = bus.current("uav1", 3.0)
+    assert [(i.origin, i.known) for i in it] == [("uav2", {"uav1": 1})]
+    assert bus.lost == 0
+
+
+def test_simultaneous_decisions_when_the_link_drops_the_intention(tmp_path):
+    """Without the intention nothing can be revised: both keep the same first orbit (until
+    their next scheduled decision, which counts what has arrived by then)."""
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=1.0)
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert len(d1) == len(d2) == 1 and d1[0]["label"] == d2[0]["label"]
+    assert bus.delivered == 0 and bus.lost == bus.sent == 2
+
+
+def test_predicted_views_outside_the_calibration_domain_are_dropped(tmp_path):
+    """A blob too small or thin for the area calibration is flagged ``outside_model`` in the
+    run and never fused, so the planner must not count it: the flat square seen from a far
+    orbit.  Reference: the scalar domain test of the area model
+    (:meth:`sensors.obsmodel.AreaModel.in_domain`) on the pinhole pixel area of the true
+    silhouette, square blob boundary."""
+    from sensors.obsmodel import AreaInputs
+    from vehicles.candidates import predict_lap
+
+    plan = plan_run(load_scenario(_write(tmp_path)))
+    model = PlanningModel(plan)
+    pv = model.vehicles["uav1"]
+    f = pv.area_model.camera.focal_length_px
+    kept = {}
+    for r in (132.0, 200.0, 282.0):
+        c = model.orbit(pv, (0.0, 0.0), r, None, "cylinder_1")
+        lap = predict_lap(c, model._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind)
+        views = model.views(pv, c)
+        for j, name in enumerate(model.objects):
+            obj = model.objects[name]
+            cams = lap.camera_enu[lap.visible[:, j]]
+            assert len(cams) > 100  # in view all along the lap
+            d = obj.view_direction(cams)
+            rng_m = np.linalg.norm(cams - obj.centre_enu, axis=1)
+            a_px = obj.shape.true_area(d) * (f / rng_m) ** 2
+            ref = [pv.area_model.in_domain(obj.shape.kind, AreaInputs(a, 4.0 * math.sqrt(a), x))
+                   for a, x in zip(a_px, rng_m, strict=True)]
+            n = len(views[name]) if name in views else 0
+            assert abs(n - sum(ref)) <= 0.05 * len(cams), (r, name, n, sum(ref))
+            kept[r, name] = n / len(cams)
+    assert kept[132.0, "cylinder_1"] == kept[282.0, "cylinder_1"] == 1.0
+    assert kept[132.0, "square_1"] == 1.0 and kept[282.0, "square_1"] == 0.0
+    assert 0.0 < kept[200.0, "square_1"] < 1.0
