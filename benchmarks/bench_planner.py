@@ -19,6 +19,11 @@ Figures:
   left out (``missing_runs`` names them); it is never filled from a prediction.
 - ``predicted_*``: the same figures predicted by ``plan-coverage`` before flight, and
   ``prediction_error_NAME`` = predicted / realised - 1.
+- ``fidelity_NAME``: the run's fused profiles on their covered (scored) nodes, against the
+  fidelity issue's bounds: ``within_2sigma`` and ``nees`` pooled over the objects (weighted by
+  scored nodes), and per object ``rmse_rel``, ``within_2sigma``, ``nees``.
+- ``revisions``: decisions of the two-UAV adaptive run revised on a higher-priority vehicle's
+  intention (``reason = "revise"``, :mod:`sim.adaptive`).
 
 Usage: ``python benchmarks/bench_planner.py [--json] [--quick] [--runs DIR [--reuse-only]]
 [--sensing S]``.  ``--quick``: the decision timing only.  ``--runs DIR``: run directories
@@ -125,6 +130,18 @@ def _sensing(d: Path) -> str | None:
     return json.loads(f.read_text()).get("sensing") if f.exists() else None
 
 
+def _fidelity(s: dict) -> dict:
+    """Scores of a run's fused profiles on their covered nodes (``summary.json`` ``objects``)."""
+    objs = {n: o for n, o in (s.get("objects") or {}).items() if o.get("nodes_scored")}
+    w = np.array([o["nodes_scored"] for o in objs.values()], dtype=float)
+    out: dict = {n: {k: o[k] for k in ("rmse_rel", "within_2sigma", "nees")}
+                 for n, o in objs.items()}
+    if w.sum() > 0:
+        for k in ("within_2sigma", "nees"):
+            out[f"pooled_{k}"] = float(np.dot(w, [o[k] for o in objs.values()]) / w.sum())
+    return out
+
+
 def _coverage(runs: Path, reuse_only: bool, sensing: str | None) -> dict:
     """Realised coverage of the five scenarios' runs (run where missing), and predictions."""
     out: dict = {}
@@ -153,6 +170,7 @@ def _coverage(runs: Path, reuse_only: bool, sensing: str | None) -> dict:
         real[name] = s
         sources[name] = {"dir": d.name, "sensing": _sensing(d), "sim_s": s.get("sim_s")}
         out[f"coverage_{name}"] = float(sum(s["coverage"].values()))
+        out[f"fidelity_{name}"] = _fidelity(s)
         out[f"prediction_error_{name}"] = pred[name].coverage_sum / out[f"coverage_{name}"] - 1
     for key, (a, b) in RATIOS.items():
         if a in real and b in real and out[f"coverage_{b}"] > 0:
@@ -163,6 +181,7 @@ def _coverage(runs: Path, reuse_only: bool, sensing: str | None) -> dict:
         s = real["adaptive_two_uavs"]
         out["band_overlap"] = run_band_overlap(model, s.get("decisions") or [])
         out["intentions"] = (s.get("network") or {}).get("intentions")
+        out["revisions"] = sum(d.get("reason") == "revise" for d in s.get("decisions") or [])
     out["runs"] = sources
     out["missing_runs"] = [n for n in SCENARIOS if n not in real]
     return out

@@ -14,11 +14,17 @@ adaptive mission uses in the run (:class:`sim.planner.PlanningModel`):
 * ``adaptive``: the greedy decisions, each vehicle deciding at the end of its chosen lap (or
   every ``decide_every_s``) on the predicted shared profiles (perfect DDF), with the orbits the
   other vehicles have announced and not finished counted as pseudo-information when
-  ``coordinate`` is set.
+  ``coordinate`` is set.  Vehicles deciding at the same time decide in node-id order, each
+  counting those before it: what the run's announce-and-revise rule (:mod:`sim.adaptive`)
+  reaches once the higher-priority intentions have arrived (a link's latency later).
 
 Predicted observations are added to predicted profiles (:class:`fusion.AngularProfile`, zero
 measurements: only the information matters) and the sigma maps are recovered from them.  The
-transit itself is assumed to add no observation.
+views are those the planner predicts (:meth:`sim.planner.PlanningModel.views`): in view of the
+camera, at the trigger rate, and inside the area calibration's domain (a view the run would
+flag ``outside_model`` is never fused there, and not counted here).  The transit itself is
+assumed to add no observation (in the runs measured, 1 % of a UAV's fused observations and
+5 % of a UGV's fall in a transit).
 """
 
 from __future__ import annotations

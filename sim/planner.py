@@ -12,7 +12,9 @@ Predicted observation variance
 Each predicted view gets the variance of the camera's calibrated area model
 (:meth:`sensors.obsmodel.AreaModel.predicted_variance`), with the pixel area of the object
 kind's nominal silhouette area at that direction and range, and a boundary length
-``P_px = 4 sqrt(A_px)`` (a square blob; a circle gives 3.5, an elongated blob more).  A view
+``P_px = k sqrt(A_px)``: ``k = 4`` (a square blob; a circle gives 3.5, an elongated blob more)
+for rendered sensing, and for ``sensing = "analytic"`` the analytic sensor's own boundary
+(``sensors.analytic.PERIMETER_FACTOR`` x a disc's, ``k = 4.25``).  A view
 whose predicted blob falls outside the calibration's domain
 (:meth:`sensors.obsmodel.AreaModel.predicted_in_domain`: too few pixels or too thin, as a far
 flat square) is dropped: the run flags such an observation ``outside_model`` and never fuses it.
@@ -61,16 +63,26 @@ UAV_RADII_N = 12
 UAV_SPAN = 4.0
 
 
+def perimeter_shape(sensing: str) -> float:
+    """Boundary length of a predicted blob over the square root of its pixel area, for a
+    run's sensing mode (module notes)."""
+    if sensing == "analytic":
+        from sensors.analytic import PERIMETER_FACTOR
+
+        return PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi)
+    return PERIMETER_SHAPE
+
+
 def predicted_variance(area_model: AreaModel, kind: str, area_m2: np.ndarray,
-                       range_m: np.ndarray) -> np.ndarray:
+                       range_m: np.ndarray, shape: float = PERIMETER_SHAPE) -> np.ndarray:
     """Observation-model variance (m^4) of ``kind``'s areas seen at ranges (module notes)."""
-    return area_model.predicted_variance(kind, area_m2, range_m, PERIMETER_SHAPE)
+    return area_model.predicted_variance(kind, area_m2, range_m, shape)
 
 
 def predicted_in_domain(area_model: AreaModel, kind: str, area_m2: np.ndarray,
-                        range_m: np.ndarray) -> np.ndarray:
+                        range_m: np.ndarray, shape: float = PERIMETER_SHAPE) -> np.ndarray:
     """(m,) bool: the predicted blobs the calibration's domain accepts (module notes)."""
-    return area_model.predicted_in_domain(kind, area_m2, range_m, PERIMETER_SHAPE)
+    return area_model.predicted_in_domain(kind, area_m2, range_m, shape)
 
 
 @dataclass(frozen=True)
@@ -158,6 +170,8 @@ class PlanningModel:
             name: plan.field.by_id(oid) for oid, name in plan.profiled.items()
         }
         self.object_ids = {name: oid for oid, name in plan.profiled.items()}
+        #: boundary of a predicted blob over sqrt(pixel area), for the run's sensing
+        self.perimeter_shape = perimeter_shape(plan.sensing)
         upper = self.mesh.elevation >= 0
         #: nominal silhouette area of each object at the mesh nodes (m^2), interpolated
         #: barycentrically for the predicted variances
@@ -320,8 +334,9 @@ class PlanningModel:
         rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
         area = self.nominal_area(name, d)
         kind = obj.shape.kind
-        return (d, predicted_variance(pv.area_model, kind, area, rng),
-                predicted_in_domain(pv.area_model, kind, area, rng))
+        k = self.perimeter_shape
+        return (d, predicted_variance(pv.area_model, kind, area, rng, k),
+                predicted_in_domain(pv.area_model, kind, area, rng, k))
 
     def packed_views(self, pv: PlanVehicle, cands: Sequence[OrbitCandidate],
                      bearings: Sequence[float]) -> dict[str, tuple[np.ndarray, ...]]:

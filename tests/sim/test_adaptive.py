@@ -320,7 +320,7 @@ def test_predicted_coverage_matches_the_run(tmp_path):
     from sim.run import run_scenario
 
     p = _write(tmp_path, duration=60.0)
-    pred = predict_missions(plan_run(load_scenario(p)))
+    pred = predict_missions(plan_run(load_scenario(p).replaced(sensing="analytic")))
     summary, _ = run_scenario(p, tmp_path / "run", save_frames=False, sensing="analytic",
                               progress=False)
     achieved = sum(summary["coverage"].values())
@@ -448,3 +448,22 @@ def test_predicted_views_outside_the_calibration_domain_are_dropped(tmp_path):
     assert kept[132.0, "cylinder_1"] == kept[282.0, "cylinder_1"] == 1.0
     assert kept[132.0, "square_1"] == 1.0 and kept[282.0, "square_1"] == 0.0
     assert 0.0 < kept[200.0, "square_1"] < 1.0
+
+
+@pytest.mark.slow
+def test_predicted_coverage_of_an_adaptive_mission_matches_the_run(tmp_path):
+    """As above for missions that move between orbits: the UAV and the UGV adaptive (60 s,
+    several decisions each).  Before the planner dropped the views outside the area
+    calibration's domain, such predictions ran 19-27 % above the 300 s runs."""
+    from sim.run import run_scenario
+
+    p = _write(tmp_path, duration=60.0, uav1='{ kind = "adaptive" }',
+               ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
+    pred = predict_missions(plan_run(load_scenario(p).replaced(sensing="analytic")))
+    summary, _ = run_scenario(p, tmp_path / "run", save_frames=False, sensing="analytic",
+                              progress=False)
+    assert len([d for d in summary["decisions"] if d["vehicle"] == "uav1"]) >= 2
+    achieved = sum(summary["coverage"].values())
+    assert achieved > 0.5
+    assert abs(pred.coverage_sum - achieved) <= 0.15 * achieved, (pred.coverage,
+                                                                  summary["coverage"])
