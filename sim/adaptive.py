@@ -13,7 +13,11 @@ hands the vehicle a new path mid-flight (:meth:`vehicles.uav.UAV.set_guidance`,
 
 Intentions (:class:`IntentionBus`) travel over the run's links with each link's latency,
 jitter, loss and outages (the same :class:`fusion.ddf.LinkModel` as the DDF messages), relayed
-hop by hop along the topology; an intention expires at the end of the announced orbit.
+hop by hop along the topology; an intention expires at the end of the announced orbit.  A
+vehicle re-sends its current intention every network period (``network.period_s``, as the DDF
+messages) until it expires, so that one lost message delays it by a period instead of
+dropping it; each copy is relayed at most once by each node, and is delivered only where that
+intention has not arrived yet.
 
 Simultaneous decisions (announce and revise, priority by node id).  Two vehicles that decide
 before either has heard the other (at t = 0, or within a link's latency, or when an intention
@@ -30,9 +34,9 @@ it decides again at once from where it is, with that intention as pseudo-informa
 choice is another orbit it flies there and announces it (a ``revise`` decision in the log);
 otherwise it keeps its orbit.  A vehicle never revises for a lower-priority one, so the
 revisions end (the highest-priority vehicle never revises; each other revises at most once per
-intention of each vehicle above it).  Only received intentions trigger a revision: when the
-link drops the higher-priority intention, both keep their (possibly equal) choices until their
-next decision.  There is no central planner: the rule uses only what reached the vehicle.
+intention of each vehicle above it).  Only received intentions trigger a revision: while the
+links drop the higher-priority intention (and its re-sent copies), both keep their (possibly
+equal) choices.  There is no central planner: the rule uses only what reached the vehicle.
 
 Each decision is logged (time, candidates, chosen orbit, predicted gain, and at the next
 decision the realised gain: ``1/2 log(|Y_next| / |Y_now|)`` of the node's fused profiles with
@@ -46,7 +50,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -77,6 +81,7 @@ class _Intention:
     views: dict[str, PredictedViews]
     orbit: dict[str, Any]
     known: dict[str, int] = field(default_factory=dict)
+    copy: int = 0
 
 
 class IntentionBus:
@@ -101,6 +106,11 @@ class IntentionBus:
         self._queue: list[tuple[float, int, int, int, _Intention]] = []
         self._n = 0
         self.inbox: dict[str, dict[str, _Intention]] = {v.name: {} for v in plan.vehicles}
+        #: (origin, seq, copy) each node has relayed (a copy crosses a node once, cycles too)
+        self._relayed: dict[str, set[tuple[str, int, int]]] = {v.name: set()
+                                                               for v in plan.vehicles}
+        #: the latest intention of each vehicle (what :meth:`resend` sends again)
+        self._own: dict[str, _Intention] = {}
         self.sent = self.delivered = self.lost = 0
 
     def _neighbours(self, node: int) -> list[int]:
@@ -127,7 +137,21 @@ class IntentionBus:
         ``known``: origin -> sequence number of the others' intentions the decision counted.
         """
         it = _Intention(vehicle, seq, t, expires, views, orbit, dict(known or {}))
-        src = self.id_of[vehicle]
+        self._own[vehicle] = it
+        self._broadcast(it, t)
+
+    def resend(self, vehicle: str, t: float) -> bool:
+        """Send a vehicle's latest intention again if it has not expired (False: nothing sent)."""
+        it = self._own.get(vehicle)
+        if it is None or it.expires <= t:
+            return False
+        it = replace(it, copy=it.copy + 1)
+        self._own[vehicle] = it
+        self._broadcast(it, t)
+        return True
+
+    def _broadcast(self, it: _Intention, t: float) -> None:
+        src = self.id_of[it.origin]
         for dst in self._neighbours(src):
             self._send(src, dst, t, it)
 
@@ -136,14 +160,15 @@ class IntentionBus:
         while self._queue and self._queue[0][0] <= t:
             arrive, _, src, dst, it = heapq.heappop(self._queue)
             name = self.name_of[dst]
-            if name == it.origin:
+            key = (it.origin, it.seq, it.copy)
+            if name == it.origin or key in self._relayed[name]:
                 continue
+            self._relayed[name].add(key)
             box = self.inbox[name]
             old = box.get(it.origin)
-            if old is not None and old.seq >= it.seq:
-                continue
-            box[it.origin] = it
-            self.delivered += 1
+            if old is None or old.seq < it.seq:
+                box[it.origin] = it
+                self.delivered += 1
             for nxt in self._neighbours(dst):
                 if nxt != src:
                     self._send(dst, nxt, arrive, it)
@@ -184,6 +209,9 @@ class MissionController:
         self.kind = "adaptive" if vehicle.mission.adaptive is not None else "sweep"
         self.next_t = 0.0
         self.next_entropy = 0.0
+        period = float(model.plan.network_period_s)
+        self.resend_every = period if period > 0 else math.inf
+        self.next_resend = math.inf
         self.seq = 0
         self.sweep_i = 0 if self.kind == "sweep" else -1
         self.log = _Log()
@@ -219,6 +247,9 @@ class MissionController:
             ent = {n: 0.5 * (d * math.log(2 * math.pi * math.e) - v) for n, v in ld.items()}
             self.log.entropy.append((t, ent))
             self.next_entropy += ENTROPY_EVERY_S
+        if t + 1e-9 >= self.next_resend:
+            self.next_resend = t + self.resend_every if self.bus.resend(self.vp.name, t) \
+                else math.inf
         if t + 1e-9 < self.next_t:
             if self._must_revise(t):
                 self._decide(t, revise=True)
@@ -268,6 +299,7 @@ class MissionController:
             self.seq += 1
             self.bus.announce(self.vp.name, t, dec.views, t + c.cost_s, c.to_dict(), self.seq,
                               self._counted)
+            self.next_resend = t + self.resend_every
         self._record(t, dec, c, len(current), profiles, "revise" if revise else "scheduled")
 
     def _fly(self, center, radius: float, altitude: float | None) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -357,9 +358,10 @@ def test_band_overlap_of_a_run_decision_log(tmp_path):
         run_band_overlap(model, [rows[0], {**rows[1], "t_end": None}])
 
 
-def _two_adaptive_uavs(tmp_path: Path, loss: float):
+def _two_adaptive_uavs(tmp_path: Path, loss: float, outage: tuple[float, float] | None = None):
     """Two adaptive UAVs that hear each other only through the UGV (0.5 s a hop), both
-    deciding at t = 0; controllers on fake vehicles, stepped at 10 Hz for 3 s."""
+    deciding at t = 0; controllers on fake vehicles, stepped at 10 Hz for 3 s (``outage``:
+    the uav1 - ugv1 link is down then)."""
     from fusion.ddf import FusionNode
     from sim.adaptive import MissionController
 
@@ -372,6 +374,9 @@ def _two_adaptive_uavs(tmp_path: Path, loss: float):
     plan = plan_run(load_scenario(p))
     model = PlanningModel(plan)
     bus = IntentionBus(plan, np.random.default_rng(1))
+    if outage is not None:
+        for k in [(1, 3), (3, 1)]:
+            bus.models[k] = dataclasses.replace(bus.models[k], outages=(outage,))
     ctl = {}
     for vp in plan.vehicles:
         if vp.mission.adaptive is not None:
@@ -407,12 +412,20 @@ def test_simultaneous_decisions_are_revised_by_priority(tmp_path):
 
 
 def test_simultaneous_decisions_when_the_link_drops_the_intention(tmp_path):
-    """Without the intention nothing can be revised: both keep the same first orbit (until
+    """A lost intention is sent again every network period (1 s here): with uav1's link down
+    for its first message, the copy sent at 1 s reaches uav2 at 2 s and uav2 revises then.
+    With every message lost nothing can be revised: both keep the same first orbit (until
     their next scheduled decision, which counts what has arrived by then)."""
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=0.0, outage=(0.0, 0.6))
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert [d["reason"] for d in d2] == ["scheduled", "revise"]
+    assert 2.0 <= d2[1]["t"] <= 2.15 and d2[1]["label"] != d1[0]["label"]
+    # lost: uav1's first message (t = 0) and uav2's relayed to uav1 (sent at 0.5 s)
+    assert bus.lost == 2
     ctl, bus = _two_adaptive_uavs(tmp_path, loss=1.0)
     d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
     assert len(d1) == len(d2) == 1 and d1[0]["label"] == d2[0]["label"]
-    assert bus.delivered == 0 and bus.lost == bus.sent == 2
+    assert bus.delivered == 0 and bus.lost == bus.sent == 6  # 3 copies from each UAV
 
 
 def test_predicted_views_outside_the_calibration_domain_are_dropped(tmp_path):
