@@ -24,6 +24,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("scenario", help="scenario TOML file")
     p.add_argument("--duration", type=float, help="flight time, s (default the scenario's)")
+    p.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default=None,
+                   help="predict for this sensing instead of the scenario's (as `angprof run "
+                   "--sensing`): the predicted blobs' boundary, hence which views the area "
+                   "calibration's domain keeps, follows it")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--out", help="directory for the PNG maps and prediction.json")
     p.set_defaults(func=_run)
@@ -38,11 +42,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise SimError(f"--duration: expected a positive number of seconds, got {args.duration}")
     sc = load_scenario(args.scenario)
+    if args.sensing is not None:
+        sc = sc.replaced(sensing=args.sensing)
     plan = check_scenario(sc)
     model = PlanningModel(plan)
     pred = predict_missions(plan, args.duration, model)
     out = pred.to_dict()
     out["scenario"] = sc.name
+    out["sensing"] = plan.sensing
     if args.out:
         d = Path(args.out)
         try:

@@ -242,6 +242,20 @@ def test_plan_coverage_cli(tmp_path, capsys):
     assert "--duration" in capsys.readouterr().err
 
 
+def test_plan_coverage_follows_the_runs_sensing(tmp_path, capsys):
+    """The analytic sensor draws a longer blob boundary (4.25 sqrt(A)) than the planner's
+    rendered-blob one (4 sqrt(A)): a flat square seen from R 193 m (about 69 px) is inside the
+    calibration's 4 px minimum mean width for the one and outside for the other."""
+    p = _write(tmp_path, duration=40.0, uav1='{ kind = "sweep", radii = [193.0] }')
+    res = {}
+    for sensing in ("windows", "analytic"):
+        assert main(["plan-coverage", str(p), "--json", "--sensing", sensing]) == 0
+        res[sensing] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert res[sensing]["sensing"] == sensing
+    assert res["analytic"]["coverage"]["square_1"] < res["windows"]["coverage"]["square_1"]
+    assert res["analytic"]["coverage"]["cylinder_1"] == res["windows"]["coverage"]["cylinder_1"]
+
+
 def test_prediction_grows_with_flight_time(tmp_path):
     plan = plan_run(load_scenario(_write(tmp_path)))
     model = PlanningModel(plan)
