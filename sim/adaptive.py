@@ -13,7 +13,30 @@ hands the vehicle a new path mid-flight (:meth:`vehicles.uav.UAV.set_guidance`,
 
 Intentions (:class:`IntentionBus`) travel over the run's links with each link's latency,
 jitter, loss and outages (the same :class:`fusion.ddf.LinkModel` as the DDF messages), relayed
-hop by hop along the topology; an intention expires at the end of the announced orbit.
+hop by hop along the topology; an intention expires at the end of the announced orbit.  A
+vehicle re-sends its current intention every network period (``network.period_s``, as the DDF
+messages) until it expires, so that one lost message delays it by a period instead of
+dropping it; each copy is relayed at most once by each node, and is delivered only where that
+intention has not arrived yet.
+
+Simultaneous decisions (announce and revise, priority by node id).  Two vehicles that decide
+before either has heard the other (at t = 0, or within a link's latency, or when an intention
+was lost) would both choose the best orbit for the same profiles.  Each intention therefore
+carries the sequence numbers of the intentions its decision counted (``known``).  When a
+vehicle receives an intention that
+
+* comes from a vehicle of higher priority (lower node id), and
+* was decided without the receiver's current intention (``known`` lacks its sequence number),
+  and
+* is not among those its own current decision counted,
+
+it decides again at once from where it is, with that intention as pseudo-information.  If the
+choice is another orbit it flies there and announces it (a ``revise`` decision in the log);
+otherwise it keeps its orbit.  A vehicle never revises for a lower-priority one, so the
+revisions end (the highest-priority vehicle never revises; each other revises at most once per
+intention of each vehicle above it).  Only received intentions trigger a revision: while the
+links drop the higher-priority intention (and its re-sent copies), both keep their (possibly
+equal) choices.  There is no central planner: the rule uses only what reached the vehicle.
 
 Each decision is logged (time, candidates, chosen orbit, predicted gain, and at the next
 decision the realised gain: ``1/2 log(|Y_next| / |Y_now|)`` of the node's fused profiles with
@@ -27,7 +50,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -57,6 +80,8 @@ class _Intention:
     expires: float
     views: dict[str, PredictedViews]
     orbit: dict[str, Any]
+    known: dict[str, int] = field(default_factory=dict)
+    copy: int = 0
 
 
 class IntentionBus:
@@ -81,6 +106,11 @@ class IntentionBus:
         self._queue: list[tuple[float, int, int, int, _Intention]] = []
         self._n = 0
         self.inbox: dict[str, dict[str, _Intention]] = {v.name: {} for v in plan.vehicles}
+        #: (origin, seq, copy) each node has relayed (a copy crosses a node once, cycles too)
+        self._relayed: dict[str, set[tuple[str, int, int]]] = {v.name: set()
+                                                               for v in plan.vehicles}
+        #: the latest intention of each vehicle (what :meth:`resend` sends again)
+        self._own: dict[str, _Intention] = {}
         self.sent = self.delivered = self.lost = 0
 
     def _neighbours(self, node: int) -> list[int]:
@@ -100,10 +130,28 @@ class IntentionBus:
         heapq.heappush(self._queue, (arrive, self._n, src, dst, it))
 
     def announce(self, vehicle: str, t: float, views: dict[str, PredictedViews],
-                 expires: float, orbit: dict[str, Any], seq: int) -> None:
-        """Broadcast a vehicle's chosen orbit to its neighbours (relayed onwards on arrival)."""
-        it = _Intention(vehicle, seq, t, expires, views, orbit)
-        src = self.id_of[vehicle]
+                 expires: float, orbit: dict[str, Any], seq: int,
+                 known: Mapping[str, int] | None = None) -> None:
+        """Broadcast a vehicle's chosen orbit to its neighbours (relayed onwards on arrival).
+
+        ``known``: origin -> sequence number of the others' intentions the decision counted.
+        """
+        it = _Intention(vehicle, seq, t, expires, views, orbit, dict(known or {}))
+        self._own[vehicle] = it
+        self._broadcast(it, t)
+
+    def resend(self, vehicle: str, t: float) -> bool:
+        """Send a vehicle's latest intention again if it has not expired (False: nothing sent)."""
+        it = self._own.get(vehicle)
+        if it is None or it.expires <= t:
+            return False
+        it = replace(it, copy=it.copy + 1)
+        self._own[vehicle] = it
+        self._broadcast(it, t)
+        return True
+
+    def _broadcast(self, it: _Intention, t: float) -> None:
+        src = self.id_of[it.origin]
         for dst in self._neighbours(src):
             self._send(src, dst, t, it)
 
@@ -112,14 +160,15 @@ class IntentionBus:
         while self._queue and self._queue[0][0] <= t:
             arrive, _, src, dst, it = heapq.heappop(self._queue)
             name = self.name_of[dst]
-            if name == it.origin:
+            key = (it.origin, it.seq, it.copy)
+            if name == it.origin or key in self._relayed[name]:
                 continue
+            self._relayed[name].add(key)
             box = self.inbox[name]
             old = box.get(it.origin)
-            if old is not None and old.seq >= it.seq:
-                continue
-            box[it.origin] = it
-            self.delivered += 1
+            if old is None or old.seq < it.seq:
+                box[it.origin] = it
+                self.delivered += 1
             for nxt in self._neighbours(dst):
                 if nxt != src:
                     self._send(dst, nxt, arrive, it)
@@ -160,11 +209,17 @@ class MissionController:
         self.kind = "adaptive" if vehicle.mission.adaptive is not None else "sweep"
         self.next_t = 0.0
         self.next_entropy = 0.0
+        period = float(model.plan.network_period_s)
+        self.resend_every = period if period > 0 else math.inf
+        self.next_resend = math.inf
         self.seq = 0
         self.sweep_i = 0 if self.kind == "sweep" else -1
         self.log = _Log()
         self._last: dict[str, Any] | None = None
         self._last_logdet: dict[str, float] | None = None
+        self._counted: dict[str, int] = {}  # origin -> seq counted by the current decision
+        self._current: dict[str, Any] | None = None  # the orbit flown (to_dict)
+        self.revisions = 0
 
     # ------------------------------------------------------------------ profiles
     def profiles(self) -> dict[str, AngularProfile]:
@@ -192,7 +247,12 @@ class MissionController:
             ent = {n: 0.5 * (d * math.log(2 * math.pi * math.e) - v) for n, v in ld.items()}
             self.log.entropy.append((t, ent))
             self.next_entropy += ENTROPY_EVERY_S
+        if t + 1e-9 >= self.next_resend:
+            self.next_resend = t + self.resend_every if self.bus.resend(self.vp.name, t) \
+                else math.inf
         if t + 1e-9 < self.next_t:
+            if self._must_revise(t):
+                self._decide(t, revise=True)
             return
         state = self.sim.state
         pos = np.asarray(state.p_enu, dtype=float)
@@ -204,18 +264,43 @@ class MissionController:
             self.next_t = t + cand.transit_s + laps * cand.lap_s
             self._record(t, None, cand, 0)
             return
+        self._decide(t)
+
+    def _must_revise(self, t: float) -> bool:
+        """A received intention of a higher-priority vehicle that was decided without this
+        vehicle's current intention and that its current decision did not count (module
+        notes)."""
+        if self.kind != "adaptive" or not self.pv.coordinate or self._current is None:
+            return False
+        me, my_id = self.vp.name, self.vp.node_id
+        for it in self.bus.current(me, t):
+            if (self.bus.id_of[it.origin] < my_id and it.known.get(me) != self.seq
+                    and self._counted.get(it.origin) != it.seq):
+                return True
+        return False
+
+    def _decide(self, t: float, revise: bool = False) -> None:
+        """One adaptive decision (``revise``: between scheduled ones; keeps an unchanged
+        orbit and its schedule)."""
+        pos = np.asarray(self.sim.state.p_enu, dtype=float)
         profiles = self.profiles()
-        intentions = [it.views for it in self.bus.current(self.vp.name, t)] \
-            if self.pv.coordinate else []
-        dec = self.model.decide(self.pv, pos, t, profiles, intentions)
+        current = self.bus.current(self.vp.name, t) if self.pv.coordinate else []
+        dec = self.model.decide(self.pv, pos, t, profiles, [it.views for it in current])
+        self._counted = {it.origin: it.seq for it in current}
         c = dec.chosen
+        if revise and _same_orbit(c.to_dict(), self._current):
+            return
         span = c.cost_s if self.pv.decide_every_s is None else self.pv.decide_every_s
         self._fly(c.center, c.radius, c.height if self.pv.kind == "uav" else None)
+        self._current = c.to_dict()
         self.next_t = t + span
+        self.revisions += revise
         if self.pv.coordinate:
             self.seq += 1
-            self.bus.announce(self.vp.name, t, dec.views, t + c.cost_s, c.to_dict(), self.seq)
-        self._record(t, dec, c, len(intentions), profiles)
+            self.bus.announce(self.vp.name, t, dec.views, t + c.cost_s, c.to_dict(), self.seq,
+                              self._counted)
+            self.next_resend = t + self.resend_every
+        self._record(t, dec, c, len(current), profiles, "revise" if revise else "scheduled")
 
     def _fly(self, center, radius: float, altitude: float | None) -> None:
         path = circle(tuple(center), radius, self.pv.direction)
@@ -225,7 +310,8 @@ class MissionController:
             self.sim.set_path(path)
 
     def _record(self, t: float, dec: Decision | None, cand, n_int: int,
-                profiles: Mapping[str, AngularProfile] | None = None) -> None:
+                profiles: Mapping[str, AngularProfile] | None = None,
+                reason: str = "scheduled") -> None:
         ld = self._logdets(profiles if profiles is not None else self.profiles())
         if self._last is not None and self._last_logdet is not None:
             self._last["realised_gain"] = float(sum(
@@ -235,7 +321,7 @@ class MissionController:
             "t": t, "vehicle": self.vp.name, "kind": self.kind,
             "candidates": 0 if dec is None else len(dec.candidates),
             "rejected": 0 if dec is None else dec.rejected,
-            "intentions": n_int,
+            "intentions": n_int, "reason": reason,
             "orbit": cand.to_dict(), "label": cand.label,
             "predicted_gain": None if dec is None else dec.predicted_gain,
             "predicted_rate": None if dec is None else float(dec.rates[dec.best]),
@@ -252,6 +338,16 @@ class MissionController:
             self._last["realised_gain"] = float(sum(
                 0.5 * (ld[n] - self._last_logdet[n]) for n in ld))
             self._last["t_end"] = t
+
+
+def _same_orbit(a: Mapping[str, Any], b: Mapping[str, Any] | None) -> bool:
+    """Same centre object, centre, radius, height and sense (planner candidates' dicts)."""
+    if b is None:
+        return False
+    return (a.get("target") == b.get("target") and a.get("direction") == b.get("direction")
+            and all(abs(float(x) - float(y)) <= 1e-6 for x, y in
+                    zip([*a["center"], a["radius"], a["height"]],
+                        [*b["center"], b["radius"], b["height"]], strict=True)))
 
 
 def controllers_for(plan: RunPlan, sims: Mapping[str, UAV | UGV],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -241,6 +242,20 @@ def test_plan_coverage_cli(tmp_path, capsys):
     assert "--duration" in capsys.readouterr().err
 
 
+def test_plan_coverage_follows_the_runs_sensing(tmp_path, capsys):
+    """The analytic sensor draws a longer blob boundary (4.25 sqrt(A)) than the planner's
+    rendered-blob one (4 sqrt(A)): a flat square seen from R 193 m (about 69 px) is inside the
+    calibration's 4 px minimum mean width for the one and outside for the other."""
+    p = _write(tmp_path, duration=40.0, uav1='{ kind = "sweep", radii = [193.0] }')
+    res = {}
+    for sensing in ("windows", "analytic"):
+        assert main(["plan-coverage", str(p), "--json", "--sensing", sensing]) == 0
+        res[sensing] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert res[sensing]["sensing"] == sensing
+    assert res["analytic"]["coverage"]["square_1"] < res["windows"]["coverage"]["square_1"]
+    assert res["analytic"]["coverage"]["cylinder_1"] == res["windows"]["coverage"]["cylinder_1"]
+
+
 def test_prediction_grows_with_flight_time(tmp_path):
     plan = plan_run(load_scenario(_write(tmp_path)))
     model = PlanningModel(plan)
@@ -305,7 +320,7 @@ def test_adaptive_run_writes_the_decision_log(tmp_path):
                ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
     summary, out = run_scenario(p, tmp_path / "run", save_frames=False)
     rows = (out / "plans.csv").read_text().splitlines()
-    assert rows[0].startswith("t,vehicle,kind,candidates")
+    assert rows[0].startswith("t,vehicle,kind,reason,candidates")
     assert len(rows) >= 3 and {r.split(",")[1] for r in rows[1:]} == {"uav1", "ugv1"}
     assert summary["decisions"][0]["realised_gain"] is not None
     assert set(summary["coverage"]) == {"cylinder_1", "square_1"}
@@ -320,7 +335,7 @@ def test_predicted_coverage_matches_the_run(tmp_path):
     from sim.run import run_scenario
 
     p = _write(tmp_path, duration=60.0)
-    pred = predict_missions(plan_run(load_scenario(p)))
+    pred = predict_missions(plan_run(load_scenario(p).replaced(sensing="analytic")))
     summary, _ = run_scenario(p, tmp_path / "run", save_frames=False, sensing="analytic",
                               progress=False)
     achieved = sum(summary["coverage"].values())
@@ -355,3 +370,127 @@ def test_band_overlap_of_a_run_decision_log(tmp_path):
     assert run_band_overlap(model, rows[:1]) is None  # one UAV
     with pytest.raises(SimError, match=r"decisions\[1\]: no t_end"):
         run_band_overlap(model, [rows[0], {**rows[1], "t_end": None}])
+
+
+def _two_adaptive_uavs(tmp_path: Path, loss: float, outage: tuple[float, float] | None = None):
+    """Two adaptive UAVs that hear each other only through the UGV (0.5 s a hop), both
+    deciding at t = 0; controllers on fake vehicles, stepped at 10 Hz for 3 s (``outage``:
+    the uav1 - ugv1 link is down then)."""
+    from fusion.ddf import FusionNode
+    from sim.adaptive import MissionController
+
+    m = '{ kind = "adaptive" }'
+    net = (f'\n[network]\nperiod_s = 1.0\n\n[[network.links]]\nbetween = ["uav1", "ugv1"]\n'
+           f'latency_s = 0.5\nloss = {loss}\n\n[[network.links]]\nbetween = ["ugv1", "uav2"]\n'
+           f'latency_s = 0.5\nloss = {loss}\n')
+    p = _write(tmp_path, f"simultaneous_{loss}.toml", uav1=m, extra=UAV2.format(uav2=m))
+    p.write_text(p.read_text().replace("\n[outputs]", net + "\n[outputs]"))
+    plan = plan_run(load_scenario(p))
+    model = PlanningModel(plan)
+    bus = IntentionBus(plan, np.random.default_rng(1))
+    if outage is not None:
+        for k in [(1, 3), (3, 1)]:
+            bus.models[k] = dataclasses.replace(bus.models[k], outages=(outage,))
+    ctl = {}
+    for vp in plan.vehicles:
+        if vp.mission.adaptive is not None:
+            node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=0.5,
+                                            objects=list(plan.profiled))
+            ctl[vp.name] = MissionController(model, vp, _FakeVehicle(vp.start_enu), node, bus)
+    for t in np.arange(0.0, 3.0, 0.1):
+        bus.run(float(t))
+        for c in ctl.values():
+            c.update(float(t))
+    return ctl, bus
+
+
+def test_simultaneous_decisions_are_revised_by_priority(tmp_path):
+    """At t = 0 neither UAV has heard the other and both choose the same orbit; when uav1's
+    intention reaches uav2 (node id 2, lower priority; two 0.5 s hops), uav2 decides again
+    with it and flies another orbit.  uav1 never revises for uav2, and uav2 revises once."""
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=0.0)
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert d1[0]["t"] == d2[0]["t"] == 0.0 and d1[0]["intentions"] == d2[0]["intentions"] == 0
+    assert d1[0]["label"] == d2[0]["label"]  # the problem: the same best orbit for both
+    assert [d["reason"] for d in d1] == ["scheduled"]
+    assert [d["reason"] for d in d2] == ["scheduled", "revise"]
+    rev = d2[1]
+    assert 1.0 <= rev["t"] <= 1.15  # as soon as the relayed intention arrived
+    assert rev["intentions"] == 1 and rev["label"] != d1[0]["label"]
+    assert d2[0]["t_end"] == rev["t"]  # the first orbit ends at the revision
+    assert ctl["uav2"].sim.paths[-1].legs[0].radius == pytest.approx(rev["orbit"]["radius"])
+    # uav2's revised intention says it counted uav1's: uav1 (higher priority) keeps its orbit
+    it = bus.current("uav1", 3.0)
+    assert [(i.origin, i.known) for i in it] == [("uav2", {"uav1": 1})]
+    assert bus.lost == 0
+
+
+def test_simultaneous_decisions_when_the_link_drops_the_intention(tmp_path):
+    """A lost intention is sent again every network period (1 s here): with uav1's link down
+    for its first message, the copy sent at 1 s reaches uav2 at 2 s and uav2 revises then.
+    With every message lost nothing can be revised: both keep the same first orbit (until
+    their next scheduled decision, which counts what has arrived by then)."""
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=0.0, outage=(0.0, 0.6))
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert [d["reason"] for d in d2] == ["scheduled", "revise"]
+    assert 2.0 <= d2[1]["t"] <= 2.15 and d2[1]["label"] != d1[0]["label"]
+    # lost: uav1's first message (t = 0) and uav2's relayed to uav1 (sent at 0.5 s)
+    assert bus.lost == 2
+    ctl, bus = _two_adaptive_uavs(tmp_path, loss=1.0)
+    d1, d2 = ctl["uav1"].log.decisions, ctl["uav2"].log.decisions
+    assert len(d1) == len(d2) == 1 and d1[0]["label"] == d2[0]["label"]
+    assert bus.delivered == 0 and bus.lost == bus.sent == 6  # 3 copies from each UAV
+
+
+def test_predicted_views_outside_the_calibration_domain_are_dropped(tmp_path):
+    """A blob too small or thin for the area calibration is flagged ``outside_model`` in the
+    run and never fused, so the planner must not count it: the flat square seen from a far
+    orbit.  Reference: the scalar domain test of the area model
+    (:meth:`sensors.obsmodel.AreaModel.in_domain`) on the pinhole pixel area of the true
+    silhouette, square blob boundary."""
+    from sensors.obsmodel import AreaInputs
+    from vehicles.candidates import predict_lap
+
+    plan = plan_run(load_scenario(_write(tmp_path)))
+    model = PlanningModel(plan)
+    pv = model.vehicles["uav1"]
+    f = pv.area_model.camera.focal_length_px
+    kept = {}
+    for r in (132.0, 200.0, 282.0):
+        c = model.orbit(pv, (0.0, 0.0), r, None, "cylinder_1")
+        lap = predict_lap(c, model._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind)
+        views = model.views(pv, c)
+        for j, name in enumerate(model.objects):
+            obj = model.objects[name]
+            cams = lap.camera_enu[lap.visible[:, j]]
+            assert len(cams) > 100  # in view all along the lap
+            d = obj.view_direction(cams)
+            rng_m = np.linalg.norm(cams - obj.centre_enu, axis=1)
+            a_px = obj.shape.true_area(d) * (f / rng_m) ** 2
+            ref = [pv.area_model.in_domain(obj.shape.kind, AreaInputs(a, 4.0 * math.sqrt(a), x))
+                   for a, x in zip(a_px, rng_m, strict=True)]
+            n = len(views[name]) if name in views else 0
+            assert abs(n - sum(ref)) <= 0.05 * len(cams), (r, name, n, sum(ref))
+            kept[r, name] = n / len(cams)
+    assert kept[132.0, "cylinder_1"] == kept[282.0, "cylinder_1"] == 1.0
+    assert kept[132.0, "square_1"] == 1.0 and kept[282.0, "square_1"] == 0.0
+    assert 0.0 < kept[200.0, "square_1"] < 1.0
+
+
+@pytest.mark.slow
+def test_predicted_coverage_of_an_adaptive_mission_matches_the_run(tmp_path):
+    """As above for missions that move between orbits: the UAV and the UGV adaptive (60 s,
+    several decisions each).  Before the planner dropped the views outside the area
+    calibration's domain, such predictions ran 19-27 % above the 300 s runs."""
+    from sim.run import run_scenario
+
+    p = _write(tmp_path, duration=60.0, uav1='{ kind = "adaptive" }',
+               ugv1='{ kind = "adaptive", radii = [10.0, 20.0] }')
+    pred = predict_missions(plan_run(load_scenario(p).replaced(sensing="analytic")))
+    summary, _ = run_scenario(p, tmp_path / "run", save_frames=False, sensing="analytic",
+                              progress=False)
+    assert len([d for d in summary["decisions"] if d["vehicle"] == "uav1"]) >= 2
+    achieved = sum(summary["coverage"].values())
+    assert achieved > 0.5
+    assert abs(pred.coverage_sum - achieved) <= 0.15 * achieved, (pred.coverage,
+                                                                  summary["coverage"])
