@@ -37,7 +37,9 @@ Usage::
 
 With ``--json`` the last line printed is one JSON object: ``{"quick": {...}, "paper_field":
 {...}}``, each with ``rt_factor``, ``fps``, ``wall_s``, ``sim_s``, ``frames``, ``stage_s``,
-``cpu_s`` (process CPU time of the run, all threads), ``cpu_ms_per_frame``, ``sim_s_per_cpu_s``
+``cpu_s`` (process CPU time of the run, all threads), ``cpu_ms_per_frame``,
+``thread_cpu_ms_per_frame`` (that CPU by thread, :func:`thread_split`: ``main``, ``llvmpipe``,
+``ended``: the develop worker, ``other``: OpenCV's and numba's pools), ``sim_s_per_cpu_s``
 (simulated seconds per CPU second: on an idle machine with ``n`` cores ``rt_factor`` is at most
 ``n`` times this), ``device`` (the GL renderer) and ``load_avg_1min`` (before, after).
 """
@@ -57,6 +59,42 @@ from sim.scenario import load_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def thread_cpu_s() -> dict[int, tuple[str, float]]:
+    """CPU seconds (user + system) of each live thread of this process: tid -> (name, s).
+
+    Read from ``/proc/self/task`` (Linux); empty elsewhere.
+    """
+    out = {}
+    tck = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            comm = Path(f"/proc/self/task/{tid}/comm").read_text().strip()
+            f = Path(f"/proc/self/task/{tid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        out[int(tid)] = (comm, (int(f[11]) + int(f[12])) / tck)
+    return out
+
+
+def thread_split(before: dict, after: dict, cpu_s: float) -> dict[str, float]:
+    """CPU seconds of a run by thread: ``main`` (render, dynamics, fusion, network),
+    ``llvmpipe`` (the rasteriser's threads), ``ended`` (threads that ended within the run: the
+    develop worker, whose pool is shut down at the end of :meth:`Runner.run`) and ``other``
+    (live threads: OpenCV's and numba's pools)."""
+    split = dict.fromkeys(("main", "llvmpipe", "ended", "other"), 0.0)
+    for tid, (comm, s) in after.items():
+        d = s - before.get(tid, (comm, 0.0))[1]
+        key = ("main" if tid == os.getpid() else "llvmpipe" if comm.startswith("llvmpipe")
+               else "other")
+        split[key] += d
+    split["ended"] = max(0.0, cpu_s - sum(split.values()))
+    return split
+
+
 def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     """Run one shipped scenario and return its figures."""
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
@@ -64,17 +102,20 @@ def bench(name: str, duration: float | None, sensing: str = "windows") -> dict:
     runner = Runner(plan_run(sc), [], keep_images=False, sensing=sensing)
     build_s = time.perf_counter() - t0
     load0 = os.getloadavg()[0]
+    threads0 = thread_cpu_s()
     c0 = time.process_time()
     try:
         res = runner.run(duration)
     finally:
         cpu_s = time.process_time() - c0
+        by_thread = thread_split(threads0, thread_cpu_s(), cpu_s)
         device = runner.scene.renderer_string if runner.scene is not None else "none (analytic)"
         runner.close()
     return {
         "sensing": sensing,
         "cpu_s": cpu_s,
         "cpu_ms_per_frame": 1e3 * cpu_s / max(res.frames, 1),
+        "thread_cpu_ms_per_frame": {k: 1e3 * v / max(res.frames, 1) for k, v in by_thread.items()},
         "sim_s_per_cpu_s": res.sim_s / cpu_s,
         "load_avg_1min": [load0, os.getloadavg()[0]],
         "sim_s": res.sim_s,
@@ -153,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
                 out[name] = r
             else:
                 for key in ("rt_factor", "fps", "wall_s", "cpu_ms_per_frame", "sim_s_per_cpu_s",
-                            "stage_ms_per_frame"):
+                            "stage_ms_per_frame", "thread_cpu_ms_per_frame"):
                     if mode == "analytic":
                         out[name][f"analytic_{key}"] = r[key]
                     else:
@@ -162,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"rt {r['rt_factor']:6.2f}x  {r['fps']:6.1f} frames/s  CPU "
                   f"{r['cpu_ms_per_frame']:6.1f} ms/frame", flush=True)
             _print_stages(r["stage_ms_per_frame"])
+            print("    CPU by thread: " + ", ".join(
+                f"{k} {v:.2f}" for k, v in r["thread_cpu_ms_per_frame"].items()) + " ms/frame")
         if args.recorded:
             r = run_command(name, args.duration)
             out[name].update({

@@ -455,13 +455,23 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
 
 
 def _components(mask: np.ndarray):
-    """8-connected components with OpenCV's labelling and numpy statistics.
+    """8-connected components: ``(n, labels, stats, centroids)``.
 
-    Same outputs as ``cv2.connectedComponentsWithStats`` (stats columns x, y, w, h, area;
-    centroids), which in this OpenCV build is ~20x slower than the labelling alone.
+    Stats columns x, y, w, h, area and the centroids as ``cv2.connectedComponentsWithStats``
+    gives them for labels >= 1; row 0 (the background) is zeros. On one OpenCV thread
+    (:func:`cv2.getNumThreads`, as in a pipelined run) OpenCV's serial BBDT labelling with
+    statistics is the faster way; on several, its parallel statistics are slower than the
+    labelling alone plus numpy statistics, so those are used. Both give the same arrays
+    (``tests/sensors/test_segment_observe.py``).
     """
     import cv2
 
+    if cv2.getNumThreads() <= 1:
+        n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
+            mask, 8, cv2.CV_32S, cv2.CCL_BBDT)
+        stats[0] = 0
+        cents[0] = 0.0
+        return n, labels, stats, cents
     n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
     stats = np.zeros((n, 5), np.int64)
     cents = np.zeros((n, 2), np.float64)

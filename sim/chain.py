@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +71,28 @@ def init_develop_worker() -> None:
     import numba
 
     numba.set_num_threads(1)
+
+
+@contextmanager
+def pipelined_threads() -> Iterator[None]:
+    """OpenCV on the calling threads only while a pipelined chain runs (restored after).
+
+    A pipelined run keeps both cores busy with its own threads: the render thread with
+    llvmpipe's rasteriser threads, and the develop worker. OpenCV's pthreads pool would add a
+    thread per core whose workers spin (``sched_yield`` loops) after each of the many small
+    calls on windows (remap, colour conversion, morphology, filters), taking a core from the
+    rasteriser or the worker whenever one is free. OpenCV's results do not depend on its thread
+    count (``tests/sim/test_chain_windows.py`` checks a run's observations both ways). The
+    setting is process-wide in OpenCV, so it is restored when the block ends.
+    """
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def fusable_batches(

@@ -255,3 +255,34 @@ def test_vehicle_is_segmented_whole(ctx, az_deg):
     assert iou[0] >= 0.93 and iou[0] > iou[1]
     # nothing of the ground (its shadow included) joins it
     assert np.count_nonzero(whole.full_mask(truth.shape) & ~truth) < 0.04 * truth.sum()
+
+
+def test_components_are_opencv_s_on_one_thread_and_on_several():
+    """The labelling and statistics of the components (both of its paths, chosen by OpenCV's
+    thread count) equal ``cv2.connectedComponentsWithStats``'s for every label >= 1."""
+    import cv2
+
+    from sensors.segment import _components
+
+    rng = np.random.default_rng(3)
+    before = cv2.getNumThreads()
+    try:
+        for _ in range(60):
+            h, w = (int(v) for v in rng.integers(8, 200, 2))
+            m = np.zeros((h, w), np.uint8)
+            for _ in range(int(rng.integers(0, 8))):
+                x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
+                m[y:y + int(rng.integers(1, 30)), x:x + int(rng.integers(1, 30))] = 255
+            m[rng.random((h, w)) < 0.02] = 255
+            n0, lab0, st0, ce0 = cv2.connectedComponentsWithStats(m, connectivity=8,
+                                                                  ltype=cv2.CV_32S)
+            for threads in (1, 2):
+                cv2.setNumThreads(threads)
+                n, lab, st, ce = _components(m)
+                assert n == n0
+                np.testing.assert_array_equal(lab, lab0)
+                np.testing.assert_array_equal(st[1:], st0[1:])
+                np.testing.assert_array_equal(ce[1:], ce0[1:])
+                assert not st[0].any() and not ce[0].any()
+    finally:
+        cv2.setNumThreads(before)
