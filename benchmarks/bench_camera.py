@@ -24,6 +24,9 @@ rendered on the main thread while the previous one is developed (exposure, demos
 segmentation, observations) on one worker thread with one numba thread
 (:func:`sim.chain.init_develop_worker`) and OpenCV on the calling threads only
 (:func:`sim.chain.pipelined_threads`); the observations are those of the sequential chain.
+``thread_cpu_ms_per_frame_pipelined*`` splits that CPU by thread (``bench_run.thread_split``):
+``main`` (rendering's Python and GL calls), ``llvmpipe`` (the rasteriser), ``other`` (the
+develop worker, OpenCV's and numba's pools).
 """
 
 from __future__ import annotations
@@ -49,6 +52,9 @@ from sensors.trigger import HardwareTrigger, TriggerConfig  # noqa: E402
 from sim.chain import STAGES, CameraChain  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
 from sim.world import build_field  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from bench_run import thread_cpu_s, thread_split  # noqa: E402
 
 MODES = ("windows", "full_frame")
 
@@ -114,6 +120,7 @@ def _time_pipelined(scene: Scene, field, cam: CameraModel, poses, mode: str) -> 
         warm = chain.render(poses[0], events[0])  # warm-up: GL on this thread, numba there
         pool.submit(chain.develop, events[0], poses[0], warm, False).result()
         n_obs = []
+        threads0 = thread_cpu_s()
         c0, t0 = time.process_time(), time.perf_counter()
         job = None
         for ev, pose in zip(events, poses, strict=True):
@@ -123,8 +130,12 @@ def _time_pipelined(scene: Scene, field, cam: CameraModel, poses, mode: str) -> 
             job = pool.submit(chain.develop, ev, pose, radiance, False)
         n_obs.append(len(job.result().observations.observations))
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        threads1 = thread_cpu_s()  # before the pool's worker ends: it is "other" here
+    split = thread_split(threads0, threads1, cpu)
     return {"fps": round(len(poses) / wall, 2),
             "cpu_ms_per_frame": round(1e3 * cpu / len(poses), 2),
+            "thread_cpu_ms_per_frame": {k: round(1e3 * v / len(poses), 2)
+                                        for k, v in split.items()},
             "observations_per_frame": round(float(np.mean(n_obs)), 2)}
 
 
@@ -157,6 +168,9 @@ def run(frames: int, msaa: int) -> dict:
         "fps_full_frame_pipelined": piped["full_frame"]["fps"],
         "cpu_ms_per_frame_pipelined": piped["windows"]["cpu_ms_per_frame"],
         "cpu_ms_per_frame_full_frame_pipelined": piped["full_frame"]["cpu_ms_per_frame"],
+        "thread_cpu_ms_per_frame_pipelined": piped["windows"]["thread_cpu_ms_per_frame"],
+        "thread_cpu_ms_per_frame_full_frame_pipelined":
+            piped["full_frame"]["thread_cpu_ms_per_frame"],
         "window_fraction": w["window_fraction"],
         "observations_per_frame": w["observations_per_frame"],
         "observations_per_frame_full_frame": f["observations_per_frame"],

@@ -455,23 +455,17 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
 
 
 def _components(mask: np.ndarray):
-    """8-connected components: ``(n, labels, stats, centroids)``.
+    """8-connected components with OpenCV's labelling and numpy statistics.
 
-    Stats columns x, y, w, h, area and the centroids as ``cv2.connectedComponentsWithStats``
-    gives them for labels >= 1; row 0 (the background) is zeros. On one OpenCV thread
-    (:func:`cv2.getNumThreads`, as in a pipelined run) OpenCV's serial BBDT labelling with
-    statistics is the faster way; on several, its parallel statistics are slower than the
-    labelling alone plus numpy statistics, so those are used. Both give the same arrays
-    (``tests/sensors/test_segment_observe.py``).
+    Same outputs as ``cv2.connectedComponentsWithStats`` (stats columns x, y, w, h, area;
+    centroids) for labels >= 1 (row 0, the background, is zeros), which in this OpenCV build
+    is slower than the labelling alone. An empty mask (most masks of a window: one per kind)
+    returns at once.
     """
     import cv2
 
-    if cv2.getNumThreads() <= 1:
-        n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(
-            mask, 8, cv2.CV_32S, cv2.CCL_BBDT)
-        stats[0] = 0
-        cents[0] = 0.0
-        return n, labels, stats, cents
+    if cv2.countNonZero(mask) == 0:
+        return 1, np.zeros(mask.shape, np.int32), np.zeros((1, 5), np.int64), np.zeros((1, 2))
     n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
     stats = np.zeros((n, 5), np.int64)
     cents = np.zeros((n, 2), np.float64)

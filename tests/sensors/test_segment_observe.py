@@ -258,8 +258,8 @@ def test_vehicle_is_segmented_whole(ctx, az_deg):
 
 
 def test_components_are_opencv_s_on_one_thread_and_on_several():
-    """The labelling and statistics of the components (both of its paths, chosen by OpenCV's
-    thread count) equal ``cv2.connectedComponentsWithStats``'s for every label >= 1."""
+    """The labelling and statistics of the components (empty masks included, and on one and
+    two OpenCV threads) equal ``cv2.connectedComponentsWithStats``'s for every label >= 1."""
     import cv2
 
     from sensors.segment import _components
@@ -273,7 +273,8 @@ def test_components_are_opencv_s_on_one_thread_and_on_several():
             for _ in range(int(rng.integers(0, 8))):
                 x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
                 m[y:y + int(rng.integers(1, 30)), x:x + int(rng.integers(1, 30))] = 255
-            m[rng.random((h, w)) < 0.02] = 255
+            if rng.random() < 0.8:
+                m[rng.random((h, w)) < 0.02] = 255
             n0, lab0, st0, ce0 = cv2.connectedComponentsWithStats(m, connectivity=8,
                                                                   ltype=cv2.CV_32S)
             for threads in (1, 2):
