@@ -78,12 +78,13 @@ def pipelined_threads() -> Iterator[None]:
     """OpenCV on the calling threads only while a pipelined chain runs (restored after).
 
     A pipelined run keeps both cores busy with its own threads: the render thread with
-    llvmpipe's rasteriser threads, and the develop worker. OpenCV's pthreads pool would add a
-    thread per core whose workers spin (``sched_yield`` loops) after each of the many small
-    calls on windows (remap, colour conversion, morphology, filters), taking a core from the
-    rasteriser or the worker whenever one is free. OpenCV's results do not depend on its thread
-    count (``tests/sim/test_chain_windows.py`` checks a run's observations both ways). The
-    setting is process-wide in OpenCV, so it is restored when the block ends.
+    llvmpipe's rasteriser threads, and the develop worker. OpenCV's pthreads pool adds a thread
+    per core that joins the many small calls on windows (remap, colour conversion, morphology,
+    filters) and waits actively after each (OpenCV's ``OPENCV_THREAD_POOL_ACTIVE_WAIT_*``),
+    competing with the rasteriser and the worker for the two cores (0.3-0.7 ms of CPU a
+    paper_field frame). OpenCV's results do not depend on its thread count
+    (``tests/sim/test_runner.py`` compares a pipelined run with a serial one on the default
+    threads). The setting is process-wide in OpenCV, so it is restored when the block ends.
     """
     import cv2
 

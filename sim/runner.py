@@ -397,12 +397,12 @@ class Runner:
             bar = tqdm(total=n_ticks, unit="tick", desc=self.plan.name, leave=False)
         loop.pool = (ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker)
                      if self.pipeline else None)
-        threads = contextlib.ExitStack()  # the thread policy of a pipelined run, undone after
-        if self.pipeline:
-            threads.enter_context(pipelined_threads())
         self._emit("on_start", self.plan)
         for v in self.vehicles:  # the initial states (what the first frames may be posed on)
             self._emit("on_state", v.name, v.poses.state)
+        threads = contextlib.ExitStack()  # the thread policy of a pipelined run, undone after
+        if self.pipeline:
+            threads.enter_context(pipelined_threads())
         try:
             self._replan(0.0, loop)
             for k in range(1, n_ticks + 1):
