@@ -22,8 +22,7 @@ median), ``window_fraction`` (mean share of the frame's pixels in windows), ``wi
 same frames as the runner processes them (``Runner(pipeline=True)``, its default): each frame is
 rendered on the main thread while the previous one is developed (exposure, demosaic,
 segmentation, observations) on one worker thread with one numba thread
-(:func:`sim.chain.init_develop_worker`) and OpenCV on the calling threads only
-(:func:`sim.chain.pipelined_threads`); the observations are those of the sequential chain.
+(:func:`sim.chain.init_develop_worker`); the observations are those of the sequential chain.
 ``thread_cpu_ms_per_frame_pipelined*`` splits that CPU by thread (``bench_run.thread_split``):
 ``main`` (rendering's Python and GL calls), ``llvmpipe`` (the rasteriser), ``other`` (the
 develop worker, OpenCV's and numba's pools).
@@ -112,11 +111,10 @@ def _time_pipelined(scene: Scene, field, cam: CameraModel, poses, mode: str) -> 
     """The frames rendered on this thread, developed on a worker as the runner does."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from sim.chain import init_develop_worker, pipelined_threads
+    from sim.chain import init_develop_worker
 
     chain, events = _chain(scene, field, cam, poses, mode)
-    with (pipelined_threads(),
-          ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker) as pool):
+    with ThreadPoolExecutor(max_workers=1, initializer=init_develop_worker) as pool:
         warm = chain.render(poses[0], events[0])  # warm-up: GL on this thread, numba there
         pool.submit(chain.develop, events[0], poses[0], warm, False).result()
         n_obs = []

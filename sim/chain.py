@@ -32,8 +32,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,29 +69,6 @@ def init_develop_worker() -> None:
     import numba
 
     numba.set_num_threads(1)
-
-
-@contextmanager
-def pipelined_threads() -> Iterator[None]:
-    """OpenCV on the calling threads only while a pipelined chain runs (restored after).
-
-    A pipelined run keeps both cores busy with its own threads: the render thread with
-    llvmpipe's rasteriser threads, and the develop worker. OpenCV's pthreads pool adds a thread
-    per core that joins the many small calls on windows (remap, colour conversion, morphology,
-    filters) and waits actively after each (OpenCV's ``OPENCV_THREAD_POOL_ACTIVE_WAIT_*``),
-    competing with the rasteriser and the worker for the two cores (0.3-0.7 ms of CPU a
-    paper_field frame). OpenCV's results do not depend on its thread count
-    (``tests/sim/test_runner.py`` compares a pipelined run with a serial one on the default
-    threads). The setting is process-wide in OpenCV, so it is restored when the block ends.
-    """
-    import cv2
-
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
 
 
 def fusable_batches(

@@ -40,7 +40,6 @@ Determinism: every random source is a Generator spawned from the plan's seed
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from collections import deque
@@ -66,7 +65,6 @@ from sim.chain import (
     fusable_batches,
     init_develop_worker,
     make_chain,
-    pipelined_threads,
 )
 from sim.errors import Interrupted, ScenarioError, SimError
 from sim.plan import RunPlan, VehiclePlan
@@ -262,9 +260,7 @@ class Runner:
         Develop frames (exposure, demosaic, segmentation, observations) on a worker thread
         while the main thread steps the vehicles and renders the next frame. The results are
         identical either way: a frame is fused at the first tick after its timestamp plus
-        ``processing_latency_s``, in trigger order, waiting for the worker if need be. While a
-        pipelined run runs, OpenCV uses the calling threads only
-        (:func:`sim.chain.pipelined_threads`).
+        ``processing_latency_s``, in trigger order, waiting for the worker if need be.
     processing_latency_s : float
         Onboard processing latency (s) of the camera chain.
     poses : mapping of vehicle id -> PoseSource, optional
@@ -400,9 +396,6 @@ class Runner:
         self._emit("on_start", self.plan)
         for v in self.vehicles:  # the initial states (what the first frames may be posed on)
             self._emit("on_state", v.name, v.poses.state)
-        threads = contextlib.ExitStack()  # the thread policy of a pipelined run, undone after
-        if self.pipeline:
-            threads.enter_context(pipelined_threads())
         try:
             self._replan(0.0, loop)
             for k in range(1, n_ticks + 1):
@@ -432,7 +425,6 @@ class Runner:
                 bar.close()
             if loop.pool is not None:
                 loop.pool.shutdown(wait=True, cancel_futures=True)
-            threads.close()
         result = self._result(loop, quiet_at, not_quiet, time.perf_counter() - wall0)
         try:
             self._emit("on_finish", result)

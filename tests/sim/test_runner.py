@@ -10,7 +10,7 @@ from fusion.io import load_profile
 from sim.cli import main
 from sim.plan import plan_run
 from sim.run import run_scenario
-from sim.runner import NullObserver, Runner, camera_pose
+from sim.runner import Runner, camera_pose
 from sim.scenario import load_scenario
 
 SCENARIOS = sorted(Path(__file__).resolve().parents[2].joinpath("scenarios").glob("*.toml"))
@@ -177,30 +177,15 @@ def test_trigger_over_the_rate_limit_drops_frames_and_says_so(tmp_path):
 
 
 def test_pipelined_and_serial_runs_are_identical():
-    """Same results with the develop worker (and OpenCV on the calling threads only, restored
-    after the run) as with everything on one thread (OpenCV's default threads)."""
-    import cv2
-
-    class _Threads(NullObserver):
-        def __init__(self) -> None:
-            self.seen = set()
-
-        def on_frame(self, frame) -> None:
-            self.seen.add(cv2.getNumThreads())
-
     sc = load_scenario(QUICK)
-    default = cv2.getNumThreads()
     out = []
     for pipeline in (False, True):
-        obs = _Threads()
-        r = Runner(plan_run(sc), [obs], pipeline=pipeline)
+        r = Runner(plan_run(sc), pipeline=pipeline)
         try:
             res = r.run(duration=3.0)
         finally:
             r.close()
         out.append(res)
-        assert obs.seen == ({1} if pipeline else {default})
-        assert cv2.getNumThreads() == default
     a, b = out
     assert a.frames == b.frames and a.observations == b.observations
     for name in a.fused:
