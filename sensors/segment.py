@@ -458,10 +458,14 @@ def _components(mask: np.ndarray):
     """8-connected components with OpenCV's labelling and numpy statistics.
 
     Same outputs as ``cv2.connectedComponentsWithStats`` (stats columns x, y, w, h, area;
-    centroids), which in this OpenCV build is ~20x slower than the labelling alone.
+    centroids) for labels >= 1 (row 0, the background, is zeros), which in this OpenCV build
+    is slower than the labelling alone. An empty mask (most masks of a window: one per kind)
+    returns at once.
     """
     import cv2
 
+    if cv2.countNonZero(mask) == 0:
+        return 1, np.zeros(mask.shape, np.int32), np.zeros((1, 5), np.int64), np.zeros((1, 2))
     n, labels = cv2.connectedComponents(mask, connectivity=8, ltype=cv2.CV_32S)
     stats = np.zeros((n, 5), np.int64)
     cents = np.zeros((n, 2), np.float64)
