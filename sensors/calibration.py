@@ -111,6 +111,14 @@ class ViewSampling:
         If given, the camera's height above the ground is drawn uniform in it and the elevation
         follows from it and the range (a ground vehicle's mast); ``elevation_deg`` is then not
         used.
+    roll_deg : (lo, hi)
+        Roll of the camera about its optical axis (the image's angle to the horizon): its
+        magnitude uniform in (lo, hi), its sign random; (0, 0): level. It matters: a standing
+        object's vertical outline that runs along a pixel column (a level camera) keeps one
+        sub-pixel phase along its whole length, and the area's error is then about 1.3 times
+        larger in sd than with the outline a few degrees off the columns (the cylinder at 12 mm,
+        700-960 px: 0.40 % level, 0.31-0.35 % at 1-20 deg). A lateral UAV camera rolls with the
+        aircraft's pitch and bank, a UGV's mast on level ground does not.
     """
 
     elevation_deg: tuple[float, float] = (0.0, 75.0)
@@ -123,10 +131,11 @@ class ViewSampling:
     sun_elevation_deg: tuple[float, float] = (30.0, 70.0)
     ambient: tuple[float, float] = (0.2, 0.4)
     camera_height_m: tuple[float, float] | None = None
+    roll_deg: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for key in ("elevation_deg", "size_px", "range_m", "shutter_s", "blur_px",
-                    "sun_elevation_deg", "ambient", "camera_height_m"):
+                    "sun_elevation_deg", "ambient", "camera_height_m", "roll_deg"):
             if getattr(self, key) is None:
                 continue
             lo, hi = getattr(self, key)
@@ -137,6 +146,9 @@ class ViewSampling:
                 f"ViewSampling: blur_fraction={self.blur_fraction!r} (0..1), "
                 f"off_axis={self.off_axis!r} (0..<1)"
             )
+        if not 0 <= self.roll_deg[0] <= self.roll_deg[1] <= 90:
+            raise SensorValueError(f"ViewSampling.roll_deg={self.roll_deg!r}, expected "
+                                   "0 <= lo <= hi <= 90 (degrees of roll magnitude)")
 
 
 @dataclass
@@ -208,6 +220,14 @@ def crop_cameras(camera: CameraModel) -> dict[tuple[int, int, int], CameraModel]
     return out
 
 
+def rolled(pose: np.ndarray, roll_rad: float) -> np.ndarray:
+    """(4, 4) ``pose`` turned by ``roll_rad`` about its optical axis (camera z), a copy."""
+    c, s = math.cos(roll_rad), math.sin(roll_rad)
+    out = np.array(pose, dtype=np.float64)
+    out[:3, :3] = out[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return out
+
+
 def _rotation_z_to(q: np.ndarray) -> np.ndarray:
     """Rotation taking the unit z axis onto the unit vector ``q`` (Rodrigues)."""
     z = np.array([0.0, 0.0, 1.0])
@@ -215,6 +235,20 @@ def _rotation_z_to(q: np.ndarray) -> np.ndarray:
     c = float(q @ z)
     K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def _occluded(out, known: KnownObject, range_m: float) -> bool:
+    """Whether anything but the object, the ground and the sky lies in front of the object
+    within its silhouette's bounding box (grown by 3 px), by the id and depth buffers."""
+    ys, xs = np.nonzero(out.ids == known.object_id)
+    if xs.size == 0:
+        return False
+    h, w = out.ids.shape
+    y0, y1 = max(0, ys.min() - 3), min(h, ys.max() + 4)
+    x0, x1 = max(0, xs.min() - 3), min(w, xs.max() + 4)
+    ids, depth = out.ids[y0:y1, x0:x1], out.depth[y0:y1, x0:x1]
+    other = (ids != known.object_id) & (ids > 1)
+    return bool(np.any(other & (depth < range_m)))
 
 
 def render_views(
@@ -231,6 +265,9 @@ def render_views(
     Each view is rendered into the smallest crop of the camera (:func:`crop_cameras`) that holds
     the object with a margin, the camera turned so that the object's centre falls on the crop's
     centre (so the incidence off the optical axis varies with the crop's place in the frame).
+    A view with clutter in front of the object (nearer than its centre within its bounding box,
+    by the id and depth buffers) is skipped: the model describes unoccluded observations;
+    clutter behind or beside it stays, as in a field.
 
     Parameters
     ----------
@@ -278,6 +315,9 @@ def render_views(
                               math.sin(el)])
             eye = centre + rng_m * (R_obj @ d_obj)
             pose = look_at(eye, centre)
+            if sp.roll_deg[1] > 0:
+                roll = math.radians(_uniform(rng, sp.roll_deg))
+                pose = rolled(pose, roll if rng.uniform() < 0.5 else -roll)
             # turn the camera so that the centre lies on the ray through the crop's centre
             q = np.array([(0.5 * (cam.width - 1) - cam.cx) / cam.fx,
                           (0.5 * (cam.height - 1) - cam.cy) / cam.fy, 1.0])
@@ -292,7 +332,10 @@ def render_views(
                 sun=1.0 - amb, ambient=amb)
             settings = CameraSettings(shutter_s=_uniform(rng, sp.shutter_s, log=True))
             blur = 0.0
-            radiance = scene.render(pose, cam).rgb
+            out = scene.render(pose, cam)
+            if _occluded(out, ko, rng_m):
+                continue  # clutter in front of the object: not what the model describes
+            radiance = out.rgb
             if rng.uniform() < sp.blur_fraction:
                 blur = _uniform(rng, sp.blur_px)
                 ang = rng.uniform(0, 2 * math.pi)

@@ -74,6 +74,11 @@ class KindRule:
     neutral_chroma_rel : float
         A pixel is neutral when ``max(R, G, B) - min(R, G, B) <= neutral_chroma_rel *
         max(R, G, B) + 4`` DN; 0 disables the neutral parts.
+    green_excess_rel : float
+        If > 0, a dark pixel is vegetation, and not a part, when in the 5 x 5 mean colour about
+        it ``G - max(R, B) > green_excess_rel * G``: a tree's crown behind the vehicle is dark
+        (V <= 30 DN) but green (G - max(R, B) ~ 0.3 G), the vehicle's glass and tyres are
+        neutral or red (G - max(R, B) <= 0.05 G); 0 disables.
     min_solidity : float
         Below this ``area / convex-hull area`` a blob is flagged as occluded (the kind's
         projections are convex); 0 disables.
@@ -93,6 +98,7 @@ class KindRule:
     dark_adjunct_v: int = 0
     dark_adjunct_px: int = 6
     neutral_chroma_rel: float = 0.0
+    green_excess_rel: float = 0.0
 
     def __post_init__(self) -> None:
         for lo, hi in self.hue_ranges:
@@ -105,11 +111,12 @@ class KindRule:
             v = getattr(self, key)
             if not 0 <= v <= 255:
                 raise SensorValueError(f"KindRule {self.kind!r}: {key}={v!r}, expected 0..255")
-        if not 0.0 <= self.neutral_chroma_rel < 1.0:
-            raise SensorValueError(
-                f"KindRule {self.kind!r}: neutral_chroma_rel={self.neutral_chroma_rel!r}, "
-                "expected 0 <= value < 1"
-            )
+        for key in ("neutral_chroma_rel", "green_excess_rel"):
+            if not 0.0 <= getattr(self, key) < 1.0:
+                raise SensorValueError(
+                    f"KindRule {self.kind!r}: {key}={getattr(self, key)!r}, "
+                    "expected 0 <= value < 1"
+                )
         if self.close_px < 0 or self.min_area_px < 1:
             raise SensorValueError(
                 f"KindRule {self.kind!r}: close_px={self.close_px!r} (>= 0) / "
@@ -143,7 +150,8 @@ def default_rules(white_level_dn: float = WHITE_LEVEL_DN) -> tuple[KindRule, ...
         # red paint plus the dark glass / tyres and the grey trim connected to it; hard area
         KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
                  open_px=3, min_area_px=20, feature=None, min_solidity=0.0,
-                 dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15),
+                 dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15,
+                 green_excess_rel=0.15),
     )
 
 
@@ -415,7 +423,8 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
                 rgb: np.ndarray | None) -> np.ndarray:
     """The colour mask plus the dark / neutral part pixels connected to it within the reach.
 
-    Part pixels (dark: ``V <= dark_adjunct_v``; neutral: chroma at most ``neutral_chroma_rel``
+    Part pixels (dark: ``V <= dark_adjunct_v``, not green where ``green_excess_rel`` says so;
+    neutral: chroma at most ``neutral_chroma_rel``
     of the brightest channel plus 4 DN) within ``dark_adjunct_px`` of the colour mask are kept
     where their 8-connected component comes within 2 px of colour pixels, so a vehicle's glass,
     tyres and grey trim join its paint while the saturated grass, its shadow and the sky never
@@ -432,6 +441,11 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
     x0, y0, x1, y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
     m = mask[y0:y1, x0:x1]
     part = cv2.inRange(hsv[y0:y1, x0:x1], (0, 0, 0), (179, 255, rule.dark_adjunct_v))
+    if rule.green_excess_rel > 0 and rgb is not None:
+        # dark vegetation (a tree's crown behind the vehicle) is not a part
+        mean = cv2.blur(rgb[y0:y1, x0:x1].astype(np.float32), (5, 5))
+        g = mean[..., 1]
+        part[g - np.maximum(mean[..., 0], mean[..., 2]) > rule.green_excess_rel * g] = 0
     if rule.neutral_chroma_rel > 0 and rgb is not None:
         win = rgb[y0:y1, x0:x1]
         hi = np.max(win, axis=2)

@@ -34,11 +34,15 @@ from sensors.obsmodel import AreaModel, CameraRecord, find_model
 from sim.errors import SimError
 from sim.world import (
     ASSETS_DIR,
+    FenceLine,
     Field,
     Ground,
     PatternedCylinder,
     PlacedObject,
+    Shed,
+    Tree,
     UtilityVehicle,
+    WaterTank,
     WhiteSquare,
 )
 
@@ -53,11 +57,15 @@ CALIBRATION_SITE = (731.0, -587.0)
 DOMAIN = {"square": (60.0, 4.0), "cylinder": (100.0, 4.0), "vehicle": (350.0, 4.0)}
 #: Shutter range of every camera's calibration: the shipped scenarios use 0.5 and 1 ms.
 SHUTTER_S = (0.45e-3, 1.3e-3)
-#: Views of a UAV camera: from above (10..75 deg elevation).
-AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=SHUTTER_S)
+#: Views of a UAV camera: from above (10..75 deg elevation), rolled 1..16 deg about the optical
+#: axis as the scenarios' lateral UAV cameras are (their frames: |roll| 1-16 deg, 5-95 % 4-12
+#: deg, with the aircraft's pitch and bank; a level camera's pixel-aligned vertical outlines
+#: would make the calibration's errors larger than the runs').
+AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=SHUTTER_S, roll_deg=(1.0, 16.0))
 #: Views of a UGV camera: from a mast 1.0..2.0 m above the ground (the scenarios' UGV cameras
 #: stand 1.25 and 1.5 m high), so below the cylinder's lid and mostly above the vehicle's
-#: centre, as in a run; closer.
+#: centre, as in a run; closer; level (a UGV's camera on level ground does not roll: 0 in every
+#: scenario's frames).
 GROUND = ViewSampling(size_px=(10.0, 200.0), range_m=(6.0, 250.0), shutter_s=SHUTTER_S,
                       camera_height_m=(1.0, 2.0))
 
@@ -72,13 +80,53 @@ def file_name(camera: CameraModel) -> str:
     return f"area_{camera.name}_{camera.focal_length_m * 1e3:g}mm.json"
 
 
-def targets(rng: np.random.Generator) -> list[CalibrationTarget]:
-    """One target per profiled kind at the calibration site, random yaw."""
+#: Clutter round the calibration object, as the scenarios' fields have it: kept this far from the
+#: object (the scenarios' ``keep_clear``, 60 m) and within the outer radius (m; the UAV views'
+#: longest range).
+CLUTTER_RING_M = (60.0, 400.0)
+#: Clutter per calibration target at paper_field's density (30 trees, 2 sheds, 2 tanks and 4
+#: fence lines per km^2) over the ring's 0.49 km^2. A denser ring (24 trees, 3 fences, a shed
+#: and a tank within 60-140 m) made the UGV camera's vehicle variance swallow the views with a
+#: shed, a tank or a shaded crown right behind the vehicle, which the dark/neutral part rule
+#: takes in: held-out area RMSE 22 %, in-run z sd 0.25-0.44.
+CLUTTER_COUNTS = {"tree": 15, "fence": 2, "shed": 1, "tank": 1}
+
+
+def calibration_clutter(rng: np.random.Generator, first_id: int = 1000) -> list[PlacedObject]:
+    """Trees, fences, a shed and a tank at random places in :data:`CLUTTER_RING_M` round the site.
+
+    A UGV's camera sees them behind the object (a tree's dark crown next to the vehicle's glass
+    is what its dark-part rule must not take in), a UAV's camera mostly sees the ground.
+    """
+    out = []
+    for kind, count in CLUTTER_COUNTS.items():
+        for _ in range(count):
+            r = math.sqrt(rng.uniform(CLUTTER_RING_M[0] ** 2, CLUTTER_RING_M[1] ** 2))
+            a = rng.uniform(0, 2 * math.pi)
+            xy = (CALIBRATION_SITE[0] + r * math.cos(a), CALIBRATION_SITE[1] + r * math.sin(a))
+            if kind == "tree":
+                shape = Tree(height=float(rng.uniform(6.0, 12.0)),
+                             canopy_radius=float(rng.uniform(2.0, 4.0)),
+                             seed=int(rng.integers(1 << 30)))
+            elif kind == "fence":
+                shape = FenceLine(length=float(rng.uniform(40.0, 100.0)))
+            else:
+                shape = Shed() if kind == "shed" else WaterTank()
+            oid = first_id + len(out)
+            out.append(PlacedObject(oid, shape, (*xy, 0.0), float(rng.uniform(0, 2 * math.pi)),
+                                    f"calibration_{kind}_{oid}"))
+    return out
+
+
+def targets(rng: np.random.Generator, clutter: bool = True) -> list[CalibrationTarget]:
+    """One target per profiled kind at the calibration site, random yaw, with clutter round it
+    (:func:`calibration_clutter`; ``clutter=False``: the object and the ground only)."""
     out = []
     for i, kind in enumerate((WhiteSquare(), PatternedCylinder(), UtilityVehicle())):
         yaw = float(rng.uniform(0, 2 * math.pi))
         obj = PlacedObject(20 + i, kind, (*CALIBRATION_SITE, 0.0), yaw, f"calibration_{kind.kind}")
-        field = Field((obj,), ground=Ground(), ground_id=1)
+        others = tuple(calibration_clutter(rng)) if clutter else ()
+        field = Field((obj, *others), ground=Ground(), ground_id=1)
         out.append(CalibrationTarget(kind.kind, tuple(field.render_items()), obj.known_object(),
                                      kind.true_area))
     return out

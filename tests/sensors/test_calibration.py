@@ -128,9 +128,10 @@ def test_small_rendered_calibration_is_honest_on_held_out_views(ctx):
     from sim.calibrate import AIR, targets
 
     t = next(t for t in targets(np.random.default_rng(5)) if t.kind == "cylinder")
-    fit_set = render_views(t, CAM, 90, np.random.default_rng(1), AIR, seed=1, ctx=ctx)
+    # 300 fit views: 90 leave the 19 free terms overfitted (held-out z sd 1.47 against 1.09)
+    fit_set = render_views(t, CAM, 300, np.random.default_rng(1), AIR, seed=1, ctx=ctx)
     held = render_views(t, CAM, 90, np.random.default_rng(2), AIR, seed=2, ctx=ctx)
-    assert len(fit_set) >= 80 and len(held) >= 80
+    assert len(fit_set) >= 270 and len(held) >= 80
     ident = AreaModel.identity(CAM, ("cylinder",))
     p, _ = fit_kind(ident, fit_set)
     model = AreaModel(CameraRecord.of(CAM), {"cylinder": p})
@@ -141,3 +142,59 @@ def test_small_rendered_calibration_is_honest_on_held_out_views(ctx):
           round(tab["rel_rmse"], 4), "without the bias terms", round(raw["mean"], 3))
     assert 0.7 <= tab["sd"] <= 1.4 and abs(tab["mean"]) <= 0.35
     assert tab["rel_rmse"] < 0.02
+
+
+def test_roll_turns_the_camera_about_its_optical_axis():
+    from sensors.calibration import ViewSampling, rolled
+
+    pose = look_at([60.0, -40.0, 50.0], [3.0, 2.0, 1.0])
+    for deg in (0.0, 7.0, -12.0):
+        p = rolled(pose, math.radians(deg))
+        assert np.allclose(p[:3, 2], pose[:3, 2]) and np.allclose(p[:3, 3], pose[:3, 3])
+        assert np.allclose(p[:3, :3] @ p[:3, :3].T, np.eye(3))
+        # the image x axis turns by the roll in the image plane (look_at's is horizontal)
+        assert abs(pose[2, 0]) < 1e-12
+        assert math.degrees(math.atan2(pose[:3, 1] @ p[:3, 0], pose[:3, 0] @ p[:3, 0])) \
+            == pytest.approx(deg)
+    with pytest.raises(SensorValueError, match="roll_deg"):
+        ViewSampling(roll_deg=(5.0, 1.0))
+    with pytest.raises(SensorValueError, match="roll_deg"):
+        ViewSampling(roll_deg=(-1.0, 5.0))
+
+
+def test_roll_setting_reaches_the_views(ctx):
+    """The same draws with and without roll give other observations (the setting is used),
+    and a rolled cylinder's vertical outline no longer runs along a pixel column."""
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import targets
+
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "cylinder")
+    sp = dict(elevation_deg=(30.0, 50.0), blur_fraction=0.0, size_px=(20.0, 30.0))
+    level = render_views(t, CAM, 4, np.random.default_rng(3), ViewSampling(**sp), ctx=ctx)
+    roll = render_views(t, CAM, 4, np.random.default_rng(3),
+                        ViewSampling(**sp, roll_deg=(10.0, 10.0)), ctx=ctx)
+    assert len(level) == len(roll) == 4
+    assert not np.allclose(level.columns["pixel_area"], roll.columns["pixel_area"])
+
+
+def test_calibration_clutter_stands_in_its_ring_and_views_through_it_are_skipped(ctx):
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import CALIBRATION_SITE, CLUTTER_COUNTS, CLUTTER_RING_M, targets
+
+    tg = targets(np.random.default_rng(5))
+    for t in tg:
+        clutter = [it for it in t.items if it.instance_id >= 1000]
+        assert len(clutter) == sum(CLUTTER_COUNTS.values())
+        d = [math.hypot(it.object_to_enu[0, 3] - CALIBRATION_SITE[0],
+                        it.object_to_enu[1, 3] - CALIBRATION_SITE[1]) for it in clutter]
+        assert CLUTTER_RING_M[0] <= min(d) and max(d) <= CLUTTER_RING_M[1]
+    bare = targets(np.random.default_rng(5), clutter=False)
+    assert all(it.instance_id < 1000 for t in bare for it in t.items)
+    # ground views from beyond the ring look through the clutter: those with some of it in
+    # front of the vehicle are skipped, so fewer rows come back than with no clutter
+    far = ViewSampling(size_px=(10.0, 12.0), range_m=(180.0, 250.0), blur_fraction=0.0,
+                       camera_height_m=(1.0, 2.0))
+    n = [len(render_views(next(t for t in ts if t.kind == "vehicle"), CameraModel.from_physical(
+        6e-3), 30, np.random.default_rng(2), far, ctx=ctx)) for ts in (bare, tg)]
+    print("rows without / with clutter", n)
+    assert n[1] < n[0]

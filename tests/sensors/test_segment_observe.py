@@ -228,6 +228,8 @@ def test_bad_inputs():
         associate([], [], np.eye(4), CameraModel.from_physical(6e-3), 0.0, area_model=AM)
     with pytest.raises(SensorValueError, match="neutral_chroma_rel"):
         KindRule("x", (), neutral_chroma_rel=1.5)
+    with pytest.raises(SensorValueError, match="green_excess_rel"):
+        KindRule("x", (), green_excess_rel=-0.1)
 
 
 @pytest.mark.parametrize("az_deg", [0.0, 60.0, 180.0])
@@ -255,3 +257,32 @@ def test_vehicle_is_segmented_whole(ctx, az_deg):
     assert iou[0] >= 0.93 and iou[0] > iou[1]
     # nothing of the ground (its shadow included) joins it
     assert np.count_nonzero(whole.full_mask(truth.shape) & ~truth) < 0.04 * truth.sum()
+
+
+def test_a_tree_behind_the_vehicle_is_not_taken_for_its_glass(ctx):
+    """A UGV's view of the vehicle with a tree's dark crown behind it, touching its roof (as in
+    paper_field's UGV frames): the crown is dark like the glass but green, and stays out."""
+    from dataclasses import replace
+
+    from sim.world import Field, Ground, PlacedObject, Tree, UtilityVehicle
+
+    ute = PlacedObject(6, UtilityVehicle(), (0.0, 0.0, 0.0), 1.2)
+    tree = PlacedObject(1000, Tree(height=6.0, canopy_radius=3.0, seed=3), (70.0, 5.0, 0.0), 0.0)
+    scene = Scene(Field((ute, tree), ground=Ground(), ground_id=1).render_items(), ctx=ctx)
+    cam = CameraModel.from_physical(6e-3).with_size(400, 300)
+    pose = look_at(np.array([-45.0, 0.0, 1.25]), np.array([0.0, 0.0, 0.9]))
+    out, rgb = _frame(scene, pose, cam, np.random.default_rng(4))
+    scene.release()
+    truth, crown = out.ids == 6, out.ids == 1000
+    grown = np.zeros_like(truth)
+    grown[1:-1, 1:-1] = truth[:-2, 1:-1] | truth[2:, 1:-1] | truth[1:-1, :-2] | truth[1:-1, 2:]
+    assert np.count_nonzero(crown & grown) > 5  # the crown touches the vehicle in the image
+    no_green = [replace(r, green_excess_rel=0.0) for r in default_rules()]
+    extra = []
+    for rules in (None, no_green):
+        b = max((b for b in Segmenter(cam, rules).segment(rgb) if b.kind == "vehicle"),
+                key=lambda b: b.area_px)
+        extra.append(np.count_nonzero(b.full_mask(truth.shape) & crown))
+    print("crown pixels taken in: with / without the vegetation rule", extra)
+    # a band of the crown next to the roof still comes in (its 5 x 5 mean takes in the glass)
+    assert extra[0] < 0.04 * truth.sum() and extra[1] > 0.1 * truth.sum()
