@@ -118,6 +118,12 @@ def calibration_clutter(rng: np.random.Generator, first_id: int = 1000) -> list[
     return out
 
 
+def clutter_record() -> dict:
+    """The calibration scenes' clutter, as recorded in a calibration file's diagnostics."""
+    return {"ring_m": list(CLUTTER_RING_M), "counts": dict(CLUTTER_COUNTS),
+            "views_with_clutter_in_front": "skipped"}
+
+
 def targets(rng: np.random.Generator, clutter: bool = True) -> list[CalibrationTarget]:
     """One target per profiled kind at the calibration site, random yaw, with clutter round it
     (:func:`calibration_clutter`; ``clutter=False``: the object and the ground only)."""
@@ -169,7 +175,8 @@ def calibrate_camera(camera: CameraModel, views: int, seed: int, out_dir: Path,
                 progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {t.kind} {role}: "
                          f"{len(cs)} observations of {cs.rendered} views")
     model = fit_sets(camera, sets, {"views_per_kind": views, "seeds": [seed, seed + 1],
-                                    "sampling": _sampling_dict(sampling)})
+                                    "sampling": _sampling_dict(sampling),
+                                    "clutter": clutter_record()})
     stem = Path(file_name(camera)).stem
     model.save(out_dir / file_name(camera))
     _write_rows(out_dir / f"{stem}_rows.csv", sets)
