@@ -230,6 +230,11 @@ class GainEvaluator:
         observation.
     method : {"nearest", "barycentric"}, optional
         Observation model of the predictions (default: as :meth:`AngularProfile.observe`).
+    capacitance : {"cholesky", "lu"}
+        How each candidate's ``det(I + P_UU dY_UU)`` is evaluated (both exact, see the notes of
+        :meth:`gains_packed`): ``"cholesky"`` (default) in the symmetric form
+        ``det(I + L^T P_UU L)``, ``dY_UU = L L^T``; ``"lu"`` the LU factorisation of
+        ``I + P_UU dY_UU`` itself (the reference, and the fallback of the first).
 
     Attributes
     ----------
@@ -237,6 +242,9 @@ class GainEvaluator:
         Factor of the planning information matrix.
     last_union : int
         Nodes in the union ``W`` of the last :meth:`gains` call (covariance columns solved).
+    last_fallbacks : int
+        Candidates of the last call evaluated by LU because their ``dY_UU`` is singular to
+        working precision (``"cholesky"`` only).
     """
 
     def __init__(
@@ -244,13 +252,20 @@ class GainEvaluator:
         profile: AngularProfile,
         prior_var: float | None = None,
         method: Method | None = None,
+        capacitance: str = "cholesky",
     ) -> None:
         if not isinstance(profile, AngularProfile):
             raise FusionValueError(f"profile: expected an AngularProfile, got {type(profile)}")
+        if capacitance not in ("cholesky", "lu"):
+            raise FusionValueError(
+                f"capacitance: expected 'cholesky' or 'lu', got {capacitance!r}"
+            )
+        self.capacitance = capacitance
         self.profile = profile
         self.factor = planning_factor(profile, prior_var)
         self.method: Method = resolve_method(profile.mesh, method)  # the one default
         self.last_union = 0
+        self.last_fallbacks = 0
 
     def _locate(self, directions: NDArray) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Cell nodes (m, k) and weights (m, k) of directions (one batched mesh query).
@@ -290,7 +305,7 @@ class GainEvaluator:
         views = [c for c in candidates if c is not None and len(c)]
         counts = np.array([0 if c is None else len(c) for c in candidates], dtype=np.int64)
         if not views:
-            self.last_union = 0
+            self.last_union = self.last_fallbacks = 0
             return np.zeros(len(candidates))
         return self.gains_packed(np.concatenate([c.directions for c in views]),
                                  np.concatenate([c.variance for c in views]), counts)
@@ -321,8 +336,15 @@ class GainEvaluator:
         -----
         All directions are located in one mesh query; each candidate's touched nodes ``U`` get
         local indices in one pass (numba); the covariance block of the union ``W`` is solved
-        once; each capacitance matrix ``I + P_UU dY_UU`` is formed from the sparse cell-coupling
-        block and factored in one compiled loop over the candidates (numba, LAPACK LU).
+        once; then one compiled loop over the candidates (numba) evaluates each
+        ``log det(I + P_UU dY_UU)``.  With ``capacitance="cholesky"`` the sparse block
+        ``dY_UU`` (``|U|`` nodes, a handful of couplings each, a narrow envelope in the
+        first-seen node order since views run along a path) is factored ``L L^T`` on its
+        envelope, and ``det(I + L^T P_UU L)`` (Sylvester; symmetric positive definite) by LAPACK
+        Cholesky; a candidate whose ``dY_UU`` is singular to working precision (a pivot <= 0,
+        e.g. a node touched only with weight 0) is evaluated by LU instead
+        (:attr:`last_fallbacks`).  With ``"lu"`` the capacitance matrix is formed from the
+        sparse coupling block and factored by LAPACK LU.
         """
         counts = np.asarray(counts)
         if counts.ndim != 1 or not (counts.size == 0 or np.issubdtype(counts.dtype, np.integer)):
@@ -349,6 +371,7 @@ class GainEvaluator:
             i = int(np.flatnonzero(bad)[0])
             raise FusionValueError(f"variance[{i}]: expected a finite value > 0, got {v[i]!r}")
         out = np.zeros(counts.size)
+        self.last_fallbacks = 0
         if total == 0:
             self.last_union = 0
             return out
@@ -363,9 +386,11 @@ class GainEvaluator:
         P = self._covariance(W)
         loc = np.searchsorted(W, unode).astype(np.int64)
         ld = np.empty(counts.size)
-        # many small LU factorisations: one BLAS thread each is much faster than a pool
+        # many small factorisations: one BLAS thread each is much faster than a pool
         with threadpool_limits(limits=1, user_api="blas"):
-            _lemma_logdets(P, self.factor.n, obs_ptr, lnode, wr, loc_ptr, loc, ld)
+            self.last_fallbacks = int(_lemma_logdets(P, self.factor.n, obs_ptr, lnode, wr,
+                                                     loc_ptr, loc, ld,
+                                                     self.capacitance == "lu"))
         if not np.isfinite(ld).all():  # pragma: no cover - I + P dY has a positive spectrum
             i = int(np.flatnonzero(~np.isfinite(ld))[0])
             raise FusionValueError(f"candidates[{i}]: non-positive determinant of I + P dY")
@@ -405,21 +430,33 @@ def _local_nodes(nodes, obs_ptr, n_nodes):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no cover - numba
-    """``out[c] = log det(I + P_UU (dY_UU kron I_n))`` of every candidate with a view.
+def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # pragma: no cover
+    """``out[c] = log det(I + P_UU (dY_UU kron I_n))`` of every candidate (numba).
 
-    ``dY_UU = sum_q wr_q wr_q^T`` over the candidate's observations (cell-local, a handful of
-    non-zero couplings per node).  The transpose of the capacitance matrix is formed row by
-    row, ``e_(j,s) + sum_i dY[i, j] P[(i, s), U]`` (P symmetric), visiting only the non-zero
-    couplings, and factored by LAPACK (LU); each matrix stays in cache.
+    ``dY_UU = D = sum_q wr_q wr_q^T`` over the candidate's observations (cell-local, a handful
+    of non-zero couplings per node, and in the first-seen node order a narrow envelope: views
+    run along a path).  Two exact forms (``use_lu`` picks the second for every candidate):
+
+    * symmetric (default): ``D = L L^T`` (envelope Cholesky, cheap), then by Sylvester
+      ``det(I + P D) = det(I + L^T P L)``, a symmetric positive definite matrix factored by
+      LAPACK Cholesky (half the flops of LU);
+    * LU: ``I + P D`` formed directly and factored by LAPACK LU; also the fallback of a
+      candidate whose ``D`` is singular to working precision (a pivot <= 0).
+
+    Returns the number of candidates that fell back to LU (``use_lu`` false).
     """
     kc = lnode.shape[1]
     kmax = 0
     for c in range(obs_ptr.size - 1):
         kmax = max(kmax, loc_ptr[c + 1] - loc_ptr[c])
+    Kmax = kmax * n
     Dbuf = np.zeros((kmax, kmax))  # kept zero between candidates
-    Pbuf = np.empty((kmax * n, kmax * n))
-    st = np.empty(kmax * n, dtype=np.int64)
+    first = np.empty(kmax, dtype=np.int64)
+    Pbuf = np.empty((Kmax, Kmax))
+    Vbuf = np.empty((Kmax, Kmax))
+    Sbuf = np.empty((Kmax, Kmax))
+    st = np.empty(Kmax, dtype=np.int64)
+    fallbacks = 0
     for c in range(obs_ptr.size - 1):
         l0 = loc_ptr[c]
         k = loc_ptr[c + 1] - l0
@@ -427,11 +464,6 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no c
             out[c] = 0.0
             continue
         K = k * n
-        D = Dbuf[:k, :k]
-        for q in range(obs_ptr[c], obs_ptr[c + 1]):
-            for a in range(kc):
-                for b in range(kc):
-                    D[lnode[q, a], lnode[q, b]] += wr[q, a] * wr[q, b]
         for a in range(k):
             for s in range(n):
                 st[a * n + s] = loc[l0 + a] * n + s
@@ -440,23 +472,121 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out):  # pragma: no c
             Pr = P[st[a]]
             for b in range(K):
                 Pu[a, b] = Pr[st[b]]
-        M = np.zeros((K, K))
-        for i in range(K):
-            M[i, i] = 1.0
+        D = Dbuf[:k, :k]
+        if use_lu:
+            out[c] = _lu_logdet(D, Pu, n, lnode, wr, obs_ptr[c], obs_ptr[c + 1])
+            continue
+        # lower triangle of D and the first column of each row's envelope
         for i in range(k):
-            Di = D[i]
-            for j in range(k):
-                v = Di[j]  # symmetric: row i holds the couplings of column i
-                if v == 0.0:
-                    continue
-                Di[j] = 0.0
+            first[i] = i
+        for q in range(obs_ptr[c], obs_ptr[c + 1]):
+            for a in range(kc):
+                ia = lnode[q, a]
+                for b in range(kc):
+                    ib = lnode[q, b]
+                    if ia >= ib:
+                        D[ia, ib] += wr[q, a] * wr[q, b]
+                        if ib < first[ia]:
+                            first[ia] = ib
+        # envelope Cholesky D = L L^T in place (the fill stays inside the envelope)
+        ok = True
+        for i in range(k):
+            fi = first[i]
+            for j in range(fi, i):
+                v = D[i, j]
+                for p in range(max(fi, first[j]), j):
+                    v -= D[i, p] * D[j, p]
+                D[i, j] = v / D[j, j]
+            v = D[i, i]
+            for p in range(fi, i):
+                v -= D[i, p] * D[i, p]
+            if not v > 0.0:
+                ok = False
+                break
+            D[i, i] = np.sqrt(v)
+        if not ok:  # D singular to working precision: the LU form, on D rebuilt
+            for i in range(k):
+                for j in range(first[i], i + 1):
+                    D[i, j] = 0.0
+            fallbacks += 1
+            out[c] = _lu_logdet(D, Pu, n, lnode, wr, obs_ptr[c], obs_ptr[c + 1])
+            continue
+        # S = I + Lk^T P_UU Lk (Lk = L kron I_n, lower triangular in the state order), lower
+        # half, as S[r, :r+1] = sum_(a >= r) Lk[a, r] X[a, :r+1] with X = P_UU Lk = V^T,
+        # V = Lk^T P_UU: only the upper triangle of V is needed, V[r, r:] = sum Lk[a, r] P[a, r:]
+        V = Vbuf[:K, :K]
+        for r in range(K):
+            V[r, r:] = 0.0
+        for i in range(k):
+            for j in range(first[i], i + 1):
+                lij = D[i, j]
                 for s in range(n):
-                    Mr = M[j * n + s]
+                    r = j * n + s
+                    Vr = V[r]
                     Pr = Pu[i * n + s]
-                    for a in range(K):
-                        Mr[a] += v * Pr[a]
-        sign, ld = np.linalg.slogdet(M)
-        out[c] = ld if sign > 0 else np.nan
+                    for b in range(r, K):
+                        Vr[b] += lij * Pr[b]
+        X = Pu  # P_UU is no longer needed: its lower triangle takes X = V^T
+        for a in range(K):
+            Xr = X[a]
+            for b in range(a + 1):
+                Xr[b] = V[b, a]
+        S = Sbuf[:K, :K]
+        for r in range(K):
+            S[r, : r + 1] = 0.0
+            S[r, r] = 1.0
+        for i in range(k):
+            for j in range(first[i], i + 1):
+                lij = D[i, j]
+                D[i, j] = 0.0
+                for s in range(n):
+                    r = j * n + s
+                    Sr = S[r]
+                    Xr = X[i * n + s]
+                    for b in range(r + 1):
+                        Sr[b] += lij * Xr[b]
+        # LAPACK reads the lower triangle only (numba passes the C array as Fortran 'U')
+        C = np.linalg.cholesky(S)
+        ld = 0.0
+        for a in range(K):
+            ld += np.log(C[a, a])
+        out[c] = 2.0 * ld
+    return fallbacks
+
+
+@numba.njit(cache=True, nogil=True)
+def _lu_logdet(D, Pu, n, lnode, wr, q0, q1):  # pragma: no cover - numba
+    """``log det(I + P_UU (D kron I_n))`` by LU, ``D`` accumulated into the zero buffer ``D``
+    (left zero again).
+
+    The transpose of the capacitance matrix is formed row by row,
+    ``e_(j,s) + sum_i D[i, j] P[(i, s), U]`` (P symmetric), visiting only the non-zero
+    couplings; NaN where the determinant is not positive.
+    """
+    kc = lnode.shape[1]
+    k = D.shape[0]
+    K = Pu.shape[0]
+    for q in range(q0, q1):
+        for a in range(kc):
+            for b in range(kc):
+                D[lnode[q, a], lnode[q, b]] += wr[q, a] * wr[q, b]
+    M = np.zeros((K, K))
+    for i in range(K):
+        M[i, i] = 1.0
+    for i in range(k):
+        Di = D[i]
+        for j in range(k):
+            v = Di[j]  # symmetric: row i holds the couplings of column i
+            if v == 0.0:
+                continue
+            Di[j] = 0.0
+            for s in range(n):
+                Mr = M[j * n + s]
+                Pr = Pu[i * n + s]
+                for a in range(K):
+                    Mr[a] += v * Pr[a]
+    sign, ld = np.linalg.slogdet(M)
+    return ld if sign > 0 else np.nan
 
 
 def best_rate(gains: ArrayLike, costs: ArrayLike) -> tuple[int, NDArray[np.float64]]:

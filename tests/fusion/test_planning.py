@@ -137,9 +137,11 @@ def _lap_views(rng, m, el, wobble=0.05):
     return np.column_stack([np.cos(e) * np.cos(az), np.cos(e) * np.sin(az), np.sin(e)])
 
 
-def test_packed_gains_on_laps_match_dense_determinants():
+@pytest.mark.parametrize("capacitance", ["cholesky", "lu"])
+def test_packed_gains_on_laps_match_dense_determinants(capacitance):
     """Many candidates packed end to end, at level 3 (642 nodes): the same gains as dense
-    determinants of Y and Y + dY, including a candidate without a view between the others."""
+    determinants of Y and Y + dY, including a candidate without a view between the others,
+    by either form of the capacitance determinant."""
     rng = np.random.default_rng(6)
     p = AngularProfile(icosphere(3), n=1, rc=0.5)
     first = _lap_views(rng, 300, 0.4)
@@ -147,7 +149,7 @@ def test_packed_gains_on_laps_match_dense_determinants():
     views = [PredictedViews(_lap_views(rng, m, el), rng.uniform(0.02, 0.2, m))
              for m, el in ((400, 0.2), (250, 0.7), (600, 1.1), (120, 0.4))]
     cands = [views[0], None, *views[1:]]
-    ev = GainEvaluator(p)
+    ev = GainEvaluator(p, capacitance=capacitance)
     counts = [0 if c is None else len(c) for c in cands]
     got = ev.gains_packed(np.concatenate([v.directions for v in views]),
                           np.concatenate([v.variance for v in views]), counts)
@@ -156,6 +158,31 @@ def test_packed_gains_on_laps_match_dense_determinants():
     np.testing.assert_allclose(got[[0, 2, 3, 4]], want, rtol=1e-8)
     np.testing.assert_allclose(ev.gains(cands), got, rtol=1e-12)
     assert ev.last_union > 100
+    assert ev.last_fallbacks == 0
+
+
+def test_symmetric_form_matches_lu_and_falls_back_on_singular_couplings():
+    """The Cholesky form ``det(I + L^T P L)`` against LU and dense determinants, on a
+    multi-component profile, and with views exactly at nodes: their two other cell nodes get
+    weight 0, so ``dY_UU`` is singular and that candidate is evaluated by LU (exactly)."""
+    rng = np.random.default_rng(7)
+    mesh = icosphere(2)
+    p = AngularProfile(mesh, n=2, rc=[[0.4, 0.1], [0.1, 0.3]])
+    p.observe(_lap_views(rng, 80, 0.3), rng.normal(size=(80, 2)), 0.05)
+    on_nodes = mesh.nodes[(mesh.elevation > 0.5) & (mesh.elevation < 0.9)]
+    views = [PredictedViews(_lap_views(rng, 150, 0.6), rng.uniform(0.02, 0.2, 150)),
+             PredictedViews(on_nodes, 0.05),
+             PredictedViews(_lap_views(rng, 90, -0.2, wobble=0.2), 0.1)]
+    want = [_dense_gain(p, v, 1e-3) for v in views]
+    chol = GainEvaluator(p, prior_var=1e3)
+    got = chol.gains(views)
+    assert chol.last_fallbacks == 1
+    lu = GainEvaluator(p, prior_var=1e3, capacitance="lu")
+    np.testing.assert_allclose(got, lu.gains(views), rtol=1e-11)
+    assert lu.last_fallbacks == 0
+    np.testing.assert_allclose(got, want, rtol=1e-8)
+    with pytest.raises(FusionValueError, match="capacitance: expected 'cholesky' or 'lu'"):
+        GainEvaluator(p, prior_var=1e3, capacitance="qr")
 
 
 def test_packed_gains_errors(observed):
