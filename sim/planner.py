@@ -40,6 +40,7 @@ from vehicles.candidates import (
     orbit_candidate,
     plan_radii,
     predict_lap,
+    predict_laps,
     uav_candidates,
     ugv_candidates,
 )
@@ -319,16 +320,14 @@ class PlanningModel:
             views of the object are the next ``counts[c]`` rows (see
             :meth:`fusion.planning.GainEvaluator.gains_packed`).
         """
-        laps = [predict_lap(c, self._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind,
-                            start_bearing=b) for c, b in zip(cands, bearings, strict=True)]
-        cams = np.concatenate([lap.camera_enu for lap in laps])
-        vis = np.concatenate([lap.visible for lap in laps])
-        owner = np.repeat(np.arange(len(laps)), [len(lap.t) for lap in laps])
+        laps = predict_laps(cands, self._centres, pv.mount, pv.camera, pv.rate_hz, pv.wind,
+                            start_bearings=bearings)
+        owner = np.repeat(np.arange(len(cands)), laps.counts)
         out = {}
         for j, name in enumerate(self.objects):
-            sel = vis[:, j]
-            d, var = self._object_views(pv, name, cams[sel])
-            out[name] = (d, var, np.bincount(owner[sel], minlength=len(laps)))
+            sel = laps.visible[:, j]
+            d, var = self._object_views(pv, name, laps.camera_enu[sel])
+            out[name] = (d, var, np.bincount(owner[sel], minlength=len(cands)))
         return out
 
     # ------------------------------------------------------------------ decisions

@@ -39,12 +39,14 @@ from vehicles.orbit import OrbitPlan, _lap, plan_orbit
 
 __all__ = [
     "LapPrediction",
+    "LapPredictions",
     "OrbitCandidate",
     "body_to_enu_matrices",
     "lap_time",
     "orbit_candidate",
     "plan_radii",
     "predict_lap",
+    "predict_laps",
     "transit_time",
     "uav_candidates",
     "ugv_candidates",
@@ -405,6 +407,37 @@ def body_to_enu_matrices(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -
     return NED_TO_ENU @ ned
 
 
+@dataclass(frozen=True)
+class LapPredictions:
+    """Camera samples of many candidates' laps, packed end to end.
+
+    Candidate ``c`` owns rows ``offsets[c] : offsets[c] + counts[c]`` (``offsets`` the running
+    sum of ``counts``).
+
+    Attributes
+    ----------
+    counts : (n,) int
+        Trigger samples of each candidate.
+    t : (M,) float
+        Time of each trigger from the start of its lap (s).
+    camera_enu : (M, 3) float
+        Camera centre (ENU, m).
+    visible : (M, k) bool
+        Whether each of the ``k`` given points is inside the image.
+    """
+
+    counts: np.ndarray
+    t: np.ndarray
+    camera_enu: np.ndarray
+    visible: np.ndarray
+
+    def lap(self, i: int) -> LapPrediction:
+        """The samples of candidate ``i``."""
+        s0 = int(self.counts[:i].sum())
+        s = slice(s0, s0 + int(self.counts[i]))
+        return LapPrediction(t=self.t[s], camera_enu=self.camera_enu[s], visible=self.visible[s])
+
+
 def predict_lap(
     candidate: OrbitCandidate,
     points_enu,
@@ -441,42 +474,110 @@ def predict_lap(
     -------
     LapPrediction
     """
+    return predict_laps([candidate], points_enu, mount, camera, rate_hz, wind, [start_bearing],
+                        ground_height, duration).lap(0)
+
+
+def predict_laps(
+    candidates: Sequence[OrbitCandidate],
+    points_enu,
+    mount: CameraMount,
+    camera: Pinhole,
+    rate_hz: float,
+    wind=(0.0, 0.0),
+    start_bearings: Sequence[float] | None = None,
+    ground_height: float = 0.0,
+    duration: float | None = None,
+) -> LapPredictions:
+    """:func:`predict_lap` of many candidates of one vehicle, packed end to end.
+
+    The fine lap model (wind, crab, bank) and the camera attitude at its samples are computed
+    once per orbit shape (vehicle, speed, radius, sense, pitch), shared by the candidates about
+    different centres; the camera positions and the pinhole test run once over all triggers.
+
+    Parameters
+    ----------
+    candidates : sequence of OrbitCandidate
+    points_enu, mount, camera, rate_hz, wind, ground_height, duration
+        As in :func:`predict_lap`.
+    start_bearings : sequence of float, optional
+        Start bearing of each candidate's lap (default 0).
+
+    Returns
+    -------
+    LapPredictions
+    """
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise VehicleValueError(f"rate_hz must be > 0, got {rate_hz!r}")
     pts = np.atleast_2d(np.asarray(points_enu, dtype=float))
     if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
         raise VehicleValueError(f"points_enu must be finite (k, 3), got shape {pts.shape}")
-    lam = 1.0 if candidate.direction == "cw" else -1.0
-    r = candidate.radius
-    if candidate.vehicle == "uav":
-        w = np.asarray(wind, dtype=float).ravel()[:2]
-        bearing, _chi, psi, vg, bank = _lap(candidate.speed, r, w, lam, LAP_SAMPLES)
-        pitch = candidate.plan.pitch if candidate.plan is not None else 0.0
-        z = candidate.height
-    else:
-        bearing = np.linspace(0.0, 2 * math.pi, LAP_SAMPLES, endpoint=False)
-        psi = bearing + lam * 0.5 * math.pi
-        vg = np.full(LAP_SAMPLES, candidate.speed)
-        bank = np.zeros(LAP_SAMPLES)
-        pitch = 0.0
-        z = ground_height
-    # the fine samples go round the lap in the flown sense from the start bearing
+    cands = list(candidates)
+    sb = (np.zeros(len(cands)) if start_bearings is None
+          else np.asarray(start_bearings, dtype=float).ravel())
+    if sb.shape != (len(cands),) or not np.all(np.isfinite(sb)):
+        raise VehicleValueError(
+            f"start_bearings: expected {len(cands)} finite bearings, got {start_bearings!r}"
+        )
+    w = np.asarray(wind, dtype=float).ravel()[:2]
     step = 2 * math.pi / LAP_SAMPLES
-    order = np.mod(np.round((start_bearing + lam * step * np.arange(LAP_SAMPLES)) / step),
-                   LAP_SAMPLES).astype(int)
-    dt = r * step / vg[order]
-    t_fine = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
-    lap_s = float(np.sum(dt))
-    span = lap_s if duration is None else float(duration)
-    t = np.arange(0.0, span, 1.0 / rate_hz)
-    t_lap = np.mod(t, lap_s)  # laps after the first continue the trigger clock
-    pick = order[np.minimum(np.searchsorted(t_fine, t_lap, side="right") - 1, LAP_SAMPLES - 1)]
-    b2e = body_to_enu_matrices(bank[pick], np.full(pick.size, pitch), psi[pick])
-    cx, cy = candidate.center
-    p_body = np.column_stack([cx + r * np.sin(bearing[pick]), cy + r * np.cos(bearing[pick]),
-                              np.full(pick.size, z)])
-    cam = p_body + b2e @ mount.lever_arm_body
-    rot = b2e @ mount.cam_to_body  # (m, 3, 3) camera -> ENU
+    shapes: dict[tuple, int] = {}  # orbit shape -> index of its fine-sample tables
+    tables = []  # per shape: (bearing, psi, vg, bank, pitch)
+    counts = np.zeros(len(cands), dtype=np.int64)
+    ts, picks = [], []
+    for c, cand in enumerate(cands):
+        lam = 1.0 if cand.direction == "cw" else -1.0
+        r = cand.radius
+        if cand.vehicle == "uav":
+            pitch = cand.plan.pitch if cand.plan is not None else 0.0
+            key = ("uav", cand.speed, r, lam, pitch)
+            if key not in shapes:
+                bearing, _chi, psi, vg, bank = _lap(cand.speed, r, w, lam, LAP_SAMPLES)
+                shapes[key] = len(tables)
+                tables.append((bearing, psi, vg, bank, pitch))
+        else:
+            key = ("ugv", cand.speed, lam)
+            if key not in shapes:
+                bearing = np.linspace(0.0, 2 * math.pi, LAP_SAMPLES, endpoint=False)
+                shapes[key] = len(tables)
+                tables.append((bearing, bearing + lam * 0.5 * math.pi,
+                               np.full(LAP_SAMPLES, cand.speed), np.zeros(LAP_SAMPLES), 0.0))
+        g = shapes[key]
+        vg = tables[g][2]
+        # the fine samples go round the lap in the flown sense from the start bearing
+        order = np.mod(np.round((sb[c] + lam * step * np.arange(LAP_SAMPLES)) / step),
+                       LAP_SAMPLES).astype(int)
+        dt = r * step / vg[order]
+        t_fine = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+        lap_s = float(np.sum(dt))
+        span = lap_s if duration is None else float(duration)
+        t = np.arange(0.0, span, 1.0 / rate_hz)
+        t_lap = np.mod(t, lap_s)  # laps after the first continue the trigger clock
+        pick = order[np.minimum(np.searchsorted(t_fine, t_lap, side="right") - 1,
+                                LAP_SAMPLES - 1)]
+        counts[c] = t.size
+        ts.append(t)
+        picks.append(pick + g * LAP_SAMPLES)
+    n_samples = int(counts.sum())
+    if n_samples == 0:
+        return LapPredictions(counts, np.zeros(0), np.zeros((0, 3)),
+                              np.zeros((0, len(pts)), dtype=bool))
+    # camera attitude and lever arm at every fine sample of every orbit shape
+    bearing = np.concatenate([tb[0] for tb in tables])
+    b2e = body_to_enu_matrices(np.concatenate([tb[3] for tb in tables]),
+                               np.concatenate([np.full(LAP_SAMPLES, tb[4]) for tb in tables]),
+                               np.concatenate([tb[1] for tb in tables]))
+    lever = b2e @ mount.lever_arm_body
+    rot_fine = b2e @ mount.cam_to_body  # (fine, 3, 3) camera -> ENU
+    pick = np.concatenate(picks)
+    owner = np.repeat(np.arange(len(cands)), counts)
+    radius = np.array([c.radius for c in cands])[owner]
+    centre = np.array([c.center for c in cands], dtype=float).reshape(-1, 2)[owner]
+    z = np.array([c.height if c.vehicle == "uav" else ground_height for c in cands])[owner]
+    p_body = np.column_stack([centre[:, 0] + radius * np.sin(bearing[pick]),
+                              centre[:, 1] + radius * np.cos(bearing[pick]), z])
+    cam = p_body + lever[pick]
+    rot = rot_fine[pick]
     p_cam = np.einsum("mkj,mji->mki", pts[None, :, :] - cam[:, None, :], rot)
-    vis = camera.project(p_cam.reshape(-1, 3))[1].reshape(t.size, len(pts))
-    return LapPrediction(t=t, camera_enu=cam, visible=vis)
+    vis = camera.project(p_cam.reshape(-1, 3))[1].reshape(n_samples, len(pts))
+    return LapPredictions(counts, np.concatenate(ts), cam, vis)

@@ -86,3 +86,80 @@ def test_batched_rotations_match_the_scalar_ones():
     got = body_to_enu_matrices(a[:, 0], a[:, 1], a[:, 2])
     for k in range(20):
         np.testing.assert_allclose(got[k], body_to_enu_matrix(*a[k]), atol=1e-14)
+
+
+def _reference_lap(candidate, pts, mount, camera, rate_hz, wind, start_bearing, ground_height,
+                   duration):
+    """One candidate's lap sampled on its own, every trigger's attitude computed directly
+    (the per-candidate implementation :func:`predict_laps` replaced)."""
+    from vehicles.candidates import LAP_SAMPLES, body_to_enu_matrices
+    from vehicles.orbit import _lap
+
+    lam = 1.0 if candidate.direction == "cw" else -1.0
+    r = candidate.radius
+    if candidate.vehicle == "uav":
+        bearing, _chi, psi, vg, bank = _lap(candidate.speed, r, np.asarray(wind, float), lam,
+                                            LAP_SAMPLES)
+        pitch = candidate.plan.pitch if candidate.plan is not None else 0.0
+        z = candidate.height
+    else:
+        bearing = np.linspace(0.0, 2 * math.pi, LAP_SAMPLES, endpoint=False)
+        psi = bearing + lam * 0.5 * math.pi
+        vg = np.full(LAP_SAMPLES, candidate.speed)
+        bank = np.zeros(LAP_SAMPLES)
+        pitch, z = 0.0, ground_height
+    step = 2 * math.pi / LAP_SAMPLES
+    order = np.mod(np.round((start_bearing + lam * step * np.arange(LAP_SAMPLES)) / step),
+                   LAP_SAMPLES).astype(int)
+    dt = r * step / vg[order]
+    t_fine = np.concatenate([[0.0], np.cumsum(dt)[:-1]])
+    lap_s = float(np.sum(dt))
+    t = np.arange(0.0, lap_s if duration is None else duration, 1.0 / rate_hz)
+    pick = order[np.minimum(np.searchsorted(t_fine, np.mod(t, lap_s), side="right") - 1,
+                            LAP_SAMPLES - 1)]
+    b2e = body_to_enu_matrices(bank[pick], np.full(pick.size, pitch), psi[pick])
+    cx, cy = candidate.center
+    cam = np.column_stack([cx + r * np.sin(bearing[pick]), cy + r * np.cos(bearing[pick]),
+                           np.full(pick.size, z)]) + b2e @ mount.lever_arm_body
+    rot = b2e @ mount.cam_to_body
+    vis = np.array([[camera.project((p - c) @ R)[1][0] for p in pts]
+                    for c, R in zip(cam, rot, strict=True)]).reshape(t.size, len(pts))
+    return t, cam, vis
+
+
+@pytest.mark.parametrize("duration", [None, 47.3])
+def test_packed_laps_match_each_lap_predicted_alone(duration):
+    """Candidates about several centres, radii and start bearings (shared orbit shapes), in
+    wind: the packed prediction is each candidate's lap computed on its own."""
+    from vehicles.candidates import predict_laps
+
+    wind = (3.0, -1.0)
+    cands, _ = uav_candidates(TARGETS, (-300.0, 50.0, 120.0), 30.0, MOUNT, CAM,
+                              radii=[130.0, 180.0], wind=wind, limits=AircraftLimits())
+    cands = cands + cands[:1]  # a repeated candidate with another start bearing
+    pts = np.array([[0.0, 0.0, 0.0], [40.0, 10.0, 1.0], [500.0, 0.0, 0.0]])
+    bearings = np.linspace(-3.0, 3.0, len(cands))
+    got = predict_laps(cands, pts, MOUNT, CAM, 4.0, wind, bearings, duration=duration)
+    assert got.counts.sum() == len(got.t) == len(got.camera_enu) == len(got.visible)
+    for i, c in enumerate(cands):
+        t, cam, vis = _reference_lap(c, pts, MOUNT, CAM, 4.0, wind, bearings[i], 0.0, duration)
+        lap = got.lap(i)
+        np.testing.assert_array_equal(lap.t, t)
+        np.testing.assert_allclose(lap.camera_enu, cam, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(lap.visible, vis)
+        one = predict_lap(c, pts, MOUNT, CAM, 4.0, wind, start_bearing=bearings[i],
+                          duration=duration)
+        np.testing.assert_array_equal(one.camera_enu, lap.camera_enu)
+    assert got.visible[:, 0].any() and got.visible[:, 1].any()
+    # a UGV's circles, at the given ground height
+    mount = CameraMount.lateral("right", math.radians(2.0), (0.0, 0.0, -1.25))
+    cam = Pinhole.from_fov(math.radians(42.0))
+    ugv, _ = ugv_candidates(TARGETS, (0.0, -15.0), 3.0, [10.0, 20.0], 1.25, "cw")
+    got = predict_laps(ugv, pts, mount, cam, 2.0, start_bearings=[0.3] * len(ugv),
+                       ground_height=2.0, duration=duration)
+    for i, c in enumerate(ugv):
+        t, cp, vis = _reference_lap(c, pts, mount, cam, 2.0, (0.0, 0.0), 0.3, 2.0, duration)
+        np.testing.assert_allclose(got.lap(i).camera_enu, cp, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(got.lap(i).visible, vis)
+    with pytest.raises(VehicleValueError, match="start_bearings: expected 2"):
+        predict_laps(ugv[:2], pts, mount, cam, 2.0, start_bearings=[0.0])
