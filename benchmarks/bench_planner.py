@@ -6,8 +6,13 @@ Figures:
   icosphere level 4 (N = 2562), with ``n_candidates`` >= 200 candidate orbits (6 centres x 34
   radii), on profiles that already hold one fixed orbit's predicted observations (median of
   ``--repeat``; ``decision_s_all`` lists them). ``gains_s`` is the part spent in the gain
-  evaluation (factor, covariance solves, determinant lemma), ``views_s`` the rest (candidates,
-  predicted views and variances). Target: <= 0.5 s.
+  evaluation (views located, covariance solves, determinant lemma), ``views_s`` the rest
+  (candidates, predicted views and variances, planning factors). Target: <= 0.5 s.
+  ``decision_s_lu`` and ``gains_s_lu``: the same decisions, same run, with the capacitance
+  determinants by LU (``GainEvaluator(capacitance="lu")``, the previous form) instead of the
+  symmetric Cholesky form; ``gains_ratio_lu`` = ``gains_s_lu / gains_s``; ``lu_fallbacks``:
+  candidate-object pairs of one decision evaluated by LU because their ``dY_UU`` is singular
+  to working precision.  The two forms' gains are checked equal.
 - ``union_nodes``: nodes of the covariance block solved per object (max over objects).
 - ``coverage_NAME``: coverage summed over the profiled objects, from ``summary.json`` of a
   complete 300 s ``angprof run NAME --no-frames`` of ``fixed_coverage``, ``sweep_coverage``,
@@ -67,37 +72,55 @@ def _decision(repeat: int) -> dict:
     for name, v in model.views(pv, first).items():
         profiles[name] = with_views(profiles[name], [v])
     pos = (-400.0, 5.0, 131.0)
-    model.decide(pv, pos, 0.0, profiles)  # compile / warm caches
-    times, gains_s = [], []
-    n = 0
-    union = 0
     from fusion import planning
 
-    orig = planning.GainEvaluator.gains_packed
+    def timed_decisions(capacitance: str) -> dict:
+        """``repeat`` decisions with the capacitance determinants in the given form."""
+        orig, init = planning.GainEvaluator.gains_packed, planning.GainEvaluator.__init__
+        acc = {"gains_s": 0.0, "union": 0, "fallbacks": 0}
 
-    def timed(self, *args):
-        c0 = time.process_time()
-        out = orig(self, *args)
-        timed.total += time.process_time() - c0
-        timed.union = max(timed.union, self.last_union)
-        return out
-
-    planning.GainEvaluator.gains_packed = timed
-    try:
-        for _ in range(repeat):
-            timed.total, timed.union = 0.0, 0
+        def timed(self, *args):
             c0 = time.process_time()
-            d = model.decide(pv, pos, 0.0, profiles)
-            times.append(time.process_time() - c0)
-            gains_s.append(timed.total)
-            n = len(d.candidates)
-            union = timed.union
-    finally:
-        planning.GainEvaluator.gains_packed = orig
-    k = int(np.argsort(times)[len(times) // 2])
-    return {"decision_s": times[k], "decision_s_all": times, "gains_s": gains_s[k],
-            "views_s": times[k] - gains_s[k], "n_candidates": n, "mesh_nodes": model.mesh.N,
-            "objects": len(model.objects), "union_nodes": union, "chosen": d.chosen.label}
+            out = orig(self, *args)
+            acc["gains_s"] += time.process_time() - c0
+            acc["union"] = max(acc["union"], self.last_union)
+            acc["fallbacks"] += self.last_fallbacks
+            return out
+
+        def init_with(self, *args, **kw):
+            init(self, *args, **{**kw, "capacitance": capacitance})
+
+        planning.GainEvaluator.gains_packed = timed
+        planning.GainEvaluator.__init__ = init_with
+        try:
+            model.decide(pv, pos, 0.0, profiles)  # compile / warm caches
+            times, gains_s = [], []
+            for _ in range(repeat):
+                acc.update(gains_s=0.0, fallbacks=0)
+                c0 = time.process_time()
+                d = model.decide(pv, pos, 0.0, profiles)
+                times.append(time.process_time() - c0)
+                gains_s.append(acc["gains_s"])
+        finally:
+            planning.GainEvaluator.gains_packed = orig
+            planning.GainEvaluator.__init__ = init
+        k = int(np.argsort(times)[len(times) // 2])
+        return {"decision_s": times[k], "decision_s_all": times, "gains_s": gains_s[k],
+                "views_s": times[k] - gains_s[k], "union": acc["union"],
+                "fallbacks": acc["fallbacks"], "decision": d}
+
+    new = timed_decisions("cholesky")
+    ref = timed_decisions("lu")  # the LU form of the same determinants, same run
+    d = new["decision"]
+    if not np.allclose(d.gains, ref["decision"].gains, rtol=1e-9, atol=1e-9):
+        raise SystemExit("bench_planner: the Cholesky and LU gains differ")
+    return {"decision_s": new["decision_s"], "decision_s_all": new["decision_s_all"],
+            "gains_s": new["gains_s"], "views_s": new["views_s"],
+            "decision_s_lu": ref["decision_s"], "gains_s_lu": ref["gains_s"],
+            "gains_ratio_lu": ref["gains_s"] / new["gains_s"],
+            "lu_fallbacks": new["fallbacks"], "n_candidates": len(d.candidates),
+            "mesh_nodes": model.mesh.N, "objects": len(model.objects),
+            "union_nodes": new["union"], "chosen": d.chosen.label}
 
 
 def _run(name: str, out: Path, sensing: str | None) -> None:

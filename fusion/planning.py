@@ -40,11 +40,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from fusion.errors import FusionValueError
 from fusion.mesh import check_directions
@@ -63,6 +64,19 @@ __all__ = [
 ]
 
 _LOG_2PIE = float(np.log(2.0 * np.pi * np.e))
+
+
+@cache
+def _blas() -> ThreadpoolController:
+    """The loaded BLAS / LAPACK libraries, searched once per process.
+
+    The search (every loaded shared object) costs milliseconds, more than some gain
+    evaluations; the LAPACK that the numba kernels call (SciPy's) is loaded first so that
+    the search finds it.
+    """
+    import scipy.linalg.cython_lapack  # noqa: F401
+
+    return ThreadpoolController()
 
 
 @dataclass(frozen=True)
@@ -387,7 +401,7 @@ class GainEvaluator:
         loc = np.searchsorted(W, unode).astype(np.int64)
         ld = np.empty(counts.size)
         # many small factorisations: one BLAS thread each is much faster than a pool
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _blas().limit(limits=1, user_api="blas"):
             self.last_fallbacks = int(_lemma_logdets(P, self.factor.n, obs_ptr, lnode, wr,
                                                      loc_ptr, loc, ld,
                                                      self.capacitance == "lu"))
@@ -453,8 +467,7 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
     Dbuf = np.zeros((kmax, kmax))  # kept zero between candidates
     first = np.empty(kmax, dtype=np.int64)
     Pbuf = np.empty((Kmax, Kmax))
-    Vbuf = np.empty((Kmax, Kmax))
-    Sbuf = np.empty((Kmax, Kmax))
+    Vbuf = np.empty((Kmax, Kmax))  # V in its upper triangle, then S in its lower one
     st = np.empty(Kmax, dtype=np.int64)
     fallbacks = 0
     for c in range(obs_ptr.size - 1):
@@ -531,7 +544,7 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
             Xr = X[a]
             for b in range(a + 1):
                 Xr[b] = V[b, a]
-        S = Sbuf[:K, :K]
+        S = V  # V is no longer needed
         for r in range(K):
             S[r, : r + 1] = 0.0
             S[r, r] = 1.0

@@ -305,7 +305,8 @@ class PlanningModel:
         """Directions (m, 3) and predicted variances (m,) of one object from camera positions."""
         obj = self.objects[name]
         d = obj.view_direction(cams)
-        rng = np.linalg.norm(cams - obj.centre_enu, axis=1)
+        off = cams - obj.centre_enu
+        rng = np.sqrt(np.einsum("ij,ij->i", off, off))
         return d, predicted_variance(pv.area_model, obj.shape.kind, self.nominal_area(name, d),
                                      rng)
 

@@ -578,6 +578,6 @@ def predict_laps(
                               centre[:, 1] + radius * np.cos(bearing[pick]), z])
     cam = p_body + lever[pick]
     rot = rot_fine[pick]
-    p_cam = np.einsum("mkj,mji->mki", pts[None, :, :] - cam[:, None, :], rot)
+    p_cam = np.matmul(pts[None, :, :] - cam[:, None, :], rot)  # (M, k, 3), camera frame
     vis = camera.project(p_cam.reshape(-1, 3))[1].reshape(n_samples, len(pts))
     return LapPredictions(counts, np.concatenate(ts), cam, vis)
