@@ -464,10 +464,12 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
     for c in range(obs_ptr.size - 1):
         kmax = max(kmax, loc_ptr[c + 1] - loc_ptr[c])
     Kmax = kmax * n
-    Dbuf = np.zeros((kmax, kmax))  # kept zero between candidates
+    # flat buffers, viewed C-contiguous at each candidate's size: the inner loops below run
+    # over contiguous rows from index 0, which LLVM vectorises
+    Dbuf = np.zeros(kmax * kmax)  # kept zero between candidates
     first = np.empty(kmax, dtype=np.int64)
-    Pbuf = np.empty((Kmax, Kmax))
-    Vbuf = np.empty((Kmax, Kmax))  # V in its upper triangle, then S in its lower one
+    Pbuf = np.empty(Kmax * Kmax)
+    Vbuf = np.empty(Kmax * Kmax)  # V in its upper triangle, then S in its lower one
     st = np.empty(Kmax, dtype=np.int64)
     fallbacks = 0
     for c in range(obs_ptr.size - 1):
@@ -480,12 +482,12 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
         for a in range(k):
             for s in range(n):
                 st[a * n + s] = loc[l0 + a] * n + s
-        Pu = Pbuf[:K, :K]
+        Pu = Pbuf[: K * K].reshape(K, K)
         for a in range(K):
             Pr = P[st[a]]
             for b in range(K):
                 Pu[a, b] = Pr[st[b]]
-        D = Dbuf[:k, :k]
+        D = Dbuf[: k * k].reshape(k, k)
         if use_lu:
             out[c] = _lu_logdet(D, Pu, n, lnode, wr, obs_ptr[c], obs_ptr[c + 1])
             continue
@@ -527,7 +529,7 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
         # S = I + Lk^T P_UU Lk (Lk = L kron I_n, lower triangular in the state order), lower
         # half, as S[r, :r+1] = sum_(a >= r) Lk[a, r] X[a, :r+1] with X = P_UU Lk = V^T,
         # V = Lk^T P_UU: only the upper triangle of V is needed, V[r, r:] = sum Lk[a, r] P[a, r:]
-        V = Vbuf[:K, :K]
+        V = Vbuf[: K * K].reshape(K, K)
         for r in range(K):
             V[r, r:] = 0.0
         for i in range(k):
@@ -535,9 +537,9 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
                 lij = D[i, j]
                 for s in range(n):
                     r = j * n + s
-                    Vr = V[r]
-                    Pr = Pu[i * n + s]
-                    for b in range(r, K):
+                    Vr = V[r, r:]
+                    Pr = Pu[i * n + s, r:]
+                    for b in range(K - r):
                         Vr[b] += lij * Pr[b]
         X = Pu  # P_UU is no longer needed: its lower triangle takes X = V^T
         for a in range(K):
@@ -554,8 +556,8 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
                 D[i, j] = 0.0
                 for s in range(n):
                     r = j * n + s
-                    Sr = S[r]
-                    Xr = X[i * n + s]
+                    Sr = S[r, : r + 1]
+                    Xr = X[i * n + s, : r + 1]
                     for b in range(r + 1):
                         Sr[b] += lij * Xr[b]
         # LAPACK reads the lower triangle only (numba passes the C array as Fortran 'U')
