@@ -483,12 +483,10 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
             for s in range(n):
                 st[a * n + s] = loc[l0 + a] * n + s
         Pu = Pbuf[: K * K].reshape(K, K)
-        for a in range(K):
-            Pr = P[st[a]]
-            for b in range(K):
-                Pu[a, b] = Pr[st[b]]
         D = Dbuf[: k * k].reshape(k, k)
         if use_lu:
+            first[:k] = 0
+            _gather(P, st, Pu, n, first)
             out[c] = _lu_logdet(D, Pu, n, lnode, wr, obs_ptr[c], obs_ptr[c + 1])
             continue
         # lower triangle of D and the first column of each row's envelope
@@ -524,8 +522,11 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
                 for j in range(first[i], i + 1):
                     D[i, j] = 0.0
             fallbacks += 1
+            first[:k] = 0
+            _gather(P, st, Pu, n, first)
             out[c] = _lu_logdet(D, Pu, n, lnode, wr, obs_ptr[c], obs_ptr[c + 1])
             continue
+        _gather(P, st, Pu, n, first)  # the part of P_UU that V below reads
         # S = I + Lk^T P_UU Lk (Lk = L kron I_n, lower triangular in the state order), lower
         # half, as S[r, :r+1] = sum_(a >= r) Lk[a, r] X[a, :r+1] with X = P_UU Lk = V^T,
         # V = Lk^T P_UU: only the upper triangle of V is needed, V[r, r:] = sum Lk[a, r] P[a, r:]
@@ -567,6 +568,19 @@ def _lemma_logdets(P, n, obs_ptr, lnode, wr, loc_ptr, loc, out, use_lu):  # prag
             ld += np.log(C[a, a])
         out[c] = 2.0 * ld
     return fallbacks
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(P, st, Pu, n, first):  # pragma: no cover - numba
+    """``Pu[a, b] = P[st[a], st[b]]`` for the columns ``b >= first[a // n] * n`` of each row."""
+    K = Pu.shape[0]
+    for a in range(K):
+        Pr = P[st[a]]
+        b0 = first[a // n] * n
+        Pa = Pu[a, b0:]
+        sb = st[b0:K]
+        for b in range(K - b0):
+            Pa[b] = Pr[sb[b]]
 
 
 @numba.njit(cache=True, nogil=True)
