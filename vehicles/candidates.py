@@ -240,6 +240,7 @@ def uav_candidates(
     missing = [r for r in radii if r not in plans]
     if missing:
         plans.update(plan_radii(missing, airspeed, mount, camera, limits, wind))
+    laps: dict[tuple[float, str], float] = {}  # a lap's duration does not depend on the centre
     for tid, c in targets.items():
         c2 = _check_position(c, f"targets[{tid!r}]")[:2]
         zt = float((target_height or {}).get(tid, 0.0))
@@ -258,8 +259,10 @@ def uav_candidates(
                 if plan.fraction_in_view <= 0.0:
                     rejected.append(f"{tid} {d} R{r:.0f}: centre never in view")
                     continue
+                if (r, d) not in laps:
+                    laps[r, d] = lap_time(airspeed, plan.radius, wind, d)
                 cands.append(orbit_candidate(tid, c2, plan.radius, plan.height + zt, d, airspeed,
-                                             pos, wind, climb_rate, plan, zt))
+                                             pos, wind, climb_rate, plan, zt, lap_s=laps[r, d]))
     return cands, rejected
 
 
@@ -358,6 +361,7 @@ def orbit_candidate(
     climb_rate: float = 3.0,
     plan: OrbitPlan | None = None,
     ground_height: float = 0.0,
+    lap_s: float | None = None,
 ) -> OrbitCandidate:
     """A UAV orbit as a candidate (a fixed mission's orbit, or one the planner matched).
 
@@ -378,6 +382,8 @@ def orbit_candidate(
         The planner's prediction (its pitch is used for the camera geometry).
     ground_height : float
         Ground height under the centre (m above the origin), for the elevation.
+    lap_s : float, optional
+        The lap's duration, :func:`lap_time` of these settings, when already known.
     """
     if direction not in ("cw", "ccw"):
         raise VehicleValueError(f"direction must be 'cw' or 'ccw', got {direction!r}")
@@ -386,7 +392,7 @@ def orbit_candidate(
         vehicle="uav", target=target, center=(float(c2[0]), float(c2[1])), radius=float(radius),
         height=float(height), direction=direction, speed=float(airspeed),
         elevation=math.atan2(height - ground_height, radius),
-        lap_s=lap_time(airspeed, radius, wind, direction),
+        lap_s=lap_time(airspeed, radius, wind, direction) if lap_s is None else float(lap_s),
         transit_s=transit_time(position, c2, radius, height, airspeed, climb_rate), plan=plan,
     )
 

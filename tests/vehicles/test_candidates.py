@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from vehicles.aircraft import AircraftLimits
-from vehicles.candidates import predict_lap, transit_time, uav_candidates, ugv_candidates
+from vehicles.candidates import (
+    lap_time,
+    predict_lap,
+    transit_time,
+    uav_candidates,
+    ugv_candidates,
+)
 from vehicles.errors import VehicleValueError
 from vehicles.mounts import CameraMount, Pinhole
 
@@ -31,6 +37,7 @@ def test_uav_candidates_cover_targets_radii_and_reject_the_wrong_sense():
         b = math.atan(30.0**2 / (9.80665 * c.radius))
         assert c.elevation == pytest.approx(b + MOUNT.depression, abs=1e-6)
         assert c.lap_s > 2 * math.pi * c.radius / 33.0  # at most ~ airspeed + wind
+        assert c.lap_s == lap_time(30.0, c.radius, (2.0, 1.0), c.direction)  # shared per radius
         assert c.cost_s == pytest.approx(c.lap_s + c.transit_s)
     a130 = next(c for c in cands if c.target == "a" and round(c.radius) == 130)
     assert a130.transit_s == pytest.approx(max(270.0 / 30.0, 0.0), abs=1.0)
