@@ -414,8 +414,9 @@ def body_to_enu_matrices(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -
 
 
 @dataclass(frozen=True)
-class LapPredictions:
-    """Camera samples of many candidates' laps, packed end to end.
+class LapPredictions(LapPrediction):
+    """Camera samples of many candidates' laps, packed end to end (the fields of
+    :class:`LapPrediction` over all of them, ``t`` from the start of each one's lap).
 
     Candidate ``c`` owns rows ``offsets[c] : offsets[c] + counts[c]`` (``offsets`` the running
     sum of ``counts``).
@@ -424,18 +425,9 @@ class LapPredictions:
     ----------
     counts : (n,) int
         Trigger samples of each candidate.
-    t : (M,) float
-        Time of each trigger from the start of its lap (s).
-    camera_enu : (M, 3) float
-        Camera centre (ENU, m).
-    visible : (M, k) bool
-        Whether each of the ``k`` given points is inside the image.
     """
 
     counts: np.ndarray
-    t: np.ndarray
-    camera_enu: np.ndarray
-    visible: np.ndarray
 
     def lap(self, i: int) -> LapPrediction:
         """The samples of candidate ``i``."""
@@ -566,8 +558,8 @@ def predict_laps(
         picks.append(pick + g * LAP_SAMPLES)
     n_samples = int(counts.sum())
     if n_samples == 0:
-        return LapPredictions(counts, np.zeros(0), np.zeros((0, 3)),
-                              np.zeros((0, len(pts)), dtype=bool))
+        return LapPredictions(np.zeros(0), np.zeros((0, 3)),
+                              np.zeros((0, len(pts)), dtype=bool), counts)
     # camera attitude and lever arm at every fine sample of every orbit shape
     bearing = np.concatenate([tb[0] for tb in tables])
     b2e = body_to_enu_matrices(np.concatenate([tb[3] for tb in tables]),
@@ -586,4 +578,4 @@ def predict_laps(
     rot = rot_fine[pick]
     p_cam = np.matmul(pts[None, :, :] - cam[:, None, :], rot)  # (M, k, 3), camera frame
     vis = camera.project(p_cam.reshape(-1, 3))[1].reshape(n_samples, len(pts))
-    return LapPredictions(counts, np.concatenate(ts), cam, vis)
+    return LapPredictions(np.concatenate(ts), cam, vis, counts)

@@ -168,5 +168,7 @@ def test_packed_laps_match_each_lap_predicted_alone(duration):
         t, cp, vis = _reference_lap(c, pts, mount, cam, 2.0, (0.0, 0.0), 0.3, 2.0, duration)
         np.testing.assert_allclose(got.lap(i).camera_enu, cp, rtol=0, atol=1e-9)
         np.testing.assert_array_equal(got.lap(i).visible, vis)
+    none = predict_laps([], pts, mount, cam, 2.0)
+    assert none.counts.size == 0 and none.visible.shape == (0, 3)
     with pytest.raises(VehicleValueError, match="start_bearings: expected 2"):
         predict_laps(ugv[:2], pts, mount, cam, 2.0, start_bearings=[0.0])
