@@ -395,10 +395,12 @@ class GainEvaluator:
         np.cumsum(counts, out=obs_ptr[1:])
         lnode, unode, loc_ptr = _local_nodes(np.ascontiguousarray(nodes, dtype=np.int64),
                                              obs_ptr, self.profile.mesh.N)
-        W = np.unique(unode)
+        touched = np.zeros(self.profile.mesh.N, dtype=bool)  # the union W, sorted, no sort
+        touched[unode] = True
+        W = np.flatnonzero(touched)
         self.last_union = int(W.size)
         P = self._covariance(W)
-        loc = np.searchsorted(W, unode).astype(np.int64)
+        loc = (np.cumsum(touched) - 1)[unode]  # position of each touched node in W
         ld = np.empty(counts.size)
         # many small factorisations: one BLAS thread each is much faster than a pool
         with _blas().limit(limits=1, user_api="blas"):
