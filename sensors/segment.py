@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from sensors.camera import CameraModel
@@ -238,9 +239,11 @@ class Segmenter:
         if len(set(kinds)) != len(kinds):
             raise SensorValueError(f"Segmenter: duplicate kinds in rules {kinds}")
         self._weights = camera.pixel_area_weights()
+        self._luts = _threshold_luts(self.rules)
 
-    def _hard_mask(self, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None = None
-                   ) -> np.ndarray:
+    @staticmethod
+    def _colour_mask(hsv: np.ndarray, rule: KindRule) -> np.ndarray:
+        """The rule's HSV thresholds (inclusive), before any morphology."""
         import cv2
 
         ranges = rule.hue_ranges or ((0, 179),)
@@ -248,6 +251,14 @@ class Segmenter:
         for lo, hi in ranges:
             m = cv2.inRange(hsv, (lo, rule.s_min, rule.v_min), (hi, rule.s_max, rule.v_max))
             mask = m if mask is None else cv2.bitwise_or(mask, m)
+        return mask
+
+    @staticmethod
+    def _refine(mask: np.ndarray, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None
+                ) -> np.ndarray:
+        """Opening, the connected parts (:func:`_with_parts`) and closing of a colour mask."""
+        import cv2
+
         if rule.open_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.open_px, rule.open_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
@@ -257,6 +268,11 @@ class Segmenter:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
         return mask
+
+    def _hard_mask(self, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None = None
+                   ) -> np.ndarray:
+        """The rule's hard mask of a whole region (colour thresholds, then :meth:`_refine`)."""
+        return self._refine(self._colour_mask(hsv, rule), hsv, rule, rgb)
 
     def segment(self, rgb: np.ndarray, windows=None) -> list[Blob]:
         """Find blobs of every kind.
@@ -328,7 +344,13 @@ class Segmenter:
         return blobs
 
     def _segment_region(self, a: np.ndarray, origin: tuple[int, int]) -> list[Blob]:
-        """Segment one region ``a`` (h, w, 3) of the frame whose top-left pixel is ``origin``."""
+        """Segment one region ``a`` (h, w, 3) of the frame whose top-left pixel is ``origin``.
+
+        Per kind, everything after the colour thresholds (opening, parts, closing, labelling,
+        the small components' removal) runs on the crop :func:`_kind_crop` around the colour
+        mask only: every result outside it is zero, so the outputs are those of the same steps
+        on the whole region (``tests/sensors/test_segment_fast.py``).
+        """
         import cv2
 
         ox, oy = origin
@@ -338,9 +360,19 @@ class Segmenter:
         # pass 1: components per kind, keep those large enough
         comps = {}
         kept_fg = {}
-        for rule in self.rules:
-            mask = self._hard_mask(hsv, rule, a)
-            _n, labels, stats, cents = _components(mask)
+        any_fg = np.zeros((h, w), np.uint8)
+        bits = np.empty((h, w), np.uint8)
+        boxes = np.empty((len(self.rules), 4), np.int64)
+        _classify(hsv, *self._luts, bits, boxes)  # every kind's thresholds in one pass
+        for i, rule in enumerate(self.rules):
+            crop = _kind_crop(boxes[i], (h, w), rule)
+            if crop is None:
+                continue
+            cx0, cy0, cx1, cy1 = crop
+            colour = cv2.compare(cv2.bitwise_and(bits[cy0:cy1, cx0:cx1], int(1 << i)), 0,
+                                 cv2.CMP_GT)
+            mask = self._refine(colour, hsv[cy0:cy1, cx0:cx1], rule, a[cy0:cy1, cx0:cx1])
+            _n, labels, stats, cents = _components(mask, (cx0, cy0))
             # too small, or one pixel thin (anti-aliased rims and the horizon line, never an
             # object of interest, must not count as occluders)
             small = (stats[:, 4] < rule.min_area_px) | (np.minimum(stats[:, 2], stats[:, 3]) < 2)
@@ -352,26 +384,33 @@ class Segmenter:
                 x, y, bw, bh = (int(v) for v in stats[lab, :4])
                 sub = mask[y:y + bh, x:x + bw]
                 sub[labels[y:y + bh, x:x + bw] == lab] = 0
-            kept_fg[rule.kind] = mask
-            comps[rule.kind] = (labels, stats, cents, keep)
-        any_fg = np.zeros((h, w), np.uint8)
-        for m in kept_fg.values():
-            cv2.bitwise_or(any_fg, m, dst=any_fg)
+            kept_fg[rule.kind] = (crop, mask)
+            region = any_fg[cy0:cy1, cx0:cx1]
+            cv2.bitwise_or(region, mask, dst=region)
+            comps[rule.kind] = (crop, labels, stats, cents, keep)
         # pass 2: per-blob measurements
         blobs: list[Blob] = []
         k3 = np.ones((3, 3), np.uint8)
         for rule in self.rules:
-            labels, stats, cents, keep = comps[rule.kind]
-            other = cv2.bitwise_and(any_fg, cv2.bitwise_not(kept_fg[rule.kind]))
+            if rule.kind not in comps:
+                continue
+            (cx0, cy0, cx1, cy1), labels, stats, cents, keep = comps[rule.kind]
+            mine = kept_fg[rule.kind][1]
             for lab in keep:
                 x, y, bw, bh, area = (int(s) for s in stats[lab])
+                x, y = x + cx0, y + cy0  # region coordinates
                 pad = 7
                 x0, y0 = max(0, x - pad), max(0, y - pad)
                 x1, y1 = min(w, x + bw + pad), min(h, y + bh + pad)
-                m = (labels[y0:y1, x0:x1] == lab).astype(np.uint8)
-                oth = other[y0:y1, x0:x1]
-                touches_other = bool(np.any(cv2.dilate(m, k3, iterations=2) & (oth > 0)))
-                fg_else = ((any_fg[y0:y1, x0:x1] > 0) & (m == 0)).astype(np.uint8)
+                if not (cx0 <= x0 and cy0 <= y0 and x1 <= cx1 and y1 <= cy1):
+                    raise AssertionError(f"blob window {(x0, y0, x1, y1)} outside its kind's "
+                                         f"crop {(cx0, cy0, cx1, cy1)}")
+                lw = (slice(y0 - cy0, y1 - cy0), slice(x0 - cx0, x1 - cx0))
+                m = (labels[lw] == lab).astype(np.uint8)
+                fg = any_fg[y0:y1, x0:x1]
+                oth = (fg > 0) & (mine[lw] == 0)  # other kinds' kept pixels
+                touches_other = bool(np.any((cv2.dilate(m, k3, iterations=2) > 0) & oth))
+                fg_else = ((fg > 0) & (m == 0)).astype(np.uint8)
                 soft, alpha = self._soft_area(a[y0:y1, x0:x1], m, fg_else, rule,
                                               weights[y0:y1, x0:x1])
                 perim, solidity = _shape(m, alpha, area)
@@ -417,6 +456,79 @@ class Segmenter:
         alpha[interior > 0] = 1.0
         alpha[(band == 0) | (other > 0)] = 0.0
         return float(np.sum(alpha * weights)), alpha
+
+
+def _kind_crop(box: np.ndarray, shape: tuple[int, int], rule: KindRule
+               ) -> tuple[int, int, int, int] | None:
+    """Half-open crop ``(x0, y0, x1, y1)`` of a region of ``shape`` (h, w) holding every
+    pixel that a kind's refinement, labelling and per-blob windows can touch, from the
+    bounding box ``box`` (x0, y0, x1, y1 inclusive; x1 < x0: empty) of its colour mask (None:
+    empty).
+
+    The opening removes pixels and the closing of a rectangle never leaves the bounding box
+    of its input; the parts reach ``dark_adjunct_px`` beyond the colour; a blob's window is 7 px
+    wider than its box. The crop is the colour's bounding box widened by all of these (and a
+    margin covering the morphology kernels' reach at its edge), clipped to the region, its
+    top-left corner on even coordinates (the labelling's 2 x 2 blocks fall as in the region).
+    """
+    x, y, xe, ye = (int(v) for v in box)
+    if xe < x:
+        return None
+    h, w = shape
+    pad = 8 + rule.open_px + rule.close_px + (rule.dark_adjunct_px if rule.dark_adjunct_v > 0
+                                              else 0)
+    x0, y0 = max(0, x - pad) & ~1, max(0, y - pad) & ~1
+    return x0, y0, min(w, xe + 1 + pad), min(h, ye + 1 + pad)
+
+
+def _threshold_luts(rules) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-channel tables of the rules' HSV thresholds: bit ``i`` of ``lut_h[H] & lut_s[S] &
+    lut_v[V]`` is set where rule ``i``'s ``cv2.inRange`` tests (inclusive; any of its hue
+    intervals) hold. Tables of 256 entries (a hue above 179 is in no interval)."""
+    if len(rules) > 8:
+        raise SensorValueError(f"Segmenter: {len(rules)} kinds, at most 8 supported")
+    lut_h, lut_s, lut_v = (np.zeros(256, np.uint8) for _ in range(3))
+    idx = np.arange(256)
+    for i, r in enumerate(rules):
+        bit = np.uint8(1 << i)
+        for lo, hi in r.hue_ranges or ((0, 179),):
+            lut_h[(idx >= lo) & (idx <= hi)] |= bit
+        lut_s[(idx >= r.s_min) & (idx <= r.s_max)] |= bit
+        lut_v[(idx >= r.v_min) & (idx <= r.v_max)] |= bit
+    return lut_h, lut_s, lut_v
+
+
+@numba.njit(cache=True, nogil=True)
+def _classify(hsv, lut_h, lut_s, lut_v, bits, boxes):  # pragma: no cover (compiled)
+    """One pass over an (h, w, 3) HSV image: ``bits`` (h, w) the rules' bits
+    (:func:`_threshold_luts`), ``boxes`` (k, 4) each bit's bounding box (x0, y0, x1, y1
+    inclusive; x1 < x0 where no pixel has it)."""
+    h, w = bits.shape
+    k = boxes.shape[0]
+    for i in range(k):
+        boxes[i, 0] = w
+        boxes[i, 1] = h
+        boxes[i, 2] = -1
+        boxes[i, 3] = -1
+    for y in range(h):
+        row_any = np.uint8(0)
+        for x in range(w):
+            b = lut_h[hsv[y, x, 0]] & lut_s[hsv[y, x, 1]] & lut_v[hsv[y, x, 2]]
+            bits[y, x] = b
+            if b:
+                row_any |= b
+                for i in range(k):
+                    if b & (1 << i):
+                        if x < boxes[i, 0]:
+                            boxes[i, 0] = x
+                        if x > boxes[i, 2]:
+                            boxes[i, 2] = x
+        if row_any:
+            for i in range(k):
+                if row_any & (1 << i):
+                    if y < boxes[i, 1]:
+                        boxes[i, 1] = y
+                    boxes[i, 3] = y
 
 
 def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
@@ -468,8 +580,12 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
     return out
 
 
-def _components(mask: np.ndarray):
+def _components(mask: np.ndarray, origin: tuple[int, int] = (0, 0)):
     """8-connected components with OpenCV's labelling and numpy statistics.
+
+    ``origin`` is the mask's top-left pixel in the region: the centroids are in region
+    coordinates (summed there, so that they are those of labelling the whole region), the
+    boxes in the mask's.
 
     Same outputs as ``cv2.connectedComponentsWithStats`` (stats columns x, y, w, h, area;
     centroids) for labels >= 1 (row 0, the background, is zeros), which in this OpenCV build
@@ -498,8 +614,8 @@ def _components(mask: np.ndarray):
     y1 = np.maximum.reduceat(ys, starts)
     cnt = np.diff(np.r_[starts, lab.size])
     stats[ids] = np.stack([x0, y0, x1 - x0 + 1, y1 - y0 + 1, cnt], axis=1)
-    cents[ids, 0] = np.add.reduceat(xs.astype(np.float64), starts) / cnt
-    cents[ids, 1] = np.add.reduceat(ys.astype(np.float64), starts) / cnt
+    cents[ids, 0] = np.add.reduceat((xs + origin[0]).astype(np.float64), starts) / cnt
+    cents[ids, 1] = np.add.reduceat((ys + origin[1]).astype(np.float64), starts) / cnt
     return n, labels, stats, cents
 
 
