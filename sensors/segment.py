@@ -363,7 +363,7 @@ class Segmenter:
         any_fg = np.zeros((h, w), np.uint8)
         bits = np.empty((h, w), np.uint8)
         boxes = np.empty((len(self.rules), 4), np.int64)
-        _classify(hsv, *self._luts, bits, boxes)  # every kind's thresholds in one pass
+        _classify(np.ascontiguousarray(hsv), *self._luts, bits, boxes)  # all kinds, one pass
         for i, rule in enumerate(self.rules):
             crop = _kind_crop(boxes[i], (h, w), rule)
             if crop is None:
@@ -510,20 +510,25 @@ def _classify(hsv, lut_h, lut_s, lut_v, bits, boxes):  # pragma: no cover (compi
         boxes[i, 1] = h
         boxes[i, 2] = -1
         boxes[i, 3] = -1
+    flat = hsv.reshape(h, w * 3)
     for y in range(h):
+        row = flat[y]
+        brow = bits[y]
         row_any = np.uint8(0)
-        for x in range(w):
-            b = lut_h[hsv[y, x, 0]] & lut_s[hsv[y, x, 1]] & lut_v[hsv[y, x, 2]]
-            bits[y, x] = b
-            if b:
-                row_any |= b
-                for i in range(k):
-                    if b & (1 << i):
-                        if x < boxes[i, 0]:
-                            boxes[i, 0] = x
-                        if x > boxes[i, 2]:
-                            boxes[i, 2] = x
-        if row_any:
+        for x in range(w):  # branch-free: the tables only
+            b = lut_h[row[3 * x]] & lut_s[row[3 * x + 1]] & lut_v[row[3 * x + 2]]
+            brow[x] = b
+            row_any |= b
+        if row_any:  # the few rows with hits: the boxes
+            for x in range(w):
+                b = brow[x]
+                if b:
+                    for i in range(k):
+                        if b & (1 << i):
+                            if x < boxes[i, 0]:
+                                boxes[i, 0] = x
+                            if x > boxes[i, 2]:
+                                boxes[i, 2] = x
             for i in range(k):
                 if row_any & (1 << i):
                     if y < boxes[i, 1]:
@@ -560,8 +565,9 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
         part[g - np.maximum(mean[..., 0], mean[..., 2]) > rule.green_excess_rel * g] = 0
     if rule.neutral_chroma_rel > 0 and rgb is not None:
         win = rgb[y0:y1, x0:x1]
-        hi = np.max(win, axis=2)
-        chroma = hi - np.min(win, axis=2)
+        r_, g_, b_ = win[..., 0], win[..., 1], win[..., 2]
+        hi = np.maximum(np.maximum(r_, g_), b_)  # = win.max(axis=2), several times faster
+        chroma = hi - np.minimum(np.minimum(r_, g_), b_)
         neutral = chroma <= rule.neutral_chroma_rel * hi + 4.0
         part = cv2.bitwise_or(part, neutral.view(np.uint8) * np.uint8(255))
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
