@@ -259,6 +259,8 @@ def render_views(
     sampling: ViewSampling | None = None,
     seed: int = 0,
     ctx=None,
+    draws: int = 1,
+    jitter_px: float = 0.0,
 ) -> CalibrationSet:
     """Render ``n_views`` random views of a target and keep its fusable observations.
 
@@ -282,6 +284,19 @@ def render_views(
         Recorded in the rows' ``seed`` column (to split fit and held-out sets).
     ctx : moderngl.Context, optional
         Shared GL context.
+    draws : int
+        Noise draws per rendered view: the same radiance (same geometry, light, shutter and
+        blur) is exposed, segmented and measured ``draws`` times with fresh image noise. With
+        ``draws > 1`` the rows gain a ``view`` column (the index of the rendered view), which
+        splits each view's error into its white part (the spread across draws) and its
+        systematic part (what repeats in every draw of one geometry). ``draws=1`` consumes
+        the generator exactly as before.
+    jitter_px : float
+        With ``draws > 1``: every draw after the first also moves the camera sideways (in its
+        own x and y) so that the object's image shifts by up to ``jitter_px`` pixels each way
+        (uniform) and renders again; the view direction changes by ``jitter_px / f_px`` rad at
+        most. What still repeats is the part of the error that survives a new sub-pixel phase
+        of the outline, as from one frame of a pass to the next. 0: the same radiance.
 
     Returns
     -------
@@ -290,6 +305,10 @@ def render_views(
     sp = sampling or ViewSampling()
     if n_views < 0:
         raise SensorValueError(f"n_views={n_views!r}, expected >= 0")
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise SensorValueError(f"draws={draws!r}, expected an integer >= 1")
+    if not (math.isfinite(jitter_px) and 0.0 <= jitter_px <= 50.0):
+        raise SensorValueError(f"jitter_px={jitter_px!r}, expected 0 <= jitter_px <= 50 pixels")
     crops = crop_cameras(camera)
     sizes = sorted({k[0] for k in crops})
     model = AreaModel.identity(camera, (target.kind,))
@@ -298,8 +317,10 @@ def render_views(
     R_obj = np.asarray(ko.object_to_enu)[:3, :3]
     scene = Scene(list(target.items), ctx=ctx)
     rows: dict[str, list[float]] = {k: [] for k in COLUMNS}
+    if draws > 1:
+        rows["view"] = []
     try:
-        for _ in range(n_views):
+        for view in range(n_views):
             el = math.radians(_uniform(rng, sp.elevation_deg))
             az = rng.uniform(0, 2 * math.pi)
             size = _uniform(rng, sp.size_px, log=True)
@@ -336,23 +357,37 @@ def render_views(
             if _occluded(out, ko, rng_m):
                 continue  # clutter in front of the object: not what the model describes
             radiance = out.rgb
+            streak = None
             if rng.uniform() < sp.blur_fraction:
                 blur = _uniform(rng, sp.blur_px)
                 ang = rng.uniform(0, 2 * math.pi)
-                radiance = motion_blur(radiance, (blur * math.cos(ang), blur * math.sin(ang)))
-            rgb = demosaic(expose(radiance, settings, rng))
+                streak = (blur * math.cos(ang), blur * math.sin(ang))
+                radiance = motion_blur(radiance, streak)
             seg = Segmenter(cam, rules_for_exposure(relative_exposure(settings)))
-            fo = associate(seg.segment(rgb), [ko], pose, cam, t_trigger=0.0,
-                           area_model=model, blur_px=blur, exposure=relative_exposure(settings))
-            for ob in fo.observations:
-                if not ob.fusable or ob.inputs is None:
-                    continue
-                x = ob.inputs
-                for k in COLUMNS[:8]:
-                    rows[k].append(getattr(x, k))
-                rows["true_area_m2"].append(float(target.true_area(ob.direction[None])[0]))
-                rows["elevation_rad"].append(ob.azimuth_elevation[1])
-                rows["seed"].append(seed)
+            for k_draw in range(draws):
+                p_draw = pose
+                if k_draw and jitter_px > 0:  # the camera moved sideways by a few pixels
+                    p_draw = np.array(pose, dtype=np.float64)
+                    shift = rng.uniform(-jitter_px, jitter_px, 2) * rng_m / cam.fx
+                    p_draw[:3, 3] += p_draw[:3, :3] @ np.array([shift[0], shift[1], 0.0])
+                    radiance = scene.render(p_draw, cam).rgb
+                    if streak is not None:
+                        radiance = motion_blur(radiance, streak)
+                rgb = demosaic(expose(radiance, settings, rng))
+                fo = associate(seg.segment(rgb), [ko], p_draw, cam, t_trigger=0.0,
+                               area_model=model, blur_px=blur,
+                               exposure=relative_exposure(settings))
+                for ob in fo.observations:
+                    if not ob.fusable or ob.inputs is None:
+                        continue
+                    x = ob.inputs
+                    for k in COLUMNS[:8]:
+                        rows[k].append(getattr(x, k))
+                    rows["true_area_m2"].append(float(target.true_area(ob.direction[None])[0]))
+                    rows["elevation_rad"].append(ob.azimuth_elevation[1])
+                    rows["seed"].append(seed)
+                    if draws > 1:
+                        rows["view"].append(view)
     finally:
         scene.release()
     cols = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}

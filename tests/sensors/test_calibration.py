@@ -198,3 +198,45 @@ def test_calibration_clutter_stands_in_its_ring_and_views_through_it_are_skipped
         6e-3), 30, np.random.default_rng(2), far, ctx=ctx)) for ts in (bare, tg)]
     print("rows without / with clutter", n)
     assert n[1] < n[0]
+
+
+def test_noise_draws_repeat_the_geometry_and_jitter_moves_the_image(ctx):
+    """``draws``: each view measured several times with fresh noise (same range, pixel areas
+    that differ by the noise only); ``jitter_px``: the later draws are rendered again with the
+    image shifted (pixel areas differ by far more than the noise alone makes them)."""
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import targets
+
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "square")
+    sp = ViewSampling(elevation_deg=(30.0, 50.0), blur_fraction=0.0, size_px=(20.0, 30.0))
+    one = render_views(t, CAM, 3, np.random.default_rng(3), sp, ctx=ctx)
+    assert "view" not in one.columns
+    rep = render_views(t, CAM, 3, np.random.default_rng(3), sp, ctx=ctx, draws=3)
+    jit = render_views(t, CAM, 3, np.random.default_rng(3), sp, ctx=ctx, draws=3, jitter_px=5.0)
+    assert len(rep) == len(jit) == 9
+    assert np.array_equal(rep.columns["view"], np.repeat(np.arange(3.0), 3))
+    # the first draw of each view is the one-draw view (same generator stream up to it)
+    assert rep.columns["pixel_area"][0] == one.columns["pixel_area"][0]
+    spread = {}
+    for name, cs in (("noise", rep), ("jitter", jit)):
+        c = cs.columns
+        for v in range(3):
+            sel = c["view"] == v
+            if name == "noise":
+                assert np.ptp(c["range_m"][sel]) == 0.0
+            else:
+                assert np.ptp(c["range_m"][sel]) > 0.0
+        spread[name] = np.mean([np.std(c["pixel_area"][c["view"] == v]) for v in range(3)])
+    assert spread["jitter"] > 2 * spread["noise"]
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"draws": 0}, "draws=0"), ({"draws": 1.5}, "draws=1.5"), ({"draws": True}, "draws=True"),
+    ({"jitter_px": -1.0}, "jitter_px=-1.0"), ({"jitter_px": float("nan")}, "jitter_px=nan"),
+])
+def test_bad_draws_and_jitter_are_refused(kwargs, match):
+    from sim.calibrate import targets
+
+    t = targets(np.random.default_rng(5), clutter=False)[0]
+    with pytest.raises(SensorValueError, match=match):
+        render_views(t, CAM, 1, np.random.default_rng(3), **kwargs)
