@@ -175,7 +175,7 @@ def run_errors(run_dir: Path) -> dict:
 
 
 # ------------------------------------------------------------------------------ replay
-def windowed_variance(rows: list[dict], sys_frac: float, cell_of) -> np.ndarray:
+def windowed_variance(rows: list[dict], sys_frac, cell_of) -> np.ndarray:
     """The rows' variances inflated (:func:`fusion.shared_error.window_inflated_variance`) for
     a systematic fraction ``sys_frac`` shared by each window: the same vehicle (camera), object
     and mesh cell (``cell_of(direction)``: the geometry a systematic error belongs to).
@@ -221,7 +221,8 @@ def object_floor(rows: list[dict], R: np.ndarray, cams: dict[str, str], floors: 
 
 
 def replay_run(run_dir: Path, sys_fracs: tuple[float, ...],
-               floors: dict[str, float] | None = None) -> dict:
+               floors: dict[str, float] | None = None,
+               sys_table: dict[str, float] | None = None) -> dict:
     """Replay a kept run's fused observations into fresh central profiles and score them.
 
     Returns object -> {"run": the run's summary scores, "white": replay with the recorded
@@ -248,6 +249,9 @@ def replay_run(run_dir: Path, sys_fracs: tuple[float, ...],
     variants: dict[str, np.ndarray] = {"white": np.array([r["var"] for r in rows])}
     for f in sys_fracs:
         variants[f"sys{f:g}"] = windowed_variance(rows, f, cell_of)
+    if sys_table:  # per kind and camera, from the jitter calibration
+        f = np.array([sys_table.get(f"{r['kind']}/{cams.get(r['vehicle'])}", 0.0) for r in rows])
+        variants["syscal"] = windowed_variance(rows, f, cell_of)
     by_name = {v: k for k, v in plan.profiled.items()}
     order: list[tuple[str, str]] = []
     for r in rows:
@@ -306,10 +310,12 @@ def main(argv=None) -> dict:
         s = sub.add_parser(name)
         s.add_argument("dir", type=Path)
         if name == "replay":
-            s.add_argument("--sys-frac", type=float, nargs="+", default=[0.9])
-            s.add_argument("--floors", type=Path, default=None,
-                           help="JSON of the calib command (its last line): the persistent "
-                                "relative bias sd per kind/camera, 'slow_sd_rel'")
+            s.add_argument("--sys-frac", type=float, nargs="*", default=[0.9])
+            s.add_argument("--calib", type=Path, default=None,
+                           help="output of 'calib --jitter-px P --json' (its last line): per "
+                                "kind/camera the fraction of the error that survives a new "
+                                "frame (variant 'syscal': windows of a mesh cell) and its sd "
+                                "'slow_sd_rel' (variants '*_floor': a persistent bias)")
     for s in sub.choices.values():
         s.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
@@ -328,12 +334,14 @@ def main(argv=None) -> dict:
                           f"z {v['z_mean']:+.2f} / {v['z_sd']:.2f}  acf {acf}")
         else:
             res = {"runs": {}, "pooled": {}}
-            floors = None
-            if a.floors is not None:
-                cal = json.loads(a.floors.read_text().strip().splitlines()[-1])
+            floors = sys_table = None
+            if a.calib is not None:  # the jitter calibration: what survives a new frame
+                cal = json.loads(a.calib.read_text().strip().splitlines()[-1])
                 floors = {k: v["slow_sd_rel"] for k, v in cal.items()}
+                sys_table = {k: min(max(v["sys_frac"] / (v["sys_frac"] + v["white_frac"]),
+                                        0.0), 0.95) for k, v in cal.items()}
             for p in dirs:
-                r = replay_run(p, tuple(a.sys_frac), floors)
+                r = replay_run(p, tuple(a.sys_frac), floors, sys_table)
                 res["runs"][p.name] = r
                 for obj, rec in r.items():
                     print(p.name, obj, " ".join(

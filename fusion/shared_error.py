@@ -27,7 +27,7 @@ from fusion.errors import FusionValueError
 __all__ = ["window_inflated_variance"]
 
 
-def window_inflated_variance(variance: ArrayLike, sys_frac: float,
+def window_inflated_variance(variance: ArrayLike, sys_frac: ArrayLike,
                              windows: Sequence[Hashable]) -> NDArray[np.float64]:
     """Inflate each observation's variance for the systematic part its window shares.
 
@@ -35,8 +35,9 @@ def window_inflated_variance(variance: ArrayLike, sys_frac: float,
     ----------
     variance : (m,) array_like
         Each observation's total variance ``R = R_s + R_w`` (> 0, finite).
-    sys_frac : float
-        ``R_s / R``, the systematic fraction, ``0 <= sys_frac < 1`` (0: white, ``R`` back).
+    sys_frac : float or (m,) array_like
+        ``R_s / R``, the systematic fraction, ``0 <= sys_frac < 1`` (0: white, ``R`` back); one
+        for all or one per observation (each window's observations should share it).
     windows : sequence of m hashables
         The window of each observation; observations with equal keys share ``s``.
 
@@ -58,9 +59,14 @@ def window_inflated_variance(variance: ArrayLike, sys_frac: float,
     bad = np.flatnonzero(~(np.isfinite(R) & (R > 0)))
     if bad.size:
         raise FusionValueError(f"variance[{int(bad[0])}]={float(R[bad[0]])!r}, expected finite > 0")
-    f = float(sys_frac)
-    if not (np.isfinite(f) and 0.0 <= f < 1.0):
-        raise FusionValueError(f"sys_frac={sys_frac!r}, expected 0 <= sys_frac < 1")
+    f = np.asarray(sys_frac, dtype=np.float64)
+    if f.shape not in ((), R.shape):
+        raise FusionValueError(f"sys_frac: expected a number or shape {R.shape}, got {f.shape}")
+    bad = np.flatnonzero(~(np.isfinite(f) & (f >= 0.0) & (f < 1.0)).ravel())
+    if bad.size:
+        at = "" if f.ndim == 0 else f"[{int(bad[0])}]"
+        raise FusionValueError(f"sys_frac{at}={float(f.ravel()[bad[0]])!r}, "
+                               "expected 0 <= sys_frac < 1")
     if len(windows) != R.size:
         raise FusionValueError(f"windows: {len(windows)} keys for {R.size} variances")
     count: dict[Hashable, int] = {}
