@@ -8,7 +8,9 @@ Three measurements (issue 12, the correlated part of the observation error):
     draws) and its systematic part (the rest of the calibrated variance: what repeats in every
     frame of one geometry). Per kind and camera: ``white_frac`` = mean white variance / mean
     calibrated variance, ``sys_frac`` = (mean squared error of the view means - white/draws)
-    / mean calibrated variance.
+    / mean calibrated variance. With ``--jitter-px P`` every draw after the first is rendered
+    again with the image shifted by up to P pixels: what still repeats (``sys_frac``, and its
+    sd relative to the area, ``slow_sd_rel``) is the part a pass's next frame shares.
 ``runs``
     In kept run directories (``observations.csv`` with ``true_area_m2``): per object and camera,
     the per-object mean bias (relative and in z) and the autocorrelation of the relative error
@@ -18,14 +20,20 @@ Three measurements (issue 12, the correlated part of the observation error):
     central reference does (``sim.reference.CentralFusion``: the plan's mesh, rc, rc scaling,
     trend and observation method; one batch per vehicle and object in order of first
     observation), first with the recorded variances (which must give the run's fused scores
-    back), then with the windowed variance model of :func:`windowed_variance`, and scored by
-    ``sim.evaluate.score_profile`` with the scenario's rc and with ``rc = "auto"``.
+    back), then with the windowed variance model of :func:`windowed_variance` (one systematic
+    fraction for all, ``--sys-frac``, or per kind and camera from a jitter calibration,
+    ``--calib``: variant ``syscal``), and scored by ``sim.evaluate.score_profile`` with the
+    scenario's rc and with ``rc = "auto"``. With ``--calib`` every variant is also scored with
+    the persistent relative bias ``slow_sd_rel`` added to the node variances (``*_floor``,
+    :func:`object_floor`).
 
 Usage::
 
-    python benchmarks/bench_error_structure.py calib [--views N] [--draws K] [--json]
+    python benchmarks/bench_error_structure.py calib [--views N] [--draws K] [--jitter-px P]
+                                                     [--seed S] [--json]
     python benchmarks/bench_error_structure.py runs DIR [--json]
-    python benchmarks/bench_error_structure.py replay DIR [--sys-frac F] [--json]
+    python benchmarks/bench_error_structure.py replay DIR [--sys-frac [F ...]]
+                                                     [--calib CALIB.json] [--json]
 
 ``DIR`` holds ``SCENARIO-seedN`` run directories (``bench_fidelity.py --out DIR``). With
 ``--json`` the last line printed is one JSON object of the figures.
@@ -297,6 +305,16 @@ def _pool(recs: list[dict]) -> dict:
             "nees": sum(r["nees"] * r["nodes_scored"] for r in good) / n}
 
 
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and 0.0 <= v < 1.0):
+        raise argparse.ArgumentTypeError(f"expected a number 0 <= F < 1; got {text!r}")
+    return v
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -310,7 +328,7 @@ def main(argv=None) -> dict:
         s = sub.add_parser(name)
         s.add_argument("dir", type=Path)
         if name == "replay":
-            s.add_argument("--sys-frac", type=float, nargs="*", default=[0.9])
+            s.add_argument("--sys-frac", type=_fraction, nargs="*", default=[0.9])
             s.add_argument("--calib", type=Path, default=None,
                            help="output of 'calib --jitter-px P --json' (its last line): per "
                                 "kind/camera the fraction of the error that survives a new "
@@ -336,10 +354,16 @@ def main(argv=None) -> dict:
             res = {"runs": {}, "pooled": {}}
             floors = sys_table = None
             if a.calib is not None:  # the jitter calibration: what survives a new frame
-                cal = json.loads(a.calib.read_text().strip().splitlines()[-1])
-                floors = {k: v["slow_sd_rel"] for k, v in cal.items()}
-                sys_table = {k: min(max(v["sys_frac"] / (v["sys_frac"] + v["white_frac"]),
-                                        0.0), 0.95) for k, v in cal.items()}
+                try:
+                    cal = json.loads(a.calib.read_text().strip().splitlines()[-1])
+                    floors = {k: float(v["slow_sd_rel"]) for k, v in cal.items()}
+                    sys_table = {k: min(max(float(v["sys_frac"]) / (float(v["sys_frac"])
+                                                                    + float(v["white_frac"])),
+                                            0.0), 0.95) for k, v in cal.items()}
+                except (OSError, ValueError, IndexError, KeyError, TypeError, AttributeError,
+                        ZeroDivisionError) as exc:
+                    ap.error(f"--calib {a.calib}: expected the last line of 'calib --json' "
+                             f"(per kind/camera sys_frac, white_frac, slow_sd_rel): {exc!r}")
             for p in dirs:
                 r = replay_run(p, tuple(a.sys_frac), floors, sys_table)
                 res["runs"][p.name] = r

@@ -69,3 +69,19 @@ def test_biases_are_those_of_the_csv(run_dir):
     for key, rec in got.items():
         assert rec["n"] == len(rel[key])
         assert rec["bias_rel"] == pytest.approx(np.mean(rel[key]), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize(("args", "match"), [
+    (["--sys-frac", "1.2"], "expected a number 0 <= F < 1; got '1.2'"),
+    (["--sys-frac", "nan"], "expected a number 0 <= F < 1; got 'nan'"),
+    (["--calib", "no-such-file.json"], "--calib no-such-file.json: expected the last line"),
+])
+def test_bad_arguments_are_refused(tmp_path, args, match):
+    run = tmp_path / "quick-seed1"
+    run.mkdir()
+    (run / "observations.csv").write_text("")
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_error_structure.py"),
+                           "replay", str(tmp_path), *args], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 2
+    assert match in proc.stderr
