@@ -90,7 +90,8 @@ def calib(views: int, draws: int, seed: int, jitter_px: float = 0.0) -> dict:
                 area[i] = model.evaluate(t.kind, x)[0]
                 var[i] = model.covariance(t.kind, x)
             err = area - c["true_area_m2"]
-            w_var, s_sq, r_mean, n_views = [], [], [], 0
+            rel = err / c["true_area_m2"]
+            w_var, s_sq, s_rel, r_mean, n_views = [], [], [], [], 0
             for v in np.unique(c["view"]):
                 sel = c["view"] == v
                 if sel.sum() < 2:
@@ -98,11 +99,12 @@ def calib(views: int, draws: int, seed: int, jitter_px: float = 0.0) -> dict:
                 n_views += 1
                 w_var.append(float(np.var(err[sel], ddof=1)))
                 s_sq.append(float(np.mean(err[sel]) ** 2 - np.var(err[sel], ddof=1) / sel.sum()))
+                s_rel.append(float(np.mean(rel[sel]) ** 2
+                                   - np.var(rel[sel], ddof=1) / sel.sum()))
                 r_mean.append(float(np.mean(var[sel])))
             if n_views < 3:
                 continue
             r = float(np.mean(r_mean))
-            rel = err / c["true_area_m2"]
             out[f"{t.kind}/xcd_x710cr_{f_mm:g}mm"] = {
                 "views": n_views, "draws": draws, "rows": len(cs),
                 "white_frac": float(np.mean(w_var)) / r,
@@ -110,8 +112,8 @@ def calib(views: int, draws: int, seed: int, jitter_px: float = 0.0) -> dict:
                 "white_sd_rel": float(np.sqrt(np.mean(w_var)) / np.mean(c["true_area_m2"])),
                 "total_sd_rel": float(np.std(rel)),
                 "z_sd": float(np.std(err / np.sqrt(var))),
-                "slow_sd_rel": float(math.sqrt(max(np.mean(s_sq), 0.0))
-                                     / np.mean(c["true_area_m2"])),
+                # sd of the views' repeating relative error (unbiased: less the draws' spread)
+                "slow_sd_rel": float(math.sqrt(max(np.mean(s_rel), 0.0))),
             }
             print(f"{t.kind:9s} {f_mm:4g} mm: {n_views} views x {draws}: white "
                   f"{out[f'{t.kind}/xcd_x710cr_{f_mm:g}mm']['white_frac']:.3f}, systematic "
