@@ -5,14 +5,12 @@ every blob field bit for bit, on random images and on rendered frames of the pap
 Uses ``sim.world`` only to build the paper field's scene (the sensors package never imports sim).
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sensors.camera import CameraModel, CameraSettings, look_at
 from sensors.isp import demosaic, expose
-from sensors.render import Scene
 from sensors.segment import (
     Blob,
     KindRule,
@@ -155,18 +153,6 @@ def test_classify_equals_in_range_for_every_hsv_value():
                 assert boxes[i, 2] < boxes[i, 0]
             else:
                 assert tuple(boxes[i]) == (x, y, x + bw - 1, y + bh - 1)
-
-
-@pytest.fixture(scope="module")
-def paper(ctx):
-    from sim.scenario import load_scenario
-    from sim.world import build_field
-
-    field, _ = build_field(load_scenario(Path(__file__).parents[2] / "scenarios"
-                                         / "paper_field.toml"))
-    scene = Scene(field.render_items(), ctx=ctx)
-    yield field, scene
-    scene.release()
 
 
 @pytest.mark.parametrize("eye", [(-120.0, -60.0, 90.0), (110.0, 40.0, 70.0),

@@ -4,7 +4,6 @@ windows only, each against the same stage run on the whole frame.
 Uses ``sim.world`` only to build the paper field's scene (the sensors package never imports sim).
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,25 +14,13 @@ from sensors.camera import CameraModel, CameraSettings, look_at
 from sensors.errors import SensorValueError
 from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import associate
-from sensors.render import Scene, create_context
+from sensors.render import create_context
 from sensors.segment import Segmenter
 from sensors.windows import MARGIN_PX, merge_windows, object_windows
 from sim.calibrate import area_model_for
 
 AM = area_model_for(CameraModel.xcd_x710cr())
 VIEWS = [(-120.0, -60.0, 90.0), (110.0, 40.0, 70.0), (-30.0, 95.0, 45.0), (20.0, -40.0, 12.0)]
-
-
-@pytest.fixture(scope="module")
-def paper(ctx):
-    from sim.scenario import load_scenario
-    from sim.world import build_field
-
-    field, _ = build_field(load_scenario(Path(__file__).parents[2] / "scenarios"
-                                         / "paper_field.toml"))
-    scene = Scene(field.render_items(), ctx=ctx)
-    yield field, scene
-    scene.release()
 
 
 def _pose(eye):
