@@ -33,3 +33,20 @@ def ctx():
         pytest.skip(str(exc))
     yield context
     context.release()
+
+
+@pytest.fixture(scope="module")
+def paper(ctx):
+    """The paper field (``scenarios/paper_field.toml``) and a scene of it on the module's
+    context, as ``(field, scene)`` (the sensor and camera-chain tests')."""
+    from pathlib import Path
+
+    from sensors.render import Scene
+    from sim.scenario import load_scenario
+    from sim.world import build_field
+
+    field, _ = build_field(load_scenario(Path(__file__).parents[1] / "scenarios"
+                                         / "paper_field.toml"))
+    scene = Scene(field.render_items(), ctx=ctx)
+    yield field, scene
+    scene.release()

@@ -19,10 +19,7 @@ from sim.plan import plan_run
 from sim.runner import NullObserver, Runner
 from sim.scenario import load_scenario
 
-from ..sensors.test_windows import paper as _paper_scene
 from .test_runner import SCENARIOS
-
-paper = _paper_scene  # the paper field's scene (a module fixture)
 
 
 class _Frames(NullObserver):

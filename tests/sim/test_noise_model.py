@@ -27,10 +27,6 @@ from sensors.isp import SensorResponse, _normal_table, mosaic
 from sensors.trigger import HardwareTrigger, TriggerConfig
 from sim.chain import CameraChain, Radiance
 
-from ..sensors.test_windows import paper as _paper_scene
-
-paper = _paper_scene  # the paper field's scene (a module fixture)
-
 N = 240  # realisations per noise
 
 
