@@ -242,18 +242,6 @@ class Segmenter:
         self._luts = _threshold_luts(self.rules)
 
     @staticmethod
-    def _colour_mask(hsv: np.ndarray, rule: KindRule) -> np.ndarray:
-        """The rule's HSV thresholds (inclusive), before any morphology."""
-        import cv2
-
-        ranges = rule.hue_ranges or ((0, 179),)
-        mask = None
-        for lo, hi in ranges:
-            m = cv2.inRange(hsv, (lo, rule.s_min, rule.v_min), (hi, rule.s_max, rule.v_max))
-            mask = m if mask is None else cv2.bitwise_or(mask, m)
-        return mask
-
-    @staticmethod
     def _refine(mask: np.ndarray, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None
                 ) -> np.ndarray:
         """Opening, the connected parts (:func:`_with_parts`) and closing of a colour mask."""
@@ -268,11 +256,6 @@ class Segmenter:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
         return mask
-
-    def _hard_mask(self, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None = None
-                   ) -> np.ndarray:
-        """The rule's hard mask of a whole region (colour thresholds, then :meth:`_refine`)."""
-        return self._refine(self._colour_mask(hsv, rule), hsv, rule, rgb)
 
     def segment(self, rgb: np.ndarray, windows=None) -> list[Blob]:
         """Find blobs of every kind.

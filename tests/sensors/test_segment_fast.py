@@ -23,6 +23,16 @@ from sensors.segment import (
 )
 
 
+def _in_range(hsv: np.ndarray, rule: KindRule) -> np.ndarray:
+    """The previous colour mask: the union of ``cv2.inRange`` over the rule's hue intervals."""
+    import cv2
+
+    mask = np.zeros(hsv.shape[:2], np.uint8)
+    for lo, hi in rule.hue_ranges or ((0, 179),):
+        mask |= cv2.inRange(hsv, (lo, rule.s_min, rule.v_min), (hi, rule.s_max, rule.v_max))
+    return mask
+
+
 def _reference_region(seg: Segmenter, a: np.ndarray, origin=(0, 0)) -> list[Blob]:
     """The previous ``Segmenter._segment_region``: every step on the whole region."""
     import cv2
@@ -33,7 +43,7 @@ def _reference_region(seg: Segmenter, a: np.ndarray, origin=(0, 0)) -> list[Blob
     hsv = cv2.cvtColor(a, cv2.COLOR_RGB2HSV)
     comps, kept_fg = {}, {}
     for rule in seg.rules:
-        mask = seg._hard_mask(hsv, rule, a)
+        mask = seg._refine(_in_range(hsv, rule), hsv, rule, a)
         _n, labels, stats, cents = _components(mask)
         small = (stats[:, 4] < rule.min_area_px) | (np.minimum(stats[:, 2], stats[:, 3]) < 2)
         keep = np.flatnonzero(~small)
@@ -144,9 +154,7 @@ def test_classify_equals_in_range_for_every_hsv_value():
         boxes = np.empty((len(rules), 4), np.int64)
         _classify(hsv, *luts, bits, boxes)
         for i, r in enumerate(rules):
-            ref = np.zeros((h, w), np.uint8)
-            for lo, hi in r.hue_ranges or ((0, 179),):
-                ref |= cv2.inRange(hsv, (lo, r.s_min, r.v_min), (hi, r.s_max, r.v_max))
+            ref = _in_range(hsv, r)
             np.testing.assert_array_equal((bits & (1 << i)) > 0, ref > 0)
             x, y, bw, bh = cv2.boundingRect(ref)
             if bw == 0:
