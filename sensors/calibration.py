@@ -42,6 +42,7 @@ from sensors.obsmodel import (
     AreaInputs,
     AreaModel,
     KindParams,
+    domain_mask,
     predict_arrays,
     relative_exposure,
 )
@@ -429,8 +430,8 @@ def _columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
 def in_domain(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
     """(n,) bool: the rows inside the model's domain for the set's kind."""
     p = model.params(cs.kind)
-    A, P = cs.columns["pixel_area"], cs.columns["perimeter_px"]
-    return (A >= p.min_pixel_area) & (2.0 * A >= p.min_width_px * P)
+    return domain_mask(cs.columns["pixel_area"], cs.columns["perimeter_px"], p.min_pixel_area,
+                       p.min_width_px)
 
 
 def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
@@ -464,8 +465,7 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
     domain = {"min_pixel_area": float(min_pixel_area), "min_width_px": float(min_width_px)}
     n_all = len(cs)
     c = cs.columns
-    cs = cs.subset((c["pixel_area"] >= min_pixel_area)
-                   & (2 * c["pixel_area"] >= min_width_px * c["perimeter_px"]))
+    cs = cs.subset(domain_mask(c["pixel_area"], c["perimeter_px"], min_pixel_area, min_width_px))
     if len(cs) < 20:
         raise SensorValueError(
             f"calibration of {cs.kind!r}: {len(cs)} usable observations in the domain, need >= 20"

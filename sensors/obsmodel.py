@@ -146,6 +146,12 @@ class AreaInputs:
         return AreaInputs(**d)
 
 
+def domain_mask(pixel_area, perimeter_px, min_pixel_area: float, min_width_px: float):
+    """The calibration's domain (module notes): blobs of at least ``min_pixel_area`` pixels and a
+    mean width ``2 A / P`` of at least ``min_width_px``; scalars (bool) or arrays (bool array)."""
+    return (pixel_area >= min_pixel_area) & (2.0 * pixel_area >= min_width_px * perimeter_px)
+
+
 class KindParams(BaseModel):
     """Fitted parameters of one object kind (see the module notes for the model)."""
 
@@ -372,8 +378,7 @@ class AreaModel:
     def in_domain(self, kind: str, x: AreaInputs) -> bool:
         """True if the blob is large and wide enough for the calibration (module notes)."""
         p = self.params(kind)
-        return x.pixel_area >= p.min_pixel_area and \
-            2.0 * x.pixel_area >= p.min_width_px * x.perimeter_px
+        return bool(domain_mask(x.pixel_area, x.perimeter_px, p.min_pixel_area, p.min_width_px))
 
     def evaluate(self, kind: str, x: AreaInputs) -> tuple[float, np.ndarray]:
         """Predicted (bias-corrected) metric area and its derivatives.
@@ -451,9 +456,7 @@ class AreaModel:
         -------
         (m,) float
         """
-        p = self.params(kind)
-        s, a_px = self._predicted_pixels(p, area_m2, range_m)
-        P = perimeter_shape * np.sqrt(a_px)
+        p, s, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
         return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure))
 
     def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
@@ -467,17 +470,19 @@ class AreaModel:
         -------
         (m,) bool
         """
-        p = self.params(kind)
-        _, a_px = self._predicted_pixels(p, area_m2, range_m)
-        P = perimeter_shape * np.sqrt(a_px)
-        return (a_px >= p.min_pixel_area) & (2.0 * a_px >= p.min_width_px * P)
+        p, _, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
+        return domain_mask(a_px, P, p.min_pixel_area, p.min_width_px)
 
-    def _predicted_pixels(self, p: KindParams, area_m2: np.ndarray, range_m: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel footprint ``s`` (m^2 per pixel) and pixel area (>= 1) of predicted blobs."""
+    def _predicted_blob(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
+                        perimeter_shape: float
+                        ) -> tuple[KindParams, np.ndarray, np.ndarray, np.ndarray]:
+        """The kind's parameters, and of predicted blobs the pixel footprint ``s`` (m^2 per
+        pixel), the pixel area (>= 1) and the boundary ``perimeter_shape * sqrt(pixel area)``."""
+        p = self.params(kind)
         r = np.asarray(range_m, dtype=np.float64)
         s = (r / self.camera.focal_length_px) ** 2 * (1.0 + p.perspective_m2 / r**2)
-        return s, np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
+        a_px = np.maximum(np.asarray(area_m2, dtype=np.float64) / s, 1.0)
+        return p, s, a_px, perimeter_shape * np.sqrt(a_px)
 
     @staticmethod
     def variance_px(p: KindParams, x: AreaInputs) -> float:

@@ -74,18 +74,6 @@ def perimeter_shape(sensing: str) -> float:
     return PERIMETER_SHAPE
 
 
-def predicted_variance(area_model: AreaModel, kind: str, area_m2: np.ndarray,
-                       range_m: np.ndarray, shape: float = PERIMETER_SHAPE) -> np.ndarray:
-    """Observation-model variance (m^4) of ``kind``'s areas seen at ranges (module notes)."""
-    return area_model.predicted_variance(kind, area_m2, range_m, shape)
-
-
-def predicted_in_domain(area_model: AreaModel, kind: str, area_m2: np.ndarray,
-                        range_m: np.ndarray, shape: float = PERIMETER_SHAPE) -> np.ndarray:
-    """(m,) bool: the predicted blobs the calibration's domain accepts (module notes)."""
-    return area_model.predicted_in_domain(kind, area_m2, range_m, shape)
-
-
 @dataclass(frozen=True)
 class PlanVehicle:
     """What the planner knows of one vehicle (SI units)."""
@@ -337,8 +325,8 @@ class PlanningModel:
         area = self.nominal_area(name, d)
         kind = obj.shape.kind
         k = self.perimeter_shape
-        return (d, predicted_variance(pv.area_model, kind, area, rng, k),
-                predicted_in_domain(pv.area_model, kind, area, rng, k))
+        return (d, pv.area_model.predicted_variance(kind, area, rng, k),
+                pv.area_model.predicted_in_domain(kind, area, rng, k))
 
     def packed_views(self, pv: PlanVehicle, cands: Sequence[OrbitCandidate],
                      bearings: Sequence[float]) -> dict[str, tuple[np.ndarray, ...]]:
