@@ -301,7 +301,6 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
         quad += float(g @ beta)
         ld += post.logdet_S()  # log|A| + log|S| = log|Y_post| + log|C|
         u = xhat - post.H @ beta
-        xhat = u + post.X @ beta
     ev = Evidence(
         scale=s, relative=0.5 * (quad + lpd - ld), log_pdet_prior=lpd, logdet_posterior=ld,
         quadratic=quad, rank=r, null_dim=_null_dim(p), stats=p.obs_stats,

@@ -67,13 +67,13 @@ from fusion.errors import FusionError, ProfileFileError
 from fusion.files import stat_regular_file
 from fusion.mesh import Mesh
 from fusion.profile import AngularProfile, Estimate
+from fusion.trend import TREND_KINDS
 
 FORMAT = "angprof-profile"
 FORMAT_VERSION = 2
 SUPPORTED_VERSIONS = (2,)
 MESH_KINDS = ("ring", "icosphere", "custom")
 RC_SCALINGS = ("none", "edge_length")
-TRENDS = ("none", "elevation")
 
 #: Bounds checked on declared sizes before anything is allocated.
 MAX_NODES = 1 << 21
@@ -524,7 +524,7 @@ def _read_checked(path: Path, c) -> dict[str, Any]:
                 )
         values[k] = v
     for key, allowed in (("mesh/kind", MESH_KINDS), ("consistency/rc_scaling", RC_SCALINGS),
-                         ("consistency/trend", TRENDS)):
+                         ("consistency/trend", TREND_KINDS)):
         if key in values and values[key] not in allowed:
             raise ProfileFileError(
                 f"{path}: key {key!r} is {values[key]!r}; expected one of {list(allowed)}"
