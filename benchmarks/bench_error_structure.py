@@ -54,6 +54,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))  # bench_fidelity, also when loaded by path
+
+from bench_fidelity import camera_labels, pool  # noqa: E402  (this folder)
 
 from fusion import FusionError, choose_rc, replace_prior  # noqa: E402
 from fusion.shared_error import window_inflated_variance  # noqa: E402
@@ -123,10 +126,6 @@ def calib(views: int, draws: int, seed: int, jitter_px: float = 0.0) -> dict:
 
 
 # ------------------------------------------------------------------------------ run errors
-def _cameras(sc) -> dict[str, str]:
-    return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
-
-
 def read_fused(obs_csv: Path) -> list[dict]:
     """The fused rows of ``observations.csv`` (numbers as floats), file order."""
     rows = []
@@ -165,7 +164,7 @@ def autocorr(t: np.ndarray, e: np.ndarray, lags: tuple[float, ...] = LAGS_S,
 def run_errors(run_dir: Path) -> dict:
     """Per object and camera: n, relative bias, z mean and sd, autocorrelation by lag."""
     sc = load_scenario(ROOT / "scenarios" / f"{run_dir.name.rsplit('-seed', 1)[0]}.toml")
-    cams = _cameras(sc)
+    cams = camera_labels(sc)
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in read_fused(run_dir / "observations.csv"):
         groups[(r["object"], cams.get(r["vehicle"], r["vehicle"]))].append(r)
@@ -243,7 +242,7 @@ def replay_run(run_dir: Path, sys_fracs: tuple[float, ...],
     name, seed = run_dir.name.rsplit("-seed", 1)
     sc = load_scenario(ROOT / "scenarios" / f"{name}.toml").replaced(seed=int(seed))
     plan = check_scenario(sc)
-    cams = _cameras(sc)
+    cams = camera_labels(sc)
     fz = plan.fusion
     template = AngularProfile(plan.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling, trend=fz.trend)
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -295,16 +294,6 @@ def replay_run(run_dir: Path, sys_fracs: tuple[float, ...],
                     rec[key] = {"error": str(exc)}
         out[obj] = rec
     return out
-
-
-def _pool(recs: list[dict]) -> dict:
-    good = [r for r in recs if r.get("nodes_scored") and r.get("nees") is not None]
-    n = sum(r["nodes_scored"] for r in good)
-    if not n:
-        return {"nodes": 0, "within_2sigma": None, "nees": None}
-    return {"nodes": n,
-            "within_2sigma": sum(r["within_2sigma"] * r["nodes_scored"] for r in good) / n,
-            "nees": sum(r["nees"] * r["nodes_scored"] for r in good) / n}
 
 
 def _fraction(text: str) -> float:
@@ -379,7 +368,7 @@ def main(argv=None) -> dict:
                 for rec in objs.values():
                     for k, v in rec.items():
                         scen[run.rsplit("-seed", 1)[0]][k].append(v)
-            res["pooled"] = {s: {k: _pool(v) for k, v in d.items()} for s, d in scen.items()}
+            res["pooled"] = {s: {k: pool(v) for k, v in d.items()} for s, d in scen.items()}
             for s, d in res["pooled"].items():
                 print(s, " ".join(f"{k}: {v['within_2sigma']:.3f}/{v['nees']:.2f}"
                                   for k, v in d.items() if v["nees"] is not None))

@@ -66,9 +66,8 @@ SCORE_KEYS = ("rmse_rel", "within_2sigma", "nees", "coverage", "nodes_scored",
               "rmse_rel_observed", "within_2sigma_observed", "nees_observed", "nodes_observed")
 
 
-def _cameras(path: Path) -> dict[str, str]:
-    """Vehicle id -> camera label ``xcd_x710cr_<f>mm``."""
-    sc = load_scenario(path)
+def camera_labels(sc) -> dict[str, str]:
+    """Vehicle id -> camera label ``xcd_x710cr_<f>mm`` of a loaded scenario."""
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
@@ -93,7 +92,8 @@ def _stats(z: list[float]) -> dict:
     return {"n": n, "sd": sd, "mean": m}
 
 
-def _pool(objs: list[dict]) -> dict:
+def pool(objs: list[dict]) -> dict:
+    """Scores pooled over objects, weighted by their scored nodes (RMSE in quadrature)."""
     good = [o for o in objs if o.get("nodes_scored") and o.get("nees") is not None]
     n = sum(o["nodes_scored"] for o in good)
     if n == 0:
@@ -194,7 +194,7 @@ def main(argv=None) -> dict:
     t0 = time.perf_counter()
     for name in args.scenarios:
         path = ROOT / "scenarios" / f"{name}.toml"
-        cams = _cameras(path)
+        cams = camera_labels(load_scenario(path))
         objs_all = []
         z_sc: dict[tuple[str, str], list[float]] = defaultdict(list)
         for seed in seeds:
@@ -218,7 +218,7 @@ def main(argv=None) -> dict:
                         f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
                         for k in ("rmse_rel", "within_2sigma", "nees", "coverage", "rc")),
                         flush=True)
-        pooled[name] = _pool(objs_all)
+        pooled[name] = pool(objs_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
     result = {
         "runs": runs, "pooled": pooled,

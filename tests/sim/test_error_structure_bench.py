@@ -57,7 +57,7 @@ def test_biases_are_those_of_the_csv(run_dir):
     from sim.scenario import load_scenario
 
     mod = _module()
-    cams = mod._cameras(load_scenario(ROOT / "scenarios" / "quick.toml"))
+    cams = mod.camera_labels(load_scenario(ROOT / "scenarios" / "quick.toml"))
     rel: dict[str, list[float]] = {}
     with (run_dir / "observations.csv").open() as fh:
         for r in csv.DictReader(fh):
