@@ -209,14 +209,27 @@ def test_killed_worker_is_rerun(tmp_path):
     out = tmp_path / "b"
     killed = []
 
+    def workers():
+        """(pid, age in s) of the live pool workers; ones that exit while being read are skipped."""
+        found = []
+        for c in psutil.Process().children(recursive=True):
+            try:
+                if "spawn_main" in " ".join(c.cmdline()):
+                    found.append((c.pid, time.time() - c.create_time()))
+            except psutil.Error:  # exited (or a zombie) between listing and reading
+                continue
+        return found
+
     def killer():
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline and not killed:
-            kids = [c for c in psutil.Process().children(recursive=True)
-                    if "spawn_main" in " ".join(c.cmdline())]
-            if kids and all(time.time() - c.create_time() > 4.0 for c in kids):
-                os.kill(kids[0].pid, signal.SIGKILL)
-                killed.append(kids[0].pid)
+            kids = workers()
+            if kids and all(age > 4.0 for _, age in kids):
+                try:
+                    os.kill(kids[0][0], signal.SIGKILL)
+                    killed.append(kids[0][0])
+                except ProcessLookupError:
+                    pass
             time.sleep(0.5)
 
     t = threading.Thread(target=killer, daemon=True)
