@@ -19,7 +19,7 @@ Usage::
     python benchmarks/bench_fidelity.py [--json] [--quick] [--seeds 1 2 3] [--duration S]
                                         [--scenarios NAME ...] [--out DIR]
                                         [--from DIR] [--rc auto|scenario|NUMBER]
-                                        [--trend scenario|none|elevation]
+                                        [--trend scenario|none|elevation|projected]
 
 ``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
 ``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
@@ -31,8 +31,8 @@ the prior once and exchange observation information only; see ``fusion.evidence`
 of runs scores every rc exactly: each fused profile's prior is swapped
 (:func:`fusion.replace_prior`) and it is scored again (:func:`sim.evaluate.score_profile`).
 ``--trend``: the prior's trend (:mod:`fusion.trend`): ``scenario`` (default: the scenario's
-``fusion.trend``), ``none`` or ``elevation``; it is part of the prior, so swapping it (and
-re-choosing rc with it) is exact as well.
+``fusion.trend``), ``none``, ``elevation`` or ``projected``; it is part of the prior, so
+swapping it (and re-choosing rc with it) is exact as well.
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object
@@ -52,7 +52,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from fusion import FusionError, choose_rc, replace_prior
+from fusion import TREND_KINDS, FusionError, choose_rc, replace_prior
 from fusion.io import load_profile
 from sim.evaluate import score_profile
 from sim.plan import check_scenario
@@ -127,7 +127,7 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -
     run_dir : Path
         ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
     rc : "auto", "scenario" or float
-    trend : "scenario", "none" or "elevation"
+    trend : "scenario" or one of fusion.TREND_KINDS
 
     Returns
     -------
@@ -180,8 +180,9 @@ def main(argv=None) -> dict:
                     help="score the run directories kept in DIR instead of running")
     ap.add_argument("--rc", type=_rc_arg, default="scenario",
                     help="auto, scenario (default) or a number: the rc to score with")
-    ap.add_argument("--trend", choices=("scenario", "none", "elevation"), default="scenario",
-                    help="the prior's trend to score with: scenario (default), none, elevation")
+    ap.add_argument("--trend", choices=("scenario", *TREND_KINDS), default="scenario",
+                    help="the prior's trend to score with: scenario (default), "
+                    + ", ".join(TREND_KINDS))
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)

@@ -276,9 +276,12 @@ def _rank(p: AngularProfile) -> int:
 
 
 def _null_dim(p: AngularProfile) -> int:
-    """Fixed effects integrated out: the constant per component, plus the trend's ``k``."""
+    """Fixed effects integrated out: the constant per component (unless the trend has no free
+    level), plus the trend's ``k``."""
     t = p.trend_design
-    return p.n + (0 if t is None else t.k)
+    if t is None:
+        return p.n
+    return (p.n if t.level else 0) + t.k
 
 
 def _factor(p: AngularProfile, s: float):
@@ -301,6 +304,10 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
         quad += float(g @ beta)
         ld += post.logdet_S()  # log|A| + log|S| = log|Y_post| + log|C|
         u = xhat - post.H @ beta
+        if not post.level:  # times N(0; g_hat, V_g): the level conditioned to zero
+            gh = post.level_mean(p.y)
+            quad -= float(gh @ (post.Vg_inv @ gh))
+            ld += post.logdet_Vg()
     ev = Evidence(
         scale=s, relative=0.5 * (quad + lpd - ld), log_pdet_prior=lpd, logdet_posterior=ld,
         quadratic=quad, rank=r, null_dim=_null_dim(p), stats=p.obs_stats,
@@ -313,7 +320,19 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
     if post is not None:
         qh = post.H.T @ np.asarray(p.prior @ post.H) / s
         trace += float(np.trace(post.s_solve(qh)))
-    return ev, 0.5 * (-r + trace + qx)
+    d = 0.5 * (-r + trace + qx)
+    if post is not None and not post.level:
+        # d/dt [-1/2 log|V_g| - 1/2 g^T V_g^-1 g] with dV_g/dt = D^T Q D, dg/dt = D^T Q u,
+        # D = C_g - X Cov(beta, g) (the level's covariance with the GMRF part), Q = Q1 / s
+        D = post.Cg - post.X @ post.Bg
+        QD = np.asarray(p.prior @ D) / s
+        dV = D.T @ QD
+        dg = QD.T @ u
+        gh = post.level_mean(p.y)
+        Vi = post.Vg_inv
+        a = Vi @ gh
+        d += -0.5 * float(np.trace(Vi @ dV)) - float(a @ dg) + 0.5 * float(a @ (dV @ a))
+    return ev, d
 
 
 def _inputs(profile, scale, log_pdet) -> tuple[AngularProfile, float, float]:
@@ -561,7 +580,7 @@ def replace_prior(
         e.g. :attr:`RcChoice.rc`).
     rc_scaling : {"none", "edge_length"}, optional
         Default: the profile's own.
-    trend : {"none", "elevation"}, optional
+    trend : {"none", "elevation", "projected"}, optional
         The prior's trend (:mod:`fusion.trend`); default: the profile's own. The trend does not
         enter ``(Y, y)``, so swapping it is exact too.
 

@@ -23,7 +23,7 @@ key                        shape, type  meaning
 ``consistency/rc``         f8           ``Rc``: scalar, (E,), (n, n) or (E, n, n)
 ``consistency/F``          (n, n) f8    optional: consistency transition (identity if absent)
 ``consistency/rc_scaling`` bytes        ``none`` / ``edge_length``
-``consistency/trend``      bytes        optional: ``elevation`` (absent: no trend, ``none``)
+``consistency/trend``      bytes        optional: ``elevation`` or ``projected`` (absent: ``none``)
 ``metadata``               bytes        UTF-8 JSON object (object id, observable, units ...)
 ``estimate/mean``          (N, n) f8    optional: recovered mean ``Y^-1 y``
 ``estimate/var``           (N, n) f8    optional: marginal variances ``diag(Y^-1)``, >= 0

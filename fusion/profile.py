@@ -87,10 +87,11 @@ class AngularProfile:
         Scale ``Rc`` with each edge's angular length.
     metadata : mapping, optional
         JSON-serialisable facts about the profile (object id, observable, units ...).
-    trend : {"none", "elevation"}
+    trend : {"none", "elevation", "projected"}
         Fixed effects of the prior, integrated out with a flat prior (:mod:`fusion.trend`):
-        ``"elevation"`` adds ``[sin e, cos e]`` per component. It changes what the information
-        means (:meth:`estimate`, the evidence), not ``(Y, y)`` themselves.
+        ``"elevation"`` adds ``[sin e, cos e]`` per component; ``"projected"`` also takes the
+        consistency field's free level away (zero mean: no constant part). It changes what the
+        information means (:meth:`estimate`, the evidence), not ``(Y, y)`` themselves.
 
     Examples
     --------

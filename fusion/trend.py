@@ -54,6 +54,29 @@ dominates. ``S`` must be positive definite: otherwise the data do not identify t
 example every observation from one elevation) and :class:`~fusion.errors.NotObservableError`
 says so.
 
+Without a free level (``trend="projected"``)
+--------------------------------------------
+The projected area of a body with vertical sides and a flat top has no constant part: the
+``"elevation"`` model keeps the consistency prior's free level, so its fixed effects are
+``[1, sin e, cos e]``, and over the narrow elevation band one orbit observes these three are
+nearly collinear: a bias of a fraction of a percent that changes across the band tilts the fit
+and extrapolates into errors of 10-25 % at the horizon and the top (measured on kept runs,
+rc learnt: a square's RMSE 12.6 % with the level against 2.1 % without). ``"projected"`` is
+the same ``x = X beta + u`` with ``u`` the consistency field of zero mean level,
+``V^T u = 0`` (``V = 1_N (x) I_n / sqrt(N)``): its fixed effects are ``X`` alone. Its prior
+is the ``"elevation"`` prior (flat in the level ``g = V^T (x - X beta)``) times ``delta(g)``, so
+its posterior is the ``"elevation"`` posterior of ``(x, beta)`` conditioned on ``g = 0``
+(Gaussian conditioning, "conditioning by kriging", Rue and Held 2005, 2.3.3). With the joint
+covariances of that posterior, ``Cov(x, beta) = G S^-1``, ``Cov(beta) = S^-1``,
+``Cov(x) = A^-1 + G S^-1 G^T`` and ``W = -H^T V`` (``k x n``):
+
+    C_g = Cov(x, g) = A^-1 V + G S^-1 W,     Cov(beta, g) = S^-1 W,
+    V_g = Var(g)    = V^T A^-1 V + W^T S^-1 W,          g_hat = C_g^T y,
+
+and the new posterior is ``Cov(x) - C_g V_g^-1 C_g^T`` with mean ``xhat - C_g V_g^-1 g_hat``
+(``n`` more solves on the factor). The restricted evidence is the ``"elevation"`` one times the
+density of ``g_hat`` at 0, ``N(0; g_hat, V_g)`` (:mod:`fusion.evidence`).
+
 Decentralised fusion: the trend is part of the prior, common knowledge like ``Rc``; DDF exchanges
 observation information only, so fused ``(Y, y)`` and everything built on it are unchanged.
 """
@@ -74,8 +97,8 @@ from fusion.mesh import Mesh
 
 __all__ = ["TREND_KINDS", "Trend", "TrendKind", "TrendPosterior", "check_trend", "make_trend"]
 
-TrendKind = Literal["none", "elevation"]
-TREND_KINDS: tuple[str, ...] = ("none", "elevation")
+TrendKind = Literal["none", "elevation", "projected"]
+TREND_KINDS: tuple[str, ...] = ("none", "elevation", "projected")
 
 #: Relative eigenvalue of the (diagonally scaled) trend information below which the data are
 #: said not to identify the trend.
@@ -102,13 +125,17 @@ class Trend:
     Attributes
     ----------
     kind : str
-        ``"elevation"``.
+        ``"elevation"`` or ``"projected"``.
     X : (N n, k) float64
         Design in state order (``node * n + component``), ``k = 2 n``; read-only.
+    level : bool
+        Whether the consistency field keeps its free level (``"elevation"``: fixed effects
+        ``[1, X]``) or has zero mean level (``"projected"``: ``X`` alone).
     """
 
     kind: str
     X: NDArray[np.float64]
+    level: bool = True
 
     @property
     def k(self) -> int:
@@ -138,7 +165,7 @@ def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
         )
     X = np.kron(x1, np.eye(n))
     X.setflags(write=False)
-    return Trend(kind=kind, X=X)
+    return Trend(kind=kind, X=X, level=kind == "elevation")
 
 
 class TrendPosterior:
@@ -184,6 +211,37 @@ class TrendPosterior:
         S_inv = sla.cho_solve(self._S_cho, np.eye(len(S)))
         self.S_inv = 0.5 * (S_inv + S_inv.T)
         self._prior = prior
+        self._obs = obs
+        self.level = trend.level
+        #: without a free level: ``C_g`` (N n, n), ``Cov(beta, g)`` (k, n), ``V_g^-1`` (n, n)
+        self.Cg: NDArray | None = None
+        self.Bg: NDArray | None = None
+        self.Vg_inv: NDArray | None = None
+        if not trend.level:
+            self._condition_on_level()
+
+    def _condition_on_level(self) -> None:
+        """The Gaussian conditioning on a zero mean level ``g = V^T (x - X beta) = 0``."""
+        size, k = self.X.shape
+        n = k // 2  # two columns (sin e, cos e) per component
+        V = np.kron(np.ones((size // n, 1)), np.eye(n)) / math.sqrt(size // n)
+        W = -self.H.T @ V
+        SW = self.S_inv @ W
+        AV = self.factor.solve(V).reshape(size, n)
+        Vg = V.T @ AV + W.T @ SW
+        Vg = 0.5 * (Vg + Vg.T)
+        try:
+            cho = sla.cho_factor(Vg, lower=True)
+        except np.linalg.LinAlgError:
+            raise NotObservableError(
+                "the observations do not identify the mean level of the projected trend "
+                f"(its variance {np.diag(Vg).tolist()} is not positive definite)") from None
+        self.Cg = AV + self.G @ SW
+        self.Bg = SW
+        Vi = sla.cho_solve(cho, np.eye(n))
+        self.Vg_inv = 0.5 * (Vi + Vi.T)
+        self.Vg = Vg
+        self._Vg_cho = cho
 
     @staticmethod
     def _unidentified(d: NDArray, rel: float | None) -> str:
@@ -196,28 +254,62 @@ class TrendPosterior:
         """``S^-1 v`` for (k,) or (k, m) ``v``."""
         return self.S_inv @ v
 
+    def level_mean(self, y: NDArray) -> NDArray | None:
+        """(n,) ``g_hat = C_g^T y``: the posterior mean of the level before it is conditioned
+        away (None with a free level)."""
+        return None if self.Cg is None else self.Cg.T @ y
+
     def solve(self, b: NDArray) -> NDArray:
-        """``Y_post^-1 b`` for (N n,) or (N n, m) ``b``."""
+        """``Y_post^-1 b`` (the posterior covariance applied) for (N n,) or (N n, m) ``b``."""
         a = self.factor.solve(b)
-        return a + self.G @ self.s_solve(self.G.T @ b)
+        out = a + self.G @ self.s_solve(self.G.T @ b)
+        if self.Cg is not None:
+            out = out - self.Cg @ (self.Vg_inv @ (self.Cg.T @ b))
+        return out
 
     def coefficients(self, y: NDArray) -> NDArray:
         """(k,) posterior mean of ``beta`` for the information vector ``y``."""
-        return self.s_solve(self.G.T @ y)
+        b = self.s_solve(self.G.T @ y)
+        if self.Cg is not None:
+            b = b - self.Bg @ (self.Vg_inv @ (self.Cg.T @ y))
+        return b
 
     def marginal_variances(self) -> NDArray:
         """(N n,) ``diag(Y_post^-1)``."""
         GS = self.G @ self.S_inv
-        return self.factor.marginal_variances() + np.einsum("ik,ik->i", GS, self.G)
+        var = self.factor.marginal_variances() + np.einsum("ik,ik->i", GS, self.G)
+        if self.Cg is not None:
+            var = var - np.einsum("ik,ik->i", self.Cg @ self.Vg_inv, self.Cg)
+        return var
+
+    def logdet_Vg(self) -> float:
+        """``log|V_g|`` (0 with a free level)."""
+        if self.Cg is None:
+            return 0.0
+        return 2.0 * float(np.sum(np.log(np.diag(self._Vg_cho[0]))))
 
     def logdet_S(self) -> float:
         """``log|S|``."""
         return 2.0 * float(np.sum(np.log(np.diag(self._S_cho[0]))))
 
     def logdet(self) -> float:
-        """``log|Y_post| = log|A| + log|S| - log|C|``."""
-        C = self.X.T @ np.asarray(self._prior @ self.X)
-        sign, ldc = np.linalg.slogdet(0.5 * (C + C.T))
+        """``log|Y_post|``: ``log|A| + log|S| - log|C|`` with a free level; without one, less
+        ``log|I - V_g^-1 C_g^T Y_lev C_g|`` (determinant lemma; ``Y_lev = A - B C^-1 B^T`` the
+        posterior information with the level)."""
+        QX = np.asarray(self._prior @ self.X)
+        C = self.X.T @ QX
+        C = 0.5 * (C + C.T)
+        sign, ldc = np.linalg.slogdet(C)
         if sign <= 0 or not math.isfinite(ldc):
             raise FusionValueError("X^T Q X of the trend is not positive definite")
-        return float(self.factor.logdet()) + self.logdet_S() - float(ldc)
+        ld = float(self.factor.logdet()) + self.logdet_S() - float(ldc)
+        if self.Cg is None:
+            return ld
+        Cg = self.Cg
+        Y_Cg = np.asarray(self._prior @ Cg) + np.asarray(self._obs @ Cg) \
+            - QX @ np.linalg.solve(C, QX.T @ Cg)
+        M = np.eye(Cg.shape[1]) - self.Vg_inv @ (Cg.T @ Y_Cg)
+        sign, ldm = np.linalg.slogdet(M)
+        if sign <= 0 or not math.isfinite(ldm):
+            raise FusionValueError("the level-conditioned posterior is not positive definite")
+        return ld - float(ldm)

@@ -107,11 +107,14 @@ class Fusion(SpecModel):
     the nodes run with :data:`RC_AUTO_START` until then."""
     rc_scaling: Literal["none", "edge_length"] = "none"
     """Whether Rc scales with each edge's angular length."""
-    trend: Literal["none", "elevation"] = "none"
+    trend: Literal["none", "elevation", "projected"] = "none"
     """Fixed effects of the consistency prior, integrated out (:mod:`fusion.trend`):
     ``elevation`` models the profile as ``beta_1 sin e + beta_2 cos e`` plus the consistency
     random walk (the area of a body with vertical sides and a flat top), so it extrapolates that
-    trend, not a constant, across unobserved elevations. Needs the icosphere mesh."""
+    trend, not a constant, across unobserved elevations; ``projected`` is the same without the
+    random walk's free level (the walk has zero mean, as a projected area has no constant part),
+    which keeps the extrapolation stable when one narrow elevation band is observed. Needs the
+    icosphere mesh."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"
@@ -131,7 +134,7 @@ class Fusion(SpecModel):
         if self.trend != "none" and self.mesh != "icosphere":
             issues.append(Issue(("trend",), self.trend,
                                 "'none' with mesh = 'ring' (a ring has one elevation; the "
-                                "elevation trend needs mesh = 'icosphere')"))
+                                "elevation trends need mesh = 'icosphere')"))
         if self.objects is not None:
             seen: set[str] = set()
             for i, oid in enumerate(self.objects):
