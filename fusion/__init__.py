@@ -4,6 +4,7 @@
 >>> profile = AngularProfile(icosphere(3), n=1, rc=0.05)
 """
 
+from fusion.consider import consider_bias
 from fusion.consistency import ConsistencyModel
 from fusion.errors import FusionError, FusionValueError, NotObservableError, ProfileFileError
 from fusion.evidence import (
@@ -49,6 +50,7 @@ __all__ = [
     "Trend",
     "TrendPosterior",
     "choose_rc",
+    "consider_bias",
     "entropic_information",
     "icosphere",
     "information_gain",
