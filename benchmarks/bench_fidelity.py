@@ -52,9 +52,9 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from fusion import TREND_KINDS, FusionError, choose_rc, replace_prior
+from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
-from sim.evaluate import score_profile
+from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
 from sim.plan import check_scenario
 from sim.run import run_scenario
 from sim.scenario import load_scenario
@@ -117,7 +117,8 @@ def _rc_arg(text: str) -> str | float:
     return v
 
 
-def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -> dict:
+def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
+            pass_bias: str = "scenario") -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
@@ -128,6 +129,10 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -
         ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
     rc : "auto", "scenario" or float
     trend : "scenario" or one of fusion.TREND_KINDS
+    pass_bias : "scenario", "none" or "calibrated"
+        Whether the sigma considers each vehicle's pass bias (``sim.evaluate``), from the
+        vehicles' own profiles ``profiles/OBJECT_VEHICLE.h5`` (their ``y``; the prior does not
+        enter it).
 
     Returns
     -------
@@ -136,6 +141,8 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -
         used (with ``trend_coef``, the trend's coefficients, where there is one).
     """
     sc = load_scenario(path).replaced(seed=seed)
+    if pass_bias != "scenario":
+        sc = sc.replaced(fusion={"pass_bias": pass_bias})
     plan = check_scenario(sc)
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
@@ -148,13 +155,16 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -
         prof, _ = load_profile(f)
         rec: dict = {"observations": summary["objects"].get(name, {}).get("observations"),
                      "trend": trend}
+        own = {v.name: load_profile(g)[0] for v in plan.vehicles
+               if (g := run_dir / "profiles" / f"{name}_{v.name}.h5").exists()}
+        sd = pass_bias_sd(plan, plan.field.by_id(oid).shape.kind)
         use = float(RC_AUTO_START) if setting == "auto" else float(setting)
         prof = replace_prior(prof, use, trend=trend)
         try:
             if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
                 use = float(choose_rc(prof).rc)
                 prof = replace_prior(prof, use)
-            est = prof.estimate()
+            est = consider_bias(prof, prof.estimate(), pass_bias_sources(sd, own, "fused"))
         except FusionError as exc:
             rec.update(rc=use, error=str(exc))
             per[name] = rec
@@ -162,6 +172,8 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario") -
         score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
+        if plan.fusion.pass_bias != "none":
+            rec["pass_bias_sd"] = sd
         if est.trend_coef is not None:
             rec["trend_coef"] = [float(v) for v in est.trend_coef]
         per[name] = rec
@@ -183,6 +195,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--trend", choices=("scenario", *TREND_KINDS), default="scenario",
                     help="the prior's trend to score with: scenario (default), "
                     + ", ".join(TREND_KINDS))
+    ap.add_argument("--pass-bias", choices=("scenario", "none", "calibrated"),
+                    default="scenario", help="consider each vehicle's pass bias in the sigma: "
+                    "scenario (default), none, calibrated")
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
@@ -207,7 +222,7 @@ def main(argv=None) -> dict:
                     continue
             else:
                 run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False)
-            per = rescore(path, seed, out, args.rc, args.trend)
+            per = rescore(path, seed, out, args.rc, args.trend, args.pass_bias)
             objs_all.extend(per.values())
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(out / "observations.csv", cams).items():
@@ -227,7 +242,8 @@ def main(argv=None) -> dict:
         "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
         "zscores_by_scenario": z_by,
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
-                   "rc": args.rc, "trend": args.trend, "wall_s": time.perf_counter() - t0,
+                   "rc": args.rc, "trend": args.trend, "pass_bias": args.pass_bias,
+                   "wall_s": time.perf_counter() - t0,
                    "run_dirs": str(base),
                    "from": args.source is not None, "missing": missing},
     }

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import AngularProfile, Estimate, FusionError
+from fusion import AngularProfile, Estimate, FusionError, consider_bias
 from sim.consistency import learn_rc
 
 if TYPE_CHECKING:
@@ -132,6 +132,33 @@ def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float
             float(np.mean(np.abs(err) <= 2 * sg[sel])), float(np.mean((err / sg[sel]) ** 2)))
 
 
+def pass_bias_sd(plan: RunPlan, kind: str) -> dict[str, float]:
+    """Vehicle name -> the relative sd of its pass bias for ``kind`` (its camera's calibration,
+    ``AreaModel.pass_bias_sd``); every vehicle 0.0 when ``plan.fusion.pass_bias`` is ``none``."""
+    if plan.fusion.pass_bias == "none":
+        return {v.name: 0.0 for v in plan.vehicles}
+    from sim.calibrate import area_model_for
+
+    return {v.name: float(area_model_for(v.camera).pass_bias_sd(kind)) for v in plan.vehicles}
+
+
+def pass_bias_sources(sd: dict[str, float], own: dict[str, AngularProfile],
+                      label: str) -> list[tuple[NDArray, float]]:
+    """The considered sources (:func:`fusion.consider_bias`) of the profile ``label``.
+
+    Parameters
+    ----------
+    sd : dict
+        Vehicle name -> relative sd of its bias (:func:`pass_bias_sd`).
+    own : dict
+        Vehicle name -> that vehicle's own profile of the object (its observations only).
+    label : str
+        ``"fused"``: every vehicle's own information is a source; a vehicle's name: its own.
+    """
+    names = list(own) if label == "fused" else [label]
+    return [(own[v].y, sd.get(v, 0.0)) for v in names if v in own]
+
+
 def observed_nodes(profile: AngularProfile, component: int = 0) -> NDArray:
     """(N,) bool: nodes whose own information diagonal received observations."""
     diag = profile.obs_data[profile.pattern.diag_pos[:, component, component]]
@@ -162,8 +189,9 @@ class RunScores:
     ----------
     objects : dict
         Per object id: ``observations``, the fused profile's :class:`ProfileScore` fields,
-        ``ddf_rel_diff``, per-vehicle ``contributions`` (with their observed elevation bands)
-        and ``errors`` for profiles that could not be recovered.
+        ``ddf_rel_diff``, ``pass_bias_sd`` (with ``fusion.pass_bias = "calibrated"``: the
+        relative sd considered per vehicle), per-vehicle ``contributions`` (with their observed
+        elevation bands) and ``errors`` for profiles that could not be recovered.
     ddf_max_rel_diff : float
         Largest relative difference between a node's fused profile and the central reference.
     profiles : dict of (object, label) -> (AngularProfile, Estimate or None)
@@ -224,6 +252,10 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         if learnt is not None and name in learnt.reports:
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
+        sd = pass_bias_sd(plan, shape.kind)
+        own = {v: own_of[(v, oid)] for v in names if (v, oid) in own_of}
+        if plan.fusion.pass_bias != "none":
+            entry["pass_bias_sd"] = sd
         if fused is not None and central is not None:
             diffs = [relative_difference(node_profiles[v][name], central)
                      if name in node_profiles[v] else math.inf for v in names]
@@ -235,7 +267,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
             prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
                                   "observable": "area_m2"})
             try:
-                est = prof.estimate()
+                est = consider_bias(prof, prof.estimate(), pass_bias_sources(sd, own, label))
             except FusionError as exc:  # not observable: file without estimate
                 entry.setdefault("errors", {})[label] = str(exc)
                 est = None

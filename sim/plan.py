@@ -121,6 +121,8 @@ class FusionSettings:
     ``fusion.rc = "auto"``) it is the starting value and the run's end re-estimates it
     (:mod:`sim.consistency`). ``trend`` is the prior's trend (:mod:`fusion.trend`), given to
     every profile of the run (each node's, the central reference's, each vehicle's own).
+    ``pass_bias`` (``none`` or ``calibrated``) says whether the end-of-run sigma considers each
+    vehicle's relative bias per object (:func:`sim.evaluate.pass_bias_sources`).
     """
 
     rc: float
@@ -128,6 +130,7 @@ class FusionSettings:
     observation: str
     rc_auto: bool = False
     trend: str = "none"
+    pass_bias: str = "none"
 
 
 @dataclass(frozen=True)
@@ -385,7 +388,8 @@ def plan_run(scenario: Scenario) -> RunPlan:
         topology=topology,
         network_period_s=scenario.network.period_s,
         fusion=FusionSettings(RC_AUTO_START if fz.rc == "auto" else fz.rc, fz.rc_scaling,
-                              fz.observation, rc_auto=fz.rc == "auto", trend=fz.trend),
+                              fz.observation, rc_auto=fz.rc == "auto", trend=fz.trend,
+                              pass_bias=fz.pass_bias),
         wind_enu=tuple(float(c) for c in env.wind.velocity_enu),  # type: ignore[arg-type]
         turbulence=env.turbulence,
         lighting=lighting,

@@ -115,6 +115,11 @@ class Fusion(SpecModel):
     random walk's free level (the walk has zero mean, as a projected area has no constant part),
     which keeps the extrapolation stable when one narrow elevation band is observed. Needs the
     icosphere mesh."""
+    pass_bias: Literal["none", "calibrated"] = "none"
+    """``calibrated``: each vehicle's observations of an object share a relative bias of the sd
+    its camera's calibration measured over passes (``AreaModel.pass_bias_sd``), carried into the
+    end-of-run sigma as a considered, not estimated, bias (:mod:`fusion.consider`); ``none``:
+    the observations' errors are independent."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"

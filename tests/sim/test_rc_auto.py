@@ -92,7 +92,8 @@ def test_trend_reaches_the_plan_and_every_profile_the_run_builds():
 
 
 @pytest.mark.parametrize(("fz", "match"), [
-    ({"trend": "slope"}, r"fusion\.trend = 'slope': expected 'none' or 'elevation'"),
+    ({"trend": "slope"},
+     r"fusion\.trend = 'slope': expected 'none', 'elevation' or 'projected'"),
     ({"trend": "elevation", "mesh": "ring"},
      r"fusion\.trend = 'elevation': expected 'none' with mesh = 'ring'"),
 ])
