@@ -230,6 +230,9 @@ def main(argv=None) -> dict:
                 z_all[key].extend(z)
             if not args.json:
                 for obj, r in per.items():
+                    if "error" in r:
+                        print(f"{name:<14} seed {seed} {obj:<12} error {r['error']}", flush=True)
+                        continue
                     print(f"{name:<14} seed {seed} {obj:<12} " + " ".join(
                         f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
                         for k in ("rmse_rel", "within_2sigma", "nees", "coverage", "rc")),

@@ -284,22 +284,20 @@ def _null_dim(p: AngularProfile) -> int:
     return (p.n if t.level else 0) + t.k
 
 
-def _factor(p: AngularProfile, s: float):
-    return p.pattern.recovery.factor(p.prior_data / s + p.obs_data)
-
-
 def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
-    f = _factor(p, s)
-    xhat = f.solve(p.y)
+    # in the consistency field's coordinates (a scaled trend: x~ = D^-1 x; see fusion.trend)
+    obs, y = p.field_information()
+    f = p.pattern.recovery.factor(p.prior_data / s + obs)
+    xhat = f.solve(y)
     r = _rank(p)
     lpd = -r * math.log(s) + lpd1
     ld = f.logdet()
-    quad = float(np.dot(p.y, xhat))
+    quad = float(np.dot(y, xhat))
     u = xhat  # the GMRF part of the posterior mean (all of it without a trend)
     post = None
     if p.trend_design is not None:
-        post = TrendPosterior(f, p.prior / s, p.pattern.csc(p.obs_data), p.trend_design)
-        g = post.G.T @ p.y
+        post = TrendPosterior(f, p.prior / s, p.pattern.csc(obs), p.trend_design)
+        g = post.G.T @ y
         beta = post.s_solve(g)
         quad += float(g @ beta)
         ld += post.logdet_S()  # log|A| + log|S| = log|Y_post| + log|C|

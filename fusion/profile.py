@@ -520,8 +520,25 @@ class AngularProfile:
         """
         if self._trend is None:
             return None
-        return TrendPosterior(self.factor(), self.prior, self._pattern.csc(self.obs_data),
-                              self._trend)
+        if self._trend.scale is None:
+            return TrendPosterior(self.factor(), self.prior, self._pattern.csc(self.obs_data),
+                                  self._trend)
+        obs, _ = self.field_information()
+        return TrendPosterior(self._pattern.recovery.factor(self.prior_data + obs), self.prior,
+                              self._pattern.csc(obs), self._trend)
+
+    def field_information(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The observation information ``(O, y)`` in the consistency field's coordinates.
+
+        With a scaled trend (``"projected"``: the profile is ``X beta + D u``,
+        :mod:`fusion.trend`) ``x~ = D^-1 x`` observes ``D O D`` (on the pattern, ``(nnz,)``)
+        and ``D y``; otherwise :attr:`obs_data` and :attr:`y` themselves.
+        """
+        t = self._trend
+        if t is None or t.scale is None:
+            return self.obs_data, self.y
+        es = t.entry_scale(self.indptr, self.indices)
+        return self.obs_data * es, self.y * t.scale
 
     def estimate(self) -> Estimate:
         """Recover the mean ``Y^-1 y`` and the marginal variances ``diag(Y^-1)``.

@@ -77,6 +77,22 @@ and the new posterior is ``Cov(x) - C_g V_g^-1 C_g^T`` with mean ``xhat - C_g V_
 (``n`` more solves on the factor). The restricted evidence is the ``"elevation"`` one times the
 density of ``g_hat`` at 0, ``N(0; g_hat, V_g)`` (:mod:`fusion.evidence`).
 
+``"projected"`` also scales the field: ``x = X beta + D u``, ``D = diag(d)``,
+``d = sqrt(cos^2 e + eps^2) / sqrt(1 + eps^2)`` (:func:`projected_scale`, ``eps`` =
+:data:`PROJECTED_TOP_SCALE` = 0.1). What a projected area ``A(a) cos e + B sin e`` does not
+share with its trend is mostly the azimuthal part ``(A(a) - mean A) cos e``, which shrinks to
+nothing at the top (every azimuth sees the same roof); a field of one scale everywhere
+extrapolates the side's azimuthal variation from the orbit's 30-50 deg unchanged to the horizon,
+where it is ``1 / cos 45 deg`` larger (measured on the kept runs, rc learnt: the vehicle's RMSE
+9.2 % unscaled, 4.4 % scaled in paper_field seed 1; the cylinders' and squares' fields are ~0
+and do not change). ``eps`` keeps a tenth of the scale at the top for what is not a box (a
+cab's sloping roof). In the field's coordinates ``x~ = D^-1 x`` the model is the unscaled one
+with the design ``D^-1 X`` and the observation information ``D O D`` on the same pattern
+(:meth:`fusion.AngularProfile.field_information`), so every formula above holds there unchanged
+(the evidence is a density of ``z``, the same in either coordinates);
+:class:`TrendPosterior` maps its results back (``mean = D mean~``, ``var = d^2 var~``,
+``log|Y_post| = log|Y_post~| - 2 log|D|``).
+
 Decentralised fusion: the trend is part of the prior, common knowledge like ``Rc``; DDF exchanges
 observation information only, so fused ``(Y, y)`` and everything built on it are unchanged.
 """
@@ -95,7 +111,8 @@ from numpy.typing import NDArray
 from fusion.errors import FusionValueError, NotObservableError
 from fusion.mesh import Mesh
 
-__all__ = ["TREND_KINDS", "Trend", "TrendKind", "TrendPosterior", "check_trend", "make_trend"]
+__all__ = ["TREND_KINDS", "Trend", "TrendKind", "TrendPosterior", "check_trend", "make_trend",
+           "projected_scale"]
 
 TrendKind = Literal["none", "elevation", "projected"]
 TREND_KINDS: tuple[str, ...] = ("none", "elevation", "projected")
@@ -131,16 +148,41 @@ class Trend:
     level : bool
         Whether the consistency field keeps its free level (``"elevation"``: fixed effects
         ``[1, X]``) or has zero mean level (``"projected"``: ``X`` alone).
+    scale : (N n,) float64 or None
+        ``d``: the profile is ``X beta + diag(d) u`` (``"projected"``: :func:`projected_scale`);
+        None: ``d = 1``. Read-only.
     """
 
     kind: str
     X: NDArray[np.float64]
     level: bool = True
+    scale: NDArray[np.float64] | None = None
+
+    def entry_scale(self, indptr: NDArray, indices: NDArray) -> NDArray[np.float64] | None:
+        """(nnz,) ``d_row d_col`` of each entry of a CSC pattern (None without a scale): the
+        observation information in the field's coordinates is ``D^-1``-free, ``D O D``."""
+        if self.scale is None:
+            return None
+        cols = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        return self.scale[np.asarray(indices)] * self.scale[cols]
 
     @property
     def k(self) -> int:
         """Number of fixed effects."""
         return int(self.X.shape[1])
+
+
+#: ``epsilon`` of :func:`projected_scale`: the share of the field's scale kept at the top.
+PROJECTED_TOP_SCALE = 0.1
+
+
+def projected_scale(mesh: Mesh) -> NDArray[np.float64]:
+    """(N,) ``d = sqrt(cos^2 e + eps^2) / sqrt(1 + eps^2)``, ``eps`` =
+    :data:`PROJECTED_TOP_SCALE`: the azimuthal part of a projected area, ``(A(a) - mean A)
+    cos e``, shrinks towards the top, where every azimuth sees the same roof."""
+    c = elevation_design(mesh)[:, 1]
+    eps = PROJECTED_TOP_SCALE
+    return np.sqrt(c**2 + eps**2) / math.sqrt(1.0 + eps**2)
 
 
 def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
@@ -165,7 +207,11 @@ def make_trend(kind: str, mesh: Mesh, n: int) -> Trend | None:
         )
     X = np.kron(x1, np.eye(n))
     X.setflags(write=False)
-    return Trend(kind=kind, X=X, level=kind == "elevation")
+    if kind == "elevation":
+        return Trend(kind=kind, X=X)
+    d = np.repeat(projected_scale(mesh), n)
+    d.setflags(write=False)
+    return Trend(kind=kind, X=X, level=False, scale=d)
 
 
 class TrendPosterior:
@@ -181,6 +227,14 @@ class TrendPosterior:
         ``O = A - Q``.
     trend : Trend
 
+    With a scale ``d`` (``trend.scale``, the profile ``X beta + D u``) the algebra runs in the
+    field's coordinates ``x~ = D^-1 x``, where the model is the unscaled one with the design
+    ``X~ = D^-1 X`` and the observation information ``D O D``: ``obs`` must be ``D O D`` and
+    ``factor`` factor ``Q + D O D`` (:meth:`fusion.AngularProfile.posterior` builds both).
+    :meth:`solve`, :meth:`coefficients`, :meth:`marginal_variances`, :meth:`logdet` and
+    :meth:`level_mean` take and give the profile's own coordinates; the attributes (``X``,
+    ``H``, ``G``, ``Cg`` ...) are the field's.
+
     Raises
     ------
     NotObservableError
@@ -188,7 +242,8 @@ class TrendPosterior:
     """
 
     def __init__(self, factor, prior: sp.spmatrix, obs: sp.spmatrix, trend: Trend) -> None:
-        X = trend.X
+        self.d = trend.scale
+        X = trend.X if self.d is None else trend.X / self.d[:, None]
         self.factor = factor
         self.X = X
         W = np.asarray(obs @ X)
@@ -211,7 +266,6 @@ class TrendPosterior:
         S_inv = sla.cho_solve(self._S_cho, np.eye(len(S)))
         self.S_inv = 0.5 * (S_inv + S_inv.T)
         self._prior = prior
-        self._obs = obs
         self.level = trend.level
         #: without a free level: ``C_g`` (N n, n), ``Cov(beta, g)`` (k, n), ``V_g^-1`` (n, n)
         self.Cg: NDArray | None = None
@@ -238,6 +292,7 @@ class TrendPosterior:
                 f"(its variance {np.diag(Vg).tolist()} is not positive definite)") from None
         self.Cg = AV + self.G @ SW
         self.Bg = SW
+        self._V = V
         Vi = sla.cho_solve(cho, np.eye(n))
         self.Vg_inv = 0.5 * (Vi + Vi.T)
         self.Vg = Vg
@@ -254,21 +309,29 @@ class TrendPosterior:
         """``S^-1 v`` for (k,) or (k, m) ``v``."""
         return self.S_inv @ v
 
+    def _to_field(self, b: NDArray) -> NDArray:
+        """An information vector (or columns of them) in the field's coordinates: ``D b``."""
+        if self.d is None:
+            return b
+        return b * (self.d if b.ndim == 1 else self.d[:, None])
+
     def level_mean(self, y: NDArray) -> NDArray | None:
         """(n,) ``g_hat = C_g^T y``: the posterior mean of the level before it is conditioned
         away (None with a free level)."""
-        return None if self.Cg is None else self.Cg.T @ y
+        return None if self.Cg is None else self.Cg.T @ self._to_field(y)
 
     def solve(self, b: NDArray) -> NDArray:
         """``Y_post^-1 b`` (the posterior covariance applied) for (N n,) or (N n, m) ``b``."""
+        b = self._to_field(b)
         a = self.factor.solve(b)
         out = a + self.G @ self.s_solve(self.G.T @ b)
         if self.Cg is not None:
             out = out - self.Cg @ (self.Vg_inv @ (self.Cg.T @ b))
-        return out
+        return self._to_field(out)
 
     def coefficients(self, y: NDArray) -> NDArray:
         """(k,) posterior mean of ``beta`` for the information vector ``y``."""
+        y = self._to_field(y)
         b = self.s_solve(self.G.T @ y)
         if self.Cg is not None:
             b = b - self.Bg @ (self.Vg_inv @ (self.Cg.T @ y))
@@ -280,7 +343,7 @@ class TrendPosterior:
         var = self.factor.marginal_variances() + np.einsum("ik,ik->i", GS, self.G)
         if self.Cg is not None:
             var = var - np.einsum("ik,ik->i", self.Cg @ self.Vg_inv, self.Cg)
-        return var
+        return var if self.d is None else var * self.d**2
 
     def logdet_Vg(self) -> float:
         """``log|V_g|`` (0 with a free level)."""
@@ -293,9 +356,11 @@ class TrendPosterior:
         return 2.0 * float(np.sum(np.log(np.diag(self._S_cho[0]))))
 
     def logdet(self) -> float:
-        """``log|Y_post|``: ``log|A| + log|S| - log|C|`` with a free level; without one, less
-        ``log|I - V_g^-1 C_g^T Y_lev C_g|`` (determinant lemma; ``Y_lev = A - B C^-1 B^T`` the
-        posterior information with the level)."""
+        """``log|Y_post|``: ``log|A| + log|S| - log|C|`` with a free level; without one, plus
+        ``log|V_g| - log|V^T X C^-1 X^T V|``. (Conditioning on ``g = 0`` divides the covariance's
+        determinant by ``|V_g| / |Var(g | x)|``, and given ``x`` only ``beta`` is uncertain, with
+        the covariance ``C^-1``: ``Var(g | x) = V^T X C^-1 X^T V``, free of the cancellation the
+        determinant lemma has when ``x`` nearly fixes ``g``.)"""
         QX = np.asarray(self._prior @ self.X)
         C = self.X.T @ QX
         C = 0.5 * (C + C.T)
@@ -303,13 +368,13 @@ class TrendPosterior:
         if sign <= 0 or not math.isfinite(ldc):
             raise FusionValueError("X^T Q X of the trend is not positive definite")
         ld = float(self.factor.logdet()) + self.logdet_S() - float(ldc)
+        if self.d is not None:  # x = D x~: log|Y_post(x)| = log|Y_post(x~)| - 2 log|D|
+            ld -= 2.0 * float(np.sum(np.log(self.d)))
         if self.Cg is None:
             return ld
-        Cg = self.Cg
-        Y_Cg = np.asarray(self._prior @ Cg) + np.asarray(self._obs @ Cg) \
-            - QX @ np.linalg.solve(C, QX.T @ Cg)
-        M = np.eye(Cg.shape[1]) - self.Vg_inv @ (Cg.T @ Y_Cg)
-        sign, ldm = np.linalg.slogdet(M)
-        if sign <= 0 or not math.isfinite(ldm):
-            raise FusionValueError("the level-conditioned posterior is not positive definite")
-        return ld - float(ldm)
+        VX = self._V.T @ self.X
+        K = VX @ np.linalg.solve(C, VX.T)
+        sign, ldk = np.linalg.slogdet(0.5 * (K + K.T))
+        if sign <= 0 or not math.isfinite(ldk):
+            raise FusionValueError("the trend's design has no component along the level")
+        return ld + self.logdet_Vg() - float(ldk)

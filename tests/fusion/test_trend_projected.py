@@ -17,7 +17,7 @@ from fusion import (
     replace_prior,
 )
 from fusion.io import load_profile, save_profile
-from fusion.trend import elevation_design
+from fusion.trend import PROJECTED_TOP_SCALE, elevation_design
 from tests.fusion.test_evidence import _block_diag, _dense_h, _directions
 from tests.fusion.test_trend import CASES, _design, _observed
 
@@ -31,11 +31,19 @@ def _level_basis(p: AngularProfile) -> np.ndarray:
     return u[:, n:]
 
 
+def _scale(p: AngularProfile) -> np.ndarray:
+    """(N n,) ``d``: ``sqrt(cos^2 e + eps^2) / sqrt(1 + eps^2)`` from the node coordinates."""
+    d = p.mesh.nodes
+    c2 = d[:, 0] ** 2 + d[:, 1] ** 2
+    eps2 = PROJECTED_TOP_SCALE**2
+    return np.repeat(np.sqrt((c2 + eps2) / (1.0 + eps2)), p.n)
+
+
 def _dense_posterior(p: AngularProfile):
-    """Mean, covariance and beta of ``x = X beta + B w``, ``w ~ N(0, (B^T Q B)^-1)``, flat
+    """Mean, covariance and beta of ``x = X beta + D B w``, ``w ~ N(0, (B^T Q B)^-1)``, flat
     ``beta``: the model written out in its own coordinates ``(beta, w)``."""
     X, B = _design(p), _level_basis(p)
-    T = np.hstack([X, B])
+    T = np.hstack([X, _scale(p)[:, None] * B])
     k = X.shape[1]
     O = p.Y.toarray() - p.prior.toarray()
     L = T.T @ O @ T
@@ -46,11 +54,13 @@ def _dense_posterior(p: AngularProfile):
 
 
 def _dense_reml(p: AngularProfile, scale: float, H, z, R) -> float:
-    """REML with the fixed effects ``X`` alone (no constant) from the marginal covariance."""
+    """REML with the fixed effects ``X`` alone (no constant) from the marginal covariance of
+    ``D u``, ``u`` the zero-level field."""
     n, N = p.n, p.mesh.N
     Q1 = p.prior.toarray()
     V = np.kron(np.ones((N, 1)), np.eye(n)) / math.sqrt(N)
-    Qplus = (np.linalg.inv(Q1 + V @ V.T) - V @ V.T) * scale  # the zero-level field's covariance
+    D = np.diag(_scale(p))
+    Qplus = D @ (np.linalg.inv(Q1 + V @ V.T) - V @ V.T) @ D * scale  # D u's covariance
     Rb = np.diag(R) if n == 1 else _block_diag(R)
     Vz = H @ Qplus @ H.T + Rb
     F = H @ _design(p)
@@ -72,8 +82,9 @@ def test_estimate_matches_dense_posterior(mesh, n):
     np.testing.assert_allclose(est.var.ravel(), np.diag(cov), rtol=1e-8)
     assert est.logdet == pytest.approx(-np.linalg.slogdet(cov)[1], rel=1e-9, abs=1e-8)
     np.testing.assert_allclose(est.trend_coef, beta, rtol=1e-8, atol=1e-10)
-    # the GMRF part has zero mean level per component
-    level = (est.mean.ravel() - _design(p) @ est.trend_coef).reshape(mesh.N, n).mean(axis=0)
+    # the GMRF part u = D^-1 (x - X beta) has zero mean level per component
+    u = (est.mean.ravel() - _design(p) @ est.trend_coef) / _scale(p)
+    level = u.reshape(mesh.N, n).mean(axis=0)
     np.testing.assert_allclose(level, 0.0, atol=1e-9)
 
 
@@ -166,10 +177,11 @@ def test_known_rc_is_recovered_within_its_spread():
     true_scale = 0.05
     w, v = np.linalg.eigh(AngularProfile(mesh, rc=1.0).prior.toarray())
     root = v[:, 1:] / np.sqrt(w[1:])  # the range of Q: zero-mean profiles
+    d = _scale(AngularProfile(mesh, rc=1.0))
     zs = []
     for seed in range(30):
         rng = np.random.default_rng(4000 + seed)
-        x = root @ (math.sqrt(true_scale) * rng.standard_normal(root.shape[1]))
+        x = d * (root @ (math.sqrt(true_scale) * rng.standard_normal(root.shape[1])))
         x = x + elevation_design(mesh) @ np.array([3.0, 1.0])
         p = AngularProfile(mesh, rc=1.0, trend="projected")
         dd = _directions(rng, mesh, 500)
