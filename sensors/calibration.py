@@ -120,6 +120,13 @@ class ViewSampling:
         larger in sd than with the outline a few degrees off the columns (the cylinder at 12 mm,
         700-960 px: 0.40 % level, 0.31-0.35 % at 1-20 deg). A lateral UAV camera rolls with the
         aircraft's pitch and bank, a UGV's mast on level ground does not.
+    roll_sign : {0, 1, -1}
+        The roll's sign: 0 random per view, 1 or -1 that sign in every view (one camera over
+        one pass: the aircraft's bank holds through an orbit).
+    sun_azimuth_deg : (lo, hi)
+        Azimuth of the sun (degrees clockwise from north, the ENU y axis), uniform; the default
+        (0, 360) is any direction. A narrow band holds the sun where it stands in the world over
+        one pass while the view's azimuth goes round.
     """
 
     elevation_deg: tuple[float, float] = (0.0, 75.0)
@@ -133,10 +140,13 @@ class ViewSampling:
     ambient: tuple[float, float] = (0.2, 0.4)
     camera_height_m: tuple[float, float] | None = None
     roll_deg: tuple[float, float] = (0.0, 0.0)
+    roll_sign: int = 0
+    sun_azimuth_deg: tuple[float, float] = (0.0, 360.0)
 
     def __post_init__(self) -> None:
         for key in ("elevation_deg", "size_px", "range_m", "shutter_s", "blur_px",
-                    "sun_elevation_deg", "ambient", "camera_height_m", "roll_deg"):
+                    "sun_elevation_deg", "ambient", "camera_height_m", "roll_deg",
+                    "sun_azimuth_deg"):
             if getattr(self, key) is None:
                 continue
             lo, hi = getattr(self, key)
@@ -150,6 +160,9 @@ class ViewSampling:
         if not 0 <= self.roll_deg[0] <= self.roll_deg[1] <= 90:
             raise SensorValueError(f"ViewSampling.roll_deg={self.roll_deg!r}, expected "
                                    "0 <= lo <= hi <= 90 (degrees of roll magnitude)")
+        if isinstance(self.roll_sign, bool) or self.roll_sign not in (-1, 0, 1):
+            raise SensorValueError(f"ViewSampling.roll_sign={self.roll_sign!r}, expected 0 "
+                                   "(random per view), 1 or -1")
 
 
 @dataclass
@@ -339,14 +352,17 @@ def render_views(
             pose = look_at(eye, centre)
             if sp.roll_deg[1] > 0:
                 roll = math.radians(_uniform(rng, sp.roll_deg))
-                pose = rolled(pose, roll if rng.uniform() < 0.5 else -roll)
+                flip = rng.uniform() < 0.5  # drawn in every case: the same stream
+                sign = sp.roll_sign or (1 if flip else -1)
+                pose = rolled(pose, sign * roll)
             # turn the camera so that the centre lies on the ray through the crop's centre
             q = np.array([(0.5 * (cam.width - 1) - cam.cx) / cam.fx,
                           (0.5 * (cam.height - 1) - cam.cy) / cam.fy, 1.0])
             q /= np.linalg.norm(q)
             pose[:3, :3] = pose[:3, :3] @ _rotation_z_to(q).T
             s_el = math.radians(_uniform(rng, sp.sun_elevation_deg))
-            s_az = rng.uniform(0, 2 * math.pi)
+            s_az = rng.uniform(math.radians(sp.sun_azimuth_deg[0]),
+                               math.radians(sp.sun_azimuth_deg[1]))
             amb = _uniform(rng, sp.ambient)
             scene.lighting = Lighting(
                 sun_direction_enu=(math.cos(s_el) * math.sin(s_az),

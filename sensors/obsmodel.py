@@ -68,6 +68,7 @@ __all__ = [
     "AreaInputs",
     "AreaModel",
     "KindParams",
+    "PassBias",
     "predict_arrays",
     "relative_exposure",
 ]
@@ -152,6 +153,35 @@ def domain_mask(pixel_area, perimeter_px, min_pixel_area: float, min_width_px: f
     return (pixel_area >= min_pixel_area) & (2.0 * pixel_area >= min_width_px * perimeter_px)
 
 
+class PassBias(BaseModel):
+    """The pass-level relative bias of one kind, measured in calibration scenes.
+
+    Over one pass a vehicle sees an object from one operating point (range, elevation, roll,
+    sun) while the azimuth goes round; the model's residual there does not average out over
+    the pass's frames. ``sd_rel`` is the RMS, about zero, of the mean relative residual of
+    many such simulated passes less its white part (``angprof calibrate --pass-bias``,
+    :func:`sim.calibrate.measure_pass_bias`): the standard deviation of a ``consider`` bias
+    ``b ~ N(0, sd_rel^2)`` of the area, one per (object, vehicle).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    sd_rel: float = Field(ge=0.0, le=1.0)
+    """Standard deviation of the pass's relative bias (a fraction of the area)."""
+    sd_rel_se: float = Field(ge=0.0)
+    """Its standard error (bootstrap over the instances)."""
+    mean_rel: float = Field(ge=-1.0, le=1.0)
+    """Mean of the passes' mean relative residuals."""
+    instances: int = Field(ge=2)
+    """Simulated passes (each with at least 4 views inside the domain)."""
+    views_per_instance: int = Field(ge=4)
+    """Views rendered per pass."""
+    seed: int = Field(ge=0)
+    """Seed of the measurement."""
+    attempts: int = Field(ge=2)
+    """Passes drawn (those with fewer than 4 views inside the domain are not counted)."""
+
+
 class KindParams(BaseModel):
     """Fitted parameters of one object kind (see the module notes for the model)."""
 
@@ -189,10 +219,14 @@ class KindParams(BaseModel):
     """Smallest blob (pixels) the calibration holds for."""
     min_width_px: float = Field(default=0.0, ge=0.0)
     """Smallest mean width ``2 A / P`` (pixels) the calibration holds for."""
+    pass_bias: PassBias | None = None
+    """The pass-level relative bias (:class:`PassBias`); None: not measured."""
 
     @field_validator("*")
     @classmethod
     def _finite(cls, v):
+        if v is None or isinstance(v, BaseModel):  # pass_bias validates itself
+            return v
         vals = v if isinstance(v, tuple) else (v,)
         for x in vals:
             if not math.isfinite(x):
@@ -329,7 +363,8 @@ class AreaModel:
     def to_dict(self) -> dict:
         """The calibration file's JSON object."""
         return {"format": FORMAT, "version": VERSION, "camera": self.camera.model_dump(),
-                "kinds": {k: p.model_dump() for k, p in sorted(self.kinds.items())},
+                "kinds": {k: p.model_dump(exclude_none=True)
+                          for k, p in sorted(self.kinds.items())},
                 "diagnostics": self.diagnostics}
 
     def save(self, path: str | Path) -> None:
@@ -357,6 +392,24 @@ class AreaModel:
                 f"area model of {self.camera.name} {self.camera.focal_length_mm:g} mm has no "
                 f"kind {kind!r}, only {sorted(self.kinds)}"
             ) from None
+
+    def pass_bias_sd(self, kind: str) -> float:
+        """Standard deviation of the pass-level relative bias of ``kind``.
+
+        Parameters
+        ----------
+        kind : str
+            An object kind the file holds (else the error of :meth:`params`).
+
+        Returns
+        -------
+        float
+            ``kinds.<kind>.pass_bias.sd_rel`` of the calibration file (:class:`PassBias`): the
+            sd of a bias common to one (object, vehicle) pair's observations, as a fraction of
+            the area; 0.0 when the file has no pass bias for the kind (not measured).
+        """
+        pb = self.params(kind).pass_bias
+        return 0.0 if pb is None else float(pb.sd_rel)
 
     # ------------------------------------------------------------------ model
     def scale(self, x: AreaInputs, near_fraction: float = 1.0) -> tuple[float, float, float]:

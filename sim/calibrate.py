@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,8 @@ from sensors.calibration import (
     zscores,
 )
 from sensors.camera import CameraModel
-from sensors.obsmodel import AreaModel, CameraRecord, find_model
+from sensors.errors import SensorValueError
+from sensors.obsmodel import AreaModel, CameraRecord, PassBias, find_model
 from sim.errors import SimError
 from sim.world import (
     ASSETS_DIR,
@@ -313,3 +315,257 @@ def summary_line(model: AreaModel) -> str:
         out.append(f"{kind}: n {h['n']}, z sd {h['sd']:.2f}, mean {h['mean']:+.2f}, "
                    f"deciles off target {bad}/{len(h['bins'])}")
     return "; ".join(out)
+
+
+# ---------------------------------------------------------------------------- pass bias
+#: Passes per kind and camera, and views per pass, of :func:`measure_pass_bias`.
+PASS_INSTANCES = 24
+PASS_VIEWS = 16
+#: Fewest views inside the domain for a pass to count.
+PASS_MIN_VIEWS = 4
+#: Base of the pass-bias seeds (``+ 10 * focal length in mm``: 30120, 30080, 30060), apart from
+#: the scored scenarios' seeds and the calibration's 20240 / 20241.
+PASS_SEED = 30000
+#: How narrow one pass's operating point is: elevation (deg), apparent size and range
+#: (relative), mast height (relative), shutter (relative), sun elevation and azimuth (deg),
+#: ambient (absolute).
+PASS_HALF_WIDTHS = {"elevation_deg": 1.0, "size_rel": 0.03, "height_rel": 0.01,
+                    "shutter_rel": 0.03, "sun_deg": 1.0, "ambient": 0.01}
+
+
+def pass_seed(camera: CameraModel, base: int = PASS_SEED) -> int:
+    """The pass-bias seed of ``camera``: ``base + 10 * focal length in mm``."""
+    return base + round(10 * camera.focal_length_m * 1e3)
+
+
+def pass_sampling(sampling: ViewSampling, camera: CameraModel, target: CalibrationTarget,
+                  rng: np.random.Generator) -> ViewSampling:
+    """One pass's operating point, drawn from the camera's full ``sampling``, as a narrow
+    :class:`ViewSampling` round it (:data:`PASS_HALF_WIDTHS`).
+
+    Range (from a log-uniform apparent size, clipped to the sampling's ranges), elevation (or
+    the mast's height), roll magnitude and sign, shutter, sun elevation and azimuth, and ambient
+    are drawn once; the views then keep them within the half-widths, their azimuth uniform round
+    the object (as :func:`sensors.calibration.render_views` draws it), their blur and place in
+    the frame as the full sampling has them.
+    """
+    hw = PASS_HALF_WIDTHS
+    sp = sampling
+    radius = target.known.radius_m
+    size = float(np.exp(rng.uniform(math.log(sp.size_px[0]), math.log(sp.size_px[1]))))
+    r = min(max(camera.f_px * radius / size, sp.range_m[0]), sp.range_m[1])
+    r_lo, r_hi = r / (1 + hw["size_rel"]), r * (1 + hw["size_rel"])
+    el = float(rng.uniform(*sp.elevation_deg))
+    height = None
+    if sp.camera_height_m is not None:
+        h = float(rng.uniform(*sp.camera_height_m))
+        height = (h * (1 - hw["height_rel"]), h * (1 + hw["height_rel"]))
+    roll = float(rng.uniform(*sp.roll_deg))
+    sign = 1 if rng.uniform() < 0.5 else -1
+    shutter = float(np.exp(rng.uniform(math.log(sp.shutter_s[0]), math.log(sp.shutter_s[1]))))
+    sun_el = float(rng.uniform(*sp.sun_elevation_deg))
+    sun_az = float(rng.uniform(*sp.sun_azimuth_deg))
+    amb = float(rng.uniform(*sp.ambient))
+    return replace(
+        sp,
+        elevation_deg=(max(el - hw["elevation_deg"], sp.elevation_deg[0]),
+                       min(el + hw["elevation_deg"], sp.elevation_deg[1])),
+        size_px=(camera.f_px * radius / r_hi, camera.f_px * radius / r_lo),
+        range_m=(r_lo, r_hi), camera_height_m=height, roll_deg=(roll, roll),
+        roll_sign=sign if roll > 0 else 0,
+        shutter_s=(shutter / (1 + hw["shutter_rel"]), shutter * (1 + hw["shutter_rel"])),
+        sun_elevation_deg=(sun_el - hw["sun_deg"], sun_el + hw["sun_deg"]),
+        sun_azimuth_deg=(sun_az - hw["sun_deg"], sun_az + hw["sun_deg"]),
+        ambient=(max(amb - hw["ambient"], 0.0), amb + hw["ambient"]))
+
+
+def pass_residuals(model: AreaModel, cs: CalibrationSet) -> tuple[np.ndarray, np.ndarray]:
+    """Relative residuals and relative variances of a set's rows inside the model's domain.
+
+    Returns
+    -------
+    r : (m,) float
+        ``(area - truth) / truth`` of the model's area (:meth:`AreaModel.predict`, the
+        vectorised :meth:`AreaModel.evaluate`).
+    v : (m,) float
+        ``variance / truth^2`` (:meth:`AreaModel.covariance`).
+    """
+    cs = cs.subset(in_domain(model, cs))
+    area, var = model.predict(cs.kind, {k: cs.columns[k] for k in COLUMNS[:8]})
+    t = cs.columns["true_area_m2"]
+    return (area - t) / t, var / t**2
+
+
+def pass_bias_statistic(means: np.ndarray, white: np.ndarray, rng: np.random.Generator,
+                        n_boot: int = 2000) -> dict:
+    """The pass bias from the instances' mean residuals and the white part of each mean.
+
+    ``sd_rel = sqrt(max(mean(m_i^2) - mean(w_i), 0))``: the RMS of the instance means about
+    zero (a common mean bias counts too), less the part the views' own errors leave in a
+    mean of ``V_i`` of them (``w_i = mean(v) / V_i``). If the calibrated variance ``v`` is the
+    views' *total* variance (the bias's share included, as a calibration over independent
+    operating points fits it), the expectation is ``sd^2 (1 - 1 / V)``: a few per cent low in
+    ``sd_rel`` at 16 views, well inside its standard error.
+
+    Parameters
+    ----------
+    means : (K,) float
+        ``m_i``, the mean relative residual of instance ``i``.
+    white : (K,) float
+        ``w_i``, the white part of that mean (mean relative variance over its views / ``V_i``).
+    rng : numpy.random.Generator
+        Draws the bootstrap resamples of the instances.
+    n_boot : int
+
+    Returns
+    -------
+    dict
+        ``sd_rel``, ``sd_rel_se`` (the bootstrap's sd over resampled instances) and
+        ``mean_rel`` (``mean(m_i)``).
+    """
+    m = np.asarray(means, dtype=np.float64)
+    w = np.asarray(white, dtype=np.float64)
+    if m.ndim != 1 or m.shape != w.shape or m.size < 2:
+        raise SimError(f"pass bias: expected two (K,) arrays with K >= 2, got shapes {m.shape} "
+                       f"and {w.shape}")
+    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(w)) and np.all(w >= 0)):
+        raise SimError("pass bias: the instance means and white parts must be finite "
+                       "(white parts >= 0)")
+
+    def sd(idx: np.ndarray | slice) -> np.ndarray:
+        return np.sqrt(np.maximum(np.mean(m[idx] ** 2, axis=-1) - np.mean(w[idx], axis=-1),
+                                  0.0))
+
+    boot = sd(rng.integers(m.size, size=(n_boot, m.size)))
+    return {"sd_rel": float(sd(slice(None))), "sd_rel_se": float(np.std(boot, ddof=1)),
+            "mean_rel": float(np.mean(m))}
+
+
+def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampling,
+                      instances: int = PASS_INSTANCES, views: int = PASS_VIEWS,
+                      seed: int | None = None, kinds: tuple[str, ...] = KINDS, ctx=None,
+                      progress=None, max_attempts: int | None = None
+                      ) -> tuple[dict[str, PassBias], dict[str, list[dict]]]:
+    """Measure the pass-level relative bias of each kind in calibration scenes.
+
+    Each attempt ``a`` makes fresh targets (:func:`targets` with ``default_rng([seed, a])``:
+    a random yaw and a clutter ring per kind); for each kind it draws one operating point
+    (:func:`pass_sampling`, generator ``default_rng([seed, a, kind index])``) and renders
+    ``views`` views there with the azimuth free (:func:`sensors.calibration.render_views`).
+    Its rows inside the model's domain give the relative residuals and variances
+    (:func:`pass_residuals`); an attempt with at least :data:`PASS_MIN_VIEWS` of them is an
+    instance, with mean ``m_i`` and white part ``w_i = mean(v) / V_i``. Attempts go on until
+    every kind has ``instances`` instances or ``max_attempts`` are made
+    (:func:`pass_bias_statistic` then gives the figures).
+
+    Parameters
+    ----------
+    camera : CameraModel
+    model : AreaModel
+        The camera's calibrated model.
+    sampling : ViewSampling
+        The camera's full sampling (:data:`AIR`, :data:`GROUND`, or its calibration file's).
+    instances : int
+        Instances per kind (>= 2).
+    views : int
+        Views per instance (>= :data:`PASS_MIN_VIEWS`).
+    seed : int, optional
+        Default :func:`pass_seed`.
+    kinds : tuple of str
+    ctx : moderngl.Context, optional
+    progress : callable, optional
+        Called with a line of text per kind.
+    max_attempts : int, optional
+        Default ``4 * instances``.
+
+    Returns
+    -------
+    results : dict of str -> PassBias
+    rows : dict of str -> list of dict
+        Per kind, per instance: ``attempt``, ``views`` (inside the domain), ``mean``, ``white``.
+
+    Raises
+    ------
+    SimError
+        Bad counts, or a kind with fewer than 2 instances after ``max_attempts``.
+    """
+    if isinstance(instances, bool) or not isinstance(instances, int) or instances < 2:
+        raise SimError(f"pass bias: instances={instances!r}, expected an integer >= 2")
+    if isinstance(views, bool) or not isinstance(views, int) or views < PASS_MIN_VIEWS:
+        raise SimError(f"pass bias: views per instance={views!r}, expected an integer >= "
+                       f"{PASS_MIN_VIEWS}")
+    model.check_camera(camera)
+    for k in kinds:
+        model.params(k)
+    seed = pass_seed(camera) if seed is None else int(seed)
+    max_attempts = 4 * instances if max_attempts is None else int(max_attempts)
+    found: dict[str, list[dict]] = {k: [] for k in kinds}
+    tried = dict.fromkeys(kinds, 0)
+    own_ctx = None
+    if ctx is None:
+        from sensors.render import create_context
+
+        ctx = own_ctx = create_context()
+    try:
+        for a in range(max_attempts):
+            todo = [k for k in kinds if len(found[k]) < instances]
+            if not todo:
+                break
+            for ki, t in enumerate(targets(np.random.default_rng([seed, a]))):
+                if t.kind not in todo:
+                    continue
+                rng = np.random.default_rng([seed, a, ki])
+                sp = pass_sampling(sampling, camera, t, rng)
+                cs = render_views(t, camera, views, rng, sp, seed=seed, ctx=ctx)
+                r, v = pass_residuals(model, cs)
+                tried[t.kind] += 1
+                if r.size >= PASS_MIN_VIEWS:
+                    found[t.kind].append({"attempt": a, "views": int(r.size),
+                                          "mean": float(np.mean(r)),
+                                          "white": float(np.mean(v) / r.size)})
+    finally:
+        if own_ctx is not None:
+            own_ctx.release()
+    results = {}
+    for k in kinds:
+        rows = found[k]
+        if len(rows) < 2:
+            raise SimError(f"pass bias of {camera.name} {camera.focal_length_m * 1e3:g} mm {k}: "
+                           f"{len(rows)} of {tried[k]} passes had >= {PASS_MIN_VIEWS} views "
+                           "inside the domain, need >= 2")
+        st = pass_bias_statistic(np.array([x["mean"] for x in rows]),
+                                 np.array([x["white"] for x in rows]),
+                                 np.random.default_rng([seed, 4242]))
+        results[k] = PassBias(**st, instances=len(rows), views_per_instance=views, seed=seed,
+                              attempts=tried[k])
+        if progress:
+            progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {k}: pass bias sd "
+                     f"{100 * st['sd_rel']:.2f} +- {100 * st['sd_rel_se']:.2f} %, mean "
+                     f"{100 * st['mean_rel']:+.2f} % ({len(rows)} passes of {tried[k]} drawn, "
+                     f"{views} views each)")
+    return results, found
+
+
+def sampling_of(model: AreaModel, path: Path) -> ViewSampling:
+    """The full sampling a calibration file was made with (``diagnostics.sampling``)."""
+    d = model.diagnostics.get("sampling")
+    if not isinstance(d, dict):
+        raise SimError(f"{path}: diagnostics.sampling: missing (got {d!r}); expected the "
+                       "calibration's view sampling, as `angprof calibrate` writes it")
+    try:
+        return ViewSampling(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    except (TypeError, SensorValueError) as exc:
+        raise SimError(f"{path}: diagnostics.sampling: {exc}") from exc
+
+
+def write_pass_bias(path: Path, results: dict[str, PassBias]) -> AreaModel:
+    """Add ``kinds.<kind>.pass_bias`` to a calibration file; nothing else in it changes
+    (the file is read, the keys set and written back in :meth:`AreaModel.save`'s format,
+    through a temporary file next to it)."""
+    model = AreaModel.load(path)
+    for kind, pb in results.items():
+        model.kinds[kind] = model.params(kind).model_copy(update={"pass_bias": pb})
+    tmp = path.with_name(path.name + ".tmp")
+    model.save(tmp)
+    tmp.replace(path)
+    return model

@@ -47,6 +47,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--from-rows", type=Path, nargs="+", default=None, metavar="CSV",
                    help="re-fit from the rows CSVs of an earlier calibration (no rendering); "
                    "the camera is read from the file name area_<camera>_<f>mm_rows.csv")
+    p.add_argument("--pass-bias", action="store_true",
+                   help="measure only the pass-level relative bias of every calibration file "
+                   "area_*.json in --out (simulated passes: one operating point, the azimuth "
+                   "free) and add it to the files as kinds.<kind>.pass_bias; nothing is refitted")
+    p.add_argument("--instances", type=int, default=None, metavar="K",
+                   help="with --pass-bias: passes per kind and camera (default 24, >= 2)")
+    p.add_argument("--views-per-instance", type=int, default=None, metavar="V",
+                   help="with --pass-bias: views per pass (default 16, >= 4)")
+    p.add_argument("--pass-seed", type=int, default=None, metavar="S",
+                   help="with --pass-bias: base seed; each camera uses S + 10 x its focal "
+                   "length in mm (default 30000)")
     p.set_defaults(func=_calibrate)
 
 
@@ -54,6 +65,13 @@ def _calibrate(args: argparse.Namespace) -> int:
     from sensors.camera import CameraModel
     from sim.calibrate import AIR, GROUND, calibrate_camera, file_name, summary_line
 
+    pass_only = ("instances", "views_per_instance", "pass_seed")
+    if args.pass_bias:
+        return _pass_bias(args)
+    given = [k for k in pass_only if getattr(args, k) is not None]
+    if given:
+        raise CalibrateArgumentError(
+            f"--{given[0].replace('_', '-')}: only with --pass-bias")
     if args.views < 20:
         raise CalibrateArgumentError(f"--views: expected an integer >= 20, got {args.views}")
     if args.seed < 0:
@@ -111,3 +129,50 @@ def _refit(args: argparse.Namespace) -> int:
         if not model.diagnostics["held_out_ok"]:
             status = 1
     return status
+
+
+def _pass_bias(args: argparse.Namespace) -> int:
+    """``--pass-bias``: measure and add the pass bias to every calibration file in ``--out``."""
+    from sensors.camera import CameraModel
+    from sensors.obsmodel import AreaModel
+    from sim.calibrate import (
+        PASS_INSTANCES,
+        PASS_SEED,
+        PASS_VIEWS,
+        measure_pass_bias,
+        pass_seed,
+        sampling_of,
+        write_pass_bias,
+    )
+
+    k = PASS_INSTANCES if args.instances is None else args.instances
+    v = PASS_VIEWS if args.views_per_instance is None else args.views_per_instance
+    base = PASS_SEED if args.pass_seed is None else args.pass_seed
+    if k < 2:
+        raise CalibrateArgumentError(f"--instances: expected an integer >= 2, got {k}")
+    if v < 4:
+        raise CalibrateArgumentError(f"--views-per-instance: expected an integer >= 4, got {v}")
+    if base < 0:
+        raise CalibrateArgumentError(f"--pass-seed: expected an integer >= 0, got {base}")
+    if args.from_rows:
+        raise CalibrateArgumentError("--pass-bias: not with --from-rows (it renders)")
+    if not args.out.is_dir():
+        raise CalibrateArgumentError(f"--out {args.out}: no such directory")
+    paths = sorted(args.out.glob("area_*.json"))
+    if not paths:
+        raise CalibrateArgumentError(f"--out {args.out}: no calibration file area_*.json")
+    jobs = []
+    for path in paths:  # every file is read and checked before any renders
+        model = AreaModel.load(path)
+        c = model.camera
+        cam = CameraModel.from_physical(c.focal_length_mm * 1e-3, width=c.width,
+                                        height=c.height, name=c.name)
+        model.check_camera(cam)
+        jobs.append((path, model, cam, sampling_of(model, path)))
+    for path, model, cam, sampling in jobs:
+        results, _ = measure_pass_bias(cam, model, sampling, k, v, pass_seed(cam, base),
+                                       kinds=tuple(sorted(model.kinds)),
+                                       progress=lambda line: print(line, flush=True))
+        write_pass_bias(path, results)
+        print(f"{path}: pass_bias of {', '.join(results)} written", flush=True)
+    return 0
