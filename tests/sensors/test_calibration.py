@@ -240,3 +240,54 @@ def test_bad_draws_and_jitter_are_refused(kwargs, match):
     t = targets(np.random.default_rng(5), clutter=False)[0]
     with pytest.raises(SensorValueError, match=match):
         render_views(t, CAM, 1, np.random.default_rng(3), **kwargs)
+
+
+def test_roll_sign_and_sun_azimuth_hold_where_set(ctx, monkeypatch):
+    """``roll_sign`` fixes the roll's sign in every view and ``sun_azimuth_deg`` the sun's
+    azimuth (a pass's camera and sun); the defaults draw both freely, from the same stream."""
+    import sensors.calibration as cal
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import targets
+
+    seen = {"roll": [], "sun": []}
+    real_rolled, real_lighting = cal.rolled, cal.Lighting
+
+    def rolled(pose, roll):
+        seen["roll"].append(roll)
+        return real_rolled(pose, roll)
+
+    def lighting(**kw):
+        seen["sun"].append(kw["sun_direction_enu"])
+        return real_lighting(**kw)
+
+    monkeypatch.setattr(cal, "rolled", rolled)
+    monkeypatch.setattr(cal, "Lighting", lighting)
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "square")
+    sp = dict(elevation_deg=(30.0, 50.0), blur_fraction=0.0, size_px=(20.0, 30.0),
+              roll_deg=(5.0, 5.0))
+
+    def draw(**kw):
+        seen["roll"].clear()
+        seen["sun"].clear()
+        cs = render_views(t, CAM, 8, np.random.default_rng(3), ViewSampling(**sp, **kw),
+                          ctx=ctx)
+        az = [math.degrees(math.atan2(d[0], d[1])) % 360 for d in seen["sun"]]
+        return cs, np.sign(seen["roll"]), np.array(az)
+
+    free, sign_free, az_free = draw()
+    assert set(sign_free) == {-1.0, 1.0} and np.ptp(az_free) > 90
+    neg, sign_neg, az_neg = draw(roll_sign=-1)
+    assert set(sign_neg) == {-1.0} and np.array_equal(az_neg, az_free)
+    # the same generator stream: the views whose sign was -1 anyway are the same rows
+    same = sign_free == -1
+    assert 0 < same.sum() < same.size
+    assert np.array_equal(free.columns["range_m"], neg.columns["range_m"])
+    a, b = free.columns["pixel_area"], neg.columns["pixel_area"]
+    assert np.array_equal(a[same], b[same]) and np.all(a[~same] != b[~same])
+    _, sign_held, az_held = draw(sun_azimuth_deg=(120.0, 122.0))
+    assert np.array_equal(sign_held, sign_free)
+    assert np.all((az_held >= 120 - 1e-9) & (az_held <= 122 + 1e-9))
+    for bad, match in (({"roll_sign": 2}, "roll_sign=2"), ({"roll_sign": True}, "roll_sign"),
+                       ({"sun_azimuth_deg": (10.0, 5.0)}, "sun_azimuth_deg")):
+        with pytest.raises(SensorValueError, match=match):
+            ViewSampling(**bad)

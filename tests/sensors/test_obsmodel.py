@@ -167,3 +167,59 @@ def test_shipped_files_load_and_cover_the_scenario_cameras():
     # the default distorted XCD-X710CR has the 12 mm lens's focal length
     assert area_model_for(CameraModel.xcd_x710cr()).camera.focal_length_mm == pytest.approx(12)
     assert np.isfinite(m.covariance("square", AreaInputs(100.0, 40.0, 50.0)))
+
+
+PASS = {"sd_rel": 0.012, "sd_rel_se": 0.003, "mean_rel": -0.004, "instances": 24,
+        "views_per_instance": 16, "seed": 30120, "attempts": 30}
+
+
+def test_pass_bias_sd_with_and_without_the_key(tmp_path):
+    m = _model(square=PARAMS, vehicle=PARAMS)
+    m.save(tmp_path / "area_old.json")
+    old = AreaModel.load(tmp_path / "area_old.json")  # a file from before the pass bias
+    assert old.pass_bias_sd("square") == 0.0
+    assert "pass_bias" not in json.loads((tmp_path / "area_old.json").read_text())["kinds"][
+        "square"]
+    d = m.to_dict()
+    d["kinds"]["vehicle"]["pass_bias"] = dict(PASS)
+    (tmp_path / "area_new.json").write_text(json.dumps(d, indent=1) + "\n")
+    new = AreaModel.load(tmp_path / "area_new.json")
+    assert new.pass_bias_sd("vehicle") == 0.012
+    assert new.pass_bias_sd("square") == 0.0
+    assert new.params("vehicle").pass_bias.instances == 24
+    # the model's other terms are those of the file without it
+    x = AreaInputs(500.0, 90.0, 60.0)
+    assert new.covariance("vehicle", x) == old.covariance("vehicle", x)
+    # it round-trips: saved again, the same JSON text
+    new.save(tmp_path / "area_again.json")
+    assert (tmp_path / "area_again.json").read_text() == (tmp_path / "area_new.json").read_text()
+    with pytest.raises(SensorValueError, match=r"no kind 'tree', only \['square', 'vehicle'\]"):
+        new.pass_bias_sd("tree")
+
+
+@pytest.mark.parametrize("edit, match", [
+    ({"sd_rel": -0.01}, r"kinds.vehicle.pass_bias.sd_rel: .*greater than or equal to 0 "
+                        r"\(got -0.01\)"),
+    ({"sd_rel": float("nan")}, r"kinds.vehicle.pass_bias.sd_rel: .*finite"),
+    ({"sd_rel": float("inf")}, r"kinds.vehicle.pass_bias.sd_rel: .*finite"),
+    ({"sd_rel_se": float("nan")}, r"kinds.vehicle.pass_bias.sd_rel_se"),
+    ({"mean_rel": float("-inf")}, r"kinds.vehicle.pass_bias.mean_rel"),
+    ({"instances": 1}, r"kinds.vehicle.pass_bias.instances: .*greater than or equal to 2"),
+    ({"views_per_instance": 2}, r"kinds.vehicle.pass_bias.views_per_instance"),
+    ({"sd_rel": "big"}, r"kinds.vehicle.pass_bias.sd_rel: .*valid number"),
+    ({"colour": 1}, r"kinds.vehicle.pass_bias.colour: Extra inputs"),
+    (None, r"kinds.vehicle.pass_bias.sd_rel: Field required"),
+])
+def test_bad_pass_bias_is_refused_naming_file_and_key(tmp_path, edit, match):
+    d = _model().to_dict()
+    pb = dict(PASS)
+    if edit is None:
+        pb.pop("sd_rel")
+    else:
+        pb.update(edit)
+    d["kinds"]["vehicle"]["pass_bias"] = pb
+    p = tmp_path / "area_bad.json"
+    p.write_text(json.dumps(d))  # NaN and Infinity as JSON's extension literals
+    with pytest.raises(SensorValueError, match=match) as ei:
+        AreaModel.load(p)
+    assert "area_bad.json" in str(ei.value)
