@@ -33,7 +33,10 @@ the object's centre, the incidence ``theta`` of the ray off the optical axis, th
 * domain: the calibration holds for blobs of at least ``min_pixel_area`` pixels and a mean width
   ``2 A / P`` of at least ``min_width_px`` (:meth:`AreaModel.in_domain`); smaller or thinner blobs
   (an object a few pixels across, a flat square seen edge-on) lose parts to the morphological
-  opening in ways no smooth model follows, and are not fused.
+  opening in ways no smooth model follows, and are not fused;
+* pass bias (optional, :class:`PassBias`, :meth:`AreaModel.pass_bias_sd`): the sd of a relative
+  bias common to one (object, vehicle) pair's observations over a pass, measured in calibration
+  scenes; it is not part of one observation's variance above.
 
 The parameters of each camera come from ``assets/calibration/`` (written by ``angprof
 calibrate``, fitted on renders against the analytic areas); the file format is documented in the

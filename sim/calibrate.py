@@ -7,6 +7,11 @@ seeds ``seed`` and the *held-out* set with seed ``seed + 1``, other views, light
 noise), fits each kind's parameters on the fit set and checks the standardised residuals of the
 held-out set by decile of pixel area (:func:`sensors.calibration.zscore_table`).
 
+:func:`measure_pass_bias` measures each kind's pass-level relative bias (simulated passes: one
+operating point each, the azimuth free, :func:`pass_sampling`; the statistic
+:func:`pass_bias_statistic`) and :func:`write_pass_bias` adds it to a calibration file as
+``kinds.<kind>.pass_bias`` (``angprof calibrate --pass-bias``).
+
 :func:`area_model_for` finds the calibration file of a camera in ``assets/calibration/``.
 """
 
