@@ -188,8 +188,10 @@ def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
 
     src = CALIBRATION_DIR / file_name(CAM12)
     path = tmp_path / src.name
-    shutil.copy(src, path)
-    before = json.loads(path.read_text())
+    before = json.loads(src.read_text())
+    for k in before["kinds"].values():  # a file from before the pass bias
+        k.pop("pass_bias", None)
+    path.write_text(json.dumps(before, indent=1) + "\n")
     pb = {"square": PassBias(sd_rel=0.004, sd_rel_se=0.001, mean_rel=0.001, instances=24,
                              views_per_instance=16, seed=30120, attempts=25)}
     write_pass_bias(path, pb)
@@ -199,6 +201,12 @@ def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
     assert AreaModel.load(path).pass_bias_sd("square") == 0.004
     assert AreaModel.load(path).pass_bias_sd("vehicle") == 0.0
     assert not list(tmp_path.glob("*.tmp"))
+    # measured again: replaced, the rest still as it was
+    pb2 = {"square": pb["square"].model_copy(update={"sd_rel": 0.005})}
+    write_pass_bias(path, pb2)
+    again = json.loads(path.read_text())
+    assert again["kinds"]["square"].pop("pass_bias")["sd_rel"] == 0.005
+    assert again == before
 
 
 @pytest.mark.parametrize("argv, match", [
@@ -223,10 +231,11 @@ def test_cli_bad_file_is_named_before_anything_renders(tmp_path, capsys):
     d = json.loads((tmp_path / "area_a.json").read_text())
     del d["diagnostics"]["sampling"]
     (tmp_path / "area_b.json").write_text(json.dumps(d))
+    text_a = (tmp_path / "area_a.json").read_text()
     assert main(["calibrate", "--pass-bias", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "area_b.json: diagnostics.sampling: missing" in err
-    assert "pass_bias" not in (tmp_path / "area_a.json").read_text()
+    assert (tmp_path / "area_a.json").read_text() == text_a
 
 
 def test_cli_writes_every_kind_of_every_file(tmp_path, capsys):
@@ -238,3 +247,15 @@ def test_cli_writes_every_kind_of_every_file(tmp_path, capsys):
         pb = m.params(kind).pass_bias
         assert pb.instances == 2 and pb.views_per_instance == 4 and pb.seed == 620
     assert "pass_bias of cylinder, square, vehicle written" in capsys.readouterr().out
+
+
+def test_shipped_files_carry_the_pass_bias_of_every_kind():
+    for f in (12e-3, 8e-3, 6e-3):
+        cam = CameraModel.from_physical(f)
+        m = area_model_for(cam)
+        for kind in ("square", "cylinder", "vehicle"):
+            pb = m.params(kind).pass_bias
+            assert pb is not None and pb.seed == pass_seed(cam)
+            assert pb.instances >= 12 and pb.views_per_instance == 16
+            assert pb.attempts >= pb.instances
+            assert m.pass_bias_sd(kind) == pb.sd_rel and 0 < pb.sd_rel < 0.1
