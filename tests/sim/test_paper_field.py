@@ -4,8 +4,9 @@ Claims checked (scenario runner issue, "What it must show"):
 
 * ``angprof run`` completes ``scenarios/paper_field.toml`` with no argument but the output dir;
 * the cylinder's fused 2D profile against A(e) = 2 r h cos(e) + pi r^2 sin(e), over the nodes
-  whose posterior sigma is below 10 % of the mean true area (upper hemisphere): RMSE <= 10 % of
-  the true mean there, and the fraction with |error| <= 2 sigma in [0.85, 0.99];
+  whose posterior sigma is below 10 % of the mean true area (upper hemisphere): RMSE <= 8 % of
+  the true mean there, NEES in [0.25, 3] (the honesty issue's per-object bounds) and at least
+  0.85 of the nodes with |error| <= 2 sigma;
 * the air-only and ground-only contributions sit in their own elevation bands (Fig. 5d);
 * every node's decentralised profile equals the central fusion of all observations (1e-9).
 """
@@ -40,8 +41,10 @@ def test_cylinder_profile_is_accurate_and_honest(paper_run):
     _, s = paper_run
     cyl = s["objects"]["cylinder_1"]
     assert cyl["nodes_scored"] >= 50
-    assert cyl["rmse_rel"] <= 0.10
-    assert 0.85 <= cyl["within_2sigma"] <= 0.99
+    # the honesty issue's per-object bounds (its 0.88-0.99 within 2 sigma is for the pool)
+    assert cyl["rmse_rel"] <= 0.08
+    assert 0.25 <= cyl["nees"] <= 3.0
+    assert cyl["within_2sigma"] >= 0.85
 
 
 @pytest.mark.slow
