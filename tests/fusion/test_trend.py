@@ -173,10 +173,12 @@ def test_evidence_matches_dense_reml_with_fixed_effects(mesh, n, scale):
     assert ev.null_dim == 3 * n
 
 
-def test_evidence_gradient_matches_finite_difference():
-    rng = np.random.default_rng(5)
-    p, *_ = _observed(icosphere(2), 2, 0.2, rng, 400)
-    for s in (0.05, 1.0, 20.0):
+@pytest.mark.parametrize("trend", ["elevation", "projected"])
+@pytest.mark.parametrize("n", [1, 2])
+def test_evidence_gradient_matches_finite_difference(trend, n):
+    rng = np.random.default_rng(5 + n)
+    p, *_ = _observed(icosphere(2), n, 0.2, rng, 400, trend=trend)
+    for s in (1e-3, 0.05, 1.0, 20.0):
         _, g = log_evidence_gradient(p, s)
         h = 1e-4
         fd = (log_evidence(p, s * math.exp(h)).relative

@@ -13,7 +13,6 @@ from fusion import (
     choose_rc,
     icosphere,
     log_evidence,
-    log_evidence_gradient,
     replace_prior,
 )
 from fusion.io import load_profile, save_profile
@@ -156,18 +155,6 @@ def test_evidence_matches_dense_reml_with_the_trend_alone(mesh, n, scale):
     ref = _dense_reml(p, scale, _dense_h(mesh, n, d), z, R)
     assert abs(ev.value - ref) <= 1e-9 * max(1.0, abs(ref))
     assert ev.null_dim == 2 * n
-
-
-@pytest.mark.parametrize("n", [1, 2])
-def test_evidence_gradient_matches_finite_difference(n):
-    rng = np.random.default_rng(15 + n)
-    p, *_ = _observed(icosphere(2), n, 0.2, rng, 400, trend="projected")
-    for s in (1e-3, 0.05, 1.0, 20.0):
-        _, g = log_evidence_gradient(p, s)
-        h = 1e-4
-        fd = (log_evidence(p, s * math.exp(h)).relative
-              - log_evidence(p, s * math.exp(-h)).relative) / (2 * h)
-        assert g == pytest.approx(fd, rel=1e-6, abs=1e-6)
 
 
 def test_known_rc_is_recovered_within_its_spread():
