@@ -13,16 +13,20 @@ from the observation model around the object's true projected area:
   into a scene of every solid object's mesh (the embree ray tracer, ``embreex``, which is
   trimesh's fast ray engine, called directly: one query a frame); a ray whose first hit, nearer
   than its point, is another object flags the observation ``occluded``;
-* **area**: ``area_m2 ~ N(a_true, var)``, ``a_true`` the object's orthographic projected area
-  along the viewing direction (closed form, or an :class:`AreaTable` for meshes), and ``var``
-  the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered chain's
-  own, :mod:`sensors.obsmodel`) at the true pixel area ``A = a_true / (range / f_px)^2 / cos^3``,
-  the perimeter of a disc of that area times :data:`PERIMETER_FACTOR`, the range, the incidence
-  and the exposure.
+* **area**: ``area_m2 ~ N(a_true (1 + b), var)``, ``a_true`` the object's orthographic
+  projected area along the viewing direction (closed form, or an :class:`AreaTable` for meshes),
+  ``var`` the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered
+  chain's own, :mod:`sensors.obsmodel`) at the true pixel area
+  ``A = a_true / (range / f_px)^2 / cos^3``, the perimeter of a disc of that area times
+  :data:`PERIMETER_FACTOR`, the range, the incidence and the exposure; ``b`` the object's pass
+  bias, drawn once per sensor and object, ``b ~ N(0, s^2)`` with ``s`` the calibration's
+  ``AreaModel.pass_bias_sd`` of its kind (the area model's residual at one operating point,
+  which every frame of a pass shares: measured in calibration scenes; 0 for files without it).
 
-The calibrated model corrects the segmentation's bias, so the analytic areas are drawn around
-the truth. What the analytic mode does not model: residual segmentation biases, blobs adjacent in
-the image without one hiding the other, unexpected blobs.
+The calibrated model corrects the segmentation's mean bias, so the analytic areas are drawn
+around the truth up to the pass bias. What the analytic mode does not model: blobs adjacent in
+the image without one hiding the other, unexpected blobs, a pass bias that changes between two
+passes of one vehicle over one object.
 """
 
 from __future__ import annotations
@@ -149,6 +153,9 @@ class AnalyticSensor:
         The camera's calibrated area model (the variance of each observation).
     exposure : float
         Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`).
+    pass_bias : bool
+        Draw each object's relative pass bias (module notes) from ``rng`` when the sensor is
+        built, in the order of ``objects``; False: none.
 
     Raises
     ------
@@ -159,7 +166,7 @@ class AnalyticSensor:
     def __init__(self, camera: CameraModel, objects: list[AnalyticObject], occluders,
                  rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
                  max_points: int = 24, area_model: AreaModel | None = None,
-                 exposure: float = 1.0) -> None:
+                 exposure: float = 1.0, pass_bias: bool = False) -> None:
         if area_model is None:
             raise SensorValueError("AnalyticSensor: area_model is required (the camera's "
                                    "calibrated AreaModel, sensors.obsmodel)")
@@ -169,6 +176,11 @@ class AnalyticSensor:
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
+        #: (len(objects),) each object's relative pass bias b (module notes)
+        self.pass_bias = np.zeros(len(self.objects))
+        if pass_bias and self.objects:
+            sd = np.array([area_model.pass_bias_sd(o.known.kind) for o in self.objects])
+            self.pass_bias = sd * rng.standard_normal(len(self.objects))
         self.gate_min_px = float(gate_min_px)
         self.gate_scale = float(gate_scale)
         self._centres = np.array([o.known.centre_enu for o in self.objects]).reshape(-1, 3)
@@ -312,7 +324,8 @@ class AnalyticSensor:
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
                            exposure=self.exposure)
             var_m4 = self.area_model.covariance(k.kind, x)
-            area = a_true + math.sqrt(var_m4) * float(self.rng.standard_normal())
+            area = a_true * (1.0 + float(self.pass_bias[j])) \
+                + math.sqrt(var_m4) * float(self.rng.standard_normal())
             d_obj.setflags(write=False)
             obs.append(AreaObservation(
                 object_id=k.object_id, t_trigger=float(t_trigger), direction=d_obj,

@@ -368,7 +368,8 @@ class Runner:
             trigger = HardwareTrigger(vp.trigger, vp.settings, trigger_rng)
         chain = make_chain(vp.name, vp.camera, vp.settings, trigger, self.scene,
                            list(plan.known), rng, sensing=self.sensing, field=plan.field,
-                           keep_images=self.keep_images, frames_every=self.frames_every)
+                           keep_images=self.keep_images, frames_every=self.frames_every,
+                           pass_bias=plan.fusion.pass_bias != "none")
         fz = plan.fusion
         node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=fz.rc,
                                         rc_scaling=fz.rc_scaling, trend=fz.trend,

@@ -41,10 +41,10 @@ def test_area_table_interpolates_the_vehicle_mesh_area():
         AreaTable(kind.true_area, step_deg=0.0)
 
 
-def _sensor(objs, occluders, seed=0):
+def _sensor(objs, occluders, seed=0, pass_bias=False):
     cam = CameraModel.xcd_x710cr()
     return AnalyticSensor(cam, objs, occluders, np.random.default_rng(seed),
-                          area_model=area_model_for(cam))
+                          area_model=area_model_for(cam), pass_bias=pass_bias)
 
 
 def _field_objects():
@@ -81,6 +81,33 @@ def test_analytic_observation_is_the_true_area_with_the_model_noise():
     assert abs(z.mean()) < 4 / math.sqrt(300) and 0.85 < z.std() < 1.15
     assert ob.fusable and fo.expected_ids == (CYL,)
     assert ob.range_m == pytest.approx(np.linalg.norm(pose[:3, 3] - c))
+
+
+def test_each_sensor_draws_one_pass_bias_per_object_of_the_calibrated_sd():
+    """Across sensors the areas spread by the white variance plus ``(s a)^2`` (``s`` the
+    calibration's pass-bias sd of the kind); within one sensor every frame shares the bias."""
+    field, objs, _ = _field_objects()
+    cyl = objs[CYL]
+    c = cyl.known.centre_enu
+    pose = look_at(c + np.array([-60.0, -20.0, 50.0]), c)
+    s = area_model_for(CameraModel.xcd_x710cr()).pass_bias_sd("cylinder")
+    assert s > 0
+    first, biases = [], []
+    for seed in range(300):
+        sensor = _sensor([cyl], [], seed, pass_bias=True)
+        biases.append(float(sensor.pass_bias[0]))
+        first.append(sensor.observe(pose, 1.0).observations[0])
+    truth = float(field.by_id(CYL).shape.true_area(first[0].direction[None])[0])
+    var = first[0].variance_m4 + (s * truth) ** 2
+    z = (np.array([o.area_m2 for o in first]) - truth) / math.sqrt(var)
+    assert abs(z.mean()) < 4 / math.sqrt(300) and 0.85 < z.std() < 1.15
+    assert 0.8 * s < np.std(biases) < 1.2 * s
+    assert not _sensor([cyl], [], 0).pass_bias.any()  # off unless asked for
+    sensor = _sensor([cyl], [], 7, pass_bias=True)
+    rel = [(sensor.observe(pose, 1.0 + k).observations[0].area_m2 - truth) / truth
+           for k in range(60)]
+    white = math.sqrt(first[0].variance_m4) / truth
+    assert abs(np.mean(rel) - sensor.pass_bias[0]) < 4 * white / math.sqrt(60)
 
 
 def test_visibility_border_size_and_occlusion():
