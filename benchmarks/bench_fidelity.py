@@ -20,6 +20,7 @@ Usage::
                                         [--scenarios NAME ...] [--out DIR]
                                         [--from DIR] [--rc auto|scenario|NUMBER]
                                         [--trend scenario|none|elevation|projected]
+                                        [--pass-bias scenario|none|calibrated]
 
 ``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
 ``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
@@ -32,7 +33,10 @@ of runs scores every rc exactly: each fused profile's prior is swapped
 (:func:`fusion.replace_prior`) and it is scored again (:func:`sim.evaluate.score_profile`).
 ``--trend``: the prior's trend (:mod:`fusion.trend`): ``scenario`` (default: the scenario's
 ``fusion.trend``), ``none``, ``elevation`` or ``projected``; it is part of the prior, so
-swapping it (and re-choosing rc with it) is exact as well.
+swapping it (and re-choosing rc with it) is exact as well. ``--pass-bias``: whether the sigma
+considers each vehicle's calibrated pass bias (``scenario``, the default: the scenario's
+``fusion.pass_bias``; ``none``; ``calibrated``), from the vehicles' own profiles the run kept
+(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run).
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object

@@ -129,3 +129,37 @@ def test_rescoring_with_the_elevation_trend(table):
         assert rec["nees"] != pytest.approx(res["runs"]["quick"]["1"][name]["nees"])  # it acts
         checked += 1
     assert checked
+
+
+@pytest.mark.slow
+def test_rescoring_with_the_pass_bias_considered(table):
+    from fusion import consider_bias, replace_prior
+    from fusion.io import load_profile
+    from sim.evaluate import pass_bias_sd, score_profile
+    from sim.plan import check_scenario
+    from sim.scenario import load_scenario
+
+    out, res = table
+    pb = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1", "--rc", "0.05",
+                "--pass-bias", "calibrated")
+    assert pb["config"]["pass_bias"] == "calibrated"
+    sc = load_scenario(ROOT / "scenarios" / "quick.toml").replaced(
+        seed=1, fusion={"pass_bias": "calibrated"})
+    plan = check_scenario(sc)
+    run = out / "quick-seed1" / "profiles"
+    checked = 0
+    for oid, name in plan.profiled.items():
+        rec = pb["runs"]["quick"]["1"].get(name)
+        if rec is None or "error" in rec:
+            continue
+        sd = pass_bias_sd(plan, plan.field.by_id(oid).shape.kind)
+        assert rec["pass_bias_sd"] == pytest.approx(sd)
+        prof = replace_prior(load_profile(run / f"{name}_fused.h5")[0], 0.05)
+        sources = [(load_profile(f)[0].y, sd[v]) for v in sd
+                   if (f := run / f"{name}_{v}.h5").exists()]
+        est = consider_bias(prof, prof.estimate(), sources)
+        score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
+        assert rec["nees"] == pytest.approx(score.nees, rel=1e-9)
+        assert rec["nees"] < res["runs"]["quick"]["1"][name]["nees"]  # it acts: more sigma
+        checked += 1
+    assert checked
