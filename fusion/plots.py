@@ -148,6 +148,10 @@ def plot_sphere_maps(
         nodes and interpolated like the estimate).
     sigma_max : float, optional
         Upper limit of the sigma colour scale.
+
+    The mean maps share one colour scale: the truth's range with a 10 % margin, or without a
+    truth the first entry's range; a contribution that extrapolates far beyond it (a ground
+    vehicle's own profile away from the horizon) saturates instead of flattening every map.
     """
     plt = _plt()
     items = list(entries.items()) if isinstance(entries, Mapping) else list(entries)
@@ -159,8 +163,15 @@ def plot_sphere_maps(
     means = []
     for _label, (prof, est) in items:
         means.append(interpolate(prof, est.mean[:, component], d))
-    lo = min(float(np.min(mm)) for mm in means)
-    hi = max(float(np.max(mm)) for mm in means)
+    truths = []
+    if truth is not None:  # at the nodes, interpolated like the estimate (truth may be slow)
+        truths = [interpolate(prof, np.asarray(truth(prof.mesh.nodes), dtype=float), d)
+                  for _, (prof, _) in items]
+    ref = truths[0] if truths else means[0]
+    lo, hi = float(np.min(ref)), float(np.max(ref))
+    if truths:
+        pad = 0.1 * max(hi - lo, abs(hi), 1e-12)
+        lo, hi = lo - pad, hi + pad
     for r, (label, (prof, est)) in enumerate(items):
         info = prof.data[prof.pattern.diag_pos[:, component, component]]
         maps = [
@@ -170,9 +181,8 @@ def plot_sphere_maps(
             (interpolate(prof, np.log10(info), d), f"{label}: log10 information", "cividis",
              (None, None)),
         ]
-        if truth is not None:  # at the nodes, interpolated like the estimate (truth may be slow)
-            t_nodes = np.asarray(truth(prof.mesh.nodes), dtype=float)
-            maps.append((interpolate(prof, t_nodes, d), "truth (at nodes)", "viridis", (lo, hi)))
+        if truths:
+            maps.append((truths[r], "truth (at nodes)", "viridis", (lo, hi)))
         for c, (img, name, cmap, (vmin, vmax)) in enumerate(maps):
             ax = axes[r, c]
             im = ax.imshow(img, origin="lower", extent=ext, aspect="auto", cmap=cmap,

@@ -123,3 +123,36 @@ def test_profile_show_bad_input_is_one_line_error(tmp_path, capsys):
     prior = save_profile(tmp_path / "prior.h5", AngularProfile(ring(8)))
     assert main(["profile", "show", str(prior)]) == 2
     assert "not" in capsys.readouterr().err.lower()
+
+
+def test_sphere_maps_keep_the_truths_colour_scale_when_a_row_extrapolates(tmp_path, monkeypatch):
+    """A contribution far off the truth (a ground vehicle's own profile away from the horizon)
+    saturates; the mean maps keep the truth's range (+-10 %) so the others stay readable."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from fusion.plots import plot_sphere_maps
+
+    mesh = icosphere(2)
+    truth = lambda d: 2.0 + np.asarray(d)[:, 2]  # noqa: E731  (values 1 .. 3)
+    good = AngularProfile(mesh, rc=0.1)
+    good.observe(mesh.nodes, truth(mesh.nodes), 0.01)
+    wild = AngularProfile(mesh, rc=0.1)
+    wild.observe(mesh.nodes, 800.0 * mesh.nodes[:, 2], 0.01)
+    lims = []
+    orig = plt.Axes.imshow
+
+    def spy(self, img, *a, **kw):
+        lims.append((kw.get("vmin"), kw.get("vmax")))
+        return orig(self, img, *a, **kw)
+
+    monkeypatch.setattr(plt.Axes, "imshow", spy)
+    out = plot_sphere_maps({"fused": (good, good.estimate()), "ugv": (wild, wild.estimate())},
+                           tmp_path / "m.png", truth=truth)
+    assert out.stat().st_size > 10_000
+    means = [(lo, hi) for lo, hi in lims if lo is not None and hi is not None]
+    assert len(means) == 4  # mean and truth of each row; sigma and information scale freely
+    for lo, hi in means:  # the truth's 1 .. 3 with 10 %, not the wild row's -800 .. 800
+        assert lo == pytest.approx(0.7, abs=0.02) and hi == pytest.approx(3.3, abs=0.02)
