@@ -101,6 +101,20 @@ from ``k`` extra solves (:class:`~fusion.trend.TrendPosterior`). With ``a = A^-1
 ``u`` the GMRF part of the posterior mean (``xhat = X b + u``). The noise ratio divides by
 ``M - n - k``.
 
+Without the free level (``trend="projected"``, :mod:`fusion.trend`) the prior is the one above
+times ``delta(g)``, ``g = V^T (x - X beta)`` the field's level, so the evidence is (ET) times the
+"elevation" posterior's density of ``g`` at zero:
+
+    log p(z | s) = (ET) + 1/2 n log 2 pi - 1/2 log|V_g| - 1/2 g_hat^T V_g^-1 g_hat,
+
+the REML likelihood with the fixed effects ``H X`` alone (``M - k`` degrees of freedom; the tests
+check it against the dense formula), computed in the field's coordinates of a scaled trend. With
+``D = C_g - X Cov(beta, g)`` (the level's covariance with the GMRF part) the joint posterior
+covariance changes as ``d Sigma / dt = Sigma K Sigma`` (``K`` the prior part of the joint
+information), so ``dV_g/dt = D^T Q D`` and ``dg_hat/dt = D^T Q u``, and the derivative gains
+
+    -1/2 tr(V_g^-1 dV_g) - g_hat^T V_g^-1 dg_hat + 1/2 g_hat^T V_g^-1 dV_g V_g^-1 g_hat.
+
 Decentralised fusion (all nodes must agree on the prior)
 --------------------------------------------------------
 The consistency prior is common knowledge: every node adds it once, channel filters carry
