@@ -21,6 +21,7 @@ Usage::
                                         [--from DIR] [--rc auto|scenario|NUMBER]
                                         [--trend scenario|none|elevation|projected]
                                         [--pass-bias scenario|none|calibrated]
+                                        [--sensing windows|full_frame|analytic]
 
 ``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
 ``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
@@ -36,7 +37,10 @@ of runs scores every rc exactly: each fused profile's prior is swapped
 swapping it (and re-choosing rc with it) is exact as well. ``--pass-bias``: whether the sigma
 considers each vehicle's calibrated pass bias (``scenario``, the default: the scenario's
 ``fusion.pass_bias``; ``none``; ``calibrated``), from the vehicles' own profiles the run kept
-(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run).
+(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run). ``--sensing``:
+the camera chains' mode of the runs started (default: the scenarios'); ``analytic`` draws the
+observations from the calibrated model (with ``pass_bias = "calibrated"`` each object's pass bias
+too), the table of what the model itself claims.
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object
@@ -202,6 +206,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--pass-bias", choices=("scenario", "none", "calibrated"),
                     default="scenario", help="consider each vehicle's pass bias in the sigma: "
                     "scenario (default), none, calibrated")
+    ap.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default=None,
+                    help="sensing mode of the runs started (default: the scenarios')")
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
@@ -225,7 +231,8 @@ def main(argv=None) -> dict:
                     missing.append(out.name)
                     continue
             else:
-                run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False)
+                run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False,
+                             sensing=args.sensing)
             per = rescore(path, seed, out, args.rc, args.trend, args.pass_bias)
             objs_all.extend(per.values())
             runs.setdefault(name, {})[str(seed)] = per
@@ -250,6 +257,7 @@ def main(argv=None) -> dict:
         "zscores_by_scenario": z_by,
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
                    "rc": args.rc, "trend": args.trend, "pass_bias": args.pass_bias,
+                   "sensing": args.sensing,
                    "wall_s": time.perf_counter() - t0,
                    "run_dirs": str(base),
                    "from": args.source is not None, "missing": missing},

@@ -163,3 +163,13 @@ def test_rescoring_with_the_pass_bias_considered(table):
         assert rec["nees"] < res["runs"]["quick"]["1"][name]["nees"]  # it acts: more sigma
         checked += 1
     assert checked
+
+
+@pytest.mark.slow
+def test_sensing_mode_of_the_runs_started(tmp_path):
+    res = _bench("--scenarios", "quick", "--seeds", "1", "--duration", "3", "--out",
+                 str(tmp_path), "--sensing", "analytic")
+    assert res["config"]["sensing"] == "analytic"
+    resolved = json.loads((tmp_path / "quick-seed1" / "scenario.resolved.json").read_text())
+    assert resolved["sensing"] == "analytic"  # the setting reached the run
+    assert res["runs"]["quick"]["1"]
