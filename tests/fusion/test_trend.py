@@ -24,7 +24,7 @@ from fusion import (
 from fusion.ddf import FusionNode
 from fusion.ddf.errors import MeshMismatchError
 from fusion.io import load_profile, save_profile
-from fusion.trend import elevation_design
+from fusion.trend import PROJECTED_TOP_SCALE, elevation_design
 from tests.fusion.test_evidence import _block_diag, _dense_h, _directions, _random_r
 
 
@@ -204,20 +204,34 @@ def test_adding_a_trend_to_the_data_leaves_the_evidence_unchanged():
     assert abs(log_evidence(q, 1.0).value - ev[0]) > 1.0
 
 
+def projected_scale(p: AngularProfile) -> np.ndarray:
+    """(N n,) the projected trend's ``d = sqrt(cos^2 e + eps^2) / sqrt(1 + eps^2)`` from the node
+    coordinates."""
+    d = p.mesh.nodes
+    c2 = d[:, 0] ** 2 + d[:, 1] ** 2
+    eps2 = PROJECTED_TOP_SCALE**2
+    return np.repeat(np.sqrt((c2 + eps2) / (1.0 + eps2)), p.n)
+
+
 def _sample(p: AngularProfile, scale: float, rng, root) -> np.ndarray:
-    x = root @ (math.sqrt(scale) * rng.standard_normal(root.shape[1]))
-    return x + 1.5 + elevation_design(p.mesh) @ np.array([3.0, -2.0])
+    """A draw of the prior at ``scale``: ``elevation`` with a level (1.5) and the field as is,
+    ``projected`` without the level and the field scaled by ``d``."""
+    u = root @ (math.sqrt(scale) * rng.standard_normal(root.shape[1]))
+    if p.trend == "projected":
+        return projected_scale(p) * u + elevation_design(p.mesh) @ np.array([3.0, 1.0])
+    return u + 1.5 + elevation_design(p.mesh) @ np.array([3.0, -2.0])
 
 
-def test_known_rc_is_recovered_within_its_spread_with_a_trend():
+@pytest.mark.parametrize(("trend", "seed0"), [("elevation", 2000), ("projected", 4000)])
+def test_known_rc_is_recovered_within_its_spread_with_a_trend(trend, seed0):
     mesh = icosphere(2)
     true_scale = 0.05
     w, v = np.linalg.eigh(AngularProfile(mesh, rc=1.0).prior.toarray())
-    root = v[:, 1:] / np.sqrt(w[1:])
+    root = v[:, 1:] / np.sqrt(w[1:])  # the range of Q: zero-mean profiles
     zs, ratios = [], []
     for seed in range(30):
-        rng = np.random.default_rng(2000 + seed)
-        p = AngularProfile(mesh, rc=1.0, trend="elevation")
+        rng = np.random.default_rng(seed0 + seed)
+        p = AngularProfile(mesh, rc=1.0, trend=trend)
         x = _sample(p, true_scale, rng, root)
         dd = _directions(rng, mesh, 500)
         cell, wts = mesh.locate(dd)

@@ -10,15 +10,14 @@ import pytest
 from fusion import (
     AngularProfile,
     NotObservableError,
-    choose_rc,
     icosphere,
     log_evidence,
     replace_prior,
 )
 from fusion.io import load_profile, save_profile
-from fusion.trend import PROJECTED_TOP_SCALE, elevation_design
+from fusion.trend import elevation_design
 from tests.fusion.test_evidence import _block_diag, _dense_h, _directions
-from tests.fusion.test_trend import CASES, _design, _observed
+from tests.fusion.test_trend import CASES, _design, _observed, projected_scale
 
 
 # ---------------------------------------------------------------- dense references
@@ -30,19 +29,11 @@ def _level_basis(p: AngularProfile) -> np.ndarray:
     return u[:, n:]
 
 
-def _scale(p: AngularProfile) -> np.ndarray:
-    """(N n,) ``d``: ``sqrt(cos^2 e + eps^2) / sqrt(1 + eps^2)`` from the node coordinates."""
-    d = p.mesh.nodes
-    c2 = d[:, 0] ** 2 + d[:, 1] ** 2
-    eps2 = PROJECTED_TOP_SCALE**2
-    return np.repeat(np.sqrt((c2 + eps2) / (1.0 + eps2)), p.n)
-
-
 def _dense_posterior(p: AngularProfile):
     """Mean, covariance and beta of ``x = X beta + D B w``, ``w ~ N(0, (B^T Q B)^-1)``, flat
     ``beta``: the model written out in its own coordinates ``(beta, w)``."""
     X, B = _design(p), _level_basis(p)
-    T = np.hstack([X, _scale(p)[:, None] * B])
+    T = np.hstack([X, projected_scale(p)[:, None] * B])
     k = X.shape[1]
     O = p.Y.toarray() - p.prior.toarray()
     L = T.T @ O @ T
@@ -58,7 +49,7 @@ def _dense_reml(p: AngularProfile, scale: float, H, z, R) -> float:
     n, N = p.n, p.mesh.N
     Q1 = p.prior.toarray()
     V = np.kron(np.ones((N, 1)), np.eye(n)) / math.sqrt(N)
-    D = np.diag(_scale(p))
+    D = np.diag(projected_scale(p))
     Qplus = D @ (np.linalg.inv(Q1 + V @ V.T) - V @ V.T) @ D * scale  # D u's covariance
     Rb = np.diag(R) if n == 1 else _block_diag(R)
     Vz = H @ Qplus @ H.T + Rb
@@ -82,7 +73,7 @@ def test_estimate_matches_dense_posterior(mesh, n):
     assert est.logdet == pytest.approx(-np.linalg.slogdet(cov)[1], rel=1e-9, abs=1e-8)
     np.testing.assert_allclose(est.trend_coef, beta, rtol=1e-8, atol=1e-10)
     # the GMRF part u = D^-1 (x - X beta) has zero mean level per component
-    u = (est.mean.ravel() - _design(p) @ est.trend_coef) / _scale(p)
+    u = (est.mean.ravel() - _design(p) @ est.trend_coef) / projected_scale(p)
     level = u.reshape(mesh.N, n).mean(axis=0)
     np.testing.assert_allclose(level, 0.0, atol=1e-9)
 
@@ -155,32 +146,6 @@ def test_evidence_matches_dense_reml_with_the_trend_alone(mesh, n, scale):
     ref = _dense_reml(p, scale, _dense_h(mesh, n, d), z, R)
     assert abs(ev.value - ref) <= 1e-9 * max(1.0, abs(ref))
     assert ev.null_dim == 2 * n
-
-
-def test_known_rc_is_recovered_within_its_spread():
-    """Draws ``x = X beta + u`` with ``u`` of zero level and scale 0.05: the learnt rc's
-    standardised errors are about N(0, 1)."""
-    mesh = icosphere(2)
-    true_scale = 0.05
-    w, v = np.linalg.eigh(AngularProfile(mesh, rc=1.0).prior.toarray())
-    root = v[:, 1:] / np.sqrt(w[1:])  # the range of Q: zero-mean profiles
-    d = _scale(AngularProfile(mesh, rc=1.0))
-    zs = []
-    for seed in range(30):
-        rng = np.random.default_rng(4000 + seed)
-        x = d * (root @ (math.sqrt(true_scale) * rng.standard_normal(root.shape[1])))
-        x = x + elevation_design(mesh) @ np.array([3.0, 1.0])
-        p = AngularProfile(mesh, rc=1.0, trend="projected")
-        dd = _directions(rng, mesh, 500)
-        cell, wts = mesh.locate(dd)
-        z = np.einsum("mk,mk->m", wts, x[mesh.cells[cell]]) + 0.05 * rng.standard_normal(500)
-        p.observe_cells(cell, wts, z, 0.05**2)
-        c = choose_rc(p, bounds=(1e-3, 1e1), points_per_decade=1)
-        assert c.at_bound is None
-        zs.append((math.log(c.scale) - math.log(true_scale)) / c.log_scale_sd)
-    zs = np.asarray(zs)
-    assert abs(zs.mean()) < 3.0 / math.sqrt(len(zs))
-    assert 0.65 < zs.std(ddof=1) < 1.4
 
 
 def test_files_and_prior_swaps_keep_the_projected_trend(tmp_path):
