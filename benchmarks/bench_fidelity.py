@@ -155,6 +155,7 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
+    bias_sd = pass_bias_sd(plan)
     per = {}
     for oid, name in plan.profiled.items():
         f = run_dir / "profiles" / f"{name}_fused.h5"
@@ -163,9 +164,10 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
         prof, _ = load_profile(f)
         rec: dict = {"observations": summary["objects"].get(name, {}).get("observations"),
                      "trend": trend}
-        own = {v.name: load_profile(g)[0] for v in plan.vehicles
-               if (g := run_dir / "profiles" / f"{name}_{v.name}.h5").exists()}
-        sd = pass_bias_sd(plan, plan.field.by_id(oid).shape.kind)
+        sd = bias_sd[plan.field.by_id(oid).shape.kind]
+        own = {} if plan.fusion.pass_bias == "none" else {  # only the considered term reads them
+            v.name: load_profile(g)[0] for v in plan.vehicles
+            if (g := run_dir / "profiles" / f"{name}_{v.name}.h5").exists()}
         use = float(RC_AUTO_START) if setting == "auto" else float(setting)
         prof = replace_prior(prof, use, trend=trend)
         try:

@@ -132,14 +132,17 @@ def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float
             float(np.mean(np.abs(err) <= 2 * sg[sel])), float(np.mean((err / sg[sel]) ** 2)))
 
 
-def pass_bias_sd(plan: RunPlan, kind: str) -> dict[str, float]:
-    """Vehicle name -> the relative sd of its pass bias for ``kind`` (its camera's calibration,
-    ``AreaModel.pass_bias_sd``); every vehicle 0.0 when ``plan.fusion.pass_bias`` is ``none``."""
+def pass_bias_sd(plan: RunPlan) -> dict[str, dict[str, float]]:
+    """Profiled kind -> vehicle name -> the relative sd of its pass bias (its camera's
+    calibration, ``AreaModel.pass_bias_sd``, each vehicle's file read once); every vehicle 0.0
+    when ``plan.fusion.pass_bias`` is ``none``."""
+    kinds = sorted({plan.field.by_id(oid).shape.kind for oid in plan.profiled})
     if plan.fusion.pass_bias == "none":
-        return {v.name: 0.0 for v in plan.vehicles}
+        return {k: {v.name: 0.0 for v in plan.vehicles} for k in kinds}
     from sim.calibrate import area_model_for
 
-    return {v.name: float(area_model_for(v.camera).pass_bias_sd(kind)) for v in plan.vehicles}
+    models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
+    return {k: {name: float(m.pass_bias_sd(k)) for name, m in models.items()} for k in kinds}
 
 
 def pass_bias_sources(sd: dict[str, float], own: dict[str, AngularProfile],
@@ -149,7 +152,7 @@ def pass_bias_sources(sd: dict[str, float], own: dict[str, AngularProfile],
     Parameters
     ----------
     sd : dict
-        Vehicle name -> relative sd of its bias (:func:`pass_bias_sd`).
+        Vehicle name -> relative sd of its bias (:func:`pass_bias_sd` of the object's kind).
     own : dict
         Vehicle name -> that vehicle's own profile of the object (its observations only).
     label : str
@@ -240,6 +243,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     estimates: dict[str, dict[str, tuple[AngularProfile, Estimate]]] = {}
     ddf_diff = 0.0
     names = [v.name for v in plan.vehicles]
+    bias_sd = pass_bias_sd(plan)
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
@@ -252,7 +256,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         if learnt is not None and name in learnt.reports:
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
-        sd = pass_bias_sd(plan, shape.kind)
+        sd = bias_sd[shape.kind]
         own = {v: own_of[(v, oid)] for v in names if (v, oid) in own_of}
         if plan.fusion.pass_bias != "none":
             entry["pass_bias_sd"] = sd

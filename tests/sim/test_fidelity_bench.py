@@ -152,7 +152,7 @@ def test_rescoring_with_the_pass_bias_considered(table):
         rec = pb["runs"]["quick"]["1"].get(name)
         if rec is None or "error" in rec:
             continue
-        sd = pass_bias_sd(plan, plan.field.by_id(oid).shape.kind)
+        sd = pass_bias_sd(plan)[plan.field.by_id(oid).shape.kind]
         assert rec["pass_bias_sd"] == pytest.approx(sd)
         prof = replace_prior(load_profile(run / f"{name}_fused.h5")[0], 0.05)
         sources = [(load_profile(f)[0].y, sd[v]) for v in sd

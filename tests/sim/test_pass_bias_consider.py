@@ -21,7 +21,9 @@ QUICK = ROOT / "scenarios" / "quick.toml"
 BASE = {
     "name": "pb",
     "duration": 5.0,
-    "world": {"size": [600.0, 600.0], "objects": [{"kind": "cylinder", "id": "cyl"}]},
+    "world": {"size": [600.0, 600.0], "objects": [{"kind": "cylinder", "id": "cyl"},
+                                                  {"kind": "square", "id": "sq"},
+                                                  {"kind": "vehicle", "id": "veh"}]},
     "vehicles": [{"type": "ugv", "id": "ugv1", "mission": {"target": "cyl"}},
                  {"type": "uav", "id": "uav1", "mission": {"target": "cyl"}}],
 }
@@ -44,10 +46,10 @@ def test_calibrated_takes_each_vehicles_camera_file_and_none_gives_zero():
     assert plan.fusion.pass_bias == "calibrated"
     cams = {v.name: round(v.camera.focal_length_m * 1e3, 6) for v in plan.vehicles}
     for kind in ("cylinder", "square", "vehicle"):
-        sd = pass_bias_sd(plan, kind)
+        sd = pass_bias_sd(plan)[kind]
         assert sd == {v: pytest.approx(_file_sd(f, kind), rel=1e-12) for v, f in cams.items()}
         assert all(s > 0 for s in sd.values())
-    assert pass_bias_sd(_plan(), "cylinder") == {"ugv1": 0.0, "uav1": 0.0}  # default: none
+    assert pass_bias_sd(_plan())["cylinder"] == {"ugv1": 0.0, "uav1": 0.0}  # default: none
 
 
 def test_a_bad_pass_bias_is_refused_at_its_key():
