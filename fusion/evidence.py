@@ -308,7 +308,7 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
     ld = f.logdet()
     quad = float(np.dot(y, xhat))
     u = xhat  # the GMRF part of the posterior mean (all of it without a trend)
-    post = None
+    post = gh = None
     if p.trend_design is not None:
         post = TrendPosterior(f, p.prior / s, p.pattern.csc(obs), p.trend_design)
         g = post.G.T @ y
@@ -316,8 +316,8 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
         quad += float(g @ beta)
         ld += post.logdet_S()  # log|A| + log|S| = log|Y_post| + log|C|
         u = xhat - post.H @ beta
-        if not post.level:  # times N(0; g_hat, V_g): the level conditioned to zero
-            gh = post.level_mean(p.y)
+        gh = post.level_mean(p.y)
+        if gh is not None:  # no free level: times N(0; g_hat, V_g), the level conditioned to 0
             quad -= float(gh @ (post.Vg_inv @ gh))
             ld += post.logdet_Vg()
     ev = Evidence(
@@ -333,14 +333,13 @@ def _evaluate(p: AngularProfile, s: float, lpd1: float, grad: bool):
         qh = post.H.T @ np.asarray(p.prior @ post.H) / s
         trace += float(np.trace(post.s_solve(qh)))
     d = 0.5 * (-r + trace + qx)
-    if post is not None and not post.level:
+    if gh is not None:
         # d/dt [-1/2 log|V_g| - 1/2 g^T V_g^-1 g] with dV_g/dt = D^T Q D, dg/dt = D^T Q u,
         # D = C_g - X Cov(beta, g) (the level's covariance with the GMRF part), Q = Q1 / s
         D = post.Cg - post.X @ post.Bg
         QD = np.asarray(p.prior @ D) / s
         dV = D.T @ QD
         dg = QD.T @ u
-        gh = post.level_mean(p.y)
         Vi = post.Vg_inv
         a = Vi @ gh
         d += -0.5 * float(np.trace(Vi @ dV)) - float(a @ dg) + 0.5 * float(a @ (dV @ a))

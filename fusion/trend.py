@@ -266,7 +266,6 @@ class TrendPosterior:
         S_inv = sla.cho_solve(self._S_cho, np.eye(len(S)))
         self.S_inv = 0.5 * (S_inv + S_inv.T)
         self._prior = prior
-        self.level = trend.level
         #: without a free level: ``C_g`` (N n, n), ``Cov(beta, g)`` (k, n), ``V_g^-1`` (n, n)
         self.Cg: NDArray | None = None
         self.Bg: NDArray | None = None
@@ -295,7 +294,6 @@ class TrendPosterior:
         self._V = V
         Vi = sla.cho_solve(cho, np.eye(n))
         self.Vg_inv = 0.5 * (Vi + Vi.T)
-        self.Vg = Vg
         self._Vg_cho = cho
 
     @staticmethod
