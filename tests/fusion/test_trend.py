@@ -249,19 +249,20 @@ def test_known_rc_is_recovered_within_its_spread_with_a_trend(trend, seed0):
 
 
 # ---------------------------------------------------------------- profile plumbing
-def test_copy_fuse_replace_and_files_keep_the_trend(tmp_path):
+@pytest.mark.parametrize("trend", ["elevation", "projected"])
+def test_copy_fuse_replace_and_files_keep_the_trend(tmp_path, trend):
     rng = np.random.default_rng(9)
-    p, *_ = _observed(icosphere(2), 1, 0.1, rng, 200)
-    assert p.copy().trend == "elevation"
+    p, *_ = _observed(icosphere(2), 1, 0.1, rng, 200, trend=trend)
+    assert p.copy().trend == trend
     with pytest.raises(FusionValueError, match="different prior trends"):
         p.fuse(AngularProfile(icosphere(2), rc=0.1))
     q = replace_prior(p, 0.3)
-    assert q.trend == "elevation" and float(q.model.rc) == 0.3
+    assert q.trend == trend and float(q.model.rc) == 0.3
     for suffix in (".h5", ".npz"):
         f = tmp_path / f"p{suffix}"
         save_profile(f, p, p.estimate())
         back, est = load_profile(f)
-        assert back.trend == "elevation"
+        assert back.trend == trend
         np.testing.assert_allclose(back.estimate().mean, est.mean, rtol=1e-12)
         nf = tmp_path / f"none{suffix}"
         save_profile(nf, replace_prior(p, 0.1, trend="none"))

@@ -14,7 +14,6 @@ from fusion import (
     log_evidence,
     replace_prior,
 )
-from fusion.io import load_profile, save_profile
 from fusion.trend import elevation_design
 from tests.fusion.test_evidence import _block_diag, _dense_h, _directions
 from tests.fusion.test_trend import CASES, _design, _observed, projected_scale
@@ -146,16 +145,3 @@ def test_evidence_matches_dense_reml_with_the_trend_alone(mesh, n, scale):
     ref = _dense_reml(p, scale, _dense_h(mesh, n, d), z, R)
     assert abs(ev.value - ref) <= 1e-9 * max(1.0, abs(ref))
     assert ev.null_dim == 2 * n
-
-
-def test_files_and_prior_swaps_keep_the_projected_trend(tmp_path):
-    rng = np.random.default_rng(9)
-    p, *_ = _observed(icosphere(2), 1, 0.1, rng, 200, trend="projected")
-    q = replace_prior(p, 0.3)
-    assert q.trend == "projected" and p.copy().trend == "projected"
-    for suffix in (".h5", ".npz"):
-        f = tmp_path / f"p{suffix}"
-        save_profile(f, p, p.estimate())
-        back, est = load_profile(f)
-        assert back.trend == "projected"
-        np.testing.assert_allclose(back.estimate().mean, est.mean, rtol=1e-12)
