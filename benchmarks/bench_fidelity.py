@@ -7,9 +7,12 @@ back ``summary.json`` and ``observations.csv``:
   scored set: upper-hemisphere nodes with sigma <= 10 % of the mean truth), ``coverage``,
   ``nodes_scored``, the same scores on the directly observed nodes (``*_observed``) and the
   consistency noise ``rc`` used (the run's re-estimate where the summary carries one, else the
-  scenario's ``fusion.rc``);
+  scenario's ``fusion.rc``), and the NEES an honest sigma would give (:mod:`sim.nees`): the
+  scored nodes' effective degrees of freedom ``nees_dof``, the central 95 % range
+  ``nees_interval`` and the two-sided probability ``nees_p`` of the NEES scored;
 * pooled per scenario over its objects and seeds, weighted by scored nodes: ``within_2sigma``,
-  ``nees`` and the node-weighted RMS of ``rmse_rel``;
+  ``nees`` and the node-weighted RMS of ``rmse_rel``, with the pooled ``nees_dof``,
+  ``nees_interval`` and ``nees_p`` (the objects and seeds independent under the model);
 * ``zscore_sd`` (and mean, count) of the fused observations' standardised residuals
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
   pooled over all runs, and per scenario.
@@ -63,6 +66,7 @@ from pathlib import Path
 from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
 from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
+from sim.nees import pooled_reference
 from sim.plan import check_scenario
 from sim.run import run_scenario
 from sim.scenario import load_scenario
@@ -71,7 +75,8 @@ from sim.scenario.settings import RC_AUTO_START
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("paper_field", "two_uavs_ugv", "strong_wind", "banked_passes")
 SCORE_KEYS = ("rmse_rel", "within_2sigma", "nees", "coverage", "nodes_scored",
-              "rmse_rel_observed", "within_2sigma_observed", "nees_observed", "nodes_observed")
+              "rmse_rel_observed", "within_2sigma_observed", "nees_observed", "nodes_observed",
+              "nees_dof", "nees_interval", "nees_p")
 
 
 def camera_labels(sc) -> dict[str, str]:
@@ -105,11 +110,16 @@ def pool(objs: list[dict]) -> dict:
     good = [o for o in objs if o.get("nodes_scored") and o.get("nees") is not None]
     n = sum(o["nodes_scored"] for o in good)
     if n == 0:
-        return {"nodes": 0, "within_2sigma": None, "nees": None, "rmse_rel": None}
+        return {"nodes": 0, "within_2sigma": None, "nees": None, "rmse_rel": None,
+                "nees_dof": None, "nees_interval": None, "nees_p": None}
+    nees = sum(o["nees"] * o["nodes_scored"] for o in good) / n
+    ref = pooled_reference([o["nodes_scored"] for o in good], [o["nees_dof"] for o in good])
     return {"nodes": n,
             "within_2sigma": sum(o["within_2sigma"] * o["nodes_scored"] for o in good) / n,
-            "nees": sum(o["nees"] * o["nodes_scored"] for o in good) / n,
-            "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n)}
+            "nees": nees,
+            "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
+            "nees_dof": ref.dof, "nees_interval": list(ref.interval),
+            "nees_p": ref.p_value(nees)}
 
 
 def _rc_arg(text: str) -> str | float:
@@ -174,12 +184,13 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
             if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
                 use = float(choose_rc(prof).rc)
                 prof = replace_prior(prof, use)
-            est = consider_bias(prof, prof.estimate(), pass_bias_sources(sd, own, "fused"))
+            sources = pass_bias_sources(sd, own, "fused")
+            est = consider_bias(prof, prof.estimate(), sources)
         except FusionError as exc:
             rec.update(rc=use, error=str(exc))
             per[name] = rec
             continue
-        score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
+        score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area, sources=sources)
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
@@ -248,7 +259,7 @@ def main(argv=None) -> dict:
                         continue
                     print(f"{name:<14} seed {seed} {obj:<12} " + " ".join(
                         f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
-                        for k in ("rmse_rel", "within_2sigma", "nees", "coverage", "rc")),
+                        for k in ("rmse_rel", "within_2sigma", "nees", "nees_p", "coverage", "rc")),
                         flush=True)
         pooled[name] = pool(objs_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}

@@ -4,7 +4,7 @@
 >>> profile = AngularProfile(icosphere(3), n=1, rc=0.05)
 """
 
-from fusion.consider import consider_bias
+from fusion.consider import consider_bias, considered_covariance
 from fusion.consistency import ConsistencyModel
 from fusion.errors import FusionError, FusionValueError, NotObservableError, ProfileFileError
 from fusion.evidence import (
@@ -51,6 +51,7 @@ __all__ = [
     "TrendPosterior",
     "choose_rc",
     "consider_bias",
+    "considered_covariance",
     "entropic_information",
     "icosphere",
     "information_gain",

@@ -15,6 +15,13 @@ area). Over those nodes:
   honest Gaussian sigma);
 * ``nees`` = mean((estimate - truth)^2 / sigma^2) (1 for an honest sigma).
 
+Node errors of one profile are strongly correlated, so one object's ``nees`` is noisy even for an
+honest sigma. Given the claimed error covariance (``sources``: the profile's posterior with the
+considered pass biases, :func:`fusion.considered_covariance`), ``nees_dof``, ``nees_interval``
+and ``nees_p`` say how noisy (:mod:`sim.nees`): the effective degrees of freedom of the scored
+nodes' errors, the central 95 % range of an honest estimator's NEES, and the two-sided
+probability of one as far out as the one scored.
+
 ``coverage`` is the fraction of the upper-hemisphere nodes in the scored set (how much of the
 profile the scores speak for). The same three scores are also given on the *directly observed*
 upper-hemisphere nodes alone (``*_observed``: nodes whose own information diagonal received
@@ -23,15 +30,16 @@ observations, whatever their sigma), which the consistency prior does not fill i
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from fusion import AngularProfile, Estimate, FusionError, consider_bias
+from fusion import AngularProfile, Estimate, FusionError, consider_bias, considered_covariance
 from sim.consistency import learn_rc
+from sim.nees import nees_reference
 
 if TYPE_CHECKING:
     from sim.plan import RunPlan
@@ -57,6 +65,9 @@ class ProfileScore:
     rmse_rel_observed: float = float("nan")
     within_2sigma_observed: float = float("nan")
     nees_observed: float = float("nan")
+    nees_dof: float = float("nan")
+    nees_interval: tuple[float, float] = (float("nan"), float("nan"))
+    nees_p: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-compatible fields (NaN becomes None)."""
@@ -65,6 +76,7 @@ class ProfileScore:
             if isinstance(v, float) and not np.isfinite(v):
                 out[k] = None
         out["elevation_band_deg"] = list(self.elevation_band_deg)
+        out["nees_interval"] = [v if np.isfinite(v) else None for v in self.nees_interval]
         return out
 
 
@@ -90,8 +102,15 @@ def score_profile(
     truth: Callable[[NDArray], NDArray],
     sigma_rel_max: float = DEFAULT_SIGMA_REL_MAX,
     component: int = 0,
+    sources: Sequence[tuple[NDArray, float]] | None = None,
 ) -> ProfileScore:
-    """Score an estimate against ``truth(directions (N, 3)) -> (N,)`` at the mesh nodes."""
+    """Score an estimate against ``truth(directions (N, 3)) -> (N,)`` at the mesh nodes.
+
+    ``sources``: the considered biases ``estimate`` carries (:func:`fusion.consider_bias`; an
+    empty list for none). Given, the scores include the honest NEES's reference
+    (``nees_dof``, ``nees_interval``, ``nees_p``) from the scored nodes' error covariance;
+    ``estimate``'s variances must be that covariance's diagonal (ValueError otherwise).
+    """
     t = np.asarray(truth(profile.mesh.nodes), dtype=float)
     upper = profile.mesh.elevation >= 0
     scale = float(np.mean(np.abs(t[upper])))
@@ -111,6 +130,17 @@ def score_profile(
     rmse = float(np.sqrt(np.mean(err**2)))
     el = np.degrees(profile.mesh.elevation[sel])
     rmse_rel, within, nees = _scores(mu, sg, t, sel, scale)
+    if sources is not None:
+        states = np.flatnonzero(sel) * profile.n + component
+        cov = considered_covariance(profile, states, sources)
+        if not np.allclose(np.diag(cov), sg[sel] ** 2, rtol=1e-6, atol=0.0):
+            k = int(np.argmax(np.abs(np.diag(cov) / sg[sel] ** 2 - 1.0)))
+            raise ValueError(f"score_profile: the estimate's variance at node "
+                             f"{int(np.flatnonzero(sel)[k])} is {float(sg[sel][k] ** 2)!r}, "
+                             f"its covariance with these sources {float(cov[k, k])!r}: the "
+                             "estimate does not carry the sources given")
+        ref = nees_reference(cov)
+        extra.update(nees_dof=ref.dof, nees_interval=ref.interval, nees_p=ref.p_value(nees))
     return ProfileScore(
         nodes_scored=int(sel.sum()),
         sigma_threshold=thr,
@@ -270,8 +300,9 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                 continue
             prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
                                   "observable": "area_m2"})
+            sources = pass_bias_sources(sd, own, label)
             try:
-                est = consider_bias(prof, prof.estimate(), pass_bias_sources(sd, own, label))
+                est = consider_bias(prof, prof.estimate(), sources)
             except FusionError as exc:  # not observable: file without estimate
                 entry.setdefault("errors", {})[label] = str(exc)
                 est = None
@@ -284,7 +315,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
             if est is None:
                 continue
             per[label] = (prof, est)
-            score = score_profile(prof, est, truth)
+            score = score_profile(prof, est, truth, sources=sources)
             if label == "fused":
                 entry.update(score.to_dict())
                 if est.trend_coef is not None:  # [sin e, cos e] coefficients, m^2

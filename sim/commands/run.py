@@ -76,6 +76,13 @@ def check_output_options(args: argparse.Namespace) -> None:
                             "(e.g. --mavlink for udpout:127.0.0.1:14550)")
 
 
+def _interval(iv) -> str:
+    """``lo-hi`` of an honest NEES's 95 % range (``sim.nees``), or ``-``."""
+    if not iv or any(v is None for v in iv):
+        return "-"
+    return f"{iv[0]:.2f}-{iv[1]:.2f}"
+
+
 def _run(args: argparse.Namespace) -> int:
     from sim.run import run_scenario
 
@@ -89,14 +96,15 @@ def _run(args: argparse.Namespace) -> int:
     print(f"run directory: {out}")
     print_telemetry(summary)
     print(f"{'object':<16} {'obs':>6} {'nodes':>6} {'cover':>6} {'RMSE %':>8} {'in 2σ':>7} "
-          f"{'NEES':>7}")
+          f"{'NEES':>7} {'honest 95 %':>12}")
     for name, o in summary["objects"].items():
         def fmt(v, spec):
             return format(v, spec) if isinstance(v, int | float) else "-"
         print(f"{name:<16} {o['observations']:>6} {fmt(o.get('nodes_scored'), '6d'):>6} "
               f"{fmt(o.get('coverage'), '6.2f'):>6} "
               f"{fmt(None if o.get('rmse_rel') is None else 100 * o['rmse_rel'], '8.2f'):>8} "
-              f"{fmt(o.get('within_2sigma'), '7.3f'):>7} {fmt(o.get('nees'), '7.2f'):>7}")
+              f"{fmt(o.get('within_2sigma'), '7.3f'):>7} {fmt(o.get('nees'), '7.2f'):>7} "
+              f"{_interval(o.get('nees_interval')):>12}")
     t = summary["timing"]
     print(json.dumps({"sim_s": summary["sim_s"], "wall_s": round(t["wall_s"], 2),
                       "rt_factor": round(t["rt_factor"], 3), "frames": summary["frames"],

@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fusion import AngularProfile, FusionValueError, consider_bias, icosphere
+from fusion import (
+    AngularProfile,
+    FusionValueError,
+    consider_bias,
+    considered_covariance,
+    icosphere,
+)
 from tests.fusion.test_evidence import _directions
+from tests.fusion.test_trend import _observed
+from tests.fusion.test_trend_projected import _dense_posterior
 
 
 def _sources(mesh, trend, rng, m=300):
@@ -108,3 +116,41 @@ def test_bad_sources_are_refused_by_index(src, match):
     p.observe(_directions(np.random.default_rng(4), mesh, 50), np.ones(50), 0.01)
     with pytest.raises(FusionValueError, match=match):
         consider_bias(p, p.estimate(), [src])
+
+
+# ---------------------------------------------------------------- the covariance block
+@pytest.mark.parametrize(("trend", "n"), [("none", 1), ("none", 2), ("projected", 1),
+                                          ("projected", 2)])
+def test_covariance_block_is_the_dense_posterior_plus_the_bias_outer_products(trend, n):
+    """Against the posterior written out densely (``Y^-1``; with the projected trend, the
+    model in its own coordinates), states ``node * n + component``, two sources."""
+    mesh = icosphere(1)
+    rng = np.random.default_rng(10 + n)
+    p, *_ = _observed(mesh, n, 0.3, rng, 2 * mesh.N, trend=trend)
+    P = np.linalg.inv(p.Y.toarray()) if trend == "none" else _dense_posterior(p)[1]
+    y1, y2 = p.y * rng.uniform(0.2, 0.8, p.size), rng.standard_normal(p.size)
+    s = (0.02, 0.05)
+    states = rng.choice(p.size, size=15, replace=False)
+    J = P @ np.column_stack([y1, y2])
+    want = P + (J * np.square(s)) @ J.T
+    got = considered_covariance(p, states, [(y1, s[0]), (y2, s[1])])
+    np.testing.assert_allclose(got, want[np.ix_(states, states)], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(considered_covariance(p, states), P[np.ix_(states, states)],
+                               rtol=1e-8, atol=1e-12)
+    # its diagonal is what consider_bias gives
+    est = consider_bias(p, p.estimate(), [(y1, s[0]), (y2, s[1])])
+    np.testing.assert_allclose(np.diag(got), est.var.ravel()[states], rtol=1e-9)
+
+
+@pytest.mark.parametrize(("states", "match"), [
+    (np.array([0, 162]), r"states\[1\] = 162, expected 0 <= index < 162"),
+    (np.array([-1]), r"states\[0\] = -1"),
+    (np.array([0.5]), r"states: expected a 1-D array of integers"),
+    (np.zeros((2, 2), dtype=int), r"states: expected a 1-D array of integers"),
+])
+def test_bad_states_are_refused_by_index(states, match):
+    mesh = icosphere(2)
+    p = AngularProfile(mesh, rc=0.1)
+    p.observe(_directions(np.random.default_rng(4), mesh, 50), np.ones(50), 0.01)
+    with pytest.raises(FusionValueError, match=match):
+        considered_covariance(p, states)
