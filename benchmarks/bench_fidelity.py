@@ -25,6 +25,7 @@ Usage::
                                         [--trend scenario|none|elevation|projected]
                                         [--pass-bias scenario|none|calibrated]
                                         [--sensing windows|full_frame|analytic]
+                                        [--against DIR]
 
 ``--from DIR``: run nothing; score the run directories ``DIR/NAME-seedN`` an earlier
 ``--out DIR`` kept (those that are complete; missing ones are listed in ``config.missing``).
@@ -44,6 +45,11 @@ considers each vehicle's calibrated pass bias (``scenario``, the default: the sc
 the camera chains' mode of the runs started (default: the scenarios'); ``analytic`` draws the
 observations from the calibrated model (with ``pass_bias = "calibrated"`` each object's pass bias
 too), the table of what the model itself claims.
+
+``--against DIR``: score the run directories kept in ``DIR`` the same way and compare them per
+object with these (``agreement``: RMSE difference in points, NEES ratio, and how often two
+independent honest runs would agree within 1.5x, from both runs' ``nees_dof``; for example
+``--from RENDERED --against ANALYTIC``).
 
 ``--quick``: 40 s of simulated time and seed 1 only (a smoke version; the targets of the issue are
 for the full runs). With ``--json`` the last line printed is one JSON object
@@ -66,7 +72,7 @@ from pathlib import Path
 from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
 from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
-from sim.nees import pooled_reference
+from sim.nees import pooled_reference, ratio_within
 from sim.plan import check_scenario
 from sim.run import run_scenario
 from sim.scenario import load_scenario
@@ -120,6 +126,37 @@ def pool(objs: list[dict]) -> dict:
             "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
             "nees_dof": ref.dof, "nees_interval": list(ref.interval),
             "nees_p": ref.p_value(nees)}
+
+
+def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
+    """Per object, how two sets of scored runs of the same scenarios and seeds agree.
+
+    For each (scenario, seed, object) scored in both: ``rmse_diff_points`` (other minus these,
+    percentage points), ``nees_ratio`` (other / these) and ``p_within`` (the probability that
+    two independent honest runs' NEES agree within ``factor``: :func:`sim.nees.ratio_within` of
+    their ``nees_dof``). Totals: ``n``, ``rmse_within`` (``|diff| <= rmse_points``),
+    ``nees_within`` (ratio within ``factor``) and ``nees_within_expected`` (the sum of
+    ``p_within``: what two honest estimators would give).
+    """
+    objs: dict = {}
+    tot = {"n": 0, "rmse_within": 0, "nees_within": 0, "nees_within_expected": 0.0}
+    for name, seeds in runs.items():
+        for seed, per in seeds.items():
+            for obj, a in per.items():
+                b = other.get(name, {}).get(seed, {}).get(obj)
+                if not b or any(r.get(k) is None for r in (a, b)
+                                for k in ("nees", "rmse_rel", "nees_dof")):
+                    continue
+                diff = 100.0 * (b["rmse_rel"] - a["rmse_rel"])
+                ratio = b["nees"] / a["nees"]
+                p = ratio_within(b["nees_dof"], a["nees_dof"], factor)
+                objs.setdefault(name, {}).setdefault(seed, {})[obj] = {
+                    "rmse_diff_points": diff, "nees_ratio": ratio, "p_within": p}
+                tot["n"] += 1
+                tot["rmse_within"] += abs(diff) <= rmse_points
+                tot["nees_within"] += 1.0 / factor <= ratio <= factor
+                tot["nees_within_expected"] += p
+    return {"objects": objs, **tot, "rmse_points": rmse_points, "factor": factor}
 
 
 def _rc_arg(text: str) -> str | float:
@@ -221,6 +258,9 @@ def main(argv=None) -> dict:
                     "scenario (default), none, calibrated")
     ap.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default=None,
                     help="sensing mode of the runs started (default: the scenarios')")
+    ap.add_argument("--against", type=Path, default=None,
+                    help="also score the kept run directories in DIR the same way and compare "
+                    "them per object with these (e.g. analytic against rendered runs)")
     args = ap.parse_args(argv)
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
@@ -265,6 +305,13 @@ def main(argv=None) -> dict:
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
     result = {
         "runs": runs, "pooled": pooled,
+        **({} if args.against is None else {"agreement": agreement(
+            runs, {name: {str(seed): rescore(ROOT / "scenarios" / f"{name}.toml", seed,
+                                             args.against / f"{name}-seed{seed}", args.rc,
+                                             args.trend, args.pass_bias)
+                          for seed in seeds
+                          if (args.against / f"{name}-seed{seed}" / "summary.json").is_file()}
+                   for name in runs})}),
         "zscore_sd": {f"{k}/{c}": _stats(z)["sd"] for (k, c), z in sorted(z_all.items())},
         "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
         "zscores_by_scenario": z_by,

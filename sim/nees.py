@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
 
-__all__ = ["NeesReference", "nees_reference", "pooled_reference"]
+__all__ = ["NeesReference", "nees_reference", "pooled_reference", "ratio_within"]
 
 #: Central probability of :attr:`NeesReference.interval`.
 LEVEL = 0.95
@@ -130,3 +130,24 @@ def pooled_reference(nodes: Sequence[int], dofs: Sequence[float]) -> NeesReferen
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{name}[{k}] = {float(arr[k])!r}, expected a finite number > 0")
     return _reference(float(m.sum() ** 2 / np.sum(m * m / v)))
+
+
+def ratio_within(dof_a: float, dof_b: float, factor: float = 1.5) -> float:
+    """Probability that two independent honest NEES agree within ``factor``.
+
+    With ``nees_a ~ chi2_a / a`` and ``nees_b ~ chi2_b / b`` independent (the references of
+    two runs of one object, :attr:`NeesReference.dof`), their ratio is ``F(a, b)``; this is
+    ``P(1 / factor <= nees_a / nees_b <= factor)``.
+
+    Raises
+    ------
+    ValueError
+        A dof not finite and > 0, or ``factor`` not finite and >= 1.
+    """
+    for name, v in (("dof_a", dof_a), ("dof_b", dof_b)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} = {v!r}, expected a finite number > 0")
+    if not (math.isfinite(factor) and factor >= 1.0):
+        raise ValueError(f"factor = {factor!r}, expected a finite number >= 1")
+    f = stats.f(dof_a, dof_b)
+    return float(f.cdf(factor) - f.cdf(1.0 / factor))

@@ -173,3 +173,30 @@ def test_sensing_mode_of_the_runs_started(tmp_path):
     resolved = json.loads((tmp_path / "quick-seed1" / "scenario.resolved.json").read_text())
     assert resolved["sensing"] == "analytic"  # the setting reached the run
     assert res["runs"]["quick"]["1"]
+
+
+@pytest.mark.slow
+def test_honest_nees_references_and_agreement_with_another_set(table):
+    """Each record's honest-NEES reference is the run's own; the pooled one pools them; a set
+    compared with itself agrees exactly, with the expected agreement of two honest runs."""
+    from sim.nees import pooled_reference, ratio_within
+
+    out, res = table
+    per = res["runs"]["quick"]["1"]
+    summary = json.loads((out / "quick-seed1" / "summary.json").read_text())["objects"]
+    scored = [o for o in per.values() if o["nodes_scored"]]
+    for name, rec in per.items():
+        assert rec["nees_dof"] == pytest.approx(summary[name]["nees_dof"], rel=1e-6)
+        assert rec["nees_interval"] == pytest.approx(summary[name]["nees_interval"], rel=1e-6)
+        assert 1.0 <= rec["nees_dof"] <= rec["nodes_scored"]
+    ref = pooled_reference([o["nodes_scored"] for o in scored], [o["nees_dof"] for o in scored])
+    assert res["pooled"]["quick"]["nees_dof"] == pytest.approx(ref.dof)
+    assert res["pooled"]["quick"]["nees_p"] == pytest.approx(
+        ref.p_value(res["pooled"]["quick"]["nees"]))
+    same = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1",
+                  "--against", str(out))["agreement"]
+    assert same["n"] == len(scored) == same["nees_within"] == same["rmse_within"]
+    assert same["nees_within_expected"] == pytest.approx(
+        sum(ratio_within(o["nees_dof"], o["nees_dof"]) for o in scored))
+    for rec in same["objects"]["quick"]["1"].values():
+        assert rec["nees_ratio"] == pytest.approx(1.0) and rec["rmse_diff_points"] == 0.0

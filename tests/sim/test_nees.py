@@ -8,7 +8,7 @@ from scipy import stats
 
 from fusion import AngularProfile, consider_bias, icosphere
 from sim.evaluate import score_profile
-from sim.nees import LEVEL, nees_reference, pooled_reference
+from sim.nees import LEVEL, nees_reference, pooled_reference, ratio_within
 from tests.fusion.test_evidence import _directions
 
 
@@ -137,3 +137,22 @@ def test_score_profile_refuses_sources_the_estimate_does_not_carry():
     p, sources = _profile_and_sources()
     with pytest.raises(ValueError, match=r"the estimate does not carry the sources given"):
         score_profile(p, p.estimate(), lambda d: 1.0 + d[:, 2], sources=sources)
+
+
+@pytest.mark.parametrize(("a", "b"), [(1.5, 2.0), (18.0, 7.0), (40.0, 40.0)])
+def test_ratio_within_against_monte_carlo(a, b):
+    rng = np.random.default_rng(int(a + b))
+    na = rng.chisquare(a, 40000) / a
+    nb = rng.chisquare(b, 40000) / b
+    mc = np.mean((na / nb >= 1 / 1.5) & (na / nb <= 1.5))
+    assert ratio_within(a, b) == pytest.approx(mc, abs=0.01)
+    # two squares' NEES (about 2 effective dof each) agree within 1.5x only 1 time in 5
+    assert ratio_within(2.0, 2.0) == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize(("args", "match"), [((0.0, 1.0), r"dof_a = 0.0"),
+                                             ((1.0, float("nan")), r"dof_b = nan"),
+                                             ((1.0, 1.0, 0.9), r"factor = 0.9")])
+def test_ratio_within_refuses_bad_arguments(args, match):
+    with pytest.raises(ValueError, match=match):
+        ratio_within(*args)
