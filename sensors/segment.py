@@ -10,14 +10,32 @@ Per object kind a :class:`KindRule` gives
 Soft area (linear mixing model)
 -------------------------------
 Around each blob (a band of 2 px beyond the hard mask) the fraction of each pixel covered by the
-object is estimated as ``alpha = (F - b) / (o - b)``, clipped to [-0.5, 1.5]: ``b`` is the mean of
-``F`` in a ring 3..6 px outside the blob (excluding other detected objects), ``o`` the local mean
-of ``F`` over the blob's interior (eroded mask, 7 x 7 window; the blob's median where no interior
-is near). Interior pixels count 1. Because the renderer, the demosaic and ``F`` are linear, the sum
-of ``alpha`` is an unbiased estimate of the covered area even at a few pixels per side. Each
-pixel's contribution is weighted by the distortion's pixel-area map
-(:meth:`CameraModel.pixel_area_weights`), giving the area in ideal pinhole pixels. The blob's
-*hard mask* for comparisons is ``alpha >= 0.5``.
+object is estimated as ``alpha = (F - b) / (o - b)``, clipped to [-0.5, 1.5]. ``b`` is the
+*local* background: the mean of ``F`` over the ring 3..6 px outside the blob (excluding other
+detected objects) weighted by a Gaussian of :data:`BACKGROUND_SIGMA_PX` about the pixel
+(normalised convolution; the whole ring's mean where no ring pixel is near). ``o`` is the local
+mean of ``F`` over the blob's interior (eroded mask, 7 x 7 window; the blob's median where no
+interior is near). Interior pixels count 1. Because the renderer, the demosaic and ``F`` are
+linear, the sum of ``alpha`` is an unbiased estimate of the covered area even at a few pixels
+per side, as far as ``b`` is the background under the band. Each pixel's contribution is
+weighted by the distortion's pixel-area map (:meth:`CameraModel.pixel_area_weights`), giving the
+area in ideal pinhole pixels. The blob's *hard mask* for comparisons is ``alpha >= 0.5``.
+
+Why local, and why the vehicle too: the ground's texture differs between the band and the ring,
+and a ring that runs along the horizon and a tree line behind a vehicle seen from the side
+holds several backgrounds; one mean over the whole ring then biases ``alpha`` all round the
+blob (a UGV's view of the vehicle: +2.4 % with the ring's mean, +0.2 % with the local one). The
+vehicle's feature is the green channel (its paint, glass, tyres and trim are all darker in
+green than the pasture): the hard pixel count it had before gave each edge pixel to the object
+where its *colour* still passed the rule, i.e. at a covered fraction set by the brightness of the
+paint against the grass, which the sun's elevation sets (vertical panels against the lit ground):
+-2.3 % of the true pixel area at 30 deg sun and -7.6 % at 70 deg at 8 mm, 250 m, 0.5 ms. The
+soft area moves by 1 % or less between those suns, with 2-4 times less scatter from view to
+view (``tests/sensors/test_segment_soft.py``).
+
+What the local background cannot remove is the texture under the band itself (within 2 px of
+the outline, which the ring never sees): on the field's grass it gives a flat 1 m square seen
+from ~190 m at 12 mm a bias of sd ~1.5 % per place, the same in every view of a pass.
 
 The default rules (:func:`default_rules`) match the field's materials at the default exposure
 (``CameraSettings()``: a sunlit white square at ~186 DN); for other exposures pass
@@ -37,11 +55,13 @@ import numpy as np
 from sensors.camera import CameraModel
 from sensors.errors import SensorValueError
 
-__all__ = ["WHITE_LEVEL_DN", "Blob", "KindRule", "Segmenter", "default_rules",
-           "rules_for_exposure"]
+__all__ = ["BACKGROUND_SIGMA_PX", "WHITE_LEVEL_DN", "Blob", "KindRule", "Segmenter",
+           "default_rules", "rules_for_exposure"]
 
 #: DN of a sunlit white square at relative exposure 1 (1 ms at 0 dB, ``CameraSettings()``).
 WHITE_LEVEL_DN = 186.0
+#: Width (Gaussian sigma, px) of the local background estimate of the soft area (module notes).
+BACKGROUND_SIGMA_PX = 2.0
 
 
 @dataclass(frozen=True)
@@ -148,9 +168,10 @@ def default_rules(white_level_dn: float = WHITE_LEVEL_DN) -> tuple[KindRule, ...
         KindRule("cylinder", ((100, 170),), s_min=130, v_min=v(18), close_px=3, open_px=3,
                  min_area_px=6,
                  feature=(0.0, -2.14, 1.0)),
-        # red paint plus the dark glass / tyres and the grey trim connected to it; hard area
+        # red paint plus the dark glass / tyres and the grey trim connected to it; F = G (all
+        # of them are darker in green than the pasture)
         KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
-                 open_px=3, min_area_px=20, feature=None, min_solidity=0.0,
+                 open_px=3, min_area_px=20, feature=(0.0, 1.0, 0.0), min_solidity=0.0,
                  dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15,
                  green_excess_rel=0.15),
     )
@@ -426,19 +447,34 @@ class Segmenter:
         if not np.any(ring):
             return float(np.sum(weights[m > 0])), m.astype(np.float32)
         b = float(F[ring].mean())
+        bmap = _local_background(F, ring, b)
         fin = F[m > 0]
         o_blob = float(np.median(F[interior > 0])) if np.any(interior) else float(fin.max())
         num = cv2.boxFilter(F * interior, -1, (7, 7), normalize=False)
         den = cv2.boxFilter(interior.astype(np.float32), -1, (7, 7), normalize=False)
         o = np.where(den > 0.5, num / np.maximum(den, 1e-6), o_blob)
-        contrast = o - b
+        contrast = o - bmap
         if abs(o_blob - b) < 10.0:  # no usable contrast: fall back to the hard count
             return float(np.sum(weights[m > 0])), m.astype(np.float32)
         contrast = np.where(np.abs(contrast) < 0.25 * abs(o_blob - b), o_blob - b, contrast)
-        alpha = np.clip((F - b) / contrast, -0.5, 1.5)
+        alpha = np.clip((F - bmap) / contrast, -0.5, 1.5)
         alpha[interior > 0] = 1.0
         alpha[(band == 0) | (other > 0)] = 0.0
         return float(np.sum(alpha * weights)), alpha
+
+
+def _local_background(F: np.ndarray, ring: np.ndarray, b_ring: float) -> np.ndarray:
+    """(h, w) float32 local background of the soft area: the Gaussian-weighted mean of ``F``
+    (h, w) over the ``ring`` (h, w) bool pixels about each pixel (sigma
+    :data:`BACKGROUND_SIGMA_PX`, normalised convolution), ``b_ring`` (the ring's mean) where the
+    ring's weight there is below 1e-3 (no ring pixel within ~3 sigma)."""
+    import cv2
+
+    r = ring.astype(np.float32)
+    s = BACKGROUND_SIGMA_PX
+    num = cv2.GaussianBlur(F * r, (0, 0), s, borderType=cv2.BORDER_CONSTANT)
+    den = cv2.GaussianBlur(r, (0, 0), s, borderType=cv2.BORDER_CONSTANT)
+    return np.where(den > 1e-3, num / np.maximum(den, 1e-6), np.float32(b_ring))
 
 
 def _kind_crop(box: np.ndarray, shape: tuple[int, int], rule: KindRule
