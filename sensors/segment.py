@@ -21,21 +21,24 @@ per side, as far as ``b`` is the background under the band. Each pixel's contrib
 weighted by the distortion's pixel-area map (:meth:`CameraModel.pixel_area_weights`), giving the
 area in ideal pinhole pixels. The blob's *hard mask* for comparisons is ``alpha >= 0.5``.
 
-Why local, and why the vehicle too: the ground's texture differs between the band and the ring,
-and a ring that runs along the horizon and a tree line behind a vehicle seen from the side
-holds several backgrounds; one mean over the whole ring then biases ``alpha`` all round the
-blob (a UGV's view of the vehicle: +2.4 % with the ring's mean, +0.2 % with the local one). The
-vehicle's feature is the green channel (its paint, glass, tyres and trim are all darker in
-green than the pasture): the hard pixel count it had before gave each edge pixel to the object
-where its *colour* still passed the rule, i.e. at a covered fraction set by the brightness of the
-paint against the grass, which the sun's elevation sets (vertical panels against the lit ground):
--2.3 % of the true pixel area at 30 deg sun and -7.6 % at 70 deg at 8 mm, 250 m, 0.5 ms. The
-soft area moves by 1 % or less between those suns, with 2-4 times less scatter from view to
-view (``tests/sensors/test_segment_soft.py``).
+Why local, and why the vehicle too: a ring round a vehicle seen from a UGV's mast holds sky
+above the roof and grass below, and is pushed out of the gaps between the wheels that the band
+fills, so its one mean is not the background of the band: +1.3 % over 12 azimuths
+(``tests/sensors/test_segment_soft.py``), +2.4 % in strong_wind's UGV views at a 30 deg sun,
+against -0.5 % and +0.2 % with the local background. The vehicle's feature is the green channel
+(its paint, glass, tyres and trim are all darker in green than the pasture). The hard pixel
+count it had before gave an edge pixel to the object while its *colour* still passed the rule,
+i.e. above a covered fraction set by the brightness of the paint against the grass, which the
+sun's elevation sets (vertical panels against the lit ground): -2.2 % of the true pixel area at
+a 30 deg sun and -7.1 % at 70 deg (8 mm, 250 m, 0.5 ms, strong_wind's views), so the area
+model, calibrated over suns of 30-70 deg, was +2.7 % off in strong_wind's runs (40 deg sun). The
+soft area there is -0.6 % and +0.7 %, with 2.5 times less scatter from view to view (0.9 %
+against 2.2 %).
 
 What the local background cannot remove is the texture under the band itself (within 2 px of
 the outline, which the ring never sees): on the field's grass it gives a flat 1 m square seen
-from ~190 m at 12 mm a bias of sd ~1.5 % per place, the same in every view of a pass.
+from ~190 m at 12 mm a bias of sd ~1.5 % per place (the same in every view of a pass, and
+the same again 4 m away, the texture's tile).
 
 The default rules (:func:`default_rules`) match the field's materials at the default exposure
 (``CameraSettings()``: a sunlit white square at ~186 DN); for other exposures pass
@@ -84,7 +87,7 @@ class KindRule:
         Smallest blob kept (hard pixels).
     feature : (3,) float or None
         Weights of the linear feature ``F = w . (R, G, B)``; None: the soft area is the hard
-        pixel count (weighted for distortion).
+        pixel count (weighted for distortion; no default rule has it).
     dark_adjunct_v : int
         If > 0, *part* pixels connected to the colour mask within ``dark_adjunct_px`` of it are
         added to it (the vehicle's glass, tyres and grey trim next to its paint): dark pixels
