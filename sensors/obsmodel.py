@@ -183,6 +183,10 @@ class PassBias(BaseModel):
     """Seed of the measurement."""
     attempts: int = Field(ge=2)
     """Passes drawn (those with fewer than 4 views inside the domain are not counted)."""
+    site_tile_m: float = Field(default=0.0, ge=0.0)
+    """Side of the square (m, east and north) in which each pass's site was drawn at random: the
+    ground texture's tile, so that the passes sample the grass under the outline; 0 (files
+    before it): every pass at the calibration site."""
 
 
 class KindParams(BaseModel):

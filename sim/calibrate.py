@@ -99,8 +99,10 @@ CLUTTER_RING_M = (60.0, 400.0)
 CLUTTER_COUNTS = {"tree": 15, "fence": 2, "shed": 1, "tank": 1}
 
 
-def calibration_clutter(rng: np.random.Generator, first_id: int = 1000) -> list[PlacedObject]:
-    """Trees, fences, a shed and a tank at random places in :data:`CLUTTER_RING_M` round the site.
+def calibration_clutter(rng: np.random.Generator, first_id: int = 1000,
+                        site: tuple[float, float] = CALIBRATION_SITE) -> list[PlacedObject]:
+    """Trees, fences, a shed and a tank at random places in :data:`CLUTTER_RING_M` round
+    ``site`` (east, north, m; default :data:`CALIBRATION_SITE`).
 
     A UGV's camera sees them behind the object (a tree's dark crown next to the vehicle's glass
     is what its dark-part rule must not take in), a UAV's camera mostly sees the ground.
@@ -110,7 +112,7 @@ def calibration_clutter(rng: np.random.Generator, first_id: int = 1000) -> list[
         for _ in range(count):
             r = math.sqrt(rng.uniform(CLUTTER_RING_M[0] ** 2, CLUTTER_RING_M[1] ** 2))
             a = rng.uniform(0, 2 * math.pi)
-            xy = (CALIBRATION_SITE[0] + r * math.cos(a), CALIBRATION_SITE[1] + r * math.sin(a))
+            xy = (site[0] + r * math.cos(a), site[1] + r * math.sin(a))
             if kind == "tree":
                 shape = Tree(height=float(rng.uniform(6.0, 12.0)),
                              canopy_radius=float(rng.uniform(2.0, 4.0)),
@@ -131,14 +133,16 @@ def clutter_record() -> dict:
             "views_with_clutter_in_front": "skipped"}
 
 
-def targets(rng: np.random.Generator, clutter: bool = True) -> list[CalibrationTarget]:
-    """One target per profiled kind at the calibration site, random yaw, with clutter round it
-    (:func:`calibration_clutter`; ``clutter=False``: the object and the ground only)."""
+def targets(rng: np.random.Generator, clutter: bool = True,
+            site: tuple[float, float] = CALIBRATION_SITE) -> list[CalibrationTarget]:
+    """One target per profiled kind at ``site`` (default :data:`CALIBRATION_SITE`), random yaw,
+    with clutter round it (:func:`calibration_clutter`; ``clutter=False``: the object and the
+    ground only)."""
     out = []
     for i, kind in enumerate((WhiteSquare(), PatternedCylinder(), UtilityVehicle())):
         yaw = float(rng.uniform(0, 2 * math.pi))
-        obj = PlacedObject(20 + i, kind, (*CALIBRATION_SITE, 0.0), yaw, f"calibration_{kind.kind}")
-        others = tuple(calibration_clutter(rng)) if clutter else ()
+        obj = PlacedObject(20 + i, kind, (*site, 0.0), yaw, f"calibration_{kind.kind}")
+        others = tuple(calibration_clutter(rng, site=site)) if clutter else ()
         field = Field((obj, *others), ground=Ground(), ground_id=1)
         out.append(CalibrationTarget(kind.kind, tuple(field.render_items()), obj.known_object(),
                                      kind.true_area))
@@ -331,6 +335,9 @@ PASS_MIN_VIEWS = 4
 #: Base of the pass-bias seeds (``+ 10 * focal length in mm``: 30120, 30080, 30060), apart from
 #: the scored scenarios' seeds and the calibration's 20240 / 20241.
 PASS_SEED = 30000
+#: Third word of the generator of a pass's site (:func:`pass_site`), apart from the kinds'
+#: operating-point streams ``[seed, a, kind index]``.
+PASS_SITE_STREAM = 101
 #: How narrow one pass's operating point is: elevation (deg), apparent size and range
 #: (relative), mast height (relative), shutter (relative), sun elevation and azimuth (deg),
 #: ambient (absolute).
@@ -446,6 +453,20 @@ def pass_bias_statistic(means: np.ndarray, white: np.ndarray, rng: np.random.Gen
             "mean_rel": float(np.mean(m))}
 
 
+def pass_site(rng: np.random.Generator) -> tuple[float, float]:
+    """The site of one simulated pass: :data:`CALIBRATION_SITE` moved by a uniform offset within
+    one tile of the ground's grass texture (``Ground.tile_m`` east and north).
+
+    The grass under a flat object's outline, which its soft area's background ring never sees,
+    biases the area by the same amount in every view of a pass (about 1.5 % sd for a square at
+    12 mm and ~190 m); a pass at a random phase of the texture samples that term, a pass at
+    one fixed place would carry one draw of it into every instance.
+    """
+    tile = Ground().tile_m
+    dx, dy = rng.uniform(0.0, tile, 2)
+    return (CALIBRATION_SITE[0] + float(dx), CALIBRATION_SITE[1] + float(dy))
+
+
 def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampling,
                       instances: int = PASS_INSTANCES, views: int = PASS_VIEWS,
                       seed: int | None = None, kinds: tuple[str, ...] = KINDS, ctx=None,
@@ -454,7 +475,9 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     """Measure the pass-level relative bias of each kind in calibration scenes.
 
     Each attempt ``a`` makes fresh targets (:func:`targets` with ``default_rng([seed, a])``:
-    a random yaw and a clutter ring per kind); for each kind it draws one operating point
+    a random yaw and a clutter ring per kind) at its own site (:func:`pass_site` with
+    ``default_rng([seed, a, PASS_SITE_STREAM])``: a random phase of the ground's texture); for
+    each kind it draws one operating point
     (:func:`pass_sampling`, generator ``default_rng([seed, a, kind index])``) and renders
     ``views`` views there with the azimuth free (:func:`sensors.calibration.render_views`).
     Its rows inside the model's domain give the relative residuals and variances
@@ -487,7 +510,8 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     -------
     results : dict of str -> PassBias
     rows : dict of str -> list of dict
-        Per kind, per instance: ``attempt``, ``views`` (inside the domain), ``mean``, ``white``.
+        Per kind, per instance: ``attempt``, ``site`` (east, north), ``views`` (inside the
+        domain), ``mean``, ``white``.
 
     Raises
     ------
@@ -516,7 +540,8 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
             todo = [k for k in kinds if len(found[k]) < instances]
             if not todo:
                 break
-            for ki, t in enumerate(targets(np.random.default_rng([seed, a]))):
+            site = pass_site(np.random.default_rng([seed, a, PASS_SITE_STREAM]))
+            for ki, t in enumerate(targets(np.random.default_rng([seed, a]), site=site)):
                 if t.kind not in todo:
                     continue
                 rng = np.random.default_rng([seed, a, ki])
@@ -525,7 +550,7 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
                 r, v = pass_residuals(model, cs)
                 tried[t.kind] += 1
                 if r.size >= PASS_MIN_VIEWS:
-                    found[t.kind].append({"attempt": a, "views": int(r.size),
+                    found[t.kind].append({"attempt": a, "site": list(site), "views": int(r.size),
                                           "mean": float(np.mean(r)),
                                           "white": float(np.mean(v) / r.size)})
     finally:
@@ -542,7 +567,7 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
                                  np.array([x["white"] for x in rows]),
                                  np.random.default_rng([seed, 4242]))
         results[k] = PassBias(**st, instances=len(rows), views_per_instance=views, seed=seed,
-                              attempts=tried[k])
+                              attempts=tried[k], site_tile_m=Ground().tile_m)
         if progress:
             progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {k}: pass bias sd "
                      f"{100 * st['sd_rel']:.2f} +- {100 * st['sd_rel_se']:.2f} %, mean "

@@ -15,18 +15,23 @@ from sensors.obsmodel import AreaInputs, AreaModel, domain_mask
 from sim.calibrate import (
     AIR,
     CALIBRATION_DIR,
+    CALIBRATION_SITE,
+    CLUTTER_RING_M,
     GROUND,
     PASS_HALF_WIDTHS,
     area_model_for,
+    calibration_clutter,
     file_name,
     measure_pass_bias,
     pass_bias_statistic,
     pass_residuals,
     pass_sampling,
     pass_seed,
+    pass_site,
     targets,
     write_pass_bias,
 )
+from sim.world import Ground
 from sim.cli import main
 from sim.errors import SimError
 
@@ -173,6 +178,11 @@ def test_small_real_measurement_is_finite_and_uses_domain_rows_only(ctx):
     for key in ("sd_rel", "sd_rel_se", "mean_rel"):
         assert math.isfinite(getattr(pb, key))
     assert all(4 <= r["views"] <= 4 for r in rows["cylinder"])
+    # each pass at its own phase of the ground's texture: distinct sites within one tile
+    sites = np.array([r["site"] for r in rows["cylinder"]])
+    off = sites - np.array(CALIBRATION_SITE)
+    assert ((off >= 0) & (off < Ground().tile_m)).all() and len({tuple(x) for x in sites}) == 3
+    assert pb.site_tile_m == Ground().tile_m
     assert pb.mean_rel == pytest.approx(np.mean([r["mean"] for r in rows["cylinder"]]))
     again, _ = measure_pass_bias(CAM12, model, AIR, instances=3, views=4, kinds=("cylinder",),
                                  ctx=ctx)
@@ -181,6 +191,17 @@ def test_small_real_measurement_is_finite_and_uses_domain_rows_only(ctx):
         measure_pass_bias(CAM12, model, AIR, instances=1, views=4, ctx=ctx)
     with pytest.raises(SimError, match="views per instance=3"):
         measure_pass_bias(CAM12, model, AIR, instances=2, views=3, ctx=ctx)
+
+
+def test_targets_and_their_clutter_stand_at_the_site_given():
+    site = (CALIBRATION_SITE[0] + 1.7, CALIBRATION_SITE[1] + 3.2)
+    for t in targets(np.random.default_rng(5), site=site):
+        assert tuple(t.known.centre_enu[:2]) == pytest.approx(site)
+    clutter = calibration_clutter(np.random.default_rng(5), site=site)
+    d = np.hypot(*(np.array([c.position_enu[:2] for c in clutter]) - np.array(site)).T)
+    assert ((d >= CLUTTER_RING_M[0] - 1e-9) & (d <= CLUTTER_RING_M[1] + 1e-9)).all()
+    a, b = (pass_site(np.random.default_rng(k)) for k in (1, 2))
+    assert a != b and a == pass_site(np.random.default_rng(1))
 
 
 def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
