@@ -170,7 +170,7 @@ def test_shipped_files_load_and_cover_the_scenario_cameras():
 
 
 PASS = {"sd_rel": 0.012, "sd_rel_se": 0.003, "mean_rel": -0.004, "instances": 24,
-        "views_per_instance": 16, "seed": 30120, "attempts": 30}
+        "views_per_instance": 16, "seed": 30120, "attempts": 30, "site_tile_m": 4.0}
 
 
 def test_pass_bias_sd_with_and_without_the_key(tmp_path):
@@ -195,6 +195,10 @@ def test_pass_bias_sd_with_and_without_the_key(tmp_path):
     assert (tmp_path / "area_again.json").read_text() == (tmp_path / "area_new.json").read_text()
     with pytest.raises(SensorValueError, match=r"no kind 'tree', only \['square', 'vehicle'\]"):
         new.pass_bias_sd("tree")
+    # a pass bias measured before the random sites: every pass at the one site
+    d["kinds"]["vehicle"]["pass_bias"] = {k: v for k, v in PASS.items() if k != "site_tile_m"}
+    (tmp_path / "area_sited.json").write_text(json.dumps(d, indent=1) + "\n")
+    assert AreaModel.load(tmp_path / "area_sited.json").params("vehicle").pass_bias.site_tile_m == 0
 
 
 @pytest.mark.parametrize("edit, match", [

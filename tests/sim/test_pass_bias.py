@@ -31,9 +31,9 @@ from sim.calibrate import (
     targets,
     write_pass_bias,
 )
-from sim.world import Ground
 from sim.cli import main
 from sim.errors import SimError
+from sim.world import Ground
 
 CAM12 = CameraModel.from_physical(12e-3)
 CAM6 = CameraModel.from_physical(6e-3)
