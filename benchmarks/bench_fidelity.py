@@ -15,7 +15,9 @@ back ``summary.json`` and ``observations.csv``:
   ``nees_interval`` and ``nees_p`` (the objects and seeds independent under the model);
 * ``zscore_sd`` (and mean, count) of the fused observations' standardised residuals
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
-  pooled over all runs, and per scenario.
+  pooled over all runs, and per scenario; with ``deciles`` (the same per decile of pixel area,
+  each with ``ok``: sd 0.85-1.2 and mean within +-0.2, the calibration's held-out target) and
+  ``deciles_ok``.
 
 Usage::
 
@@ -69,8 +71,11 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import numpy as np
+
 from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
+from sensors.calibration import zscore_bins
 from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
 from sim.nees import pooled_reference, ratio_within
 from sim.plan import check_scenario
@@ -90,25 +95,36 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _zscores(obs_csv: Path, cameras: dict[str, str]) -> dict[tuple[str, str], list[float]]:
-    out: dict[tuple[str, str], list[float]] = defaultdict(list)
+def _zscores(obs_csv: Path, cameras: dict[str, str]
+             ) -> dict[tuple[str, str], list[tuple[float, float]]]:
+    """(kind, camera) -> the fused rows' (z, pixel area)."""
+    out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row.get("fused") != "1":
                 continue
             var = float(row["variance_m4"])
             z = (float(row["area_m2"]) - float(row["true_area_m2"])) / math.sqrt(var)
-            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append(z)
+            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append(
+                (z, float(row["pixel_area"])))
     return out
 
 
-def _stats(z: list[float]) -> dict:
+def _stats(pairs: list[tuple[float, float]]) -> dict:
+    """``n``, ``sd``, ``mean`` of the z-scores and, with at least 20, ``deciles``: the same per
+    decile of pixel area with the issue's target (:func:`sensors.calibration.zscore_bins`) and
+    ``deciles_ok``, how many meet it."""
+    z = [p[0] for p in pairs]
     n = len(z)
     if n < 2:
         return {"n": n, "sd": None, "mean": None}
     m = sum(z) / n
     sd = math.sqrt(sum((x - m) ** 2 for x in z) / (n - 1))
-    return {"n": n, "sd": sd, "mean": m}
+    out = {"n": n, "sd": sd, "mean": m}
+    if n >= 20:
+        rows = zscore_bins(np.array(z), np.array([p[1] for p in pairs]))
+        out.update(deciles=rows, deciles_ok=sum(r["ok"] for r in rows))
+    return out
 
 
 def pool(objs: list[dict]) -> dict:
@@ -268,14 +284,14 @@ def main(argv=None) -> dict:
     missing = []
     runs: dict = {}
     pooled: dict = {}
-    z_all: dict[tuple[str, str], list[float]] = defaultdict(list)
+    z_all: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
     z_by: dict = {}
     t0 = time.perf_counter()
     for name in args.scenarios:
         path = ROOT / "scenarios" / f"{name}.toml"
         cams = camera_labels(load_scenario(path))
         objs_all = []
-        z_sc: dict[tuple[str, str], list[float]] = defaultdict(list)
+        z_sc: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
         for seed in seeds:
             out = base / f"{name}-seed{seed}"
             if args.source is not None:

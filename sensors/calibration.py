@@ -576,6 +576,38 @@ def zscores(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
     return (pred - cs.columns["true_area_m2"]) / np.sqrt(var)
 
 
+def zscore_bins(z: np.ndarray, pixel_area: np.ndarray, bins: int = 10,
+                sd_range: tuple[float, float] = (0.85, 1.2), mean_tol: float = 0.2) -> list[dict]:
+    """Standardised residuals per quantile bin of pixel area.
+
+    Parameters
+    ----------
+    z, pixel_area : (n,) float
+        Each observation's standardised residual and pixel area.
+    bins : int
+    sd_range, mean_tol
+        The target a bin must meet (``ok``): sd within ``sd_range``, mean within ``+-mean_tol``.
+
+    Returns
+    -------
+    list of dict
+        Per bin: ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd`` (NaN with fewer than 2) and
+        ``ok``.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    A = np.asarray(pixel_area, dtype=np.float64)
+    edges = np.quantile(A, np.linspace(0, 1, bins + 1))
+    which = np.clip(np.searchsorted(edges, A, side="right") - 1, 0, bins - 1)
+    rows = []
+    for k in range(bins):
+        zk = z[which == k]
+        m, s = (float(np.mean(zk)), float(np.std(zk, ddof=1))) if zk.size > 1 else (math.nan,) * 2
+        rows.append({"pixel_area": [float(edges[k]), float(edges[k + 1])], "n": int(zk.size),
+                     "mean": m, "sd": s,
+                     "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol)})
+    return rows
+
+
 def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
                  sd_range: tuple[float, float] = (0.85, 1.2), mean_tol: float = 0.2) -> dict:
     """Standardised residuals of a set, overall and per quantile bin of pixel area.
@@ -590,16 +622,7 @@ def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
     n_all = len(cs)
     cs = cs.subset(in_domain(model, cs))
     z = zscores(model, cs)
-    A = cs.columns["pixel_area"]
-    edges = np.quantile(A, np.linspace(0, 1, bins + 1))
-    which = np.clip(np.searchsorted(edges, A, side="right") - 1, 0, bins - 1)
-    rows = []
-    for k in range(bins):
-        zk = z[which == k]
-        m, s = (float(np.mean(zk)), float(np.std(zk, ddof=1))) if zk.size > 1 else (math.nan,) * 2
-        rows.append({"pixel_area": [float(edges[k]), float(edges[k + 1])], "n": int(zk.size),
-                     "mean": m, "sd": s,
-                     "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol)})
+    rows = zscore_bins(z, cs.columns["pixel_area"], bins, sd_range, mean_tol)
     pred, _ = model.predict(cs.kind, _columns(cs))
     t = cs.columns["true_area_m2"]
     return {"n": len(cs), "n_outside_domain": n_all - len(cs),

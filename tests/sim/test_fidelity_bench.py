@@ -77,17 +77,38 @@ def test_zscores_from_the_observations(table):
     focal = {v["id"]: v["camera"]["focal_length_mm"] for v in json.loads(
         (out / "quick-seed1" / "scenario.resolved.json").read_text())["vehicles"]}
     groups: dict[str, list[float]] = {}
+    pairs: dict[str, list[tuple[float, float]]] = {}
     with (out / "quick-seed1" / "observations.csv").open() as fh:
         for row in csv.DictReader(fh):
             if row["fused"] == "1":
                 key = f"{row['kind']}/xcd_x710cr_{focal[row['vehicle']]:g}mm"
-                groups.setdefault(key, []).append(
-                    (float(row["area_m2"]) - float(row["true_area_m2"]))
-                    / math.sqrt(float(row["variance_m4"])))
+                z = ((float(row["area_m2"]) - float(row["true_area_m2"]))
+                     / math.sqrt(float(row["variance_m4"])))
+                groups.setdefault(key, []).append(z)
+                pairs.setdefault(key, []).append((z, float(row["pixel_area"])))
     assert groups and set(res["zscore_sd"]) == set(groups)
     for key, z in groups.items():
         assert res["zscore_sd"][key] == pytest.approx(np.std(z, ddof=1), rel=1e-9)
         assert res["zscores"][key]["n"] == len(z)
+    # per decile of pixel area: ten bins of equal counts, each scored against the target
+    assert any(len(zp) >= 20 for zp in pairs.values())
+    for key, zp in pairs.items():
+        z, px = np.array(zp).T
+        st = res["zscores"][key]
+        if len(z) < 20:
+            assert "deciles" not in st
+            continue
+        order = np.argsort(px, kind="stable")
+        rows = st["deciles"]
+        assert len(rows) == 10 and sum(r["n"] for r in rows) == len(z)
+        start = 0
+        for r in rows:
+            zk = z[order[start:start + r["n"]]]
+            start += r["n"]
+            assert r["mean"] == pytest.approx(zk.mean(), abs=1e-9)
+            assert r["sd"] == pytest.approx(np.std(zk, ddof=1), rel=1e-9)
+            assert r["ok"] == (0.85 <= r["sd"] <= 1.2 and abs(r["mean"]) <= 0.2)
+        assert st["deciles_ok"] == sum(r["ok"] for r in rows)
 
 
 @pytest.mark.slow
