@@ -15,9 +15,9 @@ back ``summary.json`` and ``observations.csv``:
   ``nees_interval`` and ``nees_p`` (the objects and seeds independent under the model);
 * ``zscore_sd`` (and mean, count) of the fused observations' standardised residuals
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
-  pooled over all runs, and per scenario; with ``deciles`` (the same per decile of pixel area,
-  each with ``ok``: sd 0.85-1.2 and mean within +-0.2, the calibration's held-out target) and
-  ``deciles_ok``.
+  pooled over all runs, and per scenario; with ``deciles`` (the same per decile of the true
+  pixel area, ``pixel_area * true_area_m2 / area_m2``, each with ``ok``: sd 0.85-1.2 and mean
+  within +-0.2, the calibration's held-out target) and ``deciles_ok``.
 
 Usage::
 
@@ -97,7 +97,12 @@ def camera_labels(sc) -> dict[str, str]:
 
 def _zscores(obs_csv: Path, cameras: dict[str, str]
              ) -> dict[tuple[str, str], list[tuple[float, float]]]:
-    """(kind, camera) -> the fused rows' (z, pixel area)."""
+    """(kind, camera) -> the fused rows' (z, true pixel area).
+
+    The true pixel area is ``pixel_area * true_area_m2 / area_m2`` (the metric area of a pixel at
+    the object is ``area_m2 / pixel_area``): binning by the *measured* pixel area would sort an
+    object of nearly constant size (a UGV circling a cylinder at one range) by its own error.
+    """
     out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
@@ -105,15 +110,15 @@ def _zscores(obs_csv: Path, cameras: dict[str, str]
                 continue
             var = float(row["variance_m4"])
             z = (float(row["area_m2"]) - float(row["true_area_m2"])) / math.sqrt(var)
-            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append(
-                (z, float(row["pixel_area"])))
+            px = float(row["pixel_area"]) * float(row["true_area_m2"]) / float(row["area_m2"])
+            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append((z, px))
     return out
 
 
 def _stats(pairs: list[tuple[float, float]]) -> dict:
     """``n``, ``sd``, ``mean`` of the z-scores and, with at least 20, ``deciles``: the same per
-    decile of pixel area with the issue's target (:func:`sensors.calibration.zscore_bins`) and
-    ``deciles_ok``, how many meet it."""
+    decile of the true pixel area with the issue's target
+    (:func:`sensors.calibration.zscore_bins`) and ``deciles_ok``, how many meet it."""
     z = [p[0] for p in pairs]
     n = len(z)
     if n < 2:

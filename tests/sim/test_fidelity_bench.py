@@ -85,12 +85,14 @@ def test_zscores_from_the_observations(table):
                 z = ((float(row["area_m2"]) - float(row["true_area_m2"]))
                      / math.sqrt(float(row["variance_m4"])))
                 groups.setdefault(key, []).append(z)
-                pairs.setdefault(key, []).append((z, float(row["pixel_area"])))
+                true_px = (float(row["pixel_area"]) * float(row["true_area_m2"])
+                           / float(row["area_m2"]))
+                pairs.setdefault(key, []).append((z, true_px))
     assert groups and set(res["zscore_sd"]) == set(groups)
     for key, z in groups.items():
         assert res["zscore_sd"][key] == pytest.approx(np.std(z, ddof=1), rel=1e-9)
         assert res["zscores"][key]["n"] == len(z)
-    # per decile of pixel area: ten bins of equal counts, each scored against the target
+    # per decile of the true pixel area: ten bins of equal counts, each scored against the target
     assert any(len(zp) >= 20 for zp in pairs.values())
     for key, zp in pairs.items():
         z, px = np.array(zp).T
