@@ -283,6 +283,9 @@ def main(argv=None) -> dict:
                     help="also score the kept run directories in DIR the same way and compare "
                     "them per object with these (e.g. analytic against rendered runs)")
     args = ap.parse_args(argv)
+    for flag, d in (("--from", args.source), ("--against", args.against)):
+        if d is not None and not d.is_dir():
+            ap.error(f"{flag} {d}: not a directory of kept runs")
     seeds = args.seeds or ([1] if args.quick else [1, 2, 3])
     duration = args.duration if args.duration is not None else (40.0 if args.quick else None)
     base = args.source or args.out or Path(tempfile.mkdtemp(prefix="bench_fidelity-"))

@@ -223,3 +223,12 @@ def test_honest_nees_references_and_agreement_with_another_set(table):
         sum(ratio_within(o["nees_dof"], o["nees_dof"]) for o in scored))
     for rec in same["objects"]["quick"]["1"].values():
         assert rec["nees_ratio"] == pytest.approx(1.0) and rec["rmse_diff_points"] == 0.0
+
+
+@pytest.mark.parametrize("flag", ["--from", "--against"])
+def test_a_missing_run_directory_is_named(tmp_path, flag):
+    proc = subprocess.run([sys.executable, str(BENCH), "--json", flag, str(tmp_path / "nope")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert proc.returncode == 2
+    assert f"{flag} {tmp_path / 'nope'}: not a directory of kept runs" in proc.stderr
