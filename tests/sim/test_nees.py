@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from fusion import AngularProfile, consider_bias, icosphere
@@ -156,3 +158,29 @@ def test_ratio_within_against_monte_carlo(a, b):
 def test_ratio_within_refuses_bad_arguments(args, match):
     with pytest.raises(ValueError, match=match):
         ratio_within(*args)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 25), st.integers(1, 25), st.integers(0, 2**32 - 1),
+       st.floats(0.01, 100.0))
+def test_reference_properties_for_any_covariance(m, rank, seed, scale):
+    """Any positive semi-definite covariance with a positive diagonal: 1 <= dof <= m, a range
+    about 1 that narrows as dof grows, p in [0, 1] and 1 at the median; scaling the covariance
+    changes nothing (the NEES is scale-free)."""
+    rng = np.random.default_rng(seed)
+    G = rng.standard_normal((m, min(rank, m)))
+    cov = G @ G.T + 1e-9 * np.eye(m)
+    ref = nees_reference(cov)
+    assert 1.0 - 1e-9 <= ref.dof <= m + 1e-9
+    lo, hi = ref.interval
+    assert 0.0 <= lo < 1.0 < hi
+    assert nees_reference(scale * cov).dof == pytest.approx(ref.dof, rel=1e-9)
+    med = stats.chi2.median(ref.dof) / ref.dof
+    assert ref.p_value(med) == pytest.approx(1.0, abs=1e-9)
+    assert 0.0 <= ref.p_value(float(rng.uniform(0, 5))) <= 1.0
+    wider = _reference_of(max(ref.dof / 2, 1.0))
+    assert wider.interval[0] <= lo + 1e-12 and wider.interval[1] >= hi - 1e-12
+
+
+def _reference_of(dof: float):
+    return pooled_reference([1], [dof])
