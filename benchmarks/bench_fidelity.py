@@ -17,7 +17,13 @@ back ``summary.json`` and ``observations.csv``:
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
   pooled over all runs, and per scenario; with ``deciles`` (the same per decile of the true
   pixel area, ``pixel_area * true_area_m2 / area_m2``, each with ``ok``: sd 0.85-1.2 and mean
-  within +-0.2, the calibration's held-out target) and ``deciles_ok``.
+  within +-0.2, the calibration's held-out target) and ``deciles_ok``;
+* ``sources`` per kind and camera, the same residuals split in two (one source: one vehicle's
+  fused observations of one object in one run): ``z_within_sd``, the z-scores about each
+  source's own mean (1 if the white part of the variance is right), and ``source_z_rms``, each
+  source's mean relative error over the sd the model claims for it (the considered pass bias
+  and the white part's share; 1 if the pass bias is right), with its 95 % range for that many
+  sources.
 
 Usage::
 
@@ -115,6 +121,49 @@ def _zscores(obs_csv: Path, cameras: dict[str, str]
     return out
 
 
+def _sources(obs_csv: Path, cameras: dict[str, str], sd_of: dict[tuple[str, str], float]
+             ) -> dict[tuple[str, str], list[dict]]:
+    """(kind, camera) -> per source (one vehicle's fused observations of one object): ``n``,
+    ``dev2`` (the sum of its z-scores' squared deviations from their own mean), and ``z``, its
+    mean relative error over the sd the model claims for that mean,
+    ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the considered pass bias ``sd_of[(kind,
+    vehicle)]``, 0 where none is considered)."""
+    rows: dict[tuple[str, str, str], list[tuple[float, float, float]]] = defaultdict(list)
+    with obs_csv.open() as fh:
+        for row in csv.DictReader(fh):
+            if row.get("fused") != "1":
+                continue
+            a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
+            rows[(row["kind"], row["vehicle"], row["object"])].append(
+                ((a - t) / math.sqrt(v), (a - t) / t, v / t**2))
+    out: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for (kind, veh, _obj), r in sorted(rows.items()):
+        z, rel, vr = (np.array(c) for c in zip(*r, strict=True))
+        s = sd_of.get((kind, veh), 0.0)
+        out[(kind, cameras.get(veh, veh))].append({
+            "n": int(z.size), "dev2": float(np.sum((z - z.mean()) ** 2)),
+            "z": float(rel.mean() / math.sqrt(s**2 + vr.mean() / z.size))})
+    return out
+
+
+def _source_summary(srcs: list[dict]) -> dict:
+    """Pooled over sources: ``sources``, ``z_within_sd`` (the z-scores about each source's own
+    mean: 1 if the white part of the variance is right), ``source_z_rms`` (1 if each source's
+    mean error is as large as the model claims, the pass bias included) and its central 95 %
+    range for that many sources (``sqrt(chi2_S / S)``)."""
+    from scipy import stats
+
+    S = len(srcs)
+    dof = sum(x["n"] - 1 for x in srcs)
+    out: dict = {"sources": S, "z_within_sd": (math.sqrt(sum(x["dev2"] for x in srcs) / dof)
+                                              if dof > 0 else None)}
+    if S:
+        out["source_z_rms"] = math.sqrt(sum(x["z"] ** 2 for x in srcs) / S)
+        out["source_z_rms_range"] = [float(math.sqrt(stats.chi2.ppf(q, S) / S))
+                                     for q in (0.025, 0.975)]
+    return out
+
+
 def _stats(pairs: list[tuple[float, float]]) -> dict:
     """``n``, ``sd``, ``mean`` of the z-scores and, with at least 20, ``deciles``: the same per
     decile of the true pixel area with the issue's target
@@ -147,6 +196,16 @@ def pool(objs: list[dict]) -> dict:
             "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
             "nees_dof": ref.dof, "nees_interval": list(ref.interval),
             "nees_p": ref.p_value(nees)}
+
+
+def _considered_sd(path: Path, seed: int, pass_bias: str) -> dict[tuple[str, str], float]:
+    """(kind, vehicle) -> the pass bias's sd the scores consider (:func:`sim.evaluate.pass_bias_sd`
+    of the scenario, with ``pass_bias`` as :func:`rescore` takes it)."""
+    sc = load_scenario(path).replaced(seed=seed)
+    if pass_bias != "scenario":
+        sc = sc.replaced(fusion={"pass_bias": pass_bias})
+    return {(k, v): s for k, per in pass_bias_sd(check_scenario(sc)).items()
+            for v, s in per.items()}
 
 
 def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
@@ -293,6 +352,7 @@ def main(argv=None) -> dict:
     runs: dict = {}
     pooled: dict = {}
     z_all: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
+    src_all: dict[tuple[str, str], list[dict]] = defaultdict(list)
     z_by: dict = {}
     t0 = time.perf_counter()
     for name in args.scenarios:
@@ -312,6 +372,9 @@ def main(argv=None) -> dict:
                              sensing=args.sensing)
             per = rescore(path, seed, out, args.rc, args.trend, args.pass_bias)
             objs_all.extend(per.values())
+            for key, src in _sources(out / "observations.csv", cams,
+                                     _considered_sd(path, seed, args.pass_bias)).items():
+                src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(out / "observations.csv", cams).items():
                 z_sc[key].extend(z)
@@ -339,6 +402,7 @@ def main(argv=None) -> dict:
         "zscore_sd": {f"{k}/{c}": _stats(z)["sd"] for (k, c), z in sorted(z_all.items())},
         "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
         "zscores_by_scenario": z_by,
+        "sources": {f"{k}/{c}": _source_summary(v) for (k, c), v in sorted(src_all.items())},
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
                    "rc": args.rc, "trend": args.trend, "pass_bias": args.pass_bias,
                    "sensing": args.sensing,

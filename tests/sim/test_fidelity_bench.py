@@ -111,6 +111,29 @@ def test_zscores_from_the_observations(table):
             assert r["sd"] == pytest.approx(np.std(zk, ddof=1), rel=1e-9)
             assert r["ok"] == (0.85 <= r["sd"] <= 1.2 and abs(r["mean"]) <= 0.2)
         assert st["deciles_ok"] == sum(r["ok"] for r in rows)
+    # split by source (vehicle, object): the spread about each source's mean, and each source's
+    # mean error over the sd claimed for it (quick.toml considers no pass bias: the white part)
+    by_src: dict[tuple[str, str, str], list[tuple[float, float, float]]] = {}
+    with (out / "quick-seed1" / "observations.csv").open() as fh:
+        for row in csv.DictReader(fh):
+            if row["fused"] == "1":
+                a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
+                key = (f"{row['kind']}/xcd_x710cr_{focal[row['vehicle']]:g}mm", row["vehicle"],
+                       row["object"])
+                by_src.setdefault(key, []).append(((a - t) / math.sqrt(v), (a - t) / t,
+                                                   v / t**2))
+    for kc in groups:
+        srcs = [np.array(r) for k, r in by_src.items() if k[0] == kc]
+        got = res["sources"][kc]
+        assert got["sources"] == len(srcs)
+        dev2 = sum(float(np.sum((r[:, 0] - r[:, 0].mean()) ** 2)) for r in srcs)
+        dof = sum(len(r) - 1 for r in srcs)
+        if dof:
+            assert got["z_within_sd"] == pytest.approx(math.sqrt(dev2 / dof), rel=1e-9)
+        zs = [r[:, 1].mean() / math.sqrt(r[:, 2].mean() / len(r)) for r in srcs]
+        assert got["source_z_rms"] == pytest.approx(math.sqrt(np.mean(np.square(zs))), rel=1e-9)
+        lo, hi = got["source_z_rms_range"]
+        assert lo < 1.0 < hi
 
 
 @pytest.mark.slow
@@ -166,6 +189,9 @@ def test_rescoring_with_the_pass_bias_considered(table):
     pb = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1", "--rc", "0.05",
                 "--pass-bias", "calibrated")
     assert pb["config"]["pass_bias"] == "calibrated"
+    for key, src in pb["sources"].items():  # the considered bias widens each source's claim
+        assert src["z_within_sd"] == pytest.approx(res["sources"][key]["z_within_sd"])
+        assert src["source_z_rms"] < res["sources"][key]["source_z_rms"]
     sc = load_scenario(ROOT / "scenarios" / "quick.toml").replaced(
         seed=1, fusion={"pass_bias": "calibrated"})
     plan = check_scenario(sc)
