@@ -101,43 +101,45 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _zscores(obs_csv: Path, cameras: dict[str, str]
-             ) -> dict[tuple[str, str], list[tuple[float, float]]]:
-    """(kind, camera) -> the fused rows' (z, true pixel area).
-
-    The true pixel area is ``pixel_area * true_area_m2 / area_m2`` (the metric area of a pixel at
-    the object is ``area_m2 / pixel_area``): binning by the *measured* pixel area would sort an
-    object of nearly constant size (a UGV circling a cylinder at one range) by its own error.
-    """
-    out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
+def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float]]:
+    """The fused rows of ``observations.csv``: ``(kind, vehicle, object, z, rel, var_rel,
+    true_px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) / truth``,
+    ``var_rel = variance / truth^2`` and the true pixel area ``pixel_area * truth / area`` (the
+    metric area of a pixel at the object is ``area / pixel_area``)."""
+    out = []
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row.get("fused") != "1":
                 continue
-            var = float(row["variance_m4"])
-            z = (float(row["area_m2"]) - float(row["true_area_m2"])) / math.sqrt(var)
-            px = float(row["pixel_area"]) * float(row["true_area_m2"]) / float(row["area_m2"])
-            out[(row["kind"], cameras.get(row["vehicle"], row["vehicle"]))].append((z, px))
+            a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
+            out.append((row["kind"], row["vehicle"], row["object"], (a - t) / math.sqrt(v),
+                        (a - t) / t, v / t**2, float(row["pixel_area"]) * t / a))
     return out
 
 
-def _sources(obs_csv: Path, cameras: dict[str, str], sd_of: dict[tuple[str, str], float]
+def _zscores(rows: list[tuple], cameras: dict[str, str]
+             ) -> dict[tuple[str, str], list[tuple[float, float]]]:
+    """(kind, camera) -> the rows' (z, true pixel area) (:func:`_residuals`): binning by the
+    *measured* pixel area would sort an object of nearly constant size (a UGV circling a
+    cylinder at one range) by its own error."""
+    out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
+    for kind, veh, _obj, z, _rel, _vr, px in rows:
+        out[(kind, cameras.get(veh, veh))].append((z, px))
+    return out
+
+
+def _sources(rows: list[tuple], cameras: dict[str, str], sd_of: dict[tuple[str, str], float]
              ) -> dict[tuple[str, str], list[dict]]:
     """(kind, camera) -> per source (one vehicle's fused observations of one object): ``n``,
     ``dev2`` (the sum of its z-scores' squared deviations from their own mean), and ``z``, its
     mean relative error over the sd the model claims for that mean,
     ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the considered pass bias ``sd_of[(kind,
     vehicle)]``, 0 where none is considered)."""
-    rows: dict[tuple[str, str, str], list[tuple[float, float, float]]] = defaultdict(list)
-    with obs_csv.open() as fh:
-        for row in csv.DictReader(fh):
-            if row.get("fused") != "1":
-                continue
-            a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
-            rows[(row["kind"], row["vehicle"], row["object"])].append(
-                ((a - t) / math.sqrt(v), (a - t) / t, v / t**2))
+    by: dict[tuple[str, str, str], list[tuple[float, float, float]]] = defaultdict(list)
+    for kind, veh, obj, z, rel, vr, _px in rows:
+        by[(kind, veh, obj)].append((z, rel, vr))
     out: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for (kind, veh, _obj), r in sorted(rows.items()):
+    for (kind, veh, _obj), r in sorted(by.items()):
         z, rel, vr = (np.array(c) for c in zip(*r, strict=True))
         s = sd_of.get((kind, veh), 0.0)
         out[(kind, cameras.get(veh, veh))].append({
@@ -198,14 +200,19 @@ def pool(objs: list[dict]) -> dict:
             "nees_p": ref.p_value(nees)}
 
 
-def _considered_sd(path: Path, seed: int, pass_bias: str) -> dict[tuple[str, str], float]:
-    """(kind, vehicle) -> the pass bias's sd the scores consider (:func:`sim.evaluate.pass_bias_sd`
-    of the scenario, with ``pass_bias`` as :func:`rescore` takes it)."""
+def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
+    """The scenario file ``path`` at ``seed`` (with ``fusion.pass_bias`` replaced unless
+    ``pass_bias`` is ``"scenario"``) and its checked plan: what a run of it is scored against."""
     sc = load_scenario(path).replaced(seed=seed)
     if pass_bias != "scenario":
         sc = sc.replaced(fusion={"pass_bias": pass_bias})
-    return {(k, v): s for k, per in pass_bias_sd(check_scenario(sc)).items()
-            for v, s in per.items()}
+    return sc, check_scenario(sc)
+
+
+def _considered_sd(plan) -> dict[tuple[str, str], float]:
+    """(kind, vehicle) -> the pass bias's sd the scores consider
+    (:func:`sim.evaluate.pass_bias_sd` of ``plan``)."""
+    return {(k, v): s for k, per in pass_bias_sd(plan).items() for v, s in per.items()}
 
 
 def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
@@ -252,22 +259,20 @@ def _rc_arg(text: str) -> str | float:
     return v
 
 
-def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
-            pass_bias: str = "scenario") -> dict:
+def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
     ----------
-    path : Path
-        The scenario file (its seed is replaced by ``seed``: the truth and the scenario's rc).
+    sc, plan : Scenario, RunPlan
+        :func:`prepare` of the scenario file at the run's seed (the truth, the scenario's rc and
+        trend, and its ``fusion.pass_bias``: whether the sigma considers each vehicle's pass
+        bias, ``sim.evaluate``, from the vehicles' own profiles ``profiles/OBJECT_VEHICLE.h5``,
+        their ``y``; the prior does not enter it).
     run_dir : Path
         ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
     rc : "auto", "scenario" or float
     trend : "scenario" or one of fusion.TREND_KINDS
-    pass_bias : "scenario", "none" or "calibrated"
-        Whether the sigma considers each vehicle's pass bias (``sim.evaluate``), from the
-        vehicles' own profiles ``profiles/OBJECT_VEHICLE.h5`` (their ``y``; the prior does not
-        enter it).
 
     Returns
     -------
@@ -275,10 +280,6 @@ def rescore(path: Path, seed: int, run_dir: Path, rc, trend: str = "scenario",
         Object id -> the :data:`SCORE_KEYS` scores, ``observations``, the ``rc`` and ``trend``
         used (with ``trend_coef``, the trend's coefficients, where there is one).
     """
-    sc = load_scenario(path).replaced(seed=seed)
-    if pass_bias != "scenario":
-        sc = sc.replaced(fusion={"pass_bias": pass_bias})
-    plan = check_scenario(sc)
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -370,13 +371,14 @@ def main(argv=None) -> dict:
             else:
                 run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False,
                              sensing=args.sensing)
-            per = rescore(path, seed, out, args.rc, args.trend, args.pass_bias)
+            sc, plan = prepare(path, seed, args.pass_bias)
+            per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
-            for key, src in _sources(out / "observations.csv", cams,
-                                     _considered_sd(path, seed, args.pass_bias)).items():
+            rows = _residuals(out / "observations.csv")
+            for key, src in _sources(rows, cams, _considered_sd(plan)).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
-            for key, z in _zscores(out / "observations.csv", cams).items():
+            for key, z in _zscores(rows, cams).items():
                 z_sc[key].extend(z)
                 z_all[key].extend(z)
             if not args.json:
@@ -393,9 +395,10 @@ def main(argv=None) -> dict:
     result = {
         "runs": runs, "pooled": pooled,
         **({} if args.against is None else {"agreement": agreement(
-            runs, {name: {str(seed): rescore(ROOT / "scenarios" / f"{name}.toml", seed,
+            runs, {name: {str(seed): rescore(*prepare(ROOT / "scenarios" / f"{name}.toml", seed,
+                                                      args.pass_bias),
                                              args.against / f"{name}-seed{seed}", args.rc,
-                                             args.trend, args.pass_bias)
+                                             args.trend)
                           for seed in seeds
                           if (args.against / f"{name}-seed{seed}" / "summary.json").is_file()}
                    for name in runs})}),

@@ -37,6 +37,14 @@ def _bench(*args: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _scored(plan, res: dict):
+    """(object integer id, object id, record) of each object the quick run's rescoring scored."""
+    for oid, name in plan.profiled.items():
+        rec = res["runs"]["quick"]["1"].get(name)
+        if rec is not None and "error" not in rec:
+            yield oid, name, rec
+
+
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
     out = tmp_path_factory.mktemp("fidelity")
@@ -163,10 +171,7 @@ def test_rescoring_with_the_elevation_trend(table):
     assert tr["config"]["trend"] == "elevation"
     plan = check_scenario(load_scenario(ROOT / "scenarios" / "quick.toml").replaced(seed=1))
     checked = 0
-    for oid, name in plan.profiled.items():
-        rec = tr["runs"]["quick"]["1"].get(name)
-        if rec is None or "error" in rec:
-            continue
+    for oid, name, rec in _scored(plan, tr):
         assert rec["trend"] == "elevation" and len(rec["trend_coef"]) == 2
         prof, _ = load_profile(out / "quick-seed1" / "profiles" / f"{name}_fused.h5")
         prof = replace_prior(prof, 0.05, trend="elevation")
@@ -197,10 +202,7 @@ def test_rescoring_with_the_pass_bias_considered(table):
     plan = check_scenario(sc)
     run = out / "quick-seed1" / "profiles"
     checked = 0
-    for oid, name in plan.profiled.items():
-        rec = pb["runs"]["quick"]["1"].get(name)
-        if rec is None or "error" in rec:
-            continue
+    for oid, name, rec in _scored(plan, pb):
         sd = pass_bias_sd(plan)[plan.field.by_id(oid).shape.kind]
         assert rec["pass_bias_sd"] == pytest.approx(sd)
         prof = replace_prior(load_profile(run / f"{name}_fused.h5")[0], 0.05)
