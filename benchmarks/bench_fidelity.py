@@ -17,7 +17,10 @@ back ``summary.json`` and ``observations.csv``:
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
   pooled over all runs, and per scenario; with ``deciles`` (the same per decile of the true
   pixel area, ``pixel_area * true_area_m2 / area_m2``, each with ``ok``: sd 0.85-1.2 and mean
-  within +-0.2, the calibration's held-out target) and ``deciles_ok``;
+  within +-0.2, the calibration's held-out target), ``deciles_ok`` and ``deciles_ok_honest``
+  (how many bins independent honest residuals of those counts would meet:
+  :func:`sensors.calibration.bins_ok_reference`; a run's residuals are correlated within a
+  pass, so an honest run meets fewer);
 * ``sources`` per kind and camera, the same residuals split in two (one source: one vehicle's
   fused observations of one object in one run): ``z_within_sd``, the z-scores about each
   source's own mean (1 if the white part of the variance is right), and ``source_z_rms``, each
@@ -81,7 +84,7 @@ import numpy as np
 
 from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
-from sensors.calibration import zscore_bins
+from sensors.calibration import bins_ok_reference, zscore_bins
 from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
 from sim.nees import pooled_reference, ratio_within
 from sim.plan import check_scenario
@@ -169,7 +172,8 @@ def _source_summary(srcs: list[dict]) -> dict:
 def _stats(pairs: list[tuple[float, float]]) -> dict:
     """``n``, ``sd``, ``mean`` of the z-scores and, with at least 20, ``deciles``: the same per
     decile of the true pixel area with the issue's target
-    (:func:`sensors.calibration.zscore_bins`) and ``deciles_ok``, how many meet it."""
+    (:func:`sensors.calibration.zscore_bins`), ``deciles_ok``, how many meet it, and
+    ``deciles_ok_honest``, how many independent honest residuals would."""
     z = [p[0] for p in pairs]
     n = len(z)
     if n < 2:
@@ -179,7 +183,8 @@ def _stats(pairs: list[tuple[float, float]]) -> dict:
     out = {"n": n, "sd": sd, "mean": m}
     if n >= 20:
         rows = zscore_bins(np.array(z), np.array([p[1] for p in pairs]))
-        out.update(deciles=rows, deciles_ok=sum(r["ok"] for r in rows))
+        out.update(deciles=rows, deciles_ok=sum(r["ok"] for r in rows),
+                   deciles_ok_honest=bins_ok_reference([r["p_ok"] for r in rows]))
     return out
 
 

@@ -53,7 +53,9 @@ __all__ = [
     "CalibrationSet",
     "CalibrationTarget",
     "ViewSampling",
+    "bins_ok_reference",
     "fit_kind",
+    "honest_p_ok",
     "render_views",
     "zscore_table",
 ]
@@ -415,7 +417,10 @@ def render_views(
 _VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_blur_px2", "var_area_px2", "shift_px",
               "rel")
 #: Quantiles of the fit set's log pixel area where the area and variance corrections have knots.
-KNOT_QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98)
+#: Nine, denser at the large end: with five (0.02, 0.25, 0.5, 0.75, 0.98) the held-out means
+#: of the UAV cameras' 8th-10th deciles alternated by +-0.3-0.6 (the bias bends between the 75
+#: and 98 % knots: the nearest views), in the fit set too.
+KNOT_QUANTILES = (0.02, 0.15, 0.3, 0.45, 0.6, 0.75, 0.85, 0.93, 0.98)
 #: Ridge (prior standard deviations) on the knot corrections: relative area, log variance.
 KNOT_PRIOR_SD = (0.03, 0.7)
 
@@ -591,8 +596,9 @@ def zscore_bins(z: np.ndarray, pixel_area: np.ndarray, bins: int = 10,
     Returns
     -------
     list of dict
-        Per bin: ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd`` (NaN with fewer than 2) and
-        ``ok``.
+        Per bin: ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd`` (NaN with fewer than 2),
+        ``ok`` and ``p_ok`` (:func:`honest_p_ok`: how often an honest bin of that ``n`` is
+        ok).
     """
     z = np.asarray(z, dtype=np.float64)
     A = np.asarray(pixel_area, dtype=np.float64)
@@ -604,8 +610,47 @@ def zscore_bins(z: np.ndarray, pixel_area: np.ndarray, bins: int = 10,
         m, s = (float(np.mean(zk)), float(np.std(zk, ddof=1))) if zk.size > 1 else (math.nan,) * 2
         rows.append({"pixel_area": [float(edges[k]), float(edges[k + 1])], "n": int(zk.size),
                      "mean": m, "sd": s,
-                     "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol)})
+                     "ok": bool(sd_range[0] <= s <= sd_range[1] and abs(m) <= mean_tol),
+                     "p_ok": honest_p_ok(int(zk.size), sd_range, mean_tol)})
     return rows
+
+
+def honest_p_ok(n: int, sd_range: tuple[float, float] = (0.85, 1.2),
+                mean_tol: float = 0.2) -> float:
+    """Probability that ``n`` independent standard normal residuals (an honest model's) have a
+    sample sd within ``sd_range`` and a mean within ``+-mean_tol``.
+
+    The sample mean (``N(0, 1/n)``) and variance (``chi2_{n-1} / (n - 1)``) of normal draws
+    are independent, so the probability is the product of the two; NaN for ``n < 2``.
+    """
+    from scipy import stats
+
+    if n < 2:
+        return math.nan
+    p_mean = 2.0 * stats.norm.cdf(mean_tol * math.sqrt(n)) - 1.0
+    lo, hi = ((n - 1) * v * v for v in sd_range)
+    p_sd = stats.chi2.cdf(hi, n - 1) - stats.chi2.cdf(lo, n - 1)
+    return float(p_mean * p_sd)
+
+
+def bins_ok_reference(p_ok: Sequence[float]) -> dict:
+    """What an honest model's count of ok bins would be, from each bin's ``p_ok``.
+
+    Returns
+    -------
+    dict
+        ``expected`` (the sum of ``p_ok``) and ``range`` [lo, hi], the central 95 % interval
+        of the count (Poisson-binomial: the bins' outcomes independent); bins with NaN
+        ``p_ok`` (fewer than 2 residuals) are left out.
+    """
+    p = np.asarray([v for v in p_ok if math.isfinite(v)], dtype=np.float64)
+    pmf = np.ones(1)
+    for pk in p:  # the count's distribution, one bin at a time
+        pmf = np.convolve(pmf, [1.0 - pk, pk])
+    cdf = np.cumsum(pmf)
+    lo = int(np.searchsorted(cdf, 0.025))
+    hi = int(np.searchsorted(cdf, 0.975))
+    return {"expected": float(p.sum()), "range": [lo, min(hi, p.size)]}
 
 
 def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
@@ -616,8 +661,10 @@ def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
     -------
     dict
         ``n``, ``sd``, ``mean``, ``rel_rmse`` (of area), ``bins`` (list of dicts with
-        ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd``, ``ok``) and ``ok`` (every bin within
-        ``sd_range`` and ``+-mean_tol``); ``n_outside_domain`` rows are left out.
+        ``pixel_area`` [lo, hi], ``n``, ``mean``, ``sd``, ``ok``, ``p_ok``), ``ok`` (every bin
+        within ``sd_range`` and ``+-mean_tol``), ``bins_ok`` (how many are) and
+        ``bins_ok_honest`` (:func:`bins_ok_reference`: how many an honest model would get);
+        ``n_outside_domain`` rows are left out.
     """
     n_all = len(cs)
     cs = cs.subset(in_domain(model, cs))
@@ -628,4 +675,6 @@ def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
     return {"n": len(cs), "n_outside_domain": n_all - len(cs),
             "sd": float(np.std(z, ddof=1)), "mean": float(np.mean(z)),
             "rel_rmse": float(np.sqrt(np.mean(((pred - t) / t) ** 2))),
-            "bins": rows, "ok": all(r["ok"] for r in rows)}
+            "bins": rows, "ok": all(r["ok"] for r in rows),
+            "bins_ok": sum(r["ok"] for r in rows),
+            "bins_ok_honest": bins_ok_reference([r["p_ok"] for r in rows])}

@@ -14,8 +14,9 @@ object is estimated as ``alpha = (F - b) / (o - b)``, clipped to [-0.5, 1.5]. ``
 *local* background: the mean of ``F`` over the ring 3..6 px outside the blob (excluding other
 detected objects) weighted by a Gaussian of :data:`BACKGROUND_SIGMA_PX` about the pixel
 (normalised convolution; the whole ring's mean where no ring pixel is near). ``o`` is the local
-mean of ``F`` over the blob's interior (eroded mask, 7 x 7 window; the blob's median where no
-interior is near). Interior pixels count 1. Because the renderer, the demosaic and ``F`` are
+mean of ``F`` over the blob's interior (the mask eroded by 1 px, 2 px for a kind whose mask grows
+by hysteresis; 7 x 7 window; the blob's median where no interior is near). Interior pixels
+count 1. Because the renderer, the demosaic and ``F`` are
 linear, the sum of ``alpha`` is an unbiased estimate of the covered area even at a few pixels
 per side, as far as ``b`` is the background under the band. Each pixel's contribution is
 weighted by the distortion's pixel-area map (:meth:`CameraModel.pixel_area_weights`), giving the
@@ -35,6 +36,19 @@ model, calibrated over suns of 30-70 deg, was +2.7 % off in strong_wind's runs (
 soft area there is -0.6 % and +0.7 %, with 2.5 times less scatter from view to view (0.9 %
 against 2.2 %).
 
+Why the square grows: its rule's value threshold (135 DN at the default exposure) is what a
+white square reaches under a low sun, so noise lifted a ragged subset of its pixels over it and
+the soft area, which looks only 2 px beyond the mask, lost up to 10 % (calibration views at z
+down to -40, 1 % of them). Pixels that pass the rule down to 115 DN now join where they connect to
+those above 135 (hysteresis), and the mask holds the whole square from a few seeds.
+
+Why a vehicle's part may be foreign: a grey shed or a water tank behind the vehicle is neutral
+and dark parts of trees are dark, and where they touch the vehicle in the image the reach used
+to cut them and join the piece within it (+9 to +21 sigma, 2 % of the 6 mm UGV calibration
+views). A part that goes on beyond the reach is now another object's: the blob touches another
+and is not fused. The reach grows with the vehicle's image (``dark_adjunct_rel``), so that a near
+vehicle's own trim stays within it.
+
 What the local background cannot remove is the texture under the band itself (within 2 px of
 the outline, which the ring never sees): on the field's grass it gives a flat 1 m square seen
 from ~190 m at 12 mm a bias of sd ~1.5 % per place (the same in every view of a pass, and
@@ -50,6 +64,8 @@ threshold, is proportional to it (the camera chain and the calibration segment w
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numba
@@ -94,7 +110,10 @@ class KindRule:
         (``V <= dark_adjunct_v``) and, if ``neutral_chroma_rel > 0``, neutral ones (module
         notes); 0 disables.
     dark_adjunct_px : int
-        Reach of the adjunct, pixels.
+        Reach of the adjunct, pixels (at least).
+    dark_adjunct_rel : float
+        The reach is also at least this fraction of the larger side of the colour mask's
+        bounding box (a near vehicle's trim is wider than any fixed reach).
     neutral_chroma_rel : float
         A pixel is neutral when ``max(R, G, B) - min(R, G, B) <= neutral_chroma_rel *
         max(R, G, B) + 4`` DN; 0 disables the neutral parts.
@@ -106,6 +125,12 @@ class KindRule:
     min_solidity : float
         Below this ``area / convex-hull area`` a blob is flagged as occluded (the kind's
         projections are convex); 0 disables.
+    grow_v_min : int
+        Hysteresis on the value threshold: if > 0, pixels that pass every other test of the
+        rule with ``grow_v_min <= V < v_min`` join the colour mask where their 8-connected
+        component meets it (the *weak* pixels, seeded by the strong). An object whose
+        brightness lies near ``v_min`` (a white square under a low sun) then keeps its whole
+        outline instead of the ragged part that noise lifts over the threshold; 0 disables.
     """
 
     kind: str
@@ -123,6 +148,8 @@ class KindRule:
     dark_adjunct_px: int = 6
     neutral_chroma_rel: float = 0.0
     green_excess_rel: float = 0.0
+    dark_adjunct_rel: float = 0.0
+    grow_v_min: int = 0
 
     def __post_init__(self) -> None:
         for lo, hi in self.hue_ranges:
@@ -135,12 +162,16 @@ class KindRule:
             v = getattr(self, key)
             if not 0 <= v <= 255:
                 raise SensorValueError(f"KindRule {self.kind!r}: {key}={v!r}, expected 0..255")
-        for key in ("neutral_chroma_rel", "green_excess_rel"):
+        for key in ("neutral_chroma_rel", "green_excess_rel", "dark_adjunct_rel"):
             if not 0.0 <= getattr(self, key) < 1.0:
                 raise SensorValueError(
                     f"KindRule {self.kind!r}: {key}={getattr(self, key)!r}, "
                     "expected 0 <= value < 1"
                 )
+        if self.grow_v_min and not 0 < self.grow_v_min < self.v_min:
+            raise SensorValueError(
+                f"KindRule {self.kind!r}: grow_v_min={self.grow_v_min!r}, expected 0 (off) or "
+                f"1 .. v_min - 1 = {self.v_min - 1}")
         if self.close_px < 0 or self.min_area_px < 1:
             raise SensorValueError(
                 f"KindRule {self.kind!r}: close_px={self.close_px!r} (>= 0) / "
@@ -164,9 +195,10 @@ def default_rules(white_level_dn: float = WHITE_LEVEL_DN) -> tuple[KindRule, ...
         return int(min(255, max(0, round(x * k))))
 
     return (
-        # white: unsaturated and bright; F = R + G + B
+        # white: unsaturated and bright (grown down to V >= 115 from the pixels above 135: a
+        # square under a low sun lies near 135 and noise alone would split it); F = R + G + B
         KindRule("square", (), s_max=50, v_min=v(135), close_px=3, min_area_px=4,
-                 feature=(1.0, 1.0, 1.0)),
+                 feature=(1.0, 1.0, 1.0), grow_v_min=v(115)),
         # magenta / blue print and blue lid; F = B - 2.14 G equalises the two print colours
         KindRule("cylinder", ((100, 170),), s_min=130, v_min=v(18), close_px=3, open_px=3,
                  min_area_px=6,
@@ -175,8 +207,8 @@ def default_rules(white_level_dn: float = WHITE_LEVEL_DN) -> tuple[KindRule, ...
         # of them are darker in green than the pasture)
         KindRule("vehicle", ((0, 8), (172, 179)), s_min=130, v_min=v(22), close_px=5,
                  open_px=3, min_area_px=20, feature=(0.0, 1.0, 0.0), min_solidity=0.0,
-                 dark_adjunct_v=v(30), dark_adjunct_px=24, neutral_chroma_rel=0.15,
-                 green_excess_rel=0.15),
+                 dark_adjunct_v=v(30), dark_adjunct_px=24, dark_adjunct_rel=0.35,
+                 neutral_chroma_rel=0.15, green_excess_rel=0.15),
     )
 
 
@@ -263,23 +295,34 @@ class Segmenter:
         if len(set(kinds)) != len(kinds):
             raise SensorValueError(f"Segmenter: duplicate kinds in rules {kinds}")
         self._weights = camera.pixel_area_weights()
-        self._luts = _threshold_luts(self.rules)
+        self._bit_rules = _bit_rules(self.rules)
+        self._luts = _threshold_luts(self._bit_rules)
 
     @staticmethod
-    def _refine(mask: np.ndarray, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None
-                ) -> np.ndarray:
-        """Opening, the connected parts (:func:`_with_parts`) and closing of a colour mask."""
+    def _refine(mask: np.ndarray, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None,
+                weak: np.ndarray | None = None) -> np.ndarray:
+        """Opening, the hysteresis growth (:func:`_grown`; ``weak``: the weak pixels' mask,
+        None: thresholded here), the connected parts (:func:`_with_parts`) and closing of a
+        colour mask; also the foreign part pixels (:func:`_with_parts`; None: none), which
+        count as another object's."""
         import cv2
 
         if rule.open_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.open_px, rule.open_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+        if rule.grow_v_min > 0:
+            if weak is None:
+                weak = _in_range(hsv, _weak_rule(rule))
+            mask = _grown(mask, weak)
+        foreign = None
         if rule.dark_adjunct_v > 0:
-            mask = _with_parts(mask, hsv, rule, rgb)
+            mask, foreign = _with_parts(mask, hsv, rule, rgb)
         if rule.close_px > 1:
             k = cv2.getStructuringElement(cv2.MORPH_RECT, (rule.close_px, rule.close_px))
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
-        return mask
+            if foreign is not None:  # the closing may have bridged into it
+                foreign = cv2.bitwise_and(foreign, cv2.bitwise_not(mask))
+        return mask, foreign
 
     def segment(self, rgb: np.ndarray, windows=None) -> list[Blob]:
         """Find blobs of every kind.
@@ -369,16 +412,22 @@ class Segmenter:
         kept_fg = {}
         any_fg = np.zeros((h, w), np.uint8)
         bits = np.empty((h, w), np.uint8)
-        boxes = np.empty((len(self.rules), 4), np.int64)
+        boxes = np.empty((len(self._bit_rules), 4), np.int64)
         _classify(np.ascontiguousarray(hsv), *self._luts, bits, boxes)  # all kinds, one pass
+        weak_bit = {r.kind: j for j, r in enumerate(self._bit_rules) if j >= len(self.rules)}
         for i, rule in enumerate(self.rules):
-            crop = _kind_crop(boxes[i], (h, w), rule)
-            if crop is None:
-                continue
+            j = weak_bit.get(rule.kind)
+            if boxes[i, 2] < boxes[i, 0]:
+                continue  # no colour pixel: nothing to grow from
+            # a grown kind's crop holds all its weak pixels (which hold the strong ones)
+            crop = _kind_crop(boxes[i if j is None else j], (h, w), rule)
             cx0, cy0, cx1, cy1 = crop
-            colour = cv2.compare(cv2.bitwise_and(bits[cy0:cy1, cx0:cx1], int(1 << i)), 0,
-                                 cv2.CMP_GT)
-            mask = self._refine(colour, hsv[cy0:cy1, cx0:cx1], rule, a[cy0:cy1, cx0:cx1])
+            win_bits = bits[cy0:cy1, cx0:cx1]
+            colour = cv2.compare(cv2.bitwise_and(win_bits, int(1 << i)), 0, cv2.CMP_GT)
+            weak = (None if j is None else
+                    cv2.compare(cv2.bitwise_and(win_bits, int(1 << j)), 0, cv2.CMP_GT))
+            mask, foreign = self._refine(colour, hsv[cy0:cy1, cx0:cx1], rule,
+                                         a[cy0:cy1, cx0:cx1], weak)
             _n, labels, stats, cents = _components(mask, (cx0, cy0))
             # too small, or one pixel thin (anti-aliased rims and the horizon line, never an
             # object of interest, must not count as occluders)
@@ -394,6 +443,8 @@ class Segmenter:
             kept_fg[rule.kind] = (crop, mask)
             region = any_fg[cy0:cy1, cx0:cx1]
             cv2.bitwise_or(region, mask, dst=region)
+            if foreign is not None:
+                cv2.bitwise_or(region, foreign, dst=region)
             comps[rule.kind] = (crop, labels, stats, cents, keep)
         # pass 2: per-blob measurements
         blobs: list[Blob] = []
@@ -446,7 +497,9 @@ class Segmenter:
         inner_ring = cv2.dilate(m, k3, iterations=3)
         outer = cv2.dilate(m, k3, iterations=6)
         ring = (outer > 0) & (inner_ring == 0) & (cv2.dilate(other, k3, iterations=2) == 0)
-        interior = cv2.erode(m, k3, iterations=1)
+        # a grown mask reaches into the outline's pixels down to ~25 % covered, and the
+        # demosaic spreads the outline over ~2 px: its interior (counted 1) lies 2 px in
+        interior = cv2.erode(m, k3, iterations=2 if rule.grow_v_min > 0 else 1)
         if not np.any(ring):
             return float(np.sum(weights[m > 0])), m.astype(np.float32)
         b = float(F[ring].mean())
@@ -497,8 +550,9 @@ def _kind_crop(box: np.ndarray, shape: tuple[int, int], rule: KindRule
     if xe < x:
         return None
     h, w = shape
-    pad = 8 + rule.open_px + rule.close_px + (rule.dark_adjunct_px if rule.dark_adjunct_v > 0
-                                              else 0)
+    reach = (_parts_reach(rule, xe - x + 1, ye - y + 1) + 3 if rule.dark_adjunct_v > 0
+             else 0)
+    pad = 8 + rule.open_px + rule.close_px + reach
     x0, y0 = max(0, x - pad) & ~1, max(0, y - pad) & ~1
     return x0, y0, min(w, xe + 1 + pad), min(h, ye + 1 + pad)
 
@@ -508,7 +562,8 @@ def _threshold_luts(rules) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     lut_v[V]`` is set where rule ``i``'s ``cv2.inRange`` tests (inclusive; any of its hue
     intervals) hold. Tables of 256 entries (a hue above 179 is in no interval)."""
     if len(rules) > 8:
-        raise SensorValueError(f"Segmenter: {len(rules)} kinds, at most 8 supported")
+        raise SensorValueError(f"Segmenter: {len(rules)} threshold sets (the kinds and the weak "
+                               "thresholds of those that grow), at most 8 supported")
     lut_h, lut_s, lut_v = (np.zeros(256, np.uint8) for _ in range(3))
     idx = np.arange(256)
     for i, r in enumerate(rules):
@@ -558,26 +613,82 @@ def _classify(hsv, lut_h, lut_s, lut_v, bits, boxes):  # pragma: no cover (compi
                     boxes[i, 3] = y
 
 
+def _weak_rule(rule: KindRule) -> KindRule:
+    """The thresholds of a rule's weak pixels: its value bound lowered to ``grow_v_min``."""
+    return dataclasses.replace(rule, v_min=rule.grow_v_min, grow_v_min=0)
+
+
+def _bit_rules(rules) -> tuple[KindRule, ...]:
+    """The rules whose tests get a bit of :func:`_classify`: every rule, then the weak
+    thresholds (:func:`_weak_rule`) of those that grow, in the same order."""
+    return (*rules, *(_weak_rule(r) for r in rules if r.grow_v_min > 0))
+
+
+def _in_range(hsv: np.ndarray, rule: KindRule) -> np.ndarray:
+    """(h, w) uint8 mask (0 / 255) of the ``hsv`` (h, w, 3) pixels passing the rule's
+    thresholds (``cv2.inRange`` over each hue interval)."""
+    import cv2
+
+    mask = np.zeros(hsv.shape[:2], np.uint8)
+    for lo, hi in rule.hue_ranges or ((0, 179),):
+        cv2.bitwise_or(mask, cv2.inRange(hsv, (lo, rule.s_min, rule.v_min),
+                                         (hi, rule.s_max, rule.v_max)), dst=mask)
+    return mask
+
+
+def _grown(mask: np.ndarray, weak: np.ndarray) -> np.ndarray:
+    """The colour mask (h, w) uint8 grown into the 8-connected components of ``weak`` (h, w)
+    uint8, opened by 3 x 3, that it meets (hysteresis thresholding: the weak pixels seeded by
+    the strong)."""
+    import cv2
+
+    if not cv2.countNonZero(mask):
+        return mask
+    # weak regions at least 3 px wide: not the horizon's line of grey sky-and-ground pixels,
+    # nor a thin grey rim, which a seed or two would otherwise grow along
+    weak = cv2.morphologyEx(weak, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, labels = cv2.connectedComponents(cv2.bitwise_or(weak, mask), connectivity=8,
+                                        ltype=cv2.CV_32S)
+    keep = np.zeros(n, bool)
+    keep[labels[mask > 0]] = True
+    keep[0] = False
+    return keep[labels].view(np.uint8) * np.uint8(255)
+
+
+def _parts_reach(rule: KindRule, width: int, height: int) -> int:
+    """Reach (px) of a rule's parts about a colour mask whose bounding box is ``width`` x
+    ``height`` px: ``dark_adjunct_px``, or ``dark_adjunct_rel`` of the box's larger side."""
+    return max(rule.dark_adjunct_px, math.ceil(rule.dark_adjunct_rel * max(width, height)))
+
+
 def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
-                rgb: np.ndarray | None) -> np.ndarray:
-    """The colour mask plus the dark / neutral part pixels connected to it within the reach.
+                rgb: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """The colour mask plus the dark / neutral part pixels connected to it within the reach,
+    and the *foreign* part pixels.
 
     Part pixels (dark: ``V <= dark_adjunct_v``, not green where ``green_excess_rel`` says so;
     neutral: chroma at most ``neutral_chroma_rel``
-    of the brightest channel plus 4 DN) within ``dark_adjunct_px`` of the colour mask are kept
-    where their 8-connected component comes within 2 px of colour pixels, so a vehicle's glass,
-    tyres and grey trim join its paint while the saturated grass, its shadow and the sky never
-    do.
+    of the brightest channel plus 4 DN) within the reach (:func:`_parts_reach`) of the colour
+    mask are kept where their 8-connected component comes within 2 px of colour pixels, so a
+    vehicle's glass, tyres and grey trim join its paint while the saturated grass, its shadow
+    and the sky never do.
+
+    A component that goes on beyond the reach is no part of the object: a grey shed or a
+    tank behind the vehicle, or a dark trunk, that the reach would cut. It does not join;
+    where it would have joined, its pixels are returned as foreign (h, w) uint8 (None: none),
+    and the segmentation treats them as another object's: the blob touches another and its
+    soft area does not take them in.
     """
     import cv2
 
     pts = cv2.findNonZero(mask)
     if pts is None:
-        return mask
-    r = rule.dark_adjunct_px
+        return mask, None
     h, w = mask.shape
     x, y, bw, bh = cv2.boundingRect(pts)
-    x0, y0, x1, y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+    r = _parts_reach(rule, bw, bh)
+    e = r + 3  # three pixels beyond the reach: where a component goes on
+    x0, y0, x1, y1 = max(0, x - e), max(0, y - e), min(w, x + bw + e), min(h, y + bh + e)
     m = mask[y0:y1, x0:x1]
     part = cv2.inRange(hsv[y0:y1, x0:x1], (0, 0, 0), (179, 255, rule.dark_adjunct_v))
     if rule.green_excess_rel > 0 and rgb is not None:
@@ -593,9 +704,11 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
         neutral = chroma <= rule.neutral_chroma_rel * hi + 4.0
         part = cv2.bitwise_or(part, neutral.view(np.uint8) * np.uint8(255))
     k = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1))
-    cand = cv2.bitwise_and(part, cv2.dilate(m, k))
+    reach = cv2.dilate(m, k)
+    cand = cv2.bitwise_and(part, reach)
     n, labels = cv2.connectedComponents(cand, connectivity=8, ltype=cv2.CV_32S)
     out = mask.copy()
+    foreign = None
     if n > 1:
         # a part joins if it comes within 2 px of the colour (a thin band of shaded,
         # desaturated paint may lie between them)
@@ -603,9 +716,21 @@ def _with_parts(mask: np.ndarray, hsv: np.ndarray, rule: KindRule,
         keep = np.zeros(n, bool)
         keep[np.unique(labels[touch & (cand > 0)])] = True
         keep[0] = False
-        joined = keep[labels] | (m > 0)
+        # ... unless it goes on beyond the reach: part pixels just outside it (8-adjacent),
+        # in a region at least 3 px wide (the opening keeps a shed's wall and drops the
+        # horizon's one-pixel line of dark, neutral pixels that the reach cuts)
+        beyond = cv2.morphologyEx(cv2.bitwise_and(part, cv2.bitwise_not(reach)), cv2.MORPH_OPEN,
+                                  np.ones((3, 3), np.uint8))
+        near = cv2.dilate(beyond, np.ones((3, 3), np.uint8)) > 0
+        cut = np.zeros(n, bool)
+        cut[np.unique(labels[near & (cand > 0)])] = True
+        cut[0] = False
+        joined = (keep & ~cut)[labels] | (m > 0)
         out[y0:y1, x0:x1] = joined.view(np.uint8) * np.uint8(255)
-    return out
+        if np.any(keep & cut):
+            foreign = np.zeros_like(mask)
+            foreign[y0:y1, x0:x1] = ((keep & cut)[labels] & (m == 0)).view(np.uint8) * 255
+    return out, foreign
 
 
 def _components(mask: np.ndarray, origin: tuple[int, int] = (0, 0)):

@@ -321,8 +321,14 @@ def summary_line(model: AreaModel) -> str:
     for kind, rep in model.diagnostics.get("kinds", {}).items():
         h = rep["held_out"]
         bad = sum(not b["ok"] for b in h["bins"])
-        out.append(f"{kind}: n {h['n']}, z sd {h['sd']:.2f}, mean {h['mean']:+.2f}, "
-                   f"deciles off target {bad}/{len(h['bins'])}")
+        line = (f"{kind}: n {h['n']}, z sd {h['sd']:.2f}, mean {h['mean']:+.2f}, "
+                f"deciles off target {bad}/{len(h['bins'])}")
+        ref = h.get("bins_ok_honest")  # files before it lack it
+        if ref:
+            nb = len(h["bins"])
+            line += (f" (an honest model: {nb - ref['expected']:.1f}, 95 % "
+                     f"{nb - ref['range'][1]}-{nb - ref['range'][0]})")
+        out.append(line)
     return "; ".join(out)
 
 

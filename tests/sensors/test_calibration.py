@@ -8,9 +8,12 @@ import pytest
 
 from sensors.calibration import (
     COLUMNS,
+    KNOT_QUANTILES,
     CalibrationSet,
+    bins_ok_reference,
     crop_cameras,
     fit_kind,
+    honest_p_ok,
     render_views,
     zscore_table,
 )
@@ -79,7 +82,7 @@ def test_knots_follow_a_shape_in_pixel_area_the_physical_terms_miss():
 
     # 300 rows a bin: an honest model is within ~0.15 in mean and log sd
     assert worst(p) < 0.2 < worst(plain)
-    assert len(p.knots_log_px) == 5 and not plain.knots_log_px
+    assert len(p.knots_log_px) == len(KNOT_QUANTILES) and not plain.knots_log_px
 
 
 def test_zscores_of_the_true_model_are_standard_in_every_decile():
@@ -90,6 +93,48 @@ def test_zscores_of_the_true_model_are_standard_in_every_decile():
     # a model with the wrong bias fails the check
     wrong = AreaModel(m.camera, {"vehicle": TRUE.model_copy(update={"edge_loss_px": -0.3})})
     assert not zscore_table(wrong, cs)["ok"]
+
+
+@pytest.mark.parametrize("n", [2, 12, 60, 200])
+def test_honest_p_ok_against_monte_carlo(n):
+    """The probability that n standard normal residuals meet the decile target (sd 0.85-1.2,
+    mean within +-0.2) against 20,000 seeded draws."""
+    rng = np.random.default_rng(n)
+    z = rng.standard_normal((20000, n))
+    m, s = z.mean(axis=1), z.std(axis=1, ddof=1)
+    mc = np.mean((0.85 <= s) & (s <= 1.2) & (np.abs(m) <= 0.2))
+    p = honest_p_ok(n)
+    assert abs(p - mc) < 4 * math.sqrt(mc * (1 - mc) / 20000) + 1e-3, (p, mc)
+    assert math.isnan(honest_p_ok(1))
+    # a stricter target is met less often
+    assert honest_p_ok(n, (0.9, 1.1), 0.1) < p
+
+
+def test_bins_ok_reference_against_monte_carlo():
+    """The count of ok bins of an honest model: its mean is the sum of p_ok and 95 % of
+    seeded Poisson-binomial draws fall in the range; NaN bins are left out."""
+    p = [0.95, 0.9, 0.6, 0.99, 0.3, math.nan, 0.8]
+    ref = bins_ok_reference(p)
+    q = np.array([v for v in p if not math.isnan(v)])
+    assert ref["expected"] == pytest.approx(q.sum())
+    counts = (np.random.default_rng(3).random((40000, q.size)) < q).sum(axis=1)
+    assert abs(counts.mean() - ref["expected"]) < 0.02
+    lo, hi = ref["range"]
+    inside = np.mean((counts >= lo) & (counts <= hi))
+    assert 0.95 <= inside <= 0.999
+    assert np.mean((counts >= lo + 1) & (counts <= hi)) < 0.95  # the range is not too wide
+    assert bins_ok_reference([]) == {"expected": 0.0, "range": [0, 0]}
+
+
+def test_zscore_table_says_how_many_bins_an_honest_model_meets():
+    cs, m = _synthetic(TRUE, 600, np.random.default_rng(13))
+    tab = zscore_table(m, cs)
+    assert tab["bins_ok"] == sum(b["ok"] for b in tab["bins"])
+    assert all(b["p_ok"] == pytest.approx(honest_p_ok(b["n"])) for b in tab["bins"])
+    lo, hi = tab["bins_ok_honest"]["range"]
+    assert lo <= tab["bins_ok"] <= hi  # the true model, drawn from itself
+    wrong = AreaModel(m.camera, {"vehicle": TRUE.model_copy(update={"edge_loss_px": -0.3})})
+    assert zscore_table(wrong, cs)["bins_ok"] < lo
 
 
 def test_domain_limits_leave_rows_out():

@@ -17,20 +17,11 @@ from sensors.segment import (
     Segmenter,
     _classify,
     _components,
+    _in_range,
     _shape,
     _threshold_luts,
     default_rules,
 )
-
-
-def _in_range(hsv: np.ndarray, rule: KindRule) -> np.ndarray:
-    """The previous colour mask: the union of ``cv2.inRange`` over the rule's hue intervals."""
-    import cv2
-
-    mask = np.zeros(hsv.shape[:2], np.uint8)
-    for lo, hi in rule.hue_ranges or ((0, 179),):
-        mask |= cv2.inRange(hsv, (lo, rule.s_min, rule.v_min), (hi, rule.s_max, rule.v_max))
-    return mask
 
 
 def _reference_region(seg: Segmenter, a: np.ndarray, origin=(0, 0)) -> list[Blob]:
@@ -41,9 +32,9 @@ def _reference_region(seg: Segmenter, a: np.ndarray, origin=(0, 0)) -> list[Blob
     h, w = a.shape[:2]
     weights = seg._weights[oy:oy + h, ox:ox + w]
     hsv = cv2.cvtColor(a, cv2.COLOR_RGB2HSV)
-    comps, kept_fg = {}, {}
+    comps, kept_fg, foreign_fg = {}, {}, []
     for rule in seg.rules:
-        mask = seg._refine(_in_range(hsv, rule), hsv, rule, a)
+        mask, foreign = seg._refine(_in_range(hsv, rule), hsv, rule, a)
         _n, labels, stats, cents = _components(mask)
         small = (stats[:, 4] < rule.min_area_px) | (np.minimum(stats[:, 2], stats[:, 3]) < 2)
         keep = np.flatnonzero(~small)
@@ -55,9 +46,11 @@ def _reference_region(seg: Segmenter, a: np.ndarray, origin=(0, 0)) -> list[Blob
             sub = mask[y:y + bh, x:x + bw]
             sub[labels[y:y + bh, x:x + bw] == lab] = 0
         kept_fg[rule.kind] = mask
+        if foreign is not None:
+            foreign_fg.append(foreign)
         comps[rule.kind] = (labels, stats, cents, keep)
     any_fg = np.zeros((h, w), np.uint8)
-    for m in kept_fg.values():
+    for m in (*kept_fg.values(), *foreign_fg):
         cv2.bitwise_or(any_fg, m, dst=any_fg)
     blobs = []
     k3 = np.ones((3, 3), np.uint8)

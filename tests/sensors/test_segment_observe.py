@@ -230,6 +230,11 @@ def test_bad_inputs():
         KindRule("x", (), neutral_chroma_rel=1.5)
     with pytest.raises(SensorValueError, match="green_excess_rel"):
         KindRule("x", (), green_excess_rel=-0.1)
+    with pytest.raises(SensorValueError, match=r"grow_v_min=140, expected 0 \(off\) or 1 .. "
+                                               r"v_min - 1 = 134"):
+        KindRule("x", (), v_min=135, grow_v_min=140)
+    with pytest.raises(SensorValueError, match="at most 8"):
+        Segmenter(cam, [KindRule(str(i), (), v_min=9, grow_v_min=5) for i in range(5)])
 
 
 @pytest.mark.parametrize("az_deg", [0.0, 60.0, 180.0])

@@ -148,3 +148,40 @@ def test_the_background_is_local_round_a_vehicle_seen_against_the_horizon(vehicl
           round(ring_mean.mean(), 4))
     assert abs(local.mean()) < 0.01
     assert ring_mean.mean() > local.mean() + 0.01
+
+
+def _square_errors(level_dn: float, rules) -> np.ndarray:
+    """Relative errors of a white square's soft area against its coverage: a 60 x 45 px
+    rectangle of grey ``level_dn`` (all channels) on grass, 2 DN of noise, 4 placements
+    (-1: not found)."""
+    h = w = 120
+    cam = CameraModel.from_physical(8e-3).with_size(w, h)
+    out = []
+    for k in range(4):
+        rng = np.random.default_rng(20 + k)
+        cov = _coverage(h, w, _rectangle(60.4 + 0.31 * k, 59.7, 60, 45, 0.21 + 0.17 * k))
+        img = cov[..., None] * level_dn + (1 - cov[..., None]) * _grass(h, w, rng)
+        img = np.clip(img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+        blobs = [b for b in Segmenter(cam, rules).segment(img) if b.kind == "square"]
+        area = max((b.soft_area_px for b in blobs), default=0.0)  # 0: not found
+        out.append(area / cov.sum() - 1)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("level_dn", [130.0, 131.0, 132.0])
+def test_a_square_as_bright_as_its_threshold_keeps_its_whole_area(level_dn):
+    """A square whose value lies just below the rule's ``v_min`` (135 DN: a white square under
+    a low sun, as in calibration views that read -2 to -10 % and z down to -40): noise lifts
+    a few of its pixels over the threshold. The hysteresis growth down to 115 DN recovers the
+    whole outline from them, within 0.5 %; without it (``grow_v_min=0``) the sparse seeds
+    give a fragment of the square, or several."""
+    import dataclasses
+
+    rules = segment.default_rules()
+    plain = tuple(dataclasses.replace(r, grow_v_min=0) if r.kind == "square" else r
+                  for r in rules)
+    grown = _square_errors(level_dn, rules)
+    ragged = _square_errors(level_dn, plain)
+    print(f"level {level_dn}: grown {np.round(grown, 4)}, without growth {np.round(ragged, 4)}")
+    assert np.max(np.abs(grown)) < 0.005
+    assert np.min(ragged) < -0.02
