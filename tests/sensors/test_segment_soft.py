@@ -185,3 +185,61 @@ def test_a_square_as_bright_as_its_threshold_keeps_its_whole_area(level_dn):
     print(f"level {level_dn}: grown {np.round(grown, 4)}, without growth {np.round(ragged, 4)}")
     assert np.max(np.abs(grown)) < 0.005
     assert np.min(ragged) < -0.02
+
+
+def _vehicle_image(rng, h=160, w=240, paint=(60, 120, 100, 140), trim=None, shed=None,
+                   horizon=None):
+    """A red body (x0, x1, y0, y1 px) on grass under a sky, in front of a one-pixel grey
+    horizon line (row, x0, x1) and a grey shed, with grey trim (rectangles)."""
+    img = np.empty((h, w, 3))
+    img[:] = _grass(h, w, rng)
+    img[:40] = (150.0, 180.0, 240.0)  # sky
+    if horizon is not None:
+        row, x0, x1 = horizon
+        img[row, x0:x1] = (100.0, 100.0, 100.0)
+    for box, colour in ((shed, (105.0, 105.0, 108.0)), (paint, (150.0, 22.0, 16.0)),
+                        (trim, (92.0, 92.0, 95.0))):
+        if box is not None:
+            x0, x1, y0, y1 = box
+            img[y0:y1, x0:x1] = colour
+    img = np.clip(img + rng.normal(0, 1.5, img.shape), 0, 255).astype(np.uint8)
+    return img
+
+
+def _vehicle_blob(img):
+    cam = CameraModel.from_physical(8e-3).with_size(img.shape[1], img.shape[0])
+    blobs = [b for b in Segmenter(cam).segment(img) if b.kind == "vehicle"]
+    return max(blobs, key=lambda b: b.soft_area_px)
+
+
+def test_a_grey_shed_behind_the_vehicle_is_foreign_and_flags_it():
+    """A shed wider than the reach touching the vehicle's paint: not joined (the area stays the
+    paint's) and the blob touches another object (so it is not fused). Without the shed, or
+    with only the horizon's one-pixel grey line running into the vehicle, nothing is flagged."""
+    rng = np.random.default_rng(31)
+    alone = _vehicle_blob(_vehicle_image(rng))
+    assert not alone.touches_other
+    assert alone.soft_area_px == pytest.approx(60 * 40, rel=0.03)
+    shed = _vehicle_blob(_vehicle_image(rng, shed=(100, 220, 30, 110)))
+    assert shed.touches_other
+    assert shed.soft_area_px < 1.05 * 60 * 40  # the shed's 6000 px are not the vehicle's
+    line = _vehicle_blob(_vehicle_image(rng, horizon=(105, 5, 235)))
+    assert not line.touches_other
+
+
+def test_a_near_vehicles_own_trim_wider_than_24_px_stays_its_own():
+    """Grey trim 40 px wide at the end of a 150 px body: within the reach (0.35 of the paint's
+    larger side), joined whole and not foreign; with the fixed 24 px reach it would go on beyond
+    it and flag every near view."""
+    import dataclasses
+
+    rng = np.random.default_rng(32)
+    img = _vehicle_image(rng, paint=(30, 180, 100, 140), trim=(180, 220, 104, 138))
+    blob = _vehicle_blob(img)
+    assert not blob.touches_other
+    assert blob.soft_area_px == pytest.approx(150 * 40 + 40 * 34, rel=0.03)
+    fixed = tuple(dataclasses.replace(r, dark_adjunct_rel=0.0) if r.kind == "vehicle" else r
+                  for r in segment.default_rules())
+    cam = CameraModel.from_physical(8e-3).with_size(img.shape[1], img.shape[0])
+    (b,) = [b for b in Segmenter(cam, fixed).segment(img) if b.kind == "vehicle"]
+    assert b.touches_other
