@@ -56,6 +56,7 @@ __all__ = [
     "bins_ok_reference",
     "fit_kind",
     "honest_p_ok",
+    "model_columns",
     "render_views",
     "zscore_table",
 ]
@@ -78,12 +79,16 @@ class CalibrationTarget:
         The object as the observer knows it.
     true_area : callable
         ``true_area(directions (n, 3) in the object frame) -> (n,)`` projected area, m^2.
+    ground_id : int, optional
+        Instance id of the ground among ``items`` (what :attr:`ViewSampling.site_tile_m`
+        moves); None: no ground to move.
     """
 
     kind: str
     items: tuple[RenderItem, ...]
     known: KnownObject
     true_area: Callable[[np.ndarray], np.ndarray]
+    ground_id: int | None = None
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,13 @@ class ViewSampling:
         Azimuth of the sun (degrees clockwise from north, the ENU y axis), uniform; the default
         (0, 360) is any direction. A narrow band holds the sun where it stands in the world over
         one pass while the view's azimuth goes round.
+    site_tile_m : float
+        If > 0, each view moves the target's ground (:attr:`CalibrationTarget.ground_id`) east
+        and north by offsets uniform in ``[0, site_tile_m)``: a random phase of the ground's
+        texture under the object (the grass under the outline, which the soft area's
+        background ring never sees, biases a flat object's area by ~1 % per place), so that
+        the bias correction is that of a random place, not of one; 0: the ground as placed.
+        Use the texture's tile (``sim.world.Ground.tile_m``).
     """
 
     elevation_deg: tuple[float, float] = (0.0, 75.0)
@@ -144,6 +156,7 @@ class ViewSampling:
     roll_deg: tuple[float, float] = (0.0, 0.0)
     roll_sign: int = 0
     sun_azimuth_deg: tuple[float, float] = (0.0, 360.0)
+    site_tile_m: float = 0.0
 
     def __post_init__(self) -> None:
         for key in ("elevation_deg", "size_px", "range_m", "shutter_s", "blur_px",
@@ -162,6 +175,9 @@ class ViewSampling:
         if not 0 <= self.roll_deg[0] <= self.roll_deg[1] <= 90:
             raise SensorValueError(f"ViewSampling.roll_deg={self.roll_deg!r}, expected "
                                    "0 <= lo <= hi <= 90 (degrees of roll magnitude)")
+        if not (math.isfinite(self.site_tile_m) and self.site_tile_m >= 0):
+            raise SensorValueError(f"ViewSampling.site_tile_m={self.site_tile_m!r}, expected a "
+                                   "finite length >= 0 (m)")
         if isinstance(self.roll_sign, bool) or self.roll_sign not in (-1, 0, 1):
             raise SensorValueError(f"ViewSampling.roll_sign={self.roll_sign!r}, expected 0 "
                                    "(random per view), 1 or -1")
@@ -331,7 +347,12 @@ def render_views(
     ko = target.known
     centre = np.asarray(ko.centre_enu)
     R_obj = np.asarray(ko.object_to_enu)[:3, :3]
+    if sp.site_tile_m > 0 and target.ground_id is None:
+        raise SensorValueError(f"render_views: sampling.site_tile_m={sp.site_tile_m!r} moves the "
+                               f"ground, but the {target.kind!r} target has no ground_id")
     scene = Scene(list(target.items), ctx=ctx)
+    ground_pose = next((np.asarray(it.object_to_enu, dtype=np.float64) for it in target.items
+                        if it.instance_id == target.ground_id), None)
     rows: dict[str, list[float]] = {k: [] for k in COLUMNS}
     if draws > 1:
         rows["view"] = []
@@ -371,6 +392,10 @@ def render_views(
                                    math.cos(s_el) * math.cos(s_az), math.sin(s_el)),
                 sun=1.0 - amb, ambient=amb)
             settings = CameraSettings(shutter_s=_uniform(rng, sp.shutter_s, log=True))
+            if sp.site_tile_m > 0:  # drawn only then: the stream is as before without it
+                shifted = ground_pose.copy()
+                shifted[:2, 3] += rng.uniform(0.0, sp.site_tile_m, 2)
+                scene.set_pose(target.ground_id, shifted)
             blur = 0.0
             out = scene.render(pose, cam)
             if _occluded(out, ko, rng_m):
@@ -444,7 +469,9 @@ def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
     return KindParams(**out, **domain)
 
 
-def _columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
+def model_columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
+    """The model's input columns of a set (:func:`sensors.obsmodel.predict_arrays`): the
+    first eight of :data:`COLUMNS`."""
     return {k: cs.columns[k] for k in COLUMNS[:8]}
 
 
@@ -491,7 +518,7 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         raise SensorValueError(
             f"calibration of {cs.kind!r}: {len(cs)} usable observations in the domain, need >= 20"
         )
-    cols = _columns(cs)
+    cols = model_columns(cs)
     truth = cs.columns["true_area_m2"]
     f_px = model.camera.focal_length_px
     A, P, b, e = cols["pixel_area"], cols["perimeter_px"], cols["blur_px"], cols["exposure"]
@@ -577,7 +604,7 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
 
 def zscores(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
     """(n,) ``(predicted area - truth) / sigma`` of every row under ``model``."""
-    pred, var = model.predict(cs.kind, _columns(cs))
+    pred, var = model.predict(cs.kind, model_columns(cs))
     return (pred - cs.columns["true_area_m2"]) / np.sqrt(var)
 
 
@@ -670,7 +697,7 @@ def zscore_table(model: AreaModel, cs: CalibrationSet, bins: int = 10,
     cs = cs.subset(in_domain(model, cs))
     z = zscores(model, cs)
     rows = zscore_bins(z, cs.columns["pixel_area"], bins, sd_range, mean_tol)
-    pred, _ = model.predict(cs.kind, _columns(cs))
+    pred, _ = model.predict(cs.kind, model_columns(cs))
     t = cs.columns["true_area_m2"]
     return {"n": len(cs), "n_outside_domain": n_all - len(cs),
             "sd": float(np.std(z, ddof=1)), "mean": float(np.mean(z)),

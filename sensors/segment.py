@@ -300,7 +300,7 @@ class Segmenter:
 
     @staticmethod
     def _refine(mask: np.ndarray, hsv: np.ndarray, rule: KindRule, rgb: np.ndarray | None,
-                weak: np.ndarray | None = None) -> np.ndarray:
+                weak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Opening, the hysteresis growth (:func:`_grown`; ``weak``: the weak pixels' mask,
         None: thresholded here), the connected parts (:func:`_with_parts`) and closing of a
         colour mask; also the foreign part pixels (:func:`_with_parts`; None: none), which

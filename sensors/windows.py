@@ -28,7 +28,9 @@ from sensors.errors import SensorValueError
 __all__ = ["merge_windows", "object_windows"]
 
 #: Margin beyond gate + object extent, pixels: covers the segmentation's reach (the 7 px blob
-#: pad, the vehicle's 8 px dark adjunct, the 6 px soft-area ring) with room to spare.
+#: pad, the 6 px soft-area ring, the vehicle's parts' 24 px beyond its paint) with room to
+#: spare. A near vehicle's parts reach further (0.35 of its paint's side), but inside its own
+#: extent; a foreign part that the window cuts flags the blob ``touches_border`` instead.
 MARGIN_PX = 24
 #: Slack on the object's projected extent (lens distortion, near-side perspective).
 EXTENT_SLACK = 1.25

@@ -31,6 +31,7 @@ from sensors.calibration import (
     ViewSampling,
     fit_kind,
     in_domain,
+    model_columns,
     render_views,
     zscore_table,
     zscores,
@@ -68,13 +69,16 @@ SHUTTER_S = (0.45e-3, 1.3e-3)
 #: axis as the scenarios' lateral UAV cameras are (their frames: |roll| 1-16 deg, 5-95 % 4-12
 #: deg, with the aircraft's pitch and bank; a level camera's pixel-aligned vertical outlines
 #: would make the calibration's errors larger than the runs').
-AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=SHUTTER_S, roll_deg=(1.0, 16.0))
+#: Every view at its own phase of the grass texture (``site_tile_m``): the bias correction is
+#: then a random place's, as each object of a run stands at its own.
+AIR = ViewSampling(elevation_deg=(10.0, 75.0), shutter_s=SHUTTER_S, roll_deg=(1.0, 16.0),
+                   site_tile_m=Ground().tile_m)
 #: Views of a UGV camera: from a mast 1.0..2.0 m above the ground (the scenarios' UGV cameras
 #: stand 1.25 and 1.5 m high), so below the cylinder's lid and mostly above the vehicle's
 #: centre, as in a run; closer; level (a UGV's camera on level ground does not roll: 0 in every
 #: scenario's frames).
 GROUND = ViewSampling(size_px=(10.0, 200.0), range_m=(6.0, 250.0), shutter_s=SHUTTER_S,
-                      camera_height_m=(1.0, 2.0))
+                      camera_height_m=(1.0, 2.0), site_tile_m=Ground().tile_m)
 
 
 def area_model_for(camera: CameraModel, directory: Path | None = None) -> AreaModel:
@@ -145,7 +149,7 @@ def targets(rng: np.random.Generator, clutter: bool = True,
         others = tuple(calibration_clutter(rng, site=site)) if clutter else ()
         field = Field((obj, *others), ground=Ground(), ground_id=1)
         out.append(CalibrationTarget(kind.kind, tuple(field.render_items()), obj.known_object(),
-                                     kind.true_area))
+                                     kind.true_area, ground_id=field.ground_id))
     return out
 
 
@@ -394,7 +398,8 @@ def pass_sampling(sampling: ViewSampling, camera: CameraModel, target: Calibrati
         shutter_s=(shutter / (1 + hw["shutter_rel"]), shutter * (1 + hw["shutter_rel"])),
         sun_elevation_deg=(sun_el - hw["sun_deg"], sun_el + hw["sun_deg"]),
         sun_azimuth_deg=(sun_az - hw["sun_deg"], sun_az + hw["sun_deg"]),
-        ambient=(max(amb - hw["ambient"], 0.0), amb + hw["ambient"]))
+        ambient=(max(amb - hw["ambient"], 0.0), amb + hw["ambient"]),
+        site_tile_m=0.0)  # one pass, one place (:func:`pass_site` draws it)
 
 
 def pass_residuals(model: AreaModel, cs: CalibrationSet) -> tuple[np.ndarray, np.ndarray]:
@@ -409,7 +414,7 @@ def pass_residuals(model: AreaModel, cs: CalibrationSet) -> tuple[np.ndarray, np
         ``variance / truth^2`` (:meth:`AreaModel.covariance`).
     """
     cs = cs.subset(in_domain(model, cs))
-    area, var = model.predict(cs.kind, {k: cs.columns[k] for k in COLUMNS[:8]})
+    area, var = model.predict(cs.kind, model_columns(cs))
     t = cs.columns["true_area_m2"]
     return (area - t) / t, var / t**2
 

@@ -336,3 +336,56 @@ def test_roll_sign_and_sun_azimuth_hold_where_set(ctx, monkeypatch):
                        ({"sun_azimuth_deg": (10.0, 5.0)}, "sun_azimuth_deg")):
         with pytest.raises(SensorValueError, match=match):
             ViewSampling(**bad)
+
+
+def test_site_tile_moves_the_ground_under_each_view(ctx, monkeypatch):
+    """``site_tile_m`` moves the target's ground by a uniform offset in [0, tile)^2 before
+    each view (a random phase of the grass under the square, which changes its soft area),
+    and only the ground; without it the ground stays put and the stream is as before. A
+    target without a ground id is refused when the setting asks to move it."""
+    import dataclasses
+
+    from sensors.calibration import ViewSampling
+    from sensors.render import Scene
+    from sim.calibrate import targets
+
+    moves = []
+    real = Scene.set_pose
+
+    def set_pose(self, instance_id, T):
+        moves.append((instance_id, np.array(T)))
+        return real(self, instance_id, T)
+
+    monkeypatch.setattr(Scene, "set_pose", set_pose)
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "square")
+    assert t.ground_id == 1
+    sp = dict(elevation_deg=(30.0, 50.0), blur_fraction=0.0, size_px=(20.0, 30.0))
+    still = render_views(t, CAM, 6, np.random.default_rng(3), ViewSampling(**sp), ctx=ctx)
+    assert moves == []
+    moved = render_views(t, CAM, 6, np.random.default_rng(3),
+                         ViewSampling(**sp, site_tile_m=4.0), ctx=ctx)
+    assert len(moves) == 6 and {i for i, _ in moves} == {1}
+    offsets = np.array([T[:2, 3] for _, T in moves])
+    assert np.all((offsets >= 0) & (offsets < 4.0)) and np.ptp(offsets[:, 0]) > 0.5
+    assert all(np.array_equal(T[:3, :3], np.eye(3)) and T[2, 3] == 0 for _, T in moves)
+    assert len(still) == len(moved) == 6
+    # the first view's geometry is drawn before its offset: the same view on other grass
+    assert still.columns["range_m"][0] == moved.columns["range_m"][0]
+    a, b = still.columns["pixel_area"][0], moved.columns["pixel_area"][0]
+    assert a != b and b == pytest.approx(a, rel=0.05)
+    with pytest.raises(SensorValueError, match="has no ground_id"):
+        render_views(dataclasses.replace(t, ground_id=None), CAM, 1, np.random.default_rng(3),
+                     ViewSampling(**sp, site_tile_m=4.0), ctx=ctx)
+    with pytest.raises(SensorValueError, match="site_tile_m=-1.0"):
+        ViewSampling(site_tile_m=-1.0)
+
+
+def test_a_pass_holds_one_place():
+    """A pass's sampling never moves the ground per view: its place is the pass's own
+    (``sim.calibrate.pass_site``), whatever the full sampling says."""
+    from sim.calibrate import AIR, GROUND, pass_sampling, targets
+
+    assert AIR.site_tile_m == GROUND.site_tile_m == 4.0
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "square")
+    for sp in (AIR, GROUND):
+        assert pass_sampling(sp, CAM, t, np.random.default_rng(1)).site_tile_m == 0.0
