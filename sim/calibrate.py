@@ -522,7 +522,7 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     results : dict of str -> PassBias
     rows : dict of str -> list of dict
         Per kind, per instance: ``attempt``, ``site`` (east, north), ``views`` (inside the
-        domain), ``mean``, ``white``.
+        domain), ``mean``, ``white``, ``pixel_area`` (the median over those views).
 
     Raises
     ------
@@ -561,9 +561,11 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
                 r, v = pass_residuals(model, cs)
                 tried[t.kind] += 1
                 if r.size >= PASS_MIN_VIEWS:
+                    area = cs.columns["pixel_area"][in_domain(model, cs)]
                     found[t.kind].append({"attempt": a, "site": list(site), "views": int(r.size),
                                           "mean": float(np.mean(r)),
-                                          "white": float(np.mean(v) / r.size)})
+                                          "white": float(np.mean(v) / r.size),
+                                          "pixel_area": float(np.median(area))})
     finally:
         if own_ctx is not None:
             own_ctx.release()

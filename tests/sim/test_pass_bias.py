@@ -184,6 +184,9 @@ def test_small_real_measurement_is_finite_and_uses_domain_rows_only(ctx):
     assert ((off >= 0) & (off < Ground().tile_m)).all() and len({tuple(x) for x in sites}) == 3
     assert pb.site_tile_m == Ground().tile_m
     assert pb.mean_rel == pytest.approx(np.mean([r["mean"] for r in rows["cylinder"]]))
+    # each pass's median pixel area (what bench_pass_bias_size bins by), a blob's size
+    assert all(model.params("cylinder").min_pixel_area <= r["pixel_area"] < 1024 * 768
+               for r in rows["cylinder"])
     again, _ = measure_pass_bias(CAM12, model, AIR, instances=3, views=4, kinds=("cylinder",),
                                  ctx=ctx)
     assert again["cylinder"] == pb

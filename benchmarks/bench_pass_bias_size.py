@@ -1,0 +1,126 @@
+"""How a kind's pass bias depends on the blob's size: the shipped measurement, binned by pixel area.
+
+The pass bias of a calibration file (``kinds.<kind>.pass_bias.sd_rel``) is one figure per kind: the
+RMS over the simulated passes of ``angprof calibrate --pass-bias`` (:func:`sim.calibrate.
+measure_pass_bias`). The passes span the calibration's sizes (a log-uniform apparent size), and a
+bias that comes from a band of fixed pixel width round the outline (the grass under a square's
+outline) is a larger share of a small blob. This runs the same measurement (same seeds, same
+sampling, the shipped calibration file) for one camera and kind, and gives the pass bias per bin
+of each pass's median pixel area:
+``sd_rel = sqrt(max(mean(m_i^2) - mean(w_i), 0))`` over the passes of the bin
+(:func:`sim.calibrate.pass_bias_statistic`'s figure), and the least-squares fit
+``s^2 = b / A`` (``b`` in px).
+
+Usage::
+
+    python benchmarks/bench_pass_bias_size.py [--focal-mm 12] [--kind square] [--instances 192]
+        [--views 16] [--bins 150 400 1500 5000] [--json]
+
+With ``--json`` the last line printed is one JSON object of the figures. About 3 minutes for
+192 passes of 16 views of the 12 mm squares on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def size_table(rows: list[dict], edges: list[float]) -> dict:
+    """The pass bias per bin of the passes' median pixel area, and the fit ``s^2 = b / A``.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`sim.calibrate.measure_pass_bias`'s rows of one kind (``mean``, ``white``,
+        ``pixel_area``).
+    edges : list of float
+        Inner bin edges (px), ascending.
+
+    Returns
+    -------
+    dict
+        ``bins`` (``pixel_area`` [lo, hi], hi None for the last; ``passes``, ``sd_rel``,
+        ``rms_mean``, ``white_sd``),
+        ``b_px`` and ``sd_rel_all`` (the one figure over every pass).
+    """
+    m = np.array([r["mean"] for r in rows])
+    w = np.array([r["white"] for r in rows])
+    a = np.array([r["pixel_area"] for r in rows])
+    bounds = [0.0, *edges, math.inf]
+    bins = []
+    for lo, hi in itertools.pairwise(bounds):
+        s = (a >= lo) & (a < hi)
+        if not s.any():
+            continue
+        bins.append({"pixel_area": [lo, hi if math.isfinite(hi) else None],
+                     "passes": int(s.sum()),
+                     "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
+                     "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
+                     "white_sd": float(math.sqrt(np.mean(w[s])))})
+    y = m**2 - w
+    b = float(max(np.sum(y / a) / np.sum(1.0 / a**2), 0.0))  # least squares of y = b / A
+    return {"bins": bins, "b_px": b,
+            "sd_rel_all": float(math.sqrt(max(np.mean(m**2) - np.mean(w), 0.0)))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--focal-mm", type=float, default=12.0)
+    ap.add_argument("--kind", default="square", choices=("square", "cylinder", "vehicle"))
+    ap.add_argument("--instances", type=int, default=192)
+    ap.add_argument("--views", type=int, default=16)
+    ap.add_argument("--bins", type=float, nargs="+", default=[150.0, 400.0, 1500.0, 5000.0])
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if sorted(args.bins) != args.bins or any(not (math.isfinite(v) and v > 0) for v in args.bins):
+        ap.error(f"--bins: expected ascending positive pixel areas, got {args.bins}")
+
+    from sensors.camera import CameraModel
+    from sensors.errors import SensorValueError
+    from sim.calibrate import (
+        CALIBRATION_DIR,
+        area_model_for,
+        file_name,
+        measure_pass_bias,
+        sampling_of,
+    )
+    from sim.errors import SimError
+
+    cam = CameraModel.from_physical(args.focal_mm * 1e-3)
+    t0 = time.perf_counter()
+    try:  # the shipped file and the sampling it was made with, as `--pass-bias` reads them
+        model = area_model_for(cam)
+        sampling = sampling_of(model, CALIBRATION_DIR / file_name(cam))
+        res, rows = measure_pass_bias(cam, model, sampling, instances=args.instances,
+                                      views=args.views, kinds=(args.kind,))
+    except (SimError, SensorValueError) as exc:
+        print(f"bench_pass_bias_size: {exc}", file=sys.stderr)
+        return 2
+    out = {"camera_mm": args.focal_mm, "kind": args.kind, **size_table(rows[args.kind], args.bins),
+           "sd_rel_file_procedure": res[args.kind].sd_rel,
+           "wall_s": time.perf_counter() - t0}
+    for b in out["bins"]:
+        lo, hi = b["pixel_area"]
+        top = "" if hi is None else f"{hi:.0f}"
+        print(f"{lo:7.0f}-{top:<7} px: {b['passes']:4d} passes, pass-bias sd "
+              f"{100 * b['sd_rel']:.2f} % (RMS of the means {100 * b['rms_mean']:.2f} %, "
+              f"white part {100 * b['white_sd']:.2f} %)")
+    print(f"all passes: {100 * out['sd_rel_all']:.2f} %; fit s^2 = b / A: b = {out['b_px']:.4f} "
+          f"px (s = {100 * math.sqrt(out['b_px'] / 120):.2f} % at 120 px)")
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
