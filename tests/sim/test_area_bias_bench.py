@@ -13,7 +13,6 @@ square again at the recorded poses:
 from __future__ import annotations
 
 import csv
-import importlib.util
 import math
 from pathlib import Path
 
@@ -22,12 +21,10 @@ import pytest
 
 from sensors.camera import CameraModel
 from sim.cli import main
+from tests._benchmarks import load
 
 ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("bench_area_bias",
-                                              ROOT / "benchmarks" / "bench_area_bias.py")
-bench = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bench)
+bench = load("bench_area_bias")
 
 
 def test_crop_cameras_sample_the_full_camera_s_points():

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import os
 import subprocess
 import sys
@@ -19,15 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests._benchmarks import load
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location(
-        "bench_error_structure", ROOT / "benchmarks" / "bench_error_structure.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load("bench_error_structure")
 
 
 @pytest.fixture(scope="module")

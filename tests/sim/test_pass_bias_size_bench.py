@@ -2,19 +2,15 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-spec = importlib.util.spec_from_file_location("bench_pass_bias_size",
-                                              ROOT / "benchmarks" / "bench_pass_bias_size.py")
-bench = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bench)
+from tests._benchmarks import load
+
+bench = load("bench_pass_bias_size")
 
 
 def test_size_table_against_a_hand_computation():
