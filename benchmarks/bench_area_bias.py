@@ -47,7 +47,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sensors.camera import CameraModel  # noqa: E402
 from sensors.isp import demosaic, expose  # noqa: E402
 from sensors.observe import associate  # noqa: E402
 from sensors.obsmodel import relative_exposure  # noqa: E402
@@ -61,13 +60,6 @@ from vehicles.frames import quaternion_to_matrix  # noqa: E402
 
 #: Id-pass samples per pixel side of the true coverage.
 TRUTH_SCALE = 4
-
-
-def crop_camera(cam: CameraModel, x0: int, y0: int, size: int, scale: int = 1) -> CameraModel:
-    """The window ``[x0, x0 + size) x [y0, y0 + size)`` of ``cam``, sampled ``scale`` x finer."""
-    return CameraModel(size * scale, size * scale, cam.fx * scale, cam.fy * scale,
-                       (cam.cx - x0 + 0.5) * scale - 0.5, (cam.cy - y0 + 0.5) * scale - 0.5,
-                       cam.dist, cam.pixel_size_m / scale, cam.name)
 
 
 def sun_lighting(base: Lighting, azimuth_deg: float, elevation_deg: float) -> Lighting:
@@ -149,9 +141,9 @@ def measure(run: Path, vehicle: str, obj: str, views: int = 24, sun=None, sites:
                 uv, _ = cam.world_to_pixels(np.asarray(ko.centre_enu)[None], T)
                 x0, y0 = (min(max(round(float(c) - window / 2), 0), lim - window) & ~1
                           for c, lim in zip(uv[0], (cam.width, cam.height), strict=True))
-                win = crop_camera(cam, x0, y0, window)
+                win = cam.window(x0, y0, window, window)
                 rad = scene.render(T, win, ids=False).rgb
-                hi = scene.render(T, crop_camera(cam, x0, y0, window, TRUTH_SCALE)).ids
+                hi = scene.render(T, cam.window(x0, y0, window, window, TRUTH_SCALE)).ids
                 s = TRUTH_SCALE
                 true_px = float((hi == oid).reshape(window, s, window, s).mean(axis=(1, 3)).sum())
                 exp_s = float(f["exposure_s"])

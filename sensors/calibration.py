@@ -241,9 +241,7 @@ def crop_cameras(camera: CameraModel) -> dict[tuple[int, int, int], CameraModel]
             for ri in range(CROP_GRID):
                 x0 = round(ci * (camera.width - size) / (CROP_GRID - 1))
                 y0 = round(ri * (camera.height - size) / (CROP_GRID - 1))
-                out[(size, ci, ri)] = CameraModel(
-                    size, size, camera.fx, camera.fy, camera.cx - x0, camera.cy - y0,
-                    camera.dist, camera.pixel_size_m, camera.name)
+                out[(size, ci, ri)] = camera.window(x0, y0, size, size)
     if not out:
         raise SensorValueError(
             f"camera {camera.width}x{camera.height} is smaller than the smallest calibration "

@@ -360,6 +360,22 @@ class CameraModel:
             cx=cx, cy=cy, pixel_size_m=self.pixel_size_m * b,
         )
 
+    def window(self, x0: int, y0: int, width: int, height: int, scale: int = 1) -> CameraModel:
+        """The window ``[x0, x0 + width) x [y0, y0 + height)`` of this camera's pixels, sampled
+        ``scale`` times finer per side: the same rays (focal length, distortion), the principal
+        point shifted (and scaled about pixel centres), the pixel pitch divided by ``scale``.
+
+        A window renders exactly the part of the full frame it covers (the distortion and the
+        pixel-area map are functions of the full frame's coordinates).
+        """
+        if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+            raise SensorValueError(f"window: scale={scale!r}, expected an integer >= 1")
+        return replace(self, width=int(width) * scale, height=int(height) * scale,
+                       fx=self.fx * scale, fy=self.fy * scale,
+                       cx=(self.cx - x0) * scale + (scale - 1) / 2.0,
+                       cy=(self.cy - y0) * scale + (scale - 1) / 2.0,
+                       pixel_size_m=self.pixel_size_m / scale)
+
     def with_size(self, width: int, height: int) -> CameraModel:
         """Same focal length and distortion, a ``width x height`` window centred on the axis.
 

@@ -187,3 +187,20 @@ def test_modes_crop_and_bin_consistently():
         partial_scan_mode("x", 0, 700, 1024, 100)
     with pytest.raises(SensorValueError, match="full"):
         binned.for_mode("binning2x2")
+
+
+def test_window_samples_the_full_camera_s_points():
+    """A window of the camera, at 1 or 4 samples per pixel side, projects every point where the
+    full camera's pixel grid, cut and refined, puts it; a bad scale is refused."""
+    cam = CameraModel.from_physical(12e-3)
+    rng = np.random.default_rng(1)
+    p = np.c_[rng.uniform(-20, 20, (50, 2)), rng.uniform(150, 300, 50)]
+    uv = cam.project(p)
+    for scale in (1, 4):
+        crop = cam.window(300, 200, 96, 80, scale)
+        assert (crop.width, crop.height) == (96 * scale, 80 * scale)
+        want = (uv - [300, 200] + 0.5) * scale - 0.5  # pixel centres of the finer grid
+        assert np.allclose(crop.project(p), want, atol=1e-9)
+    assert cam.window(300, 200, 96, 96).cx == cam.cx - 300  # exact at scale 1
+    with pytest.raises(SensorValueError, match="scale=0"):
+        cam.window(0, 0, 8, 8, 0)

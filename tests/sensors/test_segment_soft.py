@@ -64,13 +64,6 @@ def test_vehicle_area_does_not_depend_on_how_bright_its_paint_is(paint_level):
     assert max(abs(e) for e in errors) < 0.015
 
 
-def _crop(cam: CameraModel, x0: int, y0: int, size: int, scale: int = 1) -> CameraModel:
-    """The window ``[x0, x0 + size)^2`` of ``cam``, sampled ``scale`` times finer."""
-    return CameraModel(size * scale, size * scale, cam.fx * scale, cam.fy * scale,
-                       (cam.cx - x0 + 0.5) * scale - 0.5, (cam.cy - y0 + 0.5) * scale - 0.5,
-                       cam.dist, cam.pixel_size_m / scale, cam.name)
-
-
 def _sun(elevation_deg: float, azimuth_deg: float = 30.0) -> Lighting:
     el, az = math.radians(elevation_deg), math.radians(azimuth_deg)
     return Lighting(sun_direction_enu=(math.cos(el) * math.sin(az),
@@ -99,7 +92,7 @@ def _vehicle_errors(ute, scene, view: str, sun_el: float, n_az: int = 6) -> np.n
     f, rng_m, height, shutter, size = VIEWS[view]
     full = CameraModel.from_physical(f)
     settings = CameraSettings(shutter_s=shutter)
-    seg = Segmenter(_crop(full, 0, 0, size), rules_for_exposure(relative_exposure(settings)))
+    seg = Segmenter(full.window(0, 0, size, size), rules_for_exposure(relative_exposure(settings)))
     scene.lighting = _sun(sun_el)
     rng = np.random.default_rng(11)
     centre = np.asarray(ute.centre_enu)
@@ -109,9 +102,9 @@ def _vehicle_errors(ute, scene, view: str, sun_el: float, n_az: int = 6) -> np.n
         eye = np.array([horiz * math.cos(az), horiz * math.sin(az), height])
         pose = look_at(eye, centre)
         x0, y0 = (round(float(c) - size / 2) & ~1 for c in (full.cx, full.cy))
-        cam = _crop(full, x0, y0, size)
+        cam = full.window(x0, y0, size, size)
         rgb = demosaic(expose(scene.render(pose, cam, ids=False).rgb, settings, rng))
-        hi = scene.render(pose, _crop(full, x0, y0, size, 4))
+        hi = scene.render(pose, full.window(x0, y0, size, size, 4))
         cov = (hi.ids == 6).reshape(size, 4, size, 4).mean(axis=(1, 3))
         blobs = [b for b in seg.segment(rgb) if b.kind == "vehicle"]
         blob = max(blobs, key=lambda b: b.area_px)

@@ -6,8 +6,9 @@ square again at the recorded poses:
 * at the run's own place they give the run's recorded area errors back (the same views, only
   the image noise drawn anew);
 * moved by exactly one tile of the ground's texture (4 m) they give the same errors again, the
-  texture, the sun and the view being the same there;
-* the crop cameras of the truth sample the same scene points as the full camera.
+  texture, the sun and the view being the same there.
+
+(The windows of the truth, ``CameraModel.window``, are tested in ``tests/sensors``.)
 """
 
 from __future__ import annotations
@@ -19,24 +20,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sensors.camera import CameraModel
 from sim.cli import main
 from tests._benchmarks import load
 
 ROOT = Path(__file__).resolve().parents[2]
 bench = load("bench_area_bias")
-
-
-def test_crop_cameras_sample_the_full_camera_s_points():
-    cam = CameraModel.from_physical(12e-3)
-    rng = np.random.default_rng(1)
-    p = np.c_[rng.uniform(-20, 20, (50, 2)), rng.uniform(150, 300, 50)]
-    uv = cam.project(p)
-    for scale in (1, 4):
-        crop = bench.crop_camera(cam, 300, 200, 96, scale)
-        assert (crop.width, crop.height) == (96 * scale, 96 * scale)
-        want = (uv - [300, 200] + 0.5) * scale - 0.5  # pixel centres of the finer grid
-        assert np.allclose(crop.project(p), want, atol=1e-9)
 
 
 def test_sun_lighting_points_to_the_sun():
