@@ -251,6 +251,21 @@ def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float =
     return {"objects": objs, **tot, "rmse_points": rmse_points, "factor": factor}
 
 
+def _rescore_kept(base: Path, names: list[str], seeds: list[int], args) -> dict:
+    """:func:`rescore` of the complete kept runs ``base/NAME-seedN`` (those with a
+    ``summary.json``) with the command's ``--rc``, ``--trend`` and ``--pass-bias``:
+    ``{name: {seed: per-object scores}}``."""
+    out: dict = {}
+    for name in names:
+        for seed in seeds:
+            run_dir = base / f"{name}-seed{seed}"
+            if (run_dir / "summary.json").is_file():
+                sc, plan = prepare(ROOT / "scenarios" / f"{name}.toml", seed, args.pass_bias)
+                out.setdefault(name, {})[str(seed)] = rescore(sc, plan, run_dir, args.rc,
+                                                              args.trend)
+    return out
+
+
 def _rc_arg(text: str) -> str | float:
     if text in ("auto", "scenario"):
         return text
@@ -397,18 +412,13 @@ def main(argv=None) -> dict:
                         flush=True)
         pooled[name] = pool(objs_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
+    zscores = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())}
     result = {
         "runs": runs, "pooled": pooled,
         **({} if args.against is None else {"agreement": agreement(
-            runs, {name: {str(seed): rescore(*prepare(ROOT / "scenarios" / f"{name}.toml", seed,
-                                                      args.pass_bias),
-                                             args.against / f"{name}-seed{seed}", args.rc,
-                                             args.trend)
-                          for seed in seeds
-                          if (args.against / f"{name}-seed{seed}" / "summary.json").is_file()}
-                   for name in runs})}),
-        "zscore_sd": {f"{k}/{c}": _stats(z)["sd"] for (k, c), z in sorted(z_all.items())},
-        "zscores": {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())},
+            runs, _rescore_kept(args.against, list(runs), seeds, args))}),
+        "zscore_sd": {key: st["sd"] for key, st in zscores.items()},
+        "zscores": zscores,
         "zscores_by_scenario": z_by,
         "sources": {f"{k}/{c}": _source_summary(v) for (k, c), v in sorted(src_all.items())},
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
