@@ -52,7 +52,8 @@ of runs scores every rc exactly: each fused profile's prior is swapped
 swapping it (and re-choosing rc with it) is exact as well. ``--pass-bias``: whether the sigma
 considers each vehicle's calibrated pass bias (``scenario``, the default: the scenario's
 ``fusion.pass_bias``; ``none``; ``calibrated``), from the vehicles' own profiles the run kept
-(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run). ``--sensing``:
+(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run, each source's sd at the
+median pixel area of its fused rows in ``observations.csv``). ``--sensing``:
 the camera chains' mode of the runs started (default: the scenarios'); ``analytic`` draws the
 observations from the calibrated model (with ``pass_bias = "calibrated"`` each object's pass bias
 too), the table of what the model itself claims.
@@ -104,19 +105,20 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float]]:
+def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float, float]]:
     """The fused rows of ``observations.csv``: ``(kind, vehicle, object, z, rel, var_rel,
-    true_px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) / truth``,
-    ``var_rel = variance / truth^2`` and the true pixel area ``pixel_area * truth / area`` (the
-    metric area of a pixel at the object is ``area / pixel_area``)."""
+    true_px, px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) /
+    truth``, ``var_rel = variance / truth^2``, the true pixel area ``pixel_area * truth / area``
+    (the metric area of a pixel at the object is ``area / pixel_area``) and the measured one."""
     out = []
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row.get("fused") != "1":
                 continue
             a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
+            px = float(row["pixel_area"])
             out.append((row["kind"], row["vehicle"], row["object"], (a - t) / math.sqrt(v),
-                        (a - t) / t, v / t**2, float(row["pixel_area"]) * t / a))
+                        (a - t) / t, v / t**2, px * t / a, px))
     return out
 
 
@@ -126,7 +128,7 @@ def _zscores(rows: list[tuple], cameras: dict[str, str]
     *measured* pixel area would sort an object of nearly constant size (a UGV circling a
     cylinder at one range) by its own error."""
     out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
-    for kind, veh, _obj, z, _rel, _vr, px in rows:
+    for kind, veh, _obj, z, _rel, _vr, px, _px in rows:
         out[(kind, cameras.get(veh, veh))].append((z, px))
     return out
 
@@ -136,15 +138,15 @@ def _sources(rows: list[tuple], cameras: dict[str, str], sd_of: dict[tuple[str, 
     """(kind, camera) -> per source (one vehicle's fused observations of one object): ``n``,
     ``dev2`` (the sum of its z-scores' squared deviations from their own mean), and ``z``, its
     mean relative error over the sd the model claims for that mean,
-    ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the considered pass bias ``sd_of[(kind,
-    vehicle)]``, 0 where none is considered)."""
+    ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the considered pass bias ``sd_of[(vehicle,
+    object)]``, 0 where none is considered)."""
     by: dict[tuple[str, str, str], list[tuple[float, float, float]]] = defaultdict(list)
-    for kind, veh, obj, z, rel, vr, _px in rows:
+    for kind, veh, obj, z, rel, vr, *_ in rows:
         by[(kind, veh, obj)].append((z, rel, vr))
     out: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for (kind, veh, _obj), r in sorted(by.items()):
+    for (kind, veh, obj), r in sorted(by.items()):
         z, rel, vr = (np.array(c) for c in zip(*r, strict=True))
-        s = sd_of.get((kind, veh), 0.0)
+        s = sd_of.get((veh, obj), 0.0)
         out[(kind, cameras.get(veh, veh))].append({
             "n": int(z.size), "dev2": float(np.sum((z - z.mean()) ** 2)),
             "z": float(rel.mean() / math.sqrt(s**2 + vr.mean() / z.size))})
@@ -214,10 +216,24 @@ def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
     return sc, check_scenario(sc)
 
 
-def _considered_sd(plan) -> dict[tuple[str, str], float]:
-    """(kind, vehicle) -> the pass bias's sd the scores consider
-    (:func:`sim.evaluate.pass_bias_sd` of ``plan``)."""
-    return {(k, v): s for k, per in pass_bias_sd(plan).items() for v, s in per.items()}
+def pixel_areas(rows: list[tuple], plan) -> dict[tuple[str, int], float]:
+    """(vehicle, object id) -> the median measured pixel area of the source's fused rows
+    (:func:`_residuals`), as the run's central reference keeps it
+    (:attr:`sim.reference.CentralFusion.pixel_area`)."""
+    ids = {name: oid for oid, name in plan.profiled.items()}
+    by: dict[tuple[str, int], list[float]] = defaultdict(list)
+    for _kind, veh, obj, *_, px in rows:
+        if obj in ids:
+            by[(veh, ids[obj])].append(px)
+    return {k: float(np.median(v)) for k, v in by.items()}
+
+
+def _considered_sd(plan, rows: list[tuple]) -> dict[tuple[str, str], float]:
+    """(vehicle, object) -> the pass bias's sd the scores consider
+    (:func:`sim.evaluate.pass_bias_sd` of ``plan`` at the sources' median pixel areas)."""
+    names = plan.profiled
+    return {(v, names[oid]): s for oid, per in pass_bias_sd(plan, pixel_areas(rows, plan)).items()
+            for v, s in per.items()}
 
 
 def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
@@ -303,7 +319,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
-    bias_sd = pass_bias_sd(plan)
+    bias_sd = {} if plan.fusion.pass_bias == "none" else pass_bias_sd(
+        plan, pixel_areas(_residuals(run_dir / "observations.csv"), plan))
     per = {}
     for oid, name in plan.profiled.items():
         f = run_dir / "profiles" / f"{name}_fused.h5"
@@ -312,7 +329,7 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
         prof, _ = load_profile(f)
         rec: dict = {"observations": summary["objects"].get(name, {}).get("observations"),
                      "trend": trend}
-        sd = bias_sd[plan.field.by_id(oid).shape.kind]
+        sd = bias_sd.get(oid, {})
         own = {} if plan.fusion.pass_bias == "none" else {  # only the considered term reads them
             v.name: load_profile(g)[0] for v in plan.vehicles
             if (g := run_dir / "profiles" / f"{name}_{v.name}.h5").exists()}
@@ -395,7 +412,7 @@ def main(argv=None) -> dict:
             per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
             rows = _residuals(out / "observations.csv")
-            for key, src in _sources(rows, cams, _considered_sd(plan)).items():
+            for key, src in _sources(rows, cams, _considered_sd(plan, rows)).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(rows, cams).items():

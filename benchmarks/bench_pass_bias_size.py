@@ -1,15 +1,22 @@
 """How a kind's pass bias depends on the blob's size: the shipped measurement, binned by pixel area.
 
-The pass bias of a calibration file (``kinds.<kind>.pass_bias.sd_rel``) is one figure per kind: the
-RMS over the simulated passes of ``angprof calibrate --pass-bias`` (:func:`sim.calibrate.
-measure_pass_bias`). The passes span the calibration's sizes (a log-uniform apparent size), and a
-bias that comes from a band of fixed pixel width round the outline (the grass under a square's
-outline) is a larger share of a small blob. This runs the same measurement (same seeds, same
-sampling, the shipped calibration file) for one camera and kind, and gives the pass bias per bin
+The pass bias of a calibration file (``kinds.<kind>.pass_bias``) is measured over the simulated
+passes of ``angprof calibrate --pass-bias`` (:func:`sim.calibrate.measure_pass_bias`). The passes
+span the calibration's sizes (a log-uniform apparent size), and a bias that comes from a band of
+fixed pixel width round the outline (the grass under a square's outline) is a larger share of a
+small blob; the file carries the size law ``s(A)^2 = F + R (A_ref / A)^p`` fitted to every pass
+(:func:`sim.calibrate.fit_pass_bias_size`). This runs the same measurement (same seeds, same
+sampling, the shipped calibration file) for one camera and kind, and checks the law bin by bin
 of each pass's median pixel area:
-``sd_rel = sqrt(max(mean(m_i^2) - mean(w_i), 0))`` over the passes of the bin
-(:func:`sim.calibrate.pass_bias_statistic`'s figure), and the least-squares fit
-``s^2 = b / A`` (``b`` in px).
+
+* ``sd_rel = sqrt(max(mean(m_i^2) - mean(w_i), 0))`` over the passes of the bin (the figure of
+  :func:`sim.calibrate.pass_bias_statistic`), against ``sd_law``, ``sqrt(mean(s(A_i)^2))`` over
+  them;
+* ``z_rms``, the RMS of ``m_i / sqrt(s(A_i)^2 + w_i)``: 1 where the law is right, within
+  ``z_rms_range`` (the central 95 % of ``sqrt(chi2_n / n)``) for a bin of ``n`` passes.
+
+The law used is the one fitted here (``law``), which is the file's when the file was measured
+with the same passes (``law_file``).
 
 Usage::
 
@@ -36,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def size_table(rows: list[dict], edges: list[float]) -> dict:
-    """The pass bias per bin of the passes' median pixel area, and the fit ``s^2 = b / A``.
+    """The pass bias per bin of the passes' median pixel area, against the size law.
 
     Parameters
     ----------
@@ -50,26 +57,37 @@ def size_table(rows: list[dict], edges: list[float]) -> dict:
     -------
     dict
         ``bins`` (``pixel_area`` [lo, hi], hi None for the last; ``passes``, ``sd_rel``,
-        ``rms_mean``, ``white_sd``),
-        ``b_px`` and ``sd_rel_all`` (the one figure over every pass).
+        ``rms_mean``, ``white_sd`` and, with a law, ``sd_law``, ``z_rms``, ``z_rms_range``),
+        ``law`` (:func:`sim.calibrate.fit_pass_bias_size`'s fields, None when it is not fitted)
+        and ``sd_rel_all`` (the one figure over every pass).
     """
+    from scipy import stats
+
+    from sim.calibrate import fit_pass_bias_size
+
     m = np.array([r["mean"] for r in rows])
     w = np.array([r["white"] for r in rows])
     a = np.array([r["pixel_area"] for r in rows])
+    law = fit_pass_bias_size(m, w, a)
+    s2 = None if law is None else law.sd(a) ** 2
     bounds = [0.0, *edges, math.inf]
     bins = []
     for lo, hi in itertools.pairwise(bounds):
         s = (a >= lo) & (a < hi)
         if not s.any():
             continue
-        bins.append({"pixel_area": [lo, hi if math.isfinite(hi) else None],
-                     "passes": int(s.sum()),
-                     "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
-                     "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
-                     "white_sd": float(math.sqrt(np.mean(w[s])))})
-    y = m**2 - w
-    b = float(max(np.sum(y / a) / np.sum(1.0 / a**2), 0.0))  # least squares of y = b / A
-    return {"bins": bins, "b_px": b,
+        n = int(s.sum())
+        b = {"pixel_area": [lo, hi if math.isfinite(hi) else None], "passes": n,
+             "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
+             "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
+             "white_sd": float(math.sqrt(np.mean(w[s])))}
+        if s2 is not None:
+            b.update(sd_law=float(math.sqrt(np.mean(s2[s]))),
+                     z_rms=float(math.sqrt(np.mean(m[s] ** 2 / (s2[s] + w[s])))),
+                     z_rms_range=[float(math.sqrt(stats.chi2.ppf(q, n) / n))
+                                  for q in (0.025, 0.975)])
+        bins.append(b)
+    return {"bins": bins, "law": None if law is None else law.model_dump(mode="json"),
             "sd_rel_all": float(math.sqrt(max(np.mean(m**2) - np.mean(w), 0.0)))}
 
 
@@ -106,17 +124,27 @@ def main(argv: list[str] | None = None) -> int:
     except (SimError, SensorValueError) as exc:
         print(f"bench_pass_bias_size: {exc}", file=sys.stderr)
         return 2
+    file_law = model.params(args.kind).pass_bias
     out = {"camera_mm": args.focal_mm, "kind": args.kind, **size_table(rows[args.kind], args.bins),
            "sd_rel_file_procedure": res[args.kind].sd_rel,
+           "law_file": None if file_law is None or file_law.size is None
+           else file_law.size.model_dump(mode="json"),
            "wall_s": time.perf_counter() - t0}
     for b in out["bins"]:
         lo, hi = b["pixel_area"]
         top = "" if hi is None else f"{hi:.0f}"
+        law = "" if "sd_law" not in b else (
+            f"; law {100 * b['sd_law']:.2f} %, z RMS {b['z_rms']:.2f} "
+            f"(honest {b['z_rms_range'][0]:.2f}-{b['z_rms_range'][1]:.2f})")
         print(f"{lo:7.0f}-{top:<7} px: {b['passes']:4d} passes, pass-bias sd "
               f"{100 * b['sd_rel']:.2f} % (RMS of the means {100 * b['rms_mean']:.2f} %, "
-              f"white part {100 * b['white_sd']:.2f} %)")
-    print(f"all passes: {100 * out['sd_rel_all']:.2f} %; fit s^2 = b / A: b = {out['b_px']:.4f} "
-          f"px (s = {100 * math.sqrt(out['b_px'] / 120):.2f} % at 120 px)")
+              f"white part {100 * b['white_sd']:.2f} %){law}")
+    lw = out["law"]
+    print(f"all passes: {100 * out['sd_rel_all']:.2f} %; " + (
+        "no size law (too few passes or sizes)" if lw is None else
+        f"law s^2 = {100 * lw['sd_floor_rel']:.3f}^2 + {100 * lw['sd_ref_rel']:.3f}^2 "
+        f"(1000 / A)^{lw['power']:.2f} (%), A in {lw['range_px'][0]:.0f}-"
+        f"{lw['range_px'][1]:.0f} px"))
     if args.json:
         print(json.dumps(out))
     return 0

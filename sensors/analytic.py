@@ -18,10 +18,11 @@ from the observation model around the object's true projected area:
   ``var`` the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered
   chain's own, :mod:`sensors.obsmodel`) at the true pixel area
   ``A = a_true / (range / f_px)^2 / cos^3``, the perimeter of a disc of that area times
-  :data:`PERIMETER_FACTOR`, the range, the incidence and the exposure; ``b`` the object's pass
-  bias, drawn once per sensor and object, ``b ~ N(0, s^2)`` with ``s`` the calibration's
-  ``AreaModel.pass_bias_sd`` of its kind (the area model's residual at one operating point,
-  which every frame of a pass shares: measured in calibration scenes; 0 for files without it).
+  :data:`PERIMETER_FACTOR`, the range, the incidence and the exposure; ``b = u s(A)`` the
+  object's pass bias: ``u ~ N(0, 1)`` drawn once per sensor and object, ``s(A)`` the
+  calibration's ``AreaModel.pass_bias_sd`` of its kind at the observation's true pixel area (the
+  area model's residual at one operating point, which every frame of a pass shares: measured in
+  calibration scenes, with its size law where the file has one; 0 for files without it).
 
 The calibrated model corrects the segmentation's mean bias, so the analytic areas are drawn
 around the truth up to the pass bias. What the analytic mode does not model: blobs adjacent in
@@ -154,8 +155,8 @@ class AnalyticSensor:
     exposure : float
         Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`).
     pass_bias : bool
-        Draw each object's relative pass bias (module notes) from ``rng`` when the sensor is
-        built, in the order of ``objects``; False: none.
+        Draw each object's standardised pass bias ``u`` (module notes) from ``rng`` when the
+        sensor is built, in the order of ``objects``; False: none.
 
     Raises
     ------
@@ -176,11 +177,10 @@ class AnalyticSensor:
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
-        #: (len(objects),) each object's relative pass bias b (module notes)
-        self.pass_bias = np.zeros(len(self.objects))
+        #: (len(objects),) each object's standardised pass bias u (module notes), or None
+        self.pass_bias_u = None
         if pass_bias and self.objects:
-            sd = np.array([area_model.pass_bias_sd(o.known.kind) for o in self.objects])
-            self.pass_bias = sd * rng.standard_normal(len(self.objects))
+            self.pass_bias_u = rng.standard_normal(len(self.objects))
         self.gate_min_px = float(gate_min_px)
         self.gate_scale = float(gate_scale)
         self._centres = np.array([o.known.centre_enu for o in self.objects]).reshape(-1, 3)
@@ -229,6 +229,14 @@ class AnalyticSensor:
             self._tri_owner = np.concatenate([np.full(len(f), oid) for oid, _, f in occluders])
             self._rays = rtcore_scene.EmbreeScene()
             TriangleMesh(scene=self._rays, vertices=tris.astype(np.float32))
+
+    def pass_bias(self, j: int, pixel_area: float) -> float:
+        """The relative pass bias ``b = u_j s(A)`` of object ``j`` (index into ``objects``) in
+        an observation of true pixel area ``pixel_area`` (module notes); 0.0 without pass bias."""
+        if self.pass_bias_u is None:
+            return 0.0
+        s = self.area_model.pass_bias_sd(self.objects[j].known.kind, pixel_area)
+        return float(self.pass_bias_u[j]) * s
 
     def _occluded(self, cam_pos: np.ndarray, idx: list[int]) -> dict[int, bool]:
         """Per object index: is the first surface a ray to one of its points meets (nearer than
@@ -324,7 +332,7 @@ class AnalyticSensor:
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
                            exposure=self.exposure)
             var_m4 = self.area_model.covariance(k.kind, x)
-            area = a_true * (1.0 + float(self.pass_bias[j])) \
+            area = a_true * (1.0 + self.pass_bias(j, a_px)) \
                 + math.sqrt(var_m4) * float(self.rng.standard_normal())
             d_obj.setflags(write=False)
             obs.append(AreaObservation(

@@ -36,7 +36,11 @@ the object's centre, the incidence ``theta`` of the ray off the optical axis, th
   opening in ways no smooth model follows, and are not fused;
 * pass bias (optional, :class:`PassBias`, :meth:`AreaModel.pass_bias_sd`): the sd of a relative
   bias common to one (object, vehicle) pair's observations over a pass, measured in calibration
-  scenes; it is not part of one observation's variance above.
+  scenes; it is not part of one observation's variance above. Where the file has its size law
+  (:class:`PassBiasSize`) the sd depends on the pass's pixel area ``A``:
+  ``s(A)^2 = floor^2 + s_ref^2 (A_ref / A)^p`` (``A`` clipped to the measured passes' range): a
+  bias from a band of fixed pixel width round the outline (the grass under a square's outline)
+  is a larger share of a small blob.
 
 The parameters of each camera come from ``assets/calibration/`` (written by ``angprof
 calibrate``, fitted on renders against the analytic areas); the file format is documented in the
@@ -72,6 +76,7 @@ __all__ = [
     "AreaModel",
     "KindParams",
     "PassBias",
+    "PassBiasSize",
     "predict_arrays",
     "relative_exposure",
 ]
@@ -156,6 +161,41 @@ def domain_mask(pixel_area, perimeter_px, min_pixel_area: float, min_width_px: f
     return (pixel_area >= min_pixel_area) & (2.0 * pixel_area >= min_width_px * perimeter_px)
 
 
+class PassBiasSize(BaseModel):
+    """How a kind's pass-bias sd depends on the pass's pixel area ``A`` (module notes).
+
+    ``s(A)^2 = sd_floor_rel^2 + sd_ref_rel^2 (ref_px / A)^power`` with ``A`` clipped to
+    ``range_px``, fitted by maximum likelihood to the simulated passes' mean residuals, each pass
+    at its median pixel area (:func:`sim.calibrate.fit_pass_bias_size`).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    ref_px: float = Field(gt=0.0)
+    """Reference pixel area of ``sd_ref_rel``."""
+    sd_ref_rel: float = Field(ge=0.0, le=1.0)
+    """The size-dependent part's sd at ``ref_px`` (a fraction of the area)."""
+    sd_floor_rel: float = Field(ge=0.0, le=1.0)
+    """The part that does not depend on the size."""
+    power: float = Field(ge=0.0, le=4.0)
+    """How fast the variance of the size-dependent part falls with the pixel area."""
+    range_px: tuple[float, float]
+    """Smallest and largest median pixel area of the passes fitted (the law is flat outside)."""
+
+    @model_validator(mode="after")
+    def _range(self) -> PassBiasSize:
+        lo, hi = self.range_px
+        if not (0.0 < lo <= hi):
+            raise ValueError(f"range_px {list(self.range_px)}: expected 0 < low <= high")
+        return self
+
+    def sd(self, pixel_area):
+        """``s(A)`` (float, or an array of the shape of ``pixel_area``)."""
+        a = np.clip(np.asarray(pixel_area, dtype=np.float64), *self.range_px)
+        s = np.sqrt(self.sd_floor_rel**2 + self.sd_ref_rel**2 * (self.ref_px / a) ** self.power)
+        return float(s) if s.ndim == 0 else s
+
+
 class PassBias(BaseModel):
     """The pass-level relative bias of one kind, measured in calibration scenes.
 
@@ -187,6 +227,16 @@ class PassBias(BaseModel):
     """Side of the square (m, east and north) in which each pass's site was drawn at random: the
     ground texture's tile, so that the passes sample the grass under the outline; 0 (files
     before it): every pass at the calibration site."""
+    size: PassBiasSize | None = None
+    """The sd's dependence on the pixel area (:class:`PassBiasSize`); None (files before it, or
+    too few passes to fit it): ``sd_rel`` at every size."""
+
+    def sd_at(self, pixel_area: float | None) -> float:
+        """The sd of the bias of a pass whose median pixel area is ``pixel_area``: the size law
+        where there is one, else ``sd_rel``; ``pixel_area`` None: ``sd_rel``."""
+        if pixel_area is None or self.size is None:
+            return float(self.sd_rel)
+        return float(self.size.sd(pixel_area))
 
 
 class KindParams(BaseModel):
@@ -400,23 +450,36 @@ class AreaModel:
                 f"kind {kind!r}, only {sorted(self.kinds)}"
             ) from None
 
-    def pass_bias_sd(self, kind: str) -> float:
+    def pass_bias_sd(self, kind: str, pixel_area: float | None = None) -> float:
         """Standard deviation of the pass-level relative bias of ``kind``.
 
         Parameters
         ----------
         kind : str
             An object kind the file holds (else the error of :meth:`params`).
+        pixel_area : float, optional
+            The pass's median pixel area (> 0): the sd at that size where the file has the size
+            law (:class:`PassBiasSize`). None: the figure over every size, ``sd_rel``.
 
         Returns
         -------
         float
-            ``kinds.<kind>.pass_bias.sd_rel`` of the calibration file (:class:`PassBias`): the
-            sd of a bias common to one (object, vehicle) pair's observations, as a fraction of
-            the area; 0.0 when the file has no pass bias for the kind (not measured).
+            The sd of a bias common to one (object, vehicle) pair's observations, as a fraction
+            of the area (:meth:`PassBias.sd_at` of ``kinds.<kind>.pass_bias``); 0.0 when the
+            file has no pass bias for the kind (not measured).
+
+        Raises
+        ------
+        SensorValueError
+            ``pixel_area`` not a finite number > 0.
         """
+        if pixel_area is not None and (isinstance(pixel_area, bool) or not (
+                isinstance(pixel_area, (int, float, np.floating))
+                and math.isfinite(pixel_area) and pixel_area > 0)):
+            raise SensorValueError(f"pass_bias_sd({kind!r}): pixel_area={pixel_area!r}, "
+                                   "expected a finite number > 0 or None")
         pb = self.params(kind).pass_bias
-        return 0.0 if pb is None else float(pb.sd_rel)
+        return 0.0 if pb is None else pb.sd_at(pixel_area)
 
     # ------------------------------------------------------------------ model
     def scale(self, x: AreaInputs, near_fraction: float = 1.0) -> tuple[float, float, float]:

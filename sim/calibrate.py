@@ -38,7 +38,7 @@ from sensors.calibration import (
 )
 from sensors.camera import CameraModel
 from sensors.errors import SensorValueError
-from sensors.obsmodel import AreaModel, CameraRecord, PassBias, find_model
+from sensors.obsmodel import AreaModel, CameraRecord, PassBias, PassBiasSize, find_model
 from sim.errors import SimError
 from sim.world import (
     ASSETS_DIR,
@@ -464,6 +464,79 @@ def pass_bias_statistic(means: np.ndarray, white: np.ndarray, rng: np.random.Gen
             "mean_rel": float(np.mean(m))}
 
 
+#: The size law's reference pixel area (:class:`sensors.obsmodel.PassBiasSize`).
+SIZE_REF_PX = 1000.0
+#: Fewest passes, and the smallest ratio of their largest to smallest pixel area, for which
+#: :func:`fit_pass_bias_size` fits a size law.
+SIZE_MIN_PASSES = 24
+SIZE_MIN_SPAN = 4.0
+
+
+def fit_pass_bias_size(means: np.ndarray, white: np.ndarray, pixel_area: np.ndarray,
+                       ref_px: float = SIZE_REF_PX) -> PassBiasSize | None:
+    """Fit the pass bias's size law ``s(A)^2 = F + R (ref_px / A)^p`` by maximum likelihood.
+
+    Each pass's mean relative residual is taken as ``m_i ~ N(0, s(A_i)^2 + w_i)``: its bias at
+    its median pixel area ``A_i`` plus the white part of the mean (as
+    :func:`pass_bias_statistic`, about zero: a common mean bias counts too). ``ln F``, ``ln R``
+    (each from ``1e-10`` to ``0.25``) and ``p`` (0 to 4) are found by L-BFGS-B with the
+    analytic gradient from a few starts.
+
+    Parameters
+    ----------
+    means, white, pixel_area : (K,) float
+        ``m_i``, ``w_i`` and ``A_i`` (> 0) of the passes.
+    ref_px : float
+        The reference pixel area of ``sd_ref_rel``.
+
+    Returns
+    -------
+    PassBiasSize or None
+        None with fewer than :data:`SIZE_MIN_PASSES` passes or a span of pixel areas below
+        :data:`SIZE_MIN_SPAN` (the law is not identifiable there; ``sd_rel`` stands alone).
+
+    Raises
+    ------
+    SimError
+        Arrays of other shapes, or values not finite (pixel areas not > 0, white parts < 0).
+    """
+    from scipy.optimize import minimize
+
+    m, w, a = (np.asarray(x, dtype=np.float64) for x in (means, white, pixel_area))
+    if m.ndim != 1 or m.shape != w.shape or m.shape != a.shape:
+        raise SimError(f"pass bias size law: expected three (K,) arrays, got shapes {m.shape}, "
+                       f"{w.shape} and {a.shape}")
+    if not (np.all(np.isfinite(m)) and np.all(np.isfinite(w)) and np.all(w >= 0)
+            and np.all(np.isfinite(a)) and np.all(a > 0)):
+        raise SimError("pass bias size law: means, white parts (>= 0) and pixel areas (> 0) "
+                       "must be finite")
+    if m.size < SIZE_MIN_PASSES or a.max() < SIZE_MIN_SPAN * a.min():
+        return None
+    m2, lg = m**2, np.log(ref_px / a)
+
+    def nll(x: np.ndarray) -> tuple[float, np.ndarray]:
+        f, r, p = math.exp(x[0]), math.exp(x[1]), x[2]
+        g = np.exp(p * lg)
+        v = f + r * g + w
+        dv = 0.5 * (1.0 / v - m2 / v**2)
+        return (0.5 * float(np.sum(np.log(v) + m2 / v)),
+                np.array([f * dv.sum(), r * float(dv @ g), r * float(dv @ (g * lg))]))
+
+    lo, hi = math.log(1e-10), math.log(0.25)
+    total = max(float(np.mean(m2 - w)), 1e-8)
+    best = None
+    for p0 in (0.5, 1.0, 2.0):
+        for share in (0.1, 0.9):
+            x0 = np.array([math.log(total * (1 - share)), math.log(total * share), p0])
+            res = minimize(nll, np.clip(x0, lo, hi), jac=True, method="L-BFGS-B",
+                           bounds=[(lo, hi), (lo, hi), (0.0, 4.0)])
+            if best is None or res.fun < best.fun:
+                best = res
+    f, r, p = math.exp(best.x[0]), math.exp(best.x[1]), float(best.x[2])
+    return PassBiasSize(ref_px=float(ref_px), sd_ref_rel=math.sqrt(r), sd_floor_rel=math.sqrt(f),
+                        power=p, range_px=(float(a.min()), float(a.max())))
+
+
 def pass_site(rng: np.random.Generator) -> tuple[float, float]:
     """The site of one simulated pass: :data:`CALIBRATION_SITE` moved by a uniform offset within
     one tile of the ground's grass texture (``Ground.tile_m`` east and north).
@@ -495,7 +568,8 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     (:func:`pass_residuals`); an attempt with at least :data:`PASS_MIN_VIEWS` of them is an
     instance, with mean ``m_i`` and white part ``w_i = mean(v) / V_i``. Attempts go on until
     every kind has ``instances`` instances or ``max_attempts`` are made
-    (:func:`pass_bias_statistic` then gives the figures).
+    (:func:`pass_bias_statistic` then gives the figures, :func:`fit_pass_bias_size` the size
+    law).
 
     Parameters
     ----------
@@ -576,11 +650,11 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
             raise SimError(f"pass bias of {camera.name} {camera.focal_length_m * 1e3:g} mm {k}: "
                            f"{len(rows)} of {tried[k]} passes had >= {PASS_MIN_VIEWS} views "
                            "inside the domain, need >= 2")
-        st = pass_bias_statistic(np.array([x["mean"] for x in rows]),
-                                 np.array([x["white"] for x in rows]),
-                                 np.random.default_rng([seed, 4242]))
+        means, white = (np.array([x[c] for x in rows]) for c in ("mean", "white"))
+        st = pass_bias_statistic(means, white, np.random.default_rng([seed, 4242]))
+        size = fit_pass_bias_size(means, white, np.array([x["pixel_area"] for x in rows]))
         results[k] = PassBias(**st, instances=len(rows), views_per_instance=views, seed=seed,
-                              attempts=tried[k], site_tile_m=Ground().tile_m)
+                              attempts=tried[k], site_tile_m=Ground().tile_m, size=size)
         if progress:
             progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {k}: pass bias sd "
                      f"{100 * st['sd_rel']:.2f} +- {100 * st['sd_rel_se']:.2f} %, mean "

@@ -78,14 +78,16 @@ def fusable_batches(
 
     Returns
     -------
-    dict of object id -> (directions (m, 3), area_m2 (m,), variance_m4 (m,)), ids in order.
+    dict of object id -> (directions (m, 3), area_m2 (m,), variance_m4 (m,), pixel_area (m,)),
+    ids in order.
     """
     out = {}
     good = [o for o in frame_obs.observations if o.fusable and o.object_id in object_ids]
     for oid in sorted({o.object_id for o in good}):
         mine = [o for o in good if o.object_id == oid]
         out[oid] = (np.array([o.direction for o in mine]), np.array([o.area_m2 for o in mine]),
-                    np.array([o.variance_m4 for o in mine]))
+                    np.array([o.variance_m4 for o in mine]),
+                    np.array([o.pixel_area for o in mine]))
     return out
 
 

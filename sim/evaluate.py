@@ -30,7 +30,7 @@ observations, whatever their sigma), which the consistency prior does not fill i
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -162,17 +162,32 @@ def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float
             float(np.mean(np.abs(err) <= 2 * sg[sel])), float(np.mean((err / sg[sel]) ** 2)))
 
 
-def pass_bias_sd(plan: RunPlan) -> dict[str, dict[str, float]]:
-    """Profiled kind -> vehicle name -> the relative sd of its pass bias (its camera's
-    calibration, ``AreaModel.pass_bias_sd``, each vehicle's file read once); every vehicle 0.0
-    when ``plan.fusion.pass_bias`` is ``none``."""
-    kinds = sorted({plan.field.by_id(oid).shape.kind for oid in plan.profiled})
+def pass_bias_sd(plan: RunPlan, pixel_area: Mapping[tuple[str, int], float] | None = None
+                 ) -> dict[int, dict[str, float]]:
+    """Profiled object id -> vehicle name -> the relative sd of its pass bias.
+
+    Parameters
+    ----------
+    plan : RunPlan
+    pixel_area : Mapping of (vehicle name, object id) -> float, optional
+        The median pixel area of each source's fused observations
+        (:attr:`sim.reference.CentralFusion.pixel_area`): the sd is its camera's calibrated one
+        at that size (``AreaModel.pass_bias_sd(kind, pixel_area)``, each vehicle's file read
+        once); a source without one gets the file's figure over every size.
+
+    Returns
+    -------
+    dict
+        Every vehicle 0.0 when ``plan.fusion.pass_bias`` is ``none``.
+    """
     if plan.fusion.pass_bias == "none":
-        return {k: {v.name: 0.0 for v in plan.vehicles} for k in kinds}
+        return {oid: {v.name: 0.0 for v in plan.vehicles} for oid in plan.profiled}
     from sim.calibrate import area_model_for
 
+    px = {} if pixel_area is None else pixel_area
     models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
-    return {k: {name: float(m.pass_bias_sd(k)) for name, m in models.items()} for k in kinds}
+    return {oid: {name: float(m.pass_bias_sd(plan.field.by_id(oid).shape.kind, px.get((name, oid))))
+                  for name, m in models.items()} for oid in plan.profiled}
 
 
 def pass_bias_sources(sd: dict[str, float], own: dict[str, AngularProfile],
@@ -223,8 +238,9 @@ class RunScores:
     objects : dict
         Per object id: ``observations``, the fused profile's :class:`ProfileScore` fields,
         ``ddf_rel_diff``, ``pass_bias_sd`` (with ``fusion.pass_bias = "calibrated"``: the
-        relative sd considered per vehicle), per-vehicle ``contributions`` (with their observed
-        elevation bands) and ``errors`` for profiles that could not be recovered.
+        relative sd considered per vehicle, at its median pixel area), per-vehicle
+        ``contributions`` (with their observed elevation bands and the median pixel area of
+        their fused observations) and ``errors`` for profiles that could not be recovered.
     ddf_max_rel_diff : float
         Largest relative difference between a node's fused profile and the central reference.
     profiles : dict of (object, label) -> (AngularProfile, Estimate or None)
@@ -273,7 +289,8 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     estimates: dict[str, dict[str, tuple[AngularProfile, Estimate]]] = {}
     ddf_diff = 0.0
     names = [v.name for v in plan.vehicles]
-    bias_sd = pass_bias_sd(plan)
+    px_of = reference.pixel_area
+    bias_sd = pass_bias_sd(plan, px_of)
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
@@ -286,7 +303,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         if learnt is not None and name in learnt.reports:
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
-        sd = bias_sd[shape.kind]
+        sd = bias_sd[oid]
         own = {v: own_of[(v, oid)] for v in names if (v, oid) in own_of}
         if plan.fusion.pass_bias != "none":
             entry["pass_bias_sd"] = sd
@@ -312,6 +329,8 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                 entry.setdefault("contributions", {})[label] = {
                     "observed_elevation_band_deg": list(observed_elevation_band(prof)),
                 }
+                if (label, oid) in px_of:
+                    entry["contributions"][label]["median_pixel_area"] = px_of[(label, oid)]
             if est is None:
                 continue
             per[label] = (prof, est)

@@ -30,6 +30,9 @@ class CentralFusion(NullObserver):
         Object id -> profile of every observation.
     own : dict of (str, int) -> AngularProfile
         (vehicle id, object id) -> profile of that vehicle's observations.
+    pixel_area : dict of (str, int) -> float
+        (vehicle id, object id) -> the median pixel area of that vehicle's fused observations
+        (what the pass bias's size law is evaluated at, :func:`sim.evaluate.pass_bias_sd`).
     """
 
     def __init__(self) -> None:
@@ -41,6 +44,8 @@ class CentralFusion(NullObserver):
         #: (vehicle, object id) -> the (directions, z, R) batches not yet fused, frame order.
         self._pending: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
         self._order: list[tuple[str, int]] = []
+        #: (vehicle, object id) -> the pixel areas of its fused observations, frame order.
+        self._pixels: dict[tuple[str, int], list[np.ndarray]] = {}
 
     def on_start(self, plan: RunPlan) -> None:
         fz = plan.fusion
@@ -56,7 +61,8 @@ class CentralFusion(NullObserver):
                 self._pending[key] = []
                 if key not in self._own:
                     self._order.append(key)
-            self._pending[key].append(batch)
+            self._pending[key].append(batch[:3])
+            self._pixels.setdefault(key, []).append(batch[3])
 
     def _fuse_pending(self) -> None:
         """Fuse the collected observations: per object in the order its profiles first got
@@ -84,3 +90,8 @@ class CentralFusion(NullObserver):
         """(vehicle id, object id) -> profile of that vehicle's observations."""
         self._fuse_pending()
         return self._own
+
+    @property
+    def pixel_area(self) -> dict[tuple[str, int], float]:
+        """(vehicle id, object id) -> median pixel area of that vehicle's fused observations."""
+        return {k: float(np.median(np.concatenate(v))) for k, v in self._pixels.items()}

@@ -516,7 +516,7 @@ class Runner:
         observers."""
         c2 = time.perf_counter()
         profiled = self.plan.profiled
-        for oid, (d, z, r) in fusable_batches(fr.observations, profiled).items():
+        for oid, (d, z, r, _px) in fusable_batches(fr.observations, profiled).items():
             if self.batch_fusion:
                 self._batches.setdefault(v.name, {}).setdefault(oid, []).append((d, z, r))
             else:

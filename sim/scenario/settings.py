@@ -117,8 +117,9 @@ class Fusion(SpecModel):
     icosphere mesh."""
     pass_bias: Literal["none", "calibrated"] = "none"
     """``calibrated``: each vehicle's observations of an object share a relative bias of the sd
-    its camera's calibration measured over passes (``AreaModel.pass_bias_sd``), carried into the
-    end-of-run sigma as a considered, not estimated, bias (:mod:`fusion.consider`); ``none``:
+    its camera's calibration measured over passes (``AreaModel.pass_bias_sd``, at the median
+    pixel area of the vehicle's fused observations of the object), carried into the end-of-run
+    sigma as a considered, not estimated, bias (:mod:`fusion.consider`); ``none``:
     the observations' errors are independent."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""

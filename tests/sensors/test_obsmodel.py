@@ -201,6 +201,33 @@ def test_pass_bias_sd_with_and_without_the_key(tmp_path):
     assert AreaModel.load(tmp_path / "area_sited.json").params("vehicle").pass_bias.site_tile_m == 0
 
 
+SIZE = {"ref_px": 1000.0, "sd_ref_rel": 0.004, "sd_floor_rel": 0.0005, "power": 1.5,
+        "range_px": [60.0, 40000.0]}
+
+
+def test_pass_bias_size_law_against_its_formula(tmp_path):
+    d = _model(vehicle=PARAMS).to_dict()
+    d["kinds"]["vehicle"]["pass_bias"] = {**PASS, "size": SIZE}
+    (tmp_path / "area_size.json").write_text(json.dumps(d, indent=1) + "\n")
+    m = AreaModel.load(tmp_path / "area_size.json")
+    for a in (60.0, 100.0, 1000.0, 7000.0, 40000.0):
+        want = math.sqrt(0.0005**2 + 0.004**2 * (1000.0 / a) ** 1.5)
+        assert m.pass_bias_sd("vehicle", a) == pytest.approx(want, rel=1e-12)
+    # flat outside the passes' range, the one figure without a size
+    assert m.pass_bias_sd("vehicle", 10.0) == m.pass_bias_sd("vehicle", 60.0)
+    assert m.pass_bias_sd("vehicle", 1e6) == m.pass_bias_sd("vehicle", 40000.0)
+    assert m.pass_bias_sd("vehicle") == 0.012
+    np.testing.assert_allclose(m.params("vehicle").pass_bias.size.sd(np.array([100.0, 1000.0])),
+                               [m.pass_bias_sd("vehicle", 100.0), m.pass_bias_sd("vehicle", 1e3)])
+    for bad in (0.0, -5.0, float("nan"), float("inf"), True, "big"):
+        with pytest.raises(SensorValueError, match=r"pass_bias_sd\('vehicle'\): pixel_area="):
+            m.pass_bias_sd("vehicle", bad)
+    # a file without the size law: the one figure at every size
+    d["kinds"]["vehicle"]["pass_bias"] = dict(PASS)
+    (tmp_path / "area_nosize.json").write_text(json.dumps(d, indent=1) + "\n")
+    assert AreaModel.load(tmp_path / "area_nosize.json").pass_bias_sd("vehicle", 100.0) == 0.012
+
+
 @pytest.mark.parametrize("edit, match", [
     ({"sd_rel": -0.01}, r"kinds.vehicle.pass_bias.sd_rel: .*greater than or equal to 0 "
                         r"\(got -0.01\)"),
@@ -213,6 +240,14 @@ def test_pass_bias_sd_with_and_without_the_key(tmp_path):
     ({"sd_rel": "big"}, r"kinds.vehicle.pass_bias.sd_rel: .*valid number"),
     ({"colour": 1}, r"kinds.vehicle.pass_bias.colour: Extra inputs"),
     (None, r"kinds.vehicle.pass_bias.sd_rel: Field required"),
+    ({"size": {**SIZE, "power": -1.0}}, r"kinds.vehicle.pass_bias.size.power: .*greater than"),
+    ({"size": {**SIZE, "sd_ref_rel": float("nan")}}, r"pass_bias.size.sd_ref_rel: .*finite"),
+    ({"size": {**SIZE, "range_px": [500.0, 50.0]}},
+     r"pass_bias.size: .*range_px \[500.0, 50.0\]: expected 0 < low <= high"),
+    ({"size": {**SIZE, "range_px": [0.0, 50.0]}}, r"pass_bias.size: .*expected 0 < low"),
+    ({"size": {**SIZE, "ref_px": 0}}, r"pass_bias.size.ref_px: .*greater than 0"),
+    ({"size": {k: v for k, v in SIZE.items() if k != "power"}},
+     r"pass_bias.size.power: Field required"),
 ])
 def test_bad_pass_bias_is_refused_naming_file_and_key(tmp_path, edit, match):
     d = _model().to_dict()

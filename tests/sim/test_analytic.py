@@ -84,30 +84,38 @@ def test_analytic_observation_is_the_true_area_with_the_model_noise():
 
 
 def test_each_sensor_draws_one_pass_bias_per_object_of_the_calibrated_sd():
-    """Across sensors the areas spread by the white variance plus ``(s a)^2`` (``s`` the
-    calibration's pass-bias sd of the kind); within one sensor every frame shares the bias."""
+    """Across sensors the areas spread by the white variance plus ``(s(A) a)^2`` (``s(A)`` the
+    calibration's pass-bias sd of the kind at the observation's pixel area); within one sensor
+    every frame shares the bias."""
     field, objs, _ = _field_objects()
     cyl = objs[CYL]
     c = cyl.known.centre_enu
     pose = look_at(c + np.array([-60.0, -20.0, 50.0]), c)
-    s = area_model_for(CameraModel.xcd_x710cr()).pass_bias_sd("cylinder")
-    assert s > 0
+    model = area_model_for(CameraModel.xcd_x710cr())
     first, biases = [], []
     for seed in range(300):
         sensor = _sensor([cyl], [], seed, pass_bias=True)
-        biases.append(float(sensor.pass_bias[0]))
-        first.append(sensor.observe(pose, 1.0).observations[0])
+        ob = sensor.observe(pose, 1.0).observations[0]
+        first.append(ob)
+        biases.append(sensor.pass_bias(0, ob.pixel_area))
+    s = model.pass_bias_sd("cylinder", first[0].pixel_area)
+    assert s > 0 and s != model.pass_bias_sd("cylinder")  # the size law, not the one figure
     truth = float(field.by_id(CYL).shape.true_area(first[0].direction[None])[0])
     var = first[0].variance_m4 + (s * truth) ** 2
     z = (np.array([o.area_m2 for o in first]) - truth) / math.sqrt(var)
     assert abs(z.mean()) < 4 / math.sqrt(300) and 0.85 < z.std() < 1.15
     assert 0.8 * s < np.std(biases) < 1.2 * s
-    assert not _sensor([cyl], [], 0).pass_bias.any()  # off unless asked for
+    off = _sensor([cyl], [], 0)
+    assert off.pass_bias_u is None and off.pass_bias(0, 500.0) == 0.0  # off unless asked for
     sensor = _sensor([cyl], [], 7, pass_bias=True)
-    rel = [(sensor.observe(pose, 1.0 + k).observations[0].area_m2 - truth) / truth
-           for k in range(60)]
+    obs = [sensor.observe(pose, 1.0 + k).observations[0] for k in range(60)]
+    rel = [(o.area_m2 - truth) / truth for o in obs]
     white = math.sqrt(first[0].variance_m4) / truth
-    assert abs(np.mean(rel) - sensor.pass_bias[0]) < 4 * white / math.sqrt(60)
+    assert abs(np.mean(rel) - sensor.pass_bias(0, obs[0].pixel_area)) < 4 * white / math.sqrt(60)
+    # the bias scales with the size law: u times s(A) at each size
+    u = sensor.pass_bias_u[0]
+    for a in (80.0, 400.0, 5000.0):
+        assert sensor.pass_bias(0, a) == pytest.approx(u * model.pass_bias_sd("cylinder", a))
 
 
 def test_visibility_border_size_and_occlusion():

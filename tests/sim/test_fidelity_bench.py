@@ -45,6 +45,18 @@ def _scored(plan, res: dict):
             yield oid, name, rec
 
 
+def _median_pixel_areas(obs_csv: Path, plan) -> dict[tuple[str, int], float]:
+    """(vehicle, object integer id) -> the median pixel area of its fused rows."""
+    ids = {name: oid for oid, name in plan.profiled.items()}
+    px: dict[tuple[str, int], list[float]] = {}
+    with obs_csv.open() as fh:
+        for row in csv.DictReader(fh):
+            if row["fused"] == "1" and row["object"] in ids:
+                px.setdefault((row["vehicle"], ids[row["object"]]), []).append(
+                    float(row["pixel_area"]))
+    return {k: float(np.median(v)) for k, v in px.items()}
+
+
 @pytest.fixture(scope="module")
 def table(tmp_path_factory):
     out = tmp_path_factory.mktemp("fidelity")
@@ -202,8 +214,9 @@ def test_rescoring_with_the_pass_bias_considered(table):
     plan = check_scenario(sc)
     run = out / "quick-seed1" / "profiles"
     checked = 0
+    px = _median_pixel_areas(out / "quick-seed1" / "observations.csv", plan)
     for oid, name, rec in _scored(plan, pb):
-        sd = pass_bias_sd(plan)[plan.field.by_id(oid).shape.kind]
+        sd = pass_bias_sd(plan, px)[oid]
         assert rec["pass_bias_sd"] == pytest.approx(sd)
         prof = replace_prior(load_profile(run / f"{name}_fused.h5")[0], 0.05)
         sources = [(load_profile(f)[0].y, sd[v]) for v in sd

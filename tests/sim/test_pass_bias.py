@@ -22,6 +22,7 @@ from sim.calibrate import (
     area_model_for,
     calibration_clutter,
     file_name,
+    fit_pass_bias_size,
     measure_pass_bias,
     pass_bias_statistic,
     pass_residuals,
@@ -207,6 +208,57 @@ def test_targets_and_their_clutter_stand_at_the_site_given():
     assert a != b and a == pass_site(np.random.default_rng(1))
 
 
+def _sized_passes(rng, k, floor, ref, power, white_sd=0.002, views=16):
+    """``k`` passes at log-uniform median pixel areas 50-50,000 px, each with a bias of sd
+    ``sqrt(floor^2 + ref^2 (1000 / A)^power)`` and ``views`` white errors of sd ``white_sd``."""
+    a = np.exp(rng.uniform(math.log(50.0), math.log(50_000.0), k))
+    s = np.sqrt(floor**2 + ref**2 * (1000.0 / a) ** power)
+    w = np.full(k, white_sd**2 / views)
+    return s * rng.standard_normal(k) + np.sqrt(w) * rng.standard_normal(k), w, a
+
+
+@pytest.mark.parametrize("floor, ref, power", [(0.0005, 0.004, 1.5), (0.0, 0.01, 1.0),
+                                               (0.003, 0.0, 1.0)])
+def test_size_law_recovers_a_known_law(floor, ref, power):
+    """Twenty seeded sets of 192 passes: the fitted sd at 100, 1000 and 10,000 px averages
+    within 5 % of the law's, and one set's lies within 4 of its spread."""
+    rng = np.random.default_rng(17)
+    sizes = np.array([100.0, 1000.0, 10_000.0])
+    true = np.sqrt(floor**2 + ref**2 * (1000.0 / sizes) ** power)
+    got = []
+    for _ in range(20):
+        law = fit_pass_bias_size(*_sized_passes(rng, 192, floor, ref, power))
+        assert law is not None and law.ref_px == 1000.0
+        assert 50.0 <= law.range_px[0] < law.range_px[1] <= 50_000.0
+        got.append(law.sd(sizes))
+    got = np.array(got)
+    np.testing.assert_allclose(got.mean(axis=0), true, rtol=0.05)
+    assert np.all(np.abs(got - true) <= 4 * got.std(axis=0) + 1e-6)
+
+
+def test_size_law_is_not_fitted_where_it_cannot_be_told():
+    rng = np.random.default_rng(3)
+    m, w, a = _sized_passes(rng, 192, 0.001, 0.004, 1.0)
+    assert fit_pass_bias_size(m[:23], w[:23], a[:23]) is None  # too few passes
+    narrow = np.linspace(400.0, 1500.0, 192)  # a span under 4x
+    assert fit_pass_bias_size(m, w, narrow) is None
+    assert fit_pass_bias_size(m, w, a) is not None
+
+
+@pytest.mark.parametrize("edit, match", [
+    ({"a": np.zeros(30)}, "pixel areas \\(> 0\\)"),
+    ({"m": np.full(30, np.nan)}, "must be finite"),
+    ({"w": -np.ones(30)}, "white parts \\(>= 0\\)"),
+    ({"a": np.ones(29)}, "expected three \\(K,\\) arrays"),
+])
+def test_size_law_refuses_bad_arrays(edit, match):
+    rng = np.random.default_rng(4)
+    m, w, a = _sized_passes(rng, 30, 0.001, 0.004, 1.0)
+    args = {"m": m, "w": w, "a": a, **edit}
+    with pytest.raises(SimError, match=match):
+        fit_pass_bias_size(args["m"], args["w"], args["a"])
+
+
 def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
     from sensors.obsmodel import PassBias
 
@@ -220,7 +272,7 @@ def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
                              views_per_instance=16, seed=30120, attempts=25)}
     write_pass_bias(path, pb)
     after = json.loads(path.read_text())
-    assert after["kinds"]["square"].pop("pass_bias") == pb["square"].model_dump()
+    assert after["kinds"]["square"].pop("pass_bias") == pb["square"].model_dump(exclude_none=True)
     assert after == before
     assert AreaModel.load(path).pass_bias_sd("square") == 0.004
     assert AreaModel.load(path).pass_bias_sd("vehicle") == 0.0
@@ -283,3 +335,4 @@ def test_shipped_files_carry_the_pass_bias_of_every_kind():
             assert pb.instances >= 12 and pb.views_per_instance == 16
             assert pb.attempts >= pb.instances
             assert m.pass_bias_sd(kind) == pb.sd_rel and 0 < pb.sd_rel < 0.1
+            assert pb.size is not None and pb.size.range_px[1] > 4 * pb.size.range_px[0]

@@ -45,11 +45,28 @@ def test_calibrated_takes_each_vehicles_camera_file_and_none_gives_zero():
     plan = _plan(pass_bias="calibrated")
     assert plan.fusion.pass_bias == "calibrated"
     cams = {v.name: round(v.camera.focal_length_m * 1e3, 6) for v in plan.vehicles}
-    for kind in ("cylinder", "square", "vehicle"):
-        sd = pass_bias_sd(plan)[kind]
+    ids = {name: oid for oid, name in plan.profiled.items()}
+    for obj, kind in (("cyl", "cylinder"), ("sq", "square"), ("veh", "vehicle")):
+        sd = pass_bias_sd(plan)[ids[obj]]  # no pixel areas: the file's figure over every size
         assert sd == {v: pytest.approx(_file_sd(f, kind), rel=1e-12) for v, f in cams.items()}
         assert all(s > 0 for s in sd.values())
-    assert pass_bias_sd(_plan())["cylinder"] == {"ugv1": 0.0, "uav1": 0.0}  # default: none
+    assert pass_bias_sd(_plan())[ids["cyl"]] == {"ugv1": 0.0, "uav1": 0.0}  # default: none
+
+
+def test_each_source_takes_the_sd_at_its_own_median_pixel_area():
+    from sim.calibrate import area_model_for
+
+    plan = _plan(pass_bias="calibrated")
+    ids = {name: oid for oid, name in plan.profiled.items()}
+    cams = {v.name: v.camera for v in plan.vehicles}
+    sq = ids["sq"]
+    sd = pass_bias_sd(plan, {("uav1", sq): 120.0, ("ugv1", sq): 6000.0})[sq]
+    for v, a in (("uav1", 120.0), ("ugv1", 6000.0)):
+        assert sd[v] == area_model_for(cams[v]).pass_bias_sd("square", a)
+    uav = area_model_for(cams["uav1"])
+    assert uav.pass_bias_sd("square", 120.0) > 2 * uav.pass_bias_sd("square", 6000.0)
+    assert pass_bias_sd(plan, {("uav1", sq): 120.0})[ids["cyl"]]["uav1"] == pytest.approx(
+        _file_sd(cams["uav1"].focal_length_m * 1e3, "cylinder"))  # another object: no area
 
 
 def test_a_bad_pass_bias_is_refused_at_its_key():
@@ -73,6 +90,14 @@ def test_a_run_considers_the_pass_bias_in_its_sigma_only(tmp_path):
     summary, out = run_scenario(scen, out=tmp_path / "run", duration=4.0, save_frames=False)
     cyl = summary["objects"]["cylinder_1"]
     assert set(cyl["pass_bias_sd"]) == {"uav1", "ugv1"}
+    from sim.calibrate import area_model_for
+    from sim.plan import plan_run
+    from sim.scenario import load_scenario
+
+    cams = {v.name: v.camera for v in plan_run(load_scenario(scen)).vehicles}
+    for v, c in cyl["contributions"].items():  # each at its own fused observations' size
+        a = c["median_pixel_area"]
+        assert cyl["pass_bias_sd"][v] == area_model_for(cams[v]).pass_bias_sd("cylinder", a)
     prof, est = load_profile(out / "profiles" / "cylinder_1_fused.h5")
     white = prof.estimate()
     own = {v: load_profile(f)[0] for v in ("uav1", "ugv1")

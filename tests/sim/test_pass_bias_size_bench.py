@@ -14,12 +14,15 @@ bench = load("bench_pass_bias_size")
 
 
 def test_size_table_against_a_hand_computation():
-    """Passes drawn with a bias of sd sqrt(b / A) (b = 0.07 px) and a known white part: each
-    bin's figure is sqrt(mean(m^2) - mean(w)) of its passes, and the fit recovers b."""
+    """Passes drawn with a bias of sd sqrt(0.07 / A + 1e-6) and a known white part: each bin's
+    figure is sqrt(mean(m^2) - mean(w)) of its passes, the law is the fitted one, and each bin's
+    z RMS about it lies in its honest range."""
+    from sim.calibrate import fit_pass_bias_size
+
     rng = np.random.default_rng(4)
     a = np.exp(rng.uniform(np.log(60), np.log(40000), 4000))
     w = np.full(a.size, 1e-6)
-    m = rng.normal(0, np.sqrt(0.07 / a + 1e-6))
+    m = rng.normal(0, np.sqrt(0.07 / a + 2e-6))
     rows = [{"mean": float(x), "white": float(y), "pixel_area": float(z)}
             for x, y, z in zip(m, w, a, strict=True)]
     out = bench.size_table(rows, [150.0, 1500.0])
@@ -28,9 +31,28 @@ def test_size_table_against_a_hand_computation():
     s = (a >= 150) & (a < 1500)
     assert out["bins"][1]["sd_rel"] == pytest.approx(math.sqrt(np.mean(m[s] ** 2) - 1e-6))
     assert out["bins"][1]["passes"] == int(s.sum())
-    assert out["b_px"] == pytest.approx(0.07, rel=0.1)
+    law = fit_pass_bias_size(m, w, a)
+    assert out["law"] == law.model_dump(mode="json")
+    assert out["bins"][1]["sd_law"] == pytest.approx(math.sqrt(np.mean(law.sd(a[s]) ** 2)))
+    assert law.power == pytest.approx(1.0, abs=0.1)
+    assert law.sd_ref_rel == pytest.approx(math.sqrt(0.07 / 1000), rel=0.1)
+    for b in out["bins"]:
+        assert b["z_rms_range"][0] < b["z_rms"] < b["z_rms_range"][1]
     assert out["bins"][0]["sd_rel"] > 3 * out["bins"][2]["sd_rel"]  # small blobs, larger bias
     json.dumps(out, allow_nan=False)  # plain JSON
+
+
+def test_a_wrong_law_shows_in_the_bins():
+    """The bins' z RMS fails where the passes do not follow the law's form (a bias only below
+    200 px and none above)."""
+    rng = np.random.default_rng(5)
+    a = np.exp(rng.uniform(np.log(60), np.log(40000), 4000))
+    w = np.full(a.size, 1e-6)
+    m = rng.normal(0, np.where(a < 200, 0.03, 0.0) + 1e-3)
+    rows = [{"mean": float(x), "white": float(y), "pixel_area": float(z)}
+            for x, y, z in zip(m, w, a, strict=True)]
+    bins = bench.size_table(rows, [150.0, 400.0, 1500.0])["bins"]
+    assert any(not (b["z_rms_range"][0] < b["z_rms"] < b["z_rms_range"][1]) for b in bins)
 
 
 def test_small_run_and_bad_arguments(capsys):
