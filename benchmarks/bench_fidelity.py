@@ -89,6 +89,7 @@ from sensors.calibration import bins_ok_reference, zscore_bins
 from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
 from sim.nees import pooled_reference, ratio_within
 from sim.plan import check_scenario
+from sim.reference import bias_information, reference_template
 from sim.run import run_scenario
 from sim.scenario import load_scenario
 from sim.scenario.settings import RC_AUTO_START
@@ -105,20 +106,19 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float, float]]:
+def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float]]:
     """The fused rows of ``observations.csv``: ``(kind, vehicle, object, z, rel, var_rel,
-    true_px, px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) /
-    truth``, ``var_rel = variance / truth^2``, the true pixel area ``pixel_area * truth / area``
-    (the metric area of a pixel at the object is ``area / pixel_area``) and the measured one."""
+    true_px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) / truth``,
+    ``var_rel = variance / truth^2`` and the true pixel area ``pixel_area * truth / area`` (the
+    metric area of a pixel at the object is ``area / pixel_area``)."""
     out = []
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row.get("fused") != "1":
                 continue
             a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
-            px = float(row["pixel_area"])
             out.append((row["kind"], row["vehicle"], row["object"], (a - t) / math.sqrt(v),
-                        (a - t) / t, v / t**2, px * t / a, px))
+                        (a - t) / t, v / t**2, float(row["pixel_area"]) * t / a))
     return out
 
 
@@ -128,7 +128,7 @@ def _zscores(rows: list[tuple], cameras: dict[str, str]
     *measured* pixel area would sort an object of nearly constant size (a UGV circling a
     cylinder at one range) by its own error."""
     out: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
-    for kind, veh, _obj, z, _rel, _vr, px, _px in rows:
+    for kind, veh, _obj, z, _rel, _vr, px in rows:
         out[(kind, cameras.get(veh, veh))].append((z, px))
     return out
 
@@ -138,8 +138,8 @@ def _sources(rows: list[tuple], cameras: dict[str, str], sd_of: dict[tuple[str, 
     """(kind, camera) -> per source (one vehicle's fused observations of one object): ``n``,
     ``dev2`` (the sum of its z-scores' squared deviations from their own mean), and ``z``, its
     mean relative error over the sd the model claims for that mean,
-    ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the considered pass bias ``sd_of[(vehicle,
-    object)]``, 0 where none is considered)."""
+    ``sqrt(s^2 + mean(var / truth^2) / n)`` (``s`` the sd of the considered pass bias of that
+    mean, ``sd_of[(vehicle, object)]``: :func:`considered`; 0 where none is considered)."""
     by: dict[tuple[str, str, str], list[tuple[float, float, float]]] = defaultdict(list)
     for kind, veh, obj, z, rel, vr, *_ in rows:
         by[(kind, veh, obj)].append((z, rel, vr))
@@ -216,24 +216,61 @@ def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
     return sc, check_scenario(sc)
 
 
-def pixel_areas(rows: list[tuple], plan) -> dict[tuple[str, int], float]:
-    """(vehicle, object id) -> the median measured pixel area of the source's fused rows
-    (:func:`_residuals`), as the run's central reference keeps it
-    (:attr:`sim.reference.CentralFusion.pixel_area`)."""
+def _source_rows(obs_csv: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
+    """(vehicle, object) -> its fused rows of ``observations.csv`` as arrays: ``kind``,
+    ``directions`` (m, 3), ``z``, ``r`` (the area and variance fused) and ``px`` (the measured
+    pixel area)."""
+    by: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    with obs_csv.open() as fh:
+        for row in csv.DictReader(fh):
+            if row.get("fused") == "1":
+                by[(row["vehicle"], row["object"])].append(row)
+    out = {}
+    for key, rs in by.items():
+        out[key] = {"kind": rs[0]["kind"],
+                    "directions": np.array([[float(r[f"dir_{c}"]) for c in "xyz"] for r in rs]),
+                    **{k: np.array([float(r[c]) for r in rs]) for k, c in
+                       (("z", "area_m2"), ("r", "variance_m4"), ("px", "pixel_area"))}}
+    return out
+
+
+def _bias_models(plan) -> dict:
+    """Vehicle -> its camera's area model; empty with ``fusion.pass_bias = "none"``."""
+    if plan.fusion.pass_bias == "none":
+        return {}
+    from sim.calibrate import area_model_for
+
+    return {v.name: area_model_for(v.camera) for v in plan.vehicles}
+
+
+def considered(plan, sources: dict[tuple[str, str], dict[str, np.ndarray]]) -> dict:
+    """What the scores consider of each source (one vehicle's fused rows of one object,
+    :func:`_source_rows`), as the run's end does (:mod:`sim.reference`, :mod:`sim.evaluate`).
+
+    Returns
+    -------
+    dict
+        ``sd``: (vehicle, object) -> the mean over its rows of the pass-bias sd ``s(A_i)`` (the
+        sd of its mean relative error's bias); ``info``: (vehicle, object id) -> its bias
+        information (:func:`sim.reference.bias_information`); ``sd_median``: object id ->
+        vehicle -> the sd at its median pixel area (:func:`sim.evaluate.pass_bias_sd`, what
+        ``summary.json`` reports). All empty with ``fusion.pass_bias = "none"``.
+    """
+    models = _bias_models(plan)
+    if not models:
+        return {"sd": {}, "info": {}, "sd_median": {}}
     ids = {name: oid for oid, name in plan.profiled.items()}
-    by: dict[tuple[str, int], list[float]] = defaultdict(list)
-    for _kind, veh, obj, *_, px in rows:
-        if obj in ids:
-            by[(veh, ids[obj])].append(px)
-    return {k: float(np.median(v)) for k, v in by.items()}
-
-
-def _considered_sd(plan, rows: list[tuple]) -> dict[tuple[str, str], float]:
-    """(vehicle, object) -> the pass bias's sd the scores consider
-    (:func:`sim.evaluate.pass_bias_sd` of ``plan`` at the sources' median pixel areas)."""
-    names = plan.profiled
-    return {(v, names[oid]): s for oid, per in pass_bias_sd(plan, pixel_areas(rows, plan)).items()
-            for v, s in per.items()}
+    template = reference_template(plan)
+    sd, info, med = {}, {}, {}
+    for (veh, obj), src in sources.items():
+        if obj not in ids or veh not in models:
+            continue
+        s = models[veh].pass_bias_sd(src["kind"], src["px"])
+        sd[(veh, obj)] = float(np.mean(s))
+        info[(veh, ids[obj])] = bias_information(template, src["directions"], src["z"],
+                                                 src["r"], s, plan.fusion.observation)
+        med[(veh, ids[obj])] = float(np.median(src["px"]))
+    return {"sd": sd, "info": info, "sd_median": pass_bias_sd(plan, med)}
 
 
 def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
@@ -319,8 +356,7 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
-    bias_sd = {} if plan.fusion.pass_bias == "none" else pass_bias_sd(
-        plan, pixel_areas(_residuals(run_dir / "observations.csv"), plan))
+    con = considered(plan, _source_rows(run_dir / "observations.csv"))
     per = {}
     for oid, name in plan.profiled.items():
         f = run_dir / "profiles" / f"{name}_fused.h5"
@@ -329,17 +365,15 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
         prof, _ = load_profile(f)
         rec: dict = {"observations": summary["objects"].get(name, {}).get("observations"),
                      "trend": trend}
-        sd = bias_sd.get(oid, {})
-        own = {} if plan.fusion.pass_bias == "none" else {  # only the considered term reads them
-            v.name: load_profile(g)[0] for v in plan.vehicles
-            if (g := run_dir / "profiles" / f"{name}_{v.name}.h5").exists()}
+        info = {v.name: con["info"][(v.name, oid)] for v in plan.vehicles
+                if (v.name, oid) in con["info"]}
         use = float(RC_AUTO_START) if setting == "auto" else float(setting)
         prof = replace_prior(prof, use, trend=trend)
         try:
             if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
                 use = float(choose_rc(prof).rc)
                 prof = replace_prior(prof, use)
-            sources = pass_bias_sources(sd, own, "fused")
+            sources = pass_bias_sources(info, "fused")
             est = consider_bias(prof, prof.estimate(), sources)
         except FusionError as exc:
             rec.update(rc=use, error=str(exc))
@@ -349,7 +383,7 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
-            rec["pass_bias_sd"] = sd
+            rec["pass_bias_sd"] = con["sd_median"][oid]
         if est.trend_coef is not None:
             rec["trend_coef"] = [float(v) for v in est.trend_coef]
         per[name] = rec
@@ -412,7 +446,8 @@ def main(argv=None) -> dict:
             per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
             rows = _residuals(out / "observations.csv")
-            for key, src in _sources(rows, cams, _considered_sd(plan, rows)).items():
+            sd_of = considered(plan, _source_rows(out / "observations.csv"))["sd"]
+            for key, src in _sources(rows, cams, sd_of).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(rows, cams).items():

@@ -231,13 +231,6 @@ class PassBias(BaseModel):
     """The sd's dependence on the pixel area (:class:`PassBiasSize`); None (files before it, or
     too few passes to fit it): ``sd_rel`` at every size."""
 
-    def sd_at(self, pixel_area: float | None) -> float:
-        """The sd of the bias of a pass whose median pixel area is ``pixel_area``: the size law
-        where there is one, else ``sd_rel``; ``pixel_area`` None: ``sd_rel``."""
-        if pixel_area is None or self.size is None:
-            return float(self.sd_rel)
-        return float(self.size.sd(pixel_area))
-
 
 class KindParams(BaseModel):
     """Fitted parameters of one object kind (see the module notes for the model)."""
@@ -450,36 +443,54 @@ class AreaModel:
                 f"kind {kind!r}, only {sorted(self.kinds)}"
             ) from None
 
-    def pass_bias_sd(self, kind: str, pixel_area: float | None = None) -> float:
+    def pass_bias_sd(self, kind: str, pixel_area=None):
         """Standard deviation of the pass-level relative bias of ``kind``.
 
         Parameters
         ----------
         kind : str
             An object kind the file holds (else the error of :meth:`params`).
-        pixel_area : float, optional
-            The pass's median pixel area (> 0): the sd at that size where the file has the size
+        pixel_area : float or (m,) array_like of float, optional
+            Pixel areas (each finite and > 0): the sd at each size where the file has the size
             law (:class:`PassBiasSize`). None: the figure over every size, ``sd_rel``.
 
         Returns
         -------
-        float
+        float or (m,) ndarray
             The sd of a bias common to one (object, vehicle) pair's observations, as a fraction
-            of the area (:meth:`PassBias.sd_at` of ``kinds.<kind>.pass_bias``); 0.0 when the
+            of the area (``kinds.<kind>.pass_bias``: its size law, else ``sd_rel`` at every
+            size), of the shape of ``pixel_area`` (a float for None or a scalar); 0.0 where the
             file has no pass bias for the kind (not measured).
 
         Raises
         ------
         SensorValueError
-            ``pixel_area`` not a finite number > 0.
+            A ``pixel_area`` not a finite number > 0 (the first bad index and value named).
         """
-        if pixel_area is not None and (isinstance(pixel_area, bool) or not (
-                isinstance(pixel_area, (int, float, np.floating))
-                and math.isfinite(pixel_area) and pixel_area > 0)):
-            raise SensorValueError(f"pass_bias_sd({kind!r}): pixel_area={pixel_area!r}, "
-                                   "expected a finite number > 0 or None")
         pb = self.params(kind).pass_bias
-        return 0.0 if pb is None else pb.sd_at(pixel_area)
+        if pixel_area is None:
+            return 0.0 if pb is None else float(pb.sd_rel)
+        if isinstance(pixel_area, (bool, str)):
+            raise SensorValueError(f"pass_bias_sd({kind!r}): pixel_area={pixel_area!r}, expected "
+                                   "finite numbers > 0 or None")
+        try:
+            a = np.asarray(pixel_area, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise SensorValueError(f"pass_bias_sd({kind!r}): pixel_area={pixel_area!r}, expected "
+                                   "finite numbers > 0 or None") from None
+        bad = ~(np.isfinite(a) & (a > 0))
+        if bad.any():
+            at = "" if a.ndim == 0 else f"[{int(np.flatnonzero(bad.ravel())[0])}]"
+            val = a.ravel()[np.flatnonzero(bad.ravel())[0]]
+            raise SensorValueError(f"pass_bias_sd({kind!r}): pixel_area{at}={float(val)!r}, "
+                                   "expected finite numbers > 0 or None")
+        if pb is None:
+            s = np.zeros_like(a)
+        elif pb.size is None:
+            s = np.full_like(a, pb.sd_rel)
+        else:
+            s = np.asarray(pb.size.sd(a))
+        return float(s) if a.ndim == 0 else s
 
     # ------------------------------------------------------------------ model
     def scale(self, x: AreaInputs, near_fraction: float = 1.0) -> tuple[float, float, float]:

@@ -190,21 +190,21 @@ def pass_bias_sd(plan: RunPlan, pixel_area: Mapping[tuple[str, int], float] | No
                   for name, m in models.items()} for oid in plan.profiled}
 
 
-def pass_bias_sources(sd: dict[str, float], own: dict[str, AngularProfile],
-                      label: str) -> list[tuple[NDArray, float]]:
+def pass_bias_sources(info: Mapping[str, NDArray], label: str) -> list[tuple[NDArray, float]]:
     """The considered sources (:func:`fusion.consider_bias`) of the profile ``label``.
 
     Parameters
     ----------
-    sd : dict
-        Vehicle name -> relative sd of its bias (:func:`pass_bias_sd` of the object's kind).
-    own : dict
-        Vehicle name -> that vehicle's own profile of the object (its observations only).
+    info : Mapping of str -> (N n,) ndarray
+        Vehicle name -> its bias information of the object (the information vector of its
+        observations with each value scaled by its pass-bias sd ``s(A_i)``:
+        :attr:`sim.reference.CentralFusion.bias_info`); each source's bias is ``u s(A_i)``,
+        ``u ~ N(0, 1)``, so its relative sd is 1 on that vector.
     label : str
-        ``"fused"``: every vehicle's own information is a source; a vehicle's name: its own.
+        ``"fused"``: every vehicle's information is a source; a vehicle's name: its own.
     """
-    names = list(own) if label == "fused" else [label]
-    return [(own[v].y, sd.get(v, 0.0)) for v in names if v in own]
+    names = list(info) if label == "fused" else [label]
+    return [(info[v], 1.0) for v in names if v in info]
 
 
 def observed_nodes(profile: AngularProfile, component: int = 0) -> NDArray:
@@ -237,8 +237,9 @@ class RunScores:
     ----------
     objects : dict
         Per object id: ``observations``, the fused profile's :class:`ProfileScore` fields,
-        ``ddf_rel_diff``, ``pass_bias_sd`` (with ``fusion.pass_bias = "calibrated"``: the
-        relative sd considered per vehicle, at its median pixel area), per-vehicle
+        ``ddf_rel_diff``, ``pass_bias_sd`` (with ``fusion.pass_bias = "calibrated"``: per
+        vehicle, the relative sd of its pass bias at its median pixel area; the sigma considers
+        it at each observation's own, :func:`pass_bias_sources`), per-vehicle
         ``contributions`` (with their observed elevation bands and the median pixel area of
         their fused observations) and ``errors`` for profiles that could not be recovered.
     ddf_max_rel_diff : float
@@ -291,6 +292,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     names = [v.name for v in plan.vehicles]
     px_of = reference.pixel_area
     bias_sd = pass_bias_sd(plan, px_of)
+    binfo = reference.bias_info
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
@@ -303,10 +305,9 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
         if learnt is not None and name in learnt.reports:
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
-        sd = bias_sd[oid]
-        own = {v: own_of[(v, oid)] for v in names if (v, oid) in own_of}
+        info = {v: binfo[(v, oid)] for v in names if (v, oid) in binfo}
         if plan.fusion.pass_bias != "none":
-            entry["pass_bias_sd"] = sd
+            entry["pass_bias_sd"] = bias_sd[oid]
         if fused is not None and central is not None:
             diffs = [relative_difference(node_profiles[v][name], central)
                      if name in node_profiles[v] else math.inf for v in names]
@@ -317,7 +318,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                 continue
             prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
                                   "observable": "area_m2"})
-            sources = pass_bias_sources(sd, own, label)
+            sources = pass_bias_sources(info, label)
             try:
                 est = consider_bias(prof, prof.estimate(), sources)
             except FusionError as exc:  # not observable: file without estimate

@@ -9,6 +9,13 @@ The observations are collected frame by frame and fused in one batch per profile
 profiles are first read (:attr:`CentralFusion.central` / :attr:`CentralFusion.own`): the
 information filter is additive, so the result is that of fusing frame by frame within rounding,
 and the run's frame loop does not pay for a second and third fusion of every observation.
+
+With ``fusion.pass_bias = "calibrated"`` it also keeps each vehicle's *bias information*
+(:attr:`CentralFusion.bias_info`): the information vector of its observations of an object with
+each value ``z_i`` replaced by ``s(A_i) z_i`` (:func:`bias_information`, ``s`` the camera's
+calibrated pass-bias sd at the observation's pixel area). A pass bias ``b_i = u s(A_i)``, ``u ~
+N(0, 1)`` one per (object, vehicle), moves the estimate by exactly ``u P y_s``: the considered
+source (:func:`fusion.consider_bias`) is ``(y_s, 1)``.
 """
 
 from __future__ import annotations
@@ -19,6 +26,40 @@ from fusion import AngularProfile
 from sim.chain import CameraFrame, fusable_batches
 from sim.plan import RunPlan
 from sim.runner import NullObserver
+
+
+def reference_template(plan: RunPlan) -> AngularProfile:
+    """An empty profile with the run's prior (mesh, rc, its scaling and the trend): what every
+    reference profile starts from."""
+    fz = plan.fusion
+    return AngularProfile(plan.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling,
+                          trend=fz.trend)  # type: ignore[arg-type]
+
+
+def bias_information(template: AngularProfile, directions: np.ndarray, z: np.ndarray,
+                     r: np.ndarray, scale: np.ndarray, method: str) -> np.ndarray:
+    """The information vector of observations whose values are scaled, ``sum_i H_i^T R_i^-1
+    (scale_i z_i)``.
+
+    Parameters
+    ----------
+    template : AngularProfile
+        An empty profile of the run's mesh (:func:`reference_template`; its prior does not enter).
+    directions : (m, 3) float
+    z, r : (m,) float
+        The observations' values and variances, as fused.
+    scale : (m,) float
+        Each observation's relative pass-bias sd ``s(A_i)``.
+    method : str
+        The run's observation model (``fusion.observation``).
+
+    Returns
+    -------
+    (N n,) float
+    """
+    prof = template.copy()
+    prof.observe(directions, np.asarray(z) * np.asarray(scale), r, method=method)
+    return prof.y.copy()
 
 
 class CentralFusion(NullObserver):
@@ -32,7 +73,10 @@ class CentralFusion(NullObserver):
         (vehicle id, object id) -> profile of that vehicle's observations.
     pixel_area : dict of (str, int) -> float
         (vehicle id, object id) -> the median pixel area of that vehicle's fused observations
-        (what the pass bias's size law is evaluated at, :func:`sim.evaluate.pass_bias_sd`).
+        (:func:`sim.evaluate.pass_bias_sd` reports the sd there).
+    bias_info : dict of (str, int) -> (N n,) ndarray
+        With ``fusion.pass_bias = "calibrated"``: (vehicle id, object id) -> that vehicle's bias
+        information (module notes); empty otherwise.
     """
 
     def __init__(self) -> None:
@@ -41,18 +85,26 @@ class CentralFusion(NullObserver):
         self._method = "barycentric"
         self._template: AngularProfile | None = None
         self._profiled: set[int] = set()
-        #: (vehicle, object id) -> the (directions, z, R) batches not yet fused, frame order.
-        self._pending: dict[tuple[str, int], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
+        #: (vehicle, object id) -> the (directions, z, R, pixel area) batches not yet fused,
+        #: frame order.
+        self._pending: dict[tuple[str, int], list[tuple[np.ndarray, ...]]] = {}
         self._order: list[tuple[str, int]] = []
         #: (vehicle, object id) -> the pixel areas of its fused observations, frame order.
         self._pixels: dict[tuple[str, int], list[np.ndarray]] = {}
+        #: vehicle -> its camera's area model, and object id -> kind (with a pass bias)
+        self._models: dict = {}
+        self._kinds: dict[int, str] = {}
+        self._bias: dict[tuple[str, int], np.ndarray] = {}
 
     def on_start(self, plan: RunPlan) -> None:
-        fz = plan.fusion
-        self._template = AngularProfile(plan.mesh, 1, rc=fz.rc, rc_scaling=fz.rc_scaling,
-                                        trend=fz.trend)  # type: ignore[arg-type]
-        self._method = fz.observation
+        self._template = reference_template(plan)
+        self._method = plan.fusion.observation
         self._profiled = set(plan.profiled)
+        if plan.fusion.pass_bias != "none":
+            from sim.calibrate import area_model_for
+
+            self._models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
+            self._kinds = {oid: plan.field.by_id(oid).shape.kind for oid in plan.profiled}
 
     def on_frame(self, frame: CameraFrame) -> None:
         for oid, batch in fusable_batches(frame.observations, self._profiled).items():
@@ -61,7 +113,7 @@ class CentralFusion(NullObserver):
                 self._pending[key] = []
                 if key not in self._own:
                     self._order.append(key)
-            self._pending[key].append(batch[:3])
+            self._pending[key].append(batch)
             self._pixels.setdefault(key, []).append(batch[3])
 
     def _fuse_pending(self) -> None:
@@ -73,11 +125,15 @@ class CentralFusion(NullObserver):
             parts = self._pending.pop(key, None)
             if not parts:
                 continue
-            d, z, r = (np.concatenate([p[i] for p in parts]) for i in range(3))
+            d, z, r, px = (np.concatenate([p[i] for p in parts]) for i in range(4))
             for k, store in ((key[1], self._central), (key, self._own)):
                 if k not in store:
                     store[k] = self._template.copy()
                 store[k].observe(d, z, r, method=self._method)
+            if self._models:
+                s = self._models[key[0]].pass_bias_sd(self._kinds[key[1]], px)
+                y = bias_information(self._template, d, z, r, s, self._method)
+                self._bias[key] = self._bias[key] + y if key in self._bias else y
 
     @property
     def central(self) -> dict[int, AngularProfile]:
@@ -95,3 +151,9 @@ class CentralFusion(NullObserver):
     def pixel_area(self) -> dict[tuple[str, int], float]:
         """(vehicle id, object id) -> median pixel area of that vehicle's fused observations."""
         return {k: float(np.median(np.concatenate(v))) for k, v in self._pixels.items()}
+
+    @property
+    def bias_info(self) -> dict[tuple[str, int], np.ndarray]:
+        """(vehicle id, object id) -> bias information (module notes; fused on first read)."""
+        self._fuse_pending()
+        return self._bias

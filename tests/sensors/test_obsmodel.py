@@ -219,13 +219,25 @@ def test_pass_bias_size_law_against_its_formula(tmp_path):
     assert m.pass_bias_sd("vehicle") == 0.012
     np.testing.assert_allclose(m.params("vehicle").pass_bias.size.sd(np.array([100.0, 1000.0])),
                                [m.pass_bias_sd("vehicle", 100.0), m.pass_bias_sd("vehicle", 1e3)])
-    for bad in (0.0, -5.0, float("nan"), float("inf"), True, "big"):
+    for bad in (0.0, -5.0, float("nan"), float("inf"), True, "big", [1.0, "x"]):
         with pytest.raises(SensorValueError, match=r"pass_bias_sd\('vehicle'\): pixel_area="):
             m.pass_bias_sd("vehicle", bad)
+    with pytest.raises(SensorValueError, match=r"pixel_area\[2\]=-1.0, expected finite"):
+        m.pass_bias_sd("vehicle", np.array([100.0, 50.0, -1.0]))
+    # vectorised: each element as the scalar call, and a kind without a pass bias gives zeros
+    a = np.array([[30.0, 100.0], [2500.0, 1e5]])
+    got = m.pass_bias_sd("vehicle", a)
+    assert got.shape == (2, 2)
+    np.testing.assert_allclose(got, [[m.pass_bias_sd("vehicle", float(x)) for x in row]
+                                     for row in a], rtol=1e-14)
+    no = _model(square=PARAMS)
+    assert no.pass_bias_sd("square", a).tolist() == [[0.0, 0.0], [0.0, 0.0]]
     # a file without the size law: the one figure at every size
     d["kinds"]["vehicle"]["pass_bias"] = dict(PASS)
     (tmp_path / "area_nosize.json").write_text(json.dumps(d, indent=1) + "\n")
-    assert AreaModel.load(tmp_path / "area_nosize.json").pass_bias_sd("vehicle", 100.0) == 0.012
+    nosize = AreaModel.load(tmp_path / "area_nosize.json")
+    assert nosize.pass_bias_sd("vehicle", 100.0) == 0.012
+    assert nosize.pass_bias_sd("vehicle", a).tolist() == [[0.012, 0.012], [0.012, 0.012]]
 
 
 @pytest.mark.parametrize("edit, match", [

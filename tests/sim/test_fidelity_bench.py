@@ -45,16 +45,15 @@ def _scored(plan, res: dict):
             yield oid, name, rec
 
 
-def _median_pixel_areas(obs_csv: Path, plan) -> dict[tuple[str, int], float]:
-    """(vehicle, object integer id) -> the median pixel area of its fused rows."""
+def _fused_rows(obs_csv: Path, plan) -> dict[tuple[str, int], list[dict]]:
+    """(vehicle, object integer id) -> its fused rows of ``observations.csv``."""
     ids = {name: oid for oid, name in plan.profiled.items()}
-    px: dict[tuple[str, int], list[float]] = {}
+    out: dict[tuple[str, int], list[dict]] = {}
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row["fused"] == "1" and row["object"] in ids:
-                px.setdefault((row["vehicle"], ids[row["object"]]), []).append(
-                    float(row["pixel_area"]))
-    return {k: float(np.median(v)) for k, v in px.items()}
+                out.setdefault((row["vehicle"], ids[row["object"]]), []).append(row)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -196,9 +195,10 @@ def test_rescoring_with_the_elevation_trend(table):
 
 @pytest.mark.slow
 def test_rescoring_with_the_pass_bias_considered(table):
-    from fusion import consider_bias, replace_prior
+    from fusion import AngularProfile, consider_bias, replace_prior
     from fusion.io import load_profile
-    from sim.evaluate import pass_bias_sd, score_profile
+    from sim.calibrate import area_model_for
+    from sim.evaluate import score_profile
     from sim.plan import check_scenario
     from sim.scenario import load_scenario
 
@@ -214,16 +214,28 @@ def test_rescoring_with_the_pass_bias_considered(table):
     plan = check_scenario(sc)
     run = out / "quick-seed1" / "profiles"
     checked = 0
-    px = _median_pixel_areas(out / "quick-seed1" / "observations.csv", plan)
+    rows = _fused_rows(out / "quick-seed1" / "observations.csv", plan)
+    models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
     for oid, name, rec in _scored(plan, pb):
-        sd = pass_bias_sd(plan, px)[oid]
-        assert rec["pass_bias_sd"] == pytest.approx(sd)
+        kind = plan.field.by_id(oid).shape.kind
+        px = {v: float(np.median([float(r["pixel_area"]) for r in rs]))
+              for (v, o), rs in rows.items() if o == oid}
+        assert rec["pass_bias_sd"] == pytest.approx(
+            {v: models[v].pass_bias_sd(kind, px.get(v)) for v in models})
         prof = replace_prior(load_profile(run / f"{name}_fused.h5")[0], 0.05)
-        sources = [(load_profile(f)[0].y, sd[v]) for v in sd
-                   if (f := run / f"{name}_{v}.h5").exists()]
+        sources = []
+        for (v, o), rs in rows.items():  # each observation's value times its sd s(A_i)
+            if o != oid:
+                continue
+            shadow = AngularProfile(plan.mesh, 1, rc=0.05, trend=sc.fusion.trend)
+            for r in rs:
+                s = models[v].pass_bias_sd(kind, float(r["pixel_area"]))
+                shadow.observe([[float(r[f"dir_{c}"]) for c in "xyz"]],
+                               [s * float(r["area_m2"])], [float(r["variance_m4"])])
+            sources.append((shadow.y, 1.0))
         est = consider_bias(prof, prof.estimate(), sources)
         score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area)
-        assert rec["nees"] == pytest.approx(score.nees, rel=1e-9)
+        assert rec["nees"] == pytest.approx(score.nees, rel=1e-8)
         assert rec["nees"] < res["runs"]["quick"]["1"][name]["nees"]  # it acts: more sigma
         checked += 1
     assert checked

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import copy
+import csv
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fusion import consider_bias
+from fusion import AngularProfile, consider_bias
 from fusion.io import load_profile
 from sim.evaluate import pass_bias_sd, pass_bias_sources
 from sim.plan import check_scenario
@@ -74,13 +75,45 @@ def test_a_bad_pass_bias_is_refused_at_its_key():
         _plan(pass_bias="on")
 
 
-def test_sources_are_every_vehicles_own_information_for_the_fused_profile():
-    own = {"a": type("P", (), {"y": np.ones(3)})(), "b": type("P", (), {"y": np.zeros(3)})()}
-    sd = {"a": 0.01, "b": 0.02}
-    fused = pass_bias_sources(sd, own, "fused")
-    assert [s for _, s in fused] == [0.01, 0.02] and fused[0][0] is own["a"].y
-    assert [s for _, s in pass_bias_sources(sd, own, "b")] == [0.02]
-    assert pass_bias_sources(sd, own, "c") == []  # a vehicle without its own profile
+def test_sources_are_every_vehicles_bias_information_for_the_fused_profile():
+    info = {"a": np.ones(3), "b": np.zeros(3)}
+    fused = pass_bias_sources(info, "fused")
+    assert [s for _, s in fused] == [1.0, 1.0] and fused[0][0] is info["a"]
+    assert [y for y, _ in pass_bias_sources(info, "b")] == [info["b"]]
+    assert pass_bias_sources(info, "c") == []  # a vehicle without observations of it
+
+
+def test_a_bias_of_u_times_s_moves_the_estimate_by_u_times_the_considered_term():
+    """Observations whose relative bias is ``u s(A_i)`` (``s`` varying along the pass, as the
+    size law makes it) move the estimate by exactly ``u P y_s``: the considered variance's
+    increment is that shift squared over ``u^2``, at every node."""
+    from fusion import AngularProfile, icosphere
+    from sim.reference import bias_information
+
+    rng = np.random.default_rng(8)
+    mesh = icosphere(2)
+    m = 400
+    el = rng.uniform(0.5, 0.9, m)
+    az = rng.uniform(0, 2 * np.pi, m)
+    d = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    truth = np.sin(el)
+    r = (0.01 * truth) ** 2
+    s = 0.005 + 0.02 * (1.0 - el)  # a larger bias sd at the lower elevations
+    z = truth + np.sqrt(r) * rng.standard_normal(m)
+    for trend in ("none", "projected"):
+        tpl = AngularProfile(mesh, 1, rc=1e-3, trend=trend)
+        ys = bias_information(tpl, d, z, r, s, "barycentric")
+        clean, biased = tpl.copy(), tpl.copy()
+        clean.observe(d, z, r)
+        u = 1.7
+        biased.observe(d, z * (1.0 + u * s), r)
+        e0, e1 = clean.estimate(), biased.estimate()
+        con = consider_bias(clean, e0, [(ys, 1.0)])
+        np.testing.assert_allclose((e1.mean - e0.mean) ** 2, u**2 * (con.var - e0.var),
+                                   rtol=1e-7, atol=1e-14)
+        # a constant sd at the median would not carry it
+        flat = consider_bias(clean, e0, [(clean.y, float(np.median(s)))])
+        assert not np.allclose(flat.var, con.var, rtol=1e-3)
 
 
 @pytest.mark.slow
@@ -100,10 +133,22 @@ def test_a_run_considers_the_pass_bias_in_its_sigma_only(tmp_path):
         assert cyl["pass_bias_sd"][v] == area_model_for(cams[v]).pass_bias_sd("cylinder", a)
     prof, est = load_profile(out / "profiles" / "cylinder_1_fused.h5")
     white = prof.estimate()
-    own = {v: load_profile(f)[0] for v in ("uav1", "ugv1")
-           if (f := out / "profiles" / f"cylinder_1_{v}.h5").exists()}
-    assert own  # the vehicles' own profiles are the sources
-    ref = consider_bias(prof, white, pass_bias_sources(cyl["pass_bias_sd"], own, "fused"))
+    rows: dict = {}
+    with (out / "observations.csv").open() as fh:
+        for row in csv.DictReader(fh):
+            if row["fused"] == "1" and row["object"] == "cylinder_1":
+                rows.setdefault(row["vehicle"], []).append(row)
+    assert rows  # each vehicle's observations, scaled by s(A_i), are a source
+    sources = []
+    for v, rs in rows.items():
+        shadow = AngularProfile(prof.mesh, 1, trend=prof.trend)
+        sv = area_model_for(cams[v]).pass_bias_sd("cylinder",
+                                                  np.array([float(r["pixel_area"]) for r in rs]))
+        shadow.observe(np.array([[float(r[f"dir_{c}"]) for c in "xyz"] for r in rs]),
+                       sv * np.array([float(r["area_m2"]) for r in rs]),
+                       np.array([float(r["variance_m4"]) for r in rs]))
+        sources.append((shadow.y, 1.0))
+    ref = consider_bias(prof, white, sources)
     np.testing.assert_allclose(est.var, ref.var, rtol=1e-10)  # the stored sigma considers it
     np.testing.assert_allclose(est.mean, white.mean, rtol=1e-10, atol=1e-12)
     assert (est.var > white.var * (1 + 1e-6)).any()  # the setting acts
