@@ -218,8 +218,8 @@ def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
 
 def _source_rows(obs_csv: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
     """(vehicle, object) -> its fused rows of ``observations.csv`` as arrays: ``kind``,
-    ``directions`` (m, 3), ``z``, ``r`` (the area and variance fused) and ``px`` (the measured
-    pixel area)."""
+    ``directions`` (m, 3), ``z``, ``r`` (the area and variance fused), ``px`` (the measured
+    pixel area) and ``t`` (the true area)."""
     by: dict[tuple[str, str], list[dict]] = defaultdict(list)
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
@@ -230,7 +230,8 @@ def _source_rows(obs_csv: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
         out[key] = {"kind": rs[0]["kind"],
                     "directions": np.array([[float(r[f"dir_{c}"]) for c in "xyz"] for r in rs]),
                     **{k: np.array([float(r[c]) for r in rs]) for k, c in
-                       (("z", "area_m2"), ("r", "variance_m4"), ("px", "pixel_area"))}}
+                       (("z", "area_m2"), ("r", "variance_m4"), ("px", "pixel_area"),
+                        ("t", "true_area_m2"))}}
     return out
 
 
@@ -250,27 +251,80 @@ def considered(plan, sources: dict[tuple[str, str], dict[str, np.ndarray]]) -> d
     Returns
     -------
     dict
-        ``sd``: (vehicle, object) -> the mean over its rows of the pass-bias sd ``s(A_i)`` (the
-        sd of its mean relative error's bias); ``info``: (vehicle, object id) -> its bias
-        information (:func:`sim.reference.bias_information`); ``sd_median``: object id ->
+        ``s``: (vehicle, object) -> the pass-bias sd ``s(A_i)`` of each of its rows; ``sd``:
+        their mean (the sd of its mean relative error's bias); ``info``: (vehicle, object
+        id) -> its bias information (:func:`sim.reference.bias_information`); ``sd_median``:
+        object id ->
         vehicle -> the sd at its median pixel area (:func:`sim.evaluate.pass_bias_sd`, what
         ``summary.json`` reports). All empty with ``fusion.pass_bias = "none"``.
     """
     models = _bias_models(plan)
     if not models:
-        return {"sd": {}, "info": {}, "sd_median": {}}
+        return {"s": {}, "sd": {}, "info": {}, "sd_median": {}}
     ids = {name: oid for oid, name in plan.profiled.items()}
     template = reference_template(plan)
-    sd, info, med = {}, {}, {}
+    per, sd, info, med = {}, {}, {}, {}
     for (veh, obj), src in sources.items():
         if obj not in ids or veh not in models:
             continue
         s = models[veh].pass_bias_sd(src["kind"], src["px"])
+        per[(veh, obj)] = s
         sd[(veh, obj)] = float(np.mean(s))
         info[(veh, ids[obj])] = bias_information(template, src["directions"], src["z"],
                                                  src["r"], s, plan.fusion.observation)
         med[(veh, ids[obj])] = float(np.median(src["px"]))
-    return {"sd": sd, "info": info, "sd_median": pass_bias_sd(plan, med)}
+    return {"s": per, "sd": sd, "info": info, "sd_median": pass_bias_sd(plan, med)}
+
+
+def honest_zscores(sources: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]],
+                   rng: np.random.Generator, draws: int = 200) -> dict:
+    """What the per-observation z-scores of these observations would read if the model that
+    scored them were true, its pass bias included (Monte Carlo).
+
+    The calibrated variance ``v_i`` of one view (relative, ``variance / truth^2``) was fitted
+    over views each at its own operating point and place, so it holds the pass bias's share
+    ``s_i^2``: under the model a view's relative error is ``u s_i + e_i``, ``u ~ N(0, 1)`` one
+    per source and ``e_i ~ N(0, v_i - s_i^2)`` (0 where ``s_i^2 > v_i``), and its z-score
+    ``(u s_i + e_i) / sqrt(v_i)``. Pooled over many sources the z sd is then 1, but over a few
+    it is as noisy as the sources' ``u`` (the binned target of section 2 is for independent
+    views). Each draw gives the pooled ``sd`` and ``mean`` and the deciles of the true pixel
+    area that meet the target (:func:`sensors.calibration.zscore_bins`).
+
+    Parameters
+    ----------
+    sources : list of list of (v, s, px)
+        Per source (one vehicle's observations of one object in one scenario: its runs over the
+        seeds share one ``u``, the place and the pass being the same), per run, ``(m,)`` arrays
+        of ``v_i``, ``s_i`` and the true pixel area.
+    rng : numpy.random.Generator
+    draws : int
+
+    Returns
+    -------
+    dict
+        ``sd_range``, ``mean_range`` (central 95 %), ``deciles_ok`` (``expected``, ``range``),
+        ``z_within_sd`` (the sd of the z-scores about their run's mean the model expects,
+        ``sqrt(mean(1 - s_i^2 / v_i))``) and ``draws``.
+    """
+    parts = [(i, v, s, px) for i, runs in enumerate(sources) for v, s, px in runs]
+    if not parts:
+        return {"draws": 0}
+    idx = np.concatenate([np.full(v.size, i) for i, v, _, _ in parts])
+    v, s, px = (np.concatenate([p[k] for p in parts]) for k in (1, 2, 3))
+    sd_v, sd_e = np.sqrt(v), np.sqrt(np.clip(v - s**2, 0.0, None))
+    sds, means, oks = [], [], []
+    for _ in range(draws):
+        z = (rng.standard_normal(len(sources))[idx] * s + sd_e * rng.standard_normal(v.size)) / sd_v
+        sds.append(float(np.std(z, ddof=1)))
+        means.append(float(np.mean(z)))
+        oks.append(sum(r["ok"] for r in zscore_bins(z, px)) if z.size >= 20 else 0)
+    q = (2.5, 97.5)
+    return {"sd_range": [float(x) for x in np.percentile(sds, q)],
+            "mean_range": [float(x) for x in np.percentile(means, q)],
+            "deciles_ok": {"expected": float(np.mean(oks)),
+                           "range": [float(x) for x in np.percentile(oks, q)]},
+            "z_within_sd": float(np.sqrt(np.mean(1.0 - np.clip(s**2 / v, 0.0, 1.0)))),
+            "draws": draws}
 
 
 def agreement(runs: dict, other: dict, rmse_points: float = 2.0, factor: float = 1.5) -> dict:
@@ -425,6 +479,8 @@ def main(argv=None) -> dict:
     pooled: dict = {}
     z_all: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
     src_all: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    #: (kind, camera) -> (scenario, vehicle, object) -> per run, its (v, s, true px) arrays
+    model_src: dict[tuple[str, str], dict] = defaultdict(dict)
     z_by: dict = {}
     t0 = time.perf_counter()
     for name in args.scenarios:
@@ -446,8 +502,13 @@ def main(argv=None) -> dict:
             per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
             rows = _residuals(out / "observations.csv")
-            sd_of = considered(plan, _source_rows(out / "observations.csv"))["sd"]
-            for key, src in _sources(rows, cams, sd_of).items():
+            srows = _source_rows(out / "observations.csv")
+            con = considered(plan, srows)
+            for (veh, obj), r in srows.items():
+                s = con["s"].get((veh, obj), np.zeros_like(r["t"]))
+                model_src[(r["kind"], cams.get(veh, veh))].setdefault((name, veh, obj), []).append(
+                    (r["r"] / r["t"] ** 2, s, r["px"] * r["t"] / r["z"]))
+            for key, src in _sources(rows, cams, con["sd"]).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
             for key, z in _zscores(rows, cams).items():
@@ -465,6 +526,10 @@ def main(argv=None) -> dict:
         pooled[name] = pool(objs_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
     zscores = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())}
+    for (k, c), per in sorted(model_src.items()):  # seeded: the same runs give the same ranges
+        if f"{k}/{c}" in zscores:
+            zscores[f"{k}/{c}"]["honest"] = honest_zscores(list(per.values()),
+                                                           np.random.default_rng(2024))
     result = {
         "runs": runs, "pooled": pooled,
         **({} if args.against is None else {"agreement": agreement(

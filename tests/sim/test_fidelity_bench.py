@@ -130,6 +130,10 @@ def test_zscores_from_the_observations(table):
             assert r["sd"] == pytest.approx(np.std(zk, ddof=1), rel=1e-9)
             assert r["ok"] == (0.85 <= r["sd"] <= 1.2 and abs(r["mean"]) <= 0.2)
         assert st["deciles_ok"] == sum(r["ok"] for r in rows)
+        # quick.toml considers no pass bias: its honest reference is of independent views
+        h = st["honest"]
+        assert h["z_within_sd"] == 1.0 and h["draws"] == 200
+        assert h["sd_range"][0] < 1.0 < h["sd_range"][1]
     # split by source (vehicle, object): the spread about each source's mean, and each source's
     # mean error over the sd claimed for it (quick.toml considers no pass bias: the white part)
     by_src: dict[tuple[str, str, str], list[tuple[float, float, float]]] = {}

@@ -1,0 +1,57 @@
+"""bench_fidelity's honest reference for the per-observation z-scores (``honest_zscores``): with
+no shared bias it is the independent-views reference; with one it widens as the sources get
+fewer, holds z-scores drawn from the model and refuses ones drawn wider or narrower."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sensors.calibration import bins_ok_reference, zscore_bins
+from tests._benchmarks import load
+
+bench = load("bench_fidelity")
+
+
+def _sources(rng, k, n, v, s):
+    """``k`` sources of ``n`` views each: relative variance ``v`` and pass-bias sd ``s`` per view,
+    true pixel areas log-uniform."""
+    return [[(np.full(n, v), np.full(n, s), np.exp(rng.uniform(4, 9, n)))] for _ in range(k)]
+
+
+def test_without_a_shared_bias_it_is_the_independent_reference():
+    rng = np.random.default_rng(1)
+    src = _sources(rng, 12, 100, 1e-4, 0.0)
+    h = bench.honest_zscores(src, np.random.default_rng(2), draws=300)
+    px = np.concatenate([r[0][2] for r in src])
+    ref = bins_ok_reference([b["p_ok"] for b in zscore_bins(np.zeros(px.size), px)])
+    assert abs(h["deciles_ok"]["expected"] - ref["expected"]) < 0.3
+    assert 0.95 < h["sd_range"][0] < 1.0 < h["sd_range"][1] < 1.05
+    assert h["z_within_sd"] == 1.0
+
+
+def test_a_shared_bias_widens_the_range_and_holds_draws_from_the_model():
+    rng = np.random.default_rng(3)
+    v, s = 1e-4, 0.8e-2  # the bias is 64 % of each view's variance
+    few = bench.honest_zscores(_sources(rng, 6, 400, v, s), np.random.default_rng(4))
+    many = bench.honest_zscores(_sources(rng, 60, 40, v, s), np.random.default_rng(4))
+    width = [r["sd_range"][1] - r["sd_range"][0] for r in (few, many)]
+    assert width[0] > 2 * width[1]
+    assert abs(few["z_within_sd"] - 0.6) < 1e-12
+    assert few["deciles_ok"]["expected"] < 3  # the binned target is for independent views
+    # z-scores drawn from the model lie in the range; the same drawn 1.5x wider do not
+    inside = wide = 0
+    for k in range(40):
+        r = np.random.default_rng(100 + k)
+        u = r.standard_normal(60)
+        z = (np.repeat(u, 40) * s + np.sqrt(v - s**2) * r.standard_normal(2400)) / np.sqrt(v)
+        sd = np.std(z, ddof=1)
+        inside += many["sd_range"][0] <= sd <= many["sd_range"][1]
+        wide += many["sd_range"][0] <= 1.5 * sd <= many["sd_range"][1]
+    assert inside >= 34 and wide <= 4
+
+
+def test_a_bias_larger_than_the_view_variance_leaves_no_white_part():
+    h = bench.honest_zscores([[(np.full(50, 1e-4), np.full(50, 0.02), np.linspace(100, 900, 50))]],
+                             np.random.default_rng(5), draws=50)
+    assert h["z_within_sd"] == 0.0
+    assert bench.honest_zscores([], np.random.default_rng(5)) == {"draws": 0}
