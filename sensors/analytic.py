@@ -13,8 +13,9 @@ from the observation model around the object's true projected area:
   into a scene of every solid object's mesh (the embree ray tracer, ``embreex``, which is
   trimesh's fast ray engine, called directly: one query a frame); a ray whose first hit, nearer
   than its point, is another object flags the observation ``occluded``;
-* **area**: ``area_m2 ~ N(a_true (1 + b), var)``, ``a_true`` the object's orthographic
-  projected area along the viewing direction (closed form, or an :class:`AreaTable` for meshes),
+* **area**: ``area_m2 ~ N(a_true (1 + b), var - (s(A) a_true)^2)`` (at least 0), ``a_true``
+  the object's orthographic projected area along the viewing direction (closed form, or an
+  :class:`AreaTable` for meshes),
   ``var`` the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered
   chain's own, :mod:`sensors.obsmodel`) at the true pixel area
   ``A = a_true / (range / f_px)^2 / cos^3``, the perimeter of a disc of that area times
@@ -22,7 +23,10 @@ from the observation model around the object's true projected area:
   object's pass bias: ``u ~ N(0, 1)`` drawn once per sensor and object, ``s(A)`` the
   calibration's ``AreaModel.pass_bias_sd`` of its kind at the observation's true pixel area (the
   area model's residual at one operating point, which every frame of a pass shares: measured in
-  calibration scenes, with its size law where the file has one; 0 for files without it).
+  calibration scenes, with its size law where the file has one; 0 for files without it). The
+  calibrated ``var`` of one view was fitted over views each at its own operating point and
+  place, so it holds the bias's share ``(s a_true)^2``: the white part drawn is the rest, and the
+  spread of one view over passes is ``var``, what the observation reports.
 
 The calibrated model corrects the segmentation's mean bias, so the analytic areas are drawn
 around the truth up to the pass bias. What the analytic mode does not model: blobs adjacent in
@@ -233,10 +237,14 @@ class AnalyticSensor:
     def pass_bias(self, j: int, pixel_area: float) -> float:
         """The relative pass bias ``b = u_j s(A)`` of object ``j`` (index into ``objects``) in
         an observation of true pixel area ``pixel_area`` (module notes); 0.0 without pass bias."""
+        return self._bias(j, pixel_area)[0]
+
+    def _bias(self, j: int, pixel_area: float) -> tuple[float, float]:
+        """``(b, s(A))`` of object ``j`` at ``pixel_area``; ``(0, 0)`` without pass bias."""
         if self.pass_bias_u is None:
-            return 0.0
+            return 0.0, 0.0
         s = self.area_model.pass_bias_sd(self.objects[j].known.kind, pixel_area)
-        return float(self.pass_bias_u[j]) * s
+        return float(self.pass_bias_u[j]) * s, s
 
     def _occluded(self, cam_pos: np.ndarray, idx: list[int]) -> dict[int, bool]:
         """Per object index: is the first surface a ray to one of its points meets (nearer than
@@ -332,8 +340,9 @@ class AnalyticSensor:
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
                            exposure=self.exposure)
             var_m4 = self.area_model.covariance(k.kind, x)
-            area = a_true * (1.0 + self.pass_bias(j, a_px)) \
-                + math.sqrt(var_m4) * float(self.rng.standard_normal())
+            b, s = self._bias(j, a_px)
+            white = max(var_m4 - (s * a_true) ** 2, 0.0)  # the bias's share is inside var_m4
+            area = a_true * (1.0 + b) + math.sqrt(white) * float(self.rng.standard_normal())
             d_obj.setflags(write=False)
             obs.append(AreaObservation(
                 object_id=k.object_id, t_trigger=float(t_trigger), direction=d_obj,

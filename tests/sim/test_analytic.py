@@ -84,38 +84,45 @@ def test_analytic_observation_is_the_true_area_with_the_model_noise():
 
 
 def test_each_sensor_draws_one_pass_bias_per_object_of_the_calibrated_sd():
-    """Across sensors the areas spread by the white variance plus ``(s(A) a)^2`` (``s(A)`` the
-    calibration's pass-bias sd of the kind at the observation's pixel area); within one sensor
-    every frame shares the bias."""
+    """A square at 150 px, where the pass bias is most of one view's calibrated variance: across
+    sensors a view spreads by that variance (it holds the bias's share ``(s(A) a)^2``, ``s(A)``
+    the calibration's pass-bias sd of the kind at the view's pixel area); within one sensor every
+    frame shares the bias, and the frames spread by the rest only."""
     field, objs, _ = _field_objects()
-    cyl = objs[CYL]
-    c = cyl.known.centre_enu
-    pose = look_at(c + np.array([-60.0, -20.0, 50.0]), c)
+    sq = next(o for o in objs.values() if o.known.kind == "square")
+    c = sq.known.centre_enu
+    pose = look_at(c + np.array([-120.0, -40.0, 120.0]), c)
     model = area_model_for(CameraModel.xcd_x710cr())
     first, biases = [], []
-    for seed in range(300):
-        sensor = _sensor([cyl], [], seed, pass_bias=True)
+    for seed in range(400):
+        sensor = _sensor([sq], [], seed, pass_bias=True)
         ob = sensor.observe(pose, 1.0).observations[0]
         first.append(ob)
         biases.append(sensor.pass_bias(0, ob.pixel_area))
-    s = model.pass_bias_sd("cylinder", first[0].pixel_area)
-    assert s > 0 and s != model.pass_bias_sd("cylinder")  # the size law, not the one figure
-    truth = float(field.by_id(CYL).shape.true_area(first[0].direction[None])[0])
-    var = first[0].variance_m4 + (s * truth) ** 2
+    s = model.pass_bias_sd("square", first[0].pixel_area)
+    assert s != model.pass_bias_sd("square")  # the size law, not the one figure
+    truth = float(field.by_id(sq.known.object_id).shape.true_area(first[0].direction[None])[0])
+    var = first[0].variance_m4
+    share = (s * truth) ** 2 / var
+    assert 0.5 < share < 1.0  # the bias is most of the view's variance here
     z = (np.array([o.area_m2 for o in first]) - truth) / math.sqrt(var)
-    assert abs(z.mean()) < 4 / math.sqrt(300) and 0.85 < z.std() < 1.15
-    assert 0.8 * s < np.std(biases) < 1.2 * s
-    off = _sensor([cyl], [], 0)
+    assert abs(z.mean()) < 4 / math.sqrt(400) and 0.88 < z.std() < 1.12
+    assert 0.85 * s < np.std(biases) < 1.15 * s
+    off = _sensor([sq], [], 0)
     assert off.pass_bias_u is None and off.pass_bias(0, 500.0) == 0.0  # off unless asked for
-    sensor = _sensor([cyl], [], 7, pass_bias=True)
-    obs = [sensor.observe(pose, 1.0 + k).observations[0] for k in range(60)]
-    rel = [(o.area_m2 - truth) / truth for o in obs]
-    white = math.sqrt(first[0].variance_m4) / truth
-    assert abs(np.mean(rel) - sensor.pass_bias(0, obs[0].pixel_area)) < 4 * white / math.sqrt(60)
+    zo = [(off.observe(pose, 1.0 + k).observations[0].area_m2 - truth) / math.sqrt(var)
+          for k in range(200)]
+    assert 0.85 < np.std(zo) < 1.15  # without a pass bias every view draws the whole variance
+    sensor = _sensor([sq], [], 7, pass_bias=True)
+    rel = np.array([(sensor.observe(pose, 1.0 + k).observations[0].area_m2 - truth) / truth
+                    for k in range(200)])
+    white = math.sqrt(var * (1.0 - share)) / truth
+    assert abs(rel.mean() - sensor.pass_bias(0, first[0].pixel_area)) < 4 * white / math.sqrt(200)
+    assert 0.85 * white < rel.std() < 1.15 * white
     # the bias scales with the size law: u times s(A) at each size
     u = sensor.pass_bias_u[0]
     for a in (80.0, 400.0, 5000.0):
-        assert sensor.pass_bias(0, a) == pytest.approx(u * model.pass_bias_sd("cylinder", a))
+        assert sensor.pass_bias(0, a) == pytest.approx(u * model.pass_bias_sd("square", a))
 
 
 def test_visibility_border_size_and_occlusion():
