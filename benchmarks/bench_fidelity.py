@@ -106,19 +106,23 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _residuals(obs_csv: Path) -> list[tuple[str, str, str, float, float, float, float]]:
+def _residuals(obs_csv: Path, analytic: bool = False
+               ) -> list[tuple[str, str, str, float, float, float, float]]:
     """The fused rows of ``observations.csv``: ``(kind, vehicle, object, z, rel, var_rel,
     true_px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) / truth``,
-    ``var_rel = variance / truth^2`` and the true pixel area ``pixel_area * truth / area`` (the
-    metric area of a pixel at the object is ``area / pixel_area``)."""
+    ``var_rel = variance / truth^2`` and the true pixel area: ``pixel_area * truth / area`` (the
+    metric area of a pixel at the object is ``area / pixel_area``), or, for an ``analytic``
+    run, whose CSV gives the true pixel area, ``pixel_area`` itself (scaled by ``truth / area``
+    it would sort the views by their own error)."""
     out = []
     with obs_csv.open() as fh:
         for row in csv.DictReader(fh):
             if row.get("fused") != "1":
                 continue
             a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
+            px = float(row["pixel_area"])
             out.append((row["kind"], row["vehicle"], row["object"], (a - t) / math.sqrt(v),
-                        (a - t) / t, v / t**2, float(row["pixel_area"]) * t / a))
+                        (a - t) / t, v / t**2, px if analytic else px * t / a))
     return out
 
 
@@ -293,9 +297,10 @@ def honest_zscores(sources: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]
     Parameters
     ----------
     sources : list of list of (v, s, px)
-        Per source (one vehicle's observations of one object in one scenario: its runs over the
-        seeds share one ``u``, the place and the pass being the same), per run, ``(m,)`` arrays
-        of ``v_i``, ``s_i`` and the true pixel area.
+        Per source (one vehicle's observations of one object in one scenario; rendered, its runs
+        over the seeds share one ``u``, the place and the pass being the same; analytic, each
+        run draws its own), per run, ``(m,)`` arrays of ``v_i``, ``s_i`` and the true pixel
+        area.
     rng : numpy.random.Generator
     draws : int
 
@@ -501,13 +506,20 @@ def main(argv=None) -> dict:
             sc, plan = prepare(path, seed, args.pass_bias)
             per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
-            rows = _residuals(out / "observations.csv")
+            # analytic: the CSV's pixel area is the true one, and each run draws its own pass
+            # biases; rendered: the measured one, and a source's bias is its place's and pass's,
+            # the same in every seed
+            analytic = json.loads((out / "scenario.resolved.json").read_text()).get(
+                "sensing") == "analytic"
+            rows = _residuals(out / "observations.csv", analytic)
             srows = _source_rows(out / "observations.csv")
             con = considered(plan, srows)
             for (veh, obj), r in srows.items():
                 s = con["s"].get((veh, obj), np.zeros_like(r["t"]))
-                model_src[(r["kind"], cams.get(veh, veh))].setdefault((name, veh, obj), []).append(
-                    (r["r"] / r["t"] ** 2, s, r["px"] * r["t"] / r["z"]))
+                src_key = (name, seed, veh, obj) if analytic else (name, veh, obj)
+                true_px = r["px"] if analytic else r["px"] * r["t"] / r["z"]
+                model_src[(r["kind"], cams.get(veh, veh))].setdefault(src_key, []).append(
+                    (r["r"] / r["t"] ** 2, s, true_px))
             for key, src in _sources(rows, cams, con["sd"]).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per
