@@ -57,7 +57,9 @@ def size_table(rows: list[dict], edges: list[float]) -> dict:
     -------
     dict
         ``bins`` (``pixel_area`` [lo, hi], hi None for the last; ``passes``, ``sd_rel``,
-        ``rms_mean``, ``white_sd`` and, with a law, ``sd_law``, ``z_rms``, ``z_rms_range``),
+        ``rms_mean``, ``white_sd``, ``within_z_sd`` where the rows have ``within_z2`` (the
+        views' scatter about their pass's mean over their calibrated sd, RMS over the passes)
+        and, with a law, ``sd_law``, ``z_rms``, ``z_rms_range``),
         ``law`` (:func:`sim.calibrate.fit_pass_bias_size`'s fields, None when it is not fitted)
         and ``sd_rel_all`` (the one figure over every pass).
     """
@@ -68,6 +70,8 @@ def size_table(rows: list[dict], edges: list[float]) -> dict:
     m = np.array([r["mean"] for r in rows])
     w = np.array([r["white"] for r in rows])
     a = np.array([r["pixel_area"] for r in rows])
+    wz2 = (np.array([r["within_z2"] for r in rows]) if all("within_z2" in r for r in rows)
+           else None)
     law = fit_pass_bias_size(m, w, a)
     s2 = None if law is None else law.sd(a) ** 2
     bounds = [0.0, *edges, math.inf]
@@ -81,6 +85,8 @@ def size_table(rows: list[dict], edges: list[float]) -> dict:
              "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
              "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
              "white_sd": float(math.sqrt(np.mean(w[s])))}
+        if wz2 is not None:
+            b["within_z_sd"] = float(math.sqrt(np.mean(wz2[s])))
         if s2 is not None:
             b.update(sd_law=float(math.sqrt(np.mean(s2[s]))),
                      z_rms=float(math.sqrt(np.mean(m[s] ** 2 / (s2[s] + w[s])))),
@@ -133,12 +139,14 @@ def main(argv: list[str] | None = None) -> int:
     for b in out["bins"]:
         lo, hi = b["pixel_area"]
         top = "" if hi is None else f"{hi:.0f}"
+        within = ("" if "within_z_sd" not in b
+                  else f", views about their pass {b['within_z_sd']:.2f}")
         law = "" if "sd_law" not in b else (
             f"; law {100 * b['sd_law']:.2f} %, z RMS {b['z_rms']:.2f} "
             f"(honest {b['z_rms_range'][0]:.2f}-{b['z_rms_range'][1]:.2f})")
         print(f"{lo:7.0f}-{top:<7} px: {b['passes']:4d} passes, pass-bias sd "
               f"{100 * b['sd_rel']:.2f} % (RMS of the means {100 * b['rms_mean']:.2f} %, "
-              f"white part {100 * b['white_sd']:.2f} %){law}")
+              f"white part {100 * b['white_sd']:.2f} %{within}){law}")
     lw = out["law"]
     print(f"all passes: {100 * out['sd_rel_all']:.2f} %; " + (
         "no size law (too few passes or sizes)" if lw is None else

@@ -596,7 +596,9 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     results : dict of str -> PassBias
     rows : dict of str -> list of dict
         Per kind, per instance: ``attempt``, ``site`` (east, north), ``views`` (inside the
-        domain), ``mean``, ``white``, ``pixel_area`` (the median over those views).
+        domain), ``mean``, ``white``, ``pixel_area`` (the median over those views) and
+        ``within_z2`` (``sum((r_j - mean)^2 / v_j) / (V - 1)``: the views' scatter about their
+        pass's mean in units of their calibrated variance; the model expects ``1 - s^2 / v``).
 
     Raises
     ------
@@ -639,7 +641,9 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
                     found[t.kind].append({"attempt": a, "site": list(site), "views": int(r.size),
                                           "mean": float(np.mean(r)),
                                           "white": float(np.mean(v) / r.size),
-                                          "pixel_area": float(np.median(area))})
+                                          "pixel_area": float(np.median(area)),
+                                          "within_z2": float(np.sum((r - np.mean(r)) ** 2 / v)
+                                                             / (r.size - 1))})
     finally:
         if own_ctx is not None:
             own_ctx.release()

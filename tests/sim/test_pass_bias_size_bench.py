@@ -39,7 +39,13 @@ def test_size_table_against_a_hand_computation():
     for b in out["bins"]:
         assert b["z_rms_range"][0] < b["z_rms"] < b["z_rms_range"][1]
     assert out["bins"][0]["sd_rel"] > 3 * out["bins"][2]["sd_rel"]  # small blobs, larger bias
+    assert "within_z_sd" not in out["bins"][0]  # rows without the views' scatter
     json.dumps(out, allow_nan=False)  # plain JSON
+    wz2 = rng.uniform(0.2, 1.5, a.size)
+    for r, x in zip(rows, wz2, strict=True):
+        r["within_z2"] = float(x)
+    got = bench.size_table(rows, [150.0, 1500.0])["bins"][1]["within_z_sd"]
+    assert got == pytest.approx(math.sqrt(np.mean(wz2[s])))
 
 
 def test_a_wrong_law_shows_in_the_bins():
@@ -59,6 +65,7 @@ def test_small_run_and_bad_arguments(capsys):
     assert bench.main(["--kind", "cylinder", "--instances", "2", "--views", "4", "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["kind"] == "cylinder" and sum(b["passes"] for b in out["bins"]) == 2
+    assert all(b["within_z_sd"] > 0 for b in out["bins"])  # measure_pass_bias's rows carry it
     assert bench.main(["--focal-mm", "50"]) == 2
     assert "no area calibration" in capsys.readouterr().err
     with pytest.raises(SystemExit):
