@@ -194,21 +194,41 @@ def _stats(pairs: list[tuple[float, float]]) -> dict:
     return out
 
 
-def pool(objs: list[dict]) -> dict:
-    """Scores pooled over objects, weighted by their scored nodes (RMSE in quadrature)."""
-    good = [o for o in objs if o.get("nodes_scored") and o.get("nees") is not None]
+def pool(objs: list[dict], groups: list[str] | None = None) -> dict:
+    """Scores pooled over objects, weighted by their scored nodes (RMSE in quadrature).
+
+    ``nees_interval`` takes the objects as independent (:func:`sim.nees.pooled_reference`).
+    With ``groups`` (a label per object: the same object in several seeds), also
+    ``nees_interval_shared`` and ``nees_p_shared``: the range if each group's NEES were one draw
+    in all its seeds (a rendered object's place bias and pass are the same in every seed, its
+    white noise is not; so the honest range lies between the two). A group of nodes ``m_o`` and
+    dofs ``d_o`` then counts as one object of ``sum m_o`` nodes and
+    ``(sum m_o)^2 / (sum m_o / sqrt(d_o))^2`` degrees of freedom.
+    """
+    keep = [k for k, o in enumerate(objs) if o.get("nodes_scored") and o.get("nees") is not None]
+    good = [objs[k] for k in keep]
     n = sum(o["nodes_scored"] for o in good)
     if n == 0:
         return {"nodes": 0, "within_2sigma": None, "nees": None, "rmse_rel": None,
                 "nees_dof": None, "nees_interval": None, "nees_p": None}
     nees = sum(o["nees"] * o["nodes_scored"] for o in good) / n
     ref = pooled_reference([o["nodes_scored"] for o in good], [o["nees_dof"] for o in good])
-    return {"nodes": n,
-            "within_2sigma": sum(o["within_2sigma"] * o["nodes_scored"] for o in good) / n,
-            "nees": nees,
-            "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
-            "nees_dof": ref.dof, "nees_interval": list(ref.interval),
-            "nees_p": ref.p_value(nees)}
+    out = {"nodes": n,
+           "within_2sigma": sum(o["within_2sigma"] * o["nodes_scored"] for o in good) / n,
+           "nees": nees,
+           "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
+           "nees_dof": ref.dof, "nees_interval": list(ref.interval),
+           "nees_p": ref.p_value(nees)}
+    if groups is not None:
+        by: dict[str, list[dict]] = defaultdict(list)
+        for k in keep:
+            by[groups[k]].append(objs[k])
+        m = [sum(o["nodes_scored"] for o in g) for g in by.values()]
+        d = [mg**2 / sum(o["nodes_scored"] / math.sqrt(o["nees_dof"]) for o in g) ** 2
+             for mg, g in zip(m, by.values(), strict=True)]
+        shared = pooled_reference(m, d)
+        out.update(nees_interval_shared=list(shared.interval), nees_p_shared=shared.p_value(nees))
+    return out
 
 
 def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
@@ -491,7 +511,8 @@ def main(argv=None) -> dict:
     for name in args.scenarios:
         path = ROOT / "scenarios" / f"{name}.toml"
         cams = camera_labels(load_scenario(path))
-        objs_all = []
+        objs_all: list[dict] = []
+        names_all: list[str] = []
         z_sc: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
         for seed in seeds:
             out = base / f"{name}-seed{seed}"
@@ -506,6 +527,7 @@ def main(argv=None) -> dict:
             sc, plan = prepare(path, seed, args.pass_bias)
             per = rescore(sc, plan, out, args.rc, args.trend)
             objs_all.extend(per.values())
+            names_all.extend(per)
             # analytic: the CSV's pixel area is the true one, and each run draws its own pass
             # biases; rendered: the measured one, and a source's bias is its place's and pass's,
             # the same in every seed
@@ -535,7 +557,7 @@ def main(argv=None) -> dict:
                         f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
                         for k in ("rmse_rel", "within_2sigma", "nees", "nees_p", "coverage", "rc")),
                         flush=True)
-        pooled[name] = pool(objs_all)
+        pooled[name] = pool(objs_all, names_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
     zscores = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())}
     for (k, c), per in sorted(model_src.items()):  # seeded: the same runs give the same ranges

@@ -68,3 +68,25 @@ def test_the_true_pixel_area_of_rendered_and_analytic_rows(tmp_path):
     assert row[:3] == ("square", "uav1", "square_1")
     assert np.allclose(row[3:], [1.0, 0.1, 0.01, 100.0])
     assert np.isclose(bench._residuals(f, analytic=True)[0][6], 110.0)
+
+
+def test_pooling_objects_shared_over_seeds():
+    """One object in three seeds: taken independent the pooled NEES has three times its dof;
+    shared over the seeds, its own; two objects of different dofs in one group count as one of
+    ``M^2 / (sum m / sqrt(d))^2``."""
+    from sim.nees import pooled_reference
+
+    rec = {"nodes_scored": 100, "nees": 1.2, "nees_dof": 2.0, "within_2sigma": 0.9,
+           "rmse_rel": 0.01}
+    objs = [dict(rec) for _ in range(3)]
+    out = bench.pool(objs, ["square_1"] * 3)
+    assert out["nees_interval"] == list(pooled_reference([100] * 3, [2.0] * 3).interval)
+    assert np.allclose(out["nees_interval_shared"], pooled_reference([300], [2.0]).interval,
+                       rtol=1e-12)
+    lo, hi = out["nees_interval"]
+    assert out["nees_interval_shared"][0] < lo and out["nees_interval_shared"][1] > hi
+    mixed = bench.pool([dict(rec), {**rec, "nodes_scored": 300, "nees_dof": 8.0}], ["a", "a"])
+    d = 400**2 / (100 / 2**0.5 + 300 / 8**0.5) ** 2
+    assert np.allclose(mixed["nees_interval_shared"], pooled_reference([400], [d]).interval,
+                       rtol=1e-12)
+    assert "nees_interval_shared" not in bench.pool(objs)  # without groups: independent only
