@@ -30,71 +30,13 @@ With ``--json`` the last line printed is one JSON object of the figures. About 3
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-
-def size_table(rows: list[dict], edges: list[float]) -> dict:
-    """The pass bias per bin of the passes' median pixel area, against the size law.
-
-    Parameters
-    ----------
-    rows : list of dict
-        :func:`sim.calibrate.measure_pass_bias`'s rows of one kind (``mean``, ``white``,
-        ``pixel_area``).
-    edges : list of float
-        Inner bin edges (px), ascending.
-
-    Returns
-    -------
-    dict
-        ``bins`` (``pixel_area`` [lo, hi], hi None for the last; ``passes``, ``sd_rel``,
-        ``rms_mean``, ``white_sd``, ``within_z_sd`` where the rows have ``within_z2`` (the
-        views' scatter about their pass's mean over their calibrated sd, RMS over the passes)
-        and, with a law, ``sd_law``, ``z_rms``, ``z_rms_range``),
-        ``law`` (:func:`sim.calibrate.fit_pass_bias_size`'s fields, None when it is not fitted)
-        and ``sd_rel_all`` (the one figure over every pass).
-    """
-    from scipy import stats
-
-    from sim.calibrate import fit_pass_bias_size
-
-    m = np.array([r["mean"] for r in rows])
-    w = np.array([r["white"] for r in rows])
-    a = np.array([r["pixel_area"] for r in rows])
-    wz2 = (np.array([r["within_z2"] for r in rows]) if all("within_z2" in r for r in rows)
-           else None)
-    law = fit_pass_bias_size(m, w, a)
-    s2 = None if law is None else law.sd(a) ** 2
-    bounds = [0.0, *edges, math.inf]
-    bins = []
-    for lo, hi in itertools.pairwise(bounds):
-        s = (a >= lo) & (a < hi)
-        if not s.any():
-            continue
-        n = int(s.sum())
-        b = {"pixel_area": [lo, hi if math.isfinite(hi) else None], "passes": n,
-             "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
-             "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
-             "white_sd": float(math.sqrt(np.mean(w[s])))}
-        if wz2 is not None:
-            b["within_z_sd"] = float(math.sqrt(np.mean(wz2[s])))
-        if s2 is not None:
-            b.update(sd_law=float(math.sqrt(np.mean(s2[s]))),
-                     z_rms=float(math.sqrt(np.mean(m[s] ** 2 / (s2[s] + w[s])))),
-                     z_rms_range=[float(math.sqrt(stats.chi2.ppf(q, n) / n))
-                                  for q in (0.025, 0.975)])
-        bins.append(b)
-    return {"bins": bins, "law": None if law is None else law.model_dump(mode="json"),
-            "sd_rel_all": float(math.sqrt(max(np.mean(m**2) - np.mean(w), 0.0)))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,9 +45,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kind", default="square", choices=("square", "cylinder", "vehicle"))
     ap.add_argument("--instances", type=int, default=192)
     ap.add_argument("--views", type=int, default=16)
-    ap.add_argument("--bins", type=float, nargs="+", default=[150.0, 400.0, 1500.0, 5000.0])
+    ap.add_argument("--bins", type=float, nargs="+", default=None,
+                    help="inner bin edges, px (default sim.calibrate.PASS_BIAS_BIN_EDGES)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if args.bins is None:
+        from sim.calibrate import PASS_BIAS_BIN_EDGES
+
+        args.bins = list(PASS_BIAS_BIN_EDGES)
     if sorted(args.bins) != args.bins or any(not (math.isfinite(v) and v > 0) for v in args.bins):
         ap.error(f"--bins: expected ascending positive pixel areas, got {args.bins}")
 
@@ -116,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         area_model_for,
         file_name,
         measure_pass_bias,
+        pass_bias_bins,
         sampling_of,
     )
     from sim.errors import SimError
@@ -131,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_pass_bias_size: {exc}", file=sys.stderr)
         return 2
     file_law = model.params(args.kind).pass_bias
-    out = {"camera_mm": args.focal_mm, "kind": args.kind, **size_table(rows[args.kind], args.bins),
+    out = {"camera_mm": args.focal_mm, "kind": args.kind,
+           **pass_bias_bins(rows[args.kind], args.bins),
            "sd_rel_file_procedure": res[args.kind].sd_rel,
            "law_file": None if file_law is None or file_law.size is None
            else file_law.size.model_dump(mode="json"),

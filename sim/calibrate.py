@@ -18,6 +18,7 @@ operating point each, the azimuth free, :func:`pass_sampling`; the statistic
 from __future__ import annotations
 
 import csv
+import itertools
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -535,6 +536,113 @@ def fit_pass_bias_size(means: np.ndarray, white: np.ndarray, pixel_area: np.ndar
     f, r, p = math.exp(best.x[0]), math.exp(best.x[1]), float(best.x[2])
     return PassBiasSize(ref_px=float(ref_px), sd_ref_rel=math.sqrt(r), sd_floor_rel=math.sqrt(f),
                         power=p, range_px=(float(a.min()), float(a.max())))
+
+
+#: Inner edges (px) of the bins of :func:`pass_bias_bins`.
+PASS_BIAS_BIN_EDGES = (150.0, 400.0, 1500.0, 5000.0)
+
+
+def pass_bias_bins(rows: list[dict], edges=PASS_BIAS_BIN_EDGES) -> dict:
+    """The pass bias per bin of the passes' median pixel area, against the size law.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`sim.calibrate.measure_pass_bias`'s rows of one kind (``mean``, ``white``,
+        ``pixel_area``).
+    edges : sequence of float
+        Inner bin edges (px), ascending (default :data:`PASS_BIAS_BIN_EDGES`).
+
+    Returns
+    -------
+    dict
+        ``bins`` (``pixel_area`` [lo, hi], hi None for the last; ``passes``, ``sd_rel``,
+        ``rms_mean``, ``white_sd``, ``within_z_sd`` where the rows have ``within_z2`` (the
+        views' scatter about their pass's mean over their calibrated sd, RMS over the passes)
+        and, with a law, ``sd_law``, ``z_rms``, ``z_rms_range``),
+        ``law`` (:func:`sim.calibrate.fit_pass_bias_size`'s fields, None when it is not fitted)
+        and ``sd_rel_all`` (the one figure over every pass).
+    """
+    from scipy import stats
+
+    m = np.array([r["mean"] for r in rows])
+    w = np.array([r["white"] for r in rows])
+    a = np.array([r["pixel_area"] for r in rows])
+    wz2 = (np.array([r["within_z2"] for r in rows]) if all("within_z2" in r for r in rows)
+           else None)
+    law = fit_pass_bias_size(m, w, a)
+    s2 = None if law is None else law.sd(a) ** 2
+    bounds = [0.0, *edges, math.inf]
+    bins = []
+    for lo, hi in itertools.pairwise(bounds):
+        s = (a >= lo) & (a < hi)
+        if not s.any():
+            continue
+        n = int(s.sum())
+        b = {"pixel_area": [lo, hi if math.isfinite(hi) else None], "passes": n,
+             "sd_rel": float(math.sqrt(max(np.mean(m[s] ** 2) - np.mean(w[s]), 0.0))),
+             "rms_mean": float(math.sqrt(np.mean(m[s] ** 2))),
+             "white_sd": float(math.sqrt(np.mean(w[s])))}
+        if wz2 is not None:
+            b["within_z_sd"] = float(math.sqrt(np.mean(wz2[s])))
+        if s2 is not None:
+            b.update(sd_law=float(math.sqrt(np.mean(s2[s]))),
+                     z_rms=float(math.sqrt(np.mean(m[s] ** 2 / (s2[s] + w[s])))),
+                     z_rms_range=[float(math.sqrt(stats.chi2.ppf(q, n) / n))
+                                  for q in (0.025, 0.975)])
+        bins.append(b)
+    return {"bins": bins, "law": None if law is None else law.model_dump(mode="json"),
+            "sd_rel_all": float(math.sqrt(max(np.mean(m**2) - np.mean(w), 0.0)))}
+
+
+def plot_pass_bias(model: AreaModel, rows: dict[str, list[dict]], path: Path) -> Path:
+    """PNG: each kind's simulated passes (``|m_i|`` against the median pixel area, drawn at
+    0.01 % where smaller; the white part's sd beside), the pass bias per bin
+    (:func:`pass_bias_bins`), the file's size law ``s(A)`` and its one figure ``sd_rel``, one
+    panel per kind."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kinds = [k for k in rows if rows[k]]
+    fig, axes = plt.subplots(1, len(kinds), figsize=(5.2 * len(kinds), 4.2), squeeze=False)
+    c = model.camera
+    for ax, kind in zip(axes[0], kinds, strict=True):
+        r = rows[kind]
+        a = np.array([x["pixel_area"] for x in r])
+        m = np.abs(np.array([x["mean"] for x in r]))
+        w = np.sqrt(np.array([x["white"] for x in r]))
+        ax.scatter(a, 100 * np.maximum(m, 1e-4), s=9, alpha=0.5, lw=0, color="tab:blue",
+                   label="|mean residual| of a pass")
+        ax.scatter(a, 100 * w, s=5, alpha=0.35, lw=0, color="tab:gray",
+                   label="its white part's sd")
+        tab = pass_bias_bins(r)
+        for b in tab["bins"]:
+            lo, hi = b["pixel_area"]
+            sel = (a >= lo) & (a < (math.inf if hi is None else hi))
+            ax.plot(float(np.exp(np.mean(np.log(a[sel])))), 100 * max(b["sd_rel"], 1e-4), "s",
+                    color="tab:red", ms=7, label="pass-bias sd per bin" if lo == 0 else None)
+        pb = model.params(kind).pass_bias
+        if pb is not None and pb.size is not None:
+            x = np.exp(np.linspace(math.log(a.min()), math.log(a.max()), 200))
+            ax.plot(x, 100 * pb.size.sd(x), color="k", lw=1.6,
+                    label=f"law: p {pb.size.power:.2f}, floor {100 * pb.size.sd_floor_rel:.3f} %")
+        if pb is not None:
+            ax.axhline(100 * pb.sd_rel, color="tab:orange", ls="--", lw=1,
+                       label=f"one figure, all sizes: {100 * pb.sd_rel:.2f} %")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("median pixel area of the pass (px)")
+        ax.set_ylabel("relative error (%)")
+        ax.set_title(f"{kind}: {len(r)} passes", fontsize=10)
+        ax.legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"{c.name} {c.focal_length_mm:g} mm: pass bias against the blob's size",
+                 fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
 
 
 def pass_site(rng: np.random.Generator) -> tuple[float, float]:

@@ -141,6 +141,7 @@ def _pass_bias(args: argparse.Namespace) -> int:
         PASS_VIEWS,
         measure_pass_bias,
         pass_seed,
+        plot_pass_bias,
         sampling_of,
         write_pass_bias,
     )
@@ -170,9 +171,11 @@ def _pass_bias(args: argparse.Namespace) -> int:
         model.check_camera(cam)
         jobs.append((path, model, cam, sampling_of(model, path)))
     for path, model, cam, sampling in jobs:
-        results, _ = measure_pass_bias(cam, model, sampling, k, v, pass_seed(cam, base),
-                                       kinds=tuple(sorted(model.kinds)),
-                                       progress=lambda line: print(line, flush=True))
-        write_pass_bias(path, results)
-        print(f"{path}: pass_bias of {', '.join(results)} written", flush=True)
+        results, rows = measure_pass_bias(cam, model, sampling, k, v, pass_seed(cam, base),
+                                          kinds=tuple(sorted(model.kinds)),
+                                          progress=lambda line: print(line, flush=True))
+        written = write_pass_bias(path, results)
+        args.report.mkdir(parents=True, exist_ok=True)
+        png = plot_pass_bias(written, rows, args.report / f"{path.stem}_pass_bias.png")
+        print(f"{path}: pass_bias of {', '.join(results)} written ({png})", flush=True)
     return 0

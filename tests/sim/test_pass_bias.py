@@ -316,8 +316,11 @@ def test_cli_bad_file_is_named_before_anything_renders(tmp_path, capsys):
 
 def test_cli_writes_every_kind_of_every_file(tmp_path, capsys):
     shutil.copy(CALIBRATION_DIR / file_name(CAM12), tmp_path)
+    report = tmp_path / "report"
     assert main(["calibrate", "--pass-bias", "--instances", "2", "--views-per-instance", "4",
-                 "--pass-seed", "500", "--out", str(tmp_path)]) == 0
+                 "--pass-seed", "500", "--out", str(tmp_path), "--report", str(report)]) == 0
+    png = report / f"{file_name(CAM12).removesuffix('.json')}_pass_bias.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # the passes against the size law
     m = AreaModel.load(tmp_path / file_name(CAM12))
     for kind in ("square", "cylinder", "vehicle"):
         pb = m.params(kind).pass_bias

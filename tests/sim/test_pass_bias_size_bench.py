@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from sim.calibrate import pass_bias_bins
 from tests._benchmarks import load
 
 bench = load("bench_pass_bias_size")
@@ -25,7 +26,7 @@ def test_size_table_against_a_hand_computation():
     m = rng.normal(0, np.sqrt(0.07 / a + 2e-6))
     rows = [{"mean": float(x), "white": float(y), "pixel_area": float(z)}
             for x, y, z in zip(m, w, a, strict=True)]
-    out = bench.size_table(rows, [150.0, 1500.0])
+    out = pass_bias_bins(rows, [150.0, 1500.0])
     assert [b["pixel_area"] for b in out["bins"]] == [[0.0, 150.0], [150.0, 1500.0],
                                                        [1500.0, None]]
     s = (a >= 150) & (a < 1500)
@@ -44,7 +45,7 @@ def test_size_table_against_a_hand_computation():
     wz2 = rng.uniform(0.2, 1.5, a.size)
     for r, x in zip(rows, wz2, strict=True):
         r["within_z2"] = float(x)
-    got = bench.size_table(rows, [150.0, 1500.0])["bins"][1]["within_z_sd"]
+    got = pass_bias_bins(rows, [150.0, 1500.0])["bins"][1]["within_z_sd"]
     assert got == pytest.approx(math.sqrt(np.mean(wz2[s])))
 
 
@@ -57,7 +58,7 @@ def test_a_wrong_law_shows_in_the_bins():
     m = rng.normal(0, np.where(a < 200, 0.03, 0.0) + 1e-3)
     rows = [{"mean": float(x), "white": float(y), "pixel_area": float(z)}
             for x, y, z in zip(m, w, a, strict=True)]
-    bins = bench.size_table(rows, [150.0, 400.0, 1500.0])["bins"]
+    bins = pass_bias_bins(rows, [150.0, 400.0, 1500.0])["bins"]
     assert any(not (b["z_rms_range"][0] < b["z_rms"] < b["z_rms_range"][1]) for b in bins)
 
 
