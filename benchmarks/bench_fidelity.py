@@ -51,9 +51,9 @@ of runs scores every rc exactly: each fused profile's prior is swapped
 ``fusion.trend``), ``none``, ``elevation`` or ``projected``; it is part of the prior, so
 swapping it (and re-choosing rc with it) is exact as well. ``--pass-bias``: whether the sigma
 considers each vehicle's calibrated pass bias (``scenario``, the default: the scenario's
-``fusion.pass_bias``; ``none``; ``calibrated``), from the vehicles' own profiles the run kept
-(:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run, each source's sd at the
-median pixel area of its fused rows in ``observations.csv``). ``--sensing``:
+``fusion.pass_bias``; ``none``; ``calibrated``), from each source's bias information rebuilt
+from the fused rows of ``observations.csv`` (every value times its ``s(A_i)``:
+:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run). ``--sensing``:
 the camera chains' mode of the runs started (default: the scenarios'); ``analytic`` draws the
 observations from the calibrated model (with ``pass_bias = "calibrated"`` each object's pass bias
 too), the table of what the model itself claims.
@@ -106,23 +106,24 @@ def camera_labels(sc) -> dict[str, str]:
     return {v.id: f"xcd_x710cr_{v.camera.focal_length_mm:g}mm" for v in sc.vehicles}
 
 
-def _residuals(obs_csv: Path, analytic: bool = False
+def _true_px(src: dict[str, np.ndarray], analytic: bool) -> np.ndarray:
+    """The true pixel area of a source's rows (:func:`_source_rows`): ``px * truth / area``
+    (the metric area of a pixel at the object is ``area / px``), or, for an ``analytic`` run,
+    whose CSV gives the true pixel area, ``px`` itself (scaled by ``truth / area`` it would sort
+    the views by their own error)."""
+    return src["px"] if analytic else src["px"] * src["t"] / src["z"]
+
+
+def _residuals(sources: dict[tuple[str, str], dict[str, np.ndarray]], analytic: bool = False
                ) -> list[tuple[str, str, str, float, float, float, float]]:
-    """The fused rows of ``observations.csv``: ``(kind, vehicle, object, z, rel, var_rel,
+    """The fused rows (:func:`_source_rows`) as ``(kind, vehicle, object, z, rel, var_rel,
     true_px)``, with ``z = (area - truth) / sqrt(variance)``, ``rel = (area - truth) / truth``,
-    ``var_rel = variance / truth^2`` and the true pixel area: ``pixel_area * truth / area`` (the
-    metric area of a pixel at the object is ``area / pixel_area``), or, for an ``analytic``
-    run, whose CSV gives the true pixel area, ``pixel_area`` itself (scaled by ``truth / area``
-    it would sort the views by their own error)."""
+    ``var_rel = variance / truth^2`` and the true pixel area (:func:`_true_px`)."""
     out = []
-    with obs_csv.open() as fh:
-        for row in csv.DictReader(fh):
-            if row.get("fused") != "1":
-                continue
-            a, t, v = (float(row[k]) for k in ("area_m2", "true_area_m2", "variance_m4"))
-            px = float(row["pixel_area"])
-            out.append((row["kind"], row["vehicle"], row["object"], (a - t) / math.sqrt(v),
-                        (a - t) / t, v / t**2, px if analytic else px * t / a))
+    for (veh, obj), src in sources.items():
+        a, t, v = src["z"], src["t"], src["r"]
+        cols = ((a - t) / np.sqrt(v), (a - t) / t, v / t**2, _true_px(src, analytic))
+        out.extend((src["kind"], veh, obj, *map(float, row)) for row in zip(*cols, strict=True))
     return out
 
 
@@ -411,7 +412,8 @@ def _rc_arg(text: str) -> str | float:
     return v
 
 
-def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
+def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | None = None
+            ) -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
@@ -419,12 +421,15 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
     sc, plan : Scenario, RunPlan
         :func:`prepare` of the scenario file at the run's seed (the truth, the scenario's rc and
         trend, and its ``fusion.pass_bias``: whether the sigma considers each vehicle's pass
-        bias, ``sim.evaluate``, from the vehicles' own profiles ``profiles/OBJECT_VEHICLE.h5``,
-        their ``y``; the prior does not enter it).
+        bias, ``sim.evaluate``, from each source's bias information rebuilt from
+        ``observations.csv``, :func:`considered`; the prior does not enter it).
     run_dir : Path
         ``profiles/OBJECT_fused.h5`` and ``summary.json`` of the run.
     rc : "auto", "scenario" or float
     trend : "scenario" or one of fusion.TREND_KINDS
+    con : dict, optional
+        :func:`considered` of the run's ``observations.csv`` (:func:`_source_rows`), where the
+        caller has it; None: read here.
 
     Returns
     -------
@@ -435,7 +440,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario") -> dict:
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())
-    con = considered(plan, _source_rows(run_dir / "observations.csv"))
+    if con is None:
+        con = considered(plan, _source_rows(run_dir / "observations.csv"))
     per = {}
     for oid, name in plan.profiled.items():
         f = run_dir / "profiles" / f"{name}_fused.h5"
@@ -525,7 +531,9 @@ def main(argv=None) -> dict:
                 run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False,
                              sensing=args.sensing)
             sc, plan = prepare(path, seed, args.pass_bias)
-            per = rescore(sc, plan, out, args.rc, args.trend)
+            srows = _source_rows(out / "observations.csv")  # the run's CSV, read once
+            con = considered(plan, srows)
+            per = rescore(sc, plan, out, args.rc, args.trend, con)
             objs_all.extend(per.values())
             names_all.extend(per)
             # analytic: the CSV's pixel area is the true one, and each run draws its own pass
@@ -533,15 +541,12 @@ def main(argv=None) -> dict:
             # the same in every seed
             analytic = json.loads((out / "scenario.resolved.json").read_text()).get(
                 "sensing") == "analytic"
-            rows = _residuals(out / "observations.csv", analytic)
-            srows = _source_rows(out / "observations.csv")
-            con = considered(plan, srows)
+            rows = _residuals(srows, analytic)
             for (veh, obj), r in srows.items():
                 s = con["s"].get((veh, obj), np.zeros_like(r["t"]))
                 src_key = (name, seed, veh, obj) if analytic else (name, veh, obj)
-                true_px = r["px"] if analytic else r["px"] * r["t"] / r["z"]
                 model_src[(r["kind"], cams.get(veh, veh))].setdefault(src_key, []).append(
-                    (r["r"] / r["t"] ** 2, s, true_px))
+                    (r["r"] / r["t"] ** 2, s, _true_px(r, analytic)))
             for key, src in _sources(rows, cams, con["sd"]).items():
                 src_all[key].extend(src)
             runs.setdefault(name, {})[str(seed)] = per

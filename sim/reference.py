@@ -89,7 +89,7 @@ class CentralFusion(NullObserver):
         #: frame order.
         self._pending: dict[tuple[str, int], list[tuple[np.ndarray, ...]]] = {}
         self._order: list[tuple[str, int]] = []
-        #: (vehicle, object id) -> the pixel areas of its fused observations, frame order.
+        #: (vehicle, object id) -> the pixel areas of its observations fused so far.
         self._pixels: dict[tuple[str, int], list[np.ndarray]] = {}
         #: vehicle -> its camera's area model, and object id -> kind (with a pass bias)
         self._models: dict = {}
@@ -114,7 +114,6 @@ class CentralFusion(NullObserver):
                 if key not in self._own:
                     self._order.append(key)
             self._pending[key].append(batch)
-            self._pixels.setdefault(key, []).append(batch[3])
 
     def _fuse_pending(self) -> None:
         """Fuse the collected observations: per object in the order its profiles first got
@@ -126,6 +125,7 @@ class CentralFusion(NullObserver):
             if not parts:
                 continue
             d, z, r, px = (np.concatenate([p[i] for p in parts]) for i in range(4))
+            self._pixels.setdefault(key, []).append(px)
             for k, store in ((key[1], self._central), (key, self._own)):
                 if k not in store:
                     store[k] = self._template.copy()
@@ -149,7 +149,9 @@ class CentralFusion(NullObserver):
 
     @property
     def pixel_area(self) -> dict[tuple[str, int], float]:
-        """(vehicle id, object id) -> median pixel area of that vehicle's fused observations."""
+        """(vehicle id, object id) -> median pixel area of that vehicle's fused observations
+        (fused on first read)."""
+        self._fuse_pending()
         return {k: float(np.median(np.concatenate(v))) for k, v in self._pixels.items()}
 
     @property

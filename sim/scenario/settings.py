@@ -116,11 +116,11 @@ class Fusion(SpecModel):
     which keeps the extrapolation stable when one narrow elevation band is observed. Needs the
     icosphere mesh."""
     pass_bias: Literal["none", "calibrated"] = "none"
-    """``calibrated``: each vehicle's observations of an object share a relative bias of the sd
-    its camera's calibration measured over passes (``AreaModel.pass_bias_sd``, at the median
-    pixel area of the vehicle's fused observations of the object), carried into the end-of-run
-    sigma as a considered, not estimated, bias (:mod:`fusion.consider`); ``none``:
-    the observations' errors are independent."""
+    """``calibrated``: each vehicle's observations of an object share a relative bias ``u s(A)``,
+    one ``u ~ N(0, 1)`` per (object, vehicle) and ``s(A)`` the sd its camera's calibration
+    measured over passes at each observation's pixel area (``AreaModel.pass_bias_sd``), carried
+    into the end-of-run sigma as a considered, not estimated, bias (:mod:`fusion.consider`,
+    :mod:`sim.reference`); ``none``: the observations' errors are independent."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"

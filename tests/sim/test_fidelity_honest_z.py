@@ -61,13 +61,15 @@ def test_the_true_pixel_area_of_rendered_and_analytic_rows(tmp_path):
     """A rendered row's pixel area is measured (its true one is ``pixel_area * truth / area``);
     an analytic row's is already the true one, which that scaling would sort by its own error."""
     f = tmp_path / "observations.csv"
-    f.write_text("vehicle,object,kind,area_m2,true_area_m2,variance_m4,pixel_area,fused\n"
-                 "uav1,square_1,square,1.1,1.0,0.01,110.0,1\n"
-                 "uav1,square_1,square,0.9,1.0,0.01,100.0,0\n")
-    (row,) = bench._residuals(f)
+    f.write_text("vehicle,object,kind,area_m2,true_area_m2,variance_m4,pixel_area,dir_x,dir_y,"
+                 "dir_z,fused\n"
+                 "uav1,square_1,square,1.1,1.0,0.01,110.0,0.6,0.0,0.8,1\n"
+                 "uav1,square_1,square,0.9,1.0,0.01,100.0,0.6,0.0,0.8,0\n")
+    rows = bench._source_rows(f)
+    (row,) = bench._residuals(rows)
     assert row[:3] == ("square", "uav1", "square_1")
     assert np.allclose(row[3:], [1.0, 0.1, 0.01, 100.0])
-    assert np.isclose(bench._residuals(f, analytic=True)[0][6], 110.0)
+    assert np.isclose(bench._residuals(rows, analytic=True)[0][6], 110.0)
 
 
 def test_pooling_objects_shared_over_seeds():
