@@ -35,6 +35,7 @@ Usage::
                                         [--from DIR] [--rc auto|scenario|NUMBER]
                                         [--trend scenario|none|elevation|projected]
                                         [--pass-bias scenario|none|calibrated]
+                                        [--direction-bias scenario|none|calibrated]
                                         [--sensing windows|full_frame|analytic]
                                         [--against DIR]
 
@@ -53,7 +54,10 @@ swapping it (and re-choosing rc with it) is exact as well. ``--pass-bias``: whet
 considers each vehicle's calibrated pass bias (``scenario``, the default: the scenario's
 ``fusion.pass_bias``; ``none``; ``calibrated``), from each source's bias information rebuilt
 from the fused rows of ``observations.csv`` (every value times its ``s(A_i)``:
-:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run). ``--sensing``:
+:func:`fusion.consider_bias`, as ``sim.evaluate`` does at the end of a run).
+``--direction-bias``: the same for the part of each view's variance one direction repeats
+(``fusion.direction_bias``; :func:`sim.reference.direction_information` of the same rows).
+``--sensing``:
 the camera chains' mode of the runs started (default: the scenarios'); ``analytic`` draws the
 observations from the calibrated model (with ``pass_bias = "calibrated"`` each object's pass bias
 too), the table of what the model itself claims.
@@ -86,10 +90,16 @@ import numpy as np
 from fusion import TREND_KINDS, FusionError, choose_rc, consider_bias, replace_prior
 from fusion.io import load_profile
 from sensors.calibration import bins_ok_reference, zscore_bins
-from sim.evaluate import pass_bias_sd, pass_bias_sources, score_profile
+from sim.evaluate import (
+    direction_frac,
+    direction_sources,
+    pass_bias_sd,
+    pass_bias_sources,
+    score_profile,
+)
 from sim.nees import pooled_reference, ratio_within
 from sim.plan import check_scenario
-from sim.reference import bias_information, reference_template
+from sim.reference import bias_information, direction_information, reference_template
 from sim.run import run_scenario
 from sim.scenario import load_scenario
 from sim.scenario.settings import RC_AUTO_START
@@ -232,12 +242,15 @@ def pool(objs: list[dict], groups: list[str] | None = None) -> dict:
     return out
 
 
-def prepare(path: Path, seed: int, pass_bias: str = "scenario"):
-    """The scenario file ``path`` at ``seed`` (with ``fusion.pass_bias`` replaced unless
-    ``pass_bias`` is ``"scenario"``) and its checked plan: what a run of it is scored against."""
+def prepare(path: Path, seed: int, pass_bias: str = "scenario",
+            direction_bias: str = "scenario"):
+    """The scenario file ``path`` at ``seed`` (with ``fusion.pass_bias`` and
+    ``fusion.direction_bias`` replaced unless ``"scenario"``) and its checked plan: what a run of
+    it is scored against."""
     sc = load_scenario(path).replaced(seed=seed)
-    if pass_bias != "scenario":
-        sc = sc.replaced(fusion={"pass_bias": pass_bias})
+    for key, value in (("pass_bias", pass_bias), ("direction_bias", direction_bias)):
+        if value != "scenario":
+            sc = sc.replaced(fusion={key: value})
     return sc, check_scenario(sc)
 
 
@@ -261,8 +274,9 @@ def _source_rows(obs_csv: Path) -> dict[tuple[str, str], dict[str, np.ndarray]]:
 
 
 def _bias_models(plan) -> dict:
-    """Vehicle -> its camera's area model; empty with ``fusion.pass_bias = "none"``."""
-    if plan.fusion.pass_bias == "none":
+    """Vehicle -> its camera's area model; empty with ``fusion.pass_bias`` and
+    ``fusion.direction_bias`` both ``"none"``."""
+    if plan.fusion.pass_bias == "none" and plan.fusion.direction_bias == "none":
         return {}
     from sim.calibrate import area_model_for
 
@@ -281,16 +295,26 @@ def considered(plan, sources: dict[tuple[str, str], dict[str, np.ndarray]]) -> d
         id) -> its bias information (:func:`sim.reference.bias_information`); ``sd_median``:
         object id ->
         vehicle -> the sd at its median pixel area (:func:`sim.evaluate.pass_bias_sd`, what
-        ``summary.json`` reports). All empty with ``fusion.pass_bias = "none"``.
+        ``summary.json`` reports). All empty with ``fusion.pass_bias = "none"``. ``dinfo``:
+        (vehicle, object id) -> its direction information
+        (:func:`sim.reference.direction_information`), empty with ``fusion.direction_bias =
+        "none"``.
     """
     models = _bias_models(plan)
+    out: dict = {"s": {}, "sd": {}, "info": {}, "sd_median": {}, "dinfo": {}}
     if not models:
-        return {"s": {}, "sd": {}, "info": {}, "sd_median": {}}
+        return out
     ids = {name: oid for oid, name in plan.profiled.items()}
     template = reference_template(plan)
     per, sd, info, med = {}, {}, {}, {}
     for (veh, obj), src in sources.items():
         if obj not in ids or veh not in models:
+            continue
+        if plan.fusion.direction_bias != "none":
+            out["dinfo"][(veh, ids[obj])] = direction_information(
+                template, src["directions"], src["r"], models[veh].direction_frac(src["kind"]),
+                plan.fusion.observation)
+        if plan.fusion.pass_bias == "none":
             continue
         s = models[veh].pass_bias_sd(src["kind"], src["px"])
         per[(veh, obj)] = s
@@ -298,7 +322,9 @@ def considered(plan, sources: dict[tuple[str, str], dict[str, np.ndarray]]) -> d
         info[(veh, ids[obj])] = bias_information(template, src["directions"], src["z"],
                                                  src["r"], s, plan.fusion.observation)
         med[(veh, ids[obj])] = float(np.median(src["px"]))
-    return {"s": per, "sd": sd, "info": info, "sd_median": pass_bias_sd(plan, med)}
+    if plan.fusion.pass_bias != "none":
+        out.update(s=per, sd=sd, info=info, sd_median=pass_bias_sd(plan, med))
+    return out
 
 
 def honest_zscores(sources: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]],
@@ -393,7 +419,8 @@ def _rescore_kept(base: Path, names: list[str], seeds: list[int], args) -> dict:
         for seed in seeds:
             run_dir = base / f"{name}-seed{seed}"
             if (run_dir / "summary.json").is_file():
-                sc, plan = prepare(ROOT / "scenarios" / f"{name}.toml", seed, args.pass_bias)
+                sc, plan = prepare(ROOT / "scenarios" / f"{name}.toml", seed, args.pass_bias,
+                                   args.direction_bias)
                 out.setdefault(name, {})[str(seed)] = rescore(sc, plan, run_dir, args.rc,
                                                               args.trend)
     return out
@@ -458,7 +485,9 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
             if setting == "auto":  # as sim.consistency.learn_rc: keeps the start rc on failure
                 use = float(choose_rc(prof).rc)
                 prof = replace_prior(prof, use)
-            sources = pass_bias_sources(info, "fused")
+            dinfo = {v.name: con["dinfo"][(v.name, oid)] for v in plan.vehicles
+                     if (v.name, oid) in con["dinfo"]}
+            sources = pass_bias_sources(info, "fused") + direction_sources(dinfo, "fused")
             est = consider_bias(prof, prof.estimate(), sources)
         except FusionError as exc:
             rec.update(rc=use, error=str(exc))
@@ -469,6 +498,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
             rec["pass_bias_sd"] = con["sd_median"][oid]
+        if plan.fusion.direction_bias != "none":
+            rec["direction_frac"] = direction_frac(plan)[oid]
         if est.trend_coef is not None:
             rec["trend_coef"] = [float(v) for v in est.trend_coef]
         per[name] = rec
@@ -493,6 +524,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--pass-bias", choices=("scenario", "none", "calibrated"),
                     default="scenario", help="consider each vehicle's pass bias in the sigma: "
                     "scenario (default), none, calibrated")
+    ap.add_argument("--direction-bias", choices=("scenario", "none", "calibrated"),
+                    default="scenario", help="consider the part of each view's variance one "
+                    "direction repeats in the sigma: scenario (default), none, calibrated")
     ap.add_argument("--sensing", choices=("windows", "full_frame", "analytic"), default=None,
                     help="sensing mode of the runs started (default: the scenarios')")
     ap.add_argument("--against", type=Path, default=None,
@@ -530,7 +564,7 @@ def main(argv=None) -> dict:
             else:
                 run_scenario(path, out=out, seed=seed, duration=duration, save_frames=False,
                              sensing=args.sensing)
-            sc, plan = prepare(path, seed, args.pass_bias)
+            sc, plan = prepare(path, seed, args.pass_bias, args.direction_bias)
             srows = _source_rows(out / "observations.csv")  # the run's CSV, read once
             con = considered(plan, srows)
             per = rescore(sc, plan, out, args.rc, args.trend, con)
@@ -579,6 +613,7 @@ def main(argv=None) -> dict:
         "sources": {f"{k}/{c}": _source_summary(v) for (k, c), v in sorted(src_all.items())},
         "config": {"seeds": seeds, "duration_s": duration, "quick": args.quick,
                    "rc": args.rc, "trend": args.trend, "pass_bias": args.pass_bias,
+                   "direction_bias": args.direction_bias,
                    "sensing": args.sensing,
                    "wall_s": time.perf_counter() - t0,
                    "run_dirs": str(base),

@@ -26,7 +26,13 @@ from the observation model around the object's true projected area:
   calibration scenes, with its size law where the file has one; 0 for files without it). The
   calibrated ``var`` of one view was fitted over views each at its own operating point and
   place, so it holds the bias's share ``(s a_true)^2``: the white part drawn is the rest, and the
-  spread of one view over passes is ``var``, what the observation reports.
+  spread of one view over passes is ``var``, what the observation reports;
+* **direction bias** (with a ``direction_mesh``): the share ``f`` of ``var`` that one direction
+  repeats (``AreaModel.direction_frac``) is drawn as ``sqrt(f var) sum_k w_k xi_jk / |w|``, the
+  observation's barycentric weights ``w_k`` on the mesh's cell round its direction and ``xi_jk ~
+  N(0, 1)`` one per (object, node) drawn once per sensor (what ``fusion.direction_bias =
+  "calibrated"`` considers, :func:`sim.reference.direction_information`); the white part is
+  then ``var - (s a_true)^2 - f var`` (at least 0).
 
 The calibrated model corrects the segmentation's mean bias, so the analytic areas are drawn
 around the truth up to the pass bias. What the analytic mode does not model: blobs adjacent in
@@ -161,6 +167,9 @@ class AnalyticSensor:
     pass_bias : bool
         Draw each object's standardised pass bias ``u`` (module notes) from ``rng`` when the
         sensor is built, in the order of ``objects``; False: none.
+    direction_mesh : fusion.Mesh, optional
+        Draw each object's direction biases on this mesh's nodes (module notes) from ``rng``
+        when the sensor is built, after the pass biases; None: none.
 
     Raises
     ------
@@ -171,7 +180,8 @@ class AnalyticSensor:
     def __init__(self, camera: CameraModel, objects: list[AnalyticObject], occluders,
                  rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
                  max_points: int = 24, area_model: AreaModel | None = None,
-                 exposure: float = 1.0, pass_bias: bool = False) -> None:
+                 exposure: float = 1.0, pass_bias: bool = False,
+                 direction_mesh=None) -> None:
         if area_model is None:
             raise SensorValueError("AnalyticSensor: area_model is required (the camera's "
                                    "calibrated AreaModel, sensors.obsmodel)")
@@ -185,6 +195,13 @@ class AnalyticSensor:
         self.pass_bias_u = None
         if pass_bias and self.objects:
             self.pass_bias_u = rng.standard_normal(len(self.objects))
+        #: the mesh of the direction biases, their (len(objects), N) unit values and each
+        #: object's share f, or None
+        self.direction_mesh = direction_mesh
+        self.direction_xi = None
+        self._dir_frac = [area_model.direction_frac(o.known.kind) for o in self.objects]
+        if direction_mesh is not None and self.objects:
+            self.direction_xi = rng.standard_normal((len(self.objects), direction_mesh.N))
         self.gate_min_px = float(gate_min_px)
         self.gate_scale = float(gate_scale)
         self._centres = np.array([o.known.centre_enu for o in self.objects]).reshape(-1, 3)
@@ -245,6 +262,16 @@ class AnalyticSensor:
             return 0.0, 0.0
         s = self.area_model.pass_bias_sd(self.objects[j].known.kind, pixel_area)
         return float(self.pass_bias_u[j]) * s, s
+
+    def direction_error(self, j: int, direction: np.ndarray, variance: float) -> float:
+        """Object ``j``'s direction bias (module notes) in an observation from ``direction``
+        (object frame, unit) of variance ``variance``, m^2; 0.0 without a direction mesh."""
+        if self.direction_xi is None:
+            return 0.0
+        cell, w = self.direction_mesh.locate(np.asarray(direction, dtype=np.float64)[None])
+        w = w[0]
+        xi = self.direction_xi[j][self.direction_mesh.cells[cell[0]]]
+        return math.sqrt(self._dir_frac[j] * variance) * float(w @ xi) / float(np.linalg.norm(w))
 
     def _occluded(self, cam_pos: np.ndarray, idx: list[int]) -> dict[int, bool]:
         """Per object index: is the first surface a ray to one of its points meets (nearer than
@@ -341,8 +368,13 @@ class AnalyticSensor:
                            exposure=self.exposure)
             var_m4 = self.area_model.covariance(k.kind, x)
             b, s = self._bias(j, a_px)
-            white = max(var_m4 - (s * a_true) ** 2, 0.0)  # the bias's share is inside var_m4
-            area = a_true * (1.0 + b) + math.sqrt(white) * float(self.rng.standard_normal())
+            white = var_m4 - (s * a_true) ** 2  # the bias's share is inside var_m4
+            e_dir = 0.0
+            if self.direction_xi is not None:
+                white -= self._dir_frac[j] * var_m4
+                e_dir = self.direction_error(j, d_obj, var_m4)
+            area = (a_true * (1.0 + b) + e_dir
+                    + math.sqrt(max(white, 0.0)) * float(self.rng.standard_normal()))
             d_obj.setflags(write=False)
             obs.append(AreaObservation(
                 object_id=k.object_id, t_trigger=float(t_trigger), direction=d_obj,

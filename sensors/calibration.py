@@ -281,6 +281,35 @@ def _occluded(out, known: KnownObject, range_m: float) -> bool:
     return bool(np.any(other & (depth < range_m)))
 
 
+def _turned(pose: np.ndarray, centre: np.ndarray, arc_deg: float, elevation_rad: float,
+            positive: bool) -> np.ndarray:
+    """``pose`` turned about the vertical through ``centre`` by the azimuth that moves a view
+    direction at ``elevation_rad`` by ``arc_deg`` degrees of arc (the camera's roll and the
+    object's place in the frame kept)."""
+    half = math.radians(arc_deg) / 2
+    c = max(math.cos(elevation_rad), 1e-6)
+    dphi = 2 * math.asin(min(math.sin(half) / c, 1.0)) * (1 if positive else -1)
+    cz, sz = math.cos(dphi), math.sin(dphi)
+    Rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    out = np.array(pose, dtype=np.float64)
+    out[:3, :3] = Rz @ out[:3, :3]
+    out[:3, 3] = centre + Rz @ (out[:3, 3] - centre)
+    return out
+
+
+def _rolled_about(pose: np.ndarray, centre: np.ndarray, angle_rad: float) -> np.ndarray:
+    """``pose`` rotated by ``angle_rad`` about the ray from its eye to ``centre`` (which keeps
+    its place in the image)."""
+    eye = np.asarray(pose, dtype=np.float64)[:3, 3]
+    k = np.asarray(centre, dtype=np.float64) - eye
+    k /= np.linalg.norm(k)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    R = np.eye(3) + math.sin(angle_rad) * K + (1 - math.cos(angle_rad)) * (K @ K)
+    out = np.array(pose, dtype=np.float64)
+    out[:3, :3] = R @ out[:3, :3]
+    return out
+
+
 def render_views(
     target: CalibrationTarget,
     camera: CameraModel,
@@ -291,6 +320,8 @@ def render_views(
     ctx=None,
     draws: int = 1,
     jitter_px: float = 0.0,
+    turn_deg: float = 0.0,
+    reroll_deg: float = 0.0,
 ) -> CalibrationSet:
     """Render ``n_views`` random views of a target and keep its fusable observations.
 
@@ -327,6 +358,17 @@ def render_views(
         (uniform) and renders again; the view direction changes by ``jitter_px / f_px`` rad at
         most. What still repeats is the part of the error that survives a new sub-pixel phase
         of the outline, as from one frame of a pass to the next. 0: the same radiance.
+    turn_deg : float
+        With ``draws > 1``: every draw after the first also turns the whole camera (pose, roll
+        and place in the frame kept) about the vertical through the object's centre, by the
+        azimuth that moves the view direction by ``turn_deg`` degrees of arc at the view's
+        elevation, either way at random (the sun and the ground stay): what two views that far
+        apart on one pass share. 0: no turn.
+    reroll_deg : float
+        With ``draws > 1``: every draw after the first also rolls the camera about its ray to
+        the object's centre by an angle uniform in ``+-reroll_deg`` degrees (the object stays
+        at its place in the frame, the outline meets the pixel grid at another angle), as an
+        aircraft's attitude wanders between two visits of one direction. 0: no roll.
 
     Returns
     -------
@@ -339,6 +381,11 @@ def render_views(
         raise SensorValueError(f"draws={draws!r}, expected an integer >= 1")
     if not (math.isfinite(jitter_px) and 0.0 <= jitter_px <= 50.0):
         raise SensorValueError(f"jitter_px={jitter_px!r}, expected 0 <= jitter_px <= 50 pixels")
+    if not (math.isfinite(turn_deg) and 0.0 <= turn_deg <= 45.0):
+        raise SensorValueError(f"turn_deg={turn_deg!r}, expected 0 <= turn_deg <= 45 degrees")
+    if not (math.isfinite(reroll_deg) and 0.0 <= reroll_deg <= 45.0):
+        raise SensorValueError(f"reroll_deg={reroll_deg!r}, expected 0 <= reroll_deg <= 45 "
+                               "degrees")
     crops = crop_cameras(camera)
     sizes = sorted({k[0] for k in crops})
     model = AreaModel.identity(camera, (target.kind,))
@@ -408,10 +455,16 @@ def render_views(
             seg = Segmenter(cam, rules_for_exposure(relative_exposure(settings)))
             for k_draw in range(draws):
                 p_draw = pose
+                if k_draw and turn_deg > 0:  # the camera turned round the object's vertical
+                    p_draw = _turned(pose, centre, turn_deg, el, rng.uniform() < 0.5)
+                if k_draw and reroll_deg > 0:  # rolled about the ray to the object
+                    p_draw = _rolled_about(p_draw, centre,
+                                           math.radians(rng.uniform(-reroll_deg, reroll_deg)))
                 if k_draw and jitter_px > 0:  # the camera moved sideways by a few pixels
-                    p_draw = np.array(pose, dtype=np.float64)
+                    p_draw = np.array(p_draw, dtype=np.float64)
                     shift = rng.uniform(-jitter_px, jitter_px, 2) * rng_m / cam.fx
                     p_draw[:3, 3] += p_draw[:3, :3] @ np.array([shift[0], shift[1], 0.0])
+                if k_draw and (jitter_px > 0 or turn_deg > 0 or reroll_deg > 0):
                     radiance = scene.render(p_draw, cam).rgb
                     if streak is not None:
                         radiance = motion_blur(radiance, streak)

@@ -40,7 +40,11 @@ the object's centre, the incidence ``theta`` of the ray off the optical axis, th
   (:class:`PassBiasSize`) the sd depends on the pass's pixel area ``A``:
   ``s(A)^2 = floor^2 + s_ref^2 (A_ref / A)^p`` (``A`` clipped to the measured passes' range): a
   bias from a band of fixed pixel width round the outline (the grass under a square's outline)
-  is a larger share of a small blob.
+  is a larger share of a small blob;
+* direction share (optional, :class:`DirectionShare`, :meth:`AreaModel.direction_frac`): the
+  share ``frac`` of one view's variance that every view from the same direction repeats (the
+  pattern or the parts at the outline), measured in calibration passes; part of one
+  observation's variance above, but not independent between views from one direction.
 
 The parameters of each camera come from ``assets/calibration/`` (written by ``angprof
 calibrate``, fitted on renders against the analytic areas); the file format is documented in the
@@ -74,6 +78,7 @@ __all__ = [
     "REFERENCE_EXPOSURE_S",
     "AreaInputs",
     "AreaModel",
+    "DirectionShare",
     "KindParams",
     "PassBias",
     "PassBiasSize",
@@ -232,6 +237,46 @@ class PassBias(BaseModel):
     too few passes to fit it): ``sd_rel`` at every size."""
 
 
+class DirectionShare(BaseModel):
+    """The share of one kind's view variance that repeats whenever the object is seen again from
+    the same direction, measured in calibration passes.
+
+    Within one simulated pass (one operating point, the azimuth free, as
+    :class:`PassBias`) each view is rendered twice, the second time with the camera moved
+    sideways so that the image shifts by up to ``jitter_px`` pixels (a new sub-pixel phase of
+    the outline and fresh image noise, the direction unchanged to ``jitter_px / f`` rad). With
+    ``z`` each render's residual over its calibrated sd, the views' two-render means scatter
+    about their pass's mean by ``frac + frame_frac / 2`` and the two renders of a view differ by
+    ``2 frame_frac`` in variance (:func:`sim.calibrate.direction_share_statistic`): ``frac`` is
+    what one direction keeps in every frame that sees it (the printed pattern or the vehicle's
+    parts at the outline), ``frame_frac`` what changes from frame to frame, the pass's own
+    bias (:class:`PassBias`) apart. A fusion that considers it (``fusion.direction_bias``)
+    takes each view's error as ``sqrt(frac R_i)`` times a unit field over the profile's nodes.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    frac: float = Field(ge=0.0, le=1.0)
+    """Share of the calibrated view variance a direction keeps (clipped to 0 .. 1)."""
+    frac_se: float = Field(ge=0.0)
+    """Its standard error (bootstrap over the passes)."""
+    frame_frac: float = Field(ge=0.0)
+    """Share of the calibrated view variance that changes from frame to frame."""
+    passes: int = Field(ge=2)
+    """Simulated passes counted (each with at least 4 views rendered twice inside the domain)."""
+    views_per_pass: int = Field(ge=4)
+    """Views rendered per pass (twice each)."""
+    jitter_px: float = Field(gt=0.0, le=50.0)
+    """Largest image shift of the second render, pixels each way."""
+    turn_deg: float = Field(default=0.0, ge=0.0, le=45.0)
+    """Arc by which the second render's view direction was turned (0: the same direction;
+    > 0: ``frac`` is what two views that far apart share)."""
+    reroll_deg: float = Field(default=0.0, ge=0.0, le=45.0)
+    """Largest roll of the second render about the ray to the object (0: none)."""
+    seed: int = Field(ge=0)
+    """Seed of the measurement."""
+
+
 class KindParams(BaseModel):
     """Fitted parameters of one object kind (see the module notes for the model)."""
 
@@ -271,11 +316,14 @@ class KindParams(BaseModel):
     """Smallest mean width ``2 A / P`` (pixels) the calibration holds for."""
     pass_bias: PassBias | None = None
     """The pass-level relative bias (:class:`PassBias`); None: not measured."""
+    direction: DirectionShare | None = None
+    """The share of the view variance one direction keeps (:class:`DirectionShare`); None: not
+    measured."""
 
     @field_validator("*")
     @classmethod
     def _finite(cls, v):
-        if v is None or isinstance(v, BaseModel):  # pass_bias validates itself
+        if v is None or isinstance(v, BaseModel):  # pass_bias, direction validate themselves
             return v
         vals = v if isinstance(v, tuple) else (v,)
         for x in vals:
@@ -442,6 +490,13 @@ class AreaModel:
                 f"area model of {self.camera.name} {self.camera.focal_length_mm:g} mm has no "
                 f"kind {kind!r}, only {sorted(self.kinds)}"
             ) from None
+
+    def direction_frac(self, kind: str) -> float:
+        """The share of ``kind``'s view variance that repeats from one direction
+        (``kinds.<kind>.direction.frac``, :class:`DirectionShare`); 0.0 where the file has not
+        measured it. Unknown kinds raise as :meth:`params`."""
+        d = self.params(kind).direction
+        return 0.0 if d is None else float(d.frac)
 
     def pass_bias_sd(self, kind: str, pixel_area=None):
         """Standard deviation of the pass-level relative bias of ``kind``.

@@ -39,7 +39,14 @@ from sensors.calibration import (
 )
 from sensors.camera import CameraModel
 from sensors.errors import SensorValueError
-from sensors.obsmodel import AreaModel, CameraRecord, PassBias, PassBiasSize, find_model
+from sensors.obsmodel import (
+    AreaModel,
+    CameraRecord,
+    DirectionShare,
+    PassBias,
+    PassBiasSize,
+    find_model,
+)
 from sim.errors import SimError
 from sim.world import (
     ASSETS_DIR,
@@ -659,6 +666,70 @@ def pass_site(rng: np.random.Generator) -> tuple[float, float]:
     return (CALIBRATION_SITE[0] + float(dx), CALIBRATION_SITE[1] + float(dy))
 
 
+def _check_passes(what: str, views_name: str, camera: CameraModel, model: AreaModel,
+                  kinds: tuple[str, ...], instances, views) -> None:
+    """Refuse bad pass counts (naming ``what`` and the value) and a model of another camera or
+    without one of ``kinds``, before anything renders."""
+    if isinstance(instances, bool) or not isinstance(instances, int) or instances < 2:
+        raise SimError(f"{what}: instances={instances!r}, expected an integer >= 2")
+    if isinstance(views, bool) or not isinstance(views, int) or views < PASS_MIN_VIEWS:
+        raise SimError(f"{what}: {views_name}={views!r}, expected an integer >= "
+                       f"{PASS_MIN_VIEWS}")
+    model.check_camera(camera)
+    for k in kinds:
+        model.params(k)
+
+
+def simulated_passes(camera: CameraModel, sampling: ViewSampling, instances: int, views: int,
+                     seed: int, kinds: tuple[str, ...], row, ctx=None,
+                     max_attempts: int | None = None, **render) -> tuple[dict, dict]:
+    """Render simulated passes until each kind has ``instances`` of them that count.
+
+    Attempt ``a`` makes fresh targets (:func:`targets` with ``default_rng([seed, a])``) at its
+    own site (:func:`pass_site` with ``default_rng([seed, a, PASS_SITE_STREAM])``); for each
+    kind still short it draws one operating point (:func:`pass_sampling`, generator
+    ``default_rng([seed, a, kind index])``) and renders ``views`` views there
+    (:func:`sensors.calibration.render_views` with ``render``'s keywords, e.g. ``draws``).
+    ``row(a, site, set)`` turns the rendered set into the pass's row, or None where it does
+    not count (too few views inside the domain).
+
+    Returns
+    -------
+    found : dict of str -> list of dict
+        Per kind, the rows of the passes that count, in attempt order.
+    tried : dict of str -> int
+        Per kind, the passes drawn.
+    """
+    max_attempts = 4 * instances if max_attempts is None else int(max_attempts)
+    found: dict[str, list[dict]] = {k: [] for k in kinds}
+    tried = dict.fromkeys(kinds, 0)
+    own_ctx = None
+    if ctx is None:
+        from sensors.render import create_context
+
+        ctx = own_ctx = create_context()
+    try:
+        for a in range(max_attempts):
+            todo = [k for k in kinds if len(found[k]) < instances]
+            if not todo:
+                break
+            site = pass_site(np.random.default_rng([seed, a, PASS_SITE_STREAM]))
+            for ki, t in enumerate(targets(np.random.default_rng([seed, a]), site=site)):
+                if t.kind not in todo:
+                    continue
+                rng = np.random.default_rng([seed, a, ki])
+                sp = pass_sampling(sampling, camera, t, rng)
+                cs = render_views(t, camera, views, rng, sp, seed=seed, ctx=ctx, **render)
+                tried[t.kind] += 1
+                got = row(a, site, cs)
+                if got is not None:
+                    found[t.kind].append(got)
+    finally:
+        if own_ctx is not None:
+            own_ctx.release()
+    return found, tried
+
+
 def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampling,
                       instances: int = PASS_INSTANCES, views: int = PASS_VIEWS,
                       seed: int | None = None, kinds: tuple[str, ...] = KINDS, ctx=None,
@@ -713,48 +784,21 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     SimError
         Bad counts, or a kind with fewer than 2 instances after ``max_attempts``.
     """
-    if isinstance(instances, bool) or not isinstance(instances, int) or instances < 2:
-        raise SimError(f"pass bias: instances={instances!r}, expected an integer >= 2")
-    if isinstance(views, bool) or not isinstance(views, int) or views < PASS_MIN_VIEWS:
-        raise SimError(f"pass bias: views per instance={views!r}, expected an integer >= "
-                       f"{PASS_MIN_VIEWS}")
-    model.check_camera(camera)
-    for k in kinds:
-        model.params(k)
+    _check_passes("pass bias", "views per instance", camera, model, kinds, instances, views)
     seed = pass_seed(camera) if seed is None else int(seed)
-    max_attempts = 4 * instances if max_attempts is None else int(max_attempts)
-    found: dict[str, list[dict]] = {k: [] for k in kinds}
-    tried = dict.fromkeys(kinds, 0)
-    own_ctx = None
-    if ctx is None:
-        from sensors.render import create_context
 
-        ctx = own_ctx = create_context()
-    try:
-        for a in range(max_attempts):
-            todo = [k for k in kinds if len(found[k]) < instances]
-            if not todo:
-                break
-            site = pass_site(np.random.default_rng([seed, a, PASS_SITE_STREAM]))
-            for ki, t in enumerate(targets(np.random.default_rng([seed, a]), site=site)):
-                if t.kind not in todo:
-                    continue
-                rng = np.random.default_rng([seed, a, ki])
-                sp = pass_sampling(sampling, camera, t, rng)
-                cs = render_views(t, camera, views, rng, sp, seed=seed, ctx=ctx)
-                r, v = pass_residuals(model, cs)
-                tried[t.kind] += 1
-                if r.size >= PASS_MIN_VIEWS:
-                    area = cs.columns["pixel_area"][in_domain(model, cs)]
-                    found[t.kind].append({"attempt": a, "site": list(site), "views": int(r.size),
-                                          "mean": float(np.mean(r)),
-                                          "white": float(np.mean(v) / r.size),
-                                          "pixel_area": float(np.median(area)),
-                                          "within_z2": float(np.sum((r - np.mean(r)) ** 2 / v)
-                                                             / (r.size - 1))})
-    finally:
-        if own_ctx is not None:
-            own_ctx.release()
+    def row(a: int, site: tuple[float, float], cs: CalibrationSet) -> dict | None:
+        r, v = pass_residuals(model, cs)
+        if r.size < PASS_MIN_VIEWS:
+            return None
+        area = cs.columns["pixel_area"][in_domain(model, cs)]
+        return {"attempt": a, "site": list(site), "views": int(r.size),
+                "mean": float(np.mean(r)), "white": float(np.mean(v) / r.size),
+                "pixel_area": float(np.median(area)),
+                "within_z2": float(np.sum((r - np.mean(r)) ** 2 / v) / (r.size - 1))}
+
+    found, tried = simulated_passes(camera, sampling, instances, views, seed, kinds, row,
+                                    ctx=ctx, max_attempts=max_attempts)
     results = {}
     for k in kinds:
         rows = found[k]
@@ -775,6 +819,130 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
     return results, found
 
 
+#: Views per pass, jitter (px) and seed offset (from :func:`pass_seed`) of
+#: :func:`measure_direction_share`: its passes are not the pass bias's.
+DIRECTION_VIEWS = 16
+DIRECTION_JITTER_PX = 2.0
+DIRECTION_SEED_OFFSET = 500
+
+
+def direction_share_statistic(passes: list[np.ndarray], rng: np.random.Generator,
+                              n_boot: int = 2000) -> dict:
+    """The share of the view variance one direction keeps, from passes of twice-rendered views.
+
+    Each pass ``p`` holds ``z[v, d]``, view ``v``'s residual over its calibrated sd in render
+    ``d`` (two renders of one direction, :class:`sensors.obsmodel.DirectionShare`). With ``e =
+    u_p + g_v + f_vd`` (the pass's bias, the direction's part of variance ``frac``, the frame's
+    of ``frame_frac``): ``F_p = mean_v (z_v1 - z_v2)^2 / 2`` estimates ``frame_frac`` and the
+    sample variance ``S_p`` of the views' means ``(z_v1 + z_v2) / 2`` estimates ``frac +
+    frame_frac / 2``, both without bias, so ``frac = mean_p(S_p - F_p / 2)``.
+
+    Parameters
+    ----------
+    passes : list of (V_p, 2) float arrays
+        Each pass's views (``V_p >= 2``), finite.
+    rng : numpy.random.Generator
+        Draws the bootstrap resamples of the passes.
+    n_boot : int
+
+    Returns
+    -------
+    dict
+        ``frac`` (clipped to 0 .. 1), ``frac_se`` (the bootstrap's sd over resampled passes)
+        and ``frame_frac``.
+
+    Raises
+    ------
+    SimError
+        Fewer than 2 passes, a pass of another shape or with fewer than 2 views, or a value
+        not finite (the pass's index named).
+    """
+    if len(passes) < 2:
+        raise SimError(f"direction share: {len(passes)} passes, need >= 2")
+    d, f = np.empty(len(passes)), np.empty(len(passes))
+    for i, z in enumerate(passes):
+        z = np.asarray(z, dtype=np.float64)
+        if z.ndim != 2 or z.shape[1] != 2 or z.shape[0] < 2:
+            raise SimError(f"direction share: pass {i} has shape {z.shape}, expected (V, 2), "
+                           "V >= 2")
+        if not np.all(np.isfinite(z)):
+            raise SimError(f"direction share: pass {i} holds a value that is not finite")
+        f[i] = float(np.mean((z[:, 0] - z[:, 1]) ** 2) / 2)
+        d[i] = float(np.var(z.mean(axis=1), ddof=1)) - f[i] / 2
+    boot = d[rng.integers(d.size, size=(n_boot, d.size))].mean(axis=1)
+    return {"frac": float(np.clip(np.mean(d), 0.0, 1.0)),
+            "frac_se": float(np.std(boot, ddof=1)), "frame_frac": float(np.mean(f))}
+
+
+def measure_direction_share(camera: CameraModel, model: AreaModel, sampling: ViewSampling,
+                            instances: int = PASS_INSTANCES, views: int = DIRECTION_VIEWS,
+                            seed: int | None = None, kinds: tuple[str, ...] = KINDS,
+                            jitter_px: float = DIRECTION_JITTER_PX, turn_deg: float = 0.0,
+                            reroll_deg: float = 0.0, ctx=None, progress=None
+                            ) -> tuple[dict[str, DirectionShare], dict[str, list[dict]]]:
+    """Measure the share of each kind's view variance that one direction keeps.
+
+    The passes of :func:`simulated_passes` (seed ``pass_seed(camera) +``
+    :data:`DIRECTION_SEED_OFFSET` by default), each view rendered twice
+    (``render_views(..., draws=2, jitter_px=jitter_px, turn_deg=turn_deg,
+    reroll_deg=reroll_deg)``: the shipped files' share has no turn and no roll, the same
+    direction twice; with a turn it is what two views that far apart share); the views with
+    both renders inside
+    the model's domain give their ``z`` pairs, a pass with at least :data:`PASS_MIN_VIEWS` of
+    them counts, and :func:`direction_share_statistic` gives the figures.
+
+    Returns
+    -------
+    results : dict of str -> DirectionShare
+    rows : dict of str -> list of dict
+        Per kind, per pass: ``attempt``, ``views``, ``pixel_area`` (median) and ``z`` (the
+        (V, 2) pairs as lists).
+
+    Raises
+    ------
+    SimError
+        Bad counts, or a kind with fewer than 2 passes that count.
+    """
+    _check_passes("direction share", "views per pass", camera, model, kinds, instances, views)
+    seed = pass_seed(camera) + DIRECTION_SEED_OFFSET if seed is None else int(seed)
+
+    def row(a: int, site: tuple[float, float], cs: CalibrationSet) -> dict | None:
+        cs = cs.subset(in_domain(model, cs))
+        if len(cs) == 0:
+            return None
+        area, var = model.predict(cs.kind, model_columns(cs))
+        z = (area - cs.columns["true_area_m2"]) / np.sqrt(var)
+        view = cs.columns["view"]
+        pairs = [z[view == u] for u in np.unique(view)]
+        pairs = [p for p in pairs if p.size == 2]
+        if len(pairs) < PASS_MIN_VIEWS:
+            return None
+        return {"attempt": a, "views": len(pairs),
+                "pixel_area": float(np.median(cs.columns["pixel_area"])),
+                "z": np.array(pairs).tolist()}
+
+    found, tried = simulated_passes(camera, sampling, instances, views, seed, kinds, row,
+                                    ctx=ctx, draws=2, jitter_px=jitter_px, turn_deg=turn_deg,
+                                    reroll_deg=reroll_deg)
+    results = {}
+    for k in kinds:
+        rows = found[k]
+        if len(rows) < 2:
+            raise SimError(f"direction share of {camera.name} {camera.focal_length_m * 1e3:g} "
+                           f"mm {k}: {len(rows)} of {tried[k]} passes had >= {PASS_MIN_VIEWS} "
+                           "views rendered twice inside the domain, need >= 2")
+        st = direction_share_statistic([np.array(r["z"]) for r in rows],
+                                       np.random.default_rng([seed, 4243]))
+        results[k] = DirectionShare(**st, passes=len(rows), views_per_pass=views,
+                                    jitter_px=jitter_px, turn_deg=turn_deg,
+                                    reroll_deg=reroll_deg, seed=seed)
+        if progress:
+            progress(f"{camera.name} {camera.focal_length_m * 1e3:g} mm {k}: direction share "
+                     f"{st['frac']:.3f} +- {st['frac_se']:.3f}, frame share "
+                     f"{st['frame_frac']:.3f} ({len(rows)} passes of {tried[k]} drawn)")
+    return results, found
+
+
 def sampling_of(model: AreaModel, path: Path) -> ViewSampling:
     """The full sampling a calibration file was made with (``diagnostics.sampling``)."""
     d = model.diagnostics.get("sampling")
@@ -787,13 +955,17 @@ def sampling_of(model: AreaModel, path: Path) -> ViewSampling:
         raise SimError(f"{path}: diagnostics.sampling: {exc}") from exc
 
 
-def write_pass_bias(path: Path, results: dict[str, PassBias]) -> AreaModel:
-    """Add ``kinds.<kind>.pass_bias`` to a calibration file; nothing else in it changes
+def write_pass_bias(path: Path, results: dict[str, PassBias | DirectionShare],
+                    key: str = "pass_bias") -> AreaModel:
+    """Add ``kinds.<kind>.<key>`` (``pass_bias``, or ``direction`` for
+    :func:`measure_direction_share`'s results) to a calibration file; nothing else in it changes
     (the file is read, the keys set and written back in :meth:`AreaModel.save`'s format,
     through a temporary file next to it)."""
+    if key not in ("pass_bias", "direction"):
+        raise SimError(f"write_pass_bias: key={key!r}, expected 'pass_bias' or 'direction'")
     model = AreaModel.load(path)
     for kind, pb in results.items():
-        model.kinds[kind] = model.params(kind).model_copy(update={"pass_bias": pb})
+        model.kinds[kind] = model.params(kind).model_copy(update={key: pb})
     tmp = path.with_name(path.name + ".tmp")
     model.save(tmp)
     tmp.replace(path)

@@ -352,12 +352,15 @@ class AnalyticChain:
 def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
                trigger: HardwareTrigger, scene: Scene | None, known: list[KnownObject],
                rng: np.random.Generator, sensing: str = "windows", field=None,
-               keep_images: bool = False, frames_every: int = 0, pass_bias: bool = False):
+               keep_images: bool = False, frames_every: int = 0, pass_bias: bool = False,
+               direction_mesh=None):
     """The camera chain of one vehicle for a sensing mode (:data:`ALL_SENSING_MODES`).
 
     ``"analytic"`` needs the ``field`` (:class:`sim.world.Field`) and no ``scene``; the pixel
     modes need the ``scene``. ``pass_bias``: the analytic sensor draws each object's calibrated
-    pass bias (:class:`sensors.analytic.AnalyticSensor`); the pixel modes have their own.
+    pass bias (:class:`sensors.analytic.AnalyticSensor`), ``direction_mesh`` (a
+    :class:`fusion.Mesh`) its direction biases on that mesh's nodes; the pixel modes have their
+    own.
     """
     if sensing == "analytic":
         from sim.analytic import analytic_sensor
@@ -365,7 +368,8 @@ def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
         if field is None:
             raise SimError(f"camera chain of {vehicle!r}: analytic sensing needs the field")
         sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE,
-                                 exposure=relative_exposure(settings), pass_bias=pass_bias)
+                                 exposure=relative_exposure(settings), pass_bias=pass_bias,
+                                 direction_mesh=direction_mesh)
         return AnalyticChain(vehicle, camera, settings, trigger, sensor)
     if sensing not in SENSING_MODES:
         raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "

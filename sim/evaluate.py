@@ -190,6 +190,19 @@ def pass_bias_sd(plan: RunPlan, pixel_area: Mapping[tuple[str, int], float] | No
                   for name, m in models.items()} for oid in plan.profiled}
 
 
+def direction_frac(plan: RunPlan) -> dict[int, dict[str, float]]:
+    """Profiled object id -> vehicle name -> the share of its view variance one direction
+    repeats (``AreaModel.direction_frac``; every vehicle 0.0 when
+    ``plan.fusion.direction_bias`` is ``none``)."""
+    if plan.fusion.direction_bias == "none":
+        return {oid: {v.name: 0.0 for v in plan.vehicles} for oid in plan.profiled}
+    from sim.calibrate import area_model_for
+
+    models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
+    return {oid: {name: m.direction_frac(plan.field.by_id(oid).shape.kind)
+                  for name, m in models.items()} for oid in plan.profiled}
+
+
 def pass_bias_sources(info: Mapping[str, NDArray], label: str) -> list[tuple[NDArray, float]]:
     """The considered sources (:func:`fusion.consider_bias`) of the profile ``label``.
 
@@ -205,6 +218,34 @@ def pass_bias_sources(info: Mapping[str, NDArray], label: str) -> list[tuple[NDA
     """
     names = list(info) if label == "fused" else [label]
     return [(info[v], 1.0) for v in names if v in info]
+
+
+def direction_sources(info: Mapping[str, Any], label: str) -> list[tuple[NDArray, float]]:
+    """The considered direction biases (:func:`fusion.consider_bias`) of the profile ``label``.
+
+    Parameters
+    ----------
+    info : Mapping of str -> (N, N) scipy.sparse matrix
+        Vehicle name -> its direction information of the object
+        (:attr:`sim.reference.CentralFusion.direction_info`): column ``k`` the information
+        vector of node ``k``'s unit bias.
+    label : str
+        ``"fused"``: every vehicle's; a vehicle's name: its own.
+
+    Returns
+    -------
+    list of ((N,) ndarray, 1.0)
+        One source per non-empty column, vehicles in ``info``'s order, nodes ascending.
+    """
+    names = list(info) if label == "fused" else [label]
+    out = []
+    for v in names:
+        if v not in info:
+            continue
+        m = info[v].tocsc()
+        for k in np.flatnonzero(np.diff(m.indptr)):
+            out.append((m[:, int(k)].toarray().ravel(), 1.0))
+    return out
 
 
 def observed_nodes(profile: AngularProfile, component: int = 0) -> NDArray:
@@ -241,7 +282,10 @@ class RunScores:
         vehicle, the relative sd of its pass bias at its median pixel area; the sigma considers
         it at each observation's own, :func:`pass_bias_sources`), per-vehicle
         ``contributions`` (with their observed elevation bands and the median pixel area of
-        their fused observations) and ``errors`` for profiles that could not be recovered.
+        their fused observations), ``direction_frac`` (with ``fusion.direction_bias =
+        "calibrated"``: per vehicle, the share of its view variance the sigma considers as a
+        direction bias, :func:`direction_sources`) and ``errors`` for profiles that could not
+        be recovered.
     ddf_max_rel_diff : float
         Largest relative difference between a node's fused profile and the central reference.
     profiles : dict of (object, label) -> (AngularProfile, Estimate or None)
@@ -292,7 +336,9 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
     names = [v.name for v in plan.vehicles]
     px_of = reference.pixel_area
     bias_sd = pass_bias_sd(plan, px_of)
+    dir_frac = direction_frac(plan)
     binfo = reference.bias_info
+    dinfo = reference.direction_info
     for oid, name in plan.profiled.items():
         entry: dict[str, Any] = {"observations": result.observations.get(name, 0)}
         shape = plan.field.by_id(oid).shape
@@ -306,8 +352,11 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
             entry["rc_auto"] = learnt.reports[name]
         per = estimates.setdefault(name, {})
         info = {v: binfo[(v, oid)] for v in names if (v, oid) in binfo}
+        dir_info = {v: dinfo[(v, oid)] for v in names if (v, oid) in dinfo}
         if plan.fusion.pass_bias != "none":
             entry["pass_bias_sd"] = bias_sd[oid]
+        if plan.fusion.direction_bias != "none":
+            entry["direction_frac"] = dir_frac[oid]
         if fused is not None and central is not None:
             diffs = [relative_difference(node_profiles[v][name], central)
                      if name in node_profiles[v] else math.inf for v in names]
@@ -318,7 +367,7 @@ def score_run(plan: RunPlan, result: RunResult, reference: CentralFusion) -> Run
                 continue
             prof.metadata.update({"object": name, "kind": shape.kind, "source": label,
                                   "observable": "area_m2"})
-            sources = pass_bias_sources(info, label)
+            sources = pass_bias_sources(info, label) + direction_sources(dir_info, label)
             try:
                 est = consider_bias(prof, prof.estimate(), sources)
             except FusionError as exc:  # not observable: file without estimate

@@ -122,7 +122,9 @@ class FusionSettings:
     (:mod:`sim.consistency`). ``trend`` is the prior's trend (:mod:`fusion.trend`), given to
     every profile of the run (each node's, the central reference's, each vehicle's own).
     ``pass_bias`` (``none`` or ``calibrated``) says whether the end-of-run sigma considers each
-    vehicle's relative bias per object (:func:`sim.evaluate.pass_bias_sources`).
+    vehicle's relative bias per object (:func:`sim.evaluate.pass_bias_sources`);
+    ``direction_bias`` whether it considers the part of the errors one direction repeats
+    (:func:`sim.reference.direction_information`).
     """
 
     rc: float
@@ -131,6 +133,7 @@ class FusionSettings:
     rc_auto: bool = False
     trend: str = "none"
     pass_bias: str = "none"
+    direction_bias: str = "none"
 
 
 @dataclass(frozen=True)
@@ -389,7 +392,7 @@ def plan_run(scenario: Scenario) -> RunPlan:
         network_period_s=scenario.network.period_s,
         fusion=FusionSettings(RC_AUTO_START if fz.rc == "auto" else fz.rc, fz.rc_scaling,
                               fz.observation, rc_auto=fz.rc == "auto", trend=fz.trend,
-                              pass_bias=fz.pass_bias),
+                              pass_bias=fz.pass_bias, direction_bias=fz.direction_bias),
         wind_enu=tuple(float(c) for c in env.wind.velocity_enu),  # type: ignore[arg-type]
         turbulence=env.turbulence,
         lighting=lighting,

@@ -16,13 +16,26 @@ each value ``z_i`` replaced by ``s(A_i) z_i`` (:func:`bias_information`, ``s`` t
 calibrated pass-bias sd at the observation's pixel area). A pass bias ``b_i = u s(A_i)``, ``u ~
 N(0, 1)`` one per (object, vehicle), moves the estimate by exactly ``u P y_s``: the considered
 source (:func:`fusion.consider_bias`) is ``(y_s, 1)``.
+
+With ``fusion.direction_bias = "calibrated"`` it keeps each vehicle's *direction information*
+(:attr:`CentralFusion.direction_info`, :func:`direction_information`): a camera's calibration
+measured the share ``f`` of a view's variance that every view from the same direction repeats
+(:class:`sensors.obsmodel.DirectionShare`). That part is a field of unit biases ``xi_k ~ N(0,
+1)``, one per (object, vehicle, node ``k``); observation ``i``, spread onto its cell's nodes with
+weights ``w_ik``, carries ``g_i sum_k w_ik xi_k`` with ``g_i = sqrt(f R_i) / |w_i|`` (so that its
+variance is ``f R_i``). Node ``k``'s bias moves the estimate by ``xi_k P y_k`` with ``y_k =
+sum_i H_i^T R_i^-1 g_i w_ik``: each ``(y_k, 1)`` is a considered source.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from fusion import AngularProfile
+import numpy as np
+import scipy.sparse as sp
+
+from fusion import AngularProfile, FusionValueError
+from fusion.observation import resolve_method
 from sim.chain import CameraFrame, fusable_batches
 from sim.plan import RunPlan
 from sim.runner import NullObserver
@@ -62,6 +75,64 @@ def bias_information(template: AngularProfile, directions: np.ndarray, z: np.nda
     return prof.y.copy()
 
 
+def direction_information(template: AngularProfile, directions: np.ndarray, r: np.ndarray,
+                          frac: float, method: str) -> sp.csc_matrix:
+    """The information vectors of the direction biases (module notes), as matrix columns.
+
+    Parameters
+    ----------
+    template : AngularProfile
+        An empty profile of the run's mesh with one component (:func:`reference_template`).
+    directions : (m, 3) float
+    r : (m,) float
+        The observations' variances, as fused (each finite and > 0).
+    frac : float
+        The share ``f`` of each variance one direction repeats, in [0, 1]
+        (:meth:`sensors.obsmodel.AreaModel.direction_frac`).
+    method : str
+        The run's observation model (``fusion.observation``).
+
+    Returns
+    -------
+    (N, N) scipy.sparse.csc_matrix
+        Column ``k`` is ``y_k``, node ``k``'s bias information; columns of nodes no
+        observation touches are empty. Sums over batches of one source add.
+
+    Raises
+    ------
+    FusionValueError
+        A template with more than one component, ``frac`` outside [0, 1], or a variance not
+        finite and > 0 (its index and value named); a bad direction as
+        :meth:`fusion.AngularProfile.observe`.
+    """
+    mesh = template.mesh
+    if template.n != 1:
+        raise FusionValueError(f"direction_information: the template has {template.n} "
+                               "components, expected 1 (an area profile)")
+    f = float(frac)
+    if not (math.isfinite(f) and 0.0 <= f <= 1.0):
+        raise FusionValueError(f"direction_information: frac={frac!r}, expected 0 <= frac <= 1")
+    r = np.asarray(r, dtype=np.float64).reshape(-1)
+    bad = np.flatnonzero(~(np.isfinite(r) & (r > 0)))
+    if bad.size:
+        raise FusionValueError(f"direction_information: r[{int(bad[0])}]={float(r[bad[0]])!r}, "
+                               "expected finite > 0")
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    if len(d) != r.size:
+        raise FusionValueError(f"direction_information: {len(d)} directions for {r.size} "
+                               "variances")
+    if resolve_method(mesh, method) == "nearest":
+        nodes, w = mesh.nearest(d)[:, None], np.ones((len(d), 1))
+    else:
+        cell, w = mesh.locate(d)
+        nodes = mesh.cells[cell]
+    g = np.sqrt(f * r) / np.linalg.norm(w, axis=1) / r
+    vals = g[:, None, None] * w[:, :, None] * w[:, None, :]
+    rows = np.broadcast_to(nodes[:, :, None], vals.shape).ravel()
+    cols = np.broadcast_to(nodes[:, None, :], vals.shape).ravel()
+    return sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(mesh.N, mesh.N))
+
+
 class CentralFusion(NullObserver):
     """Observer keeping the central reference profiles.
 
@@ -77,6 +148,9 @@ class CentralFusion(NullObserver):
     bias_info : dict of (str, int) -> (N n,) ndarray
         With ``fusion.pass_bias = "calibrated"``: (vehicle id, object id) -> that vehicle's bias
         information (module notes); empty otherwise.
+    direction_info : dict of (str, int) -> (N, N) scipy.sparse.csc_matrix
+        With ``fusion.direction_bias = "calibrated"``: (vehicle id, object id) -> that
+        vehicle's direction information (:func:`direction_information`); empty otherwise.
     """
 
     def __init__(self) -> None:
@@ -95,12 +169,16 @@ class CentralFusion(NullObserver):
         self._models: dict = {}
         self._kinds: dict[int, str] = {}
         self._bias: dict[tuple[str, int], np.ndarray] = {}
+        self._direction: dict[tuple[str, int], sp.csc_matrix] = {}
+        self._pass_bias = self._direction_bias = False
 
     def on_start(self, plan: RunPlan) -> None:
         self._template = reference_template(plan)
         self._method = plan.fusion.observation
         self._profiled = set(plan.profiled)
-        if plan.fusion.pass_bias != "none":
+        self._pass_bias = plan.fusion.pass_bias != "none"
+        self._direction_bias = plan.fusion.direction_bias != "none"
+        if self._pass_bias or self._direction_bias:
             from sim.calibrate import area_model_for
 
             self._models = {v.name: area_model_for(v.camera) for v in plan.vehicles}
@@ -130,10 +208,14 @@ class CentralFusion(NullObserver):
                 if k not in store:
                     store[k] = self._template.copy()
                 store[k].observe(d, z, r, method=self._method)
-            if self._models:
+            if self._pass_bias:
                 s = self._models[key[0]].pass_bias_sd(self._kinds[key[1]], px)
                 y = bias_information(self._template, d, z, r, s, self._method)
                 self._bias[key] = self._bias[key] + y if key in self._bias else y
+            if self._direction_bias:
+                f = self._models[key[0]].direction_frac(self._kinds[key[1]])
+                m = direction_information(self._template, d, r, f, self._method)
+                self._direction[key] = self._direction[key] + m if key in self._direction else m
 
     @property
     def central(self) -> dict[int, AngularProfile]:
@@ -159,3 +241,10 @@ class CentralFusion(NullObserver):
         """(vehicle id, object id) -> bias information (module notes; fused on first read)."""
         self._fuse_pending()
         return self._bias
+
+    @property
+    def direction_info(self) -> dict[tuple[str, int], sp.csc_matrix]:
+        """(vehicle id, object id) -> direction information (module notes; fused on first
+        read)."""
+        self._fuse_pending()
+        return self._direction

@@ -51,13 +51,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="measure only the pass-level relative bias of every calibration file "
                    "area_*.json in --out (simulated passes: one operating point, the azimuth "
                    "free) and add it to the files as kinds.<kind>.pass_bias; nothing is refitted")
+    p.add_argument("--direction", action="store_true",
+                   help="measure only the share of each kind's view variance that one "
+                   "direction keeps (simulated passes, each view rendered twice with the image "
+                   "shifted by up to 2 px) and add it to every calibration file area_*.json in "
+                   "--out as kinds.<kind>.direction; nothing is refitted")
     p.add_argument("--instances", type=int, default=None, metavar="K",
-                   help="with --pass-bias: passes per kind and camera (default 24, >= 2)")
+                   help="with --pass-bias or --direction: passes per kind and camera (default "
+                   "24, >= 2)")
     p.add_argument("--views-per-instance", type=int, default=None, metavar="V",
-                   help="with --pass-bias: views per pass (default 16, >= 4)")
+                   help="with --pass-bias or --direction: views per pass (default 16, >= 4)")
     p.add_argument("--pass-seed", type=int, default=None, metavar="S",
-                   help="with --pass-bias: base seed; each camera uses S + 10 x its focal "
-                   "length in mm (default 30000)")
+                   help="with --pass-bias or --direction: base seed; each camera uses S + 10 x "
+                   "its focal length in mm (default 30000; --direction adds 500)")
     p.set_defaults(func=_calibrate)
 
 
@@ -66,12 +72,14 @@ def _calibrate(args: argparse.Namespace) -> int:
     from sim.calibrate import AIR, GROUND, calibrate_camera, file_name, summary_line
 
     pass_only = ("instances", "views_per_instance", "pass_seed")
-    if args.pass_bias:
+    if args.pass_bias and args.direction:
+        raise CalibrateArgumentError("--pass-bias and --direction: one at a time")
+    if args.pass_bias or args.direction:
         return _pass_bias(args)
     given = [k for k in pass_only if getattr(args, k) is not None]
     if given:
         raise CalibrateArgumentError(
-            f"--{given[0].replace('_', '-')}: only with --pass-bias")
+            f"--{given[0].replace('_', '-')}: only with --pass-bias or --direction")
     if args.views < 20:
         raise CalibrateArgumentError(f"--views: expected an integer >= 20, got {args.views}")
     if args.seed < 0:
@@ -132,13 +140,16 @@ def _refit(args: argparse.Namespace) -> int:
 
 
 def _pass_bias(args: argparse.Namespace) -> int:
-    """``--pass-bias``: measure and add the pass bias to every calibration file in ``--out``."""
+    """``--pass-bias`` / ``--direction``: measure and add the pass bias (or the direction
+    share) to every calibration file in ``--out``."""
     from sensors.camera import CameraModel
     from sensors.obsmodel import AreaModel
     from sim.calibrate import (
+        DIRECTION_SEED_OFFSET,
         PASS_INSTANCES,
         PASS_SEED,
         PASS_VIEWS,
+        measure_direction_share,
         measure_pass_bias,
         pass_seed,
         plot_pass_bias,
@@ -155,8 +166,9 @@ def _pass_bias(args: argparse.Namespace) -> int:
         raise CalibrateArgumentError(f"--views-per-instance: expected an integer >= 4, got {v}")
     if base < 0:
         raise CalibrateArgumentError(f"--pass-seed: expected an integer >= 0, got {base}")
+    flag = "--direction" if args.direction else "--pass-bias"
     if args.from_rows:
-        raise CalibrateArgumentError("--pass-bias: not with --from-rows (it renders)")
+        raise CalibrateArgumentError(f"{flag}: not with --from-rows (it renders)")
     if not args.out.is_dir():
         raise CalibrateArgumentError(f"--out {args.out}: no such directory")
     paths = sorted(args.out.glob("area_*.json"))
@@ -171,6 +183,13 @@ def _pass_bias(args: argparse.Namespace) -> int:
         model.check_camera(cam)
         jobs.append((path, model, cam, sampling_of(model, path)))
     for path, model, cam, sampling in jobs:
+        if args.direction:
+            found, _ = measure_direction_share(
+                cam, model, sampling, k, v, pass_seed(cam, base) + DIRECTION_SEED_OFFSET,
+                kinds=tuple(sorted(model.kinds)), progress=lambda line: print(line, flush=True))
+            write_pass_bias(path, found, key="direction")
+            print(f"{path}: direction of {', '.join(found)} written", flush=True)
+            continue
         results, rows = measure_pass_bias(cam, model, sampling, k, v, pass_seed(cam, base),
                                           kinds=tuple(sorted(model.kinds)),
                                           progress=lambda line: print(line, flush=True))

@@ -121,6 +121,12 @@ class Fusion(SpecModel):
     measured over passes at each observation's pixel area (``AreaModel.pass_bias_sd``), carried
     into the end-of-run sigma as a considered, not estimated, bias (:mod:`fusion.consider`,
     :mod:`sim.reference`); ``none``: the observations' errors are independent."""
+    direction_bias: Literal["none", "calibrated"] = "none"
+    """``calibrated``: the share ``f`` of each observation's variance that its camera's
+    calibration found repeated from one direction (``AreaModel.direction_frac``) is a field of
+    unit biases over the profile's nodes, one per (object, vehicle, node), each observation's
+    ``sqrt(f R_i)`` times its barycentric mix of them, carried into the end-of-run sigma as a
+    considered bias (:func:`sim.reference.direction_information`); ``none``: not considered."""
     objects: tuple[Id, ...] | None = None
     """Ids of the objects to profile; None: every square, cylinder and vehicle declared."""
     observation: Literal["barycentric", "nearest"] = "barycentric"

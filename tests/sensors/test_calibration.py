@@ -275,9 +275,64 @@ def test_noise_draws_repeat_the_geometry_and_jitter_moves_the_image(ctx):
     assert spread["jitter"] > 2 * spread["noise"]
 
 
+def test_turn_moves_the_direction_by_its_arc_and_reroll_keeps_the_object_in_place(ctx):
+    """``turn_deg``: the later draws' view directions are that many degrees of arc from the
+    first's at the same elevation; ``reroll_deg``: the later draws keep the direction and the
+    range (the camera rolls about its ray to the object) and the blob's area changes only as
+    another pixel-grid angle and noise make it."""
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import targets
+
+    t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "cylinder")
+    sp = ViewSampling(elevation_deg=(20.0, 60.0), blur_fraction=0.0, size_px=(30.0, 40.0),
+                      roll_deg=(2.0, 10.0))
+    from sensors.calibration import _rolled_about, _turned
+
+    centre = np.array([3.0, -2.0, 1.2])
+    for el_deg, arc in ((20.0, 4.0), (60.0, 8.0), (5.0, 1.0)):
+        el = math.radians(el_deg)
+        eye = centre + 80.0 * np.array([math.cos(el), 0.0, math.sin(el)])
+        pose = look_at(eye, centre)
+        for positive in (True, False):
+            p2 = _turned(pose, centre, arc, el, positive)
+            a, b = eye - centre, p2[:3, 3] - centre
+            got = math.degrees(math.acos(a @ b / (np.linalg.norm(a) * np.linalg.norm(b))))
+            assert got == pytest.approx(arc, rel=1e-9)
+            assert b[2] == pytest.approx(a[2]) and np.linalg.norm(b) == pytest.approx(80.0)
+            # the camera still looks at the centre, with the same roll about its axis
+            assert p2[:3, :3] @ np.array([0.0, 0.0, 1.0]) == pytest.approx(-b / 80.0)
+            assert p2[:3, :3][2] == pytest.approx(pose[:3, :3][2])
+        r = _rolled_about(pose, centre, math.radians(5.0))
+        assert r[:3, 3] == pytest.approx(eye)
+        assert r[:3, :3] @ np.array([0.0, 0.0, 1.0]) == pytest.approx(
+            pose[:3, :3] @ np.array([0.0, 0.0, 1.0]))
+        x0, x1 = pose[:3, :3][:, 0], r[:3, :3][:, 0]
+        assert math.degrees(math.acos(np.clip(x0 @ x1, -1, 1))) == pytest.approx(5.0)
+    cs = render_views(t, CAM, 4, np.random.default_rng(3), sp, ctx=ctx, draws=2, turn_deg=8.0)
+    c = cs.columns
+    for v in np.unique(c["view"]):
+        i = np.flatnonzero(c["view"] == v)
+        if i.size == 2:
+            assert abs(c["elevation_rad"][i[1]] - c["elevation_rad"][i[0]]) < 2e-3
+            assert np.ptp(c["range_m"][i]) < 1e-6 * c["range_m"][i[0]]
+    rr = render_views(t, CAM, 4, np.random.default_rng(3), sp, ctx=ctx, draws=2, reroll_deg=5.0)
+    c = rr.columns
+    for v in np.unique(c["view"]):
+        i = np.flatnonzero(c["view"] == v)
+        if i.size == 2:
+            assert np.ptp(c["range_m"][i]) < 1e-6 * c["range_m"][i[0]]
+            assert np.ptp(c["elevation_rad"][i]) < 1e-6
+            assert np.ptp(c["incidence_rad"][i]) < 1e-6  # the object stays where it was
+            assert 0 < np.ptp(c["pixel_area"][i]) < 0.05 * c["pixel_area"][i[0]]
+    plain = render_views(t, CAM, 4, np.random.default_rng(3), sp, ctx=ctx, draws=2)
+    assert plain.columns["range_m"][0] == rr.columns["range_m"][0]  # the same first view
+
+
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"draws": 0}, "draws=0"), ({"draws": 1.5}, "draws=1.5"), ({"draws": True}, "draws=True"),
     ({"jitter_px": -1.0}, "jitter_px=-1.0"), ({"jitter_px": float("nan")}, "jitter_px=nan"),
+    ({"turn_deg": -2.0}, "turn_deg=-2.0"), ({"turn_deg": 60.0}, "turn_deg=60.0"),
+    ({"reroll_deg": float("inf")}, "reroll_deg=inf"),
 ])
 def test_bad_draws_and_jitter_are_refused(kwargs, match):
     from sim.calibrate import targets

@@ -274,3 +274,45 @@ def test_bad_pass_bias_is_refused_naming_file_and_key(tmp_path, edit, match):
     with pytest.raises(SensorValueError, match=match) as ei:
         AreaModel.load(p)
     assert "area_bad.json" in str(ei.value)
+
+
+DIRECTION = {"frac": 0.44, "frac_se": 0.05, "frame_frac": 0.3, "passes": 64,
+             "views_per_pass": 16, "jitter_px": 2.0, "turn_deg": 0.0, "reroll_deg": 0.0,
+             "seed": 30620}
+
+
+def test_direction_frac_with_and_without_the_key(tmp_path):
+    m = _model(square=PARAMS, vehicle=PARAMS)
+    assert m.direction_frac("vehicle") == 0.0  # not measured
+    d = m.to_dict()
+    d["kinds"]["vehicle"]["direction"] = dict(DIRECTION)
+    (tmp_path / "area_dir.json").write_text(json.dumps(d, indent=1) + "\n")
+    new = AreaModel.load(tmp_path / "area_dir.json")
+    assert new.direction_frac("vehicle") == 0.44
+    assert new.direction_frac("square") == 0.0
+    assert new.params("vehicle").direction.passes == 64
+    x = AreaInputs(500.0, 90.0, 60.0)  # one view's variance is what it was
+    assert new.covariance("vehicle", x) == m.covariance("vehicle", x)
+    new.save(tmp_path / "area_again.json")
+    assert (tmp_path / "area_again.json").read_text() == (tmp_path / "area_dir.json").read_text()
+    with pytest.raises(SensorValueError, match=r"no kind 'tree'"):
+        new.direction_frac("tree")
+
+
+@pytest.mark.parametrize("edit, match", [
+    ({"frac": 1.2}, r"kinds.vehicle.direction.frac: .*less than or equal to 1"),
+    ({"frac": float("nan")}, r"kinds.vehicle.direction.frac: .*finite"),
+    ({"frame_frac": -0.1}, r"kinds.vehicle.direction.frame_frac: .*greater than or equal"),
+    ({"jitter_px": 0.0}, r"kinds.vehicle.direction.jitter_px: .*greater than 0"),
+    ({"passes": 1}, r"kinds.vehicle.direction.passes: .*greater than or equal to 2"),
+    ({"turn_deg": 90.0}, r"kinds.vehicle.direction.turn_deg: .*less than or equal to 45"),
+    ({"shade": 1}, r"kinds.vehicle.direction.shade: Extra inputs"),
+])
+def test_bad_direction_share_is_refused_naming_file_and_key(tmp_path, edit, match):
+    d = _model().to_dict()
+    d["kinds"]["vehicle"]["direction"] = {**DIRECTION, **edit}
+    p = tmp_path / "area_bad.json"
+    p.write_text(json.dumps(d))
+    with pytest.raises(SensorValueError, match=match) as ei:
+        AreaModel.load(p)
+    assert "area_bad.json" in str(ei.value)

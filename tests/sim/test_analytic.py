@@ -125,6 +125,55 @@ def test_each_sensor_draws_one_pass_bias_per_object_of_the_calibrated_sd():
         assert sensor.pass_bias(0, a) == pytest.approx(u * model.pass_bias_sd("square", a))
 
 
+def test_each_sensor_draws_the_direction_bias_one_direction_keeps():
+    """With a direction mesh the share ``f`` of a view's variance that the calibration found one
+    direction repeats is drawn once per (object, node): across sensors a view still spreads by
+    its whole variance; within one sensor the frames from one direction share that part and
+    spread by the rest, and a view from another cell does not share it."""
+    from fusion import icosphere
+
+    field, objs, _ = _field_objects()
+    cyl = objs[CYL]
+    c = cyl.known.centre_enu
+    pose = look_at(c + np.array([-60.0, -20.0, 50.0]), c)
+    model = area_model_for(CameraModel.xcd_x710cr())
+    f = model.direction_frac("cylinder")
+    assert 0.1 < f < 0.9  # the shipped file measured it
+    mesh = icosphere(3)
+    cam = CameraModel.xcd_x710cr()
+
+    def sensor(seed):
+        return AnalyticSensor(cam, [cyl], [], np.random.default_rng(seed), area_model=model,
+                              direction_mesh=mesh)
+
+    truth = None
+    z, dirs = [], []
+    for seed in range(400):
+        sn = sensor(seed)
+        ob = sn.observe(pose, 1.0).observations[0]
+        truth = float(field.by_id(CYL).shape.true_area(ob.direction[None])[0])
+        z.append((ob.area_m2 - truth) / math.sqrt(ob.variance_m4))
+        dirs.append(sn.direction_error(0, ob.direction, ob.variance_m4))
+    var = ob.variance_m4
+    assert abs(np.mean(z)) < 4 / math.sqrt(400) and 0.88 < np.std(z) < 1.12
+    assert 0.85 * math.sqrt(f * var) < np.std(dirs) < 1.15 * math.sqrt(f * var)
+    sn = sensor(3)
+    e = np.array([sn.observe(pose, 1.0 + k).observations[0].area_m2 - truth for k in range(300)])
+    shared = sn.direction_error(0, ob.direction, var)
+    assert abs(e.mean() - shared) < 4 * math.sqrt((1 - f) * var / 300)
+    assert 0.85 < e.std() / math.sqrt((1 - f) * var) < 1.15
+    # another direction, far from the first's cell: its own nodes, another draw
+    other = look_at(c + np.array([60.0, 20.0, 50.0]), c)
+    ob2 = sn.observe(other, 1.0).observations[0]
+    cells = mesh.cells[mesh.locate(np.array([ob.direction, ob2.direction]))[0]]
+    assert not set(cells[0]) & set(cells[1])
+    xs = [sensor(s) for s in range(300)]
+    a = [x.direction_error(0, ob.direction, var) for x in xs]
+    b = [x.direction_error(0, ob2.direction, var) for x in xs]
+    assert abs(np.corrcoef(a, b)[0, 1]) < 0.2
+    assert _sensor([cyl], []).direction_xi is None  # off unless asked for
+
+
 def test_visibility_border_size_and_occlusion():
     field, objs, occ = _field_objects()
     cyl = objs[CYL]

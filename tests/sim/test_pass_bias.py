@@ -290,7 +290,11 @@ def test_writing_adds_the_key_and_changes_nothing_else(tmp_path):
     (["--pass-bias", "--views-per-instance", "3"],
      "--views-per-instance: expected an integer >= 4, got 3"),
     (["--pass-bias", "--pass-seed", "-1"], "--pass-seed: expected an integer >= 0"),
-    (["--instances", "5"], "--instances: only with --pass-bias"),
+    (["--instances", "5"], "--instances: only with --pass-bias or --direction"),
+    (["--pass-bias", "--direction"], "--pass-bias and --direction: one at a time"),
+    (["--direction", "--from-rows", "{tmp}/area_xcd_x710cr_12mm_rows.csv"],
+     "--direction: not with --from-rows (it renders)"),
+    (["--direction", "--instances", "1"], "--instances: expected an integer >= 2, got 1"),
     (["--pass-bias", "--out", "{tmp}/none"], "none: no such directory"),
     (["--pass-bias", "--out", "{tmp}"], "no calibration file area_"),
 ])
@@ -328,7 +332,9 @@ def test_cli_writes_every_kind_of_every_file(tmp_path, capsys):
     assert "pass_bias of cylinder, square, vehicle written" in capsys.readouterr().out
 
 
-def test_shipped_files_carry_the_pass_bias_of_every_kind():
+def test_shipped_files_carry_the_pass_bias_and_direction_share_of_every_kind():
+    from sim.calibrate import DIRECTION_SEED_OFFSET
+
     for f in (12e-3, 8e-3, 6e-3):
         cam = CameraModel.from_physical(f)
         m = area_model_for(cam)
@@ -339,3 +345,47 @@ def test_shipped_files_carry_the_pass_bias_of_every_kind():
             assert pb.attempts >= pb.instances
             assert m.pass_bias_sd(kind) == pb.sd_rel and 0 < pb.sd_rel < 0.1
             assert pb.size is not None and pb.size.range_px[1] > 4 * pb.size.range_px[0]
+            ds = m.params(kind).direction  # and its direction share (--direction)
+            assert ds is not None and ds.seed == pass_seed(cam) + DIRECTION_SEED_OFFSET
+            assert ds.passes >= 32 and ds.views_per_pass == 16 and ds.jitter_px == 2.0
+            assert m.direction_frac(kind) == ds.frac and 0 < ds.frac <= 1
+            assert ds.frac_se < 0.3
+
+
+def test_small_real_direction_measurement_is_finite_and_repeatable(ctx):
+    """K = 3 passes of V = 4 views rendered twice, the 12 mm camera's cylinder: finite shares,
+    the camera's direction seed, the pairs of every pass, and the same numbers again."""
+    from sim.calibrate import DIRECTION_SEED_OFFSET, measure_direction_share
+
+    model = area_model_for(CAM12)
+    res, rows = measure_direction_share(CAM12, model, AIR, instances=3, views=4,
+                                        kinds=("cylinder",), ctx=ctx)
+    ds = res["cylinder"]
+    assert ds.passes == 3 and ds.views_per_pass == 4 and ds.jitter_px == 2.0
+    assert ds.seed == pass_seed(CAM12) + DIRECTION_SEED_OFFSET == 30620
+    assert 0.0 <= ds.frac <= 1.0 and math.isfinite(ds.frac_se) and ds.frame_frac > 0
+    for r in rows["cylinder"]:
+        z = np.array(r["z"])
+        assert z.shape == (r["views"], 2) and 4 <= r["views"] <= 4 and np.isfinite(z).all()
+        assert not np.allclose(z[:, 0], z[:, 1])  # the second render is another frame
+    again, _ = measure_direction_share(CAM12, model, AIR, instances=3, views=4,
+                                       kinds=("cylinder",), ctx=ctx)
+    assert again["cylinder"] == ds
+    with pytest.raises(SimError, match="instances=1"):
+        measure_direction_share(CAM12, model, AIR, instances=1, views=4, ctx=ctx)
+    with pytest.raises(SimError, match="views per pass=3"):
+        measure_direction_share(CAM12, model, AIR, instances=2, views=3, ctx=ctx)
+
+
+def test_cli_direction_writes_every_kind_and_leaves_the_rest(tmp_path, capsys):
+    shutil.copy(CALIBRATION_DIR / file_name(CAM12), tmp_path)
+    before = json.loads((tmp_path / file_name(CAM12)).read_text())
+    assert main(["calibrate", "--direction", "--instances", "2", "--views-per-instance", "4",
+                 "--pass-seed", "500", "--out", str(tmp_path)]) == 0
+    after = json.loads((tmp_path / file_name(CAM12)).read_text())
+    for kind in ("square", "cylinder", "vehicle"):
+        ds = after["kinds"][kind].pop("direction")
+        assert ds["passes"] == 2 and ds["views_per_pass"] == 4 and ds["seed"] == 1120
+        before["kinds"][kind].pop("direction", None)
+    assert after == before
+    assert "direction of cylinder, square, vehicle written" in capsys.readouterr().out
