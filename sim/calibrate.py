@@ -12,6 +12,11 @@ operating point each, the azimuth free, :func:`pass_sampling`; the statistic
 :func:`pass_bias_statistic`) and :func:`write_pass_bias` adds it to a calibration file as
 ``kinds.<kind>.pass_bias`` (``angprof calibrate --pass-bias``).
 
+:func:`measure_direction_share` measures, over the same kind of simulated passes
+(:func:`simulated_passes`) with every view rendered twice, the share of each kind's view
+variance that one direction keeps (:func:`direction_share_statistic`), written as
+``kinds.<kind>.direction`` (``angprof calibrate --direction``).
+
 :func:`area_model_for` finds the calibration file of a camera in ``assets/calibration/``.
 """
 

@@ -130,7 +130,9 @@ def direction_information(template: AngularProfile, directions: np.ndarray, r: n
     vals = g[:, None, None] * w[:, :, None] * w[:, None, :]
     rows = np.broadcast_to(nodes[:, :, None], vals.shape).ravel()
     cols = np.broadcast_to(nodes[:, None, :], vals.shape).ravel()
-    return sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(mesh.N, mesh.N))
+    m = sp.csc_matrix((vals.ravel(), (rows, cols)), shape=(mesh.N, mesh.N))
+    m.eliminate_zeros()  # f = 0: no column, no considered source
+    return m
 
 
 class CentralFusion(NullObserver):

@@ -106,7 +106,8 @@ def test_node_biases_enter_as_the_profile_own_update_would_take_them(method):
     # untouched nodes have no column; f = 0 none at all
     touched = np.unique(nodes)
     assert set(np.flatnonzero(np.diff(M.tocsc().indptr))) == set(touched.tolist())
-    assert direction_information(tpl, d, r, 0.0, method).count_nonzero() == 0
+    none = direction_information(tpl, d, r, 0.0, method)
+    assert none.nnz == 0 and direction_sources({"v": none}, "fused") == []
 
 
 def test_the_considered_variance_is_what_the_node_biases_do_to_the_estimate():
