@@ -470,6 +470,7 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
     if con is None:
         con = considered(plan, _source_rows(run_dir / "observations.csv"))
     per = {}
+    dfrac = direction_frac(plan) if plan.fusion.direction_bias != "none" else None
     for oid, name in plan.profiled.items():
         f = run_dir / "profiles" / f"{name}_fused.h5"
         if not f.exists():
@@ -498,8 +499,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
             rec["pass_bias_sd"] = con["sd_median"][oid]
-        if plan.fusion.direction_bias != "none":
-            rec["direction_frac"] = direction_frac(plan)[oid]
+        if dfrac is not None:
+            rec["direction_frac"] = dfrac[oid]
         if est.trend_coef is not None:
             rec["trend_coef"] = [float(v) for v in est.trend_coef]
         per[name] = rec

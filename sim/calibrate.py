@@ -686,7 +686,7 @@ def _check_passes(what: str, views_name: str, camera: CameraModel, model: AreaMo
 
 
 def simulated_passes(camera: CameraModel, sampling: ViewSampling, instances: int, views: int,
-                     seed: int, kinds: tuple[str, ...], row, ctx=None,
+                     seed: int, kinds: tuple[str, ...], row, what: str, counts: str, ctx=None,
                      max_attempts: int | None = None, **render) -> tuple[dict, dict]:
     """Render simulated passes until each kind has ``instances`` of them that count.
 
@@ -696,7 +696,8 @@ def simulated_passes(camera: CameraModel, sampling: ViewSampling, instances: int
     ``default_rng([seed, a, kind index])``) and renders ``views`` views there
     (:func:`sensors.calibration.render_views` with ``render``'s keywords, e.g. ``draws``).
     ``row(a, site, set)`` turns the rendered set into the pass's row, or None where it does
-    not count (too few views inside the domain).
+    not count (fewer than :data:`PASS_MIN_VIEWS` views that ``counts`` says, e.g. "views
+    inside the domain").
 
     Returns
     -------
@@ -704,6 +705,11 @@ def simulated_passes(camera: CameraModel, sampling: ViewSampling, instances: int
         Per kind, the rows of the passes that count, in attempt order.
     tried : dict of str -> int
         Per kind, the passes drawn.
+
+    Raises
+    ------
+    SimError
+        A kind with fewer than 2 passes that count (``what``, the camera and the kind named).
     """
     max_attempts = 4 * instances if max_attempts is None else int(max_attempts)
     found: dict[str, list[dict]] = {k: [] for k in kinds}
@@ -732,6 +738,11 @@ def simulated_passes(camera: CameraModel, sampling: ViewSampling, instances: int
     finally:
         if own_ctx is not None:
             own_ctx.release()
+    for k in kinds:
+        if len(found[k]) < 2:
+            raise SimError(f"{what} of {camera.name} {camera.focal_length_m * 1e3:g} mm {k}: "
+                           f"{len(found[k])} of {tried[k]} passes had >= {PASS_MIN_VIEWS} "
+                           f"{counts}, need >= 2")
     return found, tried
 
 
@@ -803,14 +814,11 @@ def measure_pass_bias(camera: CameraModel, model: AreaModel, sampling: ViewSampl
                 "within_z2": float(np.sum((r - np.mean(r)) ** 2 / v) / (r.size - 1))}
 
     found, tried = simulated_passes(camera, sampling, instances, views, seed, kinds, row,
-                                    ctx=ctx, max_attempts=max_attempts)
+                                    "pass bias", "views inside the domain", ctx=ctx,
+                                    max_attempts=max_attempts)
     results = {}
     for k in kinds:
         rows = found[k]
-        if len(rows) < 2:
-            raise SimError(f"pass bias of {camera.name} {camera.focal_length_m * 1e3:g} mm {k}: "
-                           f"{len(rows)} of {tried[k]} passes had >= {PASS_MIN_VIEWS} views "
-                           "inside the domain, need >= 2")
         means, white = (np.array([x[c] for x in rows]) for c in ("mean", "white"))
         st = pass_bias_statistic(means, white, np.random.default_rng([seed, 4242]))
         size = fit_pass_bias_size(means, white, np.array([x["pixel_area"] for x in rows]))
@@ -912,30 +920,25 @@ def measure_direction_share(camera: CameraModel, model: AreaModel, sampling: Vie
     seed = pass_seed(camera) + DIRECTION_SEED_OFFSET if seed is None else int(seed)
 
     def row(a: int, site: tuple[float, float], cs: CalibrationSet) -> dict | None:
-        cs = cs.subset(in_domain(model, cs))
-        if len(cs) == 0:
-            return None
-        area, var = model.predict(cs.kind, model_columns(cs))
-        z = (area - cs.columns["true_area_m2"]) / np.sqrt(var)
-        view = cs.columns["view"]
+        r, v = pass_residuals(model, cs)
+        z = r / np.sqrt(v)  # (area - truth) / sd
+        keep = in_domain(model, cs)
+        view = cs.columns["view"][keep]
         pairs = [z[view == u] for u in np.unique(view)]
         pairs = [p for p in pairs if p.size == 2]
         if len(pairs) < PASS_MIN_VIEWS:
             return None
         return {"attempt": a, "views": len(pairs),
-                "pixel_area": float(np.median(cs.columns["pixel_area"])),
+                "pixel_area": float(np.median(cs.columns["pixel_area"][keep])),
                 "z": np.array(pairs).tolist()}
 
     found, tried = simulated_passes(camera, sampling, instances, views, seed, kinds, row,
+                                    "direction share", "views rendered twice inside the domain",
                                     ctx=ctx, draws=2, jitter_px=jitter_px, turn_deg=turn_deg,
                                     reroll_deg=reroll_deg)
     results = {}
     for k in kinds:
         rows = found[k]
-        if len(rows) < 2:
-            raise SimError(f"direction share of {camera.name} {camera.focal_length_m * 1e3:g} "
-                           f"mm {k}: {len(rows)} of {tried[k]} passes had >= {PASS_MIN_VIEWS} "
-                           "views rendered twice inside the domain, need >= 2")
         st = direction_share_statistic([np.array(r["z"]) for r in rows],
                                        np.random.default_rng([seed, 4243]))
         results[k] = DirectionShare(**st, passes=len(rows), views_per_pass=views,

@@ -8,7 +8,6 @@ against a Monte Carlo of the biases it describes; the setting against a short ru
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from sim.reference import bias_information, direction_information
 from sim.run import run_scenario
 from sim.scenario import ScenarioValidationError
 
-from .test_pass_bias_consider import _plan  # the same small two-vehicle scenario
+from .test_pass_bias_consider import _plan, fused_rows  # the same small scenario, CSV reader
 
 QUICK = Path(__file__).resolve().parents[2] / "scenarios" / "quick.toml"
 
@@ -205,11 +204,7 @@ def test_a_run_considers_the_direction_bias_in_its_sigma_only(tmp_path):
                                      for v, c in cams.items()}
     prof, est = load_profile(out / "profiles" / "cylinder_1_fused.h5")
     white = prof.estimate()
-    rows: dict = {}
-    with (out / "observations.csv").open() as fh:
-        for row in csv.DictReader(fh):
-            if row["fused"] == "1" and row["object"] == "cylinder_1":
-                rows.setdefault(row["vehicle"], []).append(row)
+    rows = fused_rows(out, "cylinder_1")
     assert rows
     tpl = AngularProfile(prof.mesh, 1, trend=prof.trend)
     info = {}

@@ -36,6 +36,16 @@ def _plan(**fz):
     return check_scenario(validate_scenario(data))
 
 
+def fused_rows(run_dir: Path, obj: str) -> dict[str, list[dict]]:
+    """Vehicle -> the fused rows of ``obj`` in a run's ``observations.csv``, read directly."""
+    rows: dict[str, list[dict]] = {}
+    with (run_dir / "observations.csv").open() as fh:
+        for row in csv.DictReader(fh):
+            if row["fused"] == "1" and row["object"] == obj:
+                rows.setdefault(row["vehicle"], []).append(row)
+    return rows
+
+
 def _file_sd(focal_mm: float, kind: str) -> float:
     """The sd straight from the shipped calibration file's JSON."""
     path = ROOT / "assets" / "calibration" / f"area_xcd_x710cr_{focal_mm:g}mm.json"
@@ -133,11 +143,7 @@ def test_a_run_considers_the_pass_bias_in_its_sigma_only(tmp_path):
         assert cyl["pass_bias_sd"][v] == area_model_for(cams[v]).pass_bias_sd("cylinder", a)
     prof, est = load_profile(out / "profiles" / "cylinder_1_fused.h5")
     white = prof.estimate()
-    rows: dict = {}
-    with (out / "observations.csv").open() as fh:
-        for row in csv.DictReader(fh):
-            if row["fused"] == "1" and row["object"] == "cylinder_1":
-                rows.setdefault(row["vehicle"], []).append(row)
+    rows = fused_rows(out, "cylinder_1")
     assert rows  # each vehicle's observations, scaled by s(A_i), are a source
     sources = []
     for v, rs in rows.items():
