@@ -19,7 +19,8 @@ from the observation model around the object's true projected area:
   ``var`` the camera's calibrated :class:`~sensors.obsmodel.AreaModel` covariance (the rendered
   chain's own, :mod:`sensors.obsmodel`) at the true pixel area
   ``A = a_true / (range / f_px)^2 / cos^3``, the perimeter of a disc of that area times
-  :data:`PERIMETER_FACTOR`, the range, the incidence and the exposure; ``b = u s(A)`` the
+  :data:`PERIMETER_FACTOR`, the range, the incidence, the exposure and the scene's light;
+  ``b = u s(A)`` the
   object's pass bias: ``u ~ N(0, 1)`` drawn once per sensor and object, ``s(A)`` the
   calibration's ``AreaModel.pass_bias_sd`` of its kind at the observation's true pixel area (the
   area model's residual at one operating point, which every frame of a pass shares: measured in
@@ -164,6 +165,8 @@ class AnalyticSensor:
         The camera's calibrated area model (the variance of each observation).
     exposure : float
         Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`).
+    light : float
+        The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`).
     pass_bias : bool
         Draw each object's standardised pass bias ``u`` (module notes) from ``rng`` when the
         sensor is built, in the order of ``objects``; False: none.
@@ -181,13 +184,14 @@ class AnalyticSensor:
                  rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
                  max_points: int = 24, area_model: AreaModel | None = None,
                  exposure: float = 1.0, pass_bias: bool = False,
-                 direction_mesh=None) -> None:
+                 direction_mesh=None, light: float = 1.0) -> None:
         if area_model is None:
             raise SensorValueError("AnalyticSensor: area_model is required (the camera's "
                                    "calibrated AreaModel, sensors.obsmodel)")
         area_model.check_camera(camera)
         self.area_model = area_model
         self.exposure = float(exposure)
+        self.light = float(light)
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
@@ -365,7 +369,7 @@ class AnalyticSensor:
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
             x = AreaInputs(pixel_area=a_px, perimeter_px=perim, range_m=rng_m,
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
-                           exposure=self.exposure)
+                           exposure=self.exposure, light=self.light)
             var_m4 = self.area_model.covariance(k.kind, x)
             b, s = self._bias(j, a_px)
             white = var_m4 - (s * a_true) ** 2  # the bias's share is inside var_m4

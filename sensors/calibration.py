@@ -13,9 +13,15 @@ inputs and the true area at the observed direction.
 the residual ``predicted area - truth`` (:func:`sensors.obsmodel.predict_arrays`) is Gaussian
 with the model's variance, and ``-log L = 1/2 sum(res^2 / var + log var)`` plus a ridge on the
 knot corrections (:data:`KNOT_PRIOR_SD`) is minimised (scipy L-BFGS-B, and Powell as well when
-few terms are free; the variance terms as logarithms). Terms the data cannot identify (blur
-terms without blurred views, the noise term at a single exposure, the hidden top without views
-from below a standing object's top) are held at 0; ``near_fraction`` is held at 1, the
+few terms are free; the variance terms as logarithms), and L-BFGS-B is restarted from its own
+optimum until a restart gains less than :data:`RESTART_TOL` (it stops early on this
+likelihood's flat stretches: one start left the held-out ``-log L`` of the 12 mm cylinder
+~300 above the restarted fit's). With views under more than one light, the fit without the
+light's terms (:data:`_LIGHT_TERMS` at 0) comes first and the full fit starts from it.
+Terms the data cannot identify (blur terms without blurred views, the noise terms at a
+single effective exposure (the ``1 / x^2`` term wants a range of more than ``e^0.5``), the
+light's terms under a single light, the hidden top without views from below a standing
+object's top) are held at 0; ``near_fraction`` is held at 1, the
 first-order side-on value (the lid that the orthographic truth counts but a camera below the
 cylinder's top cannot see is the ``hidden_top_m2`` term's).
 Observations beyond 6 sigma after a first fit (segmentation failures) are left out of the second
@@ -50,6 +56,7 @@ from sensors.render import Lighting, RenderItem, Scene
 from sensors.segment import Segmenter, rules_for_exposure
 
 __all__ = [
+    "INPUT_COLUMNS",
     "CalibrationSet",
     "CalibrationTarget",
     "ViewSampling",
@@ -62,7 +69,9 @@ __all__ = [
 ]
 
 COLUMNS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
-           "near_m", "top_sin", "true_area_m2", "elevation_rad", "seed")
+           "light", "near_m", "top_sin", "true_area_m2", "elevation_rad", "seed")
+#: The columns that are the model's inputs (the fields of :class:`~sensors.obsmodel.AreaInputs`).
+INPUT_COLUMNS = COLUMNS[:9]
 
 
 @dataclass(frozen=True)
@@ -198,7 +207,7 @@ class CalibrationSet:
     def inputs(self, i: int) -> AreaInputs:
         """The model inputs of row ``i``."""
         c = self.columns
-        return AreaInputs(*(float(c[k][i]) for k in COLUMNS[:8]))
+        return AreaInputs(**{k: float(c[k][i]) for k in INPUT_COLUMNS})
 
     def subset(self, sel: np.ndarray) -> CalibrationSet:
         """Rows where ``sel`` (bool or index array)."""
@@ -471,12 +480,13 @@ def render_views(
                 rgb = demosaic(expose(radiance, settings, rng))
                 fo = associate(seg.segment(rgb), [ko], p_draw, cam, t_trigger=0.0,
                                area_model=model, blur_px=blur,
-                               exposure=relative_exposure(settings))
+                               exposure=relative_exposure(settings),
+                               light=scene.lighting.level_light)
                 for ob in fo.observations:
                     if not ob.fusable or ob.inputs is None:
                         continue
                     x = ob.inputs
-                    for k in COLUMNS[:8]:
+                    for k in INPUT_COLUMNS:
                         rows[k].append(getattr(x, k))
                     rows["true_area_m2"].append(float(target.true_area(ob.direction[None])[0]))
                     rows["elevation_rad"].append(ob.azimuth_elevation[1])
@@ -490,8 +500,14 @@ def render_views(
 
 
 # ---------------------------------------------------------------------------- fit
-_VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_blur_px2", "var_area_px2", "shift_px",
-              "rel")
+_VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_read_px2", "var_blur_px2", "var_area_px2",
+              "shift_px", "rel")
+#: Restarts of the optimiser from its own optimum (:func:`fit_kind`), and the gain in
+#: ``-log L`` below which it stops.
+RESTARTS = 8
+RESTART_TOL = 0.05
+#: Terms that only the scene's light identifies (their value 0: the model without the light).
+_LIGHT_TERMS = ("edge_loss_per_dark_px", "light_power")
 #: Quantiles of the fit set's log pixel area where the area and variance corrections have knots.
 #: Nine, denser at the large end: with five (0.02, 0.25, 0.5, 0.75, 0.98) the held-out means
 #: of the UAV cameras' 8th-10th deciles alternated by +-0.3-0.6 (the bias bends between the 75
@@ -505,9 +521,10 @@ def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
                knots: tuple[float, ...], validate: bool = True) -> KindParams:
     vals = dict(zip(free, theta, strict=True))
     out = {k: float(vals.get(k, 0.0))
-           for k in ("edge_loss_px", "edge_loss_per_blur_px", "perspective_m2",
-                     "hidden_top_m2")}
+           for k in ("edge_loss_px", "edge_loss_per_blur_px", "edge_loss_per_dark_px",
+                     "perspective_m2", "hidden_top_m2")}
     out["near_fraction"] = float(vals.get("near_fraction", 1.0))
+    out["light_power"] = float(vals.get("light_power", 0.0))
     for k in _VAR_TERMS:
         out[k] = float(math.exp(vals[k])) if k in vals else 0.0
     out["rel"] = min(out["rel"], 1.0)
@@ -521,9 +538,9 @@ def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
 
 
 def model_columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
-    """The model's input columns of a set (:func:`sensors.obsmodel.predict_arrays`): the
-    first eight of :data:`COLUMNS`."""
-    return {k: cs.columns[k] for k in COLUMNS[:8]}
+    """The model's input columns of a set (:func:`sensors.obsmodel.predict_arrays`):
+    :data:`INPUT_COLUMNS`."""
+    return {k: cs.columns[k] for k in INPUT_COLUMNS}
 
 
 def in_domain(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
@@ -573,12 +590,19 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
     truth = cs.columns["true_area_m2"]
     f_px = model.camera.focal_length_px
     A, P, b, e = cols["pixel_area"], cols["perimeter_px"], cols["blur_px"], cols["exposure"]
+    light = cols["light"]
     free = ["edge_loss_px", "perspective_m2", "var_edge_px2", "var_area_px2", "shift_px", "rel"]
     if np.count_nonzero(b > 0) >= 10:
         free[1:1] = ["edge_loss_per_blur_px"]
         free.append("var_blur_px2")
-    if np.ptp(np.log(e)) > 0.2:
+    if np.ptp(1.0 / light) > 0.1:
+        free.insert(free.index("perspective_m2"), "edge_loss_per_dark_px")
+    if np.ptp(np.log(e * light)) > 0.2:
         free.append("var_noise_px2")
+    if np.ptp(np.log(e * light)) > 0.5:
+        free.append("var_read_px2")
+    if np.ptp(np.log(light)) > 0.1:
+        free.append("light_power")
     if np.count_nonzero(cols["top_sin"] > 0.005) >= 10:
         free.append("hidden_top_m2")
     knot_x: tuple[float, ...] = ()
@@ -597,15 +621,30 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
     beta0 = float(np.median(edge))
     res0 = t0 - A - beta0 * P
     mad2 = float(np.median(res0**2 / np.maximum(P, 1.0)))
-    start = {"edge_loss_px": beta0, "edge_loss_per_blur_px": 0.0, "perspective_m2": 0.0,
-             "hidden_top_m2": 1.0, "near_fraction": 1.0,
+    start = {"edge_loss_px": beta0, "edge_loss_per_blur_px": 0.0, "edge_loss_per_dark_px": 0.0,
+             "perspective_m2": 0.0,
+             "hidden_top_m2": 1.0, "near_fraction": 1.0, "light_power": 0.0,
              "var_edge_px2": math.log(max(0.5 * mad2, 1e-4)),
              "var_noise_px2": math.log(max(0.2 * mad2, 1e-4)),
+             "var_read_px2": math.log(max(0.05 * mad2, 1e-4)),
              "var_blur_px2": math.log(max(0.1 * mad2, 1e-4)),
              "var_area_px2": math.log(1e-4), "shift_px": math.log(0.01),
              "rel": math.log(0.005)}
+    light_terms = [k for k in free if k in _LIGHT_TERMS]
+    if light_terms:
+        # the model without the light is the light's terms at 0: fit it first and start there,
+        # so that the fit with them is never a worse optimum than the one without
+        blind = CalibrationSet(cs.kind, {**cs.columns, "light": np.ones(len(cs))}, cs.rendered)
+        pw, _ = fit_kind(model, blind, clip_sigma, min_pixel_area, min_width_px, knots)
+        start.update({k: getattr(pw, k) for k in start if k not in _VAR_TERMS})
+        start.update({k: math.log(max(getattr(pw, k), 1e-13)) for k in _VAR_TERMS})
+        start.update(dict.fromkeys(light_terms, 0.0))
+        if knot_x:
+            start.update({f"area_corr_{i}": v for i, v in enumerate(pw.area_corr)})
+            start.update({f"log_var_corr_{i}": v for i, v in enumerate(pw.log_var_corr)})
     theta0 = np.array([start.get(k, 0.0) for k in free])
     special = {"perspective_m2": (-100.0, 100.0), "near_fraction": (0.0, 2.0),
+               "light_power": (0.0, 4.0),
                "rel": (-30.0, 0.0), "hidden_top_m2": (0.0, 100.0)}
 
     def bound(k: str) -> tuple[float, float]:
@@ -639,6 +678,15 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
             r = minimize(nll, theta, args=(keep,), method=method, bounds=bounds)
             if best is None or r.fun < best.fun:
                 best = r
+        # L-BFGS-B stops on a flat stretch of this many-term likelihood: restart it from its
+        # own optimum until a restart gains less than RESTART_TOL
+        for _ in range(RESTARTS):
+            r = minimize(nll, best.x, args=(keep,), method="L-BFGS-B", bounds=bounds)
+            gain = best.fun - r.fun
+            if gain > 0:
+                best = r
+            if gain < RESTART_TOL:
+                break
         theta = best.x
         pred, var = predict_arrays(_params_of(theta, free, domain, knot_x), f_px, cols)
         z = (pred - truth) / np.sqrt(var)

@@ -203,6 +203,7 @@ def associate(
     area_model: AreaModel | None = None,
     blur_px: float = 0.0,
     exposure: float = 1.0,
+    light: float = 1.0,
 ) -> FrameObservations:
     """Associate blobs with known objects and form observations.
 
@@ -235,6 +236,8 @@ def associate(
         Motion blur of the frame, pixels.
     exposure : float
         Relative exposure of the frame (:func:`sensors.obsmodel.relative_exposure`).
+    light : float
+        The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`).
 
     Returns
     -------
@@ -311,7 +314,8 @@ def associate(
                     or (b.solidity < sol.get(b.kind, 0.0)))
         x = AreaInputs(pixel_area=max(b.soft_area_px, 0.0), perimeter_px=max(b.perimeter_px, 0.0),
                        range_m=rng_m, incidence_rad=math.acos(cos_off), blur_px=float(blur_px),
-                       exposure=float(exposure), near_m=near, top_sin=top_sin)
+                       exposure=float(exposure), light=float(light), near_m=near,
+                       top_sin=top_sin)
         area, _ = area_model.evaluate(b.kind, x)
         obs.append(AreaObservation(
             object_id=o.object_id, t_trigger=float(t_trigger), direction=d_obj,

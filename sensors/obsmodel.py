@@ -3,7 +3,8 @@
 Like a navlie measurement model, :class:`AreaModel` maps the measured inputs of one observation
 (:class:`AreaInputs`: the blob's pixel area ``A`` and outer perimeter ``P``, the range ``r`` to
 the object's centre, the incidence ``theta`` of the ray off the optical axis, the motion blur
-``b`` and the relative exposure ``e``) to the predicted metric area and its derivatives
+``b``, the relative exposure ``e`` and the scene's light ``L`` on level ground) to the predicted
+metric area and its derivatives
 (:meth:`AreaModel.evaluate`), and to the variance of one observation
 (:meth:`AreaModel.covariance`). Per object kind ``k`` (parameters :class:`KindParams`):
 
@@ -12,14 +13,21 @@ the object's centre, the incidence ``theta`` of the ray off the optical axis, th
   distance of :class:`sensors.observe.KnownObject` along the view, see :mod:`sensors.observe`;
   ``near_fraction`` the calibrated share of the first-order near-field magnification);
 * bias: segmentation loses a band of the outline, ``beta = edge_loss_px + edge_loss_per_blur_px
-  * b`` pixels wide, and the pinhole rule misses the second-order perspective of an object of
+  * b + edge_loss_per_dark_px * (1 / L - 1)`` pixels wide (the segmentation's value thresholds
+  follow the camera's exposure, not the scene's light, so under a lower sun every surface sits
+  nearer them), and the pinhole rule misses the second-order perspective of an object of
   finite size (``perspective_m2 / r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``:
   the band is a fixed width in *pixels*, hence a larger fraction of the area the fewer pixels the
   object covers;
-* variance: ``var = s^2 [P (var_edge + var_noise / e + var_blur b) + var_area a + (shift P)^2 +
-  (rel a)^2] exp(v(ln A))`` with ``a = (A + beta P) (1 + c(ln A))``: independent coverage
-  errors along the boundary (quantisation, demosaic; image noise, which falls as ``1 / e``;
-  blur), coverage errors inside it, a common shift of the whole outline, and a relative
+* variance: ``var = s^2 [P (var_edge + var_noise / x + var_read / x^2 + var_blur b) + var_area a
+  + (shift P)^2 + (rel a)^2] exp(v(ln A))`` with ``a = (A + beta P) (1 + c(ln A))`` and the
+  effective exposure ``x = e L^q`` (``q = light_power``): independent coverage errors along
+  the boundary (quantisation, demosaic; image noise over the outline's contrast, which grows
+  with ``x``: shot noise, whose variance grows as the signal, gives ``1 / x``, the read noise
+  and the 8-bit steps ``1 / x^2``; blur), coverage errors inside it; ``q`` would be 1 were the
+  soft area's noise set by the contrast on level ground, and is fitted per kind (0 in files
+  before the light; the shipped calibrations find it near 0: the view variance does not follow
+  the light, its bias does), a common shift of the whole outline, and a relative
   model error (3-D perspective, self-shadowing, parts missed by the colour rules), with the
   bracket times ``(1 + perspective_m2 / r^2)^2``;
 * hidden top: seen from below its top (``near_m > 0``) at elevation ``e > 0`` a standing object
@@ -89,7 +97,8 @@ __all__ = [
 FORMAT = "angprof-area-model"
 VERSION = 1
 #: Names of the inputs, in the order of :meth:`AreaModel.evaluate`'s derivatives.
-INPUTS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure")
+INPUTS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
+          "light")
 #: Exposure (shutter times linear gain) of relative exposure 1.
 REFERENCE_EXPOSURE_S = 1.0e-3
 
@@ -124,6 +133,9 @@ class AreaInputs:
     top_sin : float
         ``sin(elevation)`` of a view from below the object's top at elevation above 0 (its top
         face hidden), else 0 (geometry, not differentiated), in [0, 1].
+    light : float
+        The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`, > 0;
+        1: an overhead sun with ``ambient + sun = 1``).
     """
 
     pixel_area: float
@@ -134,6 +146,7 @@ class AreaInputs:
     exposure: float = 1.0
     near_m: float = 0.0
     top_sin: float = 0.0
+    light: float = 1.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -141,6 +154,7 @@ class AreaInputs:
             ("range_m", self.range_m > 0),
             ("incidence_rad", 0 <= self.incidence_rad < math.pi / 2),
             ("blur_px", self.blur_px >= 0), ("exposure", self.exposure > 0),
+            ("light", self.light > 0),
             ("near_m", 0 <= self.near_m < self.range_m),
             ("top_sin", 0 <= self.top_sin <= 1),
         )
@@ -150,12 +164,12 @@ class AreaInputs:
                 raise SensorValueError(f"AreaInputs.{key}={v!r} is out of its domain (see docs)")
 
     def vector(self) -> np.ndarray:
-        """(6,) the inputs in :data:`INPUTS` order."""
+        """(7,) the inputs in :data:`INPUTS` order."""
         return np.array([getattr(self, k) for k in INPUTS], dtype=np.float64)
 
     def replace(self, **values: float) -> AreaInputs:
         """A copy with some inputs changed."""
-        d = {k: getattr(self, k) for k in (*INPUTS, "near_m", "top_sin")}
+        d = {k: getattr(self, k) for k in (*INPUTS, "near_m", "top_sin")}  # every field
         d.update(values)
         return AreaInputs(**d)
 
@@ -286,10 +300,18 @@ class KindParams(BaseModel):
     """Width of the outline band lost (> 0) or gained (< 0) by segmentation, pixels."""
     edge_loss_per_blur_px: float = Field(default=0.0, ge=-5.0, le=5.0)
     """Extra band width per pixel of motion blur."""
+    edge_loss_per_dark_px: float = Field(default=0.0, ge=-5.0, le=5.0)
+    """Extra band width per unit of ``1 / light - 1`` (a dimmer scene under the same
+    exposure)."""
     var_edge_px2: float = Field(ge=0.0)
     """Variance per boundary pixel at any exposure, px^2 per px."""
     var_noise_px2: float = Field(default=0.0, ge=0.0)
-    """Variance per boundary pixel at relative exposure 1 that scales as 1 / exposure."""
+    """Variance per boundary pixel at effective exposure 1 that scales as ``1 / x``."""
+    var_read_px2: float = Field(default=0.0, ge=0.0)
+    """Variance per boundary pixel at effective exposure 1 that scales as ``1 / x^2``."""
+    light_power: float = Field(default=0.0, ge=0.0, le=4.0)
+    """How the outline's contrast follows the scene's light: the effective exposure is
+    ``x = e L^light_power`` (1: as level ground's; 0, files before the light: not at all)."""
     var_blur_px2: float = Field(default=0.0, ge=0.0)
     """Variance per boundary pixel per pixel of blur."""
     shift_px: float = Field(default=0.0, ge=0.0)
@@ -575,16 +597,16 @@ class AreaModel:
         Returns
         -------
         area_m2 : float
-        jacobian : (6,) float
+        jacobian : (7,) float
             d area / d input, in :data:`INPUTS` order (exposure: 0, the bias does not depend
-            on it).
+            on it; light: through the band's ``edge_loss_per_dark_px``).
         """
         p = self.params(kind)
         s, ds_dr, ds_dth = self.scale(x, p.near_fraction)
         r = x.range_m
         g = 1.0 + p.perspective_m2 / r**2
         dg_dr = -2.0 * p.perspective_m2 / r**3
-        beta = p.edge_loss_px + p.edge_loss_per_blur_px * x.blur_px
+        beta = _band(p, x.blur_px, x.light)
         raw = x.pixel_area + beta * x.perimeter_px
         la = math.log(max(x.pixel_area, 1e-9))
         c, dc, _ = (float(v[0]) for v in p.corrections(np.array([la])))
@@ -595,10 +617,10 @@ class AreaModel:
             sg = s * g * (1.0 + c)
             jac = np.array([s * g * da_dA, sg * beta, (ds_dr * g + s * dg_dr) * a_px,
                             ds_dth * g * a_px, sg * p.edge_loss_per_blur_px * x.perimeter_px,
-                            0.0])
+                            0.0, -sg * p.edge_loss_per_dark_px * x.perimeter_px / x.light**2])
         else:
             a_px = 0.0
-            jac = np.zeros(6)
+            jac = np.zeros(len(INPUTS))
         return s * g * a_px + hidden, jac
 
     def covariance(self, kind: str, x: AreaInputs) -> float:
@@ -615,7 +637,7 @@ class AreaModel:
         ----------
         kind : str
         columns : dict of str -> (m,) float
-            The :class:`AreaInputs` fields by name (``top_sin`` may be missing: 0).
+            The :class:`AreaInputs` fields by name (``light`` may be missing: 1; ``top_sin``: 0).
 
         Returns
         -------
@@ -625,7 +647,8 @@ class AreaModel:
         return predict_arrays(self.params(kind), self.camera.focal_length_px, columns)
 
     def predicted_variance(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
-                           perimeter_shape: float = 4.0, exposure: float = 1.0) -> np.ndarray:
+                           perimeter_shape: float = 4.0, exposure: float = 1.0,
+                           light: float = 1.0) -> np.ndarray:
         """Variance (m^4) of observations of true areas ``area_m2`` seen at ``range_m`` on the
         optical axis (planning: no blob exists yet).
 
@@ -640,13 +663,16 @@ class AreaModel:
         perimeter_shape : float
         exposure : float
             Relative exposure (:func:`relative_exposure`).
+        light : float
+            The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`).
 
         Returns
         -------
         (m,) float
         """
         p, s, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
-        return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure))
+        return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure),
+                                   np.full_like(a_px, light))
 
     def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
                             perimeter_shape: float = 4.0) -> np.ndarray:
@@ -678,20 +704,29 @@ class AreaModel:
         """Variance in ideal pixels squared (the bracket of the module notes)."""
         one = np.ones(1)
         return float(_variance_px(p, x.pixel_area * one, x.perimeter_px * one,
-                                  x.blur_px * one, x.exposure * one)[0])
+                                  x.blur_px * one, x.exposure * one, x.light * one)[0])
+
+
+def _band(p: KindParams, b, light):
+    """Width of the outline band lost, pixels (module notes), at blur ``b`` and light ``L``."""
+    return p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * (1.0 / light
+                                                                                    - 1.0)
 
 
 def _variance_px(p: KindParams, A: np.ndarray, P: np.ndarray, b: np.ndarray,
-                 e: np.ndarray, cv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+                 e: np.ndarray, light: np.ndarray,
+                 cv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(m,) variance in ideal pixels squared of blobs of pixel area ``A``, perimeter ``P``
-    (``cv``: the corrections ``c, v`` at ``ln A`` if already computed)."""
-    beta = p.edge_loss_px + p.edge_loss_per_blur_px * b
+    at blur ``b``, exposure ``e`` and light ``light`` (``cv``: the corrections ``c, v`` at
+    ``ln A`` if already computed)."""
+    beta = _band(p, b, light)
     if cv is None:
         c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     else:
         c, v = cv
     a = np.maximum(A + beta * P, 0.0) * (1.0 + c)
-    per_edge = p.var_edge_px2 + p.var_noise_px2 / e + p.var_blur_px2 * b
+    x = e * light**p.light_power
+    per_edge = p.var_edge_px2 + p.var_noise_px2 / x + p.var_read_px2 / x**2 + p.var_blur_px2 * b
     return (P * per_edge + p.var_area_px2 * a + (p.shift_px * P) ** 2 + (p.rel * a) ** 2) \
         * np.exp(v)
 
@@ -706,7 +741,8 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     focal_length_px : float
     columns : dict of str -> (m,) float
         ``pixel_area``, ``perimeter_px``, ``range_m``, ``incidence_rad``, ``blur_px``,
-        ``exposure``, ``near_m`` and optionally ``top_sin``.
+        ``exposure``, ``near_m`` and optionally ``light`` (absent: 1) and ``top_sin`` (absent:
+        0).
 
     Returns
     -------
@@ -719,13 +755,15 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     e = np.asarray(columns["exposure"], dtype=np.float64)
     near = np.asarray(columns["near_m"], dtype=np.float64)
     top = np.asarray(columns.get("top_sin", np.zeros_like(A)), dtype=np.float64)
+    light = np.asarray(columns.get("light", np.ones_like(A)), dtype=np.float64)
     base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
     s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
     sg = s * (1.0 + p.perspective_m2 / r**2)
-    beta = p.edge_loss_px + p.edge_loss_per_blur_px * b
+    beta = _band(p, b, light)
     c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     a_px = np.maximum(A + beta * P, 0.0) * (1.0 + c)
-    return sg * a_px + p.hidden_top_m2 * top, sg**2 * _variance_px(p, A, P, b, e, (c, v))
+    return (sg * a_px + p.hidden_top_m2 * top,
+            sg**2 * _variance_px(p, A, P, b, e, light, (c, v)))
 
 
 def find_model(directory: str | Path, camera: CameraModel) -> AreaModel:

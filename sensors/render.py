@@ -385,6 +385,17 @@ class Lighting:
             if not np.isfinite(v) or v < 0:
                 raise SensorValueError(f"Lighting.{key}={v!r}, expected a finite value >= 0")
 
+    @property
+    def level_light(self) -> float:
+        """The light on level ground: ``ambient + sun * max(sin(sun elevation), 0)`` (1: a
+        white ground reads 255 under an overhead sun with ``ambient + sun = 1``).
+
+        What sets the contrast of an object's outline against the ground in every image of
+        the scene (the area model's ``light`` input, :class:`sensors.obsmodel.AreaInputs`).
+        """
+        d = np.asarray(self.sun_direction_enu, dtype=np.float64)
+        return float(self.ambient + self.sun * max(d[2] / np.linalg.norm(d), 0.0))
+
 
 @dataclass(frozen=True)
 class RenderOutput:

@@ -40,10 +40,12 @@ def true_area_of(kind: ObjectShape):
 def analytic_sensor(field: Field, known: list[KnownObject], camera: CameraModel,
                     rng: np.random.Generator, gate_min_px: float,
                     gate_scale: float, exposure: float = 1.0,
-                    pass_bias: bool = False, direction_mesh=None) -> AnalyticSensor:
+                    pass_bias: bool = False, direction_mesh=None,
+                    light: float = 1.0) -> AnalyticSensor:
     """The analytic sensor of one camera observing ``known`` in ``field`` (the camera's
     calibrated area model from ``assets/calibration/``; ``exposure`` relative, see
-    :func:`sensors.obsmodel.relative_exposure`; ``pass_bias``: draw each object's calibrated
+    :func:`sensors.obsmodel.relative_exposure`; ``light`` the scene's on level ground,
+    :attr:`sensors.render.Lighting.level_light`; ``pass_bias``: draw each object's calibrated
     pass bias, as the run's ``fusion.pass_bias = "calibrated"`` assumes the observations carry;
     ``direction_mesh``: draw each object's direction biases on its nodes, as ``fusion.direction_bias
     = "calibrated"`` assumes)."""
@@ -70,4 +72,4 @@ def analytic_sensor(field: Field, known: list[KnownObject], camera: CameraModel,
     return AnalyticSensor(camera, objs, occluders, rng, gate_min_px=gate_min_px,
                           gate_scale=gate_scale, area_model=area_model_for(camera),
                           exposure=exposure, pass_bias=pass_bias,
-                          direction_mesh=direction_mesh)
+                          direction_mesh=direction_mesh, light=light)

@@ -40,7 +40,7 @@ from sensors.camera import CameraModel, CameraSettings
 from sensors.isp import demosaic, expose, expose_windows
 from sensors.observe import FrameObservations, KnownObject, associate
 from sensors.obsmodel import AreaModel, relative_exposure
-from sensors.render import Scene
+from sensors.render import Lighting, Scene
 from sensors.segment import Segmenter, rules_for_exposure
 from sensors.trigger import HardwareTrigger, TriggerEvent
 from sensors.windows import object_windows
@@ -285,6 +285,7 @@ class CameraChain:
                         frame_seq=event.seq, gate_min_px=GATE_MIN_PX, gate_scale=GATE_SCALE,
                         area_model=self.area_model,
                         exposure=relative_exposure(self.settings, event.exposure_s),
+                        light=self.scene.lighting.level_light,
                         min_solidity={r.kind: r.min_solidity for r in rules},
                         observable_kinds=tuple(r.kind for r in rules))
         t4 = time.perf_counter()
@@ -353,14 +354,16 @@ def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
                trigger: HardwareTrigger, scene: Scene | None, known: list[KnownObject],
                rng: np.random.Generator, sensing: str = "windows", field=None,
                keep_images: bool = False, frames_every: int = 0, pass_bias: bool = False,
-               direction_mesh=None):
+               direction_mesh=None, lighting: Lighting | None = None):
     """The camera chain of one vehicle for a sensing mode (:data:`ALL_SENSING_MODES`).
 
     ``"analytic"`` needs the ``field`` (:class:`sim.world.Field`) and no ``scene``; the pixel
     modes need the ``scene``. ``pass_bias``: the analytic sensor draws each object's calibrated
     pass bias (:class:`sensors.analytic.AnalyticSensor`), ``direction_mesh`` (a
     :class:`fusion.Mesh`) its direction biases on that mesh's nodes; the pixel modes have their
-    own.
+    own. ``lighting``: the scene's light, which sets the analytic sensor's variances (the area
+    model's ``light`` input; default :class:`sensors.render.Lighting`); the pixel modes take
+    it from the ``scene``.
     """
     if sensing == "analytic":
         from sim.analytic import analytic_sensor
@@ -369,7 +372,8 @@ def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
             raise SimError(f"camera chain of {vehicle!r}: analytic sensing needs the field")
         sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE,
                                  exposure=relative_exposure(settings), pass_bias=pass_bias,
-                                 direction_mesh=direction_mesh)
+                                 direction_mesh=direction_mesh,
+                                 light=(lighting or Lighting()).level_light)
         return AnalyticChain(vehicle, camera, settings, trigger, sensor)
     if sensing not in SENSING_MODES:
         raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "

@@ -32,7 +32,7 @@ from threadpoolctl import threadpool_limits
 
 from fusion import AngularProfile
 from fusion.planning import GainEvaluator, PredictedViews, best_rate, entropy, with_views
-from sensors.obsmodel import AreaModel
+from sensors.obsmodel import AreaModel, relative_exposure
 from sim.calibrate import area_model_for
 from sim.errors import SimError
 from sim.evaluate import DEFAULT_SIGMA_REL_MAX
@@ -95,6 +95,10 @@ class PlanVehicle:
     coordinate: bool = True
     prior_sigma_rel: float = 1.0
     area_model: AreaModel | None = None
+    exposure: float = 1.0
+    """Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`)."""
+    light: float = 1.0
+    """The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`)."""
 
 
 @dataclass(frozen=True)
@@ -240,6 +244,7 @@ class PlanningModel:
             decide_every_s=a.get("decide_every_s"), coordinate=bool(a.get("coordinate", False)),
             prior_sigma_rel=float(a.get("prior_sigma_rel", 1.0)),
             area_model=area_model_for(vp.camera),
+            exposure=relative_exposure(vp.settings), light=self.plan.lighting.level_light,
         )
 
     # ------------------------------------------------------------------ candidates and views
@@ -325,7 +330,8 @@ class PlanningModel:
         area = self.nominal_area(name, d)
         kind = obj.shape.kind
         k = self.perimeter_shape
-        return (d, pv.area_model.predicted_variance(kind, area, rng, k),
+        return (d, pv.area_model.predicted_variance(kind, area, rng, k, exposure=pv.exposure,
+                                                    light=pv.light),
                 pv.area_model.predicted_in_domain(kind, area, rng, k))
 
     def packed_views(self, pv: PlanVehicle, cands: Sequence[OrbitCandidate],

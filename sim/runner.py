@@ -371,7 +371,8 @@ class Runner:
                            keep_images=self.keep_images, frames_every=self.frames_every,
                            pass_bias=plan.fusion.pass_bias != "none",
                            direction_mesh=(plan.mesh if plan.fusion.direction_bias != "none"
-                                           else None))
+                                           else None),
+                           lighting=plan.lighting)
         fz = plan.fusion
         node = FusionNode.from_topology(plan.topology, vp.node_id, plan.mesh, 1, rc=fz.rc,
                                         rc_scaling=fz.rc_scaling, trend=fz.trend,

@@ -126,7 +126,8 @@ def _refit(args: argparse.Namespace) -> int:
         before = path.with_name(file_name(cam))  # the calibration that wrote the rows
         if before.exists():
             old = AreaModel.load(before).diagnostics
-            info.update({k: old[k] for k in ("views_per_kind", "seeds", "sampling") if k in old})
+            info.update({k: old[k] for k in ("views_per_kind", "seeds", "sampling", "clutter")
+                         if k in old})
         model = fit_sets(cam, sets, info)
         args.out.mkdir(parents=True, exist_ok=True)
         out = args.out / file_name(cam)

@@ -8,6 +8,7 @@ import pytest
 
 from sensors.calibration import (
     COLUMNS,
+    INPUT_COLUMNS,
     KNOT_QUANTILES,
     CalibrationSet,
     bins_ok_reference,
@@ -16,15 +17,18 @@ from sensors.calibration import (
     honest_p_ok,
     render_views,
     zscore_table,
+    zscores,
 )
 from sensors.camera import CameraModel, look_at
 from sensors.errors import SensorValueError
 from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams
 
 CAM = CameraModel.from_physical(12e-3)
-TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, var_edge_px2=0.5,
-                  var_noise_px2=0.3, var_blur_px2=0.2, shift_px=0.02, rel=0.01,
-                  perspective_m2=1.5, hidden_top_m2=1.7)
+CAM_RECORD = CameraRecord.of(CAM)
+TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, edge_loss_per_dark_px=0.4,
+                  var_edge_px2=0.5, var_noise_px2=0.3, var_read_px2=0.25, var_blur_px2=0.2,
+                  light_power=1.0, shift_px=0.02, rel=0.01, perspective_m2=1.5,
+                  hidden_top_m2=1.7)
 #: The same with a shape in pixel area the physical terms cannot follow (knots in ln A).
 SHAPED = TRUE.model_copy(update={
     "knots_log_px": (6.0, 7.5, 9.0, 10.3), "area_corr": (-0.04, 0.0, 0.01, 0.0),
@@ -42,10 +46,10 @@ def _synthetic(params, n, rng):
         near = float(rng.uniform(0, 0.9)) if rng.uniform() < 0.3 else 0.0
         top = float(rng.uniform(0, 0.2)) if near > 0 else 0.0
         x = AreaInputs(a, 4.5 * math.sqrt(a), r, float(rng.uniform(0, 0.2)), blur,
-                       float(rng.uniform(0.6, 1.5)), near, top)
+                       float(rng.uniform(0.6, 1.5)), near, top, light=float(rng.uniform(0.55, 1)))
         pred, _ = m.evaluate("vehicle", x)
         truth = pred - math.sqrt(m.covariance("vehicle", x)) * rng.normal()
-        for k in COLUMNS[:8]:
+        for k in INPUT_COLUMNS:
             cols[k].append(getattr(x, k))
         cols["true_area_m2"].append(truth)
         cols["elevation_rad"].append(0.5)
@@ -58,13 +62,30 @@ def test_fit_recovers_known_parameters():
     p, rep = fit_kind(AreaModel.identity(CAM, ("vehicle",)), cs, knots=False)
     assert rep["n_clipped"] <= 3
     assert p.edge_loss_px == pytest.approx(0.3, abs=0.05)
+    assert p.edge_loss_per_dark_px == pytest.approx(0.4, abs=0.15)
     assert p.hidden_top_m2 == pytest.approx(1.7, rel=0.1)
     assert p.near_fraction == 1.0  # held at the first-order side-on value
     assert p.rel == pytest.approx(0.01, rel=0.2)
     assert p.perspective_m2 == pytest.approx(1.5, abs=1.5)
     # the variance terms trade off against each other; their sum at typical inputs must match
-    x = AreaInputs(3000.0, 250.0, 100.0, blur_px=1.0, exposure=1.0)
-    assert AreaModel.variance_px(p, x) == pytest.approx(AreaModel.variance_px(TRUE, x), rel=0.2)
+    for light in (0.6, 1.0):  # under a low sun and a high one
+        x = AreaInputs(3000.0, 250.0, 100.0, blur_px=1.0, exposure=1.0, light=light)
+        assert AreaModel.variance_px(p, x) == pytest.approx(AreaModel.variance_px(TRUE, x),
+                                                            rel=0.2)
+    # the light's terms are fitted; a fit blind to the light (every row at light 1) misses how
+    # the error grows under a low sun: its residuals' spread differs between dim and bright
+    # rows, the fitted model's does not
+    assert {"edge_loss_per_dark_px", "var_read_px2", "light_power"} <= set(rep["free"])
+    assert p.light_power == pytest.approx(1.0, abs=0.4)
+    blind = CalibrationSet(cs.kind, {**cs.columns, "light": np.ones(len(cs))}, len(cs))
+    pb, rep_b = fit_kind(AreaModel.identity(CAM, ("vehicle",)), blind, knots=False)
+    assert "edge_loss_per_dark_px" not in rep_b["free"]
+    light = cs.columns["light"]
+    for params, rows, want in ((p, cs, True), (pb, blind, False)):
+        z = zscores(AreaModel(CAM_RECORD, {"vehicle": params}), rows)
+        sd_dim, sd_bright = (float(np.sqrt(np.mean(z[sel] ** 2)))
+                             for sel in (light < 0.68, light > 0.88))
+        assert (abs(sd_dim / sd_bright - 1) < 0.1) is want, (sd_dim, sd_bright)
 
 
 @pytest.mark.slow
@@ -444,3 +465,22 @@ def test_a_pass_holds_one_place():
     t = next(t for t in targets(np.random.default_rng(5), clutter=False) if t.kind == "square")
     for sp in (AIR, GROUND):
         assert pass_sampling(sp, CAM, t, np.random.default_rng(1)).site_tile_m == 0.0
+
+
+def test_restarts_never_end_on_a_worse_optimum(monkeypatch):
+    """The optimiser restarted from its own optimum (``RESTARTS``) ends at least as low as one
+    start, and the fit with the light's terms at least as low as the fit without them (it
+    starts there)."""
+    import sensors.calibration as calibration
+
+    cs, _ = _synthetic(SHAPED, 600, np.random.default_rng(21))
+    ident = AreaModel.identity(CAM, ("vehicle",))
+    _, rep = fit_kind(ident, cs)
+    monkeypatch.setattr(calibration, "RESTARTS", 0)
+    _, rep0 = fit_kind(ident, cs)
+    assert rep["neg_log_likelihood"] <= rep0["neg_log_likelihood"] + 1e-6
+    monkeypatch.undo()
+    blind = CalibrationSet(cs.kind, {**cs.columns, "light": np.ones(len(cs))}, len(cs))
+    _, rep_b = fit_kind(ident, blind)
+    assert rep["n_clipped"] == rep_b["n_clipped"] == 0  # the same rows: comparable
+    assert rep["neg_log_likelihood"] <= rep_b["neg_log_likelihood"] + 1e-6

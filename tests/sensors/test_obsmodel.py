@@ -13,9 +13,10 @@ from sensors.errors import SensorValueError
 from sensors.obsmodel import INPUTS, AreaInputs, AreaModel, CameraRecord, KindParams, find_model
 
 CAM = CameraModel.from_physical(12e-3)
-PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, var_edge_px2=0.4,
-                    var_noise_px2=0.2, var_blur_px2=0.05, shift_px=0.03, rel=0.01,
-                    near_fraction=0.8, perspective_m2=2.0)
+PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, edge_loss_per_dark_px=0.22,
+                    var_edge_px2=0.4, var_noise_px2=0.2, var_read_px2=0.07, var_blur_px2=0.05,
+                    light_power=1.0, shift_px=0.03, rel=0.01, near_fraction=0.8,
+                    perspective_m2=2.0)
 
 #: With the hidden top and the piecewise-linear corrections in log pixel area.
 SHAPED = PARAMS.model_copy(update={
@@ -29,16 +30,17 @@ def _model(**kinds):
 
 @settings(max_examples=60, deadline=None)
 @given(a=st.floats(50, 5e4), p=st.floats(20, 900), r=st.floats(5, 400),
-       th=st.floats(0, 0.35), b=st.floats(0, 4), e=st.floats(0.3, 3), near=st.floats(0, 0.95))
+       th=st.floats(0, 0.35), b=st.floats(0, 4), e=st.floats(0.3, 3), near=st.floats(0, 0.95),
+       light=st.floats(0.3, 1.2))
 @pytest.mark.parametrize("params", [PARAMS, SHAPED], ids=["physical", "shaped"])
-def test_jacobian_matches_central_differences(params, a, p, r, th, b, e, near):
+def test_jacobian_matches_central_differences(params, a, p, r, th, b, e, near, light):
     m = _model(vehicle=params)
-    x = AreaInputs(a, p, r, th, b, e, near, top_sin=0.1 if near > 0 else 0.0)
+    x = AreaInputs(a, p, r, th, b, e, near, top_sin=0.1 if near > 0 else 0.0, light=light)
     _, jac = m.evaluate("vehicle", x)
     for k, name in enumerate(INPUTS):
         v = getattr(x, name)
         h = 1e-6 * max(abs(v), 1.0)
-        lo = max(v - h, 0.0) if name != "exposure" else v - h
+        lo = max(v - h, 0.0) if name not in ("exposure", "light") else v - h
         up, dn = x.replace(**{name: v + h}), x.replace(**{name: lo})
         fd = (m.evaluate("vehicle", up)[0] - m.evaluate("vehicle", dn)[0]) / (v + h - lo)
         # abs: one-sided differences at a domain edge (incidence 0) are O(h)
@@ -59,14 +61,28 @@ def test_geometry_is_the_pinhole_rule_on_axis_and_bias_is_a_pixel_band():
 
 def test_covariance_terms():
     m = _model()
-    x = AreaInputs(1000.0, 130.0, 100.0, blur_px=2.0, exposure=0.5)
+    x = AreaInputs(1000.0, 130.0, 100.0, blur_px=2.0, exposure=0.5, light=0.8)
     s = (100.0 / CAM.f_px) ** 2 * (1 + 2.0 / 100.0**2)
-    corr = 1000.0 + (0.31 + 0.12 * 2.0) * 130.0
-    var_px = 130.0 * (0.4 + 0.2 / 0.5 + 0.05 * 2.0) + (0.03 * 130) ** 2 + (0.01 * corr) ** 2
+    corr = 1000.0 + (0.31 + 0.12 * 2.0 + 0.22 * (1 / 0.8 - 1)) * 130.0
+    xe = 0.5 * 0.8  # the effective exposure: the camera's times the scene's light
+    var_px = 130.0 * (0.4 + 0.2 / xe + 0.07 / xe**2 + 0.05 * 2.0) + (0.03 * 130) ** 2 \
+        + (0.01 * corr) ** 2
     assert m.covariance("vehicle", x) == pytest.approx(s * s * var_px)
-    # more exposure, less noise; more blur, more variance
+    assert m.evaluate("vehicle", x)[0] == pytest.approx(s * corr)
+    # more exposure or more light, less noise; more blur, more variance
     assert m.covariance("vehicle", x.replace(exposure=2.0)) < m.covariance("vehicle", x)
+    assert m.covariance("vehicle", x.replace(light=1.0)) < m.covariance("vehicle", x)
     assert m.covariance("vehicle", x.replace(blur_px=4.0)) > m.covariance("vehicle", x)
+    # light_power sets how far the noise follows the light: 0, not at all; 2, as its square
+    for q, xq in ((0.0, 0.5), (2.0, 0.5 * 0.8**2)):
+        mq = _model(vehicle=PARAMS.model_copy(update={"light_power": q}))
+        var_q = 130.0 * (0.4 + 0.2 / xq + 0.07 / xq**2 + 0.05 * 2.0) + (0.03 * 130) ** 2 \
+            + (0.01 * corr) ** 2
+        assert mq.covariance("vehicle", x) == pytest.approx(s * s * var_q)
+    # light 1 is the reference of the band: no dark term there
+    x1 = x.replace(light=1.0)
+    assert m.evaluate("vehicle", x1)[0] == pytest.approx(
+        s * (1000.0 + (0.31 + 0.12 * 2.0) * 130.0))
 
 
 def test_hidden_top_and_corrections():
@@ -91,8 +107,10 @@ def test_hidden_top_and_corrections():
     xs = [AreaInputs(float(rng.uniform(50, 3e4)), float(rng.uniform(30, 600)),
                      float(rng.uniform(10, 300)), float(rng.uniform(0, 0.3)),
                      float(rng.uniform(0, 3)), float(rng.uniform(0.4, 2)),
-                     0.5, float(rng.uniform(0, 0.2))) for _ in range(30)]
+                     0.5, float(rng.uniform(0, 0.2)), float(rng.uniform(0.5, 1.0)))
+          for _ in range(30)]
     cols = {k: np.array([getattr(x, k) for x in xs]) for k in (*INPUTS, "near_m", "top_sin")}
+    assert "light" in cols
     area, var = m.predict("vehicle", cols)
     assert area == pytest.approx([m.evaluate("vehicle", x)[0] for x in xs], rel=1e-12)
     assert var == pytest.approx([m.covariance("vehicle", x) for x in xs], rel=1e-12)
@@ -103,6 +121,9 @@ def test_inputs_are_validated():
         AreaInputs(10.0, 5.0, 0.0)
     with pytest.raises(SensorValueError, match="exposure"):
         AreaInputs(10.0, 5.0, 10.0, exposure=float("nan"))
+    for bad in (0.0, -0.5, float("inf")):
+        with pytest.raises(SensorValueError, match=r"light=.*out of its domain"):
+            AreaInputs(10.0, 5.0, 10.0, light=bad)
     with pytest.raises(SensorValueError, match="no kind 'tree'"):
         _model().evaluate("tree", AreaInputs(10.0, 5.0, 10.0))
 

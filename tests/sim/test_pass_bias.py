@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from sensors.calibration import COLUMNS, CalibrationSet, render_views
+from sensors.calibration import INPUT_COLUMNS, CalibrationSet, render_views
 from sensors.camera import CameraModel
 from sensors.obsmodel import AreaInputs, AreaModel, domain_mask
 from sim.calibrate import (
@@ -119,7 +119,8 @@ def test_residuals_are_the_models_inside_its_domain_only():
     A[:3] = [200.0, 340.0, 351.0]  # around the vehicle's 350 px
     cols = {"pixel_area": A, "perimeter_px": 4.5 * np.sqrt(A), "range_m": rng.uniform(30, 200, n),
             "incidence_rad": rng.uniform(0, 0.2, n), "blur_px": np.zeros(n),
-            "exposure": np.ones(n), "near_m": np.zeros(n), "top_sin": np.zeros(n),
+            "exposure": np.ones(n), "light": np.full(n, 0.8), "near_m": np.zeros(n),
+            "top_sin": np.zeros(n),
             "true_area_m2": rng.uniform(5.0, 8.0, n), "elevation_rad": np.full(n, 0.5),
             "seed": np.zeros(n)}
     cs = CalibrationSet("vehicle", cols, n)
@@ -128,7 +129,7 @@ def test_residuals_are_the_models_inside_its_domain_only():
     r, v = pass_residuals(model, cs)
     want_r, want_v = [], []
     for i in np.flatnonzero(inside):
-        x = AreaInputs(*(float(cols[k][i]) for k in COLUMNS[:8]))
+        x = AreaInputs(**{k: float(cols[k][i]) for k in INPUT_COLUMNS})
         t = cols["true_area_m2"][i]
         want_r.append((model.evaluate("vehicle", x)[0] - t) / t)
         want_v.append(model.covariance("vehicle", x) / t**2)
