@@ -331,6 +331,7 @@ def render_views(
     jitter_px: float = 0.0,
     turn_deg: float = 0.0,
     reroll_deg: float = 0.0,
+    sun_geometry: bool = False,
 ) -> CalibrationSet:
     """Render ``n_views`` random views of a target and keep its fusable observations.
 
@@ -378,6 +379,11 @@ def render_views(
         the object's centre by an angle uniform in ``+-reroll_deg`` degrees (the object stays
         at its place in the frame, the outline meets the pixel grid at another angle), as an
         aircraft's attitude wanders between two visits of one direction. 0: no roll.
+    sun_geometry : bool
+        Also record where the sun stood for each row: ``sun_elevation_rad`` and
+        ``sun_rel_azimuth_rad``, the azimuth of the view direction (object to camera, in ENU)
+        less the sun's, wrapped to [-pi, pi) (0: the sun behind the camera, the lit side seen).
+        Nothing else changes (the generator is drawn as without it).
 
     Returns
     -------
@@ -410,6 +416,8 @@ def render_views(
     rows: dict[str, list[float]] = {k: [] for k in COLUMNS}
     if draws > 1:
         rows["view"] = []
+    if sun_geometry:
+        rows["sun_elevation_rad"], rows["sun_rel_azimuth_rad"] = [], []
     try:
         for view in range(n_views):
             el = math.radians(_uniform(rng, sp.elevation_deg))
@@ -493,6 +501,12 @@ def render_views(
                     rows["seed"].append(seed)
                     if draws > 1:
                         rows["view"].append(view)
+                    if sun_geometry:
+                        v = R_obj @ ob.direction  # object to camera, ENU
+                        rel = math.atan2(v[0], v[1]) - s_az  # both clockwise from north
+                        rows["sun_elevation_rad"].append(s_el)
+                        rows["sun_rel_azimuth_rad"].append((rel + math.pi) % (2 * math.pi)
+                                                           - math.pi)
     finally:
         scene.release()
     cols = {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}

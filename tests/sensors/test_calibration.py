@@ -484,3 +484,52 @@ def test_restarts_never_end_on_a_worse_optimum(monkeypatch):
     _, rep_b = fit_kind(ident, blind)
     assert rep["n_clipped"] == rep_b["n_clipped"] == 0  # the same rows: comparable
     assert rep["neg_log_likelihood"] <= rep_b["neg_log_likelihood"] + 1e-6
+
+
+def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):
+    """``render_views(sun_geometry=True)`` adds each row's sun elevation and the view's azimuth
+    less the sun's (checked against the camera placed by ``look_at``), and changes nothing
+    else; ``bench_sun_phase.phase_fit`` recovers a known ``cos`` / ``cos 2`` pattern."""
+    import sensors.calibration as cal
+    from sensors.calibration import ViewSampling
+    from sim.calibrate import targets
+
+    t = next(t for t in targets(np.random.default_rng(3), clutter=False) if t.kind == "cylinder")
+    sp = ViewSampling(sun_elevation_deg=(35.0, 35.0), sun_azimuth_deg=(80.0, 80.0),
+                      elevation_deg=(20.0, 40.0), blur_fraction=0.0)
+    eyes = []
+    real = cal.look_at
+
+    def look_at(eye, centre, *a, **kw):
+        eyes.append(np.asarray(eye, dtype=float) - np.asarray(centre, dtype=float))
+        return real(eye, centre, *a, **kw)
+
+    monkeypatch.setattr(cal, "look_at", look_at)
+    geo = render_views(t, CAM, 12, np.random.default_rng(9), sp, ctx=ctx, sun_geometry=True)
+    monkeypatch.undo()
+    plain = render_views(t, CAM, 12, np.random.default_rng(9), sp, ctx=ctx)
+    assert len(geo) == len(plain) == len(eyes) == 12  # one row per view, no clutter
+    for k in plain.columns:
+        np.testing.assert_array_equal(geo.columns[k], plain.columns[k])
+    assert np.allclose(geo.columns["sun_elevation_rad"], math.radians(35.0))
+    v = np.array(eyes)
+    want = np.arctan2(v[:, 0], v[:, 1]) - math.radians(80.0)
+    got = geo.columns["sun_rel_azimuth_rad"]
+    assert np.all((got >= -math.pi) & (got < math.pi))
+    # the direction is the observation's (camera to the object's centre): the eye's, to 5e-5 rad
+    assert np.allclose(np.cos(got - want), 1.0, atol=1e-9)
+
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_sun_phase", Path(__file__).parents[2] / "benchmarks" / "bench_sun_phase.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    rng = np.random.default_rng(4)
+    rel = rng.uniform(-math.pi, math.pi, 4000)
+    z = 0.1 - 0.8 * np.cos(rel) - 0.5 * np.cos(2 * rel) + rng.normal(0, 1, rel.size)
+    fit = bench.phase_fit(z, rel)
+    assert fit["coef"] == pytest.approx([0.1, -0.8, -0.5], abs=0.06)
+    assert fit["z_ms_after"] == pytest.approx(1.0, abs=0.06)
+    assert 0 < fit["explained"] < 1
