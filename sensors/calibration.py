@@ -611,9 +611,10 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         free.append("var_blur_px2")
     if np.ptp(1.0 / light) > 0.1:
         free.insert(free.index("perspective_m2"), "edge_loss_per_dark_px")
-    if np.ptp(np.log(e * light)) > 0.2:
+    spread = np.ptp(np.log(e * light))  # of the effective exposure (light_power 1)
+    if spread > 0.2:
         free.append("var_noise_px2")
-    if np.ptp(np.log(e * light)) > 0.5:
+    if spread > 0.5:
         free.append("var_read_px2")
     if np.ptp(np.log(light)) > 0.1:
         free.append("light_power")

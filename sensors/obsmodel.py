@@ -637,7 +637,7 @@ class AreaModel:
         ----------
         kind : str
         columns : dict of str -> (m,) float
-            The :class:`AreaInputs` fields by name (``light`` may be missing: 1; ``top_sin``: 0).
+            The :class:`AreaInputs` fields by name (``top_sin`` may be missing: 0).
 
         Returns
         -------
@@ -709,8 +709,8 @@ class AreaModel:
 
 def _band(p: KindParams, b, light):
     """Width of the outline band lost, pixels (module notes), at blur ``b`` and light ``L``."""
-    return p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * (1.0 / light
-                                                                                    - 1.0)
+    dark = 1.0 / light - 1.0
+    return p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark
 
 
 def _variance_px(p: KindParams, A: np.ndarray, P: np.ndarray, b: np.ndarray,
@@ -741,8 +741,7 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     focal_length_px : float
     columns : dict of str -> (m,) float
         ``pixel_area``, ``perimeter_px``, ``range_m``, ``incidence_rad``, ``blur_px``,
-        ``exposure``, ``near_m`` and optionally ``light`` (absent: 1) and ``top_sin`` (absent:
-        0).
+        ``exposure``, ``light``, ``near_m`` and optionally ``top_sin`` (absent: 0).
 
     Returns
     -------
@@ -755,7 +754,7 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     e = np.asarray(columns["exposure"], dtype=np.float64)
     near = np.asarray(columns["near_m"], dtype=np.float64)
     top = np.asarray(columns.get("top_sin", np.zeros_like(A)), dtype=np.float64)
-    light = np.asarray(columns.get("light", np.ones_like(A)), dtype=np.float64)
+    light = np.asarray(columns["light"], dtype=np.float64)
     base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
     s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
     sg = s * (1.0 + p.perspective_m2 / r**2)

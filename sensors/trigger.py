@@ -26,7 +26,7 @@ import numpy as np
 from sensors.camera import SHUTTER_RANGE_S, CameraSettings
 from sensors.errors import SensorValueError
 
-__all__ = ["HardwareTrigger", "TriggerConfig", "TriggerEvent", "TriggerStats"]
+__all__ = ["HardwareTrigger", "TriggerConfig", "TriggerEvent", "TriggerStats", "frame_exposure_s"]
 
 
 @dataclass(frozen=True)
@@ -134,6 +134,11 @@ class TriggerStats:
         return self.n_dropped / self.n_pulses if self.n_pulses else 0.0
 
 
+def frame_exposure_s(config: TriggerConfig, settings: CameraSettings) -> float:
+    """Exposure of every frame of a trigger: the shutter in mode 0, the pulse width in mode 1."""
+    return settings.shutter_s if config.mode == 0 else config.pulse_width_s
+
+
 class HardwareTrigger:
     """Periodic trigger feeding one camera.
 
@@ -165,8 +170,8 @@ class HardwareTrigger:
 
     @property
     def exposure_s(self) -> float:
-        """Exposure of every frame (shutter in mode 0, pulse width in mode 1)."""
-        return self.settings.shutter_s if self.config.mode == 0 else self.config.pulse_width_s
+        """Exposure of every frame (:func:`frame_exposure_s`)."""
+        return frame_exposure_s(self.config, self.settings)
 
     @property
     def max_rate_hz(self) -> float:

@@ -33,6 +33,7 @@ from threadpoolctl import threadpool_limits
 from fusion import AngularProfile
 from fusion.planning import GainEvaluator, PredictedViews, best_rate, entropy, with_views
 from sensors.obsmodel import AreaModel, relative_exposure
+from sensors.trigger import frame_exposure_s
 from sim.calibrate import area_model_for
 from sim.errors import SimError
 from sim.evaluate import DEFAULT_SIGMA_REL_MAX
@@ -244,7 +245,8 @@ class PlanningModel:
             decide_every_s=a.get("decide_every_s"), coordinate=bool(a.get("coordinate", False)),
             prior_sigma_rel=float(a.get("prior_sigma_rel", 1.0)),
             area_model=area_model_for(vp.camera),
-            exposure=relative_exposure(vp.settings), light=self.plan.lighting.level_light,
+            exposure=relative_exposure(vp.settings, frame_exposure_s(vp.trigger, vp.settings)),
+            light=self.plan.lighting.level_light,
         )
 
     # ------------------------------------------------------------------ candidates and views

@@ -77,7 +77,6 @@ def test_the_analytic_sensor_takes_the_scenarios_light():
     cam, settings = CameraModel.xcd_x710cr(), CameraSettings()
     known = [k for k in plan.known if k.kind == "cylinder"]
     pose = _pose(np.asarray(known[0].centre_enu))
-    out = {}
     for el in (30.0, 70.0):
         chain = make_chain("uav1", cam, settings, _trigger(settings), None, known,
                            np.random.default_rng(4), sensing="analytic", field=plan.field,
@@ -87,7 +86,6 @@ def test_the_analytic_sensor_takes_the_scenarios_light():
         # the variance drawn and reported is the model's at that light
         assert ob.variance_m4 == pytest.approx(
             chain.sensor.area_model.covariance(ob.kind, ob.inputs), rel=1e-12)
-        out[el] = ob
     # without a lighting, the default scene's
     chain = make_chain("uav1", cam, settings, _trigger(settings), None, known,
                        np.random.default_rng(4), sensing="analytic", field=plan.field)
@@ -98,7 +96,8 @@ def test_the_analytic_sensor_takes_the_scenarios_light():
 def test_the_planner_predicts_at_the_scenarios_light_and_exposure():
     plan = plan_run(load_scenario(PAPER))
     vp = plan.vehicles[0]
-    pv = PlanningModel(plan).vehicles[vp.name]
+    cands = PlanningModel(plan)
+    pv = cands.vehicles[vp.name]
     assert pv.light == pytest.approx(plan.lighting.level_light)
     assert pv.exposure == pytest.approx(vp.settings.shutter_s * vp.settings.gain_linear / 1e-3)
     # the prediction takes them: with a model whose noise follows the light, a dim scene
@@ -109,10 +108,29 @@ def test_the_planner_predicts_at_the_scenarios_light_and_exposure():
     area, rng_m = np.array([3.5]), np.array([150.0])
     assert lit.predicted_variance("cylinder", area, rng_m, light=0.6)[0] > \
         lit.predicted_variance("cylinder", area, rng_m, light=pv.light)[0]
-    cands = PlanningModel(plan)
     cands.vehicles[vp.name] = replace(pv, area_model=lit)
     cams = np.array([[-80.0, -30.0, 60.0]]) + np.asarray(cands.objects["cylinder_1"].centre_enu)
     _, var, _ = cands._object_views(cands.vehicles[vp.name], "cylinder_1", cams)
     _, var_dim, _ = cands._object_views(replace(cands.vehicles[vp.name], light=0.5),
                                         "cylinder_1", cams)
     assert var_dim[0] > var[0]
+
+
+def test_the_planner_takes_the_frames_exposure_as_the_chain_does():
+    """In trigger mode 1 the frames are exposed for the pulse width, not the shutter: the
+    planner's exposure is the chain's (``relative_exposure(settings, trigger.exposure_s)``)."""
+    from sensors.obsmodel import relative_exposure
+
+    plan = plan_run(load_scenario(PAPER))
+    vp = plan.vehicles[0]
+    pulsed = replace(vp, trigger=replace(vp.trigger, mode=1, pulse_width_s=0.4e-3))
+    plan1 = replace(plan, vehicles=(pulsed, *plan.vehicles[1:]))
+    pv = PlanningModel(plan1).vehicles[vp.name]
+    chain_e = relative_exposure(pulsed.settings, _trigger_of(pulsed).exposure_s)
+    assert pv.exposure == pytest.approx(chain_e)
+    assert chain_e == pytest.approx(0.4 * pulsed.settings.gain_linear)
+    assert pv.exposure != pytest.approx(relative_exposure(pulsed.settings))
+
+
+def _trigger_of(vp):
+    return HardwareTrigger(vp.trigger, vp.settings, np.random.default_rng(0))
