@@ -152,6 +152,7 @@ def measure(run: Path, vehicle: str, obj: str, views: int = 24, sun=None, sites:
                 blobs = seg.segment(demosaic(expose(rad, settings, rng, exposure_s=exp_s)))
                 fo = associate(blobs, known, T, win, 0.0, area_model=model, exposure=e,
                                light=scene.lighting.level_light,
+                               sun_enu=scene.lighting.sun_direction_enu,
                                min_solidity={r.kind: r.min_solidity for r in seg.rules},
                                observable_kinds=tuple(r.kind for r in seg.rules))
                 ob = [o for o in fo.observations if o.object_id == oid and o.fusable]

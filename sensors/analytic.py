@@ -52,7 +52,7 @@ import numpy as np
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import DependencyNotInstalled, SensorValueError
 from sensors.observe import AreaObservation, FrameObservations, KnownObject
-from sensors.obsmodel import AreaInputs, AreaModel
+from sensors.obsmodel import AreaInputs, AreaModel, sun_view_terms
 
 __all__ = ["PERIMETER_FACTOR", "AnalyticObject", "AnalyticSensor", "AreaTable"]
 
@@ -167,6 +167,9 @@ class AnalyticSensor:
         Relative exposure of the camera (:func:`sensors.obsmodel.relative_exposure`).
     light : float
         The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`).
+    sun_enu : (3,) float, optional
+        Direction towards the scene's sun (the area model's sun terms, as
+        :func:`sensors.observe.associate` takes it); None: an overhead sun.
     pass_bias : bool
         Draw each object's standardised pass bias ``u`` (module notes) from ``rng`` when the
         sensor is built, in the order of ``objects``; False: none.
@@ -184,7 +187,7 @@ class AnalyticSensor:
                  rng: np.random.Generator, gate_min_px: float = 6.0, gate_scale: float = 1.0,
                  max_points: int = 24, area_model: AreaModel | None = None,
                  exposure: float = 1.0, pass_bias: bool = False,
-                 direction_mesh=None, light: float = 1.0) -> None:
+                 direction_mesh=None, light: float = 1.0, sun_enu=None) -> None:
         if area_model is None:
             raise SensorValueError("AnalyticSensor: area_model is required (the camera's "
                                    "calibrated AreaModel, sensors.obsmodel)")
@@ -192,6 +195,11 @@ class AnalyticSensor:
         self.area_model = area_model
         self.exposure = float(exposure)
         self.light = float(light)
+        self.sun_enu = None if sun_enu is None else tuple(float(v) for v in sun_enu)
+        if self.sun_enu is not None and (len(self.sun_enu) != 3 or not any(self.sun_enu)
+                                         or not all(map(math.isfinite, self.sun_enu))):
+            raise SensorValueError(f"AnalyticSensor: sun_enu={sun_enu!r}, expected a finite "
+                                   "non-zero 3-vector (the direction towards the sun, ENU)")
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
@@ -367,9 +375,13 @@ class AnalyticSensor:
         for j, a_true, a_px, rng_m, zj, d_obj, cut, amb in seen:
             k = self.objects[j].known
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
+            sun1 = sun2 = 0.0
+            if self.sun_enu is not None:  # the view direction back in ENU
+                sun1, sun2 = sun_view_terms(self.sun_enu, self._enu_to_obj[j].T @ d_obj)
             x = AreaInputs(pixel_area=a_px, perimeter_px=perim, range_m=rng_m,
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
-                           exposure=self.exposure, light=self.light)
+                           exposure=self.exposure, light=self.light, sun_cos1=sun1,
+                           sun_cos2=sun2)
             var_m4 = self.area_model.covariance(k.kind, x)
             b, s = self._bias(j, a_px)
             white = var_m4 - (s * a_true) ** 2  # the bias's share is inside var_m4

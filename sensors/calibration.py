@@ -16,11 +16,13 @@ knot corrections (:data:`KNOT_PRIOR_SD`) is minimised (scipy L-BFGS-B, and Powel
 few terms are free; the variance terms as logarithms), and L-BFGS-B is restarted from its own
 optimum until a restart gains less than :data:`RESTART_TOL` (it stops early on this
 likelihood's flat stretches: one start left the held-out ``-log L`` of the 12 mm cylinder
-~300 above the restarted fit's). With views under more than one light, the fit without the
-light's terms (:data:`_LIGHT_TERMS` at 0) comes first and the full fit starts from it.
+~300 above the restarted fit's). With views under more than one light or sun direction, the
+fit without the light's and the sun's terms (:data:`_LIGHT_TERMS` at 0, the set's light 1
+and sun overhead) comes first and the full fit starts from it.
 Terms the data cannot identify (blur terms without blurred views, the noise terms at a
 single effective exposure (the ``1 / x^2`` term wants a range of more than ``e^0.5``), the
-light's terms under a single light, the hidden top without views from below a standing
+light's terms under a single light, the sun's without a spread of its azimuth from the
+views', the hidden top without views from below a standing
 object's top) are held at 0; ``near_fraction`` is held at 1, the
 first-order side-on value (the lid that the orthographic truth counts but a camera below the
 cylinder's top cannot see is the ``hidden_top_m2`` term's).
@@ -69,9 +71,10 @@ __all__ = [
 ]
 
 COLUMNS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
-           "light", "near_m", "top_sin", "true_area_m2", "elevation_rad", "seed")
+           "light", "near_m", "top_sin", "sun_cos1", "sun_cos2", "true_area_m2", "elevation_rad",
+           "seed")
 #: The columns that are the model's inputs (the fields of :class:`~sensors.obsmodel.AreaInputs`).
-INPUT_COLUMNS = COLUMNS[:9]
+INPUT_COLUMNS = COLUMNS[:11]
 
 
 @dataclass(frozen=True)
@@ -489,7 +492,8 @@ def render_views(
                 fo = associate(seg.segment(rgb), [ko], p_draw, cam, t_trigger=0.0,
                                area_model=model, blur_px=blur,
                                exposure=relative_exposure(settings),
-                               light=scene.lighting.level_light)
+                               light=scene.lighting.level_light,
+                               sun_enu=scene.lighting.sun_direction_enu)
                 for ob in fo.observations:
                     if not ob.fusable or ob.inputs is None:
                         continue
@@ -520,8 +524,12 @@ _VAR_TERMS = ("var_edge_px2", "var_noise_px2", "var_read_px2", "var_blur_px2", "
 #: ``-log L`` below which it stops.
 RESTARTS = 8
 RESTART_TOL = 0.05
-#: Terms that only the scene's light identifies (their value 0: the model without the light).
-_LIGHT_TERMS = ("edge_loss_per_dark_px", "light_power")
+#: Terms that only the scene's light and sun identify (their value 0: the model without them).
+_LIGHT_TERMS = ("edge_loss_per_dark_px", "edge_loss_per_sun1_px", "edge_loss_per_sun2_px",
+                "light_power")
+#: The sun's inputs and the spread (range) of each that frees its band term.
+_SUN_TERMS = {"sun_cos1": "edge_loss_per_sun1_px", "sun_cos2": "edge_loss_per_sun2_px"}
+_SUN_SPREAD = 0.2
 #: Quantiles of the fit set's log pixel area where the area and variance corrections have knots.
 #: Nine, denser at the large end: with five (0.02, 0.25, 0.5, 0.75, 0.98) the held-out means
 #: of the UAV cameras' 8th-10th deciles alternated by +-0.3-0.6 (the bias bends between the 75
@@ -536,7 +544,8 @@ def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
     vals = dict(zip(free, theta, strict=True))
     out = {k: float(vals.get(k, 0.0))
            for k in ("edge_loss_px", "edge_loss_per_blur_px", "edge_loss_per_dark_px",
-                     "perspective_m2", "hidden_top_m2")}
+                     "edge_loss_per_sun1_px", "edge_loss_per_sun2_px", "perspective_m2",
+                     "hidden_top_m2")}
     out["near_fraction"] = float(vals.get("near_fraction", 1.0))
     out["light_power"] = float(vals.get("light_power", 0.0))
     for k in _VAR_TERMS:
@@ -611,6 +620,9 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         free.append("var_blur_px2")
     if np.ptp(1.0 / light) > 0.1:
         free.insert(free.index("perspective_m2"), "edge_loss_per_dark_px")
+    for col, term in _SUN_TERMS.items():
+        if np.ptp(cols[col]) > _SUN_SPREAD:
+            free.insert(free.index("perspective_m2"), term)
     spread = np.ptp(np.log(e * light))  # of the effective exposure (light_power 1)
     if spread > 0.2:
         free.append("var_noise_px2")
@@ -645,11 +657,14 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
              "var_blur_px2": math.log(max(0.1 * mad2, 1e-4)),
              "var_area_px2": math.log(1e-4), "shift_px": math.log(0.01),
              "rel": math.log(0.005)}
+    guess = dict(start)  # the first guesses, before any warm start
     light_terms = [k for k in free if k in _LIGHT_TERMS]
     if light_terms:
         # the model without the light is the light's terms at 0: fit it first and start there,
         # so that the fit with them is never a worse optimum than the one without
-        blind = CalibrationSet(cs.kind, {**cs.columns, "light": np.ones(len(cs))}, cs.rendered)
+        blind = CalibrationSet(cs.kind, {**cs.columns, "light": np.ones(len(cs)),
+                                         **{k: np.zeros(len(cs)) for k in _SUN_TERMS}},
+                               cs.rendered)
         pw, _ = fit_kind(model, blind, clip_sigma, min_pixel_area, min_width_px, knots)
         start.update({k: getattr(pw, k) for k in start if k not in _VAR_TERMS})
         start.update({k: math.log(max(getattr(pw, k), 1e-13)) for k in _VAR_TERMS})
@@ -684,10 +699,18 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         return 0.5 * float(np.sum(res * res / var + np.log(var))) \
             + 0.5 * float(np.sum(ridge * theta * theta))
 
-    keep = np.ones(len(cs), bool)
-    theta = theta0
-    n_clip = 0
-    for _ in range(3):
+    starts = [theta0]
+    if light_terms and "light_power" in free:
+        # at the light-blind optimum the noise terms may be ~0, where light_power has no
+        # gradient: start also from light_power 1 with the noise terms at their first guesses
+        alt = dict(zip(free, theta0, strict=True))
+        alt["light_power"] = 1.0
+        for k in ("var_noise_px2", "var_read_px2"):
+            if k in alt:
+                alt[k] = max(alt[k], guess[k])
+        starts.append(np.array([alt[k] for k in free]))
+
+    def optimise(theta: np.ndarray, keep: np.ndarray):
         best = None
         for method in ("L-BFGS-B", "Powell") if len(free) <= 12 else ("L-BFGS-B",):
             r = minimize(nll, theta, args=(keep,), method=method, bounds=bounds)
@@ -702,6 +725,13 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
                 best = r
             if gain < RESTART_TOL:
                 break
+        return best
+
+    keep = np.ones(len(cs), bool)
+    n_clip = 0
+    for _ in range(3):
+        best = min((optimise(t0, keep) for t0 in starts), key=lambda r: r.fun)
+        starts = [best.x]  # the clipped refits start from the best optimum
         theta = best.x
         pred, var = predict_arrays(_params_of(theta, free, domain, knot_x), f_px, cols)
         z = (pred - truth) / np.sqrt(var)

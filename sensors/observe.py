@@ -43,7 +43,7 @@ import numpy as np
 
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import SensorValueError
-from sensors.obsmodel import AreaInputs, AreaModel
+from sensors.obsmodel import AreaInputs, AreaModel, sun_view_terms
 from sensors.segment import Blob, default_rules
 
 __all__ = ["AreaObservation", "FrameObservations", "KnownObject", "associate"]
@@ -204,6 +204,7 @@ def associate(
     blur_px: float = 0.0,
     exposure: float = 1.0,
     light: float = 1.0,
+    sun_enu=None,
 ) -> FrameObservations:
     """Associate blobs with known objects and form observations.
 
@@ -238,6 +239,10 @@ def associate(
         Relative exposure of the frame (:func:`sensors.obsmodel.relative_exposure`).
     light : float
         The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`).
+    sun_enu : (3,) float, optional
+        Direction towards the scene's sun (:attr:`sensors.render.Lighting.sun_direction_enu`),
+        which sets the area model's sun terms (:func:`sensors.obsmodel.sun_view_terms`); None:
+        an overhead sun, as ``light`` 1 is.
 
     Returns
     -------
@@ -252,6 +257,11 @@ def associate(
     area_model.check_camera(camera)
     if not math.isfinite(t_trigger):
         raise SensorValueError(f"t_trigger={t_trigger!r}, expected a finite time")
+    if sun_enu is not None:
+        sun = np.asarray(sun_enu, dtype=np.float64)
+        if sun.shape != (3,) or not np.all(np.isfinite(sun)) or not np.any(sun):
+            raise SensorValueError(f"associate: sun_enu={sun_enu!r}, expected a finite non-zero "
+                                   "3-vector (the direction towards the sun, ENU)")
     if min_solidity is None or observable_kinds is None:
         rules = default_rules()
         if min_solidity is None:
@@ -310,12 +320,13 @@ def associate(
             if o.near_side_m > 0:  # a standing object's top face, hidden from below its top
                 top_sin = min(max(float(d_obj[2]), 0.0), 1.0)
         d_obj.setflags(write=False)
+        sun1, sun2 = (0.0, 0.0) if sun_enu is None else sun_view_terms(sun_enu, d_enu)
         occluded = (b.touches_other or len(hits) > 1
                     or (b.solidity < sol.get(b.kind, 0.0)))
         x = AreaInputs(pixel_area=max(b.soft_area_px, 0.0), perimeter_px=max(b.perimeter_px, 0.0),
                        range_m=rng_m, incidence_rad=math.acos(cos_off), blur_px=float(blur_px),
                        exposure=float(exposure), light=float(light), near_m=near,
-                       top_sin=top_sin)
+                       top_sin=top_sin, sun_cos1=sun1, sun_cos2=sun2)
         area, _ = area_model.evaluate(b.kind, x)
         obs.append(AreaObservation(
             object_id=o.object_id, t_trigger=float(t_trigger), direction=d_obj,

@@ -3,7 +3,8 @@
 Like a navlie measurement model, :class:`AreaModel` maps the measured inputs of one observation
 (:class:`AreaInputs`: the blob's pixel area ``A`` and outer perimeter ``P``, the range ``r`` to
 the object's centre, the incidence ``theta`` of the ray off the optical axis, the motion blur
-``b``, the relative exposure ``e`` and the scene's light ``L`` on level ground) to the predicted
+``b``, the relative exposure ``e`` and the scene's light ``L`` on level ground; and the view's
+geometry: its near side, hidden top and where the sun stands from it) to the predicted
 metric area and its derivatives
 (:meth:`AreaModel.evaluate`), and to the variance of one observation
 (:meth:`AreaModel.covariance`). Per object kind ``k`` (parameters :class:`KindParams`):
@@ -13,12 +14,16 @@ metric area and its derivatives
   distance of :class:`sensors.observe.KnownObject` along the view, see :mod:`sensors.observe`;
   ``near_fraction`` the calibrated share of the first-order near-field magnification);
 * bias: segmentation loses a band of the outline, ``beta = edge_loss_px + edge_loss_per_blur_px
-  * b + edge_loss_per_dark_px * (1 / L - 1)`` pixels wide (the segmentation's value thresholds
-  follow the camera's exposure, not the scene's light, so under a lower sun every surface sits
-  nearer them), and the pinhole rule misses the second-order perspective of an object of
-  finite size (``perspective_m2 / r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``:
-  the band is a fixed width in *pixels*, hence a larger fraction of the area the fewer pixels the
-  object covers;
+  * b + edge_loss_per_dark_px * (1 / L - 1) + edge_loss_per_sun1_px * s1 + edge_loss_per_sun2_px
+  * s2`` pixels wide (the segmentation's value thresholds follow the camera's exposure, not the
+  scene's light, so under a lower sun every surface sits nearer them; ``s1 = h cos d`` and ``s2 =
+  h cos 2d`` (:func:`sun_view_terms`), ``h`` the cosine of the sun's elevation and ``d`` the
+  azimuth of the view direction less the sun's, 0 with the sun behind the camera: a low sun
+  lights one side of a standing object and casts its shadow beside it, and which of the two
+  outlines the silhouette depends on where the camera stands from the sun), and the pinhole
+  rule misses the second-order perspective of an object of finite size (``perspective_m2 /
+  r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``: the band is a fixed width in
+  *pixels*, hence a larger fraction of the area the fewer pixels the object covers;
 * variance: ``var = s^2 [P (var_edge + var_noise / x + var_read / x^2 + var_blur b) + var_area a
   + (shift P)^2 + (rel a)^2] exp(v(ln A))`` with ``a = (A + beta P) (1 + c(ln A))`` and the
   effective exposure ``x = e L^q`` (``q = light_power``): independent coverage errors along
@@ -82,6 +87,7 @@ from sensors.errors import SensorValueError
 
 __all__ = [
     "FORMAT",
+    "GEOMETRY",
     "INPUTS",
     "REFERENCE_EXPOSURE_S",
     "AreaInputs",
@@ -92,6 +98,7 @@ __all__ = [
     "PassBiasSize",
     "predict_arrays",
     "relative_exposure",
+    "sun_view_terms",
 ]
 
 FORMAT = "angprof-area-model"
@@ -99,6 +106,9 @@ VERSION = 1
 #: Names of the inputs, in the order of :meth:`AreaModel.evaluate`'s derivatives.
 INPUTS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "exposure",
           "light")
+#: Fields of :class:`AreaInputs` that describe the view's geometry, known without error and not
+#: differentiated (:meth:`AreaModel.evaluate`).
+GEOMETRY = ("near_m", "top_sin", "sun_cos1", "sun_cos2")
 #: Exposure (shutter times linear gain) of relative exposure 1.
 REFERENCE_EXPOSURE_S = 1.0e-3
 
@@ -136,6 +146,9 @@ class AreaInputs:
     light : float
         The scene's light on level ground (:attr:`sensors.render.Lighting.level_light`, > 0;
         1: an overhead sun with ``ambient + sun = 1``).
+    sun_cos1, sun_cos2 : float
+        Where the sun stands from the view (:func:`sun_view_terms`; geometry, not
+        differentiated), each in [-1, 1]; 0: an overhead sun.
     """
 
     pixel_area: float
@@ -147,6 +160,8 @@ class AreaInputs:
     near_m: float = 0.0
     top_sin: float = 0.0
     light: float = 1.0
+    sun_cos1: float = 0.0
+    sun_cos2: float = 0.0
 
     def __post_init__(self) -> None:
         checks = (
@@ -157,6 +172,7 @@ class AreaInputs:
             ("light", self.light > 0),
             ("near_m", 0 <= self.near_m < self.range_m),
             ("top_sin", 0 <= self.top_sin <= 1),
+            ("sun_cos1", -1 <= self.sun_cos1 <= 1), ("sun_cos2", -1 <= self.sun_cos2 <= 1),
         )
         for key, ok in checks:
             v = getattr(self, key)
@@ -169,9 +185,40 @@ class AreaInputs:
 
     def replace(self, **values: float) -> AreaInputs:
         """A copy with some inputs changed."""
-        d = {k: getattr(self, k) for k in (*INPUTS, "near_m", "top_sin")}  # every field
+        d = {k: getattr(self, k) for k in (*INPUTS, *GEOMETRY)}  # every field
         d.update(values)
         return AreaInputs(**d)
+
+
+def sun_view_terms(sun_enu, view_enu) -> tuple[float, float]:
+    """Where the sun stands from a view: ``(h cos d, h cos 2d)``.
+
+    Parameters
+    ----------
+    sun_enu : (3,) float
+        Direction towards the sun, ENU (any length;
+        :attr:`sensors.render.Lighting.sun_direction_enu`).
+    view_enu : (3,) float
+        Direction from the object to the camera, ENU (any length).
+
+    Returns
+    -------
+    sun_cos1, sun_cos2 : float
+        ``h`` is the horizontal part of the unit sun direction (the cosine of its elevation) and
+        ``d`` the azimuth of the view less the sun's (0: the sun behind the camera, pi: the
+        camera facing the sun). Both 0 for an overhead sun or a view from straight above, where
+        ``d`` is undefined.
+    """
+    s = np.asarray(sun_enu, dtype=np.float64)
+    v = np.asarray(view_enu, dtype=np.float64)
+    ns = math.sqrt(float(s @ s))
+    sx, sy = float(s[0]) / ns, float(s[1]) / ns
+    vx, vy = float(v[0]), float(v[1])
+    h, hv = math.hypot(sx, sy), math.hypot(vx, vy)
+    if h < 1e-12 or hv < 1e-9 * math.sqrt(float(v @ v)):
+        return 0.0, 0.0
+    cos_d = min(max((sx * vx + sy * vy) / (h * hv), -1.0), 1.0)
+    return h * cos_d, h * (2.0 * cos_d * cos_d - 1.0)
 
 
 def domain_mask(pixel_area, perimeter_px, min_pixel_area: float, min_width_px: float):
@@ -303,6 +350,10 @@ class KindParams(BaseModel):
     edge_loss_per_dark_px: float = Field(default=0.0, ge=-5.0, le=5.0)
     """Extra band width per unit of ``1 / light - 1`` (a dimmer scene under the same
     exposure)."""
+    edge_loss_per_sun1_px: float = Field(default=0.0, ge=-5.0, le=5.0)
+    """Extra band width per unit of ``sun_cos1 = h cos d`` (:func:`sun_view_terms`)."""
+    edge_loss_per_sun2_px: float = Field(default=0.0, ge=-5.0, le=5.0)
+    """Extra band width per unit of ``sun_cos2 = h cos 2d``."""
     var_edge_px2: float = Field(ge=0.0)
     """Variance per boundary pixel at any exposure, px^2 per px."""
     var_noise_px2: float = Field(default=0.0, ge=0.0)
@@ -606,7 +657,7 @@ class AreaModel:
         r = x.range_m
         g = 1.0 + p.perspective_m2 / r**2
         dg_dr = -2.0 * p.perspective_m2 / r**3
-        beta = _band(p, x.blur_px, x.light)
+        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2)
         raw = x.pixel_area + beta * x.perimeter_px
         la = math.log(max(x.pixel_area, 1e-9))
         c, dc, _ = (float(v[0]) for v in p.corrections(np.array([la])))
@@ -654,7 +705,8 @@ class AreaModel:
 
         The blob's pixel area is the true area over the pixel footprint ``(range / f)^2``, its
         boundary ``perimeter_shape * sqrt(pixel area)`` (4: a square; a disc gives 3.5), no blur
-        and no perspective; otherwise exactly :meth:`covariance`.
+        and no perspective, and an overhead sun's band (the sun's terms change the variance
+        only through the band's share of the area); otherwise exactly :meth:`covariance`.
 
         Parameters
         ----------
@@ -671,8 +723,9 @@ class AreaModel:
         (m,) float
         """
         p, s, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
-        return s**2 * _variance_px(p, a_px, P, np.zeros_like(a_px), np.full_like(a_px, exposure),
-                                   np.full_like(a_px, light))
+        b, lt = np.zeros_like(a_px), np.full_like(a_px, light)
+        return s**2 * _variance_px(p, a_px, P, b, np.full_like(a_px, exposure), lt,
+                                   _band(p, b, lt, 0.0, 0.0))
 
     def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
                             perimeter_shape: float = 4.0) -> np.ndarray:
@@ -703,23 +756,25 @@ class AreaModel:
     def variance_px(p: KindParams, x: AreaInputs) -> float:
         """Variance in ideal pixels squared (the bracket of the module notes)."""
         one = np.ones(1)
+        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2) * one
         return float(_variance_px(p, x.pixel_area * one, x.perimeter_px * one,
-                                  x.blur_px * one, x.exposure * one, x.light * one)[0])
+                                  x.blur_px * one, x.exposure * one, x.light * one, beta)[0])
 
 
-def _band(p: KindParams, b, light):
-    """Width of the outline band lost, pixels (module notes), at blur ``b`` and light ``L``."""
+def _band(p: KindParams, b, light, sun1, sun2):
+    """Width of the outline band lost, pixels (module notes), at blur ``b``, light ``L`` and the
+    sun's terms ``s1, s2`` (:func:`sun_view_terms`)."""
     dark = 1.0 / light - 1.0
-    return p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark
+    return (p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark
+            + p.edge_loss_per_sun1_px * sun1 + p.edge_loss_per_sun2_px * sun2)
 
 
 def _variance_px(p: KindParams, A: np.ndarray, P: np.ndarray, b: np.ndarray,
-                 e: np.ndarray, light: np.ndarray,
+                 e: np.ndarray, light: np.ndarray, beta: np.ndarray,
                  cv: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """(m,) variance in ideal pixels squared of blobs of pixel area ``A``, perimeter ``P``
-    at blur ``b``, exposure ``e`` and light ``light`` (``cv``: the corrections ``c, v`` at
-    ``ln A`` if already computed)."""
-    beta = _band(p, b, light)
+    at blur ``b``, exposure ``e``, light ``light`` and band width ``beta`` (:func:`_band`;
+    ``cv``: the corrections ``c, v`` at ``ln A`` if already computed)."""
     if cv is None:
         c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     else:
@@ -741,7 +796,8 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     focal_length_px : float
     columns : dict of str -> (m,) float
         ``pixel_area``, ``perimeter_px``, ``range_m``, ``incidence_rad``, ``blur_px``,
-        ``exposure``, ``light``, ``near_m`` and optionally ``top_sin`` (absent: 0).
+        ``exposure``, ``light``, ``near_m``, ``sun_cos1``, ``sun_cos2`` and optionally ``top_sin``
+        (absent: 0).
 
     Returns
     -------
@@ -755,14 +811,16 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     near = np.asarray(columns["near_m"], dtype=np.float64)
     top = np.asarray(columns.get("top_sin", np.zeros_like(A)), dtype=np.float64)
     light = np.asarray(columns["light"], dtype=np.float64)
+    sun1 = np.asarray(columns["sun_cos1"], dtype=np.float64)
+    sun2 = np.asarray(columns["sun_cos2"], dtype=np.float64)
     base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
     s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
     sg = s * (1.0 + p.perspective_m2 / r**2)
-    beta = _band(p, b, light)
+    beta = _band(p, b, light, sun1, sun2)
     c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     a_px = np.maximum(A + beta * P, 0.0) * (1.0 + c)
     return (sg * a_px + p.hidden_top_m2 * top,
-            sg**2 * _variance_px(p, A, P, b, e, light, (c, v)))
+            sg**2 * _variance_px(p, A, P, b, e, light, beta, (c, v)))
 
 
 def find_model(directory: str | Path, camera: CameraModel) -> AreaModel:

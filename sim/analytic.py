@@ -41,11 +41,12 @@ def analytic_sensor(field: Field, known: list[KnownObject], camera: CameraModel,
                     rng: np.random.Generator, gate_min_px: float,
                     gate_scale: float, exposure: float = 1.0,
                     pass_bias: bool = False, direction_mesh=None,
-                    light: float = 1.0) -> AnalyticSensor:
+                    light: float = 1.0, sun_enu=None) -> AnalyticSensor:
     """The analytic sensor of one camera observing ``known`` in ``field`` (the camera's
     calibrated area model from ``assets/calibration/``; ``exposure`` relative, see
     :func:`sensors.obsmodel.relative_exposure`; ``light`` the scene's on level ground,
-    :attr:`sensors.render.Lighting.level_light`; ``pass_bias``: draw each object's calibrated
+    :attr:`sensors.render.Lighting.level_light`; ``sun_enu`` the direction towards its sun,
+    :attr:`sensors.render.Lighting.sun_direction_enu`; ``pass_bias``: draw each object's calibrated
     pass bias, as the run's ``fusion.pass_bias = "calibrated"`` assumes the observations carry;
     ``direction_mesh``: draw each object's direction biases on its nodes, as ``fusion.direction_bias
     = "calibrated"`` assumes)."""
@@ -72,4 +73,4 @@ def analytic_sensor(field: Field, known: list[KnownObject], camera: CameraModel,
     return AnalyticSensor(camera, objs, occluders, rng, gate_min_px=gate_min_px,
                           gate_scale=gate_scale, area_model=area_model_for(camera),
                           exposure=exposure, pass_bias=pass_bias,
-                          direction_mesh=direction_mesh, light=light)
+                          direction_mesh=direction_mesh, light=light, sun_enu=sun_enu)

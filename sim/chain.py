@@ -286,6 +286,7 @@ class CameraChain:
                         area_model=self.area_model,
                         exposure=relative_exposure(self.settings, event.exposure_s),
                         light=self.scene.lighting.level_light,
+                        sun_enu=self.scene.lighting.sun_direction_enu,
                         min_solidity={r.kind: r.min_solidity for r in rules},
                         observable_kinds=tuple(r.kind for r in rules))
         t4 = time.perf_counter()
@@ -362,18 +363,19 @@ def make_chain(vehicle: str, camera: CameraModel, settings: CameraSettings,
     pass bias (:class:`sensors.analytic.AnalyticSensor`), ``direction_mesh`` (a
     :class:`fusion.Mesh`) its direction biases on that mesh's nodes; the pixel modes have their
     own. ``lighting``: the scene's light, which sets the analytic sensor's variances (the area
-    model's ``light`` input; default :class:`sensors.render.Lighting`); the pixel modes take
-    it from the ``scene``.
+    model's ``light`` and sun inputs; default :class:`sensors.render.Lighting`); the pixel
+    modes take it from the ``scene``.
     """
     if sensing == "analytic":
         from sim.analytic import analytic_sensor
 
+        light = lighting or Lighting()
         if field is None:
             raise SimError(f"camera chain of {vehicle!r}: analytic sensing needs the field")
         sensor = analytic_sensor(field, known, camera, rng, GATE_MIN_PX, GATE_SCALE,
                                  exposure=relative_exposure(settings), pass_bias=pass_bias,
                                  direction_mesh=direction_mesh,
-                                 light=(lighting or Lighting()).level_light)
+                                 light=light.level_light, sun_enu=light.sun_direction_enu)
         return AnalyticChain(vehicle, camera, settings, trigger, sensor)
     if sensing not in SENSING_MODES:
         raise SimError(f"camera chain of {vehicle!r}: sensing={sensing!r}, expected one of "

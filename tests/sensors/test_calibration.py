@@ -21,14 +21,14 @@ from sensors.calibration import (
 )
 from sensors.camera import CameraModel, look_at
 from sensors.errors import SensorValueError
-from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams
+from sensors.obsmodel import AreaInputs, AreaModel, CameraRecord, KindParams, sun_view_terms
 
 CAM = CameraModel.from_physical(12e-3)
 CAM_RECORD = CameraRecord.of(CAM)
 TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, edge_loss_per_dark_px=0.4,
                   var_edge_px2=0.5, var_noise_px2=0.3, var_read_px2=0.25, var_blur_px2=0.2,
                   light_power=1.0, shift_px=0.02, rel=0.01, perspective_m2=1.5,
-                  hidden_top_m2=1.7)
+                  hidden_top_m2=1.7, edge_loss_per_sun1_px=-0.5, edge_loss_per_sun2_px=-0.35)
 #: The same with a shape in pixel area the physical terms cannot follow (knots in ln A).
 SHAPED = TRUE.model_copy(update={
     "knots_log_px": (6.0, 7.5, 9.0, 10.3), "area_corr": (-0.04, 0.0, 0.01, 0.0),
@@ -45,8 +45,13 @@ def _synthetic(params, n, rng):
         blur = float(rng.uniform(0, 3)) if rng.uniform() < 0.4 else 0.0
         near = float(rng.uniform(0, 0.9)) if rng.uniform() < 0.3 else 0.0
         top = float(rng.uniform(0, 0.2)) if near > 0 else 0.0
+        s_el, (s_az, v_az) = rng.uniform(0.5, 1.2), rng.uniform(0, 2 * np.pi, 2)
+        sun1, sun2 = sun_view_terms(
+            [math.cos(s_el) * math.sin(s_az), math.cos(s_el) * math.cos(s_az), math.sin(s_el)],
+            [math.sin(v_az), math.cos(v_az), 0.5])
         x = AreaInputs(a, 4.5 * math.sqrt(a), r, float(rng.uniform(0, 0.2)), blur,
-                       float(rng.uniform(0.6, 1.5)), near, top, light=float(rng.uniform(0.55, 1)))
+                       float(rng.uniform(0.6, 1.5)), near, top, light=float(rng.uniform(0.55, 1)),
+                       sun_cos1=sun1, sun_cos2=sun2)
         pred, _ = m.evaluate("vehicle", x)
         truth = pred - math.sqrt(m.covariance("vehicle", x)) * rng.normal()
         for k in INPUT_COLUMNS:
@@ -86,6 +91,27 @@ def test_fit_recovers_known_parameters():
         sd_dim, sd_bright = (float(np.sqrt(np.mean(z[sel] ** 2)))
                              for sel in (light < 0.68, light > 0.88))
         assert (abs(sd_dim / sd_bright - 1) < 0.1) is want, (sd_dim, sd_bright)
+
+
+def test_fit_recovers_the_suns_band_terms_a_sun_blind_fit_leaves_in_the_residuals():
+    """The band's sun terms are fitted; with the sun's inputs zeroed (a fit blind to where the
+    sun stands) the residuals' mean follows the view's azimuth from the sun's, with the fitted
+    terms it does not."""
+    cs, _ = _synthetic(TRUE, 3000, np.random.default_rng(21))
+    ident = AreaModel.identity(CAM, ("vehicle",))
+    p, rep = fit_kind(ident, cs, knots=False)
+    assert {"edge_loss_per_sun1_px", "edge_loss_per_sun2_px"} <= set(rep["free"])
+    assert p.edge_loss_per_sun1_px == pytest.approx(-0.5, abs=0.1)
+    assert p.edge_loss_per_sun2_px == pytest.approx(-0.35, abs=0.1)
+    zero = {k: np.zeros(len(cs)) for k in ("sun_cos1", "sun_cos2")}
+    blind = CalibrationSet(cs.kind, {**cs.columns, **zero}, len(cs))
+    pb, rep_b = fit_kind(ident, blind, knots=False)
+    assert not {"edge_loss_per_sun1_px", "edge_loss_per_sun2_px"} & set(rep_b["free"])
+    s1 = cs.columns["sun_cos1"]
+    for params, rows, want in ((p, cs, True), (pb, blind, False)):
+        z = zscores(AreaModel(CAM_RECORD, {"vehicle": params}), rows)
+        behind, facing = (float(np.mean(z[sel])) for sel in (s1 > 0.4, s1 < -0.4))
+        assert (abs(behind - facing) < 0.15) is want, (behind, facing)
 
 
 @pytest.mark.slow

@@ -10,13 +10,22 @@ from hypothesis import strategies as st
 
 from sensors.camera import CameraModel
 from sensors.errors import SensorValueError
-from sensors.obsmodel import INPUTS, AreaInputs, AreaModel, CameraRecord, KindParams, find_model
+from sensors.obsmodel import (
+    GEOMETRY,
+    INPUTS,
+    AreaInputs,
+    AreaModel,
+    CameraRecord,
+    KindParams,
+    find_model,
+    sun_view_terms,
+)
 
 CAM = CameraModel.from_physical(12e-3)
 PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, edge_loss_per_dark_px=0.22,
                     var_edge_px2=0.4, var_noise_px2=0.2, var_read_px2=0.07, var_blur_px2=0.05,
                     light_power=1.0, shift_px=0.03, rel=0.01, near_fraction=0.8,
-                    perspective_m2=2.0)
+                    perspective_m2=2.0, edge_loss_per_sun1_px=-0.4, edge_loss_per_sun2_px=-0.3)
 
 #: With the hidden top and the piecewise-linear corrections in log pixel area.
 SHAPED = PARAMS.model_copy(update={
@@ -31,11 +40,12 @@ def _model(**kinds):
 @settings(max_examples=60, deadline=None)
 @given(a=st.floats(50, 5e4), p=st.floats(20, 900), r=st.floats(5, 400),
        th=st.floats(0, 0.35), b=st.floats(0, 4), e=st.floats(0.3, 3), near=st.floats(0, 0.95),
-       light=st.floats(0.3, 1.2))
+       light=st.floats(0.3, 1.2), sun=st.floats(-0.9, 0.9))
 @pytest.mark.parametrize("params", [PARAMS, SHAPED], ids=["physical", "shaped"])
-def test_jacobian_matches_central_differences(params, a, p, r, th, b, e, near, light):
+def test_jacobian_matches_central_differences(params, a, p, r, th, b, e, near, light, sun):
     m = _model(vehicle=params)
-    x = AreaInputs(a, p, r, th, b, e, near, top_sin=0.1 if near > 0 else 0.0, light=light)
+    x = AreaInputs(a, p, r, th, b, e, near, top_sin=0.1 if near > 0 else 0.0, light=light,
+                   sun_cos1=sun, sun_cos2=2 * sun * sun - 0.81)
     _, jac = m.evaluate("vehicle", x)
     for k, name in enumerate(INPUTS):
         v = getattr(x, name)
@@ -107,9 +117,11 @@ def test_hidden_top_and_corrections():
     xs = [AreaInputs(float(rng.uniform(50, 3e4)), float(rng.uniform(30, 600)),
                      float(rng.uniform(10, 300)), float(rng.uniform(0, 0.3)),
                      float(rng.uniform(0, 3)), float(rng.uniform(0.4, 2)),
-                     0.5, float(rng.uniform(0, 0.2)), float(rng.uniform(0.5, 1.0)))
+                     0.5, float(rng.uniform(0, 0.2)), float(rng.uniform(0.5, 1.0)),
+                     *sun_view_terms(rng.normal(size=3) + np.array([0, 0, 3]), rng.normal(size=3)))
           for _ in range(30)]
-    cols = {k: np.array([getattr(x, k) for x in xs]) for k in (*INPUTS, "near_m", "top_sin")}
+    assert np.ptp([x.sun_cos1 for x in xs]) > 0.3
+    cols = {k: np.array([getattr(x, k) for x in xs]) for k in (*INPUTS, *GEOMETRY)}
     assert "light" in cols
     area, var = m.predict("vehicle", cols)
     assert area == pytest.approx([m.evaluate("vehicle", x)[0] for x in xs], rel=1e-12)
@@ -337,3 +349,53 @@ def test_bad_direction_share_is_refused_naming_file_and_key(tmp_path, edit, matc
     with pytest.raises(SensorValueError, match=match) as ei:
         AreaModel.load(p)
     assert "area_bad.json" in str(ei.value)
+
+
+def test_sun_terms_follow_the_views_azimuth_from_the_suns():
+    """``sun_view_terms`` is ``(h cos d, h cos 2d)`` with ``h`` the cosine of the sun's elevation
+    and ``d`` the view's azimuth less the sun's, whatever the vectors' lengths and elevations."""
+    el = math.radians(35.0)
+    h = math.cos(el)
+    for az_sun in (0.0, 1.1, -2.5):
+        sun = 3.0 * np.array([h * math.sin(az_sun), h * math.cos(az_sun), math.sin(el)])
+        for d in (0.0, 0.4, math.pi / 2, 2.0, math.pi, -1.3):
+            az, v_el = az_sun + d, 0.6
+            view = 40.0 * np.array([math.cos(v_el) * math.sin(az), math.cos(v_el) * math.cos(az),
+                                    math.sin(v_el)])
+            c1, c2 = sun_view_terms(sun, view)
+            assert (c1, c2) == pytest.approx((h * math.cos(d), h * math.cos(2 * d)), abs=1e-12)
+    # sun behind the camera: (h, h); facing it: (-h, h); side-on: (0, -h)
+    s = np.array([0.0, h, math.sin(el)])
+    assert sun_view_terms(s, [0, 5, 1]) == pytest.approx((h, h))
+    assert sun_view_terms(s, [0, -5, 1]) == pytest.approx((-h, h))
+    assert sun_view_terms(s, [5, 0, 1]) == pytest.approx((0.0, -h), abs=1e-12)
+    # undefined azimuths: an overhead sun, a view from straight above
+    assert sun_view_terms([0, 0, 1], [3, 4, 1]) == (0.0, 0.0)
+    assert sun_view_terms(s, [0, 0, 7]) == (0.0, 0.0)
+
+
+def test_sun_terms_widen_the_band_by_their_coefficients():
+    m = _model()
+    x = AreaInputs(1000.0, 130.0, 100.0)
+    xs = x.replace(sun_cos1=0.6, sun_cos2=-0.2)
+    s = (100.0 / CAM.f_px) ** 2 * (1 + 2.0 / 100.0**2)
+    band = 0.31 - 0.4 * 0.6 - 0.3 * -0.2
+    assert m.evaluate("vehicle", xs)[0] == pytest.approx(s * (1000.0 + band * 130.0))
+    # the jacobian's perimeter entry is the band the sun sets
+    assert m.evaluate("vehicle", xs)[1][1] == pytest.approx(s * band)
+    # the variance sees the band only through the corrected area's relative term
+    v0 = m.covariance("vehicle", x)
+    vs = m.covariance("vehicle", xs)
+    d_rel = s * s * 0.01**2 * ((1000.0 + band * 130.0) ** 2 - (1000.0 + 0.31 * 130.0) ** 2)
+    assert vs - v0 == pytest.approx(d_rel)
+    # files without the sun's terms: no effect
+    plain = _model(vehicle=PARAMS.model_copy(update={"edge_loss_per_sun1_px": 0.0,
+                                                     "edge_loss_per_sun2_px": 0.0}))
+    assert plain.evaluate("vehicle", xs)[0] == pytest.approx(plain.evaluate("vehicle", x)[0])
+
+
+@pytest.mark.parametrize("key", ["sun_cos1", "sun_cos2"])
+@pytest.mark.parametrize("bad", [1.5, -1.01, float("nan")])
+def test_sun_terms_are_validated(key, bad):
+    with pytest.raises(SensorValueError, match=rf"{key}=.*out of its domain"):
+        AreaInputs(10.0, 5.0, 10.0, **{key: bad})

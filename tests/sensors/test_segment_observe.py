@@ -224,6 +224,9 @@ def test_bad_inputs():
         associate([], [], np.eye(4), cam, float("nan"), area_model=AM)
     with pytest.raises(SensorValueError, match="area_model is required"):
         associate([], [], np.eye(4), cam, 0.0)
+    for bad in ((0.0, 0.0, 0.0), (0.3, float("nan"), 0.9), (1.0, 2.0)):
+        with pytest.raises(SensorValueError, match=r"sun_enu=.*finite non-zero 3-vector"):
+            associate([], [], np.eye(4), cam, 0.0, area_model=AM, sun_enu=bad)
     with pytest.raises(SensorValueError, match="calibrate that camera"):
         associate([], [], np.eye(4), CameraModel.from_physical(6e-3), 0.0, area_model=AM)
     with pytest.raises(SensorValueError, match="neutral_chroma_rel"):

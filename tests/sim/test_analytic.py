@@ -309,3 +309,12 @@ def test_an_object_without_silhouette_points_is_refused():
     bad = AnalyticObject(objs[CYL].known, objs[CYL].true_area, np.empty((0, 3)), 6.0)
     with pytest.raises(SensorValueError, match=f"object {CYL} has no silhouette points"):
         _sensor([bad], [])
+
+
+@pytest.mark.parametrize("bad", [(0.0, 0.0, 0.0), (0.2, float("inf"), 1.0), (1.0, 1.0)])
+def test_a_bad_sun_direction_is_refused(bad):
+    _, objs, _ = _field_objects()
+    cam = CameraModel.xcd_x710cr()
+    with pytest.raises(SensorValueError, match=r"AnalyticSensor: sun_enu=.*non-zero 3-vector"):
+        AnalyticSensor(cam, [objs[CYL]], [], np.random.default_rng(0),
+                       area_model=area_model_for(cam), sun_enu=bad)

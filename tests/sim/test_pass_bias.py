@@ -120,7 +120,8 @@ def test_residuals_are_the_models_inside_its_domain_only():
     cols = {"pixel_area": A, "perimeter_px": 4.5 * np.sqrt(A), "range_m": rng.uniform(30, 200, n),
             "incidence_rad": rng.uniform(0, 0.2, n), "blur_px": np.zeros(n),
             "exposure": np.ones(n), "light": np.full(n, 0.8), "near_m": np.zeros(n),
-            "top_sin": np.zeros(n),
+            "top_sin": np.zeros(n), "sun_cos1": rng.uniform(-0.7, 0.7, n),
+            "sun_cos2": rng.uniform(-0.7, 0.7, n),
             "true_area_m2": rng.uniform(5.0, 8.0, n), "elevation_rad": np.full(n, 0.5),
             "seed": np.zeros(n)}
     cs = CalibrationSet("vehicle", cols, n)

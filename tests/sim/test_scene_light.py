@@ -1,6 +1,6 @@
-"""The scene's light is an input of the area model (issue 12): what it is, and that every
-producer of observations (the rendered chain, the analytic sensor, the planner's predictions)
-passes the scene's own light to the model."""
+"""The scene's light and sun are inputs of the area model (issue 12): what they are, and that
+every producer of observations (the rendered chain, the analytic sensor, the planner's
+predictions) passes the scene's own light and sun to the model."""
 
 import math
 from dataclasses import replace
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from sensors.camera import CameraModel, CameraSettings, look_at
-from sensors.obsmodel import AreaModel
+from sensors.obsmodel import AreaModel, sun_view_terms
 from sensors.render import Lighting
 from sensors.trigger import HardwareTrigger, TriggerConfig
 from sim.chain import CameraChain, make_chain
@@ -45,6 +45,14 @@ def _pose(centre):
     return look_at(np.asarray(centre) + np.array([-60.0, -20.0, 50.0]), centre)
 
 
+def _assert_sun_terms(ob, lighting, pose, known):
+    """The observation's sun terms are those of the scene's sun seen from the camera (and not
+    an overhead sun's: the test view is chosen where they are far from 0)."""
+    want = sun_view_terms(lighting.sun_direction_enu, pose[:3, 3] - np.asarray(known.centre_enu))
+    assert (ob.inputs.sun_cos1, ob.inputs.sun_cos2) == pytest.approx(want, abs=1e-9)
+    assert min(abs(v) for v in want) > 0.1
+
+
 def test_the_rendered_chain_passes_its_scenes_light(paper):
     field, scene = paper
     cam, settings = CameraModel.xcd_x710cr(), CameraSettings()
@@ -61,6 +69,7 @@ def test_the_rendered_chain_passes_its_scenes_light(paper):
             (ev,) = chain.trigger.advance(0.05)
             (ob,) = chain.process(ev, pose, keep_images=False).observations.observations
             assert ob.inputs.light == pytest.approx(scene.lighting.level_light)
+            _assert_sun_terms(ob, scene.lighting, pose, known[0])
             seen[el] = ob
     finally:
         scene.lighting = old
@@ -83,6 +92,7 @@ def test_the_analytic_sensor_takes_the_scenarios_light():
                            lighting=_sun(el))
         (ob,) = chain.sensor.observe(pose, 0.0).observations
         assert ob.inputs.light == pytest.approx(_sun(el).level_light)
+        _assert_sun_terms(ob, _sun(el), pose, known[0])
         # the variance drawn and reported is the model's at that light
         assert ob.variance_m4 == pytest.approx(
             chain.sensor.area_model.covariance(ob.kind, ob.inputs), rel=1e-12)
@@ -91,6 +101,7 @@ def test_the_analytic_sensor_takes_the_scenarios_light():
                        np.random.default_rng(4), sensing="analytic", field=plan.field)
     (ob,) = chain.sensor.observe(pose, 0.0).observations
     assert ob.inputs.light == pytest.approx(Lighting().level_light)
+    _assert_sun_terms(ob, Lighting(), pose, known[0])
 
 
 def test_the_planner_predicts_at_the_scenarios_light_and_exposure():
