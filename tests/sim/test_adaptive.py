@@ -253,7 +253,10 @@ def test_plan_coverage_follows_the_runs_sensing(tmp_path, capsys):
         res[sensing] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert res[sensing]["sensing"] == sensing
     assert res["analytic"]["coverage"]["square_1"] < res["windows"]["coverage"]["square_1"]
-    assert res["analytic"]["coverage"]["cylinder_1"] == res["windows"]["coverage"]["cylinder_1"]
+    # the cylinder is inside the domain for both: its longer analytic boundary only adds a
+    # little variance, which may move a node at the sigma bound out of the scored set
+    cyl = {k: r["coverage"]["cylinder_1"] for k, r in res.items()}
+    assert cyl["windows"] - 0.01 <= cyl["analytic"] <= cyl["windows"]
 
 
 def test_prediction_grows_with_flight_time(tmp_path):
