@@ -19,8 +19,9 @@ metric area and its derivatives
   scene's light, so under a lower sun every surface sits nearer them; ``s1 = h cos d`` and ``s2 =
   h cos 2d`` (:func:`sun_view_terms`), ``h`` the cosine of the sun's elevation and ``d`` the
   azimuth of the view direction less the sun's, 0 with the sun behind the camera: a low sun
-  lights one side of a standing object and casts its shadow beside it, and which of the two
-  outlines the silhouette depends on where the camera stands from the sun), and the pinhole
+  lights one side of a standing object and leaves the other in shade (the renderer casts no
+  shadows), and how much of each side the view sees against the grass depends on where the
+  camera stands from the sun), and the pinhole
   rule misses the second-order perspective of an object of finite size (``perspective_m2 /
   r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``: the band is a fixed width in
   *pixels*, hence a larger fraction of the area the fewer pixels the object covers;
