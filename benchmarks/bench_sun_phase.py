@@ -1,16 +1,16 @@
 """Where the sun stands relative to the view: the area model's residuals by the view's azimuth
 from the sun's.
 
-The area model takes the scene's light on level ground as an input (``AreaInputs.light``), not
-the sun's azimuth relative to the view. A standing object's visible side is lit when the sun is
-behind the camera and half in shade when it is to the side, and its outline's contrast against
-the ground changes with it. This renders calibration views of one kind (the file's sampling, the
-camera's elevation held in a band, the sun at a fixed azimuth and elevation, no blur) for each
-sun elevation, scores them under the shipped file (``z = (area - truth) / sigma``), and bins
-``z`` by the view's azimuth less the sun's (``render_views(sun_geometry=True)``; 0: the sun
-behind the camera). It also fits ``z = c0 + c1 cos(d) + c2 cos(2 d)`` by least squares and
-gives the share of the mean squared ``z`` that the fit explains: what an input of the relative
-azimuth could take out of the view error.
+A standing object's visible side is lit when the sun is behind the camera and half in shade when
+it is to the side, and its outline's contrast against the ground changes with it. The area model
+has the sun's place from the view as an input (``AreaInputs.sun_cos1``, ``sun_cos2``); files
+fitted before it do not, and this measures what either leaves in the residuals. This renders
+calibration views of one kind (the file's sampling, the camera's elevation held in a band, the
+sun at a fixed azimuth and elevation, no blur) for each sun elevation, scores them under the
+shipped file (``z = (area - truth) / sigma``), and bins ``z`` by the view's azimuth less the
+sun's (``render_views(sun_geometry=True)``; 0: the sun behind the camera). It also fits ``z =
+c0 + c1 cos(d) + c2 cos(2 d)`` by least squares and gives the share of the mean squared ``z``
+that the fit explains: what is left of the pattern that the model's terms should take out.
 
 Usage::
 

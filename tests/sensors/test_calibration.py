@@ -512,6 +512,40 @@ def test_restarts_never_end_on_a_worse_optimum(monkeypatch):
     assert rep["neg_log_likelihood"] <= rep_b["neg_log_likelihood"] + 1e-6
 
 
+def _bench(name):
+    """A module of ``benchmarks/`` by name."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        name, Path(__file__).parents[2] / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_bench_sun_scaling_recovers_the_azimuth_and_scales_only_the_sun_terms():
+    """``abs_relative_azimuth_deg`` inverts ``sun_view_terms`` to ``|d|``; ``scaled`` multiplies
+    the two sun columns by ``(p_ref / P)^q`` and leaves the other columns as they are."""
+    bench = _bench("bench_sun_scaling")
+    rng = np.random.default_rng(5)
+    el = rng.uniform(0.2, 1.3, 200)
+    d = rng.uniform(-math.pi, math.pi, 200)
+    h = np.cos(el)
+    got = bench.abs_relative_azimuth_deg(h * np.cos(d), h * np.cos(2 * d))
+    np.testing.assert_allclose(got, np.degrees(np.abs(d)), atol=1e-6)
+    assert bench.abs_relative_azimuth_deg(np.zeros(1), np.zeros(1))[0] == 0.0  # overhead sun
+    cs, _ = _synthetic(TRUE, 50, np.random.default_rng(6))
+    for q in (0.0, 0.5):
+        out = bench.scaled(cs, q, p_ref=100.0)
+        k = (100.0 / cs.columns["perimeter_px"]) ** q
+        for col in ("sun_cos1", "sun_cos2"):
+            np.testing.assert_allclose(out.columns[col], cs.columns[col] * k)
+        for col in set(COLUMNS) - {"sun_cos1", "sun_cos2"}:
+            np.testing.assert_array_equal(out.columns[col], cs.columns[col])
+    assert not np.allclose(bench.scaled(cs, 0.5).columns["sun_cos1"], cs.columns["sun_cos1"])
+
+
 def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):
     """``render_views(sun_geometry=True)`` adds each row's sun elevation and the view's azimuth
     less the sun's (checked against the camera placed by ``look_at``), and changes nothing
@@ -544,14 +578,13 @@ def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):
     assert np.all((got >= -math.pi) & (got < math.pi))
     # the direction is the observation's (camera to the object's centre): the eye's, to 5e-5 rad
     assert np.allclose(np.cos(got - want), 1.0, atol=1e-9)
+    # the model's sun inputs of every row are h cos d and h cos 2d of that azimuth
+    h = math.cos(math.radians(35.0))
+    np.testing.assert_allclose(geo.columns["sun_cos1"], h * np.cos(got), atol=1e-9)
+    np.testing.assert_allclose(geo.columns["sun_cos2"], h * np.cos(2 * got), atol=1e-9)
+    assert np.ptp(got) > 1.0  # the views are spread in azimuth: the check can fail
 
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location(
-        "bench_sun_phase", Path(__file__).parents[2] / "benchmarks" / "bench_sun_phase.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = _bench("bench_sun_phase")
     rng = np.random.default_rng(4)
     rel = rng.uniform(-math.pi, math.pi, 4000)
     z = 0.1 - 0.8 * np.cos(rel) - 0.5 * np.cos(2 * rel) + rng.normal(0, 1, rel.size)

@@ -1,0 +1,150 @@
+"""How the sun's band terms should scale with the blob's size: refits on calibration rows.
+
+The area model's sun terms (``edge_loss_per_sun1_px h cos d + edge_loss_per_sun2_px h cos 2d``,
+:func:`sensors.obsmodel.sun_view_terms`) widen the band lost round the outline by a fixed
+number of pixels, so their share of the area falls as ``P / A``. If the sun's error instead
+scales as the boundary noise's sd, ``sqrt(P)``, the terms should carry a factor ``sqrt(P_ref /
+P)``. The band is linear in the two inputs, so a factor ``(P_ref / P)^q`` on them is the shipped
+fit (:func:`sensors.calibration.fit_kind`, the kind's calibrated domain) on the rows with
+``sun_cos1`` and ``sun_cos2`` multiplied by it: ``q = 0`` is the shipped form and gives the
+shipped file's fit back. For each ``q`` this fits the rows' fit set and scores the held-out set:
+its ``-log L``, its z sd, and its z mean by the view's azimuth from the sun's (``|d|`` in 45 deg
+bins, 0: the sun behind the camera) in thirds of pixel area.
+
+Usage::
+
+    python benchmarks/bench_sun_scaling.py --rows DIR/area_xcd_x710cr_12mm_rows.csv
+        [--kind cylinder] [--q 0 0.5 1] [--p-ref 100] [--json]
+
+The rows CSV is what ``angprof calibrate`` writes to its report directory (with the sun's
+columns: files from before the sun's terms lack them). With ``--json`` the last line printed is
+one JSON object of the figures. About 3 minutes a value of ``q`` for 2000 rows on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+#: Edges of the ``|d|`` bins (deg) and of the pixel-area thirds (px).
+D_EDGES = (0.0, 45.0, 90.0, 135.0, 180.0)
+SIZE_EDGES = (0.0, 1500.0, 8000.0, np.inf)
+
+
+def abs_relative_azimuth_deg(sun_cos1: np.ndarray, sun_cos2: np.ndarray) -> np.ndarray:
+    """``|d|`` (deg, 0..180) from the two sun terms ``h cos d`` and ``h cos 2d``.
+
+    ``h`` solves ``h^2 + s2 h - 2 s1^2 = 0`` (from ``cos 2d = 2 cos^2 d - 1``); where ``h`` is
+    0 (an overhead sun) ``|d|`` is 0.
+
+    Parameters
+    ----------
+    sun_cos1, sun_cos2 : (n,) float
+
+    Returns
+    -------
+    (n,) float
+    """
+    s1, s2 = np.asarray(sun_cos1, dtype=np.float64), np.asarray(sun_cos2, dtype=np.float64)
+    h = 0.5 * (-s2 + np.sqrt(s2 * s2 + 8.0 * s1 * s1))
+    cos_d = np.where(h > 1e-12, s1 / np.maximum(h, 1e-12), 1.0)
+    return np.degrees(np.arccos(np.clip(cos_d, -1.0, 1.0)))
+
+
+def scaled(cs, q: float, p_ref: float = 100.0):
+    """A copy of the :class:`~sensors.calibration.CalibrationSet` ``cs`` with ``sun_cos1`` and
+    ``sun_cos2`` multiplied by ``(p_ref / P)^q`` (``P`` the perimeter, at least 1 px)."""
+    from sensors.calibration import CalibrationSet
+
+    k = (p_ref / np.maximum(cs.columns["perimeter_px"], 1.0)) ** q
+    return CalibrationSet(cs.kind, {**cs.columns, "sun_cos1": cs.columns["sun_cos1"] * k,
+                                    "sun_cos2": cs.columns["sun_cos2"] * k}, cs.rendered)
+
+
+def score(rows: dict, kind: str, camera, q: float, p_ref: float) -> dict:
+    """Fit ``rows[kind]["fit"]`` with the sun's terms scaled by ``(p_ref / P)^q`` and score
+    ``rows[kind]["held_out"]`` (module notes)."""
+    from sensors.calibration import fit_kind, in_domain, model_columns
+    from sensors.obsmodel import AreaModel
+    from sim.calibrate import DOMAIN
+
+    ident = AreaModel.identity(camera, (kind,))
+    p, rep = fit_kind(ident, scaled(rows[kind]["fit"], q, p_ref),
+                      min_pixel_area=DOMAIN[kind][0], min_width_px=DOMAIN[kind][1])
+    m = AreaModel(ident.camera, {kind: p})
+    held = rows[kind]["held_out"]
+    held = held.subset(in_domain(m, held))
+    pred, var = m.predict(kind, model_columns(scaled(held, q, p_ref)))
+    z = (pred - held.columns["true_area_m2"]) / np.sqrt(var)
+    d = abs_relative_azimuth_deg(held.columns["sun_cos1"], held.columns["sun_cos2"])
+    A = held.columns["pixel_area"]
+    cells = []
+    for lo, hi in itertools.pairwise(SIZE_EDGES):
+        sa = (A >= lo) & (A < hi)
+        row = []
+        for a, b in itertools.pairwise(D_EDGES):
+            sel = sa & (d >= a) & ((d < b) if b < 180 else (d <= b))
+            row.append({"d_deg": [a, b], "n": int(sel.sum()),
+                        "mean": float(z[sel].mean()) if sel.any() else float("nan")})
+        cells.append({"pixel_area": [lo, hi if np.isfinite(hi) else None], "bins": row})
+    return {"q": q, "held_out_neg_log_likelihood": float(0.5 * np.sum(z * z + np.log(var))),
+            "held_out_n": len(held), "z_sd": float(z.std()),
+            "fit_neg_log_likelihood": rep["neg_log_likelihood"],
+            "edge_loss_per_sun1_px": p.edge_loss_per_sun1_px,
+            "edge_loss_per_sun2_px": p.edge_loss_per_sun2_px, "var_edge_px2": p.var_edge_px2,
+            "by_size": cells}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rows", type=Path, required=True,
+                    help="an `angprof calibrate` rows CSV, area_<camera>_<f>mm_rows.csv")
+    ap.add_argument("--kind", default="cylinder", choices=("square", "cylinder", "vehicle"))
+    ap.add_argument("--q", type=float, nargs="+", default=[0.0, 0.5, 1.0])
+    ap.add_argument("--p-ref", type=float, default=100.0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    from sensors.camera import CameraModel
+    from sensors.errors import SensorValueError
+    from sim.calibrate import read_rows
+
+    mt = re.fullmatch(r"area_xcd_x710cr_(\d+(?:\.\d+)?)mm_rows\.csv", args.rows.name)
+    if mt is None:
+        ap.error(f"--rows {args.rows}: expected a file named area_xcd_x710cr_<f>mm_rows.csv")
+    if not args.p_ref > 0 or not all(np.isfinite(args.q)):
+        ap.error(f"--p-ref {args.p_ref} must be > 0 and --q {args.q} finite")
+    try:
+        rows = read_rows(args.rows)
+    except (OSError, SensorValueError) as exc:
+        ap.error(f"--rows {args.rows}: {exc}")
+    if args.kind not in rows or not {"fit", "held_out"} <= set(rows[args.kind]):
+        ap.error(f"--rows {args.rows}: no fit and held-out sets of {args.kind!r}")
+    camera = CameraModel.from_physical(float(mt.group(1)) * 1e-3)
+    t0 = time.perf_counter()
+    out = {"rows": str(args.rows), "kind": args.kind, "p_ref": args.p_ref, "results": []}
+    for q in args.q:
+        r = score(rows, args.kind, camera, q, args.p_ref)
+        out["results"].append(r)
+        cells = "  ".join(
+            "/".join(f"{b['mean']:+.2f}" for b in c["bins"]) for c in r["by_size"])
+        print(f"q {q}: held-out -log L {r['held_out_neg_log_likelihood']:.1f} (n "
+              f"{r['held_out_n']}, z sd {r['z_sd']:.3f}), sun1 {r['edge_loss_per_sun1_px']:+.3f} "
+              f"sun2 {r['edge_loss_per_sun2_px']:+.3f} px; z mean by |d| bin per size third: "
+              f"{cells}", flush=True)
+    out["wall_s"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
