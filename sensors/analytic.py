@@ -52,7 +52,7 @@ import numpy as np
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import DependencyNotInstalled, SensorValueError
 from sensors.observe import AreaObservation, FrameObservations, KnownObject
-from sensors.obsmodel import AreaInputs, AreaModel, sun_view_terms
+from sensors.obsmodel import AreaInputs, AreaModel, check_sun_direction, sun_view_terms
 
 __all__ = ["PERIMETER_FACTOR", "AnalyticObject", "AnalyticSensor", "AreaTable"]
 
@@ -195,11 +195,8 @@ class AnalyticSensor:
         self.area_model = area_model
         self.exposure = float(exposure)
         self.light = float(light)
-        self.sun_enu = None if sun_enu is None else tuple(float(v) for v in sun_enu)
-        if self.sun_enu is not None and (len(self.sun_enu) != 3 or not any(self.sun_enu)
-                                         or not all(map(math.isfinite, self.sun_enu))):
-            raise SensorValueError(f"AnalyticSensor: sun_enu={sun_enu!r}, expected a finite "
-                                   "non-zero 3-vector (the direction towards the sun, ENU)")
+        self.sun_enu = None if sun_enu is None else check_sun_direction("AnalyticSensor",
+                                                                         sun_enu)
         self.camera = camera
         self.objects = list(objects)
         self.rng = rng
@@ -335,12 +332,14 @@ class AnalyticSensor:
         inside = ((z_all > 0) & (uv_all[:, 0] >= 1) & (uv_all[:, 1] >= 1)
                   & (uv_all[:, 0] <= w - 2) & (uv_all[:, 1] <= h - 2))
         geo = []
+        to_cam_of = {}  # object index -> camera minus centre, ENU (the sun's terms)
         for j in cand:
             k = self.objects[j].known
             to_cam = cam_pos - k.centre_enu
             rng_m = math.sqrt(to_cam.dot(to_cam))  # = np.linalg.norm, bit for bit
             d_obj = self._enu_to_obj[j] @ to_cam
             geo.append((j, rng_m, d_obj / math.sqrt(d_obj.dot(d_obj))))
+            to_cam_of[j] = to_cam
         # true areas: one call per area function (objects of one kind and size share theirs)
         groups: dict = {}
         for g in geo:
@@ -377,7 +376,7 @@ class AnalyticSensor:
             perim = PERIMETER_FACTOR * 2.0 * math.sqrt(math.pi * a_px)
             sun1 = sun2 = 0.0
             if self.sun_enu is not None:  # the view direction back in ENU
-                sun1, sun2 = sun_view_terms(self.sun_enu, self._enu_to_obj[j].T @ d_obj)
+                sun1, sun2 = sun_view_terms(self.sun_enu, to_cam_of[j])
             x = AreaInputs(pixel_area=a_px, perimeter_px=perim, range_m=rng_m,
                            incidence_rad=math.acos(min(1.0, zj / rng_m)),
                            exposure=self.exposure, light=self.light, sun_cos1=sun1,

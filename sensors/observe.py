@@ -43,7 +43,7 @@ import numpy as np
 
 from sensors.camera import CameraModel, check_pose
 from sensors.errors import SensorValueError
-from sensors.obsmodel import AreaInputs, AreaModel, sun_view_terms
+from sensors.obsmodel import AreaInputs, AreaModel, check_sun_direction, sun_view_terms
 from sensors.segment import Blob, default_rules
 
 __all__ = ["AreaObservation", "FrameObservations", "KnownObject", "associate"]
@@ -258,10 +258,7 @@ def associate(
     if not math.isfinite(t_trigger):
         raise SensorValueError(f"t_trigger={t_trigger!r}, expected a finite time")
     if sun_enu is not None:
-        sun = np.asarray(sun_enu, dtype=np.float64)
-        if sun.shape != (3,) or not np.all(np.isfinite(sun)) or not np.any(sun):
-            raise SensorValueError(f"associate: sun_enu={sun_enu!r}, expected a finite non-zero "
-                                   "3-vector (the direction towards the sun, ENU)")
+        sun_enu = check_sun_direction("associate", sun_enu)
     if min_solidity is None or observable_kinds is None:
         rules = default_rules()
         if min_solidity is None:

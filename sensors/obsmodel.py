@@ -32,8 +32,9 @@ metric area and its derivatives
   with ``x``: shot noise, whose variance grows as the signal, gives ``1 / x``, the read noise
   and the 8-bit steps ``1 / x^2``; blur), coverage errors inside it; ``q`` would be 1 were the
   soft area's noise set by the contrast on level ground, and is fitted per kind (0 in files
-  before the light; the shipped calibrations find it near 0: the view variance does not follow
-  the light, its bias does), a common shift of the whole outline, and a relative
+  before the light; weakly identified, the soft area's noise being small beside the boundary's
+  fixed terms: the shipped calibrations find 0-0.01 for most kinds, near 1 for a few), a
+  common shift of the whole outline, and a relative
   model error (3-D perspective, self-shadowing, parts missed by the colour rules), with the
   bracket times ``(1 + perspective_m2 / r^2)^2``;
 * hidden top: seen from below its top (``near_m > 0``) at elevation ``e > 0`` a standing object
@@ -97,6 +98,7 @@ __all__ = [
     "KindParams",
     "PassBias",
     "PassBiasSize",
+    "check_sun_direction",
     "predict_arrays",
     "relative_exposure",
     "sun_view_terms",
@@ -189,6 +191,16 @@ class AreaInputs:
         d = {k: getattr(self, k) for k in (*INPUTS, *GEOMETRY)}  # every field
         d.update(values)
         return AreaInputs(**d)
+
+
+def check_sun_direction(context: str, sun_enu) -> tuple[float, float, float]:
+    """``sun_enu`` as a tuple, or :class:`SensorValueError` naming ``context`` and the value
+    unless it is a finite non-zero 3-vector (the direction towards the sun, ENU)."""
+    v = np.asarray(sun_enu, dtype=np.float64)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or not np.any(v):
+        raise SensorValueError(f"{context}: sun_enu={sun_enu!r}, expected a finite non-zero "
+                               "3-vector (the direction towards the sun, ENU)")
+    return float(v[0]), float(v[1]), float(v[2])
 
 
 def sun_view_terms(sun_enu, view_enu) -> tuple[float, float]:
