@@ -12,7 +12,11 @@ back ``summary.json`` and ``observations.csv``:
   ``nees_interval`` and the two-sided probability ``nees_p`` of the NEES scored;
 * pooled per scenario over its objects and seeds, weighted by scored nodes: ``within_2sigma``,
   ``nees`` and the node-weighted RMS of ``rmse_rel``, with the pooled ``nees_dof``,
-  ``nees_interval`` and ``nees_p`` (the objects and seeds independent under the model);
+  ``nees_interval`` and ``nees_p`` (the objects and seeds independent under the model), and
+  ``nees_target_p``: the probability that an honest estimator's pooled NEES meets the issue's
+  0.7-1.4 (``_shared``: each object one draw over its seeds);
+* ``honest_targets``: how many objects and pools meet the NEES targets, beside how many an
+  honest estimator would (:func:`honest_targets`);
 * ``zscore_sd`` (and mean, count) of the fused observations' standardised residuals
   ``(area_m2 - true_area_m2) / sqrt(variance_m4)`` per object kind and camera (focal length),
   pooled over all runs, and per scenario; with ``deciles`` (the same per decile of the true
@@ -93,11 +97,12 @@ from sensors.calibration import bins_ok_reference, zscore_bins
 from sim.evaluate import (
     direction_frac,
     direction_sources,
+    honest_draws,
     pass_bias_sd,
     pass_bias_sources,
     score_profile,
 )
-from sim.nees import pooled_reference, ratio_within
+from sim.nees import dof_reference, pooled_reference, ratio_within
 from sim.plan import check_scenario
 from sim.reference import bias_information, direction_information, reference_template
 from sim.run import run_scenario
@@ -106,6 +111,10 @@ from sim.scenario.settings import RC_AUTO_START
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ("paper_field", "two_uavs_ugv", "strong_wind", "banked_passes")
+#: The issue's NEES targets: per object and seed, and pooled per scenario.
+OBJECT_NEES_TARGET = (0.25, 3.0)
+POOLED_NEES_TARGET = (0.7, 1.4)
+POOLED_WITHIN_TARGET = (0.88, 0.99)
 SCORE_KEYS = ("rmse_rel", "within_2sigma", "nees", "coverage", "nodes_scored",
               "rmse_rel_observed", "within_2sigma_observed", "nees_observed", "nodes_observed",
               "nees_dof", "nees_interval", "nees_p")
@@ -205,8 +214,15 @@ def _stats(pairs: list[tuple[float, float]]) -> dict:
     return out
 
 
-def pool(objs: list[dict], groups: list[str] | None = None) -> dict:
+def pool(objs: list[dict], groups: list[str] | None = None,
+         draws: list[dict | None] | None = None) -> dict:
     """Scores pooled over objects, weighted by their scored nodes (RMSE in quadrature).
+
+    With ``draws`` (per object its :func:`sim.evaluate.honest_draws`, or None), what an honest
+    estimator would score pooled the same way, the objects independent (their draws added
+    draw by draw): ``within_2sigma_honest_interval`` and ``nees_honest_interval`` (central
+    95 %), and the probabilities ``within_2sigma_target_p``, ``nees_target_p_draws`` and
+    ``targets_p`` (both) that it meets the issue's pooled targets.
 
     ``nees_interval`` takes the objects as independent (:func:`sim.nees.pooled_reference`).
     With ``groups`` (a label per object: the same object in several seeds), also
@@ -229,7 +245,7 @@ def pool(objs: list[dict], groups: list[str] | None = None) -> dict:
            "nees": nees,
            "rmse_rel": math.sqrt(sum(o["rmse_rel"] ** 2 * o["nodes_scored"] for o in good) / n),
            "nees_dof": ref.dof, "nees_interval": list(ref.interval),
-           "nees_p": ref.p_value(nees)}
+           "nees_p": ref.p_value(nees), "nees_target_p": ref.p_within(*POOLED_NEES_TARGET)}
     if groups is not None:
         by: dict[str, list[dict]] = defaultdict(list)
         for k in keep:
@@ -238,8 +254,67 @@ def pool(objs: list[dict], groups: list[str] | None = None) -> dict:
         d = [mg**2 / sum(o["nodes_scored"] / math.sqrt(o["nees_dof"]) for o in g) ** 2
              for mg, g in zip(m, by.values(), strict=True)]
         shared = pooled_reference(m, d)
-        out.update(nees_interval_shared=list(shared.interval), nees_p_shared=shared.p_value(nees))
+        out.update(nees_interval_shared=list(shared.interval), nees_p_shared=shared.p_value(nees),
+                   nees_target_p_shared=shared.p_within(*POOLED_NEES_TARGET))
+    if draws is not None:
+        have = [k for k in keep if draws[k] is not None and len(draws[k]["nees"])]
+        if len(have) == len(keep):
+            w = {key: sum(objs[k]["nodes_scored"] * draws[k][key] for k in have) / n
+                 for key in ("within_2sigma", "nees")}
+            lo, hi = POOLED_WITHIN_TARGET
+            nlo, nhi = POOLED_NEES_TARGET
+            w_ok = (w["within_2sigma"] >= lo) & (w["within_2sigma"] <= hi)
+            n_ok = (w["nees"] >= nlo) & (w["nees"] <= nhi)
+            out.update(
+                within_2sigma_honest_interval=[float(v) for v in np.quantile(
+                    w["within_2sigma"], [0.025, 0.975])],
+                nees_honest_interval=[float(v) for v in np.quantile(w["nees"], [0.025, 0.975])],
+                within_2sigma_target_p=float(np.mean(w_ok)),
+                nees_target_p_draws=float(np.mean(n_ok)),
+                targets_p=float(np.mean(w_ok & n_ok)))
     return out
+
+
+def honest_targets(runs: dict, pooled: dict) -> dict:
+    """How many of the issue's NEES targets the runs meet, beside how many an honest estimator
+    with the same effective degrees of freedom would meet on average (:meth:`sim.nees.
+    NeesReference.p_within`; objects and seeds independent).
+
+    Returns
+    -------
+    dict
+        ``objects`` (scored), ``objects_within`` (NEES within :data:`OBJECT_NEES_TARGET`) and
+        ``objects_within_honest`` (and ``objects_all_honest_p``, the probability that an
+        honest estimator meets it in every object); ``pooled`` (scenarios), ``pooled_within``
+        (within :data:`POOLED_NEES_TARGET`), ``pooled_within_honest`` and
+        ``pooled_all_honest_p`` (and ``pooled_within_honest_shared``: each object one draw
+        over its seeds); ``pooled_both_met`` (NEES and ``within_2sigma``, within
+        :data:`POOLED_WITHIN_TARGET`), ``pooled_both_honest`` and ``pooled_all_both_honest_p``
+        from the pools' honest draws (:func:`pool`; NaN without them).
+    """
+    objs = [o for seeds in runs.values() for per in seeds.values() for o in per.values()
+            if o.get("nees") is not None and o.get("nees_dof")]
+    pools = [p for p in pooled.values() if p.get("nees") is not None]
+    lo, hi = OBJECT_NEES_TARGET
+    plo, phi = POOLED_NEES_TARGET
+    wlo, whi = POOLED_WITHIN_TARGET
+    p_obj = [dof_reference(o["nees_dof"]).p_within(lo, hi) for o in objs]
+    p_pool = [p["nees_target_p"] for p in pools]
+    return {
+        "object_target": list(OBJECT_NEES_TARGET), "pooled_target": list(POOLED_NEES_TARGET),
+        "objects": len(objs),
+        "objects_within": sum(lo <= o["nees"] <= hi for o in objs),
+        "objects_within_honest": sum(p_obj), "objects_all_honest_p": math.prod(p_obj),
+        "pooled": len(pools),
+        "pooled_within": sum(plo <= p["nees"] <= phi for p in pools),
+        "pooled_within_honest": sum(p_pool), "pooled_all_honest_p": math.prod(p_pool),
+        "pooled_within_honest_shared": sum(p.get("nees_target_p_shared", math.nan)
+                                           for p in pools),
+        "pooled_both_met": sum(plo <= p["nees"] <= phi and wlo <= p["within_2sigma"] <= whi
+                               for p in pools),
+        "pooled_both_honest": sum(p.get("targets_p", math.nan) for p in pools),
+        "pooled_all_both_honest_p": math.prod(p.get("targets_p", math.nan) for p in pools),
+    }
 
 
 def prepare(path: Path, seed: int, pass_bias: str = "scenario",
@@ -439,8 +514,8 @@ def _rc_arg(text: str) -> str | float:
     return v
 
 
-def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | None = None
-            ) -> dict:
+def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | None = None,
+            draws: dict | None = None, rng: np.random.Generator | None = None) -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
@@ -457,6 +532,9 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
     con : dict, optional
         :func:`considered` of the run's ``observations.csv`` (:func:`_source_rows`), where the
         caller has it; None: read here.
+    draws : dict, optional
+        Filled with object id -> :func:`sim.evaluate.honest_draws` of its scored profile (what
+        an honest estimator would score), drawn from ``rng`` (required with it).
 
     Returns
     -------
@@ -494,7 +572,10 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
             rec.update(rc=use, error=str(exc))
             per[name] = rec
             continue
-        score = score_profile(prof, est, plan.field.by_id(oid).shape.true_area, sources=sources)
+        truth = plan.field.by_id(oid).shape.true_area
+        score = score_profile(prof, est, truth, sources=sources)
+        if draws is not None:
+            draws[name] = honest_draws(prof, est, truth, sources, rng)
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
@@ -554,6 +635,7 @@ def main(argv=None) -> dict:
         cams = camera_labels(load_scenario(path))
         objs_all: list[dict] = []
         names_all: list[str] = []
+        draws_all: list[dict | None] = []
         z_sc: dict[tuple[str, str], list[tuple[float, float]]] = defaultdict(list)
         for seed in seeds:
             out = base / f"{name}-seed{seed}"
@@ -568,9 +650,12 @@ def main(argv=None) -> dict:
             sc, plan = prepare(path, seed, args.pass_bias, args.direction_bias)
             srows = _source_rows(out / "observations.csv")  # the run's CSV, read once
             con = considered(plan, srows)
-            per = rescore(sc, plan, out, args.rc, args.trend, con)
+            run_draws: dict = {}
+            per = rescore(sc, plan, out, args.rc, args.trend, con, run_draws,
+                          np.random.default_rng([2024, args.scenarios.index(name), seed]))
             objs_all.extend(per.values())
             names_all.extend(per)
+            draws_all.extend(run_draws.get(k) for k in per)
             # analytic: the CSV's pixel area is the true one, and each run draws its own pass
             # biases; rendered: the measured one, and a source's bias is its place's and pass's,
             # the same in every seed
@@ -597,7 +682,7 @@ def main(argv=None) -> dict:
                         f"{k} {r[k]:.3f}" if isinstance(r[k], float) else f"{k} {r[k]}"
                         for k in ("rmse_rel", "within_2sigma", "nees", "nees_p", "coverage", "rc")),
                         flush=True)
-        pooled[name] = pool(objs_all, names_all)
+        pooled[name] = pool(objs_all, names_all, draws_all)
         z_by[name] = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_sc.items())}
     zscores = {f"{k}/{c}": _stats(z) for (k, c), z in sorted(z_all.items())}
     for (k, c), per in sorted(model_src.items()):  # seeded: the same runs give the same ranges
@@ -605,7 +690,7 @@ def main(argv=None) -> dict:
             zscores[f"{k}/{c}"]["honest"] = honest_zscores(list(per.values()),
                                                            np.random.default_rng(2024))
     result = {
-        "runs": runs, "pooled": pooled,
+        "runs": runs, "pooled": pooled, "honest_targets": honest_targets(runs, pooled),
         **({} if args.against is None else {"agreement": agreement(
             runs, _rescore_kept(args.against, list(runs), seeds, args))}),
         "zscore_sd": {key: st["sd"] for key, st in zscores.items()},

@@ -1,20 +1,20 @@
 """How the sun's band terms should scale with the blob's size: refits on calibration rows.
 
-The area model's sun terms (``edge_loss_per_sun1_px h cos d + edge_loss_per_sun2_px h cos 2d``,
-:func:`sensors.obsmodel.sun_view_terms`) widen the band lost round the outline by a fixed
-number of pixels, so their share of the area falls as ``P / A``. If the sun's error instead
-scales as the boundary noise's sd, ``sqrt(P)``, the terms should carry a factor ``sqrt(P_ref /
-P)``. The band is linear in the two inputs, so a factor ``(P_ref / P)^q`` on them is the shipped
-fit (:func:`sensors.calibration.fit_kind`, the kind's calibrated domain) on the rows with
-``sun_cos1`` and ``sun_cos2`` multiplied by it: ``q = 0`` is the shipped form and gives the
-shipped file's fit back. For each ``q`` this fits the rows' fit set and scores the held-out set:
-its ``-log L``, its z sd, and its z mean by the view's azimuth from the sun's (``|d|`` in 45 deg
-bins, 0: the sun behind the camera) in thirds of pixel area.
+The area model's sun terms (``(edge_loss_per_sun1_px h cos d + edge_loss_per_sun2_px h cos 2d)
+(P_ref / P)^w``, :func:`sensors.obsmodel.sun_view_terms`, ``w`` the kind's ``sun_size_power``)
+widen the band lost round the outline. With ``w = 0`` they are a fixed number of pixels, so
+their share of the area falls as ``P / A``; if the sun's error instead scales as the boundary
+noise's sd, ``sqrt(P)``, ``w`` is 0.5. For each ``w`` (``--q``) this runs the shipped fit
+(:func:`sensors.calibration.fit_kind` with ``sun_size_power=w``, the kind's calibrated domain)
+on the rows' fit set and scores the held-out set: its ``-log L``, its z sd, and its z mean by
+the view's azimuth from the sun's (``|d|`` in 45 deg bins, 0: the sun behind the camera) in
+thirds of pixel area. :data:`sensors.calibration.SUN_SIZE_POWER` is the value the shipped fit
+uses, chosen by this.
 
 Usage::
 
     python benchmarks/bench_sun_scaling.py --rows DIR/area_xcd_x710cr_12mm_rows.csv
-        [--kind cylinder] [--q 0 0.5 1] [--p-ref 100] [--json]
+        [--kind cylinder] [--q 0 0.5 1] [--json]
 
 The rows CSV is what ``angprof calibrate`` writes to its report directory (with the sun's
 columns: files from before the sun's terms lack them). With ``--json`` the last line printed is
@@ -60,30 +60,20 @@ def abs_relative_azimuth_deg(sun_cos1: np.ndarray, sun_cos2: np.ndarray) -> np.n
     return np.degrees(np.arccos(np.clip(cos_d, -1.0, 1.0)))
 
 
-def scaled(cs, q: float, p_ref: float = 100.0):
-    """A copy of the :class:`~sensors.calibration.CalibrationSet` ``cs`` with ``sun_cos1`` and
-    ``sun_cos2`` multiplied by ``(p_ref / P)^q`` (``P`` the perimeter, at least 1 px)."""
-    from sensors.calibration import CalibrationSet
-
-    k = (p_ref / np.maximum(cs.columns["perimeter_px"], 1.0)) ** q
-    return CalibrationSet(cs.kind, {**cs.columns, "sun_cos1": cs.columns["sun_cos1"] * k,
-                                    "sun_cos2": cs.columns["sun_cos2"] * k}, cs.rendered)
-
-
-def score(rows: dict, kind: str, camera, q: float, p_ref: float) -> dict:
-    """Fit ``rows[kind]["fit"]`` with the sun's terms scaled by ``(p_ref / P)^q`` and score
+def score(rows: dict, kind: str, camera, q: float) -> dict:
+    """Fit ``rows[kind]["fit"]`` with the sun's terms' size power ``q`` and score
     ``rows[kind]["held_out"]`` (module notes)."""
     from sensors.calibration import fit_kind, in_domain, model_columns
     from sensors.obsmodel import AreaModel
     from sim.calibrate import DOMAIN
 
     ident = AreaModel.identity(camera, (kind,))
-    p, rep = fit_kind(ident, scaled(rows[kind]["fit"], q, p_ref),
-                      min_pixel_area=DOMAIN[kind][0], min_width_px=DOMAIN[kind][1])
+    p, rep = fit_kind(ident, rows[kind]["fit"], min_pixel_area=DOMAIN[kind][0],
+                      min_width_px=DOMAIN[kind][1], sun_size_power=q)
     m = AreaModel(ident.camera, {kind: p})
     held = rows[kind]["held_out"]
     held = held.subset(in_domain(m, held))
-    pred, var = m.predict(kind, model_columns(scaled(held, q, p_ref)))
+    pred, var = m.predict(kind, model_columns(held))
     z = (pred - held.columns["true_area_m2"]) / np.sqrt(var)
     d = abs_relative_azimuth_deg(held.columns["sun_cos1"], held.columns["sun_cos2"])
     A = held.columns["pixel_area"]
@@ -110,7 +100,6 @@ def main(argv=None) -> int:
                     help="an `angprof calibrate` rows CSV, area_<camera>_<f>mm_rows.csv")
     ap.add_argument("--kind", default="cylinder", choices=("square", "cylinder", "vehicle"))
     ap.add_argument("--q", type=float, nargs="+", default=[0.0, 0.5, 1.0])
-    ap.add_argument("--p-ref", type=float, default=100.0)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from sensors.camera import CameraModel
@@ -120,8 +109,8 @@ def main(argv=None) -> int:
     mt = re.fullmatch(r"area_xcd_x710cr_(\d+(?:\.\d+)?)mm_rows\.csv", args.rows.name)
     if mt is None:
         ap.error(f"--rows {args.rows}: expected a file named area_xcd_x710cr_<f>mm_rows.csv")
-    if not args.p_ref > 0 or not all(np.isfinite(args.q)):
-        ap.error(f"--p-ref {args.p_ref} must be > 0 and --q {args.q} finite")
+    if not all(0.0 <= q <= 2.0 for q in args.q):
+        ap.error(f"--q {args.q}: each must be within [0, 2]")
     try:
         rows = read_rows(args.rows)
     except (OSError, SensorValueError) as exc:
@@ -130,9 +119,9 @@ def main(argv=None) -> int:
         ap.error(f"--rows {args.rows}: no fit and held-out sets of {args.kind!r}")
     camera = CameraModel.from_physical(float(mt.group(1)) * 1e-3)
     t0 = time.perf_counter()
-    out = {"rows": str(args.rows), "kind": args.kind, "p_ref": args.p_ref, "results": []}
+    out = {"rows": str(args.rows), "kind": args.kind, "results": []}
     for q in args.q:
-        r = score(rows, args.kind, camera, q, args.p_ref)
+        r = score(rows, args.kind, camera, q)
         out["results"].append(r)
         cells = "  ".join(
             "/".join(f"{b['mean']:+.2f}" for b in c["bins"]) for c in r["by_size"])

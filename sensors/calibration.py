@@ -530,6 +530,11 @@ _LIGHT_TERMS = ("edge_loss_per_dark_px", "edge_loss_per_sun1_px", "edge_loss_per
 #: The sun's inputs and the spread (range) of each that frees its band term.
 _SUN_TERMS = {"sun_cos1": "edge_loss_per_sun1_px", "sun_cos2": "edge_loss_per_sun2_px"}
 _SUN_SPREAD = 0.2
+#: The sun's band terms' size power (:attr:`sensors.obsmodel.KindParams.sun_size_power`) the fit
+#: uses. 0.5: refitted on the calibration rows (``benchmarks/bench_sun_scaling.py``), held-out
+#: ``-log L`` is lower at 0.5 than at 0 or 1, and the held-out mean by the view's azimuth from
+#: the sun's is flat in every third of pixel area only at 0.5 (README, fidelity section).
+SUN_SIZE_POWER = 0.5
 #: Quantiles of the fit set's log pixel area where the area and variance corrections have knots.
 #: Nine, denser at the large end: with five (0.02, 0.25, 0.5, 0.75, 0.98) the held-out means
 #: of the UAV cameras' 8th-10th deciles alternated by +-0.3-0.6 (the bias bends between the 75
@@ -539,7 +544,7 @@ KNOT_QUANTILES = (0.02, 0.15, 0.3, 0.45, 0.6, 0.75, 0.85, 0.93, 0.98)
 KNOT_PRIOR_SD = (0.03, 0.7)
 
 
-def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
+def _params_of(theta: np.ndarray, free: Sequence[str], fixed: dict,
                knots: tuple[float, ...], validate: bool = True) -> KindParams:
     vals = dict(zip(free, theta, strict=True))
     out = {k: float(vals.get(k, 0.0))
@@ -556,8 +561,8 @@ def _params_of(theta: np.ndarray, free: Sequence[str], domain: dict,
         out["area_corr"] = tuple(float(vals[f"area_corr_{i}"]) for i in range(len(knots)))
         out["log_var_corr"] = tuple(float(vals[f"log_var_corr_{i}"]) for i in range(len(knots)))
     if not validate:  # inside the optimiser: the bounds keep every value valid
-        return KindParams.model_construct(**out, **domain)
-    return KindParams(**out, **domain)
+        return KindParams.model_construct(**out, **fixed)
+    return KindParams(**out, **fixed)
 
 
 def model_columns(cs: CalibrationSet) -> dict[str, np.ndarray]:
@@ -575,7 +580,8 @@ def in_domain(model: AreaModel, cs: CalibrationSet) -> np.ndarray:
 
 def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
              min_pixel_area: float = 0.0, min_width_px: float = 0.0,
-             knots: bool = True) -> tuple[KindParams, dict]:
+             knots: bool = True, sun_size_power: float = SUN_SIZE_POWER
+             ) -> tuple[KindParams, dict]:
     """Maximum-likelihood parameters of one kind (module notes).
 
     Parameters
@@ -592,6 +598,9 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         Fit the piecewise-linear area and log-variance corrections in log pixel area (knots at
         :data:`KNOT_QUANTILES` of the fit set, with the ridge :data:`KNOT_PRIOR_SD`); False:
         the physical terms only.
+    sun_size_power : float
+        How the sun's band terms scale with the perimeter (held, not fitted; stored as 0 where
+        neither sun term is fitted).
 
     Returns
     -------
@@ -601,7 +610,7 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
     """
     from scipy.optimize import minimize
 
-    domain = {"min_pixel_area": float(min_pixel_area), "min_width_px": float(min_width_px)}
+    fixed = {"min_pixel_area": float(min_pixel_area), "min_width_px": float(min_width_px)}
     n_all = len(cs)
     c = cs.columns
     cs = cs.subset(domain_mask(c["pixel_area"], c["perimeter_px"], min_pixel_area, min_width_px))
@@ -623,6 +632,8 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
     for col, term in _SUN_TERMS.items():
         if np.ptp(cols[col]) > _SUN_SPREAD:
             free.insert(free.index("perspective_m2"), term)
+    if set(_SUN_TERMS.values()) & set(free):
+        fixed["sun_size_power"] = float(sun_size_power)
     spread = np.ptp(np.log(e * light))  # of the effective exposure (light_power 1)
     if spread > 0.2:
         free.append("var_noise_px2")
@@ -692,7 +703,7 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
                       for k in free])
 
     def nll(theta: np.ndarray, sel: np.ndarray) -> float:
-        p = _params_of(theta, free, domain, knot_x, validate=False)
+        p = _params_of(theta, free, fixed, knot_x, validate=False)
         pred, var = predict_arrays(p, f_px, {k: v[sel] for k, v in cols.items()})
         var = np.maximum(var, 1e-300)
         res = pred - truth[sel]
@@ -733,14 +744,14 @@ def fit_kind(model: AreaModel, cs: CalibrationSet, clip_sigma: float = 6.0,
         best = min((optimise(t0, keep) for t0 in starts), key=lambda r: r.fun)
         starts = [best.x]  # the clipped refits start from the best optimum
         theta = best.x
-        pred, var = predict_arrays(_params_of(theta, free, domain, knot_x), f_px, cols)
+        pred, var = predict_arrays(_params_of(theta, free, fixed, knot_x), f_px, cols)
         z = (pred - truth) / np.sqrt(var)
         new_keep = np.abs(z) <= clip_sigma
         n_clip = int(np.count_nonzero(~new_keep))
         if np.array_equal(new_keep, keep):
             break
         keep = new_keep
-    p = _params_of(theta, free, domain, knot_x)
+    p = _params_of(theta, free, fixed, knot_x)
     return p, {"n": len(cs), "n_outside_domain": n_all - len(cs), "n_clipped": n_clip,
                "free": free,
                "neg_log_likelihood": float(nll(theta, keep))}

@@ -13,18 +13,20 @@ metric area and its derivatives
   of one ideal pinhole pixel at the object (``f`` the focal length in pixels, ``n`` the near-side
   distance of :class:`sensors.observe.KnownObject` along the view, see :mod:`sensors.observe`;
   ``near_fraction`` the calibrated share of the first-order near-field magnification);
-* bias: segmentation loses a band of the outline, ``beta = edge_loss_px + edge_loss_per_blur_px
-  * b + edge_loss_per_dark_px * (1 / L - 1) + edge_loss_per_sun1_px * s1 + edge_loss_per_sun2_px
-  * s2`` pixels wide (the segmentation's value thresholds follow the camera's exposure, not the
-  scene's light, so under a lower sun every surface sits nearer them; ``s1 = h cos d`` and ``s2 =
-  h cos 2d`` (:func:`sun_view_terms`), ``h`` the cosine of the sun's elevation and ``d`` the
-  azimuth of the view direction less the sun's, 0 with the sun behind the camera: a low sun
-  lights one side of a standing object and leaves the other in shade (the renderer casts no
-  shadows), and how much of each side the view sees against the grass depends on where the
-  camera stands from the sun), and the pinhole
-  rule misses the second-order perspective of an object of finite size (``perspective_m2 /
-  r^2``), so ``area = s (A + beta P) (1 + perspective_m2 / r^2)``: the band is a fixed width in
-  *pixels*, hence a larger fraction of the area the fewer pixels the object covers;
+* bias: segmentation loses a band of the outline, ``beta = edge_loss_px + edge_loss_per_blur_px *
+  b + edge_loss_per_dark_px * (1 / L - 1) + (edge_loss_per_sun1_px * s1 + edge_loss_per_sun2_px *
+  s2) (P_ref / P)^w`` pixels wide (the segmentation's value thresholds follow the camera's
+  exposure, not the scene's light, so under a lower sun every surface sits nearer them; ``s1 = h
+  cos d`` and ``s2 = h cos 2d`` (:func:`sun_view_terms`), ``h`` the cosine of the sun's elevation
+  and ``d`` the azimuth of the view direction less the sun's, 0 with the sun behind the camera: a
+  low sun lights one side of a standing object and leaves the other in shade (the renderer casts
+  no shadows), and how much of each side the view sees against the grass depends on where the
+  camera stands from the sun; ``w = sun_size_power``, ``P_ref`` :data:`SUN_REF_PERIMETER_PX`: with
+  ``w = 0.5`` the sun's share of the area error falls as the boundary noise's sd ``sqrt(P)`` does,
+  which is what the calibration renders show), and the pinhole rule misses the second-order
+  perspective of an object of finite size (``perspective_m2 / r^2``), so ``area = s (A + beta P)
+  (1 + perspective_m2 / r^2)``: the band is a fixed width in *pixels*, hence a larger fraction of
+  the area the fewer pixels the object covers;
 * variance: ``var = s^2 [P (var_edge + var_noise / x + var_read / x^2 + var_blur b) + var_area a
   + (shift P)^2 + (rel a)^2] exp(v(ln A))`` with ``a = (A + beta P) (1 + c(ln A))`` and the
   effective exposure ``x = e L^q`` (``q = light_power``): independent coverage errors along
@@ -92,6 +94,7 @@ __all__ = [
     "GEOMETRY",
     "INPUTS",
     "REFERENCE_EXPOSURE_S",
+    "SUN_REF_PERIMETER_PX",
     "AreaInputs",
     "AreaModel",
     "DirectionShare",
@@ -114,6 +117,9 @@ INPUTS = ("pixel_area", "perimeter_px", "range_m", "incidence_rad", "blur_px", "
 GEOMETRY = ("near_m", "top_sin", "sun_cos1", "sun_cos2")
 #: Exposure (shutter times linear gain) of relative exposure 1.
 REFERENCE_EXPOSURE_S = 1.0e-3
+#: Perimeter (px) at which the sun's band terms have their stated width
+#: (:attr:`KindParams.sun_size_power`).
+SUN_REF_PERIMETER_PX = 100.0
 
 
 def relative_exposure(settings: CameraSettings, exposure_s: float | None = None) -> float:
@@ -367,6 +373,9 @@ class KindParams(BaseModel):
     """Extra band width per unit of ``sun_cos1 = h cos d`` (:func:`sun_view_terms`)."""
     edge_loss_per_sun2_px: float = Field(default=0.0, ge=-5.0, le=5.0)
     """Extra band width per unit of ``sun_cos2 = h cos 2d``."""
+    sun_size_power: float = Field(default=0.0, ge=0.0, le=2.0)
+    """The sun's two band terms are multiplied by ``(SUN_REF_PERIMETER_PX / P)^sun_size_power``
+    (``P`` the perimeter, at least 1 px): 0, a fixed width in pixels (files before it)."""
     var_edge_px2: float = Field(ge=0.0)
     """Variance per boundary pixel at any exposure, px^2 per px."""
     var_noise_px2: float = Field(default=0.0, ge=0.0)
@@ -670,7 +679,10 @@ class AreaModel:
         r = x.range_m
         g = 1.0 + p.perspective_m2 / r**2
         dg_dr = -2.0 * p.perspective_m2 / r**3
-        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2)
+        sun = float(_sun_band(p, x.sun_cos1, x.sun_cos2, x.perimeter_px))
+        beta = float(_band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2, x.perimeter_px))
+        # d (beta P) / dP: the sun's share falls as P^-sun_size_power above 1 px
+        dbp_dP = beta - (p.sun_size_power * sun if x.perimeter_px > 1.0 else 0.0)
         raw = x.pixel_area + beta * x.perimeter_px
         la = math.log(max(x.pixel_area, 1e-9))
         c, dc, _ = (float(v[0]) for v in p.corrections(np.array([la])))
@@ -679,13 +691,13 @@ class AreaModel:
             a_px = raw * (1.0 + c)
             da_dA = (1.0 + c) + raw * dc / max(x.pixel_area, 1e-9)
             sg = s * g * (1.0 + c)
-            jac = np.array([s * g * da_dA, sg * beta, (ds_dr * g + s * dg_dr) * a_px,
+            jac = np.array([s * g * da_dA, sg * dbp_dP, (ds_dr * g + s * dg_dr) * a_px,
                             ds_dth * g * a_px, sg * p.edge_loss_per_blur_px * x.perimeter_px,
                             0.0, -sg * p.edge_loss_per_dark_px * x.perimeter_px / x.light**2])
         else:
             a_px = 0.0
             jac = np.zeros(len(INPUTS))
-        return s * g * a_px + hidden, jac
+        return float(s * g * a_px + hidden), jac
 
     def covariance(self, kind: str, x: AreaInputs) -> float:
         """Variance of one observation's metric area, m^4."""
@@ -738,7 +750,7 @@ class AreaModel:
         p, s, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
         b, lt = np.zeros_like(a_px), np.full_like(a_px, light)
         return s**2 * _variance_px(p, a_px, P, b, np.full_like(a_px, exposure), lt,
-                                   _band(p, b, lt, 0.0, 0.0))
+                                   _band(p, b, lt, 0.0, 0.0, P))
 
     def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
                             perimeter_shape: float = 4.0) -> np.ndarray:
@@ -769,17 +781,25 @@ class AreaModel:
     def variance_px(p: KindParams, x: AreaInputs) -> float:
         """Variance in ideal pixels squared (the bracket of the module notes)."""
         one = np.ones(1)
-        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2) * one
+        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2, x.perimeter_px) * one
         return float(_variance_px(p, x.pixel_area * one, x.perimeter_px * one,
                                   x.blur_px * one, x.exposure * one, x.light * one, beta)[0])
 
 
-def _band(p: KindParams, b, light, sun1, sun2):
-    """Width of the outline band lost, pixels (module notes), at blur ``b``, light ``L`` and the
-    sun's terms ``s1, s2`` (:func:`sun_view_terms`)."""
+def _band(p: KindParams, b, light, sun1, sun2, P):
+    """Width of the outline band lost, pixels (module notes), at blur ``b``, light ``L``, the
+    sun's terms ``s1, s2`` (:func:`sun_view_terms`) and perimeter ``P``."""
     dark = 1.0 / light - 1.0
     return (p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark
-            + p.edge_loss_per_sun1_px * sun1 + p.edge_loss_per_sun2_px * sun2)
+            + _sun_band(p, sun1, sun2, P))
+
+
+def _sun_band(p: KindParams, sun1, sun2, P):
+    """The sun's share of :func:`_band`, pixels."""
+    k = p.edge_loss_per_sun1_px * sun1 + p.edge_loss_per_sun2_px * sun2
+    if p.sun_size_power == 0.0:
+        return k
+    return k * (SUN_REF_PERIMETER_PX / np.maximum(P, 1.0)) ** p.sun_size_power
 
 
 def _variance_px(p: KindParams, A: np.ndarray, P: np.ndarray, b: np.ndarray,
@@ -829,7 +849,7 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
     s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
     sg = s * (1.0 + p.perspective_m2 / r**2)
-    beta = _band(p, b, light, sun1, sun2)
+    beta = _band(p, b, light, sun1, sun2, P)
     c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     a_px = np.maximum(A + beta * P, 0.0) * (1.0 + c)
     return (sg * a_px + p.hidden_top_m2 * top,

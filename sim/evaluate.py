@@ -112,12 +112,9 @@ def score_profile(
     ``estimate``'s variances must be that covariance's diagonal (ValueError otherwise).
     """
     t = np.asarray(truth(profile.mesh.nodes), dtype=float)
-    upper = profile.mesh.elevation >= 0
-    scale = float(np.mean(np.abs(t[upper])))
-    thr = sigma_rel_max * scale
+    upper, scale, thr, sel = _scored_set(profile, estimate, t, sigma_rel_max, component)
     mu = estimate.mean[:, component]
     sg = estimate.sigma[:, component]
-    sel = (sg <= thr) & upper
     seen = upper & observed_nodes(profile, component)
     nan = float("nan")
     obs_scores = _scores(mu, sg, t, seen, scale) if seen.any() and scale > 0 else (nan,) * 3
@@ -151,6 +148,64 @@ def score_profile(
         elevation_band_deg=(float(el.min()), float(el.max())),
         **extra,
     )
+
+
+def _scored_set(profile: AngularProfile, estimate: Estimate, t: NDArray, sigma_rel_max: float,
+                component: int) -> tuple[NDArray, float, float, NDArray]:
+    """The upper hemisphere (N,) bool, the mean true value over it, the sigma threshold and the
+    scored set (N,) bool (module notes), of truth ``t`` (N,) at the nodes."""
+    upper = profile.mesh.elevation >= 0
+    scale = float(np.mean(np.abs(t[upper])))
+    thr = sigma_rel_max * scale
+    return upper, scale, thr, (estimate.sigma[:, component] <= thr) & upper
+
+
+def honest_draws(
+    profile: AngularProfile,
+    estimate: Estimate,
+    truth: Callable[[NDArray], NDArray],
+    sources: Sequence[tuple[NDArray, float]],
+    rng: np.random.Generator,
+    draws: int = 4000,
+    sigma_rel_max: float = DEFAULT_SIGMA_REL_MAX,
+    component: int = 0,
+) -> dict[str, NDArray]:
+    """What an honest estimator would score: ``within_2sigma`` and ``nees`` of node errors
+    drawn from the covariance the estimate claims over the scored set.
+
+    The errors are ``e ~ N(0, C)``, ``C`` the scored nodes' covariance with the considered
+    ``sources`` (:func:`fusion.considered_covariance`, as :func:`score_profile` uses for
+    ``nees_dof``), drawn through its eigendecomposition (``C`` may be near singular where
+    one bias dominates). Unlike the Satterthwaite reference of :mod:`sim.nees` this needs no
+    approximation, and it gives the distribution of ``within_2sigma`` too, which no moment
+    match gives.
+
+    Parameters
+    ----------
+    profile, estimate, truth, sources
+        As :func:`score_profile` (``estimate`` carries ``sources``).
+    rng : numpy.random.Generator
+    draws : int
+        Number of draws ``k`` (>= 1).
+
+    Returns
+    -------
+    dict
+        ``within_2sigma`` and ``nees``, each (k,) float; both empty (0,) where no node is
+        scored.
+    """
+    if draws < 1:
+        raise ValueError(f"draws = {draws!r}, expected >= 1")
+    t = np.asarray(truth(profile.mesh.nodes), dtype=float)
+    _, scale, _, sel = _scored_set(profile, estimate, t, sigma_rel_max, component)
+    if not sel.any() or scale == 0:
+        return {"within_2sigma": np.empty(0), "nees": np.empty(0)}
+    cov = considered_covariance(profile, np.flatnonzero(sel) * profile.n + component, sources)
+    lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+    root = vec * np.sqrt(np.clip(lam, 0.0, None))
+    sd = np.sqrt(np.diag(cov))
+    z = (rng.standard_normal((draws, len(sd))) @ root.T) / sd
+    return {"within_2sigma": np.mean(np.abs(z) <= 2.0, axis=1), "nees": np.mean(z * z, axis=1)}
 
 
 def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats
 
-__all__ = ["NeesReference", "nees_reference", "pooled_reference", "ratio_within"]
+__all__ = ["NeesReference", "dof_reference", "nees_reference", "pooled_reference", "ratio_within"]
 
 #: Central probability of :attr:`NeesReference.interval`.
 LEVEL = 0.95
@@ -63,8 +63,32 @@ class NeesReference:
         cdf = float(stats.chi2.cdf(nees * self.dof, self.dof))
         return float(min(1.0, 2.0 * min(cdf, 1.0 - cdf)))
 
+    def p_within(self, low: float, high: float) -> float:
+        """Probability that an honest estimator's NEES lies within ``[low, high]`` (a target's
+        bounds: how often an honest estimator meets it). The two-moment match is coarse for a
+        few dominant eigenvalues (within about 0.06 of Monte Carlo draws in the tests).
 
-def _reference(dof: float) -> NeesReference:
+        Raises
+        ------
+        ValueError
+            Bounds not finite, or ``0 <= low <= high`` not holding.
+        """
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high):
+            raise ValueError(f"bounds ({low!r}, {high!r}): expected finite 0 <= low <= high")
+        lo, hi = stats.chi2.cdf([low * self.dof, high * self.dof], self.dof)
+        return float(hi - lo)
+
+
+def dof_reference(dof: float) -> NeesReference:
+    """The reference of ``dof`` effective degrees of freedom (a finite number ``>= 1``).
+
+    Raises
+    ------
+    ValueError
+        ``dof`` not finite or below 1.
+    """
+    if not (math.isfinite(dof) and dof >= 1.0):
+        raise ValueError(f"dof = {dof!r}, expected a finite number >= 1")
     a = (1.0 - LEVEL) / 2.0
     lo, hi = stats.chi2.ppf([a, 1.0 - a], dof) / dof
     return NeesReference(dof=float(dof), interval=(float(lo), float(hi)))
@@ -101,7 +125,7 @@ def nees_reference(cov: ArrayLike) -> NeesReference:
     s = 1.0 / np.sqrt(d)
     rho2 = float(np.sum(np.square(c * s[:, None] * s[None, :])))
     m = c.shape[0]
-    return _reference(min(max(m * m / rho2, 1.0), float(m)))
+    return dof_reference(min(max(m * m / rho2, 1.0), float(m)))
 
 
 def pooled_reference(nodes: Sequence[int], dofs: Sequence[float]) -> NeesReference:
@@ -129,7 +153,7 @@ def pooled_reference(nodes: Sequence[int], dofs: Sequence[float]) -> NeesReferen
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{name}[{k}] = {float(arr[k])!r}, expected a finite number > 0")
-    return _reference(float(m.sum() ** 2 / np.sum(m * m / v)))
+    return dof_reference(max(float(m.sum() ** 2 / np.sum(m * m / v)), 1.0))
 
 
 def ratio_within(dof_a: float, dof_b: float, factor: float = 1.5) -> float:

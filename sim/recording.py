@@ -176,10 +176,12 @@ class RunDirectory(NullObserver):
         profiled = self._plan.profiled
         for o in fo.observations:
             az, el = o.azimuth_elevation
-            self._obs_rows.append([frame.vehicle, o.frame_seq, repr(o.t_trigger),
+            # repr(float): round-trip exact, and a numpy scalar's repr is not a number
+            self._obs_rows.append([frame.vehicle, o.frame_seq, repr(float(o.t_trigger)),
                                self._names.get(o.object_id, o.object_id), o.kind,
-                               repr(o.area_m2), repr(o.variance_m4), repr(o.range_m),
-                               repr(o.pixel_area), repr(math.degrees(az)), repr(math.degrees(el)),
+                               *(repr(float(v)) for v in (o.area_m2, o.variance_m4, o.range_m,
+                                                          o.pixel_area, math.degrees(az),
+                                                          math.degrees(el))),
                                *(repr(float(x)) for x in o.direction), int(o.cut_by_border),
                                int(o.occluded), int(o.ambiguous),
                                int(o.fusable and o.object_id in profiled),

@@ -28,7 +28,8 @@ CAM_RECORD = CameraRecord.of(CAM)
 TRUE = KindParams(edge_loss_px=0.3, edge_loss_per_blur_px=0.1, edge_loss_per_dark_px=0.4,
                   var_edge_px2=0.5, var_noise_px2=0.3, var_read_px2=0.25, var_blur_px2=0.2,
                   light_power=1.0, shift_px=0.02, rel=0.01, perspective_m2=1.5,
-                  hidden_top_m2=1.7, edge_loss_per_sun1_px=-0.5, edge_loss_per_sun2_px=-0.35)
+                  hidden_top_m2=1.7, edge_loss_per_sun1_px=-0.5, edge_loss_per_sun2_px=-0.35,
+                  sun_size_power=0.5)
 #: The same with a shape in pixel area the physical terms cannot follow (knots in ln A).
 SHAPED = TRUE.model_copy(update={
     "knots_log_px": (6.0, 7.5, 9.0, 10.3), "area_corr": (-0.04, 0.0, 0.01, 0.0),
@@ -103,10 +104,16 @@ def test_fit_recovers_the_suns_band_terms_a_sun_blind_fit_leaves_in_the_residual
     assert {"edge_loss_per_sun1_px", "edge_loss_per_sun2_px"} <= set(rep["free"])
     assert p.edge_loss_per_sun1_px == pytest.approx(-0.5, abs=0.1)
     assert p.edge_loss_per_sun2_px == pytest.approx(-0.35, abs=0.1)
+    assert p.sun_size_power == 0.5  # the fit's default, stored
+    # the size power the fit holds changes the fit: the rows were drawn with 0.5
+    p0, rep0 = fit_kind(ident, cs, knots=False, sun_size_power=0.0)
+    assert p0.sun_size_power == 0.0
+    assert rep0["neg_log_likelihood"] > rep["neg_log_likelihood"] + 5.0
     zero = {k: np.zeros(len(cs)) for k in ("sun_cos1", "sun_cos2")}
     blind = CalibrationSet(cs.kind, {**cs.columns, **zero}, len(cs))
     pb, rep_b = fit_kind(ident, blind, knots=False)
     assert not {"edge_loss_per_sun1_px", "edge_loss_per_sun2_px"} & set(rep_b["free"])
+    assert pb.sun_size_power == 0.0  # no sun term fitted: none recorded
     s1 = cs.columns["sun_cos1"]
     for params, rows, want in ((p, cs, True), (pb, blind, False)):
         z = zscores(AreaModel(CAM_RECORD, {"vehicle": params}), rows)
@@ -524,9 +531,8 @@ def _bench(name):
     return mod
 
 
-def test_bench_sun_scaling_recovers_the_azimuth_and_scales_only_the_sun_terms():
-    """``abs_relative_azimuth_deg`` inverts ``sun_view_terms`` to ``|d|``; ``scaled`` multiplies
-    the two sun columns by ``(p_ref / P)^q`` and leaves the other columns as they are."""
+def test_bench_sun_scaling_recovers_the_azimuth_from_the_sun_terms():
+    """``abs_relative_azimuth_deg`` inverts ``sun_view_terms`` to ``|d|``."""
     bench = _bench("bench_sun_scaling")
     rng = np.random.default_rng(5)
     el = rng.uniform(0.2, 1.3, 200)
@@ -535,15 +541,6 @@ def test_bench_sun_scaling_recovers_the_azimuth_and_scales_only_the_sun_terms():
     got = bench.abs_relative_azimuth_deg(h * np.cos(d), h * np.cos(2 * d))
     np.testing.assert_allclose(got, np.degrees(np.abs(d)), atol=1e-6)
     assert bench.abs_relative_azimuth_deg(np.zeros(1), np.zeros(1))[0] == 0.0  # overhead sun
-    cs, _ = _synthetic(TRUE, 50, np.random.default_rng(6))
-    for q in (0.0, 0.5):
-        out = bench.scaled(cs, q, p_ref=100.0)
-        k = (100.0 / cs.columns["perimeter_px"]) ** q
-        for col in ("sun_cos1", "sun_cos2"):
-            np.testing.assert_allclose(out.columns[col], cs.columns[col] * k)
-        for col in set(COLUMNS) - {"sun_cos1", "sun_cos2"}:
-            np.testing.assert_array_equal(out.columns[col], cs.columns[col])
-    assert not np.allclose(bench.scaled(cs, 0.5).columns["sun_cos1"], cs.columns["sun_cos1"])
 
 
 def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):

@@ -13,6 +13,7 @@ from sensors.errors import SensorValueError
 from sensors.obsmodel import (
     GEOMETRY,
     INPUTS,
+    SUN_REF_PERIMETER_PX,
     AreaInputs,
     AreaModel,
     CameraRecord,
@@ -30,7 +31,7 @@ PARAMS = KindParams(edge_loss_px=0.31, edge_loss_per_blur_px=0.12, edge_loss_per
 #: With the hidden top and the piecewise-linear corrections in log pixel area.
 SHAPED = PARAMS.model_copy(update={
     "hidden_top_m2": 1.7, "var_area_px2": 0.02, "knots_log_px": (5.0, 7.0, 9.0),
-    "area_corr": (-0.05, 0.01, 0.02), "log_var_corr": (0.8, -0.3, 0.1)})
+    "area_corr": (-0.05, 0.01, 0.02), "log_var_corr": (0.8, -0.3, 0.1), "sun_size_power": 0.5})
 
 
 def _model(**kinds):
@@ -392,6 +393,35 @@ def test_sun_terms_widen_the_band_by_their_coefficients():
     plain = _model(vehicle=PARAMS.model_copy(update={"edge_loss_per_sun1_px": 0.0,
                                                      "edge_loss_per_sun2_px": 0.0}))
     assert plain.evaluate("vehicle", xs)[0] == pytest.approx(plain.evaluate("vehicle", x)[0])
+
+
+def test_sun_size_power_scales_the_sun_terms_alone_by_the_perimeter():
+    """With ``sun_size_power`` w the sun's band terms are multiplied by ``(100 / P)^w``: the
+    same as w = 0 with both sun inputs so multiplied, and nothing else changes."""
+    w = 0.5
+    m0 = _model()
+    mw = _model(vehicle=PARAMS.model_copy(update={"sun_size_power": w}))
+    s = (100.0 / CAM.f_px) ** 2 * (1 + 2.0 / 100.0**2)
+    for P in (25.0, 100.0, 400.0, 1600.0):
+        x = AreaInputs(4000.0, P, 100.0, sun_cos1=0.6, sun_cos2=-0.2)
+        k = (SUN_REF_PERIMETER_PX / P) ** w
+        band = 0.31 + (-0.4 * 0.6 - 0.3 * -0.2) * k
+        assert mw.evaluate("vehicle", x)[0] == pytest.approx(s * (4000.0 + band * P))
+        # a Python float (the run's CSV writes its repr; a numpy scalar's is not a number)
+        assert type(mw.evaluate("vehicle", x)[0]) is float
+        if k <= 1.0:  # the scaled inputs stay within [-1, 1]
+            xk = x.replace(sun_cos1=0.6 * k, sun_cos2=-0.2 * k)
+            assert mw.evaluate("vehicle", x)[0] == pytest.approx(m0.evaluate("vehicle", xk)[0])
+            assert mw.covariance("vehicle", x) == pytest.approx(m0.covariance("vehicle", xk))
+            cols = {n: np.array([getattr(x, n)]) for n in INPUTS + GEOMETRY}
+            colk = {**cols, "sun_cos1": np.array([0.6 * k]), "sun_cos2": np.array([-0.2 * k])}
+            np.testing.assert_allclose(mw.predict("vehicle", cols), m0.predict("vehicle", colk))
+        # without the sun, w changes nothing
+        x0 = x.replace(sun_cos1=0.0, sun_cos2=0.0)
+        assert mw.evaluate("vehicle", x0)[0] == pytest.approx(m0.evaluate("vehicle", x0)[0])
+    # out of its range it is refused
+    with pytest.raises(ValueError, match="sun_size_power"):
+        PARAMS.model_validate({**PARAMS.model_dump(), "sun_size_power": -0.5})
 
 
 @pytest.mark.parametrize("key", ["sun_cos1", "sun_cos2"])

@@ -273,6 +273,32 @@ def test_honest_nees_references_and_agreement_with_another_set(table):
     assert res["pooled"]["quick"]["nees_dof"] == pytest.approx(ref.dof)
     assert res["pooled"]["quick"]["nees_p"] == pytest.approx(
         ref.p_value(res["pooled"]["quick"]["nees"]))
+    # how often an honest estimator meets the issue's targets: chi2_dof / dof within them
+    from scipy import stats
+
+    def p_in(dof, lo, hi):
+        return stats.chi2.cdf(hi * dof, dof) - stats.chi2.cdf(lo * dof, dof)
+
+    assert res["pooled"]["quick"]["nees_target_p"] == pytest.approx(p_in(ref.dof, 0.7, 1.4))
+    ht = res["honest_targets"]
+    assert ht["objects"] == len(scored) and ht["pooled"] == 1
+    assert ht["objects_within"] == sum(0.25 <= o["nees"] <= 3.0 for o in scored)
+    assert ht["objects_within_honest"] == pytest.approx(
+        sum(p_in(o["nees_dof"], 0.25, 3.0) for o in scored))
+    assert 0.0 < ht["objects_within_honest"] < len(scored)
+    assert ht["objects_all_honest_p"] == pytest.approx(
+        math.prod(p_in(o["nees_dof"], 0.25, 3.0) for o in scored))
+    assert ht["pooled_all_honest_p"] == pytest.approx(res["pooled"]["quick"]["nees_target_p"])
+    assert ht["pooled_within"] == int(0.7 <= res["pooled"]["quick"]["nees"] <= 1.4)
+    # the honest draws' pooled figures: probabilities, and the NEES's near the moment match's
+    pq = res["pooled"]["quick"]
+    for key in ("within_2sigma_target_p", "nees_target_p_draws", "targets_p"):
+        assert 0.0 <= pq[key] <= 1.0, key
+    assert pq["targets_p"] <= min(pq["within_2sigma_target_p"], pq["nees_target_p_draws"])
+    assert pq["nees_target_p_draws"] == pytest.approx(pq["nees_target_p"], abs=0.1)
+    lo, hi = pq["within_2sigma_honest_interval"]
+    assert lo < 2 * stats.norm.cdf(2) - 1 < hi <= 1.0
+    assert ht["pooled_both_honest"] == pytest.approx(pq["targets_p"])
     same = _bench("--from", str(out), "--scenarios", "quick", "--seeds", "1",
                   "--against", str(out))["agreement"]
     assert same["n"] == len(scored) == same["nees_within"] == same["rmse_within"]

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from fusion import AngularProfile, consider_bias, icosphere
-from sim.evaluate import score_profile
+from sim.evaluate import honest_draws, score_profile
 from sim.nees import LEVEL, nees_reference, pooled_reference, ratio_within
 from tests.fusion.test_evidence import _directions
 
@@ -62,6 +62,27 @@ def test_interval_holds_its_probability_over_monte_carlo_draws(length, bias):
     assert 0.025 <= outside <= 0.08, (ref, outside)
     p = np.array([ref.p_value(v) for v in draws[:2000]])
     assert np.mean(p < 1 - LEVEL) == pytest.approx(outside, abs=0.02)
+
+
+@pytest.mark.parametrize(("length", "bias"), [(0.02, 0.0), (0.3, 1.0)])
+def test_p_within_against_monte_carlo_draws(length, bias):
+    """How often an honest NEES meets fixed bounds (the issue's 0.7-1.4 and 0.25-3): the
+    Satterthwaite probability against draws of correlated node errors (within 0.06: the
+    two-moment match is not exact for a few dominant eigenvalues; 0.70 against 0.76 of the
+    draws for 0.25-3 with a shared bias), and the closed forms of one shared draw."""
+    rng = np.random.default_rng(int(100 * length + 10 * bias) + 1)
+    cov = _smooth_cov(60, length, bias, rng)
+    ref = nees_reference(cov)
+    draws = _nees_draws(cov, rng)
+    for lo, hi in ((0.7, 1.4), (0.25, 3.0)):
+        seen = float(np.mean((draws >= lo) & (draws <= hi)))
+        assert ref.p_within(lo, hi) == pytest.approx(seen, abs=0.06), (lo, hi)
+    one = nees_reference(np.ones((5, 5)))
+    assert one.p_within(0.25, 3.0) == pytest.approx(stats.chi2.cdf(3, 1) - stats.chi2.cdf(0.25, 1))
+    assert one.p_within(0.0, 1e9) == pytest.approx(1.0)
+    for bad in ((1.4, 0.7), (-0.1, 1.0), (0.7, float("nan"))):
+        with pytest.raises(ValueError, match="bounds"):
+            one.p_within(*bad)
 
 
 def test_pooled_reference_against_monte_carlo_over_independent_objects():
@@ -128,6 +149,30 @@ def test_score_profile_gives_the_reference_of_its_scored_nodes():
     assert biased.nees_dof < plain.nees_dof
     assert np.isnan(none.nees_dof) and none.to_dict()["nees_interval"] == [None, None]
     assert biased.to_dict()["nees_interval"] == list(biased.nees_interval)
+
+
+def test_honest_draws_have_the_claimed_moments_and_spread_with_a_shared_bias():
+    """``honest_draws``: node errors drawn from the claimed covariance of the scored set. Their
+    NEES has mean 1 and the exact variance ``2 / nees_dof`` (:mod:`sim.nees`), their
+    within-2-sigma fraction mean 0.9545; a bias every node shares widens both (fewer
+    effective degrees of freedom); the draws are the generator's (seeded)."""
+    p, sources = _profile_and_sources()
+    truth = lambda d: 1.0 + d[:, 2]  # noqa: E731
+    est = consider_bias(p, p.estimate(), sources)
+    out = {}
+    for label, e, src in (("plain", p.estimate(), []), ("biased", est, sources)):
+        score = score_profile(p, e, truth, sources=src)
+        d = honest_draws(p, e, truth, src, np.random.default_rng(8), draws=6000)
+        assert d["nees"].shape == d["within_2sigma"].shape == (6000,)
+        assert d["nees"].mean() == pytest.approx(1.0, abs=0.06)
+        assert d["nees"].var() == pytest.approx(2.0 / score.nees_dof, rel=0.12)
+        assert d["within_2sigma"].mean() == pytest.approx(2 * stats.norm.cdf(2) - 1, abs=0.01)
+        out[label] = d
+    assert out["biased"]["within_2sigma"].std() > 1.5 * out["plain"]["within_2sigma"].std()
+    again = honest_draws(p, est, truth, sources, np.random.default_rng(8), draws=6000)
+    np.testing.assert_array_equal(again["nees"], out["biased"]["nees"])
+    with pytest.raises(ValueError, match="draws"):
+        honest_draws(p, est, truth, sources, np.random.default_rng(8), draws=0)
 
 
 def nees_reference_p(s) -> float:
