@@ -40,31 +40,11 @@ D_EDGES = (0.0, 45.0, 90.0, 135.0, 180.0)
 SIZE_EDGES = (0.0, 1500.0, 8000.0, np.inf)
 
 
-def abs_relative_azimuth_deg(sun_cos1: np.ndarray, sun_cos2: np.ndarray) -> np.ndarray:
-    """``|d|`` (deg, 0..180) from the two sun terms ``h cos d`` and ``h cos 2d``.
-
-    ``h`` solves ``h^2 + s2 h - 2 s1^2 = 0`` (from ``cos 2d = 2 cos^2 d - 1``); where ``h`` is
-    0 (an overhead sun) ``|d|`` is 0.
-
-    Parameters
-    ----------
-    sun_cos1, sun_cos2 : (n,) float
-
-    Returns
-    -------
-    (n,) float
-    """
-    s1, s2 = np.asarray(sun_cos1, dtype=np.float64), np.asarray(sun_cos2, dtype=np.float64)
-    h = 0.5 * (-s2 + np.sqrt(s2 * s2 + 8.0 * s1 * s1))
-    cos_d = np.where(h > 1e-12, s1 / np.maximum(h, 1e-12), 1.0)
-    return np.degrees(np.arccos(np.clip(cos_d, -1.0, 1.0)))
-
-
 def score(rows: dict, kind: str, camera, q: float) -> dict:
     """Fit ``rows[kind]["fit"]`` with the sun's terms' size power ``q`` and score
     ``rows[kind]["held_out"]`` (module notes)."""
     from sensors.calibration import fit_kind, in_domain, model_columns
-    from sensors.obsmodel import AreaModel
+    from sensors.obsmodel import AreaModel, sun_relative_azimuth_deg
     from sim.calibrate import DOMAIN
 
     ident = AreaModel.identity(camera, (kind,))
@@ -75,7 +55,7 @@ def score(rows: dict, kind: str, camera, q: float) -> dict:
     held = held.subset(in_domain(m, held))
     pred, var = m.predict(kind, model_columns(held))
     z = (pred - held.columns["true_area_m2"]) / np.sqrt(var)
-    d = abs_relative_azimuth_deg(held.columns["sun_cos1"], held.columns["sun_cos2"])
+    d = sun_relative_azimuth_deg(held.columns["sun_cos1"], held.columns["sun_cos2"])
     A = held.columns["pixel_area"]
     cells = []
     for lo, hi in itertools.pairwise(SIZE_EDGES):

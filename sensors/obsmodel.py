@@ -104,6 +104,7 @@ __all__ = [
     "check_sun_direction",
     "predict_arrays",
     "relative_exposure",
+    "sun_relative_azimuth_deg",
     "sun_view_terms",
 ]
 
@@ -238,6 +239,27 @@ def sun_view_terms(sun_enu, view_enu) -> tuple[float, float]:
         return 0.0, 0.0
     cos_d = min(max((sx * vx + sy * vy) / (h * hv), -1.0), 1.0)
     return h * cos_d, h * (2.0 * cos_d * cos_d - 1.0)
+
+
+def sun_relative_azimuth_deg(sun_cos1, sun_cos2) -> np.ndarray:
+    """``|d|`` (deg, 0..180), the view's azimuth less the sun's, back from the two sun terms
+    ``h cos d`` and ``h cos 2d`` (:func:`sun_view_terms`).
+
+    ``h`` solves ``h^2 + s2 h - 2 s1^2 = 0`` (from ``cos 2d = 2 cos^2 d - 1``); where ``h`` is 0
+    (an overhead sun, a view from straight above) ``|d|`` is 0.
+
+    Parameters
+    ----------
+    sun_cos1, sun_cos2 : (n,) float
+
+    Returns
+    -------
+    (n,) float
+    """
+    s1, s2 = np.asarray(sun_cos1, dtype=np.float64), np.asarray(sun_cos2, dtype=np.float64)
+    h = 0.5 * (-s2 + np.sqrt(s2 * s2 + 8.0 * s1 * s1))
+    cos_d = np.where(h > 1e-12, s1 / np.maximum(h, 1e-12), 1.0)
+    return np.degrees(np.arccos(np.clip(cos_d, -1.0, 1.0)))
 
 
 def domain_mask(pixel_area, perimeter_px, min_pixel_area: float, min_width_px: float):

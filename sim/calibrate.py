@@ -51,6 +51,7 @@ from sensors.obsmodel import (
     PassBias,
     PassBiasSize,
     find_model,
+    sun_relative_azimuth_deg,
 )
 from sim.errors import SimError
 from sim.world import (
@@ -291,38 +292,50 @@ def _write_rows(path: Path, sets: dict[str, dict[str, CalibrationSet]]) -> None:
 
 def plot_residuals(model: AreaModel, sets: dict[str, dict[str, CalibrationSet]],
                    path: Path) -> Path:
-    """PNG: held-out standardised residuals against pixel area and range, one row per kind."""
+    """PNG: held-out standardised residuals against pixel area, range and the view's azimuth
+    from the sun's (``|d|``, :func:`sensors.obsmodel.sun_relative_azimuth_deg`; 30 deg bins'
+    mean +- sd), one row per kind."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     kinds = list(sets)
-    fig, axes = plt.subplots(len(kinds), 2, figsize=(11, 3.2 * len(kinds)), squeeze=False)
+    fig, axes = plt.subplots(len(kinds), 3, figsize=(15, 3.2 * len(kinds)), squeeze=False)
     c = model.camera
     for row, kind in zip(axes, kinds, strict=True):
         cs = sets[kind]["held_out"]
         cs = cs.subset(in_domain(model, cs))
         z = zscores(model, cs)
         tab = zscore_table(model, cs)
-        for ax, col, label in ((row[0], "pixel_area", "pixel area (px)"),
-                               (row[1], "range_m", "range (m)")):
-            x = cs.columns[col]
+        d = sun_relative_azimuth_deg(cs.columns["sun_cos1"], cs.columns["sun_cos2"])
+        for ax, x, label in ((row[0], cs.columns["pixel_area"], "pixel area (px)"),
+                             (row[1], cs.columns["range_m"], "range (m)"),
+                             (row[2], d, "|view azimuth - sun azimuth| (deg)")):
             ax.scatter(x, z, s=5, alpha=0.45, color="tab:blue", lw=0)
             for y, ls in ((0, "-"), (1, "--"), (-1, "--"), (2, ":"), (-2, ":")):
                 ax.axhline(y, color="k", lw=0.7, ls=ls)
-            ax.set_xscale("log")
+            ax.set_xscale("linear" if ax is row[2] else "log")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # no crowded minor labels
             ax.set_xlabel(label)
             ax.set_ylabel(f"{kind}: z")
             ax.set_ylim(-5, 5)
+        for lo in range(0, 180, 30):
+            sel = (d >= lo) & ((d < lo + 30) if lo < 150 else (d <= 180))
+            if np.count_nonzero(sel) > 1:
+                row[2].errorbar(lo + 15, float(z[sel].mean()), yerr=float(z[sel].std(ddof=1)),
+                                fmt="s", color="tab:orange", ms=5, capsize=3)
+        row[2].set_xlim(0, 180)
+        row[2].set_title("by the view's azimuth from the sun's (0: sun behind the camera)",
+                         fontsize=9)
         for b in tab["bins"]:
             lo, hi = b["pixel_area"]
             xm = math.sqrt(max(lo, 1e-9) * hi)
             colr = "tab:green" if b["ok"] else "tab:red"
             row[0].errorbar(xm, b["mean"], yerr=b["sd"], fmt="s", color=colr, ms=5, capsize=3)
         row[0].set_title(f"{kind}, held out (n = {tab['n']}): sd {tab['sd']:.2f}, mean "
-                         f"{tab['mean']:+.2f}; deciles mean +- sd (green: within target)",
-                         fontsize=9)
+                         f"{tab['mean']:+.2f}; deciles (green: in target)", fontsize=9)
         row[1].set_title(f"area RMSE {100 * tab['rel_rmse']:.1f} %", fontsize=9)
     fig.suptitle(f"{c.name} {c.focal_length_mm:g} mm: standardised residuals (area - truth) / "
                  "sigma", fontsize=11)

@@ -531,18 +531,6 @@ def _bench(name):
     return mod
 
 
-def test_bench_sun_scaling_recovers_the_azimuth_from_the_sun_terms():
-    """``abs_relative_azimuth_deg`` inverts ``sun_view_terms`` to ``|d|``."""
-    bench = _bench("bench_sun_scaling")
-    rng = np.random.default_rng(5)
-    el = rng.uniform(0.2, 1.3, 200)
-    d = rng.uniform(-math.pi, math.pi, 200)
-    h = np.cos(el)
-    got = bench.abs_relative_azimuth_deg(h * np.cos(d), h * np.cos(2 * d))
-    np.testing.assert_allclose(got, np.degrees(np.abs(d)), atol=1e-6)
-    assert bench.abs_relative_azimuth_deg(np.zeros(1), np.zeros(1))[0] == 0.0  # overhead sun
-
-
 def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):
     """``render_views(sun_geometry=True)`` adds each row's sun elevation and the view's azimuth
     less the sun's (checked against the camera placed by ``look_at``), and changes nothing
@@ -589,3 +577,16 @@ def test_sun_geometry_records_the_views_azimuth_from_the_suns(ctx, monkeypatch):
     assert fit["coef"] == pytest.approx([0.1, -0.8, -0.5], abs=0.06)
     assert fit["z_ms_after"] == pytest.approx(1.0, abs=0.06)
     assert 0 < fit["explained"] < 1
+
+
+def test_residual_png_plots_z_by_pixel_area_range_and_the_suns_azimuth(tmp_path):
+    """``plot_residuals`` writes one row per kind and three columns (pixel area, range, the
+    view's azimuth from the sun's)."""
+    import cv2
+
+    from sim.calibrate import plot_residuals
+
+    cs, m = _synthetic(TRUE, 200, np.random.default_rng(9))
+    path = plot_residuals(m, {"vehicle": {"fit": cs, "held_out": cs}}, tmp_path / "z.png")
+    h, w = cv2.imread(str(path)).shape[:2]
+    assert (w, h) == (15 * 90, round(3.2 * 90))

@@ -19,6 +19,7 @@ from sensors.obsmodel import (
     CameraRecord,
     KindParams,
     find_model,
+    sun_relative_azimuth_deg,
     sun_view_terms,
 )
 
@@ -373,6 +374,23 @@ def test_sun_terms_follow_the_views_azimuth_from_the_suns():
     # undefined azimuths: an overhead sun, a view from straight above
     assert sun_view_terms([0, 0, 1], [3, 4, 1]) == (0.0, 0.0)
     assert sun_view_terms(s, [0, 0, 7]) == (0.0, 0.0)
+
+
+def test_sun_relative_azimuth_inverts_the_sun_terms():
+    """``sun_relative_azimuth_deg`` gives ``|d|`` back from ``h cos d`` and ``h cos 2d``."""
+    rng = np.random.default_rng(5)
+    el = rng.uniform(0.2, 1.3, 200)
+    d = rng.uniform(-math.pi, math.pi, 200)
+    h = np.cos(el)
+    got = sun_relative_azimuth_deg(h * np.cos(d), h * np.cos(2 * d))
+    np.testing.assert_allclose(got, np.degrees(np.abs(d)), atol=1e-6)
+    # through sun_view_terms itself: the sun at azimuth 30 deg, views all round
+    sun = [math.sin(math.radians(30)) * 0.6, math.cos(math.radians(30)) * 0.6, 0.8]
+    for az in (30.0, 75.0, 210.0, 300.0):
+        t = sun_view_terms(sun, [math.sin(math.radians(az)), math.cos(math.radians(az)), 0.4])
+        want = abs((az - 30.0 + 180.0) % 360.0 - 180.0)
+        assert sun_relative_azimuth_deg([t[0]], [t[1]])[0] == pytest.approx(want, abs=1e-4)
+    assert sun_relative_azimuth_deg(np.zeros(1), np.zeros(1))[0] == 0.0  # overhead sun
 
 
 def test_sun_terms_widen_the_band_by_their_coefficients():
