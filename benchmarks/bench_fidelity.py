@@ -222,7 +222,10 @@ def pool(objs: list[dict], groups: list[str] | None = None,
     estimator would score pooled the same way, the objects independent (their draws added
     draw by draw): ``within_2sigma_honest_interval`` and ``nees_honest_interval`` (central
     95 %), and the probabilities ``within_2sigma_target_p``, ``nees_target_p_draws`` and
-    ``targets_p`` (both) that it meets the issue's pooled targets.
+    ``targets_p`` (both) that it meets the issue's pooled targets; the same with ``_shared``
+    from the draws whose dominant modes each object repeats in all its seeds (a rendered
+    object's place and passes are the same in every seed, so the honest spread lies between
+    the two).
 
     ``nees_interval`` takes the objects as independent (:func:`sim.nees.pooled_reference`).
     With ``groups`` (a label per object: the same object in several seeds), also
@@ -256,22 +259,24 @@ def pool(objs: list[dict], groups: list[str] | None = None,
         shared = pooled_reference(m, d)
         out.update(nees_interval_shared=list(shared.interval), nees_p_shared=shared.p_value(nees),
                    nees_target_p_shared=shared.p_within(*POOLED_NEES_TARGET))
-    if draws is not None:
-        have = [k for k in keep if draws[k] is not None and len(draws[k]["nees"])]
-        if len(have) == len(keep):
-            w = {key: sum(objs[k]["nodes_scored"] * draws[k][key] for k in have) / n
+    if draws is not None and all(draws[k] is not None for k in keep):
+        for kind, suffix in (("independent", ""), ("shared", "_shared")):
+            if not all(len(draws[k][kind]["nees"]) for k in keep):
+                continue
+            w = {key: sum(objs[k]["nodes_scored"] * draws[k][kind][key] for k in keep) / n
                  for key in ("within_2sigma", "nees")}
             lo, hi = POOLED_WITHIN_TARGET
             nlo, nhi = POOLED_NEES_TARGET
             w_ok = (w["within_2sigma"] >= lo) & (w["within_2sigma"] <= hi)
             n_ok = (w["nees"] >= nlo) & (w["nees"] <= nhi)
-            out.update(
-                within_2sigma_honest_interval=[float(v) for v in np.quantile(
-                    w["within_2sigma"], [0.025, 0.975])],
-                nees_honest_interval=[float(v) for v in np.quantile(w["nees"], [0.025, 0.975])],
-                within_2sigma_target_p=float(np.mean(w_ok)),
-                nees_target_p_draws=float(np.mean(n_ok)),
-                targets_p=float(np.mean(w_ok & n_ok)))
+            out.update({
+                f"within_2sigma_honest_interval{suffix}": [
+                    float(v) for v in np.quantile(w["within_2sigma"], [0.025, 0.975])],
+                f"nees_honest_interval{suffix}": [
+                    float(v) for v in np.quantile(w["nees"], [0.025, 0.975])],
+                f"within_2sigma_target_p{suffix}": float(np.mean(w_ok)),
+                f"nees_target_p_draws{suffix}": float(np.mean(n_ok)),
+                f"targets_p{suffix}": float(np.mean(w_ok & n_ok))})
     return out
 
 
@@ -314,6 +319,9 @@ def honest_targets(runs: dict, pooled: dict) -> dict:
                                for p in pools),
         "pooled_both_honest": sum(p.get("targets_p", math.nan) for p in pools),
         "pooled_all_both_honest_p": math.prod(p.get("targets_p", math.nan) for p in pools),
+        "pooled_both_honest_shared": sum(p.get("targets_p_shared", math.nan) for p in pools),
+        "pooled_all_both_honest_p_shared": math.prod(p.get("targets_p_shared", math.nan)
+                                                     for p in pools),
     }
 
 
@@ -515,7 +523,8 @@ def _rc_arg(text: str) -> str | float:
 
 
 def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | None = None,
-            draws: dict | None = None, rng: np.random.Generator | None = None) -> dict:
+            draws: dict | None = None, rng: np.random.Generator | None = None,
+            shared_seed: tuple[int, ...] = (2024,)) -> dict:
     """Score a kept run directory's fused profiles with the consistency noise ``rc``.
 
     Parameters
@@ -534,7 +543,9 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         caller has it; None: read here.
     draws : dict, optional
         Filled with object id -> :func:`sim.evaluate.honest_draws` of its scored profile (what
-        an honest estimator would score), drawn from ``rng`` (required with it).
+        an honest estimator would score): ``"independent"``, drawn from ``rng`` (required with
+        it), and ``"shared"``, from a generator seeded by ``shared_seed`` and the object's
+        index alone, the same in every seed of the scenario (its dominant modes repeated).
 
     Returns
     -------
@@ -575,7 +586,10 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         truth = plan.field.by_id(oid).shape.true_area
         score = score_profile(prof, est, truth, sources=sources)
         if draws is not None:
-            draws[name] = honest_draws(prof, est, truth, sources, rng)
+            draws[name] = {
+                "independent": honest_draws(prof, est, truth, sources, rng),
+                "shared": honest_draws(prof, est, truth, sources,
+                                       np.random.default_rng([*shared_seed, int(oid)]))}
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":
@@ -651,8 +665,9 @@ def main(argv=None) -> dict:
             srows = _source_rows(out / "observations.csv")  # the run's CSV, read once
             con = considered(plan, srows)
             run_draws: dict = {}
+            k_sc = SCENARIOS.index(name) if name in SCENARIOS else len(SCENARIOS)
             per = rescore(sc, plan, out, args.rc, args.trend, con, run_draws,
-                          np.random.default_rng([2024, args.scenarios.index(name), seed]))
+                          np.random.default_rng([2024, k_sc, seed]), (2025, k_sc))
             objs_all.extend(per.values())
             names_all.extend(per)
             draws_all.extend(run_draws.get(k) for k in per)

@@ -178,7 +178,10 @@ def honest_draws(
     ``nees_dof``), drawn through its eigendecomposition (``C`` may be near singular where
     one bias dominates). Unlike the Satterthwaite reference of :mod:`sim.nees` this needs no
     approximation, and it gives the distribution of ``within_2sigma`` too, which no moment
-    match gives.
+    match gives. The ``j``-th standard normal of each draw drives the ``j``-th largest
+    eigenvalue's mode, so two profiles of one object (two seeds of the same passes) drawn
+    from generators in the same state share their dominant modes: their draws then stand for
+    one error repeated, not two independent ones.
 
     Parameters
     ----------
@@ -202,6 +205,7 @@ def honest_draws(
         return {"within_2sigma": np.empty(0), "nees": np.empty(0)}
     cov = considered_covariance(profile, np.flatnonzero(sel) * profile.n + component, sources)
     lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+    lam, vec = lam[::-1], vec[:, ::-1]  # the largest mode first (module notes of the draws)
     root = vec * np.sqrt(np.clip(lam, 0.0, None))
     sd = np.sqrt(np.diag(cov))
     z = (rng.standard_normal((draws, len(sd))) @ root.T) / sd

@@ -292,9 +292,11 @@ def test_honest_nees_references_and_agreement_with_another_set(table):
     assert ht["pooled_within"] == int(0.7 <= res["pooled"]["quick"]["nees"] <= 1.4)
     # the honest draws' pooled figures: probabilities, and the NEES's near the moment match's
     pq = res["pooled"]["quick"]
-    for key in ("within_2sigma_target_p", "nees_target_p_draws", "targets_p"):
-        assert 0.0 <= pq[key] <= 1.0, key
-    assert pq["targets_p"] <= min(pq["within_2sigma_target_p"], pq["nees_target_p_draws"])
+    for sfx in ("", "_shared"):
+        for key in ("within_2sigma_target_p", "nees_target_p_draws", "targets_p"):
+            assert 0.0 <= pq[key + sfx] <= 1.0, key + sfx
+        assert pq["targets_p" + sfx] <= min(pq["within_2sigma_target_p" + sfx],
+                                            pq["nees_target_p_draws" + sfx])
     assert pq["nees_target_p_draws"] == pytest.approx(pq["nees_target_p"], abs=0.1)
     lo, hi = pq["within_2sigma_honest_interval"]
     assert lo < 2 * stats.norm.cdf(2) - 1 < hi <= 1.0

@@ -175,6 +175,28 @@ def test_honest_draws_have_the_claimed_moments_and_spread_with_a_shared_bias():
         honest_draws(p, est, truth, sources, np.random.default_rng(8), draws=0)
 
 
+def test_honest_draws_from_one_generator_state_repeat_one_objects_dominant_modes():
+    """Two profiles of one object (the second from 85 % of the same observations) drawn from
+    generators in the same state share their largest modes: their NEES draws correlate
+    strongly; from independent generators they do not."""
+    mesh = icosphere(2)
+    rng = np.random.default_rng(3)
+    d = _directions(rng, mesh, 400)
+    d = d[d[:, 2] > 0.3][:200]
+    truth = lambda x: 1.0 + x[:, 2]  # noqa: E731
+    out = []
+    for n in (len(d), int(0.85 * len(d))):
+        p = AngularProfile(mesh, rc=1e-3, trend="projected")
+        p.observe(d[:n], truth(d[:n]) + 0.01 * rng.standard_normal(n), 1e-4)
+        src = [(p.y, 0.02)]
+        est = consider_bias(p, p.estimate(), src)
+        out.append([honest_draws(p, est, truth, src, np.random.default_rng(k), draws=3000)
+                    for k in (11, 12)])
+    same = np.corrcoef(out[0][0]["nees"], out[1][0]["nees"])[0, 1]
+    other = np.corrcoef(out[0][0]["nees"], out[1][1]["nees"])[0, 1]
+    assert same > 0.8 and abs(other) < 0.1, (same, other)
+
+
 def nees_reference_p(s) -> float:
     cdf = stats.chi2.cdf(s.nees * s.nees_dof, s.nees_dof)
     return min(1.0, 2 * min(cdf, 1 - cdf))
