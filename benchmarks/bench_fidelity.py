@@ -295,7 +295,8 @@ def honest_targets(runs: dict, pooled: dict) -> dict:
         ``pooled_all_honest_p`` (and ``pooled_within_honest_shared``: each object one draw
         over its seeds); ``pooled_both_met`` (NEES and ``within_2sigma``, within
         :data:`POOLED_WITHIN_TARGET`), ``pooled_both_honest`` and ``pooled_all_both_honest_p``
-        from the pools' honest draws (:func:`pool`; NaN without them).
+        from the pools' honest draws (:func:`pool`; NaN without them), and the same with
+        ``_shared`` from the draws that repeat each object's dominant modes over its seeds.
     """
     objs = [o for seeds in runs.values() for per in seeds.values() for o in per.values()
             if o.get("nees") is not None and o.get("nees_dof")]
@@ -544,8 +545,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
     draws : dict, optional
         Filled with object id -> :func:`sim.evaluate.honest_draws` of its scored profile (what
         an honest estimator would score): ``"independent"``, drawn from ``rng`` (required with
-        it), and ``"shared"``, from a generator seeded by ``shared_seed`` and the object's
-        index alone, the same in every seed of the scenario (its dominant modes repeated).
+        it), and ``"shared"``, from a generator seeded by ``shared_seed`` and the object's id
+        alone, the same in every seed of the scenario (its dominant modes repeated).
 
     Returns
     -------
@@ -553,6 +554,8 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         Object id -> the :data:`SCORE_KEYS` scores, ``observations``, the ``rc`` and ``trend``
         used (with ``trend_coef``, the trend's coefficients, where there is one).
     """
+    if draws is not None and rng is None:
+        raise ValueError("rescore: draws needs rng")
     setting = sc.fusion.rc if rc == "scenario" else rc
     trend = sc.fusion.trend if trend == "scenario" else trend
     summary = json.loads((run_dir / "summary.json").read_text())

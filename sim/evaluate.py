@@ -205,7 +205,7 @@ def honest_draws(
         return {"within_2sigma": np.empty(0), "nees": np.empty(0)}
     cov = considered_covariance(profile, np.flatnonzero(sel) * profile.n + component, sources)
     lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
-    lam, vec = lam[::-1], vec[:, ::-1]  # the largest mode first (module notes of the draws)
+    lam, vec = lam[::-1], vec[:, ::-1]  # the largest mode first (see the docstring)
     root = vec * np.sqrt(np.clip(lam, 0.0, None))
     sd = np.sqrt(np.diag(cov))
     z = (rng.standard_normal((draws, len(sd))) @ root.T) / sd
