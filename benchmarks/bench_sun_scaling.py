@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -82,22 +81,18 @@ def main(argv=None) -> int:
     ap.add_argument("--q", type=float, nargs="+", default=[0.0, 0.5, 1.0])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from sensors.camera import CameraModel
-    from sensors.errors import SensorValueError
-    from sim.calibrate import read_rows
+    from sim.calibrate import read_rows, rows_camera
+    from sim.errors import SimError
 
-    mt = re.fullmatch(r"area_xcd_x710cr_(\d+(?:\.\d+)?)mm_rows\.csv", args.rows.name)
-    if mt is None:
-        ap.error(f"--rows {args.rows}: expected a file named area_xcd_x710cr_<f>mm_rows.csv")
     if not all(0.0 <= q <= 2.0 for q in args.q):
         ap.error(f"--q {args.q}: each must be within [0, 2]")
-    try:
+    try:  # read_rows' errors, unreadable or malformed, are SimErrors naming the file
+        camera = rows_camera(args.rows)
         rows = read_rows(args.rows)
-    except (OSError, SensorValueError) as exc:
+    except SimError as exc:
         ap.error(f"--rows {args.rows}: {exc}")
     if args.kind not in rows or not {"fit", "held_out"} <= set(rows[args.kind]):
         ap.error(f"--rows {args.rows}: no fit and held-out sets of {args.kind!r}")
-    camera = CameraModel.from_physical(float(mt.group(1)) * 1e-3)
     t0 = time.perf_counter()
     out = {"rows": str(args.rows), "kind": args.kind, "results": []}
     for q in args.q:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import csv
 import itertools
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -238,6 +239,21 @@ def fit_sets(camera: CameraModel, sets: dict[str, dict[str, CalibrationSet]],
         "kinds": report, "held_out_ok": all(report[k]["held_out"]["ok"] for k in KINDS),
     })
     return model
+
+
+def rows_camera(path: Path) -> CameraModel:
+    """The camera whose calibration wrote the rows file ``path``, from its name
+    ``area_xcd_x710cr_<f>mm_rows.csv`` (:func:`calibrate_camera`).
+
+    Raises
+    ------
+    SimError
+        The name is not of that form.
+    """
+    m = re.fullmatch(r"area_xcd_x710cr_(\d+(?:\.\d+)?)mm_rows\.csv", Path(path).name)
+    if m is None:
+        raise SimError(f"{Path(path).name}: expected a file named area_xcd_x710cr_<f>mm_rows.csv")
+    return CameraModel.from_physical(float(m.group(1)) * 1e-3)
 
 
 def read_rows(path: Path) -> dict[str, dict[str, CalibrationSet]]:

@@ -107,20 +107,22 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _refit(args: argparse.Namespace) -> int:
-    import re
-
-    from sensors.camera import CameraModel
     from sensors.obsmodel import AreaModel
-    from sim.calibrate import file_name, fit_sets, plot_residuals, read_rows, summary_line
+    from sim.calibrate import (
+        file_name,
+        fit_sets,
+        plot_residuals,
+        read_rows,
+        rows_camera,
+        summary_line,
+    )
 
     status = 0
     for path in args.from_rows:
-        m = re.fullmatch(r"area_xcd_x710cr_([0-9.]+)mm_rows\.csv", path.name)
-        if m is None:
-            raise CalibrateArgumentError(
-                f"--from-rows: {path.name}: expected a file named "
-                "area_xcd_x710cr_<f>mm_rows.csv")
-        cam = CameraModel.from_physical(float(m.group(1)) * 1e-3)
+        try:
+            cam = rows_camera(path)
+        except SimError as exc:
+            raise CalibrateArgumentError(f"--from-rows: {exc}") from exc
         sets = read_rows(path)
         info = {"refit_from": path.name}
         before = path.with_name(file_name(cam))  # the calibration that wrote the rows

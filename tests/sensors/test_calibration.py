@@ -590,3 +590,31 @@ def test_residual_png_plots_z_by_pixel_area_range_and_the_suns_azimuth(tmp_path)
     path = plot_residuals(m, {"vehicle": {"fit": cs, "held_out": cs}}, tmp_path / "z.png")
     h, w = cv2.imread(str(path)).shape[:2]
     assert (w, h) == (15 * 90, round(3.2 * 90))
+
+
+def test_rows_camera_reads_the_focal_length_from_the_file_name(tmp_path):
+    """``rows_camera`` (``angprof calibrate --from-rows`` and ``bench_sun_scaling``) reads the
+    camera from the rows file's name and refuses other names; ``bench_sun_scaling`` turns a
+    bad name or a missing file into a usage error naming it, not a traceback."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from sim.calibrate import rows_camera
+    from sim.errors import SimError
+
+    assert rows_camera(Path("d/area_xcd_x710cr_12mm_rows.csv")).focal_length_m == \
+        pytest.approx(12e-3)
+    assert rows_camera(Path("area_xcd_x710cr_7.5mm_rows.csv")).focal_length_m == \
+        pytest.approx(7.5e-3)
+    for bad in ("area_xcd_x710cr_1.2.3mm_rows.csv", "rows.csv", "area_xcd_x710cr_12mm.json"):
+        with pytest.raises(SimError, match=rf"{re.escape(bad)}: expected a file named"):
+            rows_camera(Path(bad))
+    bench = Path(__file__).parents[2] / "benchmarks" / "bench_sun_scaling.py"
+    for name in ("area_xcd_x710cr_12mm_rows.csv", "other.csv"):
+        proc = subprocess.run([sys.executable, str(bench), "--rows", str(tmp_path / name)],
+                              capture_output=True, text=True, timeout=120,
+                              cwd=Path(__file__).parents[2])
+        assert proc.returncode == 2 and name in proc.stderr, proc.stderr
+        assert "Traceback" not in proc.stderr
