@@ -702,7 +702,7 @@ class AreaModel:
         g = 1.0 + p.perspective_m2 / r**2
         dg_dr = -2.0 * p.perspective_m2 / r**3
         sun = float(_sun_band(p, x.sun_cos1, x.sun_cos2, x.perimeter_px))
-        beta = float(_band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2, x.perimeter_px))
+        beta = float(_band(p, x.blur_px, x.light, sun))
         # d (beta P) / dP: the sun's share falls as P^-sun_size_power above 1 px
         dbp_dP = beta - (p.sun_size_power * sun if x.perimeter_px > 1.0 else 0.0)
         raw = x.pixel_area + beta * x.perimeter_px
@@ -772,7 +772,7 @@ class AreaModel:
         p, s, a_px, P = self._predicted_blob(kind, area_m2, range_m, perimeter_shape)
         b, lt = np.zeros_like(a_px), np.full_like(a_px, light)
         return s**2 * _variance_px(p, a_px, P, b, np.full_like(a_px, exposure), lt,
-                                   _band(p, b, lt, 0.0, 0.0, P))
+                                   _band(p, b, lt, 0.0))
 
     def predicted_in_domain(self, kind: str, area_m2: np.ndarray, range_m: np.ndarray,
                             perimeter_shape: float = 4.0) -> np.ndarray:
@@ -803,21 +803,22 @@ class AreaModel:
     def variance_px(p: KindParams, x: AreaInputs) -> float:
         """Variance in ideal pixels squared (the bracket of the module notes)."""
         one = np.ones(1)
-        beta = _band(p, x.blur_px, x.light, x.sun_cos1, x.sun_cos2, x.perimeter_px) * one
+        sun = _sun_band(p, x.sun_cos1, x.sun_cos2, x.perimeter_px)
+        beta = _band(p, x.blur_px, x.light, sun) * one
         return float(_variance_px(p, x.pixel_area * one, x.perimeter_px * one,
                                   x.blur_px * one, x.exposure * one, x.light * one, beta)[0])
 
 
-def _band(p: KindParams, b, light, sun1, sun2, P):
-    """Width of the outline band lost, pixels (module notes), at blur ``b``, light ``L``, the
-    sun's terms ``s1, s2`` (:func:`sun_view_terms`) and perimeter ``P``."""
+def _band(p: KindParams, b, light, sun):
+    """Width of the outline band lost, pixels (module notes), at blur ``b``, light ``L`` and the
+    sun's share ``sun`` (:func:`_sun_band`)."""
     dark = 1.0 / light - 1.0
-    return (p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark
-            + _sun_band(p, sun1, sun2, P))
+    return p.edge_loss_px + p.edge_loss_per_blur_px * b + p.edge_loss_per_dark_px * dark + sun
 
 
 def _sun_band(p: KindParams, sun1, sun2, P):
-    """The sun's share of :func:`_band`, pixels."""
+    """The sun's share of :func:`_band`, pixels, at the sun's terms ``s1, s2``
+    (:func:`sun_view_terms`) and perimeter ``P``."""
     k = p.edge_loss_per_sun1_px * sun1 + p.edge_loss_per_sun2_px * sun2
     if p.sun_size_power == 0.0:
         return k
@@ -871,7 +872,7 @@ def predict_arrays(p: KindParams, focal_length_px: float, columns: dict[str, np.
     base = (r / focal_length_px) ** 2 * np.cos(np.asarray(columns["incidence_rad"])) ** 3
     s = base * np.maximum(1.0 - p.near_fraction * near / r, 0.5)
     sg = s * (1.0 + p.perspective_m2 / r**2)
-    beta = _band(p, b, light, sun1, sun2, P)
+    beta = _band(p, b, light, _sun_band(p, sun1, sun2, P))
     c, _, v = p.corrections(np.log(np.maximum(A, 1e-9)), derivative=False)
     a_px = np.maximum(A + beta * P, 0.0) * (1.0 + c)
     return (sg * a_px + p.hidden_top_m2 * top,
