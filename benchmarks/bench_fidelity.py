@@ -589,10 +589,9 @@ def rescore(sc, plan, run_dir: Path, rc, trend: str = "scenario", con: dict | No
         truth = plan.field.by_id(oid).shape.true_area
         score = score_profile(prof, est, truth, sources=sources)
         if draws is not None:
-            draws[name] = {
-                "independent": honest_draws(prof, est, truth, sources, rng),
-                "shared": honest_draws(prof, est, truth, sources,
-                                       np.random.default_rng([*shared_seed, int(oid)]))}
+            ind, shared = honest_draws(prof, est, truth, sources,
+                                       [rng, np.random.default_rng([*shared_seed, int(oid)])])
+            draws[name] = {"independent": ind, "shared": shared}
         rec.update({k: v for k, v in score.to_dict().items() if k in SCORE_KEYS})
         rec["rc"] = use
         if plan.fusion.pass_bias != "none":

@@ -165,11 +165,11 @@ def honest_draws(
     estimate: Estimate,
     truth: Callable[[NDArray], NDArray],
     sources: Sequence[tuple[NDArray, float]],
-    rng: np.random.Generator,
+    rngs: Sequence[np.random.Generator],
     draws: int = 4000,
     sigma_rel_max: float = DEFAULT_SIGMA_REL_MAX,
     component: int = 0,
-) -> dict[str, NDArray]:
+) -> list[dict[str, NDArray]]:
     """What an honest estimator would score: ``within_2sigma`` and ``nees`` of node errors
     drawn from the covariance the estimate claims over the scored set.
 
@@ -187,29 +187,34 @@ def honest_draws(
     ----------
     profile, estimate, truth, sources
         As :func:`score_profile` (``estimate`` carries ``sources``).
-    rng : numpy.random.Generator
+    rngs : sequence of numpy.random.Generator
+        One set of draws from each (the covariance is decomposed once for all).
     draws : int
-        Number of draws ``k`` (>= 1).
+        Number of draws ``k`` (>= 1) from each generator.
 
     Returns
     -------
-    dict
-        ``within_2sigma`` and ``nees``, each (k,) float; both empty (0,) where no node is
-        scored.
+    list of dict
+        Per generator, ``within_2sigma`` and ``nees``, each (k,) float; both empty (0,) where
+        no node is scored.
     """
     if draws < 1:
         raise ValueError(f"draws = {draws!r}, expected >= 1")
     t = np.asarray(truth(profile.mesh.nodes), dtype=float)
     _, scale, _, sel = _scored_set(profile, estimate, t, sigma_rel_max, component)
     if not sel.any() or scale == 0:
-        return {"within_2sigma": np.empty(0), "nees": np.empty(0)}
+        return [{"within_2sigma": np.empty(0), "nees": np.empty(0)} for _ in rngs]
     cov = considered_covariance(profile, np.flatnonzero(sel) * profile.n + component, sources)
     lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
     lam, vec = lam[::-1], vec[:, ::-1]  # the largest mode first (see the docstring)
     root = vec * np.sqrt(np.clip(lam, 0.0, None))
     sd = np.sqrt(np.diag(cov))
-    z = (rng.standard_normal((draws, len(sd))) @ root.T) / sd
-    return {"within_2sigma": np.mean(np.abs(z) <= 2.0, axis=1), "nees": np.mean(z * z, axis=1)}
+    out = []
+    for rng in rngs:
+        z = (rng.standard_normal((draws, len(sd))) @ root.T) / sd
+        out.append({"within_2sigma": np.mean(np.abs(z) <= 2.0, axis=1),
+                    "nees": np.mean(z * z, axis=1)})
+    return out
 
 
 def _scores(mu: NDArray, sg: NDArray, t: NDArray, sel: NDArray, scale: float

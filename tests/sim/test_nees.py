@@ -162,17 +162,17 @@ def test_honest_draws_have_the_claimed_moments_and_spread_with_a_shared_bias():
     out = {}
     for label, e, src in (("plain", p.estimate(), []), ("biased", est, sources)):
         score = score_profile(p, e, truth, sources=src)
-        d = honest_draws(p, e, truth, src, np.random.default_rng(8), draws=6000)
+        (d,) = honest_draws(p, e, truth, src, [np.random.default_rng(8)], draws=6000)
         assert d["nees"].shape == d["within_2sigma"].shape == (6000,)
         assert d["nees"].mean() == pytest.approx(1.0, abs=0.06)
         assert d["nees"].var() == pytest.approx(2.0 / score.nees_dof, rel=0.12)
         assert d["within_2sigma"].mean() == pytest.approx(2 * stats.norm.cdf(2) - 1, abs=0.01)
         out[label] = d
     assert out["biased"]["within_2sigma"].std() > 1.5 * out["plain"]["within_2sigma"].std()
-    again = honest_draws(p, est, truth, sources, np.random.default_rng(8), draws=6000)
+    (again,) = honest_draws(p, est, truth, sources, [np.random.default_rng(8)], draws=6000)
     np.testing.assert_array_equal(again["nees"], out["biased"]["nees"])
     with pytest.raises(ValueError, match="draws"):
-        honest_draws(p, est, truth, sources, np.random.default_rng(8), draws=0)
+        honest_draws(p, est, truth, sources, [np.random.default_rng(8)], draws=0)
 
 
 def test_honest_draws_from_one_generator_state_repeat_one_objects_dominant_modes():
@@ -190,8 +190,8 @@ def test_honest_draws_from_one_generator_state_repeat_one_objects_dominant_modes
         p.observe(d[:n], truth(d[:n]) + 0.01 * rng.standard_normal(n), 1e-4)
         src = [(p.y, 0.02)]
         est = consider_bias(p, p.estimate(), src)
-        out.append([honest_draws(p, est, truth, src, np.random.default_rng(k), draws=3000)
-                    for k in (11, 12)])
+        out.append(honest_draws(p, est, truth, src,
+                                [np.random.default_rng(k) for k in (11, 12)], draws=3000))
     same = np.corrcoef(out[0][0]["nees"], out[1][0]["nees"])[0, 1]
     other = np.corrcoef(out[0][0]["nees"], out[1][1]["nees"])[0, 1]
     assert same > 0.8 and abs(other) < 0.1, (same, other)
